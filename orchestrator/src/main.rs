@@ -1,0 +1,162 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use agent::control::SpeedRule;
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use orchestrator::sweep::{RunPoint, SweepSetup};
+use orchestrator::{bench, response, scenario, sweep};
+
+#[derive(Parser)]
+#[command(version, about = "Runs buoy-swarm scenarios end to end")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Rule {
+    Capped,
+    Constant,
+}
+
+impl From<Rule> for SpeedRule {
+    fn from(r: Rule) -> Self {
+        match r {
+            Rule::Capped => SpeedRule::Capped,
+            Rule::Constant => SpeedRule::Constant,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Ideal-model frequency sweep: writes sweep.csv, fit.json and response.svg to DIR.
+    Sweep {
+        file: PathBuf,
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        /// Worker threads (default: the machine's cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Override the scenario's [control] speed_rule.
+        #[arg(long, value_enum)]
+        speed_rule: Option<Rule>,
+    },
+    /// P_T and P_C of one ideal run over time, from its start: how long a configuration settles.
+    Trace {
+        file: PathBuf,
+        #[arg(long)]
+        omega_bar: f64,
+        #[arg(long, default_value_t = 0.0)]
+        rho_f: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Duration in units of R0/v0.
+        #[arg(long, default_value_t = 1000.0)]
+        duration: f64,
+        /// Sampling interval in units of R0/v0.
+        #[arg(long, default_value_t = 10.0)]
+        every: f64,
+        #[arg(long, value_enum)]
+        speed_rule: Option<Rule>,
+    },
+    /// Parses and validates scenario files.
+    Check { files: Vec<PathBuf> },
+    /// Benchmarks that print figures.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Control-law and metric evaluations per second; with --sweep, the wall time of a whole sweep.
+    Model {
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+    },
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Sweep { file, out, jobs, speed_rule } => run_sweep(&file, &out, jobs, speed_rule.map(Into::into)),
+        Command::Trace { file, omega_bar, rho_f, seed, duration, every, speed_rule } => {
+            let setup = SweepSetup::from_scenario(scenario::load(&file)?, speed_rule.map(Into::into))?;
+            let t0 = setup.r0_m / setup.v0_mps;
+            println!("t_norm,p_t,p_c");
+            for (t, p_t, p_c) in sweep::trace(&setup, RunPoint { omega_bar, rho_f, seed }, duration * t0, every * t0) {
+                println!("{:.2},{p_t:.4},{p_c:.4}", t / t0);
+            }
+            Ok(())
+        }
+        Command::Check { files } => {
+            for f in &files {
+                scenario::load(f)?;
+                println!("{}: ok", f.display());
+            }
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Model { sweep } } => {
+            let b = bench::model(&[20, 200]);
+            println!("model benchmark (median of 9 batches)");
+            for (n, rate) in &b.control_evals_per_s {
+                println!("  control law, N = {n:>3}: {:>12.0} agent evaluations/s ({:.0} swarm steps/s)", rate, rate / *n as f64);
+            }
+            println!("  P_T, N = 20:           {:>12.0} evaluations/s", b.p_t_evals_per_s);
+            println!("  P_C, N = 20:           {:>12.0} evaluations/s", b.p_c_evals_per_s);
+            if let Some(file) = sweep {
+                let t = Instant::now();
+                let out = std::env::temp_dir().join(format!("bench-sweep-{}", std::process::id()));
+                run_sweep(&file, &out, None, None)?;
+                println!("  full sweep of {}: {:.1} s wall on {} threads", file.display(), t.elapsed().as_secs_f64(), rayon::current_num_threads());
+                std::fs::remove_dir_all(&out).ok();
+            }
+            Ok(())
+        }
+    }
+}
+
+fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Option<SpeedRule>) -> anyhow::Result<()> {
+    let loaded = scenario::load(file)?;
+    let name = loaded.scenario.scenario.name.clone();
+    let setup = SweepSetup::from_scenario(loaded, speed_rule)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let runs = setup.points().len();
+    eprintln!(
+        "sweep {}: {runs} runs ({} agents, speed rule {:?}, R_s = {:.3} m) on {jobs} threads",
+        file.display(),
+        setup.n,
+        setup.speed_rule,
+        setup.sensing_radius_m
+    );
+    let bar = ProgressBar::new(setup.total_steps());
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% of integration steps, eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let t = Instant::now();
+    let results = setup.run_all(jobs, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    eprintln!("{runs} runs in {:.1} s", t.elapsed().as_secs_f64());
+
+    sweep::write_csv(&out.join("sweep.csv"), &setup, &results)?;
+    let fits = response::fit_all(&results);
+    response::write_fit_json(&out.join("fit.json"), &fits)?;
+    let rule = format!("{:?}", setup.speed_rule).to_lowercase();
+    response::plot(&out.join("response.svg"), &results, &fits, &format!("{name}: ideal model, N = {}, speed rule {rule}", setup.n))?;
+    println!("{}", response::table(&fits));
+    println!("wrote {}/{{sweep.csv, fit.json, response.svg}}", out.display());
+    Ok(())
+}

@@ -1,0 +1,503 @@
+//! Scenario files: parsing, validation, and errors that name the file, the line and the field.
+//!
+//! A scenario is one TOML file. Every section is optional in the file's grammar; each command
+//! says which ones it needs (`sweep` needs `[sweep]`). Unknown keys are errors.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use agent::control::SpeedRule;
+use serde::Deserialize;
+use swarm_core::{AlphaLaw, Disk, PolygonArea, TargetSpec, Vec2};
+
+/// A scenario error: where it is and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    pub file: PathBuf,
+    pub line: Option<usize>,
+    /// Dotted path of the field, `sweep.protocol.dt`; empty when the error is the whole file's.
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+        }
+        if !self.field.is_empty() {
+            write!(f, ": {}", self.field)?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    #[serde(default)]
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    Peanut,
+    Disk,
+    Polygon,
+}
+
+/// `[area]`: the target area and its time law.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AreaSection {
+    pub shape: Shape,
+    /// Peanut: the radius `R0` of the equal-area disk.
+    pub r0_m: Option<f64>,
+    /// Peanut: the principal axis, degrees counter-clockwise from east.
+    #[serde(default)]
+    pub axis_deg: f64,
+    #[serde(default)]
+    pub center_m: [f64; 2],
+    /// Peanut: a fixed shape parameter in [0, 2] ...
+    pub alpha: Option<f64>,
+    /// ... or the paper's `alpha(t) = 1 - cos(omega t)`.
+    pub omega_rad_per_s: Option<f64>,
+    /// Disk.
+    pub radius_m: Option<f64>,
+    /// Polygon, in local east/north metres.
+    pub vertices_m: Option<Vec<[f64; 2]>>,
+}
+
+/// `[control]`: the control law's options.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ControlSection {
+    #[serde(default)]
+    pub speed_rule: SpeedRule,
+}
+
+/// `[metrics]`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsSection {
+    /// Sensing radius `R_s` of `P_C`; default: the equal-area radius `sqrt(S / (pi N))`.
+    pub sensing_radius_m: Option<f64>,
+}
+
+/// `[sweep]`: an ideal-model frequency sweep.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSection {
+    pub n: usize,
+    /// Speed of the slow (and, for `rho_f = 0`, every) agent; `omega_bar = omega R0 / v0_mps`.
+    pub v0_mps: f64,
+    /// Fast agents move at `fast_factor * v0_mps`.
+    #[serde(default = "default_fast_factor")]
+    pub fast_factor: f64,
+    pub omega_bar: Vec<f64>,
+    pub rho_f: Vec<f64>,
+    pub seeds: Vec<u64>,
+    pub protocol: Protocol,
+}
+
+fn default_fast_factor() -> f64 {
+    2.0
+}
+
+/// How one ideal run is integrated and measured; times in units of `R0 / v0`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Protocol {
+    /// Largest time step.
+    pub dt: f64,
+    /// The step shrinks so that one period of the area has at least this many.
+    pub steps_per_period: u32,
+    /// Warm-up before measuring: at least `warmup` and at least `warmup_periods` periods.
+    pub warmup: f64,
+    pub warmup_periods: f64,
+    /// Averaging window: at least `window` and at least `window_periods` periods.
+    pub window: f64,
+    pub window_periods: f64,
+    /// Metric samples: `samples_per_period` a period, within [`min_samples`, `max_samples`].
+    pub samples_per_period: u32,
+    pub min_samples: u32,
+    pub max_samples: u32,
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    #[serde(default)]
+    pub scenario: Meta,
+    pub area: AreaSection,
+    #[serde(default)]
+    pub control: ControlSection,
+    #[serde(default)]
+    pub metrics: MetricsSection,
+    pub sweep: Option<SweepSection>,
+}
+
+/// A scenario loaded from a file, with what its errors need to point at lines.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub path: PathBuf,
+    pub text: String,
+    pub scenario: Scenario,
+}
+
+impl Loaded {
+    /// An error about `field` (a dotted path), located at its line when the file has it.
+    pub fn error(&self, field: &str, message: impl Into<String>) -> ScenarioError {
+        ScenarioError {
+            file: self.path.clone(),
+            line: locate(&self.text, field),
+            field: field.to_owned(),
+            message: message.into(),
+        }
+    }
+
+    /// The target area, with the law's omega replaced by `omega_override` when given.
+    pub fn target(&self, omega_override: Option<f64>) -> Result<TargetSpec, ScenarioError> {
+        let a = &self.scenario.area;
+        match a.shape {
+            Shape::Peanut => {
+                let r0_m = a.r0_m.ok_or_else(|| self.error("area.r0_m", "required for shape = \"peanut\""))?;
+                let law = match (omega_override, a.omega_rad_per_s, a.alpha) {
+                    (Some(omega), _, _) => AlphaLaw::Oscillating { omega_rad_per_s: omega },
+                    (None, Some(omega), _) => AlphaLaw::Oscillating { omega_rad_per_s: omega },
+                    (None, None, Some(alpha)) => AlphaLaw::Fixed { alpha },
+                    (None, None, None) => AlphaLaw::Fixed { alpha: 0.0 },
+                };
+                Ok(TargetSpec::Peanut { r0_m, axis_rad: a.axis_deg.to_radians(), center_m: a.center_m, law })
+            }
+            Shape::Disk => {
+                let radius_m = a.radius_m.ok_or_else(|| self.error("area.radius_m", "required for shape = \"disk\""))?;
+                Disk::new(radius_m, a.center_m)
+                    .map(TargetSpec::Disk)
+                    .map_err(|e| self.error("area.radius_m", e.to_string()))
+            }
+            Shape::Polygon => {
+                let vertices =
+                    a.vertices_m.as_ref().ok_or_else(|| self.error("area.vertices_m", "required for shape = \"polygon\""))?;
+                PolygonArea::new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect())
+                    .map(TargetSpec::Polygon)
+                    .map_err(|e| self.error("area.vertices_m", e.to_string()))
+            }
+        }
+    }
+
+    /// The characteristic length of the area: `R0` for the peanut, the equal-area radius otherwise.
+    pub fn r0_m(&self) -> Result<f64, ScenarioError> {
+        Ok((self.target(None)?.surface_m2() / std::f64::consts::PI).sqrt())
+    }
+
+    pub fn sweep(&self) -> Result<&SweepSection, ScenarioError> {
+        self.scenario.sweep.as_ref().ok_or_else(|| ScenarioError {
+            file: self.path.clone(),
+            line: None,
+            field: "sweep".into(),
+            message: "this command needs a [sweep] section".into(),
+        })
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let a = &s.area;
+        let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must be positive, got {v}"))) }
+        };
+        let non_negative = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
+        };
+        let only_for = |field: &str, present: bool, shape: &str| -> Result<(), ScenarioError> {
+            if present { Err(self.error(field, format!("only applies to shape = \"{shape}\""))) } else { Ok(()) }
+        };
+        if a.shape != Shape::Peanut {
+            only_for("area.r0_m", a.r0_m.is_some(), "peanut")?;
+            only_for("area.alpha", a.alpha.is_some(), "peanut")?;
+            only_for("area.omega_rad_per_s", a.omega_rad_per_s.is_some(), "peanut")?;
+        }
+        if a.shape != Shape::Disk {
+            only_for("area.radius_m", a.radius_m.is_some(), "disk")?;
+        }
+        if a.shape != Shape::Polygon {
+            only_for("area.vertices_m", a.vertices_m.is_some(), "polygon")?;
+        }
+        if let Some(r0) = a.r0_m {
+            positive("area.r0_m", r0)?;
+        }
+        if let Some(alpha) = a.alpha {
+            if !(0.0..=2.0).contains(&alpha) {
+                return Err(self.error("area.alpha", format!("must be in [0, 2], got {alpha}")));
+            }
+            if a.omega_rad_per_s.is_some() {
+                return Err(self.error("area.alpha", "give either a fixed alpha or omega_rad_per_s, not both"));
+            }
+        }
+        if let Some(omega) = a.omega_rad_per_s {
+            non_negative("area.omega_rad_per_s", omega)?;
+        }
+        self.target(None)?;
+        if let Some(r) = s.metrics.sensing_radius_m {
+            positive("metrics.sensing_radius_m", r)?;
+        }
+        if let Some(sw) = &s.sweep {
+            if sw.n < 1 {
+                return Err(self.error("sweep.n", format!("must be at least 1, got {}", sw.n)));
+            }
+            positive("sweep.v0_mps", sw.v0_mps)?;
+            positive("sweep.fast_factor", sw.fast_factor)?;
+            if sw.omega_bar.is_empty() {
+                return Err(self.error("sweep.omega_bar", "must list at least one frequency"));
+            }
+            for w in &sw.omega_bar {
+                positive("sweep.omega_bar", *w)?;
+            }
+            if sw.rho_f.is_empty() {
+                return Err(self.error("sweep.rho_f", "must list at least one fraction"));
+            }
+            for rho in &sw.rho_f {
+                if !(0.0..=1.0).contains(rho) {
+                    return Err(self.error("sweep.rho_f", format!("must be in [0, 1], got {rho}")));
+                }
+            }
+            if sw.seeds.is_empty() {
+                return Err(self.error("sweep.seeds", "must list at least one seed"));
+            }
+            let p = &sw.protocol;
+            positive("sweep.protocol.dt", p.dt)?;
+            non_negative("sweep.protocol.warmup", p.warmup)?;
+            non_negative("sweep.protocol.warmup_periods", p.warmup_periods)?;
+            non_negative("sweep.protocol.window", p.window)?;
+            non_negative("sweep.protocol.window_periods", p.window_periods)?;
+            if p.window <= 0.0 && p.window_periods <= 0.0 {
+                return Err(self.error("sweep.protocol.window", "window and window_periods cannot both be zero"));
+            }
+            for (field, v) in [
+                ("sweep.protocol.steps_per_period", p.steps_per_period),
+                ("sweep.protocol.samples_per_period", p.samples_per_period),
+                ("sweep.protocol.min_samples", p.min_samples),
+            ] {
+                if v < 1 {
+                    return Err(self.error(field, "must be at least 1"));
+                }
+            }
+            if p.max_samples < p.min_samples {
+                return Err(self.error("sweep.protocol.max_samples", "must be at least min_samples"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads, parses and validates a scenario file.
+pub fn load(path: &Path) -> Result<Loaded, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: path.to_owned(),
+        line: None,
+        field: String::new(),
+        message: format!("cannot read: {e}"),
+    })?;
+    parse(path, text)
+}
+
+/// Parses and validates scenario text; `path` names it in errors.
+pub fn parse(path: &Path, text: String) -> Result<Loaded, ScenarioError> {
+    let scenario: Scenario = toml::from_str(&text).map_err(|e| {
+        let span = e.span();
+        ScenarioError {
+            file: path.to_owned(),
+            line: span.as_ref().map(|s| line_of(&text, s.start)),
+            field: span.map(|s| field_at(&text, s.start)).unwrap_or_default(),
+            message: e.message().trim().to_owned(),
+        }
+    })?;
+    let loaded = Loaded { path: path.to_owned(), text, scenario };
+    loaded.validate()?;
+    Ok(loaded)
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+type Doc<'a> = toml::de::DeTable<'a>;
+
+/// The line of a dotted field path (`sweep.protocol.dt`, `fleet.2.count`), or of the nearest
+/// enclosing table that the file has.
+fn locate(text: &str, field: &str) -> Option<usize> {
+    let doc = Doc::parse(text).ok()?;
+    let mut table: &Doc = doc.get_ref();
+    let mut value: Option<&toml::de::DeValue> = None;
+    let mut found: Option<usize> = None;
+    for part in field.split('.') {
+        if let Some(v) = value {
+            match v {
+                toml::de::DeValue::Table(t) => table = t,
+                toml::de::DeValue::Array(items) => {
+                    let item = part.parse::<usize>().ok().and_then(|i| items.get(i))?;
+                    found = Some(item.span().start);
+                    match item.get_ref() {
+                        toml::de::DeValue::Table(t) => {
+                            table = t;
+                            value = None;
+                            continue;
+                        }
+                        _ => break,
+                    }
+                }
+                _ => break,
+            }
+        }
+        let Some((key, v)) = table.iter().find(|(k, _)| k.get_ref().as_ref() == part) else { break };
+        found = Some(key.span().start);
+        value = Some(v.get_ref());
+    }
+    found.map(|offset| line_of(text, offset))
+}
+
+/// Every key of the document with its dotted path, key span and value span (tables' value spans
+/// cover only their header).
+fn entries(text: &str) -> Vec<(String, std::ops::Range<usize>, std::ops::Range<usize>)> {
+    fn walk(table: &Doc, prefix: &str, out: &mut Vec<(String, std::ops::Range<usize>, std::ops::Range<usize>)>) {
+        for (key, value) in table.iter() {
+            let path = if prefix.is_empty() { key.get_ref().to_string() } else { format!("{prefix}.{}", key.get_ref()) };
+            out.push((path.clone(), key.span(), value.span()));
+            match value.get_ref() {
+                toml::de::DeValue::Table(t) => walk(t, &path, out),
+                toml::de::DeValue::Array(items) => {
+                    for (i, item) in items.iter().enumerate() {
+                        if let toml::de::DeValue::Table(t) = item.get_ref() {
+                            walk(t, &format!("{path}.{i}"), out);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if let Ok(doc) = Doc::parse(text) {
+        walk(doc.get_ref(), "", &mut out);
+    }
+    out
+}
+
+/// The dotted path of the key at byte `offset`: the innermost whose key or value holds it, or else
+/// the last key before it.
+fn field_at(text: &str, offset: usize) -> String {
+    let all = entries(text);
+    let holding = all
+        .iter()
+        .filter(|(_, k, v)| k.contains(&offset) || (v.start <= offset && offset < v.end))
+        .min_by_key(|(_, k, v)| (v.end - v.start).min(k.end - k.start));
+    if let Some((path, _, _)) = holding {
+        return path.clone();
+    }
+    all.iter().filter(|(_, k, _)| k.start <= offset).max_by_key(|(_, k, _)| k.start).map(|(p, _, _)| p.clone()).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[scenario]
+name = "t"
+
+[area]
+shape = "peanut"
+r0_m = 1.0
+omega_rad_per_s = 0.5
+
+[sweep]
+n = 20
+v0_mps = 1.0
+omega_bar = [0.1, 1.0]
+rho_f = [0.0]
+seeds = [1]
+
+[sweep.protocol]
+dt = 0.01
+steps_per_period = 40
+warmup = 10.0
+warmup_periods = 1.0
+window = 10.0
+window_periods = 1.0
+samples_per_period = 8
+min_samples = 10
+max_samples = 100
+"#;
+
+    fn err(text: &str) -> ScenarioError {
+        parse(Path::new("s.toml"), text.to_owned()).expect_err("must be rejected")
+    }
+
+    #[test]
+    fn good_scenario_parses() {
+        let l = parse(Path::new("s.toml"), GOOD.to_owned()).unwrap();
+        assert_eq!(l.sweep().unwrap().n, 20);
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_field() {
+        let e = err(&GOOD.replace("v0_mps = 1.0", "v0_mps = 1.0\nspeed_limit = 3"));
+        assert_eq!(e.line, Some(13), "{e}");
+        assert!(e.message.contains("speed_limit"), "{e}");
+        assert!(e.to_string().starts_with("s.toml:13: sweep.speed_limit: unknown field"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_the_field() {
+        let e = err(&GOOD.replace("v0_mps = 1.0", "v0_mps = \"fast\""));
+        assert_eq!((e.line, e.field.as_str()), (Some(12), "sweep.v0_mps"), "{e}");
+    }
+
+    #[test]
+    fn alpha_outside_range_is_rejected() {
+        let e = err(&GOOD.replace("omega_rad_per_s = 0.5", "alpha = 2.5"));
+        assert_eq!((e.line, e.field.as_str()), (Some(8), "area.alpha"), "{e}");
+        assert!(e.message.contains("[0, 2]"), "{e}");
+    }
+
+    #[test]
+    fn n_below_one_is_rejected() {
+        let e = err(&GOOD.replace("n = 20", "n = 0"));
+        assert_eq!((e.line, e.field.as_str()), (Some(11), "sweep.n"), "{e}");
+        let e = err(&GOOD.replace("n = 20", "n = -3"));
+        assert_eq!((e.line, e.field.as_str()), (Some(11), "sweep.n"), "{e}");
+    }
+
+    #[test]
+    fn negative_speed_is_rejected() {
+        let e = err(&GOOD.replace("v0_mps = 1.0", "v0_mps = -1.0"));
+        assert_eq!((e.line, e.field.as_str()), (Some(12), "sweep.v0_mps"), "{e}");
+    }
+
+    #[test]
+    fn nested_field_is_located() {
+        let e = err(&GOOD.replace("dt = 0.01", "dt = 0.0"));
+        assert_eq!((e.line, e.field.as_str()), (Some(18), "sweep.protocol.dt"), "{e}");
+    }
+
+    #[test]
+    fn every_scenario_file_parses_and_validates() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let mut count = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                load(&path).unwrap_or_else(|e| panic!("{e}"));
+                count += 1;
+            }
+        }
+        assert!(count >= 1, "no scenario files in {}", dir.display());
+    }
+}
