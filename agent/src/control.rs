@@ -10,16 +10,7 @@
 use serde::{Deserialize, Serialize};
 use swarm_core::{Area, Vec2};
 
-/// How the coverage target `T` becomes a speed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SpeedRule {
-    /// The paper's `v0_i T / max(1, |T|)`: slow where `|T|` is small (deep inside the area).
-    #[default]
-    Capped,
-    /// `v0_i T / |T|`: always full speed.
-    Constant,
-}
+pub use swarm_core::SpeedRule;
 
 /// The law's free parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

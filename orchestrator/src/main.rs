@@ -156,7 +156,9 @@ fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Option<Sp
     response::write_fit_json(&out.join("fit.json"), &fits)?;
     let rule = format!("{:?}", setup.speed_rule).to_lowercase();
     response::plot(&out.join("response.svg"), &results, &fits, &format!("{name}: ideal model, N = {}, speed rule {rule}", setup.n))?;
-    println!("{}", response::table(&fits));
+    let omegas = results.iter().map(|r| r.point.omega_bar);
+    let range = (omegas.clone().fold(f64::INFINITY, f64::min), omegas.fold(0.0, f64::max));
+    println!("{}", response::table(&fits, range));
     println!("wrote {}/{{sweep.csv, fit.json, response.svg}}", out.display());
     Ok(())
 }

@@ -83,7 +83,7 @@ pub fn write_fit_json(path: &Path, fits: &Fits) -> anyhow::Result<()> {
 
 /// The fits side by side with the paper's Table I, and the heterogeneous claim
 /// `omega_c(rho_f) = (1 + rho_f) omega_c(0)`.
-pub fn table(fits: &Fits) -> String {
+pub fn table(fits: &Fits, omega_range: (f64, f64)) -> String {
     let mut s = String::new();
     for metric in Metric::ALL {
         let paper = metric.paper();
@@ -118,6 +118,15 @@ pub fn table(fits: &Fits) -> String {
                 let _ = write!(s, "{:>12}", format!("{:.2} ({:.2})", f.omega_c / base.omega_c, predicted));
             }
             s.push('\n');
+        }
+        for (rho, f) in ours {
+            if !(omega_range.0..=omega_range.1).contains(&f.omega_c) {
+                let _ = writeln!(
+                    s,
+                    "  note: rho_f={rho}: omega_c = {:.3} lies outside the measured range [{}, {}]; P0 and Pinf are extrapolated",
+                    f.omega_c, omega_range.0, omega_range.1
+                );
+            }
         }
         s.push('\n');
     }
@@ -192,14 +201,17 @@ pub fn plot(path: &Path, results: &[RunResult], fits: &Fits, title: &str) -> any
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
             if let Some(f) = fits[&metric].get(&rho_key(*rho)) {
                 chart
-                    .draw_series(LineSeries::new(curve_x.iter().map(|w| (*w, f.eval(*w))), color.stroke_width(2)))?
+                    .draw_series(LineSeries::new(
+                        curve_x.iter().filter(|w| (w_min..=w_max).contains(*w)).map(|w| (*w, f.eval(*w))),
+                        color.stroke_width(2),
+                    ))?
                     .label(format!("rho_f = {rho}: fit, omega_c = {:.3}, lambda = {:.2}", f.omega_c, f.lambda))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
             }
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;

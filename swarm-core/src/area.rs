@@ -282,6 +282,17 @@ impl AlphaLaw {
     }
 }
 
+/// How the control law's coverage target `T` becomes a speed (see `agent::control`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedRule {
+    /// The paper's `v0_i T / max(1, |T|)`: slow where `|T|` is small (deep inside the area).
+    #[default]
+    Capped,
+    /// `v0_i T / |T|`: always full speed.
+    Constant,
+}
+
 /// A target area and its time law, as a mission carries it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum TargetSpec {

@@ -1,0 +1,310 @@
+//! The buoy's behaviour, one cycle at a time, free of any transport: what it does with a cycle's
+//! sensor readings and radio messages. The binary feeds it from its hardware and radio; tests feed
+//! it directly.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, SimNanos, Telemetry, secs};
+use swarm_core::{LatLon, LocalFrame, Vec2};
+
+use crate::control::{ControlParams, control};
+use crate::thrust::{HullCalibration, commands_for_velocity};
+
+/// The parts of the configuration the behaviour needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BuoyParams {
+    pub id: u32,
+    pub class: BuoyClass,
+    pub max_speed_mps: f64,
+    pub control_period_s: f64,
+    pub beacon_period_s: f64,
+    pub neighbour_expiry_s: f64,
+    pub hull: HullCalibration,
+}
+
+/// One cycle's inputs from the hardware.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleInput {
+    pub t_ns: SimNanos,
+    pub gps: Option<GpsFix>,
+    pub heading_rad: Option<f64>,
+}
+
+/// A radio message, decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Incoming {
+    Beacon(Beacon),
+    Mission(Mission),
+}
+
+impl Incoming {
+    /// Messages due at one cycle are processed in this order, never in arrival order.
+    pub fn order_key(&self) -> (u8, u32, u64) {
+        match self {
+            Incoming::Mission(m) => (0, 0, m.seq),
+            Incoming::Beacon(b) => (1, b.id, b.seq),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleOutput {
+    pub thrusters: [f64; 3],
+    pub beacon: Option<Beacon>,
+    pub telemetry: Telemetry,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Neighbour {
+    position: LatLon,
+    sent_ns: SimNanos,
+}
+
+/// Position and velocity from GPS fixes alone.
+#[derive(Debug, Clone, Default)]
+struct Estimator {
+    frame: Option<LocalFrame>,
+    last: Option<(SimNanos, Vec2)>,
+    fix: Option<LatLon>,
+    velocity: Vec2,
+}
+
+impl Estimator {
+    fn update(&mut self, fix: &GpsFix) {
+        let frame = *self.frame.get_or_insert(LocalFrame::new(fix.position));
+        let p = frame.to_local(fix.position);
+        if let Some((t0, p0)) = self.last {
+            let dt = secs(fix.t_ns.saturating_sub(t0));
+            if dt > 0.0 {
+                // A light low-pass: fixes are noisy, and a beacon's velocity is advisory only.
+                self.velocity = 0.5 * self.velocity + 0.5 * (p - p0) / dt;
+            }
+        }
+        self.last = Some((fix.t_ns, p));
+        self.fix = Some(fix.position);
+    }
+}
+
+pub struct Buoy {
+    params: BuoyParams,
+    estimator: Estimator,
+    heading_rad: Option<f64>,
+    neighbours: BTreeMap<u32, Neighbour>,
+    mission: Option<Mission>,
+    next_control_ns: SimNanos,
+    next_beacon_ns: SimNanos,
+    beacon_seq: u64,
+    desired_velocity: Vec2,
+    beacons_received: u64,
+    heard: BTreeSet<u32>,
+}
+
+impl Buoy {
+    pub fn new(params: BuoyParams) -> Self {
+        // Spread the swarm's beacons over the period instead of all at once (golden-ratio phases).
+        let phase = (params.id as f64 * 0.618_033_988_75).fract() * params.beacon_period_s;
+        Self {
+            params,
+            estimator: Estimator::default(),
+            heading_rad: None,
+            neighbours: BTreeMap::new(),
+            mission: None,
+            next_control_ns: 0,
+            next_beacon_ns: swarm_core::wire::nanos(phase),
+            beacon_seq: 0,
+            desired_velocity: Vec2::zeros(),
+            beacons_received: 0,
+            heard: BTreeSet::new(),
+        }
+    }
+
+    /// Ids of every buoy it has ever heard a beacon from.
+    pub fn heard(&self) -> &BTreeSet<u32> {
+        &self.heard
+    }
+
+    pub fn mission(&self) -> Option<&Mission> {
+        self.mission.as_ref()
+    }
+
+    pub fn cycle(&mut self, input: CycleInput, mut inbox: Vec<Incoming>) -> CycleOutput {
+        let now = input.t_ns;
+        inbox.sort_by_key(Incoming::order_key);
+        for msg in inbox {
+            match msg {
+                Incoming::Mission(m) => {
+                    if self.mission.as_ref().is_none_or(|cur| m.seq > cur.seq) {
+                        self.mission = Some(m);
+                    }
+                }
+                Incoming::Beacon(b) if b.id != self.params.id => {
+                    self.beacons_received += 1;
+                    self.heard.insert(b.id);
+                    let newer = self.neighbours.get(&b.id).is_none_or(|n| b.t_ns >= n.sent_ns);
+                    if newer {
+                        self.neighbours.insert(b.id, Neighbour { position: b.position, sent_ns: b.t_ns });
+                    }
+                }
+                Incoming::Beacon(_) => {}
+            }
+        }
+        if let Some(fix) = &input.gps {
+            self.estimator.update(fix);
+        }
+        if input.heading_rad.is_some() {
+            self.heading_rad = input.heading_rad;
+        }
+        let expiry_ns = swarm_core::wire::nanos(self.params.neighbour_expiry_s);
+        self.neighbours.retain(|_, n| now.saturating_sub(n.sent_ns) <= expiry_ns);
+
+        if now >= self.next_control_ns {
+            self.next_control_ns = now + swarm_core::wire::nanos(self.params.control_period_s);
+            self.desired_velocity = self.control(now).unwrap_or_else(Vec2::zeros);
+        }
+        let thrusters = match self.heading_rad {
+            Some(h) => commands_for_velocity(self.desired_velocity, h, &self.params.hull),
+            None => [0.0; 3],
+        };
+
+        let mut beacon = None;
+        if now >= self.next_beacon_ns {
+            self.next_beacon_ns += swarm_core::wire::nanos(self.params.beacon_period_s);
+            if let Some(position) = self.estimator.fix {
+                beacon = Some(Beacon {
+                    id: self.params.id,
+                    class: self.params.class,
+                    seq: self.beacon_seq,
+                    t_ns: now,
+                    position,
+                    velocity_mps: [self.estimator.velocity.x, self.estimator.velocity.y],
+                });
+                self.beacon_seq += 1;
+            }
+        }
+
+        let estimate = match (&self.mission, self.estimator.fix) {
+            (Some(m), Some(fix)) => Some(LocalFrame::new(m.origin).to_local(fix)),
+            _ => None,
+        };
+        let telemetry = Telemetry {
+            estimate_m: estimate.map(|p| [p.x, p.y]),
+            desired_velocity_mps: [self.desired_velocity.x, self.desired_velocity.y],
+            neighbours: self.neighbours.len() as u32,
+            beacons_received: self.beacons_received,
+            mission_seq: self.mission.as_ref().map(|m| m.seq),
+        };
+        CycleOutput { thrusters, beacon, telemetry }
+    }
+
+    /// The control law's velocity, when there is an active mission and a position to act on.
+    fn control(&self, now: SimNanos) -> Option<Vec2> {
+        let mission = self.mission.as_ref().filter(|m| m.active && now >= m.start_ns)?;
+        let fix = self.estimator.fix?;
+        let frame = LocalFrame::new(mission.origin);
+        let area = mission.target.at(secs(now - mission.start_ns));
+        let params = ControlParams::paper(area.surface_m2(), mission.swarm_size as usize, mission.speed_rule);
+        let own = frame.to_local(fix);
+        let others = self.neighbours.values().map(|n| frame.to_local(n.position));
+        Some(control(&area, own, others, self.params.max_speed_mps, &params))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_core::wire::FixQuality;
+    use swarm_core::{SpeedRule, TargetSpec};
+
+    const ORIGIN: LatLon = LatLon { lat_deg: 1.34, lon_deg: 103.93 };
+
+    fn params(id: u32) -> BuoyParams {
+        BuoyParams {
+            id,
+            class: BuoyClass::V1,
+            max_speed_mps: 0.5,
+            control_period_s: 0.1,
+            beacon_period_s: 1.0,
+            neighbour_expiry_s: 3.0,
+            hull: HullCalibration { max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 },
+        }
+    }
+
+    fn input(t_s: f64, at: Vec2) -> CycleInput {
+        let position = LocalFrame::new(ORIGIN).to_geodetic(at);
+        let t_ns = swarm_core::wire::nanos(t_s);
+        CycleInput { t_ns, gps: Some(GpsFix { position, quality: FixQuality::Fix3D, t_ns }), heading_rad: Some(0.0) }
+    }
+
+    fn mission() -> Mission {
+        Mission {
+            seq: 1,
+            origin: ORIGIN,
+            target: TargetSpec::Disk(swarm_core::Disk::new(10.0, [0.0, 0.0]).unwrap()),
+            swarm_size: 4,
+            speed_rule: SpeedRule::Capped,
+            start_ns: 0,
+            active: true,
+        }
+    }
+
+    #[test]
+    fn holds_still_without_a_mission_and_heads_in_with_one() {
+        let mut b = Buoy::new(params(0));
+        let out = b.cycle(input(0.0, Vec2::new(40.0, 0.0)), vec![]);
+        assert_eq!(out.thrusters, [0.0; 3]);
+        let out = b.cycle(input(0.1, Vec2::new(40.0, 0.0)), vec![Incoming::Mission(mission())]);
+        let v = Vec2::from(out.telemetry.desired_velocity_mps);
+        assert!((v - Vec2::new(-0.5, 0.0)).norm() < 1e-6, "{v:?}");
+        assert!(out.thrusters.iter().any(|c| c.abs() > 0.0));
+    }
+
+    #[test]
+    fn beacons_fill_and_expire_the_neighbour_table() {
+        let mut b = Buoy::new(params(0));
+        let other = Beacon {
+            id: 7,
+            class: BuoyClass::V2,
+            seq: 0,
+            t_ns: 0,
+            position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(1.0, 0.0)),
+            velocity_mps: [0.0; 2],
+        };
+        let out = b.cycle(input(0.0, Vec2::zeros()), vec![Incoming::Beacon(other)]);
+        assert_eq!(out.telemetry.neighbours, 1);
+        assert_eq!(b.heard().iter().copied().collect::<Vec<_>>(), vec![7]);
+        let out = b.cycle(input(3.5, Vec2::zeros()), vec![]);
+        assert_eq!(out.telemetry.neighbours, 0, "entry older than the expiry must go");
+    }
+
+    #[test]
+    fn processing_order_does_not_depend_on_arrival_order() {
+        let beacon = |id, seq, x: f64| {
+            Incoming::Beacon(Beacon {
+                id,
+                class: BuoyClass::V1,
+                seq,
+                t_ns: 0,
+                position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(x, 0.0)),
+                velocity_mps: [0.0; 2],
+            })
+        };
+        let msgs = vec![beacon(3, 0, 1.0), Incoming::Mission(mission()), beacon(2, 0, -1.0), beacon(3, 1, 2.0)];
+        let mut reversed = msgs.clone();
+        reversed.reverse();
+        let mut a = Buoy::new(params(0));
+        let mut b = Buoy::new(params(0));
+        let oa = a.cycle(input(0.0, Vec2::new(0.0, 0.5)), msgs);
+        let ob = b.cycle(input(0.0, Vec2::new(0.0, 0.5)), reversed);
+        assert_eq!(oa, ob);
+    }
+
+    #[test]
+    fn beacons_follow_the_beacon_period() {
+        let mut b = Buoy::new(params(1));
+        let mut count = 0;
+        for k in 0..100 {
+            count += b.cycle(input(k as f64 * 0.1, Vec2::zeros()), vec![]).beacon.is_some() as u32;
+        }
+        assert_eq!(count, 10);
+    }
+}

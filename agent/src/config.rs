@@ -1,0 +1,77 @@
+//! The buoy's own configuration file, as the field crew writes it.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use swarm_core::wire::BuoyClass;
+
+use crate::thrust::HullCalibration;
+
+/// Which hardware the buoy talks to.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
+pub enum HardwareConfig {
+    /// The testbed's world process over iceoryx2.
+    Iceoryx2 {
+        ipc: swarm_link::IpcSettings,
+        /// The buoy's name on the hardware link and the radio, `b<id>`.
+        node: String,
+    },
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AgentConfig {
+    pub id: u32,
+    pub class: BuoyClass,
+    /// `v0_i` of the control law.
+    pub max_speed_mps: f64,
+    pub control_hz: f64,
+    pub beacon_hz: f64,
+    /// Neighbour-table entries older than this (by their beacon's send time) are forgotten.
+    pub neighbour_expiry_s: f64,
+    /// zenoh session configuration (JSON5), relative to this file.
+    pub zenoh_config: PathBuf,
+    pub hull: HullCalibration,
+    pub hardware: HardwareConfig,
+    /// Log filter (`tracing` syntax), default `info`.
+    #[serde(default)]
+    pub log: Option<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{path}:{line}: {message}")]
+    Parse { path: PathBuf, line: usize, message: String },
+    #[error("{path}: {field}: {message}")]
+    Invalid { path: PathBuf, field: &'static str, message: String },
+}
+
+impl AgentConfig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
+        let mut config: AgentConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.into(),
+            line: e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0),
+            message: e.message().trim().to_owned(),
+        })?;
+        let invalid = |field, message: String| ConfigError::Invalid { path: path.into(), field, message };
+        for (field, v) in [
+            ("max_speed_mps", config.max_speed_mps),
+            ("control_hz", config.control_hz),
+            ("beacon_hz", config.beacon_hz),
+            ("neighbour_expiry_s", config.neighbour_expiry_s),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(field, format!("must be positive, got {v}")));
+            }
+        }
+        config.hull.validate().map_err(|m| invalid("hull", m))?;
+        if config.zenoh_config.is_relative() {
+            config.zenoh_config = path.parent().unwrap_or(Path::new(".")).join(&config.zenoh_config);
+        }
+        Ok(config)
+    }
+}

@@ -1,0 +1,89 @@
+//! The buoy's hardware, behind one trait: its clock, its GPS receiver and compass, its battery
+//! gauge and its three thruster controllers.
+//!
+//! On the water a backend would read the receiver's NMEA stream and drive the ESCs from a timer;
+//! in the testbed, [`Emulated`] talks to the world process over iceoryx2, and the world's tick is
+//! the clock. The agent's code is the same either way.
+
+use std::time::Duration;
+
+use swarm_core::wire::{ActuatorFrame, GpsFix, SensorFrame, SimNanos, Telemetry};
+use swarm_link::{EventId, Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, names};
+
+/// One control cycle's worth of sensor readings, and the time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cycle {
+    pub tick: u64,
+    pub t_ns: SimNanos,
+    pub gps: Option<GpsFix>,
+    pub heading_rad: Option<f64>,
+    pub battery_fraction: f64,
+    /// In lockstep emulation, how many radio messages this node has been delivered up to now;
+    /// the cycle must not be processed before they are all in. `None` on real hardware.
+    pub radio_delivered: Option<u64>,
+}
+
+pub trait Hardware {
+    /// Blocks until the next cycle; `None` when the buoy is being shut down.
+    fn next_cycle(&mut self) -> Result<Option<Cycle>, LinkError>;
+
+    /// Commands the thrusters (each in [-1, 1]) for the cycle just read, with what the buoy
+    /// reports about itself. `radio_sent` counts the radio messages sent so far.
+    fn command(&mut self, thrusters: [f64; 3], radio_sent: u64, telemetry: &Telemetry) -> Result<(), LinkError>;
+}
+
+/// The testbed's world process, over iceoryx2.
+pub struct Emulated {
+    ipc: Ipc,
+    sensors: Rx,
+    actuators: Tx,
+    wake: WakeListener,
+    answer: Wake,
+    index: EventId,
+    tick: u64,
+}
+
+impl Emulated {
+    /// `node` names the buoy on the hardware link; `index` is its event id towards the world.
+    pub fn open(settings: &IpcSettings, node: &str, index: usize) -> Result<Self, LinkError> {
+        let ipc = Ipc::new(settings, &format!("{node}-hw"))?;
+        Ok(Self {
+            sensors: ipc.subscriber(&names::sensors(node))?,
+            actuators: ipc.publisher(&names::actuators(node))?,
+            wake: ipc.listener(&names::wake(node))?,
+            answer: ipc.notifier(names::WORLD_WAKE)?,
+            index: EventId::new(index),
+            tick: 0,
+            ipc,
+        })
+    }
+}
+
+impl Hardware for Emulated {
+    fn next_cycle(&mut self) -> Result<Option<Cycle>, LinkError> {
+        loop {
+            if let Some(frame) = self.sensors.try_recv::<SensorFrame>()? {
+                self.tick = frame.tick;
+                return Ok(Some(Cycle {
+                    tick: frame.tick,
+                    t_ns: frame.t_ns,
+                    gps: frame.gps,
+                    heading_rad: frame.heading_rad,
+                    battery_fraction: frame.battery_fraction,
+                    radio_delivered: Some(frame.radio_delivered),
+                }));
+            }
+            match self.wake.wait(&self.ipc, Duration::from_secs(3600)) {
+                Ok(_) => {}
+                Err(LinkError::Terminated) => return Ok(None),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    fn command(&mut self, thrusters: [f64; 3], radio_sent: u64, telemetry: &Telemetry) -> Result<(), LinkError> {
+        let frame = ActuatorFrame { tick: self.tick, thrusters, radio_sent, telemetry: telemetry.clone() };
+        self.actuators.send(&frame)?;
+        self.answer.notify_id(self.index)
+    }
+}

@@ -1,0 +1,33 @@
+use std::path::PathBuf;
+
+use clap::Parser;
+
+/// The buoy's software: reads its configuration and runs until its hardware says to stop.
+#[derive(Parser)]
+#[command(version)]
+struct Cli {
+    /// The buoy's configuration file (TOML).
+    config: PathBuf,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let config = match agent::config::AgentConfig::load(&cli.config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("agent: {e}");
+            std::process::exit(2);
+        }
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new(config.log.as_deref().unwrap_or("info")))
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .init();
+    let span = tracing::info_span!("buoy", id = config.id);
+    let _guard = span.enter();
+    if let Err(e) = agent::run(&config) {
+        tracing::error!("{e:#}");
+        std::process::exit(1);
+    }
+}

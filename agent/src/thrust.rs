@@ -1,0 +1,140 @@
+//! From a desired velocity to three thruster commands.
+//!
+//! The three thrusters sit 120 degrees apart and push tangentially (thruster `i` along body angle
+//! `a_i = 120 i` degrees, mounted at radius `L` so that each adds torque `L f_i`): a holonomic
+//! "kiwi" layout. The allocation inverts
+//!
+//! ```text
+//! [Fx]   [cos a_0  cos a_1  cos a_2] [f_0]
+//! [Fy] = [sin a_0  sin a_1  sin a_2] [f_1]
+//! [ N]   [   L        L        L   ] [f_2]
+//! ```
+//!
+//! which gives `f_i = (2/3)(Fx cos a_i + Fy sin a_i) + N / (3L)`. Commands scale down together
+//! when one would exceed 1, so the direction is kept.
+
+use serde::Deserialize;
+use swarm_core::Vec2;
+
+/// Body angles of the thrusters' push directions, radians.
+pub const THRUSTER_ANGLES_RAD: [f64; 3] = [0.0, 2.0 * std::f64::consts::PI / 3.0, 4.0 * std::f64::consts::PI / 3.0];
+
+/// What the buoy knows of its own hull, from calibration runs in calm water.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HullCalibration {
+    /// Force of one thruster at command 1, N.
+    pub max_thrust_n: f64,
+    /// Drag `d_lin v + d_quad v |v|`: linear coefficient, N s/m.
+    pub drag_linear_n_s_per_m: f64,
+    /// Quadratic coefficient, N s²/m².
+    pub drag_quadratic_n_s2_per_m2: f64,
+    /// Thrust is `max_thrust_n * c^curve_exponent` in command `c` (sign kept); 1 is linear.
+    #[serde(default = "one")]
+    pub thrust_curve_exponent: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl HullCalibration {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.max_thrust_n > 0.0) {
+            return Err(format!("max_thrust_n must be positive, got {}", self.max_thrust_n));
+        }
+        if self.drag_linear_n_s_per_m < 0.0 || self.drag_quadratic_n_s2_per_m2 < 0.0 {
+            return Err("drag coefficients must not be negative".into());
+        }
+        if self.drag_linear_n_s_per_m + self.drag_quadratic_n_s2_per_m2 <= 0.0 {
+            return Err("some drag is needed for a finite speed".into());
+        }
+        if !(self.thrust_curve_exponent >= 1.0) {
+            return Err(format!("thrust_curve_exponent must be at least 1, got {}", self.thrust_curve_exponent));
+        }
+        Ok(())
+    }
+
+    /// Calm-water drag force at speed `v_mps`, N.
+    pub fn drag_n(&self, v_mps: f64) -> f64 {
+        self.drag_linear_n_s_per_m * v_mps + self.drag_quadratic_n_s2_per_m2 * v_mps * v_mps
+    }
+
+    /// The command that makes one thruster push `force_n` (signed).
+    pub fn command_for(&self, force_n: f64) -> f64 {
+        let frac = (force_n / self.max_thrust_n).abs().powf(1.0 / self.thrust_curve_exponent);
+        frac.copysign(force_n)
+    }
+}
+
+/// Thruster forces for body-frame force `(fx, fy)` and no torque.
+pub fn allocate(force_body_n: Vec2) -> [f64; 3] {
+    THRUSTER_ANGLES_RAD.map(|a| 2.0 / 3.0 * (force_body_n.x * a.cos() + force_body_n.y * a.sin()))
+}
+
+/// Commands in [-1, 1] for desired earth-frame velocity `v_enu` at heading `heading_rad`: the
+/// calm-water drag at that speed, pushed along the velocity, in the body frame.
+pub fn commands_for_velocity(v_enu: Vec2, heading_rad: f64, hull: &HullCalibration) -> [f64; 3] {
+    let speed = v_enu.norm();
+    if speed == 0.0 {
+        return [0.0; 3];
+    }
+    let force_enu = hull.drag_n(speed) / speed * v_enu;
+    let (s, c) = heading_rad.sin_cos();
+    let force_body = Vec2::new(c * force_enu.x + s * force_enu.y, -s * force_enu.x + c * force_enu.y);
+    let mut commands = allocate(force_body).map(|f| hull.command_for(f));
+    let peak = commands.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    if peak > 1.0 {
+        commands = commands.map(|c| c / peak);
+    }
+    commands
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hull() -> HullCalibration {
+        HullCalibration { max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 }
+    }
+
+    /// Net body force and torque (per unit arm) of thruster forces.
+    fn wrench(f: [f64; 3]) -> (Vec2, f64) {
+        let mut force = Vec2::zeros();
+        for (fi, a) in f.iter().zip(THRUSTER_ANGLES_RAD) {
+            force += *fi * Vec2::new(a.cos(), a.sin());
+        }
+        (force, f.iter().sum())
+    }
+
+    #[test]
+    fn allocation_reproduces_the_force_without_torque() {
+        for want in [Vec2::new(1.0, 0.0), Vec2::new(-0.3, 2.0), Vec2::new(0.0, -5.0)] {
+            let (got, torque) = wrench(allocate(want));
+            assert!((got - want).norm() < 1e-12, "{want:?} -> {got:?}");
+            assert!(torque.abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn heading_rotates_into_the_body_frame() {
+        // Heading north (pi/2): an eastward velocity is a push to the body's right (-y).
+        let c = commands_for_velocity(Vec2::new(0.3, 0.0), std::f64::consts::FRAC_PI_2, &hull());
+        let f = c.map(|ci| ci * 4.0);
+        let (body, _) = wrench(f);
+        assert!(body.x.abs() < 1e-9 && body.y < 0.0, "{body:?}");
+        assert!((body.norm() - hull().drag_n(0.3)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn saturation_keeps_the_direction() {
+        let v = Vec2::new(3.0, 1.0);
+        let c = commands_for_velocity(v, 0.3, &hull());
+        assert!(c.iter().all(|ci| ci.abs() <= 1.0 + 1e-12));
+        assert!(c.iter().any(|ci| (ci.abs() - 1.0).abs() < 1e-12));
+        let (body, _) = wrench(c);
+        let (s, co) = 0.3f64.sin_cos();
+        let enu = Vec2::new(co * body.x - s * body.y, s * body.x + co * body.y);
+        assert!((enu.normalize() - v.normalize()).norm() < 1e-9);
+    }
+}

@@ -1,0 +1,299 @@
+//! Every message the testbed's processes exchange, behind one `encode` and one `decode`.
+//!
+//! A frame is `b"BS"`, the protocol version, a one-byte message kind, then the postcard body. A
+//! frame from another version or of another kind is an error that says so, never garbage.
+//!
+//! Two families travel here:
+//! - the buoys' radio traffic over zenoh (`Beacon`, `Mission`), as on the water;
+//! - the emulation's own traffic over iceoryx2: the buoy's hardware link (`SensorFrame`,
+//!   `ActuatorFrame`) and the tick protocol between world, radio emulator and recorder.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::area::{SpeedRule, TargetSpec};
+use crate::geodesy::LatLon;
+
+pub const MAGIC: [u8; 2] = *b"BS";
+pub const VERSION: u8 = 1;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum WireError {
+    #[error("not a testbed message (no magic)")]
+    NotAMessage,
+    #[error("message of protocol version {0}; this build speaks version {VERSION}")]
+    Version(u8),
+    #[error("expected a {expected} message, got kind {got}")]
+    Kind { expected: &'static str, got: u8 },
+    #[error("malformed {kind} message: {reason}")]
+    Malformed { kind: &'static str, reason: String },
+}
+
+/// A message type and its one-byte kind.
+pub trait Message: Serialize + DeserializeOwned {
+    const KIND: u8;
+    const NAME: &'static str;
+}
+
+pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
+    let mut out = vec![MAGIC[0], MAGIC[1], VERSION, M::KIND];
+    postcard::to_io(msg, &mut out).expect("writing to a Vec cannot fail");
+    out
+}
+
+pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, WireError> {
+    if bytes.len() < 4 || bytes[..2] != MAGIC {
+        return Err(WireError::NotAMessage);
+    }
+    if bytes[2] != VERSION {
+        return Err(WireError::Version(bytes[2]));
+    }
+    if bytes[3] != M::KIND {
+        return Err(WireError::Kind { expected: M::NAME, got: bytes[3] });
+    }
+    postcard::from_bytes(&bytes[4..]).map_err(|e| WireError::Malformed { kind: M::NAME, reason: e.to_string() })
+}
+
+/// The kind byte of a frame, to dispatch on before decoding.
+pub fn kind_of(bytes: &[u8]) -> Option<u8> {
+    (bytes.len() >= 4 && bytes[..2] == MAGIC && bytes[2] == VERSION).then(|| bytes[3])
+}
+
+macro_rules! message {
+    ($ty:ty, $kind:expr) => {
+        impl Message for $ty {
+            const KIND: u8 = $kind;
+            const NAME: &'static str = stringify!($ty);
+        }
+    };
+}
+
+/// Simulated time: nanoseconds since the run started.
+pub type SimNanos = u64;
+
+pub fn secs(t: SimNanos) -> f64 {
+    t as f64 * 1e-9
+}
+
+pub fn nanos(t_s: f64) -> SimNanos {
+    (t_s * 1e9).round() as SimNanos
+}
+
+/// The two buoy designs of the paper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BuoyClass {
+    V1,
+    V2,
+}
+
+impl BuoyClass {
+    pub fn name(self) -> &'static str {
+        match self {
+            BuoyClass::V1 => "v1",
+            BuoyClass::V2 => "v2",
+        }
+    }
+}
+
+// ---- Radio traffic (zenoh) ----
+
+/// A buoy's periodic broadcast on `swarm/beacon/<id>`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Beacon {
+    pub id: u32,
+    pub class: BuoyClass,
+    pub seq: u64,
+    /// Sender's clock when sent.
+    pub t_ns: SimNanos,
+    /// Its own estimated position (from GPS).
+    pub position: LatLon,
+    /// Its estimated velocity, east/north, m/s.
+    pub velocity_mps: [f64; 2],
+}
+message!(Beacon, 1);
+
+/// The ground station's command on `swarm/mission`; the newest `seq` wins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mission {
+    pub seq: u64,
+    /// Datum of the mission's local east/north frame.
+    pub origin: LatLon,
+    pub target: TargetSpec,
+    /// `N` in the control law's `a_R = 0.38 sqrt(S/N)`.
+    pub swarm_size: u32,
+    pub speed_rule: SpeedRule,
+    /// Mission time zero (the area's `t = 0`), on the swarm's clock.
+    pub start_ns: SimNanos,
+    /// false: stop and hold (zero thrust).
+    pub active: bool,
+}
+message!(Mission, 2);
+
+// ---- The buoy's hardware link (iceoryx2), one pair of services per buoy ----
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FixQuality {
+    NoFix,
+    Fix2D,
+    Fix3D,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GpsFix {
+    pub position: LatLon,
+    pub quality: FixQuality,
+    /// When the receiver measured it.
+    pub t_ns: SimNanos,
+}
+
+/// World to buoy, once a tick: the clock, and whatever sensors have to say.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorFrame {
+    pub tick: u64,
+    pub t_ns: SimNanos,
+    pub gps: Option<GpsFix>,
+    /// Compass heading, radians counter-clockwise from east.
+    pub heading_rad: Option<f64>,
+    pub battery_fraction: f64,
+    /// Lockstep only: how many radio messages have been delivered to this node up to this tick.
+    /// The node processes a tick only once it holds them all.
+    pub radio_delivered: u64,
+}
+message!(SensorFrame, 10);
+
+/// What a buoy reports each tick, besides its commands: for the recording only.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry {
+    pub estimate_m: Option<[f64; 2]>,
+    pub desired_velocity_mps: [f64; 2],
+    pub neighbours: u32,
+    pub beacons_received: u64,
+    pub mission_seq: Option<u64>,
+}
+
+/// Buoy to world, once a tick: the answer that lets the world advance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorFrame {
+    pub tick: u64,
+    /// Thruster commands, each in [-1, 1].
+    pub thrusters: [f64; 3],
+    /// Lockstep only: radio messages this node has sent so far.
+    pub radio_sent: u64,
+    pub telemetry: Telemetry,
+}
+message!(ActuatorFrame, 11);
+
+// ---- Tick protocol between world, radio emulator and recorder (iceoryx2) ----
+
+/// One buoy's ground truth at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TruthState {
+    pub position_m: [f64; 2],
+    pub velocity_mps: [f64; 2],
+    pub heading_rad: f64,
+    pub yaw_rate_rad_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BuoyTick {
+    pub id: u32,
+    pub truth: TruthState,
+    pub alive: bool,
+    pub sensors: Option<SensorFrame>,
+    pub actuators: Option<ActuatorFrame>,
+}
+
+/// World to radio emulator and recorder, after every live node answered tick `tick`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldFrame {
+    pub tick: u64,
+    pub t_ns: SimNanos,
+    pub buoys: Vec<BuoyTick>,
+    /// Radio messages sent so far, per radio node: buoys by id, then the ground station.
+    pub radio_sent: Vec<(String, u64)>,
+    /// Nodes declared failed at this tick, and why.
+    pub failures: Vec<(u32, String)>,
+}
+message!(WorldFrame, 20);
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Fate {
+    /// Delivered at this time.
+    Delivered(SimNanos),
+    OutOfRange,
+    Lost,
+    /// The receiver had failed.
+    ReceiverDown,
+}
+
+/// One transmission to one receiver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reception {
+    pub receiver: String,
+    pub distance_m: f64,
+    pub fate: Fate,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transmission {
+    pub sender: String,
+    /// Key expression as the sender put it, `swarm/beacon/3`.
+    pub key: String,
+    pub bytes: u32,
+    pub sent_ns: SimNanos,
+    pub receptions: Vec<Reception>,
+}
+
+/// Radio emulator to world and recorder, once it has accounted for tick `tick`'s traffic and
+/// delivered what is due at `tick + 1`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RadioFrame {
+    pub tick: u64,
+    /// Messages delivered so far to each radio node, including those due at `tick + 1`.
+    pub delivered: Vec<(String, u64)>,
+    pub transmissions: Vec<Transmission>,
+}
+message!(RadioFrame, 21);
+
+/// Orchestrator to world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// A buoy process has exited: stop waiting for it.
+    NodeDied { id: u32, reason: String },
+}
+message!(Control, 30);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::area::{AlphaLaw, TargetSpec};
+
+    #[test]
+    fn round_trip() {
+        let m = Mission {
+            seq: 3,
+            origin: LatLon { lat_deg: 1.33, lon_deg: 103.93 },
+            target: TargetSpec::Peanut { r0_m: 25.0, axis_rad: 0.0, center_m: [0.0, 0.0], law: AlphaLaw::Oscillating { omega_rad_per_s: 0.02 } },
+            swarm_size: 22,
+            speed_rule: SpeedRule::Capped,
+            start_ns: 5,
+            active: true,
+        };
+        assert_eq!(decode::<Mission>(&encode(&m)).unwrap(), m);
+    }
+
+    #[test]
+    fn other_version_or_kind_is_a_clear_error() {
+        let b = Beacon { id: 1, class: BuoyClass::V2, seq: 0, t_ns: 0, position: LatLon { lat_deg: 0.0, lon_deg: 0.0 }, velocity_mps: [0.0; 2] };
+        let mut bytes = encode(&b);
+        assert!(matches!(decode::<Mission>(&bytes), Err(WireError::Kind { expected: "Mission", got: 1 })));
+        bytes[2] = 9;
+        let e = decode::<Beacon>(&bytes).unwrap_err();
+        assert_eq!(e, WireError::Version(9));
+        assert!(e.to_string().contains("version 9"));
+        assert_eq!(decode::<Beacon>(b"hello"), Err(WireError::NotAMessage));
+        let truncated = &encode(&b)[..8];
+        assert!(matches!(decode::<Beacon>(truncated), Err(WireError::Malformed { .. })));
+    }
+}

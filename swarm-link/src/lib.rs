@@ -1,0 +1,301 @@
+//! The testbed's transports, in one place so that every process names and sizes them alike.
+//!
+//! - iceoryx2 (shared memory, one host): the buoys' emulated hardware and the tick protocol.
+//!   Every service of a run lives under the run's own iceoryx2 prefix and root directory, so two
+//!   runs on one machine never see each other.
+//! - zenoh: only the session configurations (as JSON5 text); the sessions themselves belong to
+//!   the processes that open them.
+//!
+//! Every payload is a `swarm_core::wire` frame; no call site names the codec.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+use swarm_core::wire::{self, Message};
+
+pub use iceoryx2::prelude::EventId;
+
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("iceoryx2 {what}: {detail}")]
+    Ipc { what: String, detail: String },
+    #[error(transparent)]
+    Wire(#[from] wire::WireError),
+    #[error("termination requested")]
+    Terminated,
+}
+
+fn ipc_err(what: impl Into<String>, e: impl std::fmt::Debug) -> LinkError {
+    LinkError::Ipc { what: what.into(), detail: format!("{e:?}") }
+}
+
+/// Where a run's iceoryx2 resources live, and how large its services are. Written by the
+/// orchestrator into every process's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IpcSettings {
+    /// Prefix of every file the run creates (in /dev/shm and under `root_dir`).
+    pub prefix: String,
+    /// Directory of node and service descriptions.
+    pub root_dir: PathBuf,
+    /// Radio nodes of the run (buoys and the ground station): sizes the shared services.
+    pub max_nodes: usize,
+}
+
+impl IpcSettings {
+    pub fn config(&self) -> Result<Config, LinkError> {
+        let mut config = Config::default();
+        config.global.prefix =
+            FileName::new(self.prefix.as_bytes()).map_err(|e| ipc_err(format!("prefix {:?}", self.prefix), e))?;
+        let mut root = self.root_dir.to_string_lossy().into_owned();
+        if !root.ends_with('/') {
+            root.push('/');
+        }
+        config.global.set_root_path(&Path::new(root.as_bytes()).map_err(|e| ipc_err(format!("root {root:?}"), e))?);
+        Ok(config)
+    }
+}
+
+/// Service names of the tick protocol.
+pub mod names {
+    /// World to buoy `id`: `SensorFrame`s.
+    pub fn sensors(node: &str) -> String {
+        format!("node/{node}/sensors")
+    }
+    /// Buoy `id` to world: `ActuatorFrame`s.
+    pub fn actuators(node: &str) -> String {
+        format!("node/{node}/actuators")
+    }
+    /// World wakes a node for its tick.
+    pub fn wake(node: &str) -> String {
+        format!("node/{node}/wake")
+    }
+    /// Nodes (event id = their index), the radio emulator and the orchestrator wake the world.
+    pub const WORLD_WAKE: &str = "world/wake";
+    /// World wakes the radio emulator once a tick is closed.
+    pub const RADIO_WAKE: &str = "radio/wake";
+    /// World's `WorldFrame`s.
+    pub const WORLD_FRAMES: &str = "world/frames";
+    /// Radio emulator's `RadioFrame`s.
+    pub const RADIO_FRAMES: &str = "radio/frames";
+    /// Orchestrator's `Control` messages to the world.
+    pub const CONTROL: &str = "world/control";
+}
+
+/// Event ids on `WORLD_WAKE` beyond the node indices.
+pub fn radio_event(max_nodes: usize) -> EventId {
+    EventId::new(max_nodes)
+}
+pub fn control_event(max_nodes: usize) -> EventId {
+    EventId::new(max_nodes + 1)
+}
+
+/// One process's iceoryx2 node, and the factory of its ports.
+pub struct Ipc {
+    node: Node<ipc::Service>,
+    settings: IpcSettings,
+}
+
+/// A publisher of wire frames.
+pub struct Tx {
+    publisher: Publisher<ipc::Service, [u8], ()>,
+}
+
+/// A subscriber of wire frames.
+pub struct Rx {
+    subscriber: Subscriber<ipc::Service, [u8], ()>,
+}
+
+pub struct Wake {
+    notifier: Notifier<ipc::Service>,
+}
+
+pub struct WakeListener {
+    listener: Listener<ipc::Service>,
+}
+
+impl Ipc {
+    pub fn new(settings: &IpcSettings, name: &str) -> Result<Self, LinkError> {
+        let config = settings.config()?;
+        let node_name = NodeName::new(name).map_err(|e| ipc_err(format!("node name {name:?}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<ipc::Service>()
+            .map_err(|e| ipc_err("node", e))?;
+        Ok(Self { node, settings: settings.clone() })
+    }
+
+    pub fn settings(&self) -> &IpcSettings {
+        &self.settings
+    }
+
+    /// True once SIGTERM or SIGINT has been received.
+    pub fn terminated(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    fn service_name(name: &str) -> Result<ServiceName, LinkError> {
+        ServiceName::new(name).map_err(|e| ipc_err(format!("service name {name:?}"), e))
+    }
+
+    fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>, LinkError> {
+        let n = self.settings.max_nodes;
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(4)
+            .max_subscribers(4)
+            .max_nodes(n + 8)
+            .subscriber_max_buffer_size(16)
+            .history_size(0)
+            // Lockstep leaves at most a frame or two pending; overflow (a peer that stopped reading,
+            // a dead process) must never block the sender.
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| ipc_err(format!("service {name}"), e))
+    }
+
+    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, LinkError> {
+        let n = self.settings.max_nodes;
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .event()
+            .max_notifiers(n + 8)
+            .max_listeners(4)
+            .max_nodes(n + 8)
+            .event_id_max_value(n + 8)
+            .open_or_create()
+            .map_err(|e| ipc_err(format!("event {name}"), e))
+    }
+
+    pub fn publisher(&self, name: &str) -> Result<Tx, LinkError> {
+        let publisher = self
+            .pubsub(name)?
+            .publisher_builder()
+            .initial_max_slice_len(4096)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| ipc_err(format!("publisher {name}"), e))?;
+        Ok(Tx { publisher })
+    }
+
+    pub fn subscriber(&self, name: &str) -> Result<Rx, LinkError> {
+        let subscriber = self
+            .pubsub(name)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc_err(format!("subscriber {name}"), e))?;
+        Ok(Rx { subscriber })
+    }
+
+    pub fn notifier(&self, name: &str) -> Result<Wake, LinkError> {
+        let notifier = self.event(name)?.notifier_builder().create().map_err(|e| ipc_err(format!("notifier {name}"), e))?;
+        Ok(Wake { notifier })
+    }
+
+    pub fn listener(&self, name: &str) -> Result<WakeListener, LinkError> {
+        let listener = self.event(name)?.listener_builder().create().map_err(|e| ipc_err(format!("listener {name}"), e))?;
+        Ok(WakeListener { listener })
+    }
+
+    /// Removes what processes of this run that died without cleaning up left behind.
+    pub fn cleanup_dead_nodes(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+}
+
+impl Tx {
+    pub fn send<M: Message>(&self, msg: &M) -> Result<(), LinkError> {
+        let bytes = wire::encode(msg);
+        let sample = self.publisher.loan_slice_uninit(bytes.len()).map_err(|e| ipc_err("loan", e))?;
+        sample.write_from_slice(&bytes).send().map_err(|e| ipc_err("send", e))?;
+        Ok(())
+    }
+}
+
+impl Rx {
+    /// The next frame, if one is waiting.
+    pub fn try_recv<M: Message>(&self) -> Result<Option<M>, LinkError> {
+        match self.subscriber.receive().map_err(|e| ipc_err("receive", e))? {
+            Some(sample) => Ok(Some(wire::decode(sample.payload())?)),
+            None => Ok(None),
+        }
+    }
+}
+
+impl Wake {
+    pub fn notify(&self) -> Result<(), LinkError> {
+        self.notifier.notify().map(|_| ()).map_err(|e| ipc_err("notify", e))
+    }
+
+    pub fn notify_id(&self, id: EventId) -> Result<(), LinkError> {
+        self.notifier.notify_with_custom_event_id(id).map(|_| ()).map_err(|e| ipc_err("notify", e))
+    }
+}
+
+impl WakeListener {
+    /// Blocks until woken (returning the event ids received), `timeout` passes (empty), or the
+    /// process is asked to terminate. Waits in slices so that termination is seen promptly.
+    pub fn wait(&self, ipc: &Ipc, timeout: Duration) -> Result<Vec<EventId>, LinkError> {
+        let deadline = Instant::now() + timeout;
+        let mut ids = Vec::new();
+        loop {
+            if ipc.terminated() {
+                return Err(LinkError::Terminated);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(ids);
+            }
+            let slice = (deadline - now).min(Duration::from_millis(100));
+            self.listener.timed_wait(|e| ids.push(e.id), slice).map_err(|e| ipc_err("wait", e))?;
+            if !ids.is_empty() {
+                return Ok(ids);
+            }
+        }
+    }
+
+    /// Event ids already pending, without blocking.
+    pub fn drain(&self) -> Result<Vec<EventId>, LinkError> {
+        let mut ids = Vec::new();
+        self.listener.try_wait(|e| ids.push(e.id)).map_err(|e| ipc_err("wait", e))?;
+        Ok(ids)
+    }
+}
+
+/// zenoh session configurations, as JSON5 text.
+pub mod zenoh_config {
+    /// The radio emulator's router: listens only on `endpoint`, no scouting, no gossip.
+    pub fn router(endpoint: &str) -> String {
+        serde_json::json!({
+            "mode": "router",
+            "listen": { "endpoints": [endpoint] },
+            "connect": { "endpoints": [] },
+            "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+            "timestamping": { "enabled": false },
+        })
+        .to_string()
+    }
+
+    /// A radio node's session in emulation: a client of the radio emulator only, inside its own
+    /// namespace `emu/<node>`, so that the emulator is the only path to any other node.
+    pub fn emulated_node(endpoint: &str, node: &str) -> String {
+        serde_json::json!({
+            "mode": "client",
+            "namespace": format!("emu/{node}"),
+            "connect": { "endpoints": [endpoint], "timeout_ms": 10000, "exit_on_failure": true },
+            "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+            "timestamping": { "enabled": false },
+        })
+        .to_string()
+    }
+}
