@@ -190,6 +190,7 @@ impl Buoy {
             estimate_m: estimate.map(|p| [p.x, p.y]),
             desired_velocity_mps: [self.desired_velocity.x, self.desired_velocity.y],
             neighbours: self.neighbours.len() as u32,
+            neighbours_heard: self.heard.len() as u32,
             beacons_received: self.beacons_received,
             mission_seq: self.mission.as_ref().map(|m| m.seq),
         };

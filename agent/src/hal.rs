@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use swarm_core::wire::{ActuatorFrame, GpsFix, SensorFrame, SimNanos, Telemetry};
+use swarm_core::wire::{ActuatorFrame, GpsFix, READY_TICK, SensorFrame, SimNanos, Telemetry};
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, names};
 
 /// One control cycle's worth of sensor readings, and the time.
@@ -45,17 +45,27 @@ pub struct Emulated {
 
 impl Emulated {
     /// `node` names the buoy on the hardware link; `index` is its event id towards the world.
+    /// Once connected it tells the world it is ready, so call it when the rest of the buoy (its
+    /// radio) is up.
     pub fn open(settings: &IpcSettings, node: &str, index: usize) -> Result<Self, LinkError> {
         let ipc = Ipc::new(settings, &format!("{node}-hw"))?;
-        Ok(Self {
+        let hw = Self {
             sensors: ipc.subscriber(&names::sensors(node))?,
             actuators: ipc.publisher(&names::actuators(node))?,
             wake: ipc.listener(&names::wake(node))?,
             answer: ipc.notifier(names::WORLD_WAKE)?,
             index: EventId::new(index),
-            tick: 0,
+            tick: READY_TICK,
             ipc,
-        })
+        };
+        hw.say_ready()?;
+        Ok(hw)
+    }
+
+    fn say_ready(&self) -> Result<(), LinkError> {
+        let ready = ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: 0, telemetry: Telemetry::default() };
+        self.actuators.send(&ready)?;
+        self.answer.notify_id(self.index)
     }
 }
 
@@ -73,7 +83,11 @@ impl Hardware for Emulated {
                     radio_delivered: Some(frame.radio_delivered),
                 }));
             }
-            match self.wake.wait(&self.ipc, Duration::from_secs(3600)) {
+            // Until the first tick, keep saying ready: the world may not have been listening.
+            let waiting_to_start = self.tick == READY_TICK;
+            let timeout = if waiting_to_start { Duration::from_millis(100) } else { Duration::from_secs(3600) };
+            match self.wake.wait(&self.ipc, timeout) {
+                Ok(ids) if ids.is_empty() && waiting_to_start => self.say_ready()?,
                 Ok(_) => {}
                 Err(LinkError::Terminated) => return Ok(None),
                 Err(e) => return Err(e),

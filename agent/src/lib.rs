@@ -27,10 +27,10 @@ use crate::radio::Radio;
 
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
+    let mut radio = Radio::open(&config.zenoh_config, "swarm/**")?;
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
     };
-    let mut radio = Radio::open(&config.zenoh_config, "swarm/**")?;
     let mut buoy = Buoy::new(BuoyParams {
         id: config.id,
         class: config.class,

@@ -1,10 +1,14 @@
-//! The orchestrator: scenario files, the ideal model and its sweeps, the coverage metrics.
+//! The orchestrator: scenario files, the ideal model and its sweeps, the coverage metrics, and
+//! the emulated run (`run`): process supervision, the ground station and the recording.
 //! `main.rs` only parses arguments and calls in here.
 
 pub mod bench;
 pub mod fit;
 pub mod ideal;
+pub mod launch;
 pub mod metrics;
+pub mod recorder;
 pub mod response;
+pub mod run;
 pub mod scenario;
 pub mod sweep;

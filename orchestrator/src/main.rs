@@ -62,6 +62,21 @@ enum Command {
         #[arg(long, value_enum)]
         speed_rule: Option<Rule>,
     },
+    /// One emulated experiment: world, radio emulator and one agent process per buoy.
+    Run {
+        file: PathBuf,
+        /// Output directory (default: out/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Stop at this simulated time instead of the scenario's duration.
+        #[arg(long)]
+        until: Option<f64>,
+        /// Pace simulated time at FACTOR times real time (default: as fast as possible).
+        #[arg(long, value_name = "FACTOR")]
+        realtime: Option<f64>,
+    },
     /// Parses and validates scenario files.
     Check { files: Vec<PathBuf> },
     /// Benchmarks that print figures.
@@ -97,6 +112,49 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             for (t, p_t, p_c) in sweep::trace(&setup, RunPoint { omega_bar, rho_f, seed }, duration * t0, every * t0) {
                 println!("{:.2},{p_t:.4},{p_c:.4}", t / t0);
             }
+            Ok(())
+        }
+        Command::Run { file, out, seed, until, realtime } => {
+            let loaded = scenario::load(&file)?;
+            loaded.run_section()?;
+            let name = if loaded.scenario.scenario.name.is_empty() {
+                file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into())
+            } else {
+                loaded.scenario.scenario.name.clone()
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
+            if let Some(f) = realtime {
+                anyhow::ensure!(f > 0.0 && f.is_finite(), "--realtime must be positive, got {f}");
+            }
+            let opts = orchestrator::run::RunOptions {
+                out: out.clone(),
+                seed,
+                until_s: until,
+                realtime,
+                progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
+            let s = orchestrator::run::run(&loaded, &opts)?;
+            println!(
+                "{}: {:.1} s simulated in {:.1} s ({:.1}x real time), {} agents, {} failed",
+                s.outcome, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.agents_started, s.agents_failed
+            );
+            println!(
+                "P_T mean {:.3} (start {:.3}, end {:.3}); P_C mean {:.3} (start {:.3}, end {:.3})",
+                s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end
+            );
+            println!(
+                "radio: {} sent, {} delivered, {} dropped ({} out of range, {} lost, {} to failed receivers)",
+                s.radio.messages_sent,
+                s.radio.messages_delivered,
+                s.radio.messages_dropped,
+                s.radio.dropped_out_of_range,
+                s.radio.dropped_lost,
+                s.radio.dropped_receiver_down
+            );
+            println!("truth digest {}", s.truth_digest);
+            println!("wrote {}/{{run.mcap, summary.json, logs/}}", out.display());
+            anyhow::ensure!(s.outcome == "completed", "run did not complete: {}", s.outcome);
             Ok(())
         }
         Command::Check { files } => {

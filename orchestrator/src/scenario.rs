@@ -130,18 +130,200 @@ pub struct Protocol {
     pub max_samples: u32,
 }
 
+/// `[site]`: the datum of the local east/north frame.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteSection {
+    pub origin_lat_deg: f64,
+    pub origin_lon_deg: f64,
+}
+
+impl Default for SiteSection {
+    /// Bedok Reservoir, Singapore, where the paper's field tests ran.
+    fn default() -> Self {
+        Self { origin_lat_deg: 1.3404, origin_lon_deg: 103.9306 }
+    }
+}
+
+/// `[run]`: an emulated run.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    pub duration_s: f64,
+    #[serde(default = "default_tick_hz")]
+    pub tick_hz: f64,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Wall-clock seconds a node may take to answer a tick before it is declared failed.
+    #[serde(default = "default_grace_s")]
+    pub grace_s: f64,
+    /// How often the recording gets `P_T` and `P_C`, in simulated time.
+    #[serde(default = "default_metrics_hz")]
+    pub metrics_hz: f64,
+}
+
+fn default_tick_hz() -> f64 {
+    10.0
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_grace_s() -> f64 {
+    10.0
+}
+fn default_metrics_hz() -> f64 {
+    1.0
+}
+
+/// `[mission]`: what the ground station sends.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionSection {
+    /// Mission time zero (the area's `t = 0`), in simulated seconds.
+    #[serde(default)]
+    pub start_s: f64,
+    /// The ground station repeats the mission this often, for buoys that missed it.
+    #[serde(default = "default_rebroadcast_s")]
+    pub rebroadcast_s: f64,
+}
+
+impl Default for MissionSection {
+    fn default() -> Self {
+        Self { start_s: 0.0, rebroadcast_s: default_rebroadcast_s() }
+    }
+}
+
+fn default_rebroadcast_s() -> f64 {
+    10.0
+}
+
+/// `[agent]`: the buoys' software settings, the same for every buoy.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSection {
+    #[serde(default = "default_tick_hz")]
+    pub control_hz: f64,
+    #[serde(default = "default_beacon_hz")]
+    pub beacon_hz: f64,
+    #[serde(default = "default_expiry_s")]
+    pub neighbour_expiry_s: f64,
+}
+
+impl Default for AgentSection {
+    fn default() -> Self {
+        Self { control_hz: default_tick_hz(), beacon_hz: default_beacon_hz(), neighbour_expiry_s: default_expiry_s() }
+    }
+}
+
+fn default_beacon_hz() -> f64 {
+    1.0
+}
+fn default_expiry_s() -> f64 {
+    5.0
+}
+
+/// `[[fleet]]`: buoys of one class, at listed positions or on a grid around a launch point.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetEntry {
+    pub class: swarm_core::wire::BuoyClass,
+    pub count: usize,
+    pub positions_m: Option<Vec<[f64; 2]>>,
+    pub launch_m: Option<[f64; 2]>,
+    #[serde(default = "default_spacing_m")]
+    pub spacing_m: f64,
+    /// Start heading; default: drawn from the run's seed.
+    pub heading_deg: Option<f64>,
+    /// `v0_i` of the control law; default: the class's full-command speed.
+    pub max_speed_mps: Option<f64>,
+}
+
+fn default_spacing_m() -> f64 {
+    3.0
+}
+
+/// `[world]`: the environment.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSection {
+    #[serde(default)]
+    pub gps: GpsSection,
+    #[serde(default)]
+    pub compass: CompassSection,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpsSection {
+    #[serde(default = "default_tick_hz")]
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub noise_m: f64,
+}
+
+impl Default for GpsSection {
+    fn default() -> Self {
+        Self { rate_hz: default_tick_hz(), noise_m: 0.0 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CompassSection {
+    #[serde(default)]
+    pub noise_deg: f64,
+}
+
+/// `[radio]`: the link model.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RadioSection {
+    /// Omit for unlimited range.
+    pub range_m: Option<f64>,
+    #[serde(default = "default_latency_s")]
+    pub latency_s: f64,
+    #[serde(default)]
+    pub loss: f64,
+    /// Where the ground station stands.
+    #[serde(default)]
+    pub ground_station_m: [f64; 2],
+}
+
+impl Default for RadioSection {
+    fn default() -> Self {
+        Self { range_m: None, latency_s: default_latency_s(), loss: 0.0, ground_station_m: [0.0, 0.0] }
+    }
+}
+
+fn default_latency_s() -> f64 {
+    0.1
+}
+
 /// A whole scenario file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     #[serde(default)]
     pub scenario: Meta,
+    #[serde(default)]
+    pub site: SiteSection,
     pub area: AreaSection,
     #[serde(default)]
     pub control: ControlSection,
     #[serde(default)]
     pub metrics: MetricsSection,
     pub sweep: Option<SweepSection>,
+    pub run: Option<RunSection>,
+    #[serde(default)]
+    pub mission: MissionSection,
+    #[serde(default)]
+    pub agent: AgentSection,
+    #[serde(default)]
+    pub fleet: Vec<FleetEntry>,
+    #[serde(default)]
+    pub world: WorldSection,
+    #[serde(default)]
+    pub radio: RadioSection,
 }
 
 /// A scenario loaded from a file, with what its errors need to point at lines.
@@ -207,7 +389,81 @@ impl Loaded {
         })
     }
 
+    pub fn run_section(&self) -> Result<&RunSection, ScenarioError> {
+        self.scenario.run.as_ref().ok_or_else(|| ScenarioError {
+            file: self.path.clone(),
+            line: None,
+            field: "run".into(),
+            message: "this command needs a [run] section".into(),
+        })
+    }
+
+    /// Buoys in the fleet.
+    pub fn fleet_size(&self) -> usize {
+        self.scenario.fleet.iter().map(|f| f.count).sum()
+    }
+
+    fn validate_run(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must be positive, got {v}"))) }
+        };
+        let non_negative = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
+        };
+        if !(-90.0..=90.0).contains(&s.site.origin_lat_deg) {
+            return Err(self.error("site.origin_lat_deg", format!("must be in [-90, 90], got {}", s.site.origin_lat_deg)));
+        }
+        if !(-180.0..=180.0).contains(&s.site.origin_lon_deg) {
+            return Err(self.error("site.origin_lon_deg", format!("must be in [-180, 180], got {}", s.site.origin_lon_deg)));
+        }
+        if let Some(r) = &s.run {
+            positive("run.duration_s", r.duration_s)?;
+            positive("run.tick_hz", r.tick_hz)?;
+            positive("run.grace_s", r.grace_s)?;
+            positive("run.metrics_hz", r.metrics_hz)?;
+            if s.fleet.is_empty() {
+                return Err(self.error("fleet", "a run needs at least one [[fleet]] entry"));
+            }
+        }
+        non_negative("mission.start_s", s.mission.start_s)?;
+        positive("mission.rebroadcast_s", s.mission.rebroadcast_s)?;
+        positive("agent.control_hz", s.agent.control_hz)?;
+        positive("agent.beacon_hz", s.agent.beacon_hz)?;
+        positive("agent.neighbour_expiry_s", s.agent.neighbour_expiry_s)?;
+        for (i, f) in s.fleet.iter().enumerate() {
+            let at = |field: &str| format!("fleet.{i}.{field}");
+            if f.count < 1 {
+                return Err(self.error(&at("count"), format!("must be at least 1, got {}", f.count)));
+            }
+            match (&f.positions_m, &f.launch_m) {
+                (Some(p), None) if p.len() != f.count => {
+                    return Err(self.error(&at("positions_m"), format!("lists {} positions for count = {}", p.len(), f.count)));
+                }
+                (Some(_), Some(_)) => return Err(self.error(&at("launch_m"), "give positions_m or launch_m, not both")),
+                (None, None) => return Err(self.error(&at("count"), "needs positions_m or launch_m")),
+                _ => {}
+            }
+            positive(&at("spacing_m"), f.spacing_m)?;
+            if let Some(v) = f.max_speed_mps {
+                positive(&at("max_speed_mps"), v)?;
+            }
+        }
+        positive("world.gps.rate_hz", s.world.gps.rate_hz)?;
+        non_negative("world.gps.noise_m", s.world.gps.noise_m)?;
+        non_negative("world.compass.noise_deg", s.world.compass.noise_deg)?;
+        if let Some(r) = s.radio.range_m {
+            non_negative("radio.range_m", r)?;
+        }
+        non_negative("radio.latency_s", s.radio.latency_s)?;
+        if !(0.0..=1.0).contains(&s.radio.loss) {
+            return Err(self.error("radio.loss", format!("must be in [0, 1], got {}", s.radio.loss)));
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<(), ScenarioError> {
+        self.validate_run()?;
         let s = &self.scenario;
         let a = &s.area;
         let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {

@@ -1,1 +1,254 @@
-//! The radio emulator: the only path between the buoys' zenoh sessions (built with the emulated swarm).
+//! The radio emulator: the only path between the radio nodes' zenoh sessions.
+//!
+//! Every node's session is a client of this process's zenoh router, inside its own namespace
+//! `emu/<node>`. The emulator hears everything a node puts as `emu/<node>/swarm/...`, decides each
+//! other node's fate with the [`link`] model at the true positions of the tick, and republishes a
+//! delivered message as `emu/<receiver>/swarm/...` when it is due. No node hears another any
+//! other way: scouting and gossip are off.
+//!
+//! In lockstep it accounts for every message of a tick before the world may advance: the world's
+//! frame says how many messages each node has sent, and the emulator waits for exactly those.
+
+pub mod link;
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use swarm_core::Vec2;
+use swarm_core::wire::{Fate, READY_TICK, RadioFrame, Reception, Transmission, WorldFrame};
+use swarm_link::{Ipc, IpcSettings, LinkError, names, radio_event};
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Locality;
+
+use crate::link::{LinkConfig, LinkModel, Outcome};
+
+/// A radio node with no hardware: the ground station, on shore.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Station {
+    pub name: String,
+    pub position_m: [f64; 2],
+}
+
+/// The emulator's configuration, written by the orchestrator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RadioConfig {
+    pub ipc: IpcSettings,
+    pub seed: u64,
+    pub tick_s: f64,
+    /// zenoh endpoint the router listens on (`unixsock-stream/...`).
+    pub endpoint: String,
+    pub link: LinkConfig,
+    /// Buoy nodes in index order (as in the world's frames).
+    pub buoys: Vec<String>,
+    /// Then the stations.
+    pub stations: Vec<Station>,
+    /// Wall-clock time to wait for messages a node is said to have sent before giving up on them.
+    pub wait_s: f64,
+    /// Wall-clock time the nodes have to subscribe.
+    pub startup_s: f64,
+}
+
+#[derive(Default)]
+struct Heard {
+    /// Per sender index, in arrival order (zenoh keeps one sender's order): key and payload.
+    queues: BTreeMap<usize, VecDeque<(String, Vec<u8>)>>,
+    received: BTreeMap<usize, u64>,
+}
+
+struct Delivery {
+    receiver: usize,
+    sender: usize,
+    order: u64,
+    key: String,
+    payload: Vec<u8>,
+}
+
+pub fn run(config: RadioConfig) -> anyhow::Result<()> {
+    let names_by_index: Vec<String> =
+        config.buoys.iter().cloned().chain(config.stations.iter().map(|s| s.name.clone())).collect();
+    let index_of: BTreeMap<String, usize> = names_by_index.iter().enumerate().map(|(i, n)| (n.clone(), i)).collect();
+
+    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&config.endpoint))
+        .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
+    let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", config.endpoint))?;
+    let heard: Arc<(Mutex<Heard>, Condvar)> = Arc::default();
+    let sink = heard.clone();
+    let index = index_of.clone();
+    let _subscriber = session
+        .declare_subscriber("emu/*/swarm/**")
+        .allowed_origin(Locality::Remote)
+        .callback(move |sample| {
+            let key = sample.key_expr().as_str();
+            let mut parts = key.splitn(3, '/');
+            let (_, node, rest) = (parts.next(), parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+            let Some(&i) = index.get(node) else {
+                warn!(key, "message from a node that is not in the run");
+                return;
+            };
+            let (lock, cond) = &*sink;
+            let mut heard = lock.lock().expect("heard lock");
+            heard.queues.entry(i).or_default().push_back((rest.to_owned(), sample.payload().to_bytes().into_owned()));
+            *heard.received.entry(i).or_default() += 1;
+            cond.notify_all();
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh subscriber: {e}"))?;
+
+    let ipc = Ipc::new(&config.ipc, "radio-emu")?;
+    let frames = ipc.subscriber(names::WORLD_FRAMES)?;
+    let wake = ipc.listener(names::RADIO_WAKE)?;
+    let out = ipc.publisher(names::RADIO_FRAMES)?;
+    let world = ipc.notifier(names::WORLD_WAKE)?;
+    let model = LinkModel::new(config.link, config.tick_s);
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x7261_6469_6f00);
+    let mut consumed: Vec<u64> = vec![0; names_by_index.len()];
+    let mut delivered: Vec<u64> = vec![0; names_by_index.len()];
+    let mut pending: BTreeMap<u64, Vec<Delivery>> = BTreeMap::new();
+    let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
+    let wait = Duration::from_secs_f64(config.wait_s);
+    info!(endpoint = config.endpoint, latency_ticks = model.latency_ticks(), "radio emulator up, waiting for the nodes");
+    wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
+    let say_ready = || -> Result<(), LinkError> {
+        out.send(&RadioFrame { tick: READY_TICK, delivered: Vec::new(), transmissions: Vec::new() })?;
+        world.notify_id(radio_event(config.ipc.max_nodes))
+    };
+    say_ready()?;
+    let mut started = false;
+
+    loop {
+        let frame = loop {
+            if let Some(f) = frames.try_recv::<WorldFrame>()? {
+                started = true;
+                break f;
+            }
+            // Until the first tick, keep saying ready: the world may not have been listening.
+            let timeout = if started { Duration::from_secs(3600) } else { Duration::from_millis(100) };
+            match wake.wait(&ipc, timeout) {
+                Ok(ids) if ids.is_empty() && !started => say_ready()?,
+                Ok(_) => {}
+                Err(LinkError::Terminated) => {
+                    info!("shutting down");
+                    return Ok(());
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let tick = frame.tick;
+        let span = tracing::info_span!("tick", tick);
+        let _guard = span.enter();
+        let positions: Vec<Vec2> =
+            frame.buoys.iter().map(|b| Vec2::from(b.truth.position_m)).chain(stations.iter().copied()).collect();
+        let alive: Vec<bool> = frame.nodes.iter().map(|n| n.alive).collect();
+
+        // Everything each node sent during this tick, in (sender, send order).
+        let mut sent_now: Vec<(usize, String, Vec<u8>)> = Vec::new();
+        {
+            let (lock, cond) = &*heard;
+            let mut guard = lock.lock().expect("heard lock");
+            let start = Instant::now();
+            for (i, status) in frame.nodes.iter().enumerate() {
+                let want = status.radio_sent;
+                while status.alive && guard.received.get(&i).copied().unwrap_or(0) < want {
+                    let left = wait.saturating_sub(start.elapsed());
+                    if left.is_zero() {
+                        warn!(node = status.name, want, "gave up waiting for messages the node sent");
+                        break;
+                    }
+                    guard = cond.wait_timeout(guard, left).expect("heard lock").0;
+                }
+                let queue = guard.queues.entry(i).or_default();
+                while consumed[i] < want {
+                    let Some((key, payload)) = queue.pop_front() else { break };
+                    consumed[i] += 1;
+                    sent_now.push((i, key, payload));
+                }
+            }
+        }
+
+        let mut transmissions = Vec::with_capacity(sent_now.len());
+        for (sender, key, payload) in sent_now {
+            let mut receptions = Vec::with_capacity(names_by_index.len());
+            for receiver in (0..names_by_index.len()).filter(|r| *r != sender) {
+                let distance_m = (positions[receiver] - positions[sender]).norm();
+                let outcome = model.outcome(distance_m, &mut rng);
+                let fate = match outcome {
+                    _ if !alive[receiver] => Fate::ReceiverDown,
+                    Outcome::OutOfRange => Fate::OutOfRange,
+                    Outcome::Lost => Fate::Lost,
+                    Outcome::After(ticks) => {
+                        let due = tick + ticks;
+                        let order = consumed[sender];
+                        pending.entry(due).or_default().push(Delivery { receiver, sender, order, key: key.clone(), payload: payload.clone() });
+                        Fate::Delivered(swarm_core::wire::nanos(due as f64 * config.tick_s))
+                    }
+                };
+                receptions.push(Reception { receiver: names_by_index[receiver].clone(), distance_m, fate });
+            }
+            transmissions.push(Transmission {
+                sender: names_by_index[sender].clone(),
+                key,
+                bytes: payload.len() as u32,
+                sent_ns: frame.t_ns,
+                receptions,
+            });
+        }
+
+        // Deliver what is due at the next tick, in (receiver, sender, send order).
+        let mut due = pending.remove(&(tick + 1)).unwrap_or_default();
+        due.sort_by_key(|d| (d.receiver, d.sender, d.order));
+        for d in due {
+            if !alive[d.receiver] {
+                continue;
+            }
+            let key = format!("emu/{}/{}", names_by_index[d.receiver], d.key);
+            session
+                .put(&key, d.payload)
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("zenoh put {key}: {e}"))?;
+            delivered[d.receiver] += 1;
+        }
+        out.send(&RadioFrame {
+            tick,
+            delivered: names_by_index.iter().cloned().zip(delivered.iter().copied()).collect(),
+            transmissions,
+        })?;
+        world.notify_id(radio_event(config.ipc.max_nodes))?;
+    }
+}
+
+/// Waits until every node's session has subscribed, so that no delivery can precede its
+/// subscription (zenoh routes a put only to subscriptions it already knows). Nodes that have not
+/// subscribed by `timeout` are left to the world to declare failed.
+fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], timeout: Duration) -> anyhow::Result<()> {
+    let deadline = Instant::now() + timeout;
+    for node in nodes {
+        let probe = session
+            .declare_publisher(format!("emu/{node}/swarm/mission"))
+            .allowed_destination(Locality::Remote)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("zenoh publisher: {e}"))?;
+        tracing::debug!(node, "waiting for its subscription");
+        loop {
+            let matching = probe.matching_status().wait().map_err(|e| anyhow::anyhow!("zenoh matching status: {e}"))?.matching();
+            if matching {
+                break;
+            }
+            if Instant::now() >= deadline {
+                warn!(node, "never subscribed");
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    Ok(())
+}

@@ -68,6 +68,9 @@ macro_rules! message {
     };
 }
 
+/// The tick number of a node's "ready" answer, before the first tick.
+pub const READY_TICK: u64 = u64::MAX;
+
 /// Simulated time: nanoseconds since the run started.
 pub type SimNanos = u64;
 
@@ -168,6 +171,8 @@ pub struct Telemetry {
     pub estimate_m: Option<[f64; 2]>,
     pub desired_velocity_mps: [f64; 2],
     pub neighbours: u32,
+    /// Distinct buoys ever heard from.
+    pub neighbours_heard: u32,
     pub beacons_received: u64,
     pub mission_seq: Option<u64>,
 }
@@ -204,15 +209,23 @@ pub struct BuoyTick {
     pub actuators: Option<ActuatorFrame>,
 }
 
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeStatus {
+    pub name: String,
+    /// Radio messages it has sent so far.
+    pub radio_sent: u64,
+    pub alive: bool,
+}
+
 /// World to radio emulator and recorder, after every live node answered tick `tick`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorldFrame {
     pub tick: u64,
     pub t_ns: SimNanos,
     pub buoys: Vec<BuoyTick>,
-    /// Radio messages sent so far, per radio node: buoys by id, then the ground station.
-    pub radio_sent: Vec<(String, u64)>,
-    /// Nodes declared failed at this tick, and why.
+    /// Every radio node: buoys by index, then the stations.
+    pub nodes: Vec<NodeStatus>,
+    /// Nodes (by index) declared failed at this tick, and why.
     pub failures: Vec<(u32, String)>,
 }
 message!(WorldFrame, 20);

@@ -1,8 +1,8 @@
 //! The testbed's transports, in one place so that every process names and sizes them alike.
 //!
 //! - iceoryx2 (shared memory, one host): the buoys' emulated hardware and the tick protocol.
-//!   Every service of a run lives under the run's own iceoryx2 prefix and root directory, so two
-//!   runs on one machine never see each other.
+//!   Every service of a run is named under the run's id and described under the run's own root
+//!   directory, so two runs on one machine never see each other.
 //! - zenoh: only the session configurations (as JSON5 text); the sessions themselves belong to
 //!   the processes that open them.
 //!
@@ -40,8 +40,11 @@ fn ipc_err(what: impl Into<String>, e: impl std::fmt::Debug) -> LinkError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IpcSettings {
-    /// Prefix of every file the run creates (in /dev/shm and under `root_dir`).
+    /// Prefix of every file the testbed creates (in /dev/shm and under `root_dir`). The same for
+    /// every run: iceoryx2 keeps one small node counter per prefix for good (`*.global_mgmt`).
     pub prefix: String,
+    /// Prefix of every service name of the run, so that runs never share a service.
+    pub run_id: String,
     /// Directory of node and service descriptions.
     pub root_dir: PathBuf,
     /// Radio nodes of the run (buoys and the ground station): sizes the shared services.
@@ -142,14 +145,15 @@ impl Ipc {
         self.node.wait(Duration::ZERO).is_err()
     }
 
-    fn service_name(name: &str) -> Result<ServiceName, LinkError> {
-        ServiceName::new(name).map_err(|e| ipc_err(format!("service name {name:?}"), e))
+    fn service_name(&self, name: &str) -> Result<ServiceName, LinkError> {
+        let full = format!("{}/{name}", self.settings.run_id);
+        ServiceName::new(&full).map_err(|e| ipc_err(format!("service name {full:?}"), e))
     }
 
     fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>, LinkError> {
         let n = self.settings.max_nodes;
         self.node
-            .service_builder(&Self::service_name(name)?)
+            .service_builder(&self.service_name(name)?)
             .publish_subscribe::<[u8]>()
             .max_publishers(4)
             .max_subscribers(4)
@@ -166,7 +170,7 @@ impl Ipc {
     fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, LinkError> {
         let n = self.settings.max_nodes;
         self.node
-            .service_builder(&Self::service_name(name)?)
+            .service_builder(&self.service_name(name)?)
             .event()
             .max_notifiers(n + 8)
             .max_listeners(4)

@@ -1,1 +1,393 @@
-//! The world process: ground truth, clock, hull dynamics and sensor errors (built with the emulated swarm).
+//! The world process: ground truth for every buoy, and the clock.
+//!
+//! Models are modules, each tested on its own: [`hull`] (planar dynamics of both designs),
+//! [`sensors`] (GPS and compass). [`World`] puts them together for one tick; [`run`] is the
+//! lockstep loop of the tick protocol over iceoryx2 (`docs/tick-protocol.md`).
+
+pub mod hull;
+pub mod sensors;
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use swarm_core::wire::{
+    ActuatorFrame, BuoyClass, BuoyTick, Control, NodeStatus, READY_TICK, RadioFrame, SensorFrame, SimNanos, WorldFrame, nanos,
+};
+use swarm_core::{LatLon, LocalFrame, Vec2};
+use swarm_link::{Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, control_event, names, radio_event};
+use tracing::{info, warn};
+
+use crate::hull::{Environment, Hull, HullParams};
+use crate::sensors::{CompassConfig, Gps, GpsConfig};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BuoySetup {
+    pub id: u32,
+    /// Its name on the hardware link and the radio.
+    pub node: String,
+    pub class: BuoyClass,
+    pub hull: HullParams,
+    pub start_m: [f64; 2],
+    pub start_heading_rad: f64,
+}
+
+/// The world's configuration, written by the orchestrator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    pub ipc: IpcSettings,
+    pub seed: u64,
+    pub tick_s: f64,
+    /// The run ends after the tick at this time.
+    pub duration_s: f64,
+    /// Pace simulated time at this multiple of the wall clock; none: as fast as possible.
+    pub realtime_factor: Option<f64>,
+    /// Wall-clock time a node may take to answer a tick before it is declared failed.
+    pub grace_s: f64,
+    /// Hull integration steps per tick.
+    pub substeps: u32,
+    pub origin: LatLon,
+    pub buoys: Vec<BuoySetup>,
+    /// Radio nodes that take part in the tick without hardware (the ground station).
+    pub stations: Vec<String>,
+    pub gps: GpsConfig,
+    pub compass: CompassConfig,
+    /// Wall-clock time the nodes and the radio emulator have to come up.
+    pub startup_s: f64,
+}
+
+/// Ground truth and sensor models, free of any transport.
+pub struct World {
+    pub config: WorldConfig,
+    frame: LocalFrame,
+    hulls: Vec<Hull>,
+    gps: Vec<Gps>,
+    rng: ChaCha8Rng,
+    tick: u64,
+}
+
+impl World {
+    pub fn new(config: WorldConfig) -> Self {
+        let hulls = config
+            .buoys
+            .iter()
+            .map(|b| Hull::new(b.hull, Vec2::from(b.start_m), b.start_heading_rad))
+            .collect();
+        let gps = config.buoys.iter().map(|_| Gps::new(config.gps)).collect();
+        Self {
+            frame: LocalFrame::new(config.origin),
+            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            hulls,
+            gps,
+            tick: 0,
+            config,
+        }
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn now(&self) -> SimNanos {
+        self.tick * nanos(self.config.tick_s)
+    }
+
+    pub fn last_tick(&self) -> u64 {
+        (self.config.duration_s / self.config.tick_s).round() as u64
+    }
+
+    pub fn hulls(&self) -> &[Hull] {
+        &self.hulls
+    }
+
+    /// Sensor readings of buoy `i` at the current tick; `radio_delivered` is filled by the caller.
+    pub fn sense(&mut self, i: usize) -> SensorFrame {
+        let now = self.now();
+        let hull = &self.hulls[i];
+        let gps = self.gps[i].sample(now, hull.position, &self.frame, &mut self.rng);
+        let heading = sensors::compass(&self.config.compass, hull.heading_rad, &mut self.rng);
+        SensorFrame {
+            tick: self.tick,
+            t_ns: now,
+            gps,
+            heading_rad: Some(heading),
+            battery_fraction: 1.0,
+            radio_delivered: 0,
+        }
+    }
+
+    /// Advances every hull by one tick under its commands (none: idle).
+    pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) {
+        for (hull, cmd) in self.hulls.iter_mut().zip(commands) {
+            hull.step(cmd.unwrap_or([0.0; 3]), &Environment::default(), self.config.tick_s, self.config.substeps);
+        }
+        self.tick += 1;
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    Completed,
+    Terminated,
+}
+
+struct Participant {
+    name: String,
+    sensors: Tx,
+    actuators: Rx,
+    wake: Wake,
+    alive: bool,
+    radio_sent: u64,
+    radio_delivered: u64,
+}
+
+/// The lockstep loop: one tick at a time, each closed only when every live node has answered and
+/// the radio emulator has accounted for the tick's traffic.
+pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
+    let ipc = Ipc::new(&config.ipc, "world")?;
+    let n_buoys = config.buoys.len();
+    let mut nodes = Vec::new();
+    for name in config.buoys.iter().map(|b| b.node.clone()).chain(config.stations.iter().cloned()) {
+        nodes.push(Participant {
+            sensors: ipc.publisher(&names::sensors(&name))?,
+            actuators: ipc.subscriber(&names::actuators(&name))?,
+            wake: ipc.notifier(&names::wake(&name))?,
+            name,
+            alive: true,
+            radio_sent: 0,
+            radio_delivered: 0,
+        });
+    }
+    let wake: WakeListener = ipc.listener(names::WORLD_WAKE)?;
+    let control: Rx = ipc.subscriber(names::CONTROL)?;
+    let frames: Tx = ipc.publisher(names::WORLD_FRAMES)?;
+    let radio_frames: Rx = ipc.subscriber(names::RADIO_FRAMES)?;
+    let radio_wake: Wake = ipc.notifier(names::RADIO_WAKE)?;
+    let max_nodes = config.ipc.max_nodes;
+    let grace = Duration::from_secs_f64(config.grace_s);
+    let pace = config.realtime_factor;
+    let mut world = World::new(config);
+    let wall_start = Instant::now();
+    let mut carried_failures: Vec<(u32, String)>;
+    info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
+    match join(&ipc, &wake, &radio_frames, &mut nodes, Duration::from_secs_f64(world.config.startup_s))? {
+        None => return Ok(Ending::Terminated),
+        Some(failed) => carried_failures = failed,
+    }
+    info!(alive = nodes.iter().filter(|n| n.alive).count(), "all nodes ready");
+
+    loop {
+        let tick = world.tick();
+        let span = tracing::info_span!("tick", tick);
+        let _guard = span.enter();
+        if let Some(factor) = pace {
+            let due = wall_start + Duration::from_secs_f64(swarm_core::wire::secs(world.now()) / factor);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let mut sensors: Vec<Option<SensorFrame>> = vec![None; nodes.len()];
+        for (i, node) in nodes.iter().enumerate().filter(|(_, n)| n.alive) {
+            let mut frame = if i < n_buoys {
+                world.sense(i)
+            } else {
+                SensorFrame { tick, t_ns: world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: 0 }
+            };
+            frame.radio_delivered = node.radio_delivered;
+            node.sensors.send(&frame)?;
+            node.wake.notify()?;
+            sensors[i] = Some(frame);
+        }
+
+        // Barrier: every live node answers this tick, or is declared failed.
+        let mut answers: Vec<Option<ActuatorFrame>> = vec![None; nodes.len()];
+        let mut pending: BTreeSet<usize> = (0..nodes.len()).filter(|i| nodes[*i].alive).collect();
+        let mut failures = std::mem::take(&mut carried_failures);
+        let deadline = Instant::now() + grace;
+        while !pending.is_empty() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let ids = match wake.wait(&ipc, left) {
+                Ok(ids) => ids,
+                Err(LinkError::Terminated) => return Ok(Ending::Terminated),
+                Err(e) => return Err(e.into()),
+            };
+            if ids.is_empty() {
+                for i in std::mem::take(&mut pending) {
+                    let reason = format!("did not answer tick {tick} within {:.1} s", grace.as_secs_f64());
+                    warn!(node = nodes[i].name, "{reason}");
+                    nodes[i].alive = false;
+                    failures.push((i as u32, reason));
+                }
+                break;
+            }
+            for id in ids {
+                if id == control_event(max_nodes) {
+                    for i in handle_control(&control, &mut nodes, &mut failures)? {
+                        pending.remove(&i);
+                    }
+                } else if id.as_value() < nodes.len() {
+                    let i = id.as_value();
+                    while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
+                        if frame.tick == tick && pending.remove(&i) {
+                            nodes[i].radio_sent = frame.radio_sent;
+                            answers[i] = Some(frame);
+                        }
+                    }
+                }
+            }
+        }
+
+        let buoys = (0..n_buoys)
+            .map(|i| BuoyTick {
+                id: world.config.buoys[i].id,
+                truth: world.hulls()[i].truth(),
+                alive: nodes[i].alive,
+                sensors: sensors[i].clone(),
+                actuators: answers[i].clone(),
+            })
+            .collect();
+        let frame = WorldFrame {
+            tick,
+            t_ns: world.now(),
+            buoys,
+            nodes: nodes
+                .iter()
+                .map(|n| NodeStatus { name: n.name.clone(), radio_sent: n.radio_sent, alive: n.alive })
+                .collect(),
+            failures,
+        };
+        frames.send(&frame)?;
+        radio_wake.notify()?;
+
+        // The radio emulator accounts for this tick's traffic and delivers what is due next.
+        let radio = loop {
+            match wake.wait(&ipc, Duration::from_secs(3600)) {
+                Ok(ids) => {
+                    if ids.contains(&radio_event(max_nodes))
+                        && let Some(r) = radio_frames.try_recv::<RadioFrame>()?
+                        && r.tick == tick
+                    {
+                        break r;
+                    }
+                    // A control message meanwhile: its failures go into the next tick's frame.
+                    if ids.contains(&control_event(max_nodes)) {
+                        handle_control(&control, &mut nodes, &mut carried_failures)?;
+                    }
+                }
+                Err(LinkError::Terminated) => return Ok(Ending::Terminated),
+                Err(e) => return Err(e.into()),
+            }
+        };
+        for (name, delivered) in &radio.delivered {
+            if let Some(node) = nodes.iter_mut().find(|n| &n.name == name) {
+                node.radio_delivered = *delivered;
+            }
+        }
+
+        if tick >= world.last_tick() {
+            // One more wake for the stations (the recorder among them), so that they have the
+            // last frames before the world goes away.
+            let mut pending: BTreeSet<usize> = (n_buoys..nodes.len()).filter(|i| nodes[*i].alive).collect();
+            for i in &pending {
+                let node = &nodes[*i];
+                node.sensors.send(&SensorFrame {
+                    tick: tick + 1,
+                    t_ns: world.now(),
+                    gps: None,
+                    heading_rad: None,
+                    battery_fraction: 1.0,
+                    radio_delivered: node.radio_delivered,
+                })?;
+                node.wake.notify()?;
+            }
+            let deadline = Instant::now() + grace;
+            while !pending.is_empty() && Instant::now() < deadline {
+                let ids = match wake.wait(&ipc, deadline.saturating_duration_since(Instant::now())) {
+                    Ok(ids) => ids,
+                    Err(LinkError::Terminated) => return Ok(Ending::Terminated),
+                    Err(e) => return Err(e.into()),
+                };
+                for id in ids {
+                    let i = id.as_value();
+                    if pending.contains(&i) {
+                        while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
+                            if frame.tick == tick + 1 {
+                                pending.remove(&i);
+                            }
+                        }
+                    }
+                }
+            }
+            info!("run complete");
+            return Ok(Ending::Completed);
+        }
+        let commands: Vec<Option<[f64; 3]>> =
+            (0..n_buoys).map(|i| answers[i].as_ref().filter(|_| nodes[i].alive).map(|a| a.thrusters)).collect();
+        world.advance(&commands);
+    }
+}
+
+/// Applies the orchestrator's control messages; returns the nodes newly declared failed.
+fn handle_control(control: &Rx, nodes: &mut [Participant], failures: &mut Vec<(u32, String)>) -> Result<Vec<usize>, LinkError> {
+    let mut failed = Vec::new();
+    while let Some(Control::NodeDied { id, reason }) = control.try_recv::<Control>()? {
+        let i = id as usize;
+        if i < nodes.len() && nodes[i].alive {
+            warn!(node = nodes[i].name, "failed: {reason}");
+            nodes[i].alive = false;
+            failures.push((id, reason));
+            failed.push(i);
+        }
+    }
+    Ok(failed)
+}
+
+/// Waits until every node and the radio emulator have said they are ready. Nodes that have not by
+/// `timeout` are declared failed; a radio emulator that has not is an error. `None`: terminated.
+fn join(
+    ipc: &Ipc,
+    wake: &WakeListener,
+    radio_frames: &Rx,
+    nodes: &mut [Participant],
+    timeout: Duration,
+) -> anyhow::Result<Option<Vec<(u32, String)>>> {
+    let mut pending: BTreeSet<usize> = (0..nodes.len()).collect();
+    let mut radio_ready = false;
+    let deadline = Instant::now() + timeout;
+    while !pending.is_empty() || !radio_ready {
+        if Instant::now() >= deadline {
+            break;
+        }
+        // Poll everyone: a node may have said ready before this listener existed.
+        match wake.wait(ipc, Duration::from_millis(100)) {
+            Ok(_) => {}
+            Err(LinkError::Terminated) => return Ok(None),
+            Err(e) => return Err(e.into()),
+        }
+        while let Some(r) = radio_frames.try_recv::<RadioFrame>()? {
+            radio_ready |= r.tick == READY_TICK;
+        }
+        for i in pending.clone() {
+            while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
+                if frame.tick == READY_TICK {
+                    pending.remove(&i);
+                }
+            }
+        }
+    }
+    anyhow::ensure!(radio_ready, "the radio emulator did not come up within {:.0} s", timeout.as_secs_f64());
+    let mut failures = Vec::new();
+    for i in pending {
+        let reason = format!("did not come up within {:.0} s", timeout.as_secs_f64());
+        warn!(node = nodes[i].name, "{reason}");
+        nodes[i].alive = false;
+        failures.push((i as u32, reason));
+    }
+    Ok(Some(failures))
+}

@@ -1,0 +1,295 @@
+//! The run's recording, `run.mcap`, and the figures of its summary.
+//!
+//! JSON messages with JSON schemas, which Foxglove reads without configuration; `/scene` uses
+//! Foxglove's own `foxglove.SceneUpdate` so the 3D panel shows the buoys and the target area. Log
+//! times are simulated time. The file is flushed (chunk closed) about once a second of wall time,
+//! so a run that is killed still leaves a file readable up to the last flush.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use serde_json::json;
+use sha2::{Digest, Sha256};
+use swarm_core::wire::{Fate, RadioFrame, SimNanos, WorldFrame, secs};
+use swarm_core::{Area, TargetSpec, Vec2};
+
+use crate::metrics::MetricArea;
+
+/// Per-buoy figures for the summary.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct BuoyStats {
+    pub id: u32,
+    pub node: String,
+    pub class: String,
+    pub failed: bool,
+    pub failure: Option<String>,
+    pub beacons_received: u64,
+    pub neighbours_heard: u32,
+    pub mission_seq: Option<u64>,
+    pub final_position_m: [f64; 2],
+    pub inside_area_at_end: bool,
+    /// Distinct buoys the radio delivered a beacon from.
+    pub beacon_senders_delivered: usize,
+}
+
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct RadioStats {
+    pub messages_sent: u64,
+    pub messages_delivered: u64,
+    pub messages_dropped: u64,
+    pub dropped_out_of_range: u64,
+    pub dropped_lost: u64,
+    pub dropped_receiver_down: u64,
+}
+
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<String, u16>,
+    schemas: BTreeMap<&'static str, u16>,
+    sequence: u32,
+    last_flush: Instant,
+    digest: Sha256,
+    pub ticks: u64,
+    pub last_t_ns: SimNanos,
+    target: TargetSpec,
+    mission_start_ns: SimNanos,
+    metrics_every_ns: SimNanos,
+    next_metrics_ns: SimNanos,
+    sensing_radius_m: f64,
+    /// `(t_s, P_T, P_C)` samples.
+    pub metrics: Vec<(f64, f64, f64)>,
+    pub buoys: Vec<BuoyStats>,
+    pub radio: RadioStats,
+    beacon_senders: Vec<BTreeSet<String>>,
+}
+
+const SCENE_SCHEMA: &str = r#"{"type":"object","title":"foxglove.SceneUpdate"}"#;
+
+impl Recorder {
+    pub fn create(
+        path: &Path,
+        scenario_text: &str,
+        target: TargetSpec,
+        mission_start_ns: SimNanos,
+        metrics_hz: f64,
+        sensing_radius_m: f64,
+        buoys: Vec<BuoyStats>,
+    ) -> anyhow::Result<Self> {
+        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(256 * 1024))
+            .profile("")
+            .create(BufWriter::new(file))?;
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "scenario".into(),
+            metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]),
+        })?;
+        let n = buoys.len();
+        Ok(Self {
+            writer,
+            channels: BTreeMap::new(),
+            schemas: BTreeMap::new(),
+            sequence: 0,
+            last_flush: Instant::now(),
+            digest: Sha256::new(),
+            ticks: 0,
+            last_t_ns: 0,
+            target,
+            mission_start_ns,
+            metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
+            next_metrics_ns: 0,
+            sensing_radius_m,
+            metrics: Vec::new(),
+            buoys,
+            radio: RadioStats::default(),
+            beacon_senders: vec![BTreeSet::new(); n],
+        })
+    }
+
+    fn write(&mut self, topic: &str, schema: &'static str, t_ns: SimNanos, value: &serde_json::Value) -> anyhow::Result<()> {
+        let channel = match self.channels.get(topic) {
+            Some(c) => *c,
+            None => {
+                let schema_id = match self.schemas.get(schema) {
+                    Some(s) => *s,
+                    None => {
+                        let (name, body) = if schema == "foxglove.SceneUpdate" {
+                            (schema, SCENE_SCHEMA.to_owned())
+                        } else {
+                            (schema, format!(r#"{{"type":"object","title":"{schema}"}}"#))
+                        };
+                        let id = self.writer.add_schema(name, "jsonschema", body.as_bytes())?;
+                        self.schemas.insert(schema, id);
+                        id
+                    }
+                };
+                let id = self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?;
+                self.channels.insert(topic.to_owned(), id);
+                id
+            }
+        };
+        self.sequence += 1;
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
+        self.writer.write_to_known_channel(&header, &serde_json::to_vec(value)?)?;
+        Ok(())
+    }
+
+    /// The area at simulated time `t_ns`, in mission time.
+    fn area_at(&self, t_ns: SimNanos) -> Area {
+        self.target.at(secs(t_ns.saturating_sub(self.mission_start_ns)))
+    }
+
+    pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
+        self.ticks += 1;
+        self.last_t_ns = t;
+        self.digest.update(frame.tick.to_le_bytes());
+        for b in &frame.buoys {
+            self.digest.update(b.id.to_le_bytes());
+            for v in [b.truth.position_m[0], b.truth.position_m[1], b.truth.velocity_mps[0], b.truth.velocity_mps[1], b.truth.heading_rad, b.truth.yaw_rate_rad_s] {
+                self.digest.update(v.to_le_bytes());
+            }
+        }
+        let truth: Vec<_> = frame
+            .buoys
+            .iter()
+            .map(|b| json!({"id": b.id, "alive": b.alive, "x": b.truth.position_m[0], "y": b.truth.position_m[1],
+                "vx": b.truth.velocity_mps[0], "vy": b.truth.velocity_mps[1], "heading_rad": b.truth.heading_rad}))
+            .collect();
+        self.write("/truth", "buoy_testbed.Truth", t, &json!({"tick": frame.tick, "t_s": secs(t), "buoys": truth}))?;
+        for b in &frame.buoys {
+            let node = self.buoys[b.id as usize].node.clone();
+            if let Some(s) = &b.sensors {
+                let gps = s.gps.map(|g| json!({"lat_deg": g.position.lat_deg, "lon_deg": g.position.lon_deg, "quality": format!("{:?}", g.quality)}));
+                self.write(&format!("/{node}/sensors"), "buoy_testbed.Sensors", t, &json!({"gps": gps, "heading_rad": s.heading_rad, "battery": s.battery_fraction}))?;
+            }
+            if let Some(a) = &b.actuators {
+                self.write(&format!("/{node}/thrusters"), "buoy_testbed.Thrusters", t, &json!({"commands": a.thrusters}))?;
+                self.write(&format!("/{node}/telemetry"), "buoy_testbed.Telemetry", t, &serde_json::to_value(&a.telemetry)?)?;
+                let stats = &mut self.buoys[b.id as usize];
+                stats.beacons_received = a.telemetry.beacons_received;
+                stats.neighbours_heard = a.telemetry.neighbours_heard;
+                stats.mission_seq = a.telemetry.mission_seq;
+            }
+            let stats = &mut self.buoys[b.id as usize];
+            stats.final_position_m = b.truth.position_m;
+        }
+        for (index, reason) in &frame.failures {
+            if let Some(stats) = self.buoys.get_mut(*index as usize) {
+                stats.failed = true;
+                stats.failure = Some(reason.clone());
+            }
+            self.write("/events", "buoy_testbed.Event", t, &json!({"node": index, "event": "failed", "reason": reason}))?;
+        }
+        self.scene(frame)?;
+        if t >= self.next_metrics_ns {
+            self.next_metrics_ns = t + self.metrics_every_ns;
+            let positions: Vec<Vec2> = frame.buoys.iter().filter(|b| b.alive).map(|b| Vec2::from(b.truth.position_m)).collect();
+            let perf = MetricArea::new(&self.area_at(t)).performance(&positions, self.sensing_radius_m);
+            self.metrics.push((secs(t), perf.p_t, perf.p_c));
+            self.write("/metrics", "buoy_testbed.Metrics", t, &json!({"p_t": perf.p_t, "p_c": perf.p_c, "alive": positions.len()}))?;
+        }
+        if self.last_flush.elapsed() > Duration::from_secs(1) {
+            self.writer.flush()?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn scene(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
+        let time = json!({"sec": t / 1_000_000_000, "nsec": t % 1_000_000_000});
+        let spheres: Vec<_> = frame
+            .buoys
+            .iter()
+            .map(|b| {
+                let color = match (b.alive, self.buoys[b.id as usize].class.as_str()) {
+                    (false, _) => json!({"r": 0.5, "g": 0.5, "b": 0.5, "a": 1.0}),
+                    (true, "v2") => json!({"r": 0.85, "g": 0.15, "b": 0.15, "a": 1.0}),
+                    _ => json!({"r": 0.1, "g": 0.1, "b": 0.1, "a": 1.0}),
+                };
+                json!({"pose": {"position": {"x": b.truth.position_m[0], "y": b.truth.position_m[1], "z": 0.0},
+                                 "orientation": {"x": 0.0, "y": 0.0, "z": (b.truth.heading_rad / 2.0).sin(), "w": (b.truth.heading_rad / 2.0).cos()}},
+                       "size": {"x": 1.0, "y": 1.0, "z": 1.0}, "color": color})
+            })
+            .collect();
+        let boundary: Vec<_> = self
+            .area_at(t)
+            .boundary(180)
+            .iter()
+            .chain(self.area_at(t).boundary(180).first())
+            .map(|p| json!({"x": p.x, "y": p.y, "z": 0.0}))
+            .collect();
+        let scene = json!({"deletions": [], "entities": [{
+            "timestamp": time, "frame_id": "map", "id": "swarm", "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
+            "metadata": [], "arrows": [], "cubes": [], "cylinders": [], "models": [], "texts": [], "triangles": [],
+            "spheres": spheres,
+            "lines": [{"type": 0, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                       "thickness": 0.3, "scale_invariant": false, "points": boundary, "color": {"r": 0.1, "g": 0.4, "b": 0.9, "a": 1.0},
+                       "colors": [], "indices": []}]
+        }]});
+        self.write("/scene", "foxglove.SceneUpdate", t, &scene)
+    }
+
+    pub fn radio(&mut self, frame: &RadioFrame, tick_s: f64) -> anyhow::Result<()> {
+        let t = swarm_core::wire::nanos(frame.tick as f64 * tick_s);
+        let mut log = Vec::with_capacity(frame.transmissions.len());
+        for tx in &frame.transmissions {
+            self.radio.messages_sent += 1;
+            let mut fates = Vec::with_capacity(tx.receptions.len());
+            for r in &tx.receptions {
+                let fate = match r.fate {
+                    Fate::Delivered(at) => {
+                        self.radio.messages_delivered += 1;
+                        if tx.key.starts_with("swarm/beacon/")
+                            && let Some(i) = self.buoys.iter().position(|b| b.node == r.receiver)
+                        {
+                            self.beacon_senders[i].insert(tx.sender.clone());
+                        }
+                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at)})
+                    }
+                    other => {
+                        self.radio.messages_dropped += 1;
+                        let why = match other {
+                            Fate::OutOfRange => {
+                                self.radio.dropped_out_of_range += 1;
+                                "out_of_range"
+                            }
+                            Fate::Lost => {
+                                self.radio.dropped_lost += 1;
+                                "lost"
+                            }
+                            _ => {
+                                self.radio.dropped_receiver_down += 1;
+                                "receiver_down"
+                            }
+                        };
+                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": why})
+                    }
+                };
+                fates.push(fate);
+            }
+            log.push(json!({"from": tx.sender, "key": tx.key, "bytes": tx.bytes, "receptions": fates}));
+        }
+        if !log.is_empty() {
+            self.write("/radio/transmissions", "buoy_testbed.Transmissions", t, &json!({"tick": frame.tick, "transmissions": log}))?;
+        }
+        Ok(())
+    }
+
+    /// Closes the file (summary and footer) and returns the truth digest, hex.
+    pub fn finish(mut self) -> anyhow::Result<(String, Vec<BuoyStats>, RadioStats, Vec<(f64, f64, f64)>)> {
+        self.writer.finish()?;
+        for (stats, senders) in self.buoys.iter_mut().zip(&self.beacon_senders) {
+            stats.beacon_senders_delivered = senders.len();
+            stats.inside_area_at_end = self.target.at(secs(self.last_t_ns.saturating_sub(self.mission_start_ns))).contains(Vec2::from(stats.final_position_m));
+        }
+        let digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        Ok((digest, self.buoys, self.radio, self.metrics))
+    }
+}

@@ -1,0 +1,449 @@
+//! `orchestrator run`: one emulated experiment, end to end.
+//!
+//! It validates the scenario, writes each process's configuration, starts the radio emulator, the
+//! world and one agent process per buoy, takes part in every tick as the ground station (a radio
+//! node on shore that sends the mission) and as the recorder, watches the processes, and stops
+//! them all at the end, whatever the end is.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use agent::radio::Radio;
+use anyhow::Context;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use swarm_core::wire::{self, ActuatorFrame, Control, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
+use swarm_core::{LatLon, TargetSpec};
+use swarm_link::{EventId, Ipc, IpcSettings, LinkError, control_event, names};
+use world::hull::HullParams;
+
+use crate::launch::{Children, binary};
+use crate::metrics::equal_area_radius;
+use crate::recorder::{BuoyStats, RadioStats, Recorder};
+use crate::scenario::Loaded;
+
+pub const GROUND: &str = "gs";
+
+/// The iceoryx2 file prefix of every run.
+pub const IPC_PREFIX: &str = "iox2_bst_";
+
+/// Command-line overrides of the scenario.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    pub seed: Option<u64>,
+    pub until_s: Option<f64>,
+    pub realtime: Option<f64>,
+    pub progress: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub outcome: String,
+    pub seed: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+    pub ticks: u64,
+    pub agents_started: usize,
+    pub agents_failed: usize,
+    pub p_t_mean: f64,
+    pub p_c_mean: f64,
+    pub p_t_start: f64,
+    pub p_c_start: f64,
+    pub p_t_end: f64,
+    pub p_c_end: f64,
+    #[serde(flatten)]
+    pub radio: RadioStats,
+    pub truth_digest: String,
+    pub agent_pids: Vec<u32>,
+    pub buoys: Vec<BuoyStats>,
+}
+
+/// Everything the processes of a run are told.
+pub struct Plan {
+    pub run_dir: PathBuf,
+    pub runtime_dir: PathBuf,
+    pub ipc: IpcSettings,
+    pub endpoint: String,
+    pub seed: u64,
+    pub tick_s: f64,
+    pub duration_s: f64,
+    pub mission: Mission,
+    pub rebroadcast_s: f64,
+    pub buoys: Vec<world::BuoySetup>,
+    pub world: world::WorldConfig,
+    pub radio: radio_emu::RadioConfig,
+    pub agents: Vec<(PathBuf, PathBuf)>,
+}
+
+/// A unique, short directory for the run's sockets and iceoryx2 files (a unix socket path must
+/// stay under 108 bytes, whatever `--out` is).
+fn runtime_dir() -> anyhow::Result<PathBuf> {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
+    let dir = std::env::temp_dir().join(format!("bst-{}-{nanos:x}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    Ok(dir)
+}
+
+pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
+    let s = &scenario.scenario;
+    let run = scenario.run_section()?;
+    let seed = opts.seed.unwrap_or(run.seed);
+    let tick_s = 1.0 / run.tick_hz;
+    let duration_s = opts.until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
+    let target: TargetSpec = scenario.target(None)?;
+    let origin = LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg };
+    let n = scenario.fleet_size();
+    let runtime_dir = runtime_dir()?;
+    let run_dir = opts.out.clone();
+    std::fs::create_dir_all(run_dir.join("config")).with_context(|| format!("cannot create {}", run_dir.display()))?;
+    std::fs::create_dir_all(run_dir.join("logs"))?;
+    let ipc = IpcSettings {
+        prefix: IPC_PREFIX.into(),
+        run_id: runtime_dir.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run").to_owned(),
+        root_dir: runtime_dir.join("iceoryx2"),
+        max_nodes: n + 1,
+    };
+    let endpoint = format!("unixsock-stream/{}", runtime_dir.join("radio.sock").display());
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6865_6164);
+    let mut buoys = Vec::with_capacity(n);
+    let mut speeds = Vec::with_capacity(n);
+    for entry in &s.fleet {
+        let positions: Vec<[f64; 2]> = match (&entry.positions_m, entry.launch_m) {
+            (Some(p), _) => p.clone(),
+            (None, Some(launch)) => grid(launch, entry.count, entry.spacing_m),
+            (None, None) => unreachable!("validated"),
+        };
+        let hull = HullParams::of(entry.class);
+        let v_full = hull.terminal_speed_mps(hull.min_full_force_n());
+        for p in positions {
+            let id = buoys.len() as u32;
+            let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);
+            buoys.push(world::BuoySetup { id, node: format!("b{id}"), class: entry.class, hull, start_m: p, start_heading_rad: heading });
+            speeds.push(entry.max_speed_mps.unwrap_or(v_full));
+        }
+    }
+    let mission = Mission {
+        seq: 1,
+        origin,
+        target,
+        swarm_size: n as u32,
+        speed_rule: s.control.speed_rule,
+        start_ns: wire::nanos(s.mission.start_s),
+        active: true,
+    };
+    let world = world::WorldConfig {
+        ipc: ipc.clone(),
+        seed,
+        tick_s,
+        duration_s,
+        realtime_factor: opts.realtime,
+        grace_s: run.grace_s,
+        substeps: 10,
+        origin,
+        buoys: buoys.clone(),
+        stations: vec![GROUND.into()],
+        gps: world::sensors::GpsConfig { rate_hz: s.world.gps.rate_hz, noise_m: s.world.gps.noise_m },
+        compass: world::sensors::CompassConfig { noise_rad: s.world.compass.noise_deg.to_radians() },
+        startup_s: 60.0,
+    };
+    let radio = radio_emu::RadioConfig {
+        ipc: ipc.clone(),
+        seed,
+        tick_s,
+        endpoint: endpoint.clone(),
+        link: radio_emu::link::LinkConfig { range_m: s.radio.range_m, loss: s.radio.loss, latency_s: s.radio.latency_s },
+        buoys: buoys.iter().map(|b| b.node.clone()).collect(),
+        stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
+        wait_s: 30.0,
+        startup_s: 60.0,
+    };
+    let config_dir = run_dir.join("config");
+    std::fs::write(config_dir.join("world.toml"), toml::to_string(&world)?)?;
+    std::fs::write(config_dir.join("radio.toml"), toml::to_string(&radio)?)?;
+    let mut agents = Vec::with_capacity(n);
+    for (b, v0) in buoys.iter().zip(&speeds) {
+        let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
+        std::fs::write(&zenoh_path, swarm_link::zenoh_config::emulated_node(&endpoint, &b.node))?;
+        let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
+        std::fs::write(&agent_path, agent_config(b, *v0, &zenoh_path, &ipc, scenario))?;
+        agents.push((agent_path, zenoh_path));
+    }
+    Ok(Plan {
+        run_dir,
+        runtime_dir,
+        ipc,
+        endpoint,
+        seed,
+        tick_s,
+        duration_s,
+        mission,
+        rebroadcast_s: s.mission.rebroadcast_s,
+        buoys,
+        world,
+        radio,
+        agents,
+    })
+}
+
+/// `count` positions on a square grid centred on `launch`.
+fn grid(launch: [f64; 2], count: usize, spacing_m: f64) -> Vec<[f64; 2]> {
+    let side = (count as f64).sqrt().ceil() as usize;
+    let offset = (side as f64 - 1.0) / 2.0;
+    (0..count)
+        .map(|k| {
+            let (row, col) = (k / side, k % side);
+            [launch[0] + (col as f64 - offset) * spacing_m, launch[1] + (row as f64 - offset) * spacing_m]
+        })
+        .collect()
+}
+
+/// The buoy's own configuration file, as a field crew would write it for this buoy.
+fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, scenario: &Loaded) -> String {
+    let a = &scenario.scenario.agent;
+    let h = &b.hull;
+    let file = zenoh.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+    format!(
+        "# Buoy {id}, class {class}: generated by the orchestrator for this run.\n\
+         id = {id}\nclass = \"{class}\"\nmax_speed_mps = {v0:?}\ncontrol_hz = {control:?}\nbeacon_hz = {beacon:?}\n\
+         neighbour_expiry_s = {expiry:?}\nzenoh_config = \"{file}\"\n\n\
+         [hull]\nmax_thrust_n = {thrust:?}\ndrag_linear_n_s_per_m = {lin:?}\ndrag_quadratic_n_s2_per_m2 = {quad:?}\nthrust_curve_exponent = {exp:?}\n\n\
+         [hardware]\nbackend = \"iceoryx2\"\nnode = \"{node}\"\n\n[hardware.ipc]\n{ipc}",
+        id = b.id,
+        class = b.class.name(),
+        control = a.control_hz,
+        beacon = a.beacon_hz,
+        expiry = a.neighbour_expiry_s,
+        thrust = h.max_thrust_n,
+        lin = h.drag_linear_n_s_per_m,
+        quad = h.drag_quadratic_n_s2_per_m2,
+        exp = h.thrust_curve_exponent,
+        node = b.node,
+        ipc = toml::to_string(ipc).unwrap_or_default(),
+    )
+}
+
+/// Shared between the supervising main thread and the ground station's thread.
+struct Shared {
+    stop: AtomicBool,
+    sim_ns: AtomicU64,
+}
+
+struct GroundResult {
+    recorder: Recorder,
+}
+
+/// The ground station and recorder: a radio node that sends the mission, and the subscriber of
+/// the world's and the radio emulator's frames. Runs until told to stop, then drains what is left.
+fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared) -> anyhow::Result<GroundResult> {
+    let ipc = Ipc::new(&plan.ipc, "ground")?;
+    let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
+    let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND), "ground station", "swarm/**")?;
+    let sensors = ipc.subscriber(&names::sensors(GROUND))?;
+    let actuators = ipc.publisher(&names::actuators(GROUND))?;
+    let wake = ipc.listener(&names::wake(GROUND))?;
+    let world = ipc.notifier(names::WORLD_WAKE)?;
+    let index = EventId::new(plan.index);
+    let say_ready = || -> anyhow::Result<()> {
+        actuators.send(&ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: 0, telemetry: Telemetry::default() })?;
+        Ok(world.notify_id(index)?)
+    };
+    say_ready()?;
+    let mut started = false;
+    let mut next_mission_ns = 0;
+    let drain = |recorder: &mut Recorder| -> anyhow::Result<()> {
+        while let Some(f) = world_frames.try_recv::<WorldFrame>()? {
+            recorder.world(&f)?;
+        }
+        while let Some(f) = radio_frames.try_recv::<RadioFrame>()? {
+            if f.tick != READY_TICK {
+                recorder.radio(&f, plan.tick_s)?;
+            }
+        }
+        Ok(())
+    };
+    while !shared.stop.load(Ordering::Relaxed) {
+        match wake.wait(&ipc, Duration::from_millis(100)) {
+            // Until the first tick, keep saying ready: the world may not have been listening.
+            Ok(ids) if ids.is_empty() && !started => say_ready()?,
+            Ok(_) => {}
+            Err(LinkError::Terminated) => break,
+            Err(e) => return Err(e.into()),
+        }
+        drain(&mut recorder)?;
+        while let Some(frame) = sensors.try_recv::<SensorFrame>()? {
+            started = true;
+            radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
+            if frame.t_ns >= next_mission_ns {
+                radio.send("swarm/mission", wire::encode(&plan.mission))?;
+                next_mission_ns = frame.t_ns + wire::nanos(plan.rebroadcast_s);
+            }
+            actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.sent(), telemetry: Telemetry::default() })?;
+            world.notify_id(index)?;
+            shared.sim_ns.store(frame.t_ns, Ordering::Relaxed);
+        }
+    }
+    drain(&mut recorder)?;
+    Ok(GroundResult { recorder })
+}
+
+struct PlanForGround {
+    ipc: IpcSettings,
+    endpoint: String,
+    tick_s: f64,
+    mission: Mission,
+    rebroadcast_s: f64,
+    index: usize,
+}
+
+/// Runs the scenario; the summary says how it ended. An error means the run could not be done.
+pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
+    let plan = plan(scenario, opts)?;
+    let result = execute(scenario, opts, &plan);
+    // Whatever happened, nothing of the run's own files outlives it.
+    std::fs::remove_dir_all(&plan.runtime_dir).ok();
+    result
+}
+
+fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Summary> {
+    let wall_start = Instant::now();
+    let s = &scenario.scenario;
+    let n = plan.buoys.len();
+    let sensing_radius_m = s.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(plan.mission.target.surface_m2(), n));
+    let stats: Vec<BuoyStats> = plan
+        .buoys
+        .iter()
+        .map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() })
+        .collect();
+    let recorder = Recorder::create(
+        &plan.run_dir.join("run.mcap"),
+        &scenario.text,
+        plan.mission.target.clone(),
+        plan.mission.start_ns,
+        scenario.run_section()?.metrics_hz,
+        sensing_radius_m,
+        stats,
+    )?;
+    let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
+    let control = ipc.publisher(names::CONTROL)?;
+    let world_wake = ipc.notifier(names::WORLD_WAKE)?;
+
+    let mut children = Children::default();
+    let logs = plan.run_dir.join("logs");
+    let config_dir = plan.run_dir.join("config");
+    let radio_idx = children.spawn("radio-emu", &binary("radio-emu")?, &[config_dir.join("radio.toml").as_os_str()], &logs.join("radio-emu.log"))?;
+    let world_idx = children.spawn("world", &binary("world")?, &[config_dir.join("world.toml").as_os_str()], &logs.join("world.log"))?;
+    let agent_bin = binary("agent")?;
+    let mut agent_idx = Vec::with_capacity(n);
+    for (b, (cfg, _)) in plan.buoys.iter().zip(&plan.agents) {
+        agent_idx.push(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?);
+    }
+    let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
+
+    let shared = Arc::new(Shared { stop: AtomicBool::new(false), sim_ns: AtomicU64::new(0) });
+    let ground_plan = PlanForGround {
+        ipc: plan.ipc.clone(),
+        endpoint: plan.endpoint.clone(),
+        tick_s: plan.tick_s,
+        mission: plan.mission.clone(),
+        rebroadcast_s: plan.rebroadcast_s,
+        index: n,
+    };
+    let ground = {
+        let shared = shared.clone();
+        std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, recorder, &shared))?
+    };
+
+    let bar = opts.progress.then(|| {
+        let bar = indicatif::ProgressBar::new((plan.duration_s * 10.0).round() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("[{bar:40}] sim {msg}").expect("valid template").progress_chars("=> "),
+        );
+        bar
+    });
+    let outcome;
+    loop {
+        if ipc.terminated() {
+            outcome = "interrupted".to_owned();
+            break;
+        }
+        for i in children.reap() {
+            if let Some(k) = agent_idx.iter().position(|a| *a == i) {
+                let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
+                control.send(&Control::NodeDied { id: k as u32, reason })?;
+                world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
+                ipc.cleanup_dead_nodes();
+            }
+        }
+        if let Some(status) = children.procs[world_idx].exit {
+            outcome = if status.success() { "completed".to_owned() } else { format!("world failed: {status}") };
+            break;
+        }
+        if let Some(status) = children.procs[radio_idx].exit {
+            outcome = format!("radio emulator failed: {status}");
+            break;
+        }
+        if ground.is_finished() {
+            outcome = "ground station stopped".to_owned();
+            break;
+        }
+        if let Some(bar) = &bar {
+            let t = wire::secs(shared.sim_ns.load(Ordering::Relaxed));
+            let wall = wall_start.elapsed().as_secs_f64();
+            bar.set_position((t * 10.0).round() as u64);
+            bar.set_message(format!("{t:.1} / {:.0} s, {:.1}x real time", plan.duration_s, t / wall.max(1e-9)));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    children.stop_all(Duration::from_secs(5));
+    shared.stop.store(true, Ordering::Relaxed);
+    let ground = ground.join().map_err(|_| anyhow::anyhow!("the ground station's thread panicked"))?;
+    let wall_time_s = wall_start.elapsed().as_secs_f64();
+    ipc.cleanup_dead_nodes();
+    drop(control);
+    drop(world_wake);
+    drop(ipc);
+
+    let GroundResult { recorder } = ground.with_context(|| "ground station")?;
+    let ticks = recorder.ticks;
+    let sim_time_s = wire::secs(recorder.last_t_ns);
+    let (truth_digest, buoys, radio, metrics) = recorder.finish()?;
+    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= wire::secs(plan.mission.start_ns)).collect();
+    let mean = |get: fn(&(f64, f64, f64)) -> f64| {
+        if after_start.is_empty() { f64::NAN } else { after_start.iter().map(|m| get(m)).sum::<f64>() / after_start.len() as f64 }
+    };
+    let first = metrics.first().copied().unwrap_or((0.0, f64::NAN, f64::NAN));
+    let last = metrics.last().copied().unwrap_or((0.0, f64::NAN, f64::NAN));
+    let summary = Summary {
+        scenario: scenario.path.display().to_string(),
+        outcome,
+        seed: plan.seed,
+        sim_time_s,
+        wall_time_s,
+        real_time_factor: sim_time_s / wall_time_s,
+        ticks,
+        agents_started: n,
+        agents_failed: buoys.iter().filter(|b| b.failed).count(),
+        p_t_mean: mean(|m| m.1),
+        p_c_mean: mean(|m| m.2),
+        p_t_start: first.1,
+        p_c_start: first.2,
+        p_t_end: last.1,
+        p_c_end: last.2,
+        radio,
+        truth_digest,
+        agent_pids,
+        buoys,
+    };
+    std::fs::write(plan.run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
+    Ok(summary)
+}

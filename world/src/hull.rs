@@ -1,0 +1,226 @@
+//! Planar hull dynamics of one buoy (surge, sway, yaw), in the style of Fossen's
+//! maneuvering models, for an axisymmetric hull.
+//!
+//! Both designs are round (v1 a sphere, v2 a cylinder), so the surge and sway coefficients are
+//! equal. The rigid-body and added-mass Coriolis terms then cancel in the translational equations,
+//! which can be integrated in the earth frame:
+//!
+//! ```text
+//! (m + m_a) dv/dt = R(psi) tau_body - (d_lin + d_quad |v - v_c|) (v - v_c)
+//! (I_z + I_a) dr/dt = L sum(f_i) - (n_lin + n_quad |r|) r
+//! ```
+//!
+//! `v_c` is the water's velocity (current). The three thrusters push tangentially at body angles
+//! 0, 120 and 240 degrees, at arm `L`; each gives `f_i = T_max sign(c_i) |c_i|^k`. Coefficients
+//! and their sources are in `docs/world-models.md`.
+
+use serde::{Deserialize, Serialize};
+use swarm_core::Vec2;
+use swarm_core::wire::{BuoyClass, TruthState};
+
+/// Body angles of the thrusters' push directions (the agent's allocation assumes the same).
+pub const THRUSTER_ANGLES_RAD: [f64; 3] = [0.0, 2.0 * std::f64::consts::PI / 3.0, 4.0 * std::f64::consts::PI / 3.0];
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HullParams {
+    pub mass_kg: f64,
+    pub added_mass_kg: f64,
+    pub yaw_inertia_kg_m2: f64,
+    pub added_yaw_inertia_kg_m2: f64,
+    pub drag_linear_n_s_per_m: f64,
+    pub drag_quadratic_n_s2_per_m2: f64,
+    pub yaw_drag_linear_n_m_s: f64,
+    pub yaw_drag_quadratic_n_m_s2: f64,
+    /// Thrust of one thruster at command 1 (the nominal, software-limited level), N.
+    pub max_thrust_n: f64,
+    /// Thrust curve `T_max sign(c) |c|^k`.
+    pub thrust_curve_exponent: f64,
+    /// Thruster arm about the yaw axis, m.
+    pub thruster_arm_m: f64,
+}
+
+impl HullParams {
+    /// The paper's two designs; see `docs/world-models.md` for every number.
+    pub fn of(class: BuoyClass) -> Self {
+        match class {
+            BuoyClass::V1 => HullParams {
+                mass_kg: 7.4,
+                added_mass_kg: 3.7,
+                yaw_inertia_kg_m2: 0.091,
+                added_yaw_inertia_kg_m2: 0.0,
+                drag_linear_n_s_per_m: 1.0,
+                drag_quadratic_n_s2_per_m2: 15.6,
+                yaw_drag_linear_n_m_s: 0.05,
+                yaw_drag_quadratic_n_m_s2: 0.02,
+                max_thrust_n: 2.93,
+                thrust_curve_exponent: 1.0,
+                thruster_arm_m: 0.22,
+            },
+            BuoyClass::V2 => HullParams {
+                mass_kg: 3.2,
+                added_mass_kg: 3.2,
+                yaw_inertia_kg_m2: 0.027,
+                added_yaw_inertia_kg_m2: 0.0,
+                drag_linear_n_s_per_m: 0.5,
+                drag_quadratic_n_s2_per_m2: 6.3,
+                yaw_drag_linear_n_m_s: 0.03,
+                yaw_drag_quadratic_n_m_s2: 0.01,
+                max_thrust_n: 3.70,
+                thrust_curve_exponent: 1.0,
+                thruster_arm_m: 0.10,
+            },
+        }
+    }
+
+    pub fn thrust_n(&self, command: f64) -> f64 {
+        let c = command.clamp(-1.0, 1.0);
+        self.max_thrust_n * c.abs().powf(self.thrust_curve_exponent) * c.signum()
+    }
+
+    /// Steady speed under a constant force `force_n` in still water: the positive root of
+    /// `d_quad v^2 + d_lin v = F`.
+    pub fn terminal_speed_mps(&self, force_n: f64) -> f64 {
+        let (a, b) = (self.drag_quadratic_n_s2_per_m2, self.drag_linear_n_s_per_m);
+        if a == 0.0 {
+            return force_n / b;
+        }
+        (-b + (b * b + 4.0 * a * force_n).sqrt()) / (2.0 * a)
+    }
+
+    /// The weakest direction's full-command force: pushing along a thruster's own axis, where
+    /// the other two help at half strength (`1.5 T_max`).
+    pub fn min_full_force_n(&self) -> f64 {
+        1.5 * self.max_thrust_n
+    }
+}
+
+/// The state of one hull.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hull {
+    pub params: HullParams,
+    pub position: Vec2,
+    pub velocity: Vec2,
+    pub heading_rad: f64,
+    pub yaw_rate_rad_s: f64,
+}
+
+/// External forces on a hull during a step, earth frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Environment {
+    /// Water velocity at the hull, m/s.
+    pub current_mps: Vec2,
+    /// Any other force (wind, waves), N.
+    pub force_n: Vec2,
+}
+
+impl Hull {
+    pub fn new(params: HullParams, position: Vec2, heading_rad: f64) -> Self {
+        Self { params, position, velocity: Vec2::zeros(), heading_rad, yaw_rate_rad_s: 0.0 }
+    }
+
+    /// Body-frame force and yaw moment of three thruster commands.
+    pub fn thruster_wrench(&self, commands: [f64; 3]) -> (Vec2, f64) {
+        let mut force = Vec2::zeros();
+        let mut sum = 0.0;
+        for (c, a) in commands.iter().zip(THRUSTER_ANGLES_RAD) {
+            let f = self.params.thrust_n(*c);
+            force += f * Vec2::new(a.cos(), a.sin());
+            sum += f;
+        }
+        (force, self.params.thruster_arm_m * sum)
+    }
+
+    /// Advances by `dt_s` in `substeps` semi-implicit Euler steps.
+    pub fn step(&mut self, commands: [f64; 3], env: &Environment, dt_s: f64, substeps: u32) {
+        let p = self.params;
+        let (body_force, moment) = self.thruster_wrench(commands);
+        let h = dt_s / substeps as f64;
+        let mass = p.mass_kg + p.added_mass_kg;
+        let inertia = p.yaw_inertia_kg_m2 + p.added_yaw_inertia_kg_m2;
+        for _ in 0..substeps {
+            let (s, c) = self.heading_rad.sin_cos();
+            let thrust = Vec2::new(c * body_force.x - s * body_force.y, s * body_force.x + c * body_force.y);
+            let relative = self.velocity - env.current_mps;
+            let drag = -(p.drag_linear_n_s_per_m + p.drag_quadratic_n_s2_per_m2 * relative.norm()) * relative;
+            self.velocity += h / mass * (thrust + drag + env.force_n);
+            let r = self.yaw_rate_rad_s;
+            let yaw_drag = -(p.yaw_drag_linear_n_m_s + p.yaw_drag_quadratic_n_m_s2 * r.abs()) * r;
+            self.yaw_rate_rad_s += h / inertia * (moment + yaw_drag);
+            self.position += h * self.velocity;
+            self.heading_rad = (self.heading_rad + h * self.yaw_rate_rad_s).rem_euclid(std::f64::consts::TAU);
+        }
+    }
+
+    pub fn truth(&self) -> TruthState {
+        TruthState {
+            position_m: [self.position.x, self.position.y],
+            velocity_mps: [self.velocity.x, self.velocity.y],
+            heading_rad: self.heading_rad,
+            yaw_rate_rad_s: self.yaw_rate_rad_s,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Commands that push along body x with all three thrusters: (1, -1/2, -1/2).
+    const ALONG_X: [f64; 3] = [1.0, -0.5, -0.5];
+
+    fn run_to_steady(class: BuoyClass, commands: [f64; 3]) -> Hull {
+        let mut hull = Hull::new(HullParams::of(class), Vec2::zeros(), 0.0);
+        for _ in 0..600 {
+            hull.step(commands, &Environment::default(), 0.1, 10);
+        }
+        hull
+    }
+
+    #[test]
+    fn terminal_speed_matches_the_closed_form() {
+        for class in [BuoyClass::V1, BuoyClass::V2] {
+            let hull = run_to_steady(class, ALONG_X);
+            let expected = hull.params.terminal_speed_mps(hull.params.min_full_force_n());
+            assert!((hull.velocity.norm() - expected).abs() < 1e-6, "{class:?}: {} vs {expected}", hull.velocity.norm());
+            assert!(hull.velocity.y.abs() < 1e-9 && hull.yaw_rate_rad_s.abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn v2_is_about_80_percent_faster_at_the_same_command() {
+        let v1 = run_to_steady(BuoyClass::V1, ALONG_X).velocity.norm();
+        let v2 = run_to_steady(BuoyClass::V2, ALONG_X).velocity.norm();
+        assert!((v1 - 0.5).abs() < 0.01, "v1 nominal speed {v1}");
+        let ratio = v2 / v1;
+        assert!((1.7..=1.9).contains(&ratio), "v2/v1 = {ratio}");
+    }
+
+    #[test]
+    fn heading_turns_the_thrust() {
+        let mut hull = Hull::new(HullParams::of(BuoyClass::V1), Vec2::zeros(), std::f64::consts::FRAC_PI_2);
+        for _ in 0..100 {
+            hull.step(ALONG_X, &Environment::default(), 0.1, 10);
+        }
+        assert!(hull.velocity.y > 0.4 && hull.velocity.x.abs() < 1e-9, "{:?}", hull.velocity);
+    }
+
+    #[test]
+    fn equal_commands_spin_without_moving() {
+        let mut hull = Hull::new(HullParams::of(BuoyClass::V2), Vec2::zeros(), 0.0);
+        for _ in 0..50 {
+            hull.step([0.3; 3], &Environment::default(), 0.1, 10);
+        }
+        assert!(hull.velocity.norm() < 1e-12 && hull.yaw_rate_rad_s > 0.1);
+    }
+
+    #[test]
+    fn current_carries_an_idle_hull() {
+        let mut hull = Hull::new(HullParams::of(BuoyClass::V1), Vec2::zeros(), 0.0);
+        let env = Environment { current_mps: Vec2::new(0.2, 0.0), force_n: Vec2::zeros() };
+        for _ in 0..600 {
+            hull.step([0.0; 3], &env, 0.1, 10);
+        }
+        assert!((hull.velocity - Vec2::new(0.2, 0.0)).norm() < 1e-6);
+    }
+}
