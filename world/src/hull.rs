@@ -218,7 +218,8 @@ mod tests {
     fn current_carries_an_idle_hull() {
         let mut hull = Hull::new(HullParams::of(BuoyClass::V1), Vec2::zeros(), 0.0);
         let env = Environment { current_mps: Vec2::new(0.2, 0.0), force_n: Vec2::zeros() };
-        for _ in 0..600 {
+        // Near the water's speed only the linear drag acts: time constant m / d_lin = 11 s.
+        for _ in 0..3000 {
             hull.step([0.0; 3], &env, 0.1, 10);
         }
         assert!((hull.velocity - Vec2::new(0.2, 0.0)).norm() < 1e-6);
