@@ -1,0 +1,220 @@
+//! Harness for the end-to-end tests: runs the real `orchestrator` binary (which starts the real
+//! `world`, `radio-emu` and `agent` binaries) on a scenario in a fresh directory, with a watchdog
+//! that kills it if it hangs, and reads back what it wrote.
+//!
+//! Every process a test starts is stopped when the test ends, pass or fail: [`Orchestrator`]
+//! kills its process on drop, and the orchestrator's children die with it (they get SIGTERM on
+//! their parent's death).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+/// The directory of the workspace's binaries, built in the same profile as this test.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>
+    exe.parent().and_then(Path::parent).expect("target directory").to_owned()
+}
+
+pub fn binary(name: &str) -> PathBuf {
+    let path = bin_dir().join(name);
+    assert!(path.exists(), "{} is missing: run the tests with `cargo nextest run --release --workspace`", path.display());
+    path
+}
+
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_owned()
+}
+
+pub fn scenario(name: &str) -> PathBuf {
+    repo_root().join("scenarios").join(name)
+}
+
+/// A fresh, empty directory for one test, removed when the test passes.
+pub struct TestDir {
+    pub path: PathBuf,
+}
+
+impl TestDir {
+    pub fn new(name: &str) -> Self {
+        let path = std::env::temp_dir().join(format!("bst-e2e-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir_all(&path).expect("create test directory");
+        Self { path }
+    }
+
+    /// Writes a scenario derived from `base` with `edits` (text replacements) applied.
+    pub fn scenario_from(&self, base: &str, edits: &[(&str, &str)]) -> PathBuf {
+        let mut text = std::fs::read_to_string(scenario(base)).expect("read scenario");
+        for (from, to) in edits {
+            assert!(text.contains(from), "scenario {base} has no {from:?} to replace");
+            text = text.replace(from, to);
+        }
+        let path = self.path.join(base);
+        std::fs::write(&path, text).expect("write scenario");
+        path
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
+    }
+}
+
+/// A running orchestrator.
+pub struct Orchestrator {
+    child: Child,
+    pub out: PathBuf,
+}
+
+impl Orchestrator {
+    pub fn start(scenario: &Path, out: &Path, extra: &[&str]) -> Self {
+        let child = Command::new(binary("orchestrator"))
+            .arg("run")
+            .arg(scenario)
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(out.with_extension("stdout")).expect("stdout file"))
+            .stderr(std::fs::File::create(out.with_extension("stderr")).expect("stderr file"))
+            .spawn()
+            .expect("start the orchestrator");
+        Self { child, out: out.to_owned() }
+    }
+
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    pub fn signal(&self, signal: Signal) {
+        let _ = kill(Pid::from_raw(self.pid()), signal);
+    }
+
+    /// Waits for the orchestrator to exit; kills it and panics after `watchdog`.
+    pub fn wait(&mut self, watchdog: Duration) -> ExitStatus {
+        let deadline = Instant::now() + watchdog;
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait for the orchestrator") {
+                return status;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("the orchestrator hung for {watchdog:?}; output in {}", self.out.display());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The testbed processes it has started, as (pid, name), from /proc.
+    pub fn children(&self) -> Vec<(i32, String)> {
+        descendants_of(self.pid())
+    }
+}
+
+impl Drop for Orchestrator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Runs a scenario to its end and returns its summary.
+pub fn run(scenario: &Path, out: &Path, extra: &[&str]) -> anyhow::Result<serde_json::Value> {
+    let mut o = Orchestrator::start(scenario, out, extra);
+    let status = o.wait(Duration::from_secs(600));
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    anyhow::ensure!(status.success(), "orchestrator failed ({status}):\n{stderr}");
+    summary(out)
+}
+
+pub fn summary(out: &Path) -> anyhow::Result<serde_json::Value> {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("no {}", path.display()))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// (pid, ppid, comm) of every process.
+fn processes() -> Vec<(i32, i32, String)> {
+    let mut out = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else { return out };
+    for entry in dir.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else { continue };
+        // pid (comm) state ppid ...
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else { continue };
+        let comm = stat[open + 1..close].to_owned();
+        let ppid = stat[close + 2..].split_whitespace().nth(1).and_then(|p| p.parse().ok()).unwrap_or(0);
+        out.push((pid, ppid, comm));
+    }
+    out
+}
+
+pub fn descendants_of(root: i32) -> Vec<(i32, String)> {
+    let all = processes();
+    let mut found = Vec::new();
+    let mut frontier = vec![root];
+    while let Some(p) = frontier.pop() {
+        for (pid, ppid, comm) in &all {
+            if *ppid == p {
+                found.push((*pid, comm.clone()));
+                frontier.push(*pid);
+            }
+        }
+    }
+    found
+}
+
+pub fn alive(pid: i32) -> bool {
+    // A zombie has exited; only its entry is left for its (new) parent to reap.
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => stat.rfind(')').and_then(|c| stat[c + 2..].chars().next()).is_some_and(|state| state != 'Z'),
+        Err(_) => false,
+    }
+}
+
+/// iceoryx2 files in /dev/shm other than its persistent per-prefix node counter.
+pub fn stale_shm() -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("iox2_bst_") && !n.ends_with(".global_mgmt"))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Waits until `path` contains `needle` (for synchronising with a running test's logs); panics
+/// after `watchdog`.
+pub fn wait_for_text(path: &Path, needle: &str, watchdog: Duration) {
+    let deadline = Instant::now() + watchdog;
+    while Instant::now() < deadline {
+        if std::fs::read_to_string(path).is_ok_and(|t| t.contains(needle)) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("{} never said {needle:?}", path.display());
+}
+
+/// Messages in an MCAP file, reading as far as it is intact (an interrupted run's file has no
+/// footer), per topic.
+pub fn mcap_messages(path: &Path) -> anyhow::Result<std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>> {
+    let bytes = std::fs::read(path)?;
+    let mut out: std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>> = Default::default();
+    let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?;
+    for message in stream {
+        let Ok(m) = message else { break };
+        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.into_owned()));
+    }
+    Ok(out)
+}
