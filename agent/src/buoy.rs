@@ -85,6 +85,12 @@ impl Estimator {
     }
 }
 
+/// When in its beacon period buoy `id` sends: the swarm's beacons are spread over the period
+/// (golden-ratio phases) instead of all going out at once.
+pub fn beacon_phase_s(id: u32, period_s: f64) -> f64 {
+    (id as f64 * 0.618_033_988_75).fract() * period_s
+}
+
 pub struct Buoy {
     params: BuoyParams,
     estimator: Estimator,
@@ -101,8 +107,7 @@ pub struct Buoy {
 
 impl Buoy {
     pub fn new(params: BuoyParams) -> Self {
-        // Spread the swarm's beacons over the period instead of all at once (golden-ratio phases).
-        let phase = (params.id as f64 * 0.618_033_988_75).fract() * params.beacon_period_s;
+        let phase = beacon_phase_s(params.id, params.beacon_period_s);
         Self {
             params,
             estimator: Estimator::default(),

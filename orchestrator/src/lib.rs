@@ -8,6 +8,7 @@ pub mod ideal;
 pub mod launch;
 pub mod metrics;
 pub mod recorder;
+pub mod replay;
 pub mod response;
 pub mod run;
 pub mod scenario;

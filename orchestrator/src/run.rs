@@ -15,7 +15,7 @@ use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use swarm_core::wire::{self, ActuatorFrame, Control, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
-use swarm_core::{LatLon, TargetSpec};
+use swarm_core::LatLon;
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, control_event, names};
 use world::hull::HullParams;
 
@@ -95,7 +95,6 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let seed = opts.seed.unwrap_or(run.seed);
     let tick_s = 1.0 / run.tick_hz;
     let duration_s = opts.until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
-    let target: TargetSpec = scenario.target(None)?;
     let origin = LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg };
     let n = scenario.fleet_size();
     let runtime_dir = runtime_dir()?;
@@ -110,33 +109,8 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     };
     let endpoint = format!("unixsock-stream/{}", runtime_dir.join("radio.sock").display());
 
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6865_6164);
-    let mut buoys = Vec::with_capacity(n);
-    let mut speeds = Vec::with_capacity(n);
-    for entry in &s.fleet {
-        let positions: Vec<[f64; 2]> = match (&entry.positions_m, entry.launch_m) {
-            (Some(p), _) => p.clone(),
-            (None, Some(launch)) => grid(launch, entry.count, entry.spacing_m),
-            (None, None) => unreachable!("validated"),
-        };
-        let hull = HullParams::of(entry.class);
-        let v_full = hull.terminal_speed_mps(hull.min_full_force_n());
-        for p in positions {
-            let id = buoys.len() as u32;
-            let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);
-            buoys.push(world::BuoySetup { id, node: format!("b{id}"), class: entry.class, hull, start_m: p, start_heading_rad: heading });
-            speeds.push(entry.max_speed_mps.unwrap_or(v_full));
-        }
-    }
-    let mission = Mission {
-        seq: 1,
-        origin,
-        target,
-        swarm_size: n as u32,
-        speed_rule: s.control.speed_rule,
-        start_ns: wire::nanos(s.mission.start_s),
-        active: true,
-    };
+    let (buoys, speeds) = fleet(scenario, seed);
+    let mission = mission(scenario)?;
     let world = world::WorldConfig {
         ipc: ipc.clone(),
         seed,
@@ -188,6 +162,44 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         world,
         radio,
         agents,
+    })
+}
+
+/// Every buoy of the fleet, with its start and its `v0_i`: ids in the order of the `[[fleet]]`
+/// entries; headings not given are drawn from `seed`.
+pub fn fleet(scenario: &Loaded, seed: u64) -> (Vec<world::BuoySetup>, Vec<f64>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6865_6164);
+    let mut buoys = Vec::new();
+    let mut speeds = Vec::new();
+    for entry in &scenario.scenario.fleet {
+        let positions: Vec<[f64; 2]> = match (&entry.positions_m, entry.launch_m) {
+            (Some(p), _) => p.clone(),
+            (None, Some(launch)) => grid(launch, entry.count, entry.spacing_m),
+            (None, None) => unreachable!("validated"),
+        };
+        let hull = HullParams::of(entry.class);
+        let v_full = hull.terminal_speed_mps(hull.min_full_force_n());
+        for p in positions {
+            let id = buoys.len() as u32;
+            let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);
+            buoys.push(world::BuoySetup { id, node: format!("b{id}"), class: entry.class, hull, start_m: p, start_heading_rad: heading });
+            speeds.push(entry.max_speed_mps.unwrap_or(v_full));
+        }
+    }
+    (buoys, speeds)
+}
+
+/// The ground station's mission.
+pub fn mission(scenario: &Loaded) -> anyhow::Result<Mission> {
+    let s = &scenario.scenario;
+    Ok(Mission {
+        seq: 1,
+        origin: LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg },
+        target: scenario.target(None)?,
+        swarm_size: scenario.fleet_size() as u32,
+        speed_rule: s.control.speed_rule,
+        start_ns: wire::nanos(s.mission.start_s),
+        active: true,
     })
 }
 

@@ -1,0 +1,57 @@
+//! The emulated swarm against the ideal model: with GPS noise off, unlimited range, no loss and
+//! the minimum latency, the real agents in the emulated world follow the ideal model's
+//! trajectories (first-order kinematics, same start, same information delays) closely.
+//!
+//! What may differ is the hulls' dynamics. The agent commands the thrust that holds the desired
+//! speed in calm water, so a hull starting from rest trails the kinematic model by
+//! `L = integral of (v0 - v(t)) dt`: integrating each class's drag law gives 0.45 m for v1
+//! (to 0.5 m/s) and 0.66 m for v2 (to 0.9 m/s), and the run shows exactly 0.45 m for a v1 in
+//! transit. Neighbours lag alike, so the geometry that drives the repulsion is off by up to `2L`;
+//! the bound is `2L = 1.32 m` over the first minute (run: 1.06 m at most).
+
+use std::time::Duration;
+
+use testbed_e2e::*;
+
+#[test]
+fn emulated_run_follows_the_ideal_model() {
+    let dir = TestDir::new("differential");
+    // The paper's printed speed rule; the launch spacing (5 m) wider than the repulsion length
+    // (a_R = 2.75 m here), so that the start is not a burst of r^-6 repulsion, which amplifies
+    // any difference.
+    let path = dir.scenario_from(
+        "quickstart.toml",
+        &[
+            ("range_m = 300.0\n", ""),
+            ("speed_rule = \"constant\"", "speed_rule = \"capped\""),
+            ("launch_m = [-20.0, 0.0]\nspacing_m = 2.0", "launch_m = [-20.0, 0.0]\nspacing_m = 5.0"),
+            ("launch_m = [-20.0, 6.0]\nspacing_m = 2.0", "launch_m = [-20.0, 9.0]\nspacing_m = 5.0"),
+        ],
+    );
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start(&path, &out, &["--until", "60"]);
+    assert!(o.wait(Duration::from_secs(300)).success());
+
+    let loaded = orchestrator::scenario::load(&path).unwrap();
+    let ideal = orchestrator::replay::ideal_trajectories(&loaded, 1, Some(60.0)).unwrap();
+    let truth = mcap_messages(&out.join("run.mcap")).unwrap().remove("/truth").unwrap();
+    assert_eq!(truth.len(), ideal.len());
+
+    let tolerance_m = 2.0 * 0.66;
+    let mut worst = (0.0f64, 0usize, 0usize);
+    let mut travelled = 0.0f64;
+    for (tick, (_, json)) in truth.iter().enumerate() {
+        let frame: serde_json::Value = serde_json::from_slice(json).unwrap();
+        for (i, b) in frame["buoys"].as_array().unwrap().iter().enumerate() {
+            let (x, y) = (b["x"].as_f64().unwrap(), b["y"].as_f64().unwrap());
+            let d = ((x - ideal[tick][i].x).powi(2) + (y - ideal[tick][i].y).powi(2)).sqrt();
+            if d > worst.0 {
+                worst = (d, tick, i);
+            }
+            travelled = travelled.max((ideal[tick][i] - ideal[0][i]).norm());
+        }
+    }
+    println!("largest difference {:.3} m (buoy {} at tick {}); tolerance {tolerance_m:.3} m", worst.0, worst.2, worst.1);
+    assert!(travelled > 10.0, "the buoys barely moved ({travelled} m): the comparison would be empty");
+    assert!(worst.0 < tolerance_m, "buoy {} is {:.3} m from the ideal model at tick {}", worst.2, worst.0, worst.1);
+}
