@@ -57,6 +57,9 @@ pub struct CycleOutput {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Neighbour {
     position: LatLon,
+    /// `position` in the mission's frame, converted once when heard (or when the mission's
+    /// datum changes) rather than at every control step.
+    local: Option<Vec2>,
     sent_ns: SimNanos,
 }
 
@@ -139,6 +142,10 @@ impl Buoy {
             match msg {
                 Incoming::Mission(m) => {
                     if self.mission.as_ref().is_none_or(|cur| m.seq > cur.seq) {
+                        let frame = LocalFrame::new(m.origin);
+                        for n in self.neighbours.values_mut() {
+                            n.local = Some(frame.to_local(n.position));
+                        }
                         self.mission = Some(m);
                     }
                 }
@@ -147,7 +154,8 @@ impl Buoy {
                     self.heard.insert(b.id);
                     let newer = self.neighbours.get(&b.id).is_none_or(|n| b.t_ns >= n.sent_ns);
                     if newer {
-                        self.neighbours.insert(b.id, Neighbour { position: b.position, sent_ns: b.t_ns });
+                        let local = self.mission.as_ref().map(|m| LocalFrame::new(m.origin).to_local(b.position));
+                        self.neighbours.insert(b.id, Neighbour { position: b.position, local, sent_ns: b.t_ns });
                     }
                 }
                 Incoming::Beacon(_) => {}
@@ -210,7 +218,7 @@ impl Buoy {
         let area = mission.target.at(secs(now - mission.start_ns));
         let params = ControlParams::paper(area.surface_m2(), mission.swarm_size as usize, mission.speed_rule);
         let own = frame.to_local(fix);
-        let others = self.neighbours.values().map(|n| frame.to_local(n.position));
+        let others = self.neighbours.values().filter_map(|n| n.local);
         Some(control(&area, own, others, self.params.max_speed_mps, &params))
     }
 }

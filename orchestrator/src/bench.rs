@@ -76,3 +76,93 @@ pub fn model(sizes: &[usize]) -> ModelBench {
     });
     ModelBench { control_evals_per_s, p_t_evals_per_s, p_c_evals_per_s }
 }
+
+/// One emulated run's cost.
+#[derive(Debug, Clone, Copy)]
+pub struct RunBench {
+    pub buoys: usize,
+    pub ticks: u64,
+    /// The whole run, start-up and shut-down included.
+    pub wall_s: f64,
+    /// Of the tick loop alone.
+    pub real_time_factor: f64,
+    pub wall_per_tick_ms: f64,
+    /// Median over the agent processes of their peak resident memory, MiB.
+    pub agent_rss_mib: f64,
+}
+
+/// A scenario of `n` v1 buoys launched on a grid inside a disk, beacons at `beacon_hz`, control
+/// and ticks at 10 Hz, the radio on with unlimited range.
+pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64) -> String {
+    let radius = 3.0 * (n as f64).sqrt();
+    format!(
+        "[scenario]\nname = \"bench-{n}\"\n\n[area]\nshape = \"disk\"\nradius_m = {radius:?}\n\n\
+         [run]\nduration_s = {duration_s:?}\ntick_hz = 10.0\n\n[agent]\ncontrol_hz = 10.0\nbeacon_hz = {beacon_hz:?}\n\n\
+         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nlatency_s = 0.1\n"
+    )
+}
+
+/// Peak VmRSS of every live `agent` process that is a child of this one, by pid, MiB.
+fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, f64>) {
+    let me = std::process::id() as i32;
+    let Ok(dir) = std::fs::read_dir("/proc") else { return };
+    for entry in dir.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else { continue };
+        let Ok(status) = std::fs::read_to_string(entry.path().join("status")) else { continue };
+        let field = |name: &str| status.lines().find(|l| l.starts_with(name)).map(|l| l[name.len()..].trim().to_owned());
+        if field("Name:").as_deref() != Some("agent") || field("PPid:").and_then(|p| p.parse::<i32>().ok()) != Some(me) {
+            continue;
+        }
+        if let Some(kib) = field("VmRSS:").and_then(|v| v.trim_end_matches("kB").trim().parse::<f64>().ok()) {
+            let peak = peaks.entry(pid).or_insert(0.0);
+            *peak = peak.max(kib / 1024.0);
+        }
+    }
+}
+
+/// Runs the emulated swarm for each size, `repeats` times, and reports the median run.
+pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, repeats: usize) -> anyhow::Result<Vec<RunBench>> {
+    let mut out = Vec::new();
+    for &n in sizes {
+        let mut runs = Vec::new();
+        for k in 0..repeats {
+            let dir = std::env::temp_dir().join(format!("bst-bench-{}-{n}-{k}", std::process::id()));
+            let path = dir.join("bench.toml");
+            std::fs::create_dir_all(&dir)?;
+            std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz))?;
+            let loaded = crate::scenario::load(&path)?;
+            let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
+            let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let sampler = {
+                let done = done.clone();
+                std::thread::spawn(move || {
+                    let mut peaks = std::collections::BTreeMap::new();
+                    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                        sample_agent_rss(&mut peaks);
+                        std::thread::sleep(Duration::from_millis(500));
+                    }
+                    peaks
+                })
+            };
+            let summary = crate::run::run(&loaded, &opts);
+            done.store(true, std::sync::atomic::Ordering::Relaxed);
+            let peaks = sampler.join().expect("sampler");
+            let summary = summary?;
+            anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
+            let mut rss: Vec<f64> = peaks.values().copied().collect();
+            rss.sort_by(f64::total_cmp);
+            runs.push(RunBench {
+                buoys: n,
+                ticks: summary.ticks,
+                wall_s: summary.wall_time_s,
+                real_time_factor: summary.tick_loop_real_time_factor,
+                wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks - 1) as f64,
+                agent_rss_mib: rss.get(rss.len() / 2).copied().unwrap_or(f64::NAN),
+            });
+            std::fs::remove_dir_all(&dir).ok();
+        }
+        runs.sort_by(|a, b| a.wall_s.total_cmp(&b.wall_s));
+        out.push(runs[runs.len() / 2]);
+    }
+    Ok(out)
+}

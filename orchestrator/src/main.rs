@@ -93,6 +93,20 @@ enum BenchWhat {
         #[arg(long)]
         sweep: Option<PathBuf>,
     },
+    /// The emulated swarm in lockstep: real-time factor, wall time per tick, agent memory.
+    Run {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_value = "22,100")]
+        buoys: Vec<usize>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 1.0)]
+        beacon_hz: f64,
+        /// Runs per size; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
 }
 
 fn main() {
@@ -155,6 +169,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("truth digest {}", s.truth_digest);
             println!("wrote {}/{{run.mcap, summary.json, logs/}}", out.display());
             anyhow::ensure!(s.outcome == "completed", "run did not complete: {}", s.outcome);
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, repeats } } => {
+            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, radio on (median of {repeats} runs of {duration} s)");
+            for b in bench::emulated(&buoys, duration, beacon_hz, repeats)? {
+                println!(
+                    "  N = {:>3}: real-time factor {:>6.1}x, {:>6.2} ms wall per tick ({} ticks; {:.1} s with start-up and shut-down), agent RSS {:.1} MiB",
+                    b.buoys, b.real_time_factor, b.wall_per_tick_ms, b.ticks, b.wall_s, b.agent_rss_mib
+                );
+            }
             Ok(())
         }
         Command::Check { files } => {

@@ -55,6 +55,9 @@ pub struct Recorder {
     digest: Sha256,
     pub ticks: u64,
     pub last_t_ns: SimNanos,
+    /// Wall-clock time of the first and the latest tick recorded.
+    pub first_tick_at: Option<Instant>,
+    pub last_tick_at: Option<Instant>,
     target: TargetSpec,
     mission_start_ns: SimNanos,
     metrics_every_ns: SimNanos,
@@ -99,6 +102,8 @@ impl Recorder {
             digest: Sha256::new(),
             ticks: 0,
             last_t_ns: 0,
+            first_tick_at: None,
+            last_tick_at: None,
             target,
             mission_start_ns,
             metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
@@ -148,6 +153,9 @@ impl Recorder {
         let t = frame.t_ns;
         self.ticks += 1;
         self.last_t_ns = t;
+        let now = Instant::now();
+        self.first_tick_at.get_or_insert(now);
+        self.last_tick_at = Some(now);
         self.digest.update(frame.tick.to_le_bytes());
         for b in &frame.buoys {
             self.digest.update(b.id.to_le_bytes());

@@ -46,7 +46,11 @@ pub struct Summary {
     pub seed: u64,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
+    /// Simulated over wall time, start-up and shut-down included.
     pub real_time_factor: f64,
+    /// Wall time of the tick loop alone (first to last tick), and its real-time factor.
+    pub tick_loop_wall_s: f64,
+    pub tick_loop_real_time_factor: f64,
     pub ticks: u64,
     pub agents_started: usize,
     pub agents_failed: usize,
@@ -288,7 +292,8 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
             Err(LinkError::Terminated) => break,
             Err(e) => return Err(e.into()),
         }
-        drain(&mut recorder)?;
+        // Answer the tick first and record afterwards, so that recording overlaps the next tick
+        // instead of holding up the barrier.
         while let Some(frame) = sensors.try_recv::<SensorFrame>()? {
             started = true;
             radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
@@ -300,6 +305,7 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
             world.notify_id(index)?;
             shared.sim_ns.store(frame.t_ns, Ordering::Relaxed);
         }
+        drain(&mut recorder)?;
     }
     drain(&mut recorder)?;
     Ok(GroundResult { recorder })
@@ -428,6 +434,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let GroundResult { recorder } = ground.with_context(|| "ground station")?;
     let ticks = recorder.ticks;
     let sim_time_s = wire::secs(recorder.last_t_ns);
+    let tick_loop_wall_s = match (recorder.first_tick_at, recorder.last_tick_at) {
+        (Some(a), Some(b)) => (b - a).as_secs_f64(),
+        _ => 0.0,
+    };
+    let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
     let (truth_digest, buoys, radio, metrics) = recorder.finish()?;
     let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= wire::secs(plan.mission.start_ns)).collect();
     let mean = |get: fn(&(f64, f64, f64)) -> f64| {
@@ -442,6 +453,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         sim_time_s,
         wall_time_s,
         real_time_factor: sim_time_s / wall_time_s,
+        tick_loop_wall_s,
+        tick_loop_real_time_factor: looped_sim_s / tick_loop_wall_s,
         ticks,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),

@@ -114,6 +114,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let mut pending: BTreeMap<u64, Vec<Delivery>> = BTreeMap::new();
     let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
     let wait = Duration::from_secs_f64(config.wait_s);
+    let mut publishers: BTreeMap<(usize, String), zenoh::pubsub::Publisher<'static>> = BTreeMap::new();
     info!(endpoint = config.endpoint, latency_ticks = model.latency_ticks(), "radio emulator up, waiting for the nodes");
     wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
@@ -208,13 +209,24 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             if !alive[d.receiver] {
                 continue;
             }
-            let key = format!("emu/{}/{}", names_by_index[d.receiver], d.key);
-            session
-                .put(&key, d.payload)
-                .congestion_control(CongestionControl::Block)
-                .express(true)
-                .wait()
-                .map_err(|e| anyhow::anyhow!("zenoh put {key}: {e}"))?;
+            // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
+            // undeclared key is routed from scratch each time. Not express: zenoh then batches
+            // the tick's deliveries to one receiver into few transport frames, so a receiver
+            // wakes once for them rather than once each.
+            let publisher = match publishers.entry((d.receiver, d.key)) {
+                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::btree_map::Entry::Vacant(e) => {
+                    let key = format!("emu/{}/{}", names_by_index[d.receiver], e.key().1);
+                    let p = session
+                        .declare_publisher(key.clone())
+                        .congestion_control(CongestionControl::Block)
+                        .allowed_destination(Locality::Remote)
+                        .wait()
+                        .map_err(|err| anyhow::anyhow!("zenoh publisher {key}: {err}"))?;
+                    e.insert(p)
+                }
+            };
+            publisher.put(d.payload).wait().map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
             delivered[d.receiver] += 1;
         }
         out.send(&RadioFrame {
