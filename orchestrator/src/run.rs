@@ -289,7 +289,8 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
             // Until the first tick, keep saying ready: the world may not have been listening.
             Ok(ids) if ids.is_empty() && !started => say_ready()?,
             Ok(_) => {}
-            Err(LinkError::Terminated) => break,
+            // The main thread decides when to stop: keep recording until it says so.
+            Err(LinkError::Terminated) => std::thread::sleep(Duration::from_millis(10)),
             Err(e) => return Err(e.into()),
         }
         // Answer the tick first and record afterwards, so that recording overlaps the next tick
@@ -408,7 +409,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             break;
         }
         if ground.is_finished() {
-            outcome = "ground station stopped".to_owned();
+            outcome = if ipc.terminated() { "interrupted".to_owned() } else { "ground station stopped".to_owned() };
             break;
         }
         if let Some(bar) = &bar {
