@@ -41,22 +41,15 @@ pub struct AgentConfig {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}: cannot read: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("{path}:{line}: {message}")]
-    Parse { path: PathBuf, line: usize, message: String },
+    #[error(transparent)]
+    File(#[from] swarm_link::process::ConfigError),
     #[error("{path}: {field}: {message}")]
     Invalid { path: PathBuf, field: &'static str, message: String },
 }
 
 impl AgentConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
-        let mut config: AgentConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.into(),
-            line: e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0),
-            message: e.message().trim().to_owned(),
-        })?;
+        let mut config: AgentConfig = swarm_link::process::read_config(path)?;
         let invalid = |field, message: String| ConfigError::Invalid { path: path.into(), field, message };
         for (field, v) in [
             ("max_speed_mps", config.max_speed_mps),

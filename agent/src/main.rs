@@ -19,11 +19,7 @@ fn main() {
             std::process::exit(2);
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::new(config.log.as_deref().unwrap_or("info")))
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .init();
+    swarm_link::process::init_logging(Some(config.log.as_deref().unwrap_or("info")));
     let span = tracing::info_span!("buoy", id = config.id);
     let _guard = span.enter();
     if let Err(e) = agent::run(&config) {

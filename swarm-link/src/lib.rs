@@ -303,3 +303,35 @@ pub mod zenoh_config {
         .to_string()
     }
 }
+
+/// What every testbed binary does first: log to stderr (its log file) with `filter`, or `BST_LOG`,
+/// or `info`; and read its TOML configuration, naming the file in any error.
+pub mod process {
+    use std::path::Path;
+
+    pub fn init_logging(filter: Option<&str>) {
+        let filter = match filter {
+            Some(f) => tracing_subscriber::EnvFilter::new(f),
+            None => tracing_subscriber::EnvFilter::try_from_env("BST_LOG").unwrap_or_else(|_| "info".into()),
+        };
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(false).init();
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    pub enum ConfigError {
+        #[error("cannot read {path}: {source}")]
+        Read { path: String, source: std::io::Error },
+        #[error("{path}:{line}: {message}")]
+        Parse { path: String, line: usize, message: String },
+    }
+
+    pub fn read_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: name.clone(), source })?;
+        toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: name,
+            line: e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0),
+            message: e.message().trim().to_owned(),
+        })
+    }
+}

@@ -1,6 +1,5 @@
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Parser;
 
 /// The world process: ground truth and clock of one emulated run.
@@ -13,15 +12,8 @@ struct Cli {
 
 fn main() {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("BST_LOG").unwrap_or_else(|_| "info".into()))
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .init();
-    let result = std::fs::read_to_string(&cli.config)
-        .with_context(|| format!("cannot read {}", cli.config.display()))
-        .and_then(|text| toml::from_str(&text).with_context(|| format!("{}", cli.config.display())))
-        .and_then(world::run);
+    swarm_link::process::init_logging(None);
+    let result = swarm_link::process::read_config(&cli.config).map_err(anyhow::Error::from).and_then(world::run);
     match result {
         Ok(world::Ending::Completed) => {}
         Ok(world::Ending::Terminated) => std::process::exit(3),
