@@ -8,7 +8,7 @@ use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, SimNanos, Telemetry, 
 use swarm_core::{LatLon, LocalFrame, Vec2};
 
 use crate::control::{ControlParams, control};
-use crate::thrust::{HullCalibration, commands_for_velocity};
+use crate::thrust::{HullCalibration, SpeedController};
 
 /// The parts of the configuration the behaviour needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,28 +63,35 @@ struct Neighbour {
     sent_ns: SimNanos,
 }
 
-/// Position and velocity from GPS fixes alone.
+/// Position and velocity from GPS fixes alone: the newest fix, and its Doppler velocity, carried
+/// forward (dead reckoning) while no new fix comes, for up to `MAX_DEAD_RECKONING_S`.
 #[derive(Debug, Clone, Default)]
 struct Estimator {
     frame: Option<LocalFrame>,
     last: Option<(SimNanos, Vec2)>,
-    fix: Option<LatLon>,
     velocity: Vec2,
 }
+
+const MAX_DEAD_RECKONING_S: f64 = 30.0;
 
 impl Estimator {
     fn update(&mut self, fix: &GpsFix) {
         let frame = *self.frame.get_or_insert(LocalFrame::new(fix.position));
-        let p = frame.to_local(fix.position);
-        if let Some((t0, p0)) = self.last {
-            let dt = secs(fix.t_ns.saturating_sub(t0));
-            if dt > 0.0 {
-                // A light low-pass: fixes are noisy, and a beacon's velocity is advisory only.
-                self.velocity = 0.5 * self.velocity + 0.5 * (p - p0) / dt;
-            }
-        }
-        self.last = Some((fix.t_ns, p));
-        self.fix = Some(fix.position);
+        self.last = Some((fix.t_ns, frame.to_local(fix.position)));
+        self.velocity = Vec2::from(fix.velocity_mps);
+    }
+
+    /// The position estimate at `now`, if any.
+    fn position(&self, now: SimNanos) -> Option<LatLon> {
+        let (t, p) = self.last?;
+        let age = secs(now.saturating_sub(t));
+        (age <= MAX_DEAD_RECKONING_S).then(|| self.frame.expect("set with last").to_geodetic(p + age * self.velocity))
+    }
+
+    /// The velocity estimate at `now`, if fresh enough to act on.
+    fn velocity(&self, now: SimNanos) -> Option<Vec2> {
+        let (t, _) = self.last?;
+        (secs(now.saturating_sub(t)) <= 1.0).then_some(self.velocity)
     }
 }
 
@@ -104,6 +111,8 @@ pub struct Buoy {
     next_beacon_ns: SimNanos,
     beacon_seq: u64,
     desired_velocity: Vec2,
+    speed: SpeedController,
+    last_cycle_ns: Option<SimNanos>,
     beacons_received: u64,
     heard: BTreeSet<u32>,
 }
@@ -121,6 +130,8 @@ impl Buoy {
             next_beacon_ns: swarm_core::wire::nanos(phase),
             beacon_seq: 0,
             desired_velocity: Vec2::zeros(),
+            speed: SpeedController::default(),
+            last_cycle_ns: None,
             beacons_received: 0,
             heard: BTreeSet::new(),
         }
@@ -170,19 +181,27 @@ impl Buoy {
         let expiry_ns = swarm_core::wire::nanos(self.params.neighbour_expiry_s);
         self.neighbours.retain(|_, n| now.saturating_sub(n.sent_ns) <= expiry_ns);
 
+        let active = self.mission.as_ref().is_some_and(|m| m.active && now >= m.start_ns);
         if now >= self.next_control_ns {
             self.next_control_ns = now + swarm_core::wire::nanos(self.params.control_period_s);
             self.desired_velocity = self.control(now).unwrap_or_else(Vec2::zeros);
         }
         let thrusters = match self.heading_rad {
-            Some(h) => commands_for_velocity(self.desired_velocity, h, &self.params.hull),
-            None => [0.0; 3],
+            Some(h) if active => {
+                let dt = self.last_cycle_ns.map_or(0.0, |t| secs(now.saturating_sub(t)));
+                self.speed.commands(self.desired_velocity, self.estimator.velocity(now), h, &self.params.hull, dt)
+            }
+            _ => {
+                self.speed.reset();
+                [0.0; 3]
+            }
         };
+        self.last_cycle_ns = Some(now);
 
         let mut beacon = None;
         if now >= self.next_beacon_ns {
             self.next_beacon_ns += swarm_core::wire::nanos(self.params.beacon_period_s);
-            if let Some(position) = self.estimator.fix {
+            if let Some(position) = self.estimator.position(now) {
                 beacon = Some(Beacon {
                     id: self.params.id,
                     class: self.params.class,
@@ -195,8 +214,8 @@ impl Buoy {
             }
         }
 
-        let estimate = match (&self.mission, self.estimator.fix) {
-            (Some(m), Some(fix)) => Some(LocalFrame::new(m.origin).to_local(fix)),
+        let estimate = match (&self.mission, self.estimator.position(now)) {
+            (Some(m), Some(p)) => Some(LocalFrame::new(m.origin).to_local(p)),
             _ => None,
         };
         let telemetry = Telemetry {
@@ -213,7 +232,7 @@ impl Buoy {
     /// The control law's velocity, when there is an active mission and a position to act on.
     fn control(&self, now: SimNanos) -> Option<Vec2> {
         let mission = self.mission.as_ref().filter(|m| m.active && now >= m.start_ns)?;
-        let fix = self.estimator.fix?;
+        let fix = self.estimator.position(now)?;
         let frame = LocalFrame::new(mission.origin);
         let area = mission.target.at(secs(now - mission.start_ns));
         let params = ControlParams::paper(area.surface_m2(), mission.swarm_size as usize, mission.speed_rule);
@@ -239,14 +258,24 @@ mod tests {
             control_period_s: 0.1,
             beacon_period_s: 1.0,
             neighbour_expiry_s: 3.0,
-            hull: HullCalibration { max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 },
+            hull: HullCalibration {
+                effective_mass_kg: 10.0,
+                max_thrust_n: 4.0,
+                drag_linear_n_s_per_m: 1.0,
+                drag_quadratic_n_s2_per_m2: 10.0,
+                thrust_curve_exponent: 1.0,
+            },
         }
     }
 
     fn input(t_s: f64, at: Vec2) -> CycleInput {
         let position = LocalFrame::new(ORIGIN).to_geodetic(at);
         let t_ns = swarm_core::wire::nanos(t_s);
-        CycleInput { t_ns, gps: Some(GpsFix { position, quality: FixQuality::Fix3D, t_ns }), heading_rad: Some(0.0) }
+        CycleInput {
+            t_ns,
+            gps: Some(GpsFix { position, quality: FixQuality::Fix3D, t_ns, velocity_mps: [0.0; 2] }),
+            heading_rad: Some(0.0),
+        }
     }
 
     fn mission() -> Mission {

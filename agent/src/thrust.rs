@@ -23,6 +23,8 @@ pub const THRUSTER_ANGLES_RAD: [f64; 3] = [0.0, 2.0 * std::f64::consts::PI / 3.0
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HullCalibration {
+    /// Mass including the water it carries along, kg: sets the speed controller's gains.
+    pub effective_mass_kg: f64,
     /// Force of one thruster at command 1, N.
     pub max_thrust_n: f64,
     /// Drag `d_lin v + d_quad v |v|`: linear coefficient, N s/m.
@@ -40,6 +42,9 @@ fn one() -> f64 {
 
 impl HullCalibration {
     pub fn validate(&self) -> Result<(), String> {
+        if !(self.effective_mass_kg > 0.0) {
+            return Err(format!("effective_mass_kg must be positive, got {}", self.effective_mass_kg));
+        }
         if !(self.max_thrust_n > 0.0) {
             return Err(format!("max_thrust_n must be positive, got {}", self.max_thrust_n));
         }
@@ -72,22 +77,64 @@ pub fn allocate(force_body_n: Vec2) -> [f64; 3] {
     THRUSTER_ANGLES_RAD.map(|a| 2.0 / 3.0 * (force_body_n.x * a.cos() + force_body_n.y * a.sin()))
 }
 
-/// Commands in [-1, 1] for desired earth-frame velocity `v_enu` at heading `heading_rad`: the
-/// calm-water drag at that speed, pushed along the velocity, in the body frame.
+/// Commands in [-1, 1] for earth-frame force `force_enu` at heading `heading_rad`, and whether
+/// they saturated (scaled down together, keeping the direction).
+pub fn commands_for_force(force_enu: Vec2, heading_rad: f64, hull: &HullCalibration) -> ([f64; 3], bool) {
+    let (s, c) = heading_rad.sin_cos();
+    let force_body = Vec2::new(c * force_enu.x + s * force_enu.y, -s * force_enu.x + c * force_enu.y);
+    let forces = allocate(force_body);
+    let peak = forces.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+    if peak > hull.max_thrust_n {
+        (forces.map(|f| hull.command_for(f * hull.max_thrust_n / peak)), true)
+    } else {
+        (forces.map(|f| hull.command_for(f)), false)
+    }
+}
+
+/// Commands for desired earth-frame velocity `v_enu` from calibration alone (no feedback): the
+/// calm-water drag at that speed, pushed along the velocity.
 pub fn commands_for_velocity(v_enu: Vec2, heading_rad: f64, hull: &HullCalibration) -> [f64; 3] {
     let speed = v_enu.norm();
     if speed == 0.0 {
         return [0.0; 3];
     }
-    let force_enu = hull.drag_n(speed) / speed * v_enu;
-    let (s, c) = heading_rad.sin_cos();
-    let force_body = Vec2::new(c * force_enu.x + s * force_enu.y, -s * force_enu.x + c * force_enu.y);
-    let mut commands = allocate(force_body).map(|f| hull.command_for(f));
-    let peak = commands.iter().fold(0.0f64, |m, c| m.max(c.abs()));
-    if peak > 1.0 {
-        commands = commands.map(|c| c / peak);
+    commands_for_force(hull.drag_n(speed) / speed * v_enu, heading_rad, hull).0
+}
+
+/// Proportional-integral speed control over ground, on top of the calibrated feed-forward:
+/// `F = D(|v_d|) v_d/|v_d| + Kp (v_d - v) + Ki integral(v_d - v)`, `Kp = m / 1 s`, `Ki = Kp / 4 s`.
+/// The integral holds the speed against steady wind and current; it stops growing while the
+/// thrusters saturate (no wind-up).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SpeedController {
+    integral_n: Vec2,
+}
+
+pub const SPEED_RESPONSE_S: f64 = 1.0;
+pub const SPEED_INTEGRAL_S: f64 = 4.0;
+
+impl SpeedController {
+    pub fn reset(&mut self) {
+        self.integral_n = Vec2::zeros();
     }
-    commands
+
+    /// Commands for desired velocity `desired` given the measured ground velocity (none: feed-
+    /// forward only), over a control step of `dt_s`.
+    pub fn commands(&mut self, desired: Vec2, measured: Option<Vec2>, heading_rad: f64, hull: &HullCalibration, dt_s: f64) -> [f64; 3] {
+        let speed = desired.norm();
+        let feed_forward = if speed > 0.0 { hull.drag_n(speed) / speed * desired } else { Vec2::zeros() };
+        let Some(v) = measured else {
+            return commands_for_force(feed_forward, heading_rad, hull).0;
+        };
+        let kp = hull.effective_mass_kg / SPEED_RESPONSE_S;
+        let error = desired - v;
+        let force = feed_forward + kp * error + self.integral_n;
+        let (commands, saturated) = commands_for_force(force, heading_rad, hull);
+        if !saturated {
+            self.integral_n += kp / SPEED_INTEGRAL_S * error * dt_s;
+        }
+        commands
+    }
 }
 
 #[cfg(test)]
@@ -95,7 +142,13 @@ mod tests {
     use super::*;
 
     fn hull() -> HullCalibration {
-        HullCalibration { max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 }
+        HullCalibration {
+            effective_mass_kg: 10.0,
+            max_thrust_n: 4.0,
+            drag_linear_n_s_per_m: 1.0,
+            drag_quadratic_n_s2_per_m2: 10.0,
+            thrust_curve_exponent: 1.0,
+        }
     }
 
     /// Net body force and torque (per unit arm) of thruster forces.
@@ -124,6 +177,23 @@ mod tests {
         let (body, _) = wrench(f);
         assert!(body.x.abs() < 1e-9 && body.y < 0.0, "{body:?}");
         assert!((body.norm() - hull().drag_n(0.3)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn integral_action_holds_the_speed_against_a_steady_push() {
+        // A first-order hull pushed back by 1 N: feed-forward alone falls short, PI does not.
+        let h = hull();
+        let sim = |feedback: bool| {
+            let (mut v, mut ctl) = (0.0f64, SpeedController::default());
+            for _ in 0..3000 {
+                let c = ctl.commands(Vec2::new(0.3, 0.0), feedback.then_some(Vec2::new(v, 0.0)), 0.0, &h, 0.01);
+                let (f, _) = wrench(c.map(|ci| ci * h.max_thrust_n));
+                v += 0.01 / h.effective_mass_kg * (f.x - h.drag_n(v) - 1.0);
+            }
+            v
+        };
+        assert!(sim(false) < 0.25, "open loop {}", sim(false));
+        assert!((sim(true) - 0.3).abs() < 1e-3, "closed loop {}", sim(true));
     }
 
     #[test]

@@ -166,6 +166,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.radio.dropped_lost,
                 s.radio.dropped_receiver_down
             );
+            if let Some(trial) = &s.trial {
+                let course = loaded.scenario.trial.as_ref().map_or(0.0, |t| t.course_m);
+                println!("speed trial, {course} m per leg:");
+                for (leg, times) in trial.iter().enumerate() {
+                    for (b, t) in s.buoys.iter().zip(times) {
+                        let time = t.map_or_else(|| "did not finish".to_owned(), |t| format!("{t:.1} s ({:.2} m/s)", course / t));
+                        println!("  leg {}: {} ({}): {time}", leg + 1, b.node, b.class);
+                    }
+                }
+            }
             println!("truth digest {}", s.truth_digest);
             println!("wrote {}/{{run.mcap, summary.json, logs/}}", out.display());
             anyhow::ensure!(s.outcome == "completed", "run did not complete: {}", s.outcome);

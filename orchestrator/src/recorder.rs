@@ -34,6 +34,8 @@ pub struct BuoyStats {
     pub inside_area_at_end: bool,
     /// Distinct buoys the radio delivered a beacon from.
     pub beacon_senders_delivered: usize,
+    pub battery_fraction_end: f64,
+    pub battery_empty: bool,
 }
 
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
@@ -58,8 +60,12 @@ pub struct Recorder {
     /// Wall-clock time of the first and the latest tick recorded.
     pub first_tick_at: Option<Instant>,
     pub last_tick_at: Option<Instant>,
-    target: TargetSpec,
-    mission_start_ns: SimNanos,
+    /// The mission plan: (start, area) of each leg.
+    legs: Vec<(SimNanos, TargetSpec)>,
+    /// Speed trial: the course length, and per leg and buoy the start position and finish time.
+    course_m: Option<f64>,
+    trial: Vec<Vec<(Vec2, Option<f64>)>>,
+    battery_empty: Vec<bool>,
     metrics_every_ns: SimNanos,
     next_metrics_ns: SimNanos,
     sensing_radius_m: f64,
@@ -76,8 +82,8 @@ impl Recorder {
     pub fn create(
         path: &Path,
         scenario_text: &str,
-        target: TargetSpec,
-        mission_start_ns: SimNanos,
+        legs: Vec<(SimNanos, TargetSpec)>,
+        course_m: Option<f64>,
         metrics_hz: f64,
         sensing_radius_m: f64,
         buoys: Vec<BuoyStats>,
@@ -104,8 +110,10 @@ impl Recorder {
             last_t_ns: 0,
             first_tick_at: None,
             last_tick_at: None,
-            target,
-            mission_start_ns,
+            trial: Vec::new(),
+            battery_empty: vec![false; n],
+            legs,
+            course_m,
             metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
             next_metrics_ns: 0,
             sensing_radius_m,
@@ -144,9 +152,43 @@ impl Recorder {
         Ok(())
     }
 
-    /// The area at simulated time `t_ns`, in mission time.
+    /// The leg of the plan in force at `t_ns`.
+    fn leg_at(&self, t_ns: SimNanos) -> usize {
+        self.legs.iter().rposition(|(start, _)| *start <= t_ns).unwrap_or(0)
+    }
+
+    /// The area at simulated time `t_ns`, in its leg's mission time.
     fn area_at(&self, t_ns: SimNanos) -> Area {
-        self.target.at(secs(t_ns.saturating_sub(self.mission_start_ns)))
+        let (start, target) = &self.legs[self.leg_at(t_ns)];
+        target.at(secs(t_ns.saturating_sub(*start)))
+    }
+
+    /// Speed trial: each leg is a course towards its area's centre; a buoy finishes when it has
+    /// covered `course_m` in that direction from where the leg found it.
+    fn trial(&mut self, frame: &WorldFrame) {
+        let Some(course) = self.course_m else { return };
+        let t = frame.t_ns;
+        let leg = self.leg_at(t);
+        if t < self.legs[leg].0 {
+            return;
+        }
+        while self.trial.len() <= leg {
+            let starts = frame.buoys.iter().map(|b| (Vec2::from(b.truth.position_m), None)).collect();
+            self.trial.push(starts);
+        }
+        let (start_ns, target) = &self.legs[leg];
+        let centre = target.at(0.0).boundary(64).iter().fold(Vec2::zeros(), |a, p| a + p) / 64.0;
+        for (b, (from, done)) in frame.buoys.iter().zip(self.trial[leg].iter_mut()) {
+            let along = (centre - *from).try_normalize(1e-9).unwrap_or_else(Vec2::zeros);
+            if done.is_none() && (Vec2::from(b.truth.position_m) - *from).dot(&along) >= course {
+                *done = Some(secs(t - start_ns));
+            }
+        }
+    }
+
+    /// Per leg, per buoy: seconds over the course, `None` for did not finish.
+    pub fn trial_times(&self) -> Vec<Vec<Option<f64>>> {
+        self.trial.iter().map(|leg| leg.iter().map(|(_, t)| *t).collect()).collect()
     }
 
     pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
@@ -184,9 +226,18 @@ impl Recorder {
                 stats.neighbours_heard = a.telemetry.neighbours_heard;
                 stats.mission_seq = a.telemetry.mission_seq;
             }
+            let d = &b.disturbance;
+            self.write(&format!("/{node}/disturbance"), "buoy_testbed.Disturbance", t, &serde_json::to_value(d)?)?;
+            if d.battery_empty && !self.battery_empty[b.id as usize] {
+                self.battery_empty[b.id as usize] = true;
+                self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "battery_empty"}))?;
+            }
             let stats = &mut self.buoys[b.id as usize];
             stats.final_position_m = b.truth.position_m;
+            stats.battery_fraction_end = d.battery_fraction;
+            stats.battery_empty |= d.battery_empty;
         }
+        self.trial(frame);
         for (index, reason) in &frame.failures {
             if let Some(stats) = self.buoys.get_mut(*index as usize) {
                 stats.failed = true;
@@ -290,14 +341,28 @@ impl Recorder {
         Ok(())
     }
 
-    /// Closes the file (summary and footer) and returns the truth digest, hex.
-    pub fn finish(mut self) -> anyhow::Result<(String, Vec<BuoyStats>, RadioStats, Vec<(f64, f64, f64)>)> {
+    /// Closes the file (summary and footer) and returns what the summary needs.
+    pub fn finish(mut self) -> anyhow::Result<Recording> {
         self.writer.finish()?;
+        let area = self.area_at(self.last_t_ns);
         for (stats, senders) in self.buoys.iter_mut().zip(&self.beacon_senders) {
             stats.beacon_senders_delivered = senders.len();
-            stats.inside_area_at_end = self.target.at(secs(self.last_t_ns.saturating_sub(self.mission_start_ns))).contains(Vec2::from(stats.final_position_m));
+            stats.inside_area_at_end = area.contains(Vec2::from(stats.final_position_m));
         }
-        let digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        Ok((digest, self.buoys, self.radio, self.metrics))
+        let trial = self.course_m.is_some().then(|| self.trial_times());
+        let truth_digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, metrics: self.metrics, trial })
     }
+}
+
+/// What a finished recording tells the summary.
+pub struct Recording {
+    /// SHA-256 of every recorded truth state, hex.
+    pub truth_digest: String,
+    pub buoys: Vec<BuoyStats>,
+    pub radio: RadioStats,
+    /// `(t_s, P_T, P_C)`.
+    pub metrics: Vec<(f64, f64, f64)>,
+    /// Speed trial: per leg, per buoy, seconds over the course (`None`: did not finish).
+    pub trial: Option<Vec<Vec<Option<f64>>>>,
 }

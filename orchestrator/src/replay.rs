@@ -9,7 +9,7 @@ use agent::control::{ControlParams, control};
 use swarm_core::Vec2;
 use swarm_core::wire::{nanos, secs};
 
-use crate::run::{fleet, mission};
+use crate::run::{fleet, missions};
 use crate::scenario::Loaded;
 
 /// Positions of every buoy at every tick, `[tick][buoy]`, from tick 0 to the scenario's end (or
@@ -27,7 +27,7 @@ pub fn ideal_trajectories(scenario: &Loaded, seed: u64, until_s: Option<f64>) ->
     )
     .latency_ticks();
     let (buoys, speeds) = fleet(scenario, seed);
-    let mission = mission(scenario)?;
+    let mission = missions(scenario)?.remove(0);
     let n = buoys.len();
     let beacon_period_ns = nanos(1.0 / agent.beacon_hz);
     let expiry_ns = nanos(agent.neighbour_expiry_s);

@@ -17,7 +17,7 @@ use serde::Serialize;
 use swarm_core::wire::{self, ActuatorFrame, Control, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
 use swarm_core::LatLon;
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, control_event, names};
-use world::hull::HullParams;
+use world::class::ClassParams;
 
 use crate::launch::{Children, binary};
 use crate::metrics::equal_area_radius;
@@ -64,6 +64,8 @@ pub struct Summary {
     pub radio: RadioStats,
     pub truth_digest: String,
     pub agent_pids: Vec<u32>,
+    /// Speed trial: per leg of the plan, per buoy, seconds over the course (null: did not finish).
+    pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub buoys: Vec<BuoyStats>,
 }
 
@@ -76,7 +78,8 @@ pub struct Plan {
     pub seed: u64,
     pub tick_s: f64,
     pub duration_s: f64,
-    pub mission: Mission,
+    /// One mission per leg of the plan, in order.
+    pub missions: Vec<Mission>,
     pub rebroadcast_s: f64,
     pub buoys: Vec<world::BuoySetup>,
     pub world: world::WorldConfig,
@@ -114,7 +117,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let endpoint = format!("unixsock-stream/{}", runtime_dir.join("radio.sock").display());
 
     let (buoys, speeds) = fleet(scenario, seed);
-    let mission = mission(scenario)?;
+    let missions = missions(scenario)?;
     let world = world::WorldConfig {
         ipc: ipc.clone(),
         seed,
@@ -126,8 +129,13 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         origin,
         buoys: buoys.clone(),
         stations: vec![GROUND.into()],
-        gps: world::sensors::GpsConfig { rate_hz: s.world.gps.rate_hz, noise_m: s.world.gps.noise_m },
-        compass: world::sensors::CompassConfig { noise_rad: s.world.compass.noise_deg.to_radians() },
+        gps: s.world.gps.config(),
+        compass: world::sensors::CompassConfig {
+            bias_rad: s.world.compass.bias_deg.to_radians(),
+            noise_rad: s.world.compass.noise_deg.to_radians(),
+        },
+        wind: s.world.wind.config(),
+        current: s.world.current,
         startup_s: 60.0,
     };
     let radio = radio_emu::RadioConfig {
@@ -160,7 +168,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         seed,
         tick_s,
         duration_s,
-        mission,
+        missions,
         rebroadcast_s: s.mission.rebroadcast_s,
         buoys,
         world,
@@ -181,30 +189,34 @@ pub fn fleet(scenario: &Loaded, seed: u64) -> (Vec<world::BuoySetup>, Vec<f64>) 
             (None, Some(launch)) => grid(launch, entry.count, entry.spacing_m),
             (None, None) => unreachable!("validated"),
         };
-        let hull = HullParams::of(entry.class);
-        let v_full = hull.terminal_speed_mps(hull.min_full_force_n());
+        let params = ClassParams::of(entry.class);
         for p in positions {
             let id = buoys.len() as u32;
             let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);
-            buoys.push(world::BuoySetup { id, node: format!("b{id}"), class: entry.class, hull, start_m: p, start_heading_rad: heading });
-            speeds.push(entry.max_speed_mps.unwrap_or(v_full));
+            buoys.push(world::BuoySetup { id, node: format!("b{id}"), class: entry.class, params, start_m: p, start_heading_rad: heading });
+            speeds.push(entry.max_speed_mps.unwrap_or(params.nominal_speed_mps));
         }
     }
     (buoys, speeds)
 }
 
-/// The ground station's mission.
-pub fn mission(scenario: &Loaded) -> anyhow::Result<Mission> {
+/// The ground station's missions, one per leg of the plan.
+pub fn missions(scenario: &Loaded) -> anyhow::Result<Vec<Mission>> {
     let s = &scenario.scenario;
-    Ok(Mission {
-        seq: 1,
-        origin: LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg },
-        target: scenario.target(None)?,
-        swarm_size: scenario.fleet_size() as u32,
-        speed_rule: s.control.speed_rule,
-        start_ns: wire::nanos(s.mission.start_s),
-        active: true,
-    })
+    Ok(scenario
+        .legs()?
+        .into_iter()
+        .enumerate()
+        .map(|(i, (start_s, target))| Mission {
+            seq: i as u64 + 1,
+            origin: LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg },
+            target,
+            swarm_size: scenario.fleet_size() as u32,
+            speed_rule: s.control.speed_rule,
+            start_ns: wire::nanos(start_s),
+            active: true,
+        })
+        .collect())
 }
 
 /// `count` positions on a square grid centred on `launch`.
@@ -222,19 +234,20 @@ fn grid(launch: [f64; 2], count: usize, spacing_m: f64) -> Vec<[f64; 2]> {
 /// The buoy's own configuration file, as a field crew would write it for this buoy.
 fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, scenario: &Loaded) -> String {
     let a = &scenario.scenario.agent;
-    let h = &b.hull;
+    let h = &b.params.hull;
     let file = zenoh.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
     format!(
         "# Buoy {id}, class {class}: generated by the orchestrator for this run.\n\
          id = {id}\nclass = \"{class}\"\nmax_speed_mps = {v0:?}\ncontrol_hz = {control:?}\nbeacon_hz = {beacon:?}\n\
          neighbour_expiry_s = {expiry:?}\nzenoh_config = \"{file}\"\n\n\
-         [hull]\nmax_thrust_n = {thrust:?}\ndrag_linear_n_s_per_m = {lin:?}\ndrag_quadratic_n_s2_per_m2 = {quad:?}\nthrust_curve_exponent = {exp:?}\n\n\
+         [hull]\neffective_mass_kg = {mass:?}\nmax_thrust_n = {thrust:?}\ndrag_linear_n_s_per_m = {lin:?}\ndrag_quadratic_n_s2_per_m2 = {quad:?}\nthrust_curve_exponent = {exp:?}\n\n\
          [hardware]\nbackend = \"iceoryx2\"\nnode = \"{node}\"\n\n[hardware.ipc]\n{ipc}",
         id = b.id,
         class = b.class.name(),
         control = a.control_hz,
         beacon = a.beacon_hz,
         expiry = a.neighbour_expiry_s,
+        mass = h.mass_kg + h.added_mass_kg,
         thrust = h.max_thrust_n,
         lin = h.drag_linear_n_s_per_m,
         quad = h.drag_quadratic_n_s2_per_m2,
@@ -273,6 +286,7 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
     say_ready()?;
     let mut started = false;
     let mut next_mission_ns = 0;
+    let mut sent_leg: Option<usize> = None;
     let drain = |recorder: &mut Recorder| -> anyhow::Result<()> {
         while let Some(f) = world_frames.try_recv::<WorldFrame>()? {
             recorder.world(&f)?;
@@ -298,9 +312,12 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
         while let Some(frame) = sensors.try_recv::<SensorFrame>()? {
             started = true;
             radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
-            if frame.t_ns >= next_mission_ns {
-                radio.send("swarm/mission", wire::encode(&plan.mission))?;
+            // The leg of the plan now in force; a new one goes out at once.
+            let leg = plan.missions.iter().rposition(|m| m.start_ns <= frame.t_ns).unwrap_or(0);
+            if frame.t_ns >= next_mission_ns || sent_leg != Some(leg) {
+                radio.send("swarm/mission", wire::encode(&plan.missions[leg]))?;
                 next_mission_ns = frame.t_ns + wire::nanos(plan.rebroadcast_s);
+                sent_leg = Some(leg);
             }
             actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.sent(), telemetry: Telemetry::default() })?;
             world.notify_id(index)?;
@@ -316,7 +333,7 @@ struct PlanForGround {
     ipc: IpcSettings,
     endpoint: String,
     tick_s: f64,
-    mission: Mission,
+    missions: Vec<Mission>,
     rebroadcast_s: f64,
     index: usize,
 }
@@ -334,7 +351,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let wall_start = Instant::now();
     let s = &scenario.scenario;
     let n = plan.buoys.len();
-    let sensing_radius_m = s.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(plan.mission.target.surface_m2(), n));
+    let sensing_radius_m = s.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(plan.missions[0].target.surface_m2(), n));
     let stats: Vec<BuoyStats> = plan
         .buoys
         .iter()
@@ -343,8 +360,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let recorder = Recorder::create(
         &plan.run_dir.join("run.mcap"),
         &scenario.text,
-        plan.mission.target.clone(),
-        plan.mission.start_ns,
+        plan.missions.iter().map(|m| (m.start_ns, m.target.clone())).collect(),
+        s.trial.as_ref().map(|t| t.course_m),
         scenario.run_section()?.metrics_hz,
         sensing_radius_m,
         stats,
@@ -370,7 +387,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         ipc: plan.ipc.clone(),
         endpoint: plan.endpoint.clone(),
         tick_s: plan.tick_s,
-        mission: plan.mission.clone(),
+        missions: plan.missions.clone(),
         rebroadcast_s: plan.rebroadcast_s,
         index: n,
     };
@@ -440,8 +457,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         _ => 0.0,
     };
     let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
-    let (truth_digest, buoys, radio, metrics) = recorder.finish()?;
-    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= wire::secs(plan.mission.start_ns)).collect();
+    let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial } = recorder.finish()?;
+    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= wire::secs(plan.missions[0].start_ns)).collect();
     let mean = |get: fn(&(f64, f64, f64)) -> f64| {
         if after_start.is_empty() { f64::NAN } else { after_start.iter().map(|m| get(m)).sum::<f64>() / after_start.len() as f64 }
     };
@@ -468,6 +485,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         radio,
         truth_digest,
         agent_pids,
+        trial,
         buoys,
     };
     std::fs::write(plan.run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;

@@ -185,12 +185,30 @@ pub struct MissionSection {
     /// The ground station repeats the mission this often, for buoys that missed it.
     #[serde(default = "default_rebroadcast_s")]
     pub rebroadcast_s: f64,
+    /// Later legs of the mission plan: at `at_s` the ground station sends a new area.
+    #[serde(default)]
+    pub plan: Vec<PlanLeg>,
 }
 
 impl Default for MissionSection {
     fn default() -> Self {
-        Self { start_s: 0.0, rebroadcast_s: default_rebroadcast_s() }
+        Self { start_s: 0.0, rebroadcast_s: default_rebroadcast_s(), plan: Vec::new() }
     }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanLeg {
+    pub at_s: f64,
+    pub area: AreaSection,
+}
+
+/// `[trial]`: a speed trial. Each leg of the mission plan is a course of `course_m`; the run
+/// reports every buoy's time over it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialSection {
+    pub course_m: f64,
 }
 
 fn default_rebroadcast_s() -> f64 {
@@ -242,7 +260,8 @@ fn default_spacing_m() -> f64 {
     3.0
 }
 
-/// `[world]`: the environment.
+/// `[world]`: the environment. Every model is off unless set; `docs/world-models.md` gives
+/// realistic values and their sources (`scenarios/paper-field-22.toml` uses them).
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSection {
@@ -250,6 +269,10 @@ pub struct WorldSection {
     pub gps: GpsSection,
     #[serde(default)]
     pub compass: CompassSection,
+    #[serde(default)]
+    pub wind: WindSection,
+    #[serde(default)]
+    pub current: world::current::CurrentConfig,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -259,11 +282,48 @@ pub struct GpsSection {
     pub rate_hz: f64,
     #[serde(default)]
     pub noise_m: f64,
+    #[serde(default)]
+    pub bias_m: f64,
+    #[serde(default = "default_bias_time_s")]
+    pub bias_time_s: f64,
+    #[serde(default)]
+    pub latency_s: f64,
+    #[serde(default)]
+    pub velocity_noise_mps: f64,
+    #[serde(default)]
+    pub outages_s: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub dropouts_per_hour: f64,
+    #[serde(default = "default_dropout_mean_s")]
+    pub dropout_mean_s: f64,
+}
+
+fn default_bias_time_s() -> f64 {
+    60.0
+}
+fn default_dropout_mean_s() -> f64 {
+    10.0
 }
 
 impl Default for GpsSection {
     fn default() -> Self {
-        Self { rate_hz: default_tick_hz(), noise_m: 0.0 }
+        toml::from_str("").expect("every field has a default")
+    }
+}
+
+impl GpsSection {
+    pub fn config(&self) -> world::sensors::GpsConfig {
+        world::sensors::GpsConfig {
+            rate_hz: self.rate_hz,
+            noise_m: self.noise_m,
+            bias_m: self.bias_m,
+            bias_time_s: self.bias_time_s,
+            latency_s: self.latency_s,
+            velocity_noise_mps: self.velocity_noise_mps,
+            outages_s: self.outages_s.clone(),
+            dropouts_per_hour: self.dropouts_per_hour,
+            dropout_mean_s: self.dropout_mean_s,
+        }
     }
 }
 
@@ -271,7 +331,47 @@ impl Default for GpsSection {
 #[serde(deny_unknown_fields)]
 pub struct CompassSection {
     #[serde(default)]
+    pub bias_deg: f64,
+    #[serde(default)]
     pub noise_deg: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindSection {
+    #[serde(default)]
+    pub speed_mps: f64,
+    /// Direction the wind blows towards, degrees counter-clockwise from east.
+    #[serde(default)]
+    pub towards_deg: f64,
+    #[serde(default)]
+    pub gust_mps: f64,
+    #[serde(default = "default_gust_time_s")]
+    pub gust_time_s: f64,
+    #[serde(default)]
+    pub surface_drift: f64,
+}
+
+fn default_gust_time_s() -> f64 {
+    10.0
+}
+
+impl Default for WindSection {
+    fn default() -> Self {
+        toml::from_str("").expect("every field has a default")
+    }
+}
+
+impl WindSection {
+    pub fn config(&self) -> world::wind::WindConfig {
+        world::wind::WindConfig {
+            speed_mps: self.speed_mps,
+            towards_deg: self.towards_deg,
+            gust_mps: self.gust_mps,
+            gust_time_s: self.gust_time_s,
+            surface_drift: self.surface_drift,
+        }
+    }
 }
 
 /// `[radio]`: the link model.
@@ -324,6 +424,7 @@ pub struct Scenario {
     pub world: WorldSection,
     #[serde(default)]
     pub radio: RadioSection,
+    pub trial: Option<TrialSection>,
 }
 
 /// A scenario loaded from a file, with what its errors need to point at lines.
@@ -347,10 +448,15 @@ impl Loaded {
 
     /// The target area, with the law's omega replaced by `omega_override` when given.
     pub fn target(&self, omega_override: Option<f64>) -> Result<TargetSpec, ScenarioError> {
-        let a = &self.scenario.area;
+        self.area_target(&self.scenario.area, "area", omega_override)
+    }
+
+    /// The target area of an `[area]`-like table at dotted path `at`.
+    fn area_target(&self, a: &AreaSection, at: &str, omega_override: Option<f64>) -> Result<TargetSpec, ScenarioError> {
+        let field = |name: &str| format!("{at}.{name}");
         match a.shape {
             Shape::Peanut => {
-                let r0_m = a.r0_m.ok_or_else(|| self.error("area.r0_m", "required for shape = \"peanut\""))?;
+                let r0_m = a.r0_m.ok_or_else(|| self.error(&field("r0_m"), "required for shape = \"peanut\""))?;
                 let law = match (omega_override, a.omega_rad_per_s, a.alpha) {
                     (Some(omega), _, _) => AlphaLaw::Oscillating { omega_rad_per_s: omega },
                     (None, Some(omega), _) => AlphaLaw::Oscillating { omega_rad_per_s: omega },
@@ -360,19 +466,31 @@ impl Loaded {
                 Ok(TargetSpec::Peanut { r0_m, axis_rad: a.axis_deg.to_radians(), center_m: a.center_m, law })
             }
             Shape::Disk => {
-                let radius_m = a.radius_m.ok_or_else(|| self.error("area.radius_m", "required for shape = \"disk\""))?;
+                let radius_m = a.radius_m.ok_or_else(|| self.error(&field("radius_m"), "required for shape = \"disk\""))?;
                 Disk::new(radius_m, a.center_m)
                     .map(TargetSpec::Disk)
-                    .map_err(|e| self.error("area.radius_m", e.to_string()))
+                    .map_err(|e| self.error(&field("radius_m"), e.to_string()))
             }
             Shape::Polygon => {
-                let vertices =
-                    a.vertices_m.as_ref().ok_or_else(|| self.error("area.vertices_m", "required for shape = \"polygon\""))?;
+                let vertices = a
+                    .vertices_m
+                    .as_ref()
+                    .ok_or_else(|| self.error(&field("vertices_m"), "required for shape = \"polygon\""))?;
                 PolygonArea::new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect())
                     .map(TargetSpec::Polygon)
-                    .map_err(|e| self.error("area.vertices_m", e.to_string()))
+                    .map_err(|e| self.error(&field("vertices_m"), e.to_string()))
             }
         }
+    }
+
+    /// The mission plan: `[area]` from `mission.start_s`, then each `[[mission.plan]]` leg from
+    /// its `at_s`, as (start in simulated seconds, area).
+    pub fn legs(&self) -> Result<Vec<(f64, TargetSpec)>, ScenarioError> {
+        let mut legs = vec![(self.scenario.mission.start_s, self.target(None)?)];
+        for (i, leg) in self.scenario.mission.plan.iter().enumerate() {
+            legs.push((leg.at_s, self.area_target(&leg.area, &format!("mission.plan.{i}.area"), None)?));
+        }
+        Ok(legs)
     }
 
     /// The characteristic length of the area: `R0` for the peanut, the equal-area radius otherwise.
@@ -449,9 +567,40 @@ impl Loaded {
                 positive(&at("max_speed_mps"), v)?;
             }
         }
-        positive("world.gps.rate_hz", s.world.gps.rate_hz)?;
-        non_negative("world.gps.noise_m", s.world.gps.noise_m)?;
+        let g = &s.world.gps;
+        positive("world.gps.rate_hz", g.rate_hz)?;
+        non_negative("world.gps.noise_m", g.noise_m)?;
+        non_negative("world.gps.bias_m", g.bias_m)?;
+        positive("world.gps.bias_time_s", g.bias_time_s)?;
+        non_negative("world.gps.latency_s", g.latency_s)?;
+        non_negative("world.gps.velocity_noise_mps", g.velocity_noise_mps)?;
+        non_negative("world.gps.dropouts_per_hour", g.dropouts_per_hour)?;
+        positive("world.gps.dropout_mean_s", g.dropout_mean_s)?;
+        for [a, b] in &g.outages_s {
+            if !(a.is_finite() && b.is_finite() && a < b) {
+                return Err(self.error("world.gps.outages_s", format!("an outage [{a}, {b}] must start before it ends")));
+            }
+        }
         non_negative("world.compass.noise_deg", s.world.compass.noise_deg)?;
+        non_negative("world.compass.bias_deg", s.world.compass.bias_deg)?;
+        let w = &s.world.wind;
+        non_negative("world.wind.speed_mps", w.speed_mps)?;
+        non_negative("world.wind.gust_mps", w.gust_mps)?;
+        positive("world.wind.gust_time_s", w.gust_time_s)?;
+        if !(0.0..=0.1).contains(&w.surface_drift) {
+            return Err(self.error("world.wind.surface_drift", format!("must be in [0, 0.1], got {}", w.surface_drift)));
+        }
+        non_negative("world.current.gyre_radius_m", s.world.current.gyre_radius_m)?;
+        let mut previous = s.mission.start_s;
+        for (i, leg) in s.mission.plan.iter().enumerate() {
+            if !(leg.at_s > previous) {
+                return Err(self.error(&format!("mission.plan.{i}.at_s"), format!("legs must come in order, after {previous} s; got {}", leg.at_s)));
+            }
+            previous = leg.at_s;
+        }
+        if let Some(t) = &s.trial {
+            positive("trial.course_m", t.course_m)?;
+        }
         if let Some(r) = s.radio.range_m {
             non_negative("radio.range_m", r)?;
         }
@@ -500,7 +649,7 @@ impl Loaded {
         if let Some(omega) = a.omega_rad_per_s {
             non_negative("area.omega_rad_per_s", omega)?;
         }
-        self.target(None)?;
+        self.legs()?;
         if let Some(r) = s.metrics.sensing_radius_m {
             positive("metrics.sensing_radius_m", r)?;
         }

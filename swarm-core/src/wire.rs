@@ -148,6 +148,8 @@ pub struct GpsFix {
     pub quality: FixQuality,
     /// When the receiver measured it.
     pub t_ns: SimNanos,
+    /// Doppler velocity over ground, east/north, m/s.
+    pub velocity_mps: [f64; 2],
 }
 
 /// World to buoy, once a tick: the clock, and whatever sensors have to say.
@@ -200,10 +202,24 @@ pub struct TruthState {
     pub yaw_rate_rad_s: f64,
 }
 
+/// What the environment did to one buoy at a tick: why it drifted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Disturbance {
+    pub wind_mps: [f64; 2],
+    /// Water velocity at the buoy (current and wind drift).
+    pub current_mps: [f64; 2],
+    /// Error of the GPS fix delivered this tick, if one was.
+    pub gps_error_m: Option<[f64; 2]>,
+    pub gps_outage: bool,
+    pub battery_fraction: f64,
+    pub battery_empty: bool,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BuoyTick {
     pub id: u32,
     pub truth: TruthState,
+    pub disturbance: Disturbance,
     pub alive: bool,
     pub sensors: Option<SensorFrame>,
     pub actuators: Option<ActuatorFrame>,

@@ -77,7 +77,15 @@ pub struct Orchestrator {
 
 impl Orchestrator {
     pub fn start(scenario: &Path, out: &Path, extra: &[&str]) -> Self {
-        let child = Command::new(binary("orchestrator"))
+        let mut cmd = Command::new(binary("orchestrator"));
+        // If this test process dies (a watchdog kills it), the orchestrator and, through it,
+        // every testbed process go too.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
+            });
+        }
+        let child = cmd
             .arg("run")
             .arg(scenario)
             .arg("--out")

@@ -140,3 +140,38 @@ fn sigterm_ends_the_run_cleanly_with_a_recording() {
     assert_eq!(ticks, s["ticks"].as_u64().unwrap());
     assert!(ticks > 0);
 }
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    let dir = TestDir::new("parallel");
+    let until = ["--until", "20"];
+    let solo = run(&scenario("quickstart.toml"), &dir.path.join("solo"), &until).unwrap();
+    let mut a = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("a"), &until);
+    let mut b = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("b"), &until);
+    assert!(a.wait(Duration::from_secs(300)).success());
+    assert!(b.wait(Duration::from_secs(300)).success());
+    for out in ["a", "b"] {
+        let s = summary(&dir.path.join(out)).unwrap();
+        assert_eq!(s["outcome"], "completed");
+        assert_eq!(s["truth_digest"], solo["truth_digest"], "run {out} differs from the same run alone");
+    }
+}
+
+#[test]
+fn a_hung_agent_is_declared_failed_after_the_grace_period() {
+    let dir = TestDir::new("hung-agent");
+    let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\ngrace_s = 5.0\n")]);
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start(&path, &out, &["--until", "60", "--realtime", "10"]);
+    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(60));
+    let victim = o.children().into_iter().find(|(_, name)| name == "agent").expect("an agent process");
+    // Stopped, not dead: only the grace period can tell.
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim.0), Signal::SIGSTOP).unwrap();
+    assert!(o.wait(Duration::from_secs(300)).success());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["agents_failed"], 1, "{s}");
+    let failed = buoys(&s).iter().find(|b| b["failed"] == true).unwrap();
+    assert!(failed["failure"].as_str().unwrap().contains("did not answer"), "{failed}");
+    assert!(!alive(victim.0), "the stopped agent outlived its run");
+    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+}

@@ -32,16 +32,17 @@ pub struct HullParams {
     pub drag_quadratic_n_s2_per_m2: f64,
     pub yaw_drag_linear_n_m_s: f64,
     pub yaw_drag_quadratic_n_m_s2: f64,
-    /// Thrust of one thruster at command 1 (the nominal, software-limited level), N.
+    /// Thrust of one thruster at command 1, N.
     pub max_thrust_n: f64,
-    /// Thrust curve `T_max sign(c) |c|^k`.
+    /// Thrust curve `T_max sign(c) |c|^k` (2: thrust grows with the square of the propeller's
+    /// speed, which the ESC's command sets).
     pub thrust_curve_exponent: f64,
     /// Thruster arm about the yaw axis, m.
     pub thruster_arm_m: f64,
 }
 
 impl HullParams {
-    /// The paper's two designs; see `docs/world-models.md` for every number.
+    /// The paper's two designs; see `docs/world-models.md` for every number and its source.
     pub fn of(class: BuoyClass) -> Self {
         match class {
             BuoyClass::V1 => HullParams {
@@ -53,8 +54,8 @@ impl HullParams {
                 drag_quadratic_n_s2_per_m2: 15.6,
                 yaw_drag_linear_n_m_s: 0.05,
                 yaw_drag_quadratic_n_m_s2: 0.02,
-                max_thrust_n: 2.93,
-                thrust_curve_exponent: 1.0,
+                max_thrust_n: 3.66,
+                thrust_curve_exponent: 2.0,
                 thruster_arm_m: 0.22,
             },
             BuoyClass::V2 => HullParams {
@@ -66,11 +67,16 @@ impl HullParams {
                 drag_quadratic_n_s2_per_m2: 6.3,
                 yaw_drag_linear_n_m_s: 0.03,
                 yaw_drag_quadratic_n_m_s2: 0.01,
-                max_thrust_n: 3.70,
-                thrust_curve_exponent: 1.0,
+                max_thrust_n: 23.1,
+                thrust_curve_exponent: 2.0,
                 thruster_arm_m: 0.10,
             },
         }
+    }
+
+    /// The command in [0, 1] at which one thruster gives `thrust_n`.
+    pub fn command_for(&self, thrust_n: f64) -> f64 {
+        (thrust_n / self.max_thrust_n).clamp(0.0, 1.0).powf(1.0 / self.thrust_curve_exponent)
     }
 
     pub fn thrust_n(&self, command: f64) -> f64 {
@@ -92,6 +98,11 @@ impl HullParams {
     /// the other two help at half strength (`1.5 T_max`).
     pub fn min_full_force_n(&self) -> f64 {
         1.5 * self.max_thrust_n
+    }
+
+    /// Calm-water drag at speed `v_mps`, N.
+    pub fn drag_n(&self, v_mps: f64) -> f64 {
+        self.drag_linear_n_s_per_m * v_mps + self.drag_quadratic_n_s2_per_m2 * v_mps * v_mps
     }
 }
 
@@ -166,8 +177,10 @@ impl Hull {
 mod tests {
     use super::*;
 
-    /// Commands that push along body x with all three thrusters: (1, -1/2, -1/2).
-    const ALONG_X: [f64; 3] = [1.0, -0.5, -0.5];
+    /// Commands that push along body x with all three thrusters, at force `1.5 f` on the axis.
+    fn along_x(p: &HullParams, f: f64) -> [f64; 3] {
+        [p.command_for(f), -p.command_for(f / 2.0), -p.command_for(f / 2.0)]
+    }
 
     fn run_to_steady(class: BuoyClass, commands: [f64; 3]) -> Hull {
         let mut hull = Hull::new(HullParams::of(class), Vec2::zeros(), 0.0);
@@ -177,30 +190,45 @@ mod tests {
         hull
     }
 
+    /// The command of each class's nominal operation: thrust that holds its nominal speed
+    /// (v1 0.5 m/s, v2 0.9 m/s) in calm water, along the weakest direction.
+    fn nominal(class: BuoyClass) -> [f64; 3] {
+        let p = HullParams::of(class);
+        let v0 = match class {
+            BuoyClass::V1 => 0.5,
+            BuoyClass::V2 => 0.9,
+        };
+        along_x(&p, p.drag_n(v0) / 1.5)
+    }
+
     #[test]
     fn terminal_speed_matches_the_closed_form() {
         for class in [BuoyClass::V1, BuoyClass::V2] {
-            let hull = run_to_steady(class, ALONG_X);
-            let expected = hull.params.terminal_speed_mps(hull.params.min_full_force_n());
+            let p = HullParams::of(class);
+            let hull = run_to_steady(class, along_x(&p, p.max_thrust_n));
+            let expected = p.terminal_speed_mps(p.min_full_force_n());
             assert!((hull.velocity.norm() - expected).abs() < 1e-6, "{class:?}: {} vs {expected}", hull.velocity.norm());
             assert!(hull.velocity.y.abs() < 1e-9 && hull.yaw_rate_rad_s.abs() < 1e-9);
         }
     }
 
     #[test]
-    fn v2_is_about_80_percent_faster_at_the_same_command() {
-        let v1 = run_to_steady(BuoyClass::V1, ALONG_X).velocity.norm();
-        let v2 = run_to_steady(BuoyClass::V2, ALONG_X).velocity.norm();
-        assert!((v1 - 0.5).abs() < 0.01, "v1 nominal speed {v1}");
+    fn v2_is_about_80_percent_faster_in_nominal_operation() {
+        let v1 = run_to_steady(BuoyClass::V1, nominal(BuoyClass::V1)).velocity.norm();
+        let v2 = run_to_steady(BuoyClass::V2, nominal(BuoyClass::V2)).velocity.norm();
+        assert!((v1 - 0.5).abs() < 1e-3, "v1 nominal speed {v1}");
         let ratio = v2 / v1;
-        assert!((1.7..=1.9).contains(&ratio), "v2/v1 = {ratio}");
+        assert!((1.75..=1.85).contains(&ratio), "v2/v1 = {ratio}");
+        // v1 runs near its limit, v2 far below it.
+        assert!(nominal(BuoyClass::V1)[0] > 0.85 && nominal(BuoyClass::V2)[0] < 0.45);
     }
 
     #[test]
     fn heading_turns_the_thrust() {
         let mut hull = Hull::new(HullParams::of(BuoyClass::V1), Vec2::zeros(), std::f64::consts::FRAC_PI_2);
+        let commands = along_x(&hull.params, hull.params.max_thrust_n);
         for _ in 0..100 {
-            hull.step(ALONG_X, &Environment::default(), 0.1, 10);
+            hull.step(commands, &Environment::default(), 0.1, 10);
         }
         assert!(hull.velocity.y > 0.4 && hull.velocity.x.abs() < 1e-9, "{:?}", hull.velocity);
     }

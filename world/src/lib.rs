@@ -1,11 +1,16 @@
 //! The world process: ground truth for every buoy, and the clock.
 //!
 //! Models are modules, each tested on its own: [`hull`] (planar dynamics of both designs),
-//! [`sensors`] (GPS and compass). [`World`] puts them together for one tick; [`run`] is the
-//! lockstep loop of the tick protocol over iceoryx2 (`docs/tick-protocol.md`).
+//! [`wind`], [`current`], [`sensors`] (GPS and compass), [`battery`]; [`class`] holds the two
+//! designs' parameters. [`World`] puts them together for one tick; [`run`] is the lockstep loop of
+//! the tick protocol over iceoryx2 (`docs/tick-protocol.md`). Sources: `docs/world-models.md`.
 
+pub mod battery;
+pub mod class;
+pub mod current;
 pub mod hull;
 pub mod sensors;
+pub mod wind;
 
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
@@ -14,14 +19,18 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use swarm_core::wire::{
-    ActuatorFrame, BuoyClass, BuoyTick, Control, NodeStatus, READY_TICK, RadioFrame, SensorFrame, SimNanos, WorldFrame, nanos,
+    ActuatorFrame, BuoyClass, BuoyTick, Control, Disturbance, NodeStatus, READY_TICK, RadioFrame, SensorFrame, SimNanos, WorldFrame, nanos,
 };
 use swarm_core::{LatLon, LocalFrame, Vec2};
-use swarm_link::{Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, control_event, names, radio_event};
+use swarm_link::{Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, control_event, names};
 use tracing::{info, warn};
 
-use crate::hull::{Environment, Hull, HullParams};
-use crate::sensors::{CompassConfig, Gps, GpsConfig};
+use crate::battery::Battery;
+use crate::class::ClassParams;
+use crate::current::CurrentConfig;
+use crate::hull::{Environment, Hull};
+use crate::sensors::{Compass, CompassConfig, Gps, GpsConfig};
+use crate::wind::{Wind, WindConfig};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -30,7 +39,7 @@ pub struct BuoySetup {
     /// Its name on the hardware link and the radio.
     pub node: String,
     pub class: BuoyClass,
-    pub hull: HullParams,
+    pub params: ClassParams,
     pub start_m: [f64; 2],
     pub start_heading_rad: f64,
 }
@@ -56,36 +65,52 @@ pub struct WorldConfig {
     pub stations: Vec<String>,
     pub gps: GpsConfig,
     pub compass: CompassConfig,
+    pub wind: WindConfig,
+    pub current: CurrentConfig,
     /// Wall-clock time the nodes and the radio emulator have to come up.
     pub startup_s: f64,
 }
 
-/// Ground truth and sensor models, free of any transport.
+/// Ground truth and environment models, free of any transport.
 pub struct World {
     pub config: WorldConfig,
     frame: LocalFrame,
     hulls: Vec<Hull>,
     gps: Vec<Gps>,
+    compasses: Vec<Compass>,
+    batteries: Vec<Battery>,
+    disturbances: Vec<Disturbance>,
+    wind: Wind,
     rng: ChaCha8Rng,
     tick: u64,
 }
 
 impl World {
     pub fn new(config: WorldConfig) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let hulls = config
             .buoys
             .iter()
-            .map(|b| Hull::new(b.hull, Vec2::from(b.start_m), b.start_heading_rad))
+            .map(|b| Hull::new(b.params.hull, Vec2::from(b.start_m), b.start_heading_rad))
             .collect();
-        let gps = config.buoys.iter().map(|_| Gps::new(config.gps)).collect();
-        Self {
+        let gps = config.buoys.iter().map(|_| Gps::new(config.gps.clone(), &mut rng)).collect();
+        let compasses = config.buoys.iter().map(|_| Compass::new(config.compass, &mut rng)).collect();
+        let batteries = config.buoys.iter().map(|b| Battery::full(b.params.battery)).collect();
+        let wind = Wind::new(config.wind, &mut rng);
+        let mut world = Self {
             frame: LocalFrame::new(config.origin),
-            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            disturbances: vec![Disturbance::default(); config.buoys.len()],
+            rng,
             hulls,
             gps,
+            compasses,
+            batteries,
+            wind,
             tick: 0,
             config,
-        }
+        };
+        world.update_environment();
+        world
     }
 
     pub fn tick(&self) -> u64 {
@@ -104,28 +129,66 @@ impl World {
         &self.hulls
     }
 
+    /// What the environment does to buoy `i` now.
+    pub fn disturbance(&self, i: usize) -> Disturbance {
+        self.disturbances[i]
+    }
+
+    fn water_at(&self, p: Vec2) -> Vec2 {
+        self.config.current.at(p) + self.wind.surface_drift()
+    }
+
+    fn update_environment(&mut self) {
+        let wind = self.wind.velocity();
+        for i in 0..self.hulls.len() {
+            let d = &mut self.disturbances[i];
+            d.wind_mps = [wind.x, wind.y];
+            let water = self.config.current.at(self.hulls[i].position) + self.wind.surface_drift();
+            d.current_mps = [water.x, water.y];
+            d.battery_fraction = self.batteries[i].fraction();
+            d.battery_empty = self.batteries[i].empty();
+        }
+    }
+
     /// Sensor readings of buoy `i` at the current tick; `radio_delivered` is filled by the caller.
     pub fn sense(&mut self, i: usize) -> SensorFrame {
         let now = self.now();
         let hull = &self.hulls[i];
-        let gps = self.gps[i].sample(now, hull.position, &self.frame, &mut self.rng);
-        let heading = sensors::compass(&self.config.compass, hull.heading_rad, &mut self.rng);
+        let measured = self.gps[i].sample(now, hull.position, hull.velocity, &self.frame, &mut self.rng);
+        let heading = self.compasses[i].read(hull.heading_rad, &mut self.rng);
+        let d = &mut self.disturbances[i];
+        d.gps_error_m = measured.map(|m| [m.error_m.x, m.error_m.y]);
+        d.gps_outage = self.gps[i].in_outage(now);
         SensorFrame {
             tick: self.tick,
             t_ns: now,
-            gps,
+            gps: measured.map(|m| m.fix),
             heading_rad: Some(heading),
-            battery_fraction: 1.0,
+            battery_fraction: self.batteries[i].fraction(),
             radio_delivered: 0,
         }
     }
 
-    /// Advances every hull by one tick under its commands (none: idle).
+    /// Advances every hull by one tick under its commands (none: idle). A buoy whose battery is
+    /// empty gets no thrust.
     pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) {
-        for (hull, cmd) in self.hulls.iter_mut().zip(commands) {
-            hull.step(cmd.unwrap_or([0.0; 3]), &Environment::default(), self.config.tick_s, self.config.substeps);
+        let dt = self.config.tick_s;
+        let wind = self.wind.velocity();
+        for (i, cmd) in commands.iter().enumerate() {
+            let params = self.config.buoys[i].params;
+            let commands = if self.batteries[i].empty() { [0.0; 3] } else { cmd.unwrap_or([0.0; 3]) };
+            let hull = &self.hulls[i];
+            let env = Environment {
+                current_mps: self.water_at(hull.position),
+                force_n: wind::windage_force(wind, hull.velocity, params.windage_area_m2, params.windage_cd),
+            };
+            let thrusts = commands.map(|c| params.hull.thrust_n(c));
+            self.batteries[i].drain(thrusts, dt);
+            self.hulls[i].step(commands, &env, dt, self.config.substeps);
         }
+        self.wind.step(dt, &mut self.rng);
         self.tick += 1;
+        self.update_environment();
     }
 }
 
@@ -247,6 +310,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             .map(|i| BuoyTick {
                 id: world.config.buoys[i].id,
                 truth: world.hulls()[i].truth(),
+                disturbance: world.disturbance(i),
                 alive: nodes[i].alive,
                 sensors: sensors[i].clone(),
                 actuators: answers[i].clone(),
@@ -269,10 +333,14 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         let radio = loop {
             match wake.wait(&ipc, Duration::from_secs(3600)) {
                 Ok(ids) => {
-                    if ids.contains(&radio_event(max_nodes))
-                        && let Some(r) = radio_frames.try_recv::<RadioFrame>()?
-                        && r.tick == tick
-                    {
+                    // Drain: earlier frames (the emulator's repeated "ready") may be queued first.
+                    let mut found = None;
+                    while let Some(r) = radio_frames.try_recv::<RadioFrame>()? {
+                        if r.tick == tick {
+                            found = Some(r);
+                        }
+                    }
+                    if let Some(r) = found {
                         break r;
                     }
                     // A control message meanwhile: its failures go into the next tick's frame.

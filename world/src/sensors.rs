@@ -1,25 +1,76 @@
 //! What a buoy's GPS receiver and compass report, given the truth. The agent only ever sees this.
+//!
+//! The GPS is a consumer receiver's: a slowly wandering bias (a first-order Gauss-Markov process
+//! per axis, standard deviation `bias_m`, correlation time `bias_time_s`), white noise on top, fixes
+//! at `rate_hz`, delivered `latency_s` after they were measured, none during outages (scripted
+//! windows, and random dropouts at `dropouts_per_hour` lasting `dropout_mean_s` on average), and a
+//! Doppler velocity with its own white noise. The compass has a fixed bias per buoy and white noise.
+
+use std::collections::VecDeque;
 
 use rand::Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::{Distribution, Exp, StandardNormal};
 use serde::{Deserialize, Serialize};
-use swarm_core::wire::{FixQuality, GpsFix, SimNanos, nanos};
+use swarm_core::wire::{FixQuality, GpsFix, SimNanos, nanos, secs};
 use swarm_core::{LocalFrame, Vec2};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GpsConfig {
     /// Fixes per second.
     pub rate_hz: f64,
     /// Standard deviation of the white position noise, per axis, m.
     pub noise_m: f64,
+    /// Standard deviation of the wandering bias, per axis, m.
+    pub bias_m: f64,
+    /// Correlation time of the bias, s.
+    pub bias_time_s: f64,
+    /// Time from measurement to delivery, s.
+    pub latency_s: f64,
+    /// Standard deviation of the Doppler velocity's noise, per axis, m/s.
+    pub velocity_noise_mps: f64,
+    /// Scripted outages, `[start_s, end_s]`.
+    pub outages_s: Vec<[f64; 2]>,
+    /// Random dropouts: how often, and how long on average.
+    pub dropouts_per_hour: f64,
+    pub dropout_mean_s: f64,
+}
+
+impl GpsConfig {
+    /// A perfect receiver: every tick, no error.
+    pub fn perfect(rate_hz: f64) -> Self {
+        Self {
+            rate_hz,
+            noise_m: 0.0,
+            bias_m: 0.0,
+            bias_time_s: 60.0,
+            latency_s: 0.0,
+            velocity_noise_mps: 0.0,
+            outages_s: Vec::new(),
+            dropouts_per_hour: 0.0,
+            dropout_mean_s: 10.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CompassConfig {
+    /// Standard deviation of each buoy's fixed heading bias, rad.
+    pub bias_rad: f64,
     /// Standard deviation of the white heading noise, rad.
     pub noise_rad: f64,
+}
+
+fn normal(rng: &mut impl Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// One fix as measured, with its error, for the recording.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    pub fix: GpsFix,
+    pub error_m: Vec2,
 }
 
 /// One buoy's GPS receiver.
@@ -27,32 +78,91 @@ pub struct CompassConfig {
 pub struct Gps {
     config: GpsConfig,
     next_fix_ns: SimNanos,
+    bias: Vec2,
+    last_bias_ns: SimNanos,
+    in_flight: VecDeque<(SimNanos, Measured)>,
+    dropout: Option<(SimNanos, SimNanos)>,
 }
 
 impl Gps {
-    pub fn new(config: GpsConfig) -> Self {
-        Self { config, next_fix_ns: 0 }
+    pub fn new(config: GpsConfig, rng: &mut impl Rng) -> Self {
+        let bias = Vec2::new(normal(rng), normal(rng)) * config.bias_m;
+        let mut gps = Self { config, next_fix_ns: 0, bias, last_bias_ns: 0, in_flight: VecDeque::new(), dropout: None };
+        gps.dropout = gps.next_dropout(0, rng);
+        gps
     }
 
-    /// A fix if one is due at `now`.
-    pub fn sample(&mut self, now: SimNanos, truth: Vec2, frame: &LocalFrame, rng: &mut impl Rng) -> Option<GpsFix> {
-        if now < self.next_fix_ns {
+    fn next_dropout(&self, after: SimNanos, rng: &mut impl Rng) -> Option<(SimNanos, SimNanos)> {
+        if self.config.dropouts_per_hour <= 0.0 {
             return None;
         }
-        self.next_fix_ns += nanos(1.0 / self.config.rate_hz);
-        let noise = if self.config.noise_m > 0.0 {
-            let n = Normal::new(0.0, self.config.noise_m).expect("finite noise");
-            Vec2::new(n.sample(rng), n.sample(rng))
-        } else {
-            Vec2::zeros()
-        };
-        Some(GpsFix { position: frame.to_geodetic(truth + noise), quality: FixQuality::Fix3D, t_ns: now })
+        let gap = Exp::new(self.config.dropouts_per_hour / 3600.0).expect("positive rate").sample(rng);
+        let length = Exp::new(1.0 / self.config.dropout_mean_s).expect("positive mean").sample(rng);
+        let start = after + nanos(gap);
+        Some((start, start + nanos(length)))
+    }
+
+    /// True while the receiver has no fix.
+    pub fn in_outage(&self, now: SimNanos) -> bool {
+        let t = secs(now);
+        self.config.outages_s.iter().any(|[a, b]| t >= *a && t < *b)
+            || self.dropout.is_some_and(|(a, b)| now >= a && now < b)
+    }
+
+    /// Advances the receiver to `now` and returns the fix delivered now, if any.
+    pub fn sample(
+        &mut self,
+        now: SimNanos,
+        truth: Vec2,
+        velocity: Vec2,
+        frame: &LocalFrame,
+        rng: &mut impl Rng,
+    ) -> Option<Measured> {
+        if self.config.bias_m > 0.0 {
+            let dt = secs(now.saturating_sub(self.last_bias_ns));
+            let decay = (-dt / self.config.bias_time_s).exp();
+            self.bias = self.bias * decay + Vec2::new(normal(rng), normal(rng)) * self.config.bias_m * (1.0 - decay * decay).sqrt();
+        }
+        self.last_bias_ns = now;
+        while let Some((_, end)) = self.dropout.filter(|(_, end)| now >= *end) {
+            self.dropout = self.next_dropout(end, rng);
+        }
+        if now >= self.next_fix_ns {
+            self.next_fix_ns += nanos(1.0 / self.config.rate_hz);
+            if !self.in_outage(now) {
+                let white = Vec2::new(normal(rng), normal(rng)) * self.config.noise_m;
+                let error_m = self.bias + white;
+                let v_noise = Vec2::new(normal(rng), normal(rng)) * self.config.velocity_noise_mps;
+                let v = velocity + v_noise;
+                let fix = GpsFix { position: frame.to_geodetic(truth + error_m), quality: FixQuality::Fix3D, t_ns: now, velocity_mps: [v.x, v.y] };
+                self.in_flight.push_back((now + nanos(self.config.latency_s), Measured { fix, error_m }));
+            }
+        }
+        // At most one fix a tick: the newest that is due.
+        let mut delivered = None;
+        while self.in_flight.front().is_some_and(|(due, _)| *due <= now) {
+            delivered = self.in_flight.pop_front().map(|(_, m)| m);
+        }
+        delivered
     }
 }
 
-pub fn compass(config: &CompassConfig, heading_rad: f64, rng: &mut impl Rng) -> f64 {
-    let noise = if config.noise_rad > 0.0 { Normal::new(0.0, config.noise_rad).expect("finite noise").sample(rng) } else { 0.0 };
-    (heading_rad + noise).rem_euclid(std::f64::consts::TAU)
+/// One buoy's compass.
+#[derive(Debug, Clone, Copy)]
+pub struct Compass {
+    config: CompassConfig,
+    bias_rad: f64,
+}
+
+impl Compass {
+    pub fn new(config: CompassConfig, rng: &mut impl Rng) -> Self {
+        Self { config, bias_rad: normal(rng) * config.bias_rad }
+    }
+
+    pub fn read(&self, heading_rad: f64, rng: &mut impl Rng) -> f64 {
+        let noise = normal(rng) * self.config.noise_rad;
+        (heading_rad + self.bias_rad + noise).rem_euclid(std::f64::consts::TAU)
+    }
 }
 
 #[cfg(test)]
@@ -61,29 +171,73 @@ mod tests {
     use rand::SeedableRng;
     use swarm_core::LatLon;
 
-    #[test]
-    fn fixes_at_the_configured_rate_and_noise() {
-        let frame = LocalFrame::new(LatLon { lat_deg: 1.34, lon_deg: 103.93 });
-        let mut gps = Gps::new(GpsConfig { rate_hz: 5.0, noise_m: 2.0 });
+    fn frame() -> LocalFrame {
+        LocalFrame::new(LatLon { lat_deg: 1.34, lon_deg: 103.93 })
+    }
+
+    fn errors(config: GpsConfig, seconds: u64, tick_s: f64) -> Vec<(SimNanos, Vec2)> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut errors = Vec::new();
-        for k in 0..20_000u64 {
-            if let Some(fix) = gps.sample(k * 100_000_000, Vec2::new(10.0, 20.0), &frame, &mut rng) {
-                errors.push(frame.to_local(fix.position) - Vec2::new(10.0, 20.0));
-            }
-        }
-        assert_eq!(errors.len(), 10_000, "5 Hz over 2000 s");
-        let var_x = errors.iter().map(|e| e.x * e.x).sum::<f64>() / errors.len() as f64;
-        // The sample variance of 10,000 normals is within 3% of sigma^2 = 4 with probability > 0.99.
+        let mut gps = Gps::new(config, &mut rng);
+        let truth = Vec2::new(10.0, 20.0);
+        let ticks = (seconds as f64 / tick_s) as u64;
+        (0..ticks)
+            .filter_map(|k| {
+                let now = nanos(k as f64 * tick_s);
+                gps.sample(now, truth, Vec2::zeros(), &frame(), &mut rng).map(|m| (now, frame().to_local(m.fix.position) - truth))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn white_noise_at_the_configured_rate() {
+        let e = errors(GpsConfig { noise_m: 2.0, rate_hz: 5.0, ..GpsConfig::perfect(5.0) }, 2000, 0.1);
+        assert_eq!(e.len(), 10_000, "5 Hz over 2000 s");
+        let var_x = e.iter().map(|(_, e)| e.x * e.x).sum::<f64>() / e.len() as f64;
+        // The sample variance of 10,000 normals is within 5% of sigma^2 = 4 with probability > 0.999.
         assert!((var_x / 4.0 - 1.0).abs() < 0.05, "variance {var_x}");
     }
 
     #[test]
-    fn zero_noise_is_exact() {
-        let frame = LocalFrame::new(LatLon { lat_deg: 1.34, lon_deg: 103.93 });
-        let mut gps = Gps::new(GpsConfig { rate_hz: 10.0, noise_m: 0.0 });
+    fn bias_has_the_set_variance_and_correlation_time() {
+        let tau = 30.0;
+        let e = errors(GpsConfig { bias_m: 1.5, bias_time_s: tau, ..GpsConfig::perfect(1.0) }, 200_000, 1.0);
+        let xs: Vec<f64> = e.iter().map(|(_, e)| e.x).collect();
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        // 200,000 s is about 6,700 correlation times: the variance is good to about 2.5% (1 sigma),
+        // the lag-tau autocorrelation to about 0.015.
+        assert!((var / 2.25 - 1.0).abs() < 0.1, "variance {var}");
+        let lag = tau as usize;
+        let auto = xs.windows(lag + 1).map(|w| (w[0] - mean) * (w[lag] - mean)).sum::<f64>() / ((xs.len() - lag) as f64 * var);
+        assert!((auto - (-1.0f64).exp()).abs() < 0.06, "autocorrelation at tau {auto}");
+    }
+
+    #[test]
+    fn latency_delays_the_fix() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let fix = gps.sample(0, Vec2::new(-3.0, 4.0), &frame, &mut rng).unwrap();
-        assert!((frame.to_local(fix.position) - Vec2::new(-3.0, 4.0)).norm() < 1e-6);
+        let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, &mut rng);
+        let got: Vec<Option<SimNanos>> =
+            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), &frame(), &mut rng).map(|m| m.fix.t_ns)).collect();
+        assert_eq!(got, vec![None, None, None, Some(0), Some(nanos(0.1)), Some(nanos(0.2))]);
+    }
+
+    #[test]
+    fn no_fix_during_outages() {
+        let config = GpsConfig { outages_s: vec![[10.0, 20.0]], ..GpsConfig::perfect(1.0) };
+        let times: Vec<f64> = errors(config, 30, 1.0).iter().map(|(t, _)| secs(*t)).collect();
+        assert!(times.iter().all(|t| !(10.0..20.0).contains(t)));
+        assert_eq!(times.len(), 20);
+        let dropouts = GpsConfig { dropouts_per_hour: 60.0, dropout_mean_s: 5.0, ..GpsConfig::perfect(1.0) };
+        let fixes = errors(dropouts, 36_000, 1.0).len() as f64;
+        // One dropout a minute of 5 s on average: about 5/65 of the time without a fix.
+        let lost = 1.0 - fixes / 36_000.0;
+        assert!((lost - 5.0 / 65.0).abs() < 0.02, "fraction without fix {lost}");
+    }
+
+    #[test]
+    fn zero_noise_is_exact() {
+        let e = errors(GpsConfig::perfect(10.0), 1, 0.1);
+        assert!(e.iter().all(|(_, e)| e.norm() < 1e-6));
     }
 }
