@@ -93,8 +93,10 @@ impl World {
             .iter()
             .map(|b| Hull::new(b.params.hull, Vec2::from(b.start_m), b.start_heading_rad))
             .collect();
-        let gps = config.buoys.iter().map(|_| Gps::new(config.gps.clone(), &mut rng)).collect();
-        let compasses = config.buoys.iter().map(|_| Compass::new(config.compass, &mut rng)).collect();
+        // Each sensor has its own stream, so that what one does (an outage) changes no other.
+        let stream = |buoy: u32, sensor: u64| config.seed ^ (u64::from(buoy) << 32) ^ (sensor << 56);
+        let gps = config.buoys.iter().map(|b| Gps::new(config.gps.clone(), stream(b.id, 1))).collect();
+        let compasses = config.buoys.iter().map(|b| Compass::new(config.compass, stream(b.id, 2))).collect();
         let batteries = config.buoys.iter().map(|b| Battery::full(b.params.battery)).collect();
         let wind = Wind::new(config.wind, &mut rng);
         let mut world = Self {
@@ -154,8 +156,8 @@ impl World {
     pub fn sense(&mut self, i: usize) -> SensorFrame {
         let now = self.now();
         let hull = &self.hulls[i];
-        let measured = self.gps[i].sample(now, hull.position, hull.velocity, &self.frame, &mut self.rng);
-        let heading = self.compasses[i].read(hull.heading_rad, &mut self.rng);
+        let measured = self.gps[i].sample(now, hull.position, hull.velocity, &self.frame);
+        let heading = self.compasses[i].read(hull.heading_rad);
         let d = &mut self.disturbances[i];
         d.gps_error_m = measured.map(|m| [m.error_m.x, m.error_m.y]);
         d.gps_outage = self.gps[i].in_outage(now);

@@ -8,7 +8,8 @@
 
 use std::collections::VecDeque;
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Exp, StandardNormal};
 use serde::{Deserialize, Serialize};
 use swarm_core::wire::{FixQuality, GpsFix, SimNanos, nanos, secs};
@@ -73,10 +74,12 @@ pub struct Measured {
     pub error_m: Vec2,
 }
 
-/// One buoy's GPS receiver.
+/// One buoy's GPS receiver. It has its own random stream, and draws the same numbers whether or
+/// not it has a fix, so that an outage changes nothing else in the run.
 #[derive(Debug, Clone)]
 pub struct Gps {
     config: GpsConfig,
+    rng: ChaCha8Rng,
     next_fix_ns: SimNanos,
     bias: Vec2,
     last_bias_ns: SimNanos,
@@ -85,19 +88,21 @@ pub struct Gps {
 }
 
 impl Gps {
-    pub fn new(config: GpsConfig, rng: &mut impl Rng) -> Self {
-        let bias = Vec2::new(normal(rng), normal(rng)) * config.bias_m;
-        let mut gps = Self { config, next_fix_ns: 0, bias, last_bias_ns: 0, in_flight: VecDeque::new(), dropout: None };
-        gps.dropout = gps.next_dropout(0, rng);
+    /// `seed` seeds this receiver's own random stream.
+    pub fn new(config: GpsConfig, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let bias = Vec2::new(normal(&mut rng), normal(&mut rng)) * config.bias_m;
+        let mut gps = Self { config, next_fix_ns: 0, bias, last_bias_ns: 0, in_flight: VecDeque::new(), dropout: None, rng };
+        gps.dropout = Self::next_dropout(&gps.config, 0, &mut gps.rng);
         gps
     }
 
-    fn next_dropout(&self, after: SimNanos, rng: &mut impl Rng) -> Option<(SimNanos, SimNanos)> {
-        if self.config.dropouts_per_hour <= 0.0 {
+    fn next_dropout(config: &GpsConfig, after: SimNanos, rng: &mut impl Rng) -> Option<(SimNanos, SimNanos)> {
+        if config.dropouts_per_hour <= 0.0 {
             return None;
         }
-        let gap = Exp::new(self.config.dropouts_per_hour / 3600.0).expect("positive rate").sample(rng);
-        let length = Exp::new(1.0 / self.config.dropout_mean_s).expect("positive mean").sample(rng);
+        let gap = Exp::new(config.dropouts_per_hour / 3600.0).expect("positive rate").sample(rng);
+        let length = Exp::new(1.0 / config.dropout_mean_s).expect("positive mean").sample(rng);
         let start = after + nanos(gap);
         Some((start, start + nanos(length)))
     }
@@ -116,8 +121,8 @@ impl Gps {
         truth: Vec2,
         velocity: Vec2,
         frame: &LocalFrame,
-        rng: &mut impl Rng,
     ) -> Option<Measured> {
+        let rng = &mut self.rng;
         if self.config.bias_m > 0.0 {
             let dt = secs(now.saturating_sub(self.last_bias_ns));
             let decay = (-dt / self.config.bias_time_s).exp();
@@ -125,14 +130,14 @@ impl Gps {
         }
         self.last_bias_ns = now;
         while let Some((_, end)) = self.dropout.filter(|(_, end)| now >= *end) {
-            self.dropout = self.next_dropout(end, rng);
+            self.dropout = Self::next_dropout(&self.config, end, rng);
         }
         if now >= self.next_fix_ns {
             self.next_fix_ns += nanos(1.0 / self.config.rate_hz);
+            let white = Vec2::new(normal(rng), normal(rng)) * self.config.noise_m;
+            let v_noise = Vec2::new(normal(rng), normal(rng)) * self.config.velocity_noise_mps;
             if !self.in_outage(now) {
-                let white = Vec2::new(normal(rng), normal(rng)) * self.config.noise_m;
                 let error_m = self.bias + white;
-                let v_noise = Vec2::new(normal(rng), normal(rng)) * self.config.velocity_noise_mps;
                 let v = velocity + v_noise;
                 let fix = GpsFix { position: frame.to_geodetic(truth + error_m), quality: FixQuality::Fix3D, t_ns: now, velocity_mps: [v.x, v.y] };
                 self.in_flight.push_back((now + nanos(self.config.latency_s), Measured { fix, error_m }));
@@ -147,20 +152,22 @@ impl Gps {
     }
 }
 
-/// One buoy's compass.
-#[derive(Debug, Clone, Copy)]
+/// One buoy's compass, with its own random stream.
+#[derive(Debug, Clone)]
 pub struct Compass {
     config: CompassConfig,
     bias_rad: f64,
+    rng: ChaCha8Rng,
 }
 
 impl Compass {
-    pub fn new(config: CompassConfig, rng: &mut impl Rng) -> Self {
-        Self { config, bias_rad: normal(rng) * config.bias_rad }
+    pub fn new(config: CompassConfig, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        Self { config, bias_rad: normal(&mut rng) * config.bias_rad, rng }
     }
 
-    pub fn read(&self, heading_rad: f64, rng: &mut impl Rng) -> f64 {
-        let noise = normal(rng) * self.config.noise_rad;
+    pub fn read(&mut self, heading_rad: f64) -> f64 {
+        let noise = normal(&mut self.rng) * self.config.noise_rad;
         (heading_rad + self.bias_rad + noise).rem_euclid(std::f64::consts::TAU)
     }
 }
@@ -168,7 +175,6 @@ impl Compass {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
     use swarm_core::LatLon;
 
     fn frame() -> LocalFrame {
@@ -176,14 +182,13 @@ mod tests {
     }
 
     fn errors(config: GpsConfig, seconds: u64, tick_s: f64) -> Vec<(SimNanos, Vec2)> {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut gps = Gps::new(config, &mut rng);
+        let mut gps = Gps::new(config, 1);
         let truth = Vec2::new(10.0, 20.0);
         let ticks = (seconds as f64 / tick_s) as u64;
         (0..ticks)
             .filter_map(|k| {
                 let now = nanos(k as f64 * tick_s);
-                gps.sample(now, truth, Vec2::zeros(), &frame(), &mut rng).map(|m| (now, frame().to_local(m.fix.position) - truth))
+                gps.sample(now, truth, Vec2::zeros(), &frame()).map(|m| (now, frame().to_local(m.fix.position) - truth))
             })
             .collect()
     }
@@ -215,10 +220,9 @@ mod tests {
 
     #[test]
     fn latency_delays_the_fix() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, &mut rng);
+        let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, 1);
         let got: Vec<Option<SimNanos>> =
-            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), &frame(), &mut rng).map(|m| m.fix.t_ns)).collect();
+            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| m.fix.t_ns)).collect();
         assert_eq!(got, vec![None, None, None, Some(0), Some(nanos(0.1)), Some(nanos(0.2))]);
     }
 
