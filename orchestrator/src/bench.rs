@@ -89,16 +89,21 @@ pub struct RunBench {
     pub wall_per_tick_ms: f64,
     /// Median over the agent processes of their peak resident memory, MiB.
     pub agent_rss_mib: f64,
+    /// The world's models per tick, µs.
+    pub world_model_us: f64,
 }
 
 /// A scenario of `n` v1 buoys launched on a grid inside a disk, beacons at `beacon_hz`, control
-/// and ticks at 10 Hz, the radio on with unlimited range.
+/// and ticks at 10 Hz, the radio on with unlimited range, every world model on.
 pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64) -> String {
     let radius = 3.0 * (n as f64).sqrt();
     format!(
         "[scenario]\nname = \"bench-{n}\"\n\n[area]\nshape = \"disk\"\nradius_m = {radius:?}\n\n\
          [run]\nduration_s = {duration_s:?}\ntick_hz = 10.0\n\n[agent]\ncontrol_hz = 10.0\nbeacon_hz = {beacon_hz:?}\n\n\
-         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nlatency_s = 0.1\n"
+         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nlatency_s = 0.1\n\n\
+         [world.gps]\nrate_hz = 5.0\nnoise_m = 0.5\nbias_m = 1.5\nlatency_s = 0.1\nvelocity_noise_mps = 0.05\n\
+         [world.compass]\nbias_deg = 3.0\nnoise_deg = 1.0\n[world.wind]\nspeed_mps = 3.0\ngust_mps = 1.0\nsurface_drift = 0.02\n\
+         [world.current]\ngyre_radius_m = 20.0\ngyre_speed_mps = 0.05\n"
     )
 }
 
@@ -158,6 +163,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, repeats: usize
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks - 1) as f64,
                 agent_rss_mib: rss.get(rss.len() / 2).copied().unwrap_or(f64::NAN),
+                world_model_us: summary.world_model_us_per_tick,
             });
             std::fs::remove_dir_all(&dir).ok();
         }

@@ -182,11 +182,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, repeats } } => {
-            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, radio on (median of {repeats} runs of {duration} s)");
+            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, radio on, every world model on (median of {repeats} runs of {duration} s)");
             for b in bench::emulated(&buoys, duration, beacon_hz, repeats)? {
                 println!(
                     "  N = {:>3}: real-time factor {:>6.1}x, {:>6.2} ms wall per tick ({} ticks; {:.1} s with start-up and shut-down), agent RSS {:.1} MiB",
                     b.buoys, b.real_time_factor, b.wall_per_tick_ms, b.ticks, b.wall_s, b.agent_rss_mib
+                );
+                println!(
+                    "           world models (sensors, wind, hulls) {:.0} us per tick, {:.1}% of the tick",
+                    b.world_model_us,
+                    100.0 * b.world_model_us / (b.wall_per_tick_ms * 1e3)
                 );
             }
             Ok(())

@@ -57,6 +57,8 @@ pub struct Recorder {
     digest: Sha256,
     pub ticks: u64,
     pub last_t_ns: SimNanos,
+    /// Wall-clock time the world spent in its models, summed over the ticks.
+    pub world_model_wall_ns: u64,
     /// Wall-clock time of the first and the latest tick recorded.
     pub first_tick_at: Option<Instant>,
     pub last_tick_at: Option<Instant>,
@@ -108,6 +110,7 @@ impl Recorder {
             digest: Sha256::new(),
             ticks: 0,
             last_t_ns: 0,
+            world_model_wall_ns: 0,
             first_tick_at: None,
             last_tick_at: None,
             trial: Vec::new(),
@@ -195,6 +198,7 @@ impl Recorder {
         let t = frame.t_ns;
         self.ticks += 1;
         self.last_t_ns = t;
+        self.world_model_wall_ns += frame.model_wall_ns;
         let now = Instant::now();
         self.first_tick_at.get_or_insert(now);
         self.last_tick_at = Some(now);

@@ -51,6 +51,8 @@ pub struct Summary {
     /// Wall time of the tick loop alone (first to last tick), and its real-time factor.
     pub tick_loop_wall_s: f64,
     pub tick_loop_real_time_factor: f64,
+    /// Wall time the world spends in its models (sensors, wind, hulls) per tick, µs.
+    pub world_model_us_per_tick: f64,
     pub ticks: u64,
     pub agents_started: usize,
     pub agents_failed: usize,
@@ -451,6 +453,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
 
     let GroundResult { recorder } = ground.with_context(|| "ground station")?;
     let ticks = recorder.ticks;
+    let world_model_us_per_tick = recorder.world_model_wall_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let sim_time_s = wire::secs(recorder.last_t_ns);
     let tick_loop_wall_s = match (recorder.first_tick_at, recorder.last_tick_at) {
         (Some(a), Some(b)) => (b - a).as_secs_f64(),
@@ -458,7 +461,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     };
     let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
     let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial } = recorder.finish()?;
-    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= wire::secs(plan.missions[0].start_ns)).collect();
+    let from_s = scenario.run_section()?.metrics_from_s.unwrap_or(wire::secs(plan.missions[0].start_ns));
+    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= from_s).collect();
     let mean = |get: fn(&(f64, f64, f64)) -> f64| {
         if after_start.is_empty() { f64::NAN } else { after_start.iter().map(|m| get(m)).sum::<f64>() / after_start.len() as f64 }
     };
@@ -473,6 +477,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         real_time_factor: sim_time_s / wall_time_s,
         tick_loop_wall_s,
         tick_loop_real_time_factor: looped_sim_s / tick_loop_wall_s,
+        world_model_us_per_tick,
         ticks,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),

@@ -160,6 +160,9 @@ pub struct RunSection {
     /// How often the recording gets `P_T` and `P_C`, in simulated time.
     #[serde(default = "default_metrics_hz")]
     pub metrics_hz: f64,
+    /// `p_t_mean` and `p_c_mean` average from this simulated time on (default: the mission's
+    /// start), to leave out the swarm's arrival.
+    pub metrics_from_s: Option<f64>,
 }
 
 fn default_tick_hz() -> f64 {
@@ -540,6 +543,12 @@ impl Loaded {
             positive("run.tick_hz", r.tick_hz)?;
             positive("run.grace_s", r.grace_s)?;
             positive("run.metrics_hz", r.metrics_hz)?;
+            if let Some(from) = r.metrics_from_s {
+                non_negative("run.metrics_from_s", from)?;
+                if from >= r.duration_s {
+                    return Err(self.error("run.metrics_from_s", format!("must be before the run's end ({} s)", r.duration_s)));
+                }
+            }
             if s.fleet.is_empty() {
                 return Err(self.error("fleet", "a run needs at least one [[fleet]] entry"));
             }

@@ -243,6 +243,9 @@ pub struct WorldFrame {
     pub nodes: Vec<NodeStatus>,
     /// Nodes (by index) declared failed at this tick, and why.
     pub failures: Vec<(u32, String)>,
+    /// Wall-clock time the world spent in its models for the previous tick (sensors and
+    /// dynamics), for the benchmark; not part of the truth.
+    pub model_wall_ns: u64,
 }
 message!(WorldFrame, 20);
 

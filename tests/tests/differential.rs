@@ -2,12 +2,12 @@
 //! the minimum latency, the real agents in the emulated world follow the ideal model's
 //! trajectories (first-order kinematics, same start, same information delays) closely.
 //!
-//! What may differ is the hulls' dynamics. The agent commands the thrust that holds the desired
-//! speed in calm water, so a hull starting from rest trails the kinematic model by
-//! `L = integral of (v0 - v(t)) dt`: integrating each class's drag law gives 0.45 m for v1
-//! (to 0.5 m/s) and 0.66 m for v2 (to 0.9 m/s), and the run shows exactly 0.45 m for a v1 in
-//! transit. Neighbours lag alike, so the geometry that drives the repulsion is off by up to `2L`;
-//! the bound is `2L = 1.32 m` over the first minute (run: 1.06 m at most).
+//! What may differ is the hulls' dynamics. With the calibrated thrust alone (no feedback), a hull
+//! starting from rest trails the kinematic model by `L = integral of (v0 - v(t)) dt`: integrating
+//! each class's drag law gives 0.45 m for v1 (to 0.5 m/s) and 0.66 m for v2 (to 0.9 m/s).
+//! Neighbours lag alike, so the geometry that drives the repulsion is off by up to `2L`: the bound
+//! is `2L = 1.32 m` over the first minute. The agent's speed controller (feed-forward plus PI on
+//! the GPS's Doppler velocity) only shortens the lag: the run stays within 0.32 m.
 
 use std::time::Duration;
 

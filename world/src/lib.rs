@@ -239,6 +239,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let mut world = World::new(config);
     let wall_start = Instant::now();
     let mut carried_failures: Vec<(u32, String)>;
+    let mut model_wall_ns = 0u64;
     info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
     match join(&ipc, &wake, &radio_frames, &mut nodes, Duration::from_secs_f64(world.config.startup_s))? {
         None => return Ok(Ending::Terminated),
@@ -260,7 +261,10 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         let mut sensors: Vec<Option<SensorFrame>> = vec![None; nodes.len()];
         for (i, node) in nodes.iter().enumerate().filter(|(_, n)| n.alive) {
             let mut frame = if i < n_buoys {
-                world.sense(i)
+                let start = Instant::now();
+                let f = world.sense(i);
+                model_wall_ns += start.elapsed().as_nanos() as u64;
+                f
             } else {
                 SensorFrame { tick, t_ns: world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: 0 }
             };
@@ -327,7 +331,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 .map(|n| NodeStatus { name: n.name.clone(), radio_sent: n.radio_sent, alive: n.alive })
                 .collect(),
             failures,
+            model_wall_ns,
         };
+        model_wall_ns = 0;
         frames.send(&frame)?;
         radio_wake.notify()?;
 
@@ -399,7 +405,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         }
         let commands: Vec<Option<[f64; 3]>> =
             (0..n_buoys).map(|i| answers[i].as_ref().filter(|_| nodes[i].alive).map(|a| a.thrusters)).collect();
+        let start = Instant::now();
         world.advance(&commands);
+        model_wall_ns += start.elapsed().as_nanos() as u64;
     }
 }
 
