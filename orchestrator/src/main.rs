@@ -158,13 +158,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end
             );
             println!(
-                "radio: {} sent, {} delivered, {} dropped ({} out of range, {} lost, {} to failed receivers)",
+                "radio: {} sent ({} relays), {} delivered (mean latency {:.3} s), {} dropped: {}",
                 s.radio.messages_sent,
+                s.radio.relays_sent,
                 s.radio.messages_delivered,
+                s.mean_latency_s,
                 s.radio.messages_dropped,
-                s.radio.dropped_out_of_range,
-                s.radio.dropped_lost,
-                s.radio.dropped_receiver_down
+                if s.radio.dropped_by_reason.is_empty() {
+                    "none".to_owned()
+                } else {
+                    s.radio.dropped_by_reason.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", ")
+                }
             );
             if let Some(trial) = &s.trial {
                 let course = loaded.scenario.trial.as_ref().map_or(0.0, |t| t.course_m);
@@ -179,6 +183,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("truth digest {}", s.truth_digest);
             println!("wrote {}/{{run.mcap, summary.json, logs/}}", out.display());
             anyhow::ensure!(s.outcome == "completed", "run did not complete: {}", s.outcome);
+            for e in &s.expectations {
+                let measured = e.measured.map_or_else(|| "never measured".to_owned(), |m| format!("{m:.4}"));
+                println!("expect {}: {} (measured {measured})", e.expectation, if e.passed { "passed" } else { "FAILED" });
+            }
+            let failed: Vec<String> = s
+                .expectations
+                .iter()
+                .filter(|e| !e.passed)
+                .map(|e| format!("{} (measured {})", e.expectation, e.measured.map_or_else(|| "nothing".to_owned(), |m| format!("{m:.4}"))))
+                .collect();
+            anyhow::ensure!(failed.is_empty(), "{} expectation(s) failed: {}", failed.len(), failed.join("; "));
             Ok(())
         }
         Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, repeats } } => {

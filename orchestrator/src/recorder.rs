@@ -38,14 +38,40 @@ pub struct BuoyStats {
     pub battery_empty: bool,
 }
 
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+/// The radio's figures over the whole run. Counts are per reception (one transmission, one
+/// receiver), except `messages_sent` and `relays_sent`.
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RadioStats {
+    /// Messages the nodes sent (not counting mesh relays).
     pub messages_sent: u64,
+    pub relays_sent: u64,
     pub messages_delivered: u64,
     pub messages_dropped: u64,
     pub dropped_out_of_range: u64,
     pub dropped_lost: u64,
     pub dropped_receiver_down: u64,
+    pub dropped_by_reason: BTreeMap<String, u64>,
+    /// Receptions of a message a node already had (through a relay), suppressed.
+    pub duplicates: u64,
+    #[serde(skip)]
+    pub latency_sum_s: f64,
+    pub latency_max_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct RadioSecond {
+    delivered: u64,
+    considered: u64,
+    beacon_delivered: u64,
+    beacon_considered: u64,
+    latency_sum_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct LinkWindow {
+    delivered: u64,
+    dropped: u64,
+    latency_sum_s: f64,
 }
 
 pub struct Recorder {
@@ -76,6 +102,13 @@ pub struct Recorder {
     pub buoys: Vec<BuoyStats>,
     pub radio: RadioStats,
     beacon_senders: Vec<BTreeSet<String>>,
+    radio_seconds: Vec<RadioSecond>,
+    links: BTreeMap<(String, String), LinkWindow>,
+    next_links_ns: SimNanos,
+    /// Wall-clock time the radio emulator spent on its ticks, summed.
+    pub radio_work_ns: u64,
+    /// Per tick: whether every live buoy knew every other live buoy.
+    connected: Vec<(f64, bool)>,
 }
 
 const SCENE_SCHEMA: &str = r#"{"type":"object","title":"foxglove.SceneUpdate"}"#;
@@ -124,6 +157,11 @@ impl Recorder {
             buoys,
             radio: RadioStats::default(),
             beacon_senders: vec![BTreeSet::new(); n],
+            radio_seconds: Vec::new(),
+            links: BTreeMap::new(),
+            next_links_ns: 0,
+            radio_work_ns: 0,
+            connected: Vec::new(),
         })
     }
 
@@ -242,6 +280,13 @@ impl Recorder {
             stats.battery_empty |= d.battery_empty;
         }
         self.trial(frame);
+        let alive = frame.buoys.iter().filter(|b| b.alive).count() as u32;
+        let knows_all = frame
+            .buoys
+            .iter()
+            .filter(|b| b.alive)
+            .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
+        self.connected.push((secs(t), knows_all));
         for (index, reason) in &frame.failures {
             if let Some(stats) = self.buoys.get_mut(*index as usize) {
                 stats.failed = true;
@@ -301,48 +346,128 @@ impl Recorder {
 
     pub fn radio(&mut self, frame: &RadioFrame, tick_s: f64) -> anyhow::Result<()> {
         let t = swarm_core::wire::nanos(frame.tick as f64 * tick_s);
+        let second = (frame.tick as f64 * tick_s).floor() as usize;
+        if self.radio_seconds.len() <= second {
+            self.radio_seconds.resize(second + 1, RadioSecond::default());
+        }
+        self.radio_work_ns += frame.work_wall_ns;
         let mut log = Vec::with_capacity(frame.transmissions.len());
         for tx in &frame.transmissions {
-            self.radio.messages_sent += 1;
+            if tx.hops == 0 {
+                self.radio.messages_sent += 1;
+            } else {
+                self.radio.relays_sent += 1;
+            }
+            let beacon = tx.key.starts_with("swarm/beacon/");
             let mut fates = Vec::with_capacity(tx.receptions.len());
             for r in &tx.receptions {
+                let bucket = &mut self.radio_seconds[second];
+                let link = self.links.entry((tx.relay_of.clone().unwrap_or_else(|| tx.sender.clone()), r.receiver.clone())).or_default();
                 let fate = match r.fate {
                     Fate::Delivered(at) => {
+                        let latency_s = secs(at) - secs(tx.sent_ns);
                         self.radio.messages_delivered += 1;
-                        if tx.key.starts_with("swarm/beacon/")
-                            && let Some(i) = self.buoys.iter().position(|b| b.node == r.receiver)
-                        {
-                            self.beacon_senders[i].insert(tx.sender.clone());
+                        self.radio.latency_sum_s += latency_s;
+                        self.radio.latency_max_s = self.radio.latency_max_s.max(latency_s);
+                        bucket.delivered += 1;
+                        bucket.latency_sum_s += latency_s;
+                        link.delivered += 1;
+                        link.latency_sum_s += latency_s;
+                        if beacon {
+                            bucket.beacon_delivered += 1;
+                            if let Some(i) = self.buoys.iter().position(|b| b.node == r.receiver) {
+                                self.beacon_senders[i].insert(tx.relay_of.clone().unwrap_or_else(|| tx.sender.clone()));
+                            }
                         }
-                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at)})
+                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at), "latency_s": latency_s})
+                    }
+                    Fate::Duplicate => {
+                        self.radio.duplicates += 1;
+                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "duplicate"})
                     }
                     other => {
+                        if other != Fate::ReceiverDown {
+                            link.dropped += 1;
+                        }
                         self.radio.messages_dropped += 1;
-                        let why = match other {
-                            Fate::OutOfRange => {
-                                self.radio.dropped_out_of_range += 1;
-                                "out_of_range"
-                            }
-                            Fate::Lost => {
-                                self.radio.dropped_lost += 1;
-                                "lost"
-                            }
-                            _ => {
-                                self.radio.dropped_receiver_down += 1;
-                                "receiver_down"
-                            }
-                        };
-                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": why})
+                        *self.radio.dropped_by_reason.entry(other.name().to_owned()).or_default() += 1;
+                        match other {
+                            Fate::OutOfRange => self.radio.dropped_out_of_range += 1,
+                            Fate::Lost => self.radio.dropped_lost += 1,
+                            Fate::ReceiverDown => self.radio.dropped_receiver_down += 1,
+                            _ => {}
+                        }
+                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": other.name()})
                     }
                 };
+                if !matches!(r.fate, Fate::ReceiverDown | Fate::Duplicate) {
+                    let bucket = &mut self.radio_seconds[second];
+                    bucket.considered += 1;
+                    bucket.beacon_considered += beacon as u64;
+                }
                 fates.push(fate);
             }
-            log.push(json!({"from": tx.sender, "key": tx.key, "bytes": tx.bytes, "receptions": fates}));
+            log.push(json!({"from": tx.sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of, "hops": tx.hops,
+                "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates}));
         }
         if !log.is_empty() {
             self.write("/radio/transmissions", "buoy_testbed.Transmissions", t, &json!({"tick": frame.tick, "transmissions": log}))?;
         }
+        // Per-link delivery ratio and latency, every 10 s of simulated time.
+        if t >= self.next_links_ns {
+            self.next_links_ns = t + 10_000_000_000;
+            let links: Vec<_> = self
+                .links
+                .iter()
+                .filter(|(_, l)| l.delivered + l.dropped > 0)
+                .map(|((from, to), l)| {
+                    let n = l.delivered + l.dropped;
+                    json!({"from": from, "to": to, "delivery_ratio": l.delivered as f64 / n as f64, "packets": n,
+                        "mean_latency_s": if l.delivered > 0 { l.latency_sum_s / l.delivered as f64 } else { f64::NAN }})
+                })
+                .collect();
+            if !links.is_empty() {
+                self.write("/radio/links", "buoy_testbed.Links", t, &json!({"window_s": 10.0, "links": links}))?;
+            }
+            self.links.clear();
+        }
         Ok(())
+    }
+
+    /// Delivery ratio over `[from_s, until_s)`: of every reception (not to a failed node), or of
+    /// beacons only.
+    pub fn delivery_ratio(&self, from_s: f64, until_s: f64, beacons_only: bool) -> f64 {
+        let (mut ok, mut all) = (0u64, 0u64);
+        for (s, b) in self.radio_seconds.iter().enumerate() {
+            if (s as f64) < from_s || (s as f64) >= until_s {
+                continue;
+            }
+            if beacons_only {
+                ok += b.beacon_delivered;
+                all += b.beacon_considered;
+            } else {
+                ok += b.delivered;
+                all += b.considered;
+            }
+        }
+        if all == 0 { f64::NAN } else { ok as f64 / all as f64 }
+    }
+
+    /// Mean delivery latency over `[from_s, until_s)`, s.
+    pub fn mean_latency_s(&self, from_s: f64, until_s: f64) -> f64 {
+        let (mut sum, mut n) = (0.0, 0u64);
+        for (s, b) in self.radio_seconds.iter().enumerate() {
+            if (s as f64) >= from_s && (s as f64) < until_s {
+                sum += b.latency_sum_s;
+                n += b.delivered;
+            }
+        }
+        if n == 0 { f64::NAN } else { sum / n as f64 }
+    }
+
+    /// Seconds from `heal_s` until every live buoy again knows every other live buoy.
+    pub fn reconnect_s(&self, heal_s: f64) -> Option<f64> {
+        self.connected.iter().find(|(t, ok)| *t >= heal_s && *ok).map(|(t, _)| t - heal_s)
     }
 
     /// Closes the file (summary and footer) and returns what the summary needs.

@@ -21,11 +21,8 @@ pub fn ideal_trajectories(scenario: &Loaded, seed: u64, until_s: Option<f64>) ->
     let tick_ns = nanos(tick_s);
     let duration_s = until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
     let last_tick = (duration_s / tick_s).round() as u64;
-    let latency_ticks = radio_emu::link::LinkModel::new(
-        radio_emu::link::LinkConfig { range_m: None, loss: 0.0, latency_s: scenario.scenario.radio.latency_s },
-        tick_s,
-    )
-    .latency_ticks();
+    // The simple link model delivers `latency_s` after the tick, and never before the next one.
+    let latency_ticks = ((scenario.scenario.radio.latency_s / tick_s - 1e-9).ceil() as u64).max(1);
     let (buoys, speeds) = fleet(scenario, seed);
     let mission = missions(scenario)?.remove(0);
     let n = buoys.len();

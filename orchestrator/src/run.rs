@@ -53,6 +53,13 @@ pub struct Summary {
     pub tick_loop_real_time_factor: f64,
     /// Wall time the world spends in its models (sensors, wind, hulls) per tick, µs.
     pub world_model_us_per_tick: f64,
+    /// Wall time the radio emulator spends per tick (link model, deliveries), µs; and per
+    /// delivered message.
+    pub radio_us_per_tick: f64,
+    pub radio_us_per_delivery: f64,
+    pub mean_latency_s: f64,
+    /// The scenario's `[[expect]]`, checked.
+    pub expectations: Vec<crate::expect::Checked>,
     pub ticks: u64,
     pub agents_started: usize,
     pub agents_failed: usize,
@@ -145,7 +152,15 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         seed,
         tick_s,
         endpoint: endpoint.clone(),
-        link: radio_emu::link::LinkConfig { range_m: s.radio.range_m, loss: s.radio.loss, latency_s: s.radio.latency_s },
+        link: radio_emu::link::LinkConfig {
+            model: s.radio.model,
+            range_m: s.radio.range_m,
+            loss: s.radio.loss,
+            latency_s: s.radio.latency_s,
+            physical: s.radio.physical,
+            relay_hops: s.radio.relay_hops,
+            events: s.radio.events.clone(),
+        },
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
         wait_s: 30.0,
@@ -460,7 +475,12 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         _ => 0.0,
     };
     let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
+    let expectations = crate::expect::check(&s.expect, &recorder, scenario.last_heal_s(), sim_time_s);
+    let radio_us_per_tick = recorder.radio_work_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial } = recorder.finish()?;
+    let delivered = radio.messages_delivered.max(1) as f64;
+    let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
+    let mean_latency_s = radio.latency_sum_s / delivered;
     let from_s = scenario.run_section()?.metrics_from_s.unwrap_or(wire::secs(plan.missions[0].start_ns));
     let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= from_s).collect();
     let mean = |get: fn(&(f64, f64, f64)) -> f64| {
@@ -478,6 +498,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         tick_loop_wall_s,
         tick_loop_real_time_factor: looped_sim_s / tick_loop_wall_s,
         world_model_us_per_tick,
+        radio_us_per_tick,
+        radio_us_per_delivery,
+        mean_latency_s,
+        expectations,
         ticks,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),

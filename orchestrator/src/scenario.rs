@@ -377,11 +377,15 @@ impl WindSection {
     }
 }
 
-/// `[radio]`: the link model.
+/// `[radio]`: the link model (`docs/radio-model.md`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RadioSection {
-    /// Omit for unlimited range.
+    /// `simple` (range, loss, latency) or `physical` (path loss, shadowing, bursts, a shared
+    /// channel; parameters in `[radio.physical]`).
+    #[serde(default)]
+    pub model: radio_emu::link::ModelKind,
+    /// Simple model: omit for unlimited range.
     pub range_m: Option<f64>,
     #[serde(default = "default_latency_s")]
     pub latency_s: f64,
@@ -390,11 +394,20 @@ pub struct RadioSection {
     /// Where the ground station stands.
     #[serde(default)]
     pub ground_station_m: [f64; 2],
+    #[serde(default)]
+    pub physical: radio_emu::link::PhysicalConfig,
+    /// Mesh relaying, up to this many hops (0: off).
+    #[serde(default)]
+    pub relay_hops: u32,
+    /// Scripted degradation: `[[radio.events]]` with `kind` = loss, latency, attenuation, jam or
+    /// partition.
+    #[serde(default)]
+    pub events: Vec<radio_emu::link::Event>,
 }
 
 impl Default for RadioSection {
     fn default() -> Self {
-        Self { range_m: None, latency_s: default_latency_s(), loss: 0.0, ground_station_m: [0.0, 0.0] }
+        toml::from_str("").expect("every field has a default")
     }
 }
 
@@ -428,6 +441,8 @@ pub struct Scenario {
     #[serde(default)]
     pub radio: RadioSection,
     pub trial: Option<TrialSection>,
+    #[serde(default)]
+    pub expect: Vec<crate::expect::Expectation>,
 }
 
 /// A scenario loaded from a file, with what its errors need to point at lines.
@@ -517,6 +532,17 @@ impl Loaded {
             field: "run".into(),
             message: "this command needs a [run] section".into(),
         })
+    }
+
+    /// The end of the last partition in the radio's events, if any.
+    pub fn last_heal_s(&self) -> Option<f64> {
+        self.scenario
+            .radio
+            .events
+            .iter()
+            .filter(|e| matches!(e, radio_emu::link::Event::Partition { .. }))
+            .map(|e| e.window().1)
+            .reduce(f64::max)
     }
 
     /// Buoys in the fleet.
@@ -610,10 +636,55 @@ impl Loaded {
         if let Some(t) = &s.trial {
             positive("trial.course_m", t.course_m)?;
         }
+        let partitioned = s.radio.events.iter().any(|e| matches!(e, radio_emu::link::Event::Partition { .. }));
+        for (i, e) in s.expect.iter().enumerate() {
+            if e.metric == crate::expect::Metric::ReconnectS && !partitioned {
+                return Err(self.error(&format!("expect.{i}.metric"), "reconnect_s needs a partition in [[radio.events]]"));
+            }
+            if let (Some(a), Some(b)) = (e.from_s, e.until_s)
+                && a >= b
+            {
+                return Err(self.error(&format!("expect.{i}.from_s"), format!("the window [{a}, {b}) must start before it ends")));
+            }
+        }
         if let Some(r) = s.radio.range_m {
             non_negative("radio.range_m", r)?;
         }
         non_negative("radio.latency_s", s.radio.latency_s)?;
+        if s.radio.model == radio_emu::link::ModelKind::Physical && s.radio.range_m.is_some() {
+            return Err(self.error("radio.range_m", "only applies to model = \"simple\"; the physical model's range follows from its link budget"));
+        }
+        let names: Vec<String> = (0..self.fleet_size()).map(|i| format!("b{i}")).chain(["gs".to_owned()]).collect();
+        for (i, e) in s.radio.events.iter().enumerate() {
+            let at = |f: &str| format!("radio.events.{i}.{f}");
+            let (from, until) = e.window();
+            if !(from.is_finite() && until.is_finite() && from < until) {
+                return Err(self.error(&at("from_s"), format!("the window [{from}, {until}) must start before it ends")));
+            }
+            match e {
+                radio_emu::link::Event::Loss { value, to, .. } => {
+                    for v in std::iter::once(value).chain(to.iter()) {
+                        if !(0.0..=1.0).contains(v) {
+                            return Err(self.error(&at("value"), format!("a loss probability must be in [0, 1], got {v}")));
+                        }
+                    }
+                }
+                radio_emu::link::Event::Latency { value, to, .. } => {
+                    for v in std::iter::once(value).chain(to.iter()) {
+                        non_negative(&at("value"), *v)?;
+                    }
+                }
+                radio_emu::link::Event::Attenuation { .. } => {}
+                radio_emu::link::Event::Jam { radius_m, .. } => positive(&at("radius_m"), *radius_m)?,
+                radio_emu::link::Event::Partition { groups, .. } => {
+                    for n in groups.iter().flatten() {
+                        if !names.contains(n) {
+                            return Err(self.error(&at("groups"), format!("no radio node {n:?}: buoys are b0 to b{}, the ground station gs", names.len() - 2)));
+                        }
+                    }
+                }
+            }
+        }
         if !(0.0..=1.0).contains(&s.radio.loss) {
             return Err(self.error("radio.loss", format!("must be in [0, 1], got {}", s.radio.loss)));
         }

@@ -26,7 +26,7 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Locality;
 
-use crate::link::{LinkConfig, LinkModel, Outcome};
+use crate::link::{LinkConfig, Links, Node, Offer, Outcome};
 
 /// A radio node with no hardware: the ground station, on shore.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,7 +68,19 @@ struct Delivery {
     sender: usize,
     order: u64,
     key: String,
-    payload: Vec<u8>,
+    payload: Arc<Vec<u8>>,
+}
+
+/// A transmission to put on the channel this tick: a node's own message, or a relay of one.
+#[derive(Clone)]
+struct Outgoing {
+    sender: usize,
+    origin: usize,
+    /// The origin's message number, for duplicate suppression and delivery order.
+    number: u64,
+    hops: u32,
+    key: String,
+    payload: Arc<Vec<u8>>,
 }
 
 pub fn run(config: RadioConfig) -> anyhow::Result<()> {
@@ -107,18 +119,26 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let wake = ipc.listener(names::RADIO_WAKE)?;
     let out = ipc.publisher(names::RADIO_FRAMES)?;
     let world = ipc.notifier(names::WORLD_WAKE)?;
-    let model = LinkModel::new(config.link, config.tick_s);
+    let mut links = Links::new(config.link.clone(), names_by_index.clone(), config.tick_s);
+    let relay_hops = config.link.relay_hops;
+    let antennas: Vec<f64> = (0..names_by_index.len())
+        .map(|i| if i < config.buoys.len() { config.link.physical.buoy_antenna_m } else { config.link.physical.station_antenna_m })
+        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x7261_6469_6f00);
     let mut consumed: Vec<u64> = vec![0; names_by_index.len()];
     let mut delivered: Vec<u64> = vec![0; names_by_index.len()];
     let mut pending: BTreeMap<u64, Vec<Delivery>> = BTreeMap::new();
+    // Relays to send at the next tick, and which messages each node has (for duplicate
+    // suppression): (origin, origin's message number) -> the tick it was first heard.
+    let mut relays: Vec<Outgoing> = Vec::new();
+    let mut seen: Vec<BTreeMap<(usize, u64), u64>> = vec![BTreeMap::new(); names_by_index.len()];
     let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
     let wait = Duration::from_secs_f64(config.wait_s);
     let mut publishers: BTreeMap<(usize, String), zenoh::pubsub::Publisher<'static>> = BTreeMap::new();
-    info!(endpoint = config.endpoint, latency_ticks = model.latency_ticks(), "radio emulator up, waiting for the nodes");
+    info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
     wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
-        out.send(&RadioFrame { tick: READY_TICK, delivered: Vec::new(), transmissions: Vec::new() })?;
+        out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, delivered: Vec::new(), transmissions: Vec::new() })?;
         world.notify_id(radio_event(config.ipc.max_nodes))
     };
     say_ready()?;
@@ -145,12 +165,18 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         let tick = frame.tick;
         let span = tracing::info_span!("tick", tick);
         let _guard = span.enter();
-        let positions: Vec<Vec2> =
-            frame.buoys.iter().map(|b| Vec2::from(b.truth.position_m)).chain(stations.iter().copied()).collect();
-        let alive: Vec<bool> = frame.nodes.iter().map(|n| n.alive).collect();
+        let nodes: Vec<Node> = frame
+            .buoys
+            .iter()
+            .map(|b| Vec2::from(b.truth.position_m))
+            .chain(stations.iter().copied())
+            .zip(&frame.nodes)
+            .zip(&antennas)
+            .map(|((position, status), antenna_m)| Node { position, antenna_m: *antenna_m, alive: status.alive })
+            .collect();
 
-        // Everything each node sent during this tick, in (sender, send order).
-        let mut sent_now: Vec<(usize, String, Vec<u8>)> = Vec::new();
+        // Everything each node sent during this tick, in (sender, send order), then the relays.
+        let mut outgoing: Vec<Outgoing> = Vec::new();
         {
             let (lock, cond) = &*heard;
             let mut guard = lock.lock().expect("heard lock");
@@ -168,45 +194,82 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 let queue = guard.queues.entry(i).or_default();
                 while consumed[i] < want {
                     let Some((key, payload)) = queue.pop_front() else { break };
+                    outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, key, payload: Arc::new(payload) });
                     consumed[i] += 1;
-                    sent_now.push((i, key, payload));
                 }
             }
         }
+        let work_start = Instant::now();
+        outgoing.append(&mut relays);
+        let offers: Vec<Offer> = outgoing.iter().map(|o| Offer { sender: o.sender, bytes: o.payload.len() }).collect();
+        let t0_s = tick as f64 * config.tick_s;
+        let sent = links.tick(t0_s, &offers, &nodes, &mut rng);
 
-        let mut transmissions = Vec::with_capacity(sent_now.len());
-        for (sender, key, payload) in sent_now {
-            let mut receptions = Vec::with_capacity(names_by_index.len());
-            for receiver in (0..names_by_index.len()).filter(|r| *r != sender) {
-                let distance_m = (positions[receiver] - positions[sender]).norm();
-                let outcome = model.outcome(distance_m, &mut rng);
+        let mut transmissions = Vec::with_capacity(outgoing.len());
+        for (o, s) in outgoing.iter().zip(sent) {
+            let mut receptions = Vec::with_capacity(s.receptions.len());
+            for (receiver, distance_m, outcome) in s.receptions {
                 let fate = match outcome {
-                    _ if !alive[receiver] => Fate::ReceiverDown,
-                    Outcome::OutOfRange => Fate::OutOfRange,
-                    Outcome::Lost => Fate::Lost,
-                    Outcome::After(ticks) => {
-                        let due = tick + ticks;
-                        let order = consumed[sender];
-                        pending.entry(due).or_default().push(Delivery { receiver, sender, order, key: key.clone(), payload: payload.clone() });
-                        Fate::Delivered(swarm_core::wire::nanos(due as f64 * config.tick_s))
+                    Outcome::Delivered { at_s } => {
+                        let id = (o.origin, o.number);
+                        if receiver == o.origin || seen[receiver].contains_key(&id) {
+                            Fate::Duplicate
+                        } else {
+                            if relay_hops > 0 {
+                                seen[receiver].insert(id, tick);
+                                if o.hops < relay_hops {
+                                    relays.push(Outgoing { sender: receiver, hops: o.hops + 1, ..o.clone() });
+                                }
+                            }
+                            // Never before the next tick: the protocol's lookahead.
+                            let due = ((at_s / config.tick_s - 1e-9).ceil() as u64).max(tick + 1);
+                            pending.entry(due).or_default().push(Delivery {
+                                receiver,
+                                sender: o.origin,
+                                order: o.number,
+                                key: o.key.clone(),
+                                payload: o.payload.clone(),
+                            });
+                            Fate::Delivered(swarm_core::wire::nanos(at_s))
+                        }
                     }
+                    Outcome::OutOfRange => Fate::OutOfRange,
+                    Outcome::Shadowed => Fate::Shadowed,
+                    Outcome::Burst => Fate::Burst,
+                    Outcome::Collision => Fate::Collision,
+                    Outcome::ChannelBusy => Fate::ChannelBusy,
+                    Outcome::Jammed => Fate::Jammed,
+                    Outcome::Partition => Fate::Partition,
+                    Outcome::Lost => Fate::Lost,
+                    Outcome::ReceiverDown => Fate::ReceiverDown,
                 };
                 receptions.push(Reception { receiver: names_by_index[receiver].clone(), distance_m, fate });
             }
             transmissions.push(Transmission {
-                sender: names_by_index[sender].clone(),
-                key,
-                bytes: payload.len() as u32,
+                sender: names_by_index[o.sender].clone(),
+                key: o.key.clone(),
+                bytes: o.payload.len() as u32,
                 sent_ns: frame.t_ns,
+                start_ns: swarm_core::wire::nanos(s.start_s),
+                end_ns: swarm_core::wire::nanos(s.end_s),
+                relay_of: (o.hops > 0).then(|| names_by_index[o.origin].clone()),
+                hops: o.hops,
                 receptions,
             });
+        }
+        if relay_hops > 0 {
+            // A duplicate can only arrive within the hop limit's ticks of the original.
+            let horizon = tick.saturating_sub(relay_hops as u64 + 2);
+            for s in &mut seen {
+                s.retain(|_, at| *at >= horizon);
+            }
         }
 
         // Deliver what is due at the next tick, in (receiver, sender, send order).
         let mut due = pending.remove(&(tick + 1)).unwrap_or_default();
         due.sort_by_key(|d| (d.receiver, d.sender, d.order));
         for d in due {
-            if !alive[d.receiver] {
+            if !nodes[d.receiver].alive {
                 continue;
             }
             // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
@@ -226,11 +289,15 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                     e.insert(p)
                 }
             };
-            publisher.put(d.payload).wait().map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
+            publisher
+                .put(d.payload.as_slice())
+                .wait()
+                .map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
             delivered[d.receiver] += 1;
         }
         out.send(&RadioFrame {
             tick,
+            work_wall_ns: work_start.elapsed().as_nanos() as u64,
             delivered: names_by_index.iter().cloned().zip(delivered.iter().copied()).collect(),
             transmissions,
         })?;

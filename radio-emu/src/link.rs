@@ -1,59 +1,540 @@
-//! The link model: what happens to one transmission at one receiver, in simulated time.
+//! The link model: what happens to each transmission at each receiver, in simulated time.
 //!
-//! For now: a range cutoff, independent random loss and a fixed latency of whole ticks (at least
-//! one, the lookahead that lets the tick protocol be conservative).
+//! Two models:
+//! - `simple`: a range cutoff, independent loss, a fixed latency. For tests and idealised runs.
+//! - `physical`: the radio class such buoys carry (a 2.4 GHz 802.15.4 / DigiMesh module, Digi
+//!   XBee 3 by default; numbers and sources in `docs/radio-model.md`): dual-slope log-distance path
+//!   loss for antennas low over water (free space to the two-ray breakpoint, then exponent 4),
+//!   log-normal shadowing per pair (a Gauss-Markov process in dB), received power against the
+//!   noise floor, interference from overlapping transmissions, packet error rate from SINR by the
+//!   IEEE 802.15.4 O-QPSK formula, burst losses from a Gilbert-Elliott chain per link, and a shared
+//!   channel with unslotted CSMA-CA (so more buoys or more beacons mean more deferrals, channel
+//!   access failures and collisions). Latency is backoff plus airtime plus processing plus jitter.
+//!
+//! Scripted events (`Event`) add loss, latency or attenuation, jam a region or partition the swarm,
+//! on top of either model. Every random draw is taken in a fixed order and in fixed number per
+//! transmission and reception, so the outcome of a tick depends only on the seed and the inputs.
+
+use std::collections::HashMap;
 
 use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
+use swarm_core::Vec2;
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    #[default]
+    Simple,
+    Physical,
+}
+
+/// The physical model's parameters; defaults are a Digi XBee 3 with a dipole 0.3 m above water.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhysicalConfig {
+    pub frequency_hz: f64,
+    pub tx_power_dbm: f64,
+    pub antenna_gain_dbi: f64,
+    /// Received power at which 20-byte packets see 1% errors.
+    pub sensitivity_dbm: f64,
+    /// Antenna heights above the water of buoys and of the ground station, m.
+    pub buoy_antenna_m: f64,
+    pub station_antenna_m: f64,
+    /// Path-loss exponent beyond the two-ray breakpoint.
+    pub far_exponent: f64,
+    /// Shadowing: standard deviation (dB) and correlation time (s) of each pair's fade.
+    pub shadowing_db: f64,
+    pub shadowing_time_s: f64,
+    /// Gilbert-Elliott burst losses, per packet on a link: P(good -> bad) and P(bad -> good).
+    pub burst_enter: f64,
+    pub burst_exit: f64,
+    pub data_rate_bps: f64,
+    /// PHY, MAC and mesh headers added to every payload, bytes.
+    pub overhead_bytes: f64,
+    /// Module to host: serial transfer and firmware, s.
+    pub processing_s: f64,
+    /// Uniform extra delay up to this, s.
+    pub jitter_s: f64,
+    /// Received power above which the channel is sensed busy (CCA).
+    pub cca_threshold_dbm: f64,
+    /// 802.15.4 unslotted CSMA-CA: backoff unit, exponents and attempts.
+    pub backoff_unit_s: f64,
+    pub min_backoff_exponent: u32,
+    pub max_backoff_exponent: u32,
+    pub max_backoffs: u32,
+    /// Receive-to-transmit turnaround: the window in which two senders cannot hear each other.
+    pub turnaround_s: f64,
+}
+
+impl Default for PhysicalConfig {
+    fn default() -> Self {
+        Self {
+            frequency_hz: 2.44e9,
+            tx_power_dbm: 8.0,
+            antenna_gain_dbi: 2.1,
+            sensitivity_dbm: -103.0,
+            buoy_antenna_m: 0.3,
+            station_antenna_m: 2.0,
+            far_exponent: 4.0,
+            shadowing_db: 4.0,
+            shadowing_time_s: 10.0,
+            burst_enter: 0.01,
+            burst_exit: 0.25,
+            data_rate_bps: 250_000.0,
+            overhead_bytes: 30.0,
+            processing_s: 0.005,
+            jitter_s: 0.002,
+            cca_threshold_dbm: -85.0,
+            backoff_unit_s: 320e-6,
+            min_backoff_exponent: 3,
+            max_backoff_exponent: 5,
+            max_backoffs: 4,
+            turnaround_s: 192e-6,
+        }
+    }
+}
+
+/// SINR (dB) at which a 20-byte packet sees 1% errors under [`per`]: sets the noise floor from
+/// the sensitivity.
+pub const SINR_AT_SENSITIVITY_DB: f64 = 0.42;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinkConfig {
-    /// Beyond this distance nothing is received; none: unlimited.
+    #[serde(default)]
+    pub model: ModelKind,
+    /// Simple model: nothing is received beyond this distance; none: unlimited.
     pub range_m: Option<f64>,
-    /// Probability that a transmission in range is lost, independently for each receiver.
+    /// Independent loss probability at every receiver (both models).
     pub loss: f64,
-    /// Delivery latency; rounded up to whole ticks, and at least one tick.
+    /// Extra delivery latency (both models); delivery is never before the next tick.
     pub latency_s: f64,
+    #[serde(default)]
+    pub physical: PhysicalConfig,
+    /// Mesh relaying: broadcasts are repeated by the nodes that hear them, up to this many hops
+    /// (0: off), each repeat once (duplicate suppression), each costing airtime.
+    #[serde(default)]
+    pub relay_hops: u32,
+    #[serde(default)]
+    pub events: Vec<Event>,
 }
 
-/// The fate of one transmission at one receiver, before it is scheduled.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    /// Deliver this many ticks after the tick it was sent in.
-    After(u64),
-    OutOfRange,
-    Lost,
+/// A scripted change of the radio, active over `[from_s, until_s)`. Ramped values go linearly
+/// from `value` to `to` (default: `value`) over the window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Event {
+    /// Extra independent loss probability.
+    Loss { from_s: f64, until_s: f64, value: f64, to: Option<f64> },
+    /// Extra latency, s.
+    Latency { from_s: f64, until_s: f64, value: f64, to: Option<f64> },
+    /// Extra path loss, dB (shrinks the physical model's range; +12 dB halves it at exponent 4).
+    /// With the simple model, scales its range by `10^(-dB/40)` likewise.
+    Attenuation { from_s: f64, until_s: f64, value: f64, to: Option<f64> },
+    /// No node inside the disk can receive or be heard.
+    Jam { from_s: f64, until_s: f64, center_m: [f64; 2], radius_m: f64 },
+    /// Nodes in different groups cannot hear each other; nodes in no group hear everyone.
+    Partition { from_s: f64, until_s: f64, groups: Vec<Vec<String>> },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LinkModel {
-    config: LinkConfig,
-    latency_ticks: u64,
-}
-
-impl LinkModel {
-    pub fn new(config: LinkConfig, tick_s: f64) -> Self {
-        // A tolerance keeps 0.3 s at 0.1 s ticks at three ticks despite rounding.
-        let latency_ticks = ((config.latency_s / tick_s - 1e-9).ceil() as u64).max(1);
-        Self { config, latency_ticks }
-    }
-
-    pub fn latency_ticks(&self) -> u64 {
-        self.latency_ticks
-    }
-
-    /// Draws exactly one random number per call, whatever the outcome, so that the sequence of
-    /// draws (and so every later fate) does not depend on geometry.
-    pub fn outcome(&self, distance_m: f64, rng: &mut impl Rng) -> Outcome {
-        let draw: f64 = rng.random();
-        if self.config.range_m.is_some_and(|r| distance_m > r) {
-            Outcome::OutOfRange
-        } else if draw < self.config.loss {
-            Outcome::Lost
-        } else {
-            Outcome::After(self.latency_ticks)
+impl Event {
+    pub fn window(&self) -> (f64, f64) {
+        match self {
+            Event::Loss { from_s, until_s, .. }
+            | Event::Latency { from_s, until_s, .. }
+            | Event::Attenuation { from_s, until_s, .. }
+            | Event::Jam { from_s, until_s, .. }
+            | Event::Partition { from_s, until_s, .. } => (*from_s, *until_s),
         }
+    }
+
+    fn active(&self, t_s: f64) -> bool {
+        let (a, b) = self.window();
+        t_s >= a && t_s < b
+    }
+
+    fn ramp(&self, t_s: f64, value: f64, to: Option<f64>) -> f64 {
+        let (a, b) = self.window();
+        let f = if b > a { ((t_s - a) / (b - a)).clamp(0.0, 1.0) } else { 0.0 };
+        value + (to.unwrap_or(value) - value) * f
+    }
+}
+
+/// Why a reception failed, or when it was delivered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Delivered at this simulated time (before rounding up to a tick).
+    Delivered { at_s: f64 },
+    OutOfRange,
+    Shadowed,
+    Burst,
+    Collision,
+    /// The sender never got the channel (CSMA gave up).
+    ChannelBusy,
+    Jammed,
+    Partition,
+    Lost,
+    ReceiverDown,
+}
+
+/// A transmission offered to the channel in one tick.
+#[derive(Debug, Clone)]
+pub struct Offer {
+    pub sender: usize,
+    pub bytes: usize,
+}
+
+/// A node of the radio: where it is and whether it is up.
+#[derive(Debug, Clone, Copy)]
+pub struct Node {
+    pub position: Vec2,
+    pub antenna_m: f64,
+    pub alive: bool,
+}
+
+/// The outcome of one offer: its time on air, and each other node's outcome (index order).
+#[derive(Debug, Clone)]
+pub struct Sent {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub receptions: Vec<(usize, f64, Outcome)>,
+}
+
+/// A time that orders totally (no NaN reaches the channel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Ordered(f64);
+
+impl Eq for Ordered {}
+
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Ordered {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Fade {
+    db: f64,
+    at_s: f64,
+}
+
+/// The link model with its per-pair state (fades, burst chains).
+pub struct Links {
+    pub config: LinkConfig,
+    names: Vec<String>,
+    tick_s: f64,
+    fades: HashMap<(usize, usize), Fade>,
+    bursts: HashMap<(usize, usize), bool>,
+}
+
+fn normal(rng: &mut impl Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// IEEE 802.15.4-2006 (2.4 GHz O-QPSK), Annex E: bit error rate at `sinr_db`.
+pub fn ber(sinr_db: f64) -> f64 {
+    let s = 10f64.powf(sinr_db / 10.0);
+    let mut sum = 0.0;
+    let mut binom = 1.0f64; // C(16, k)
+    for k in 1..=16u32 {
+        binom = binom * (17 - k) as f64 / k as f64;
+        if k >= 2 {
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            sum += sign * binom * (20.0 * s * (1.0 / k as f64 - 1.0)).exp();
+        }
+    }
+    (8.0 / 15.0 / 16.0 * sum).clamp(0.0, 0.5)
+}
+
+/// Packet error rate of `bytes` bytes on air at `sinr_db`.
+pub fn per(sinr_db: f64, bytes: f64) -> f64 {
+    1.0 - (1.0 - ber(sinr_db)).powf(8.0 * bytes)
+}
+
+impl Links {
+    pub fn new(config: LinkConfig, names: Vec<String>, tick_s: f64) -> Self {
+        Self { config, names, tick_s, fades: HashMap::new(), bursts: HashMap::new() }
+    }
+
+    fn p(&self) -> &PhysicalConfig {
+        &self.config.physical
+    }
+
+    pub fn noise_floor_dbm(&self) -> f64 {
+        self.p().sensitivity_dbm - SINR_AT_SENSITIVITY_DB
+    }
+
+    /// Mean path loss (dB) over `d` metres between antennas at `ha` and `hb`: free space to the
+    /// two-ray breakpoint `4 pi ha hb / lambda`, exponent `far_exponent` beyond.
+    pub fn path_loss_db(&self, d: f64, ha: f64, hb: f64) -> f64 {
+        let p = self.p();
+        let lambda = 299_792_458.0 / p.frequency_hz;
+        let d = d.max(0.1);
+        let fspl = |d: f64| 20.0 * (4.0 * std::f64::consts::PI * d / lambda).log10();
+        let breakpoint = 4.0 * std::f64::consts::PI * ha * hb / lambda;
+        if d <= breakpoint { fspl(d) } else { fspl(breakpoint) + 10.0 * p.far_exponent * (d / breakpoint).log10() }
+    }
+
+    /// Mean received power (dB m), without fading.
+    pub fn mean_rx_dbm(&self, d: f64, ha: f64, hb: f64, extra_db: f64) -> f64 {
+        let p = self.p();
+        p.tx_power_dbm + 2.0 * p.antenna_gain_dbi - self.path_loss_db(d, ha, hb) - extra_db
+    }
+
+    /// Airtime of a payload, s.
+    pub fn airtime_s(&self, bytes: usize) -> f64 {
+        (bytes as f64 + self.p().overhead_bytes) * 8.0 / self.p().data_rate_bps
+    }
+
+    /// The probability that a packet is delivered at distance `d` between two buoys, averaged over
+    /// the shadowing and the burst chain, with no interference: what the per-link statistics
+    /// should converge to.
+    pub fn expected_delivery(&self, d: f64, bytes: usize) -> f64 {
+        let p = self.p();
+        let mean = self.mean_rx_dbm(d, p.buoy_antenna_m, p.buoy_antenna_m, 0.0);
+        let on_air = bytes as f64 + p.overhead_bytes;
+        // Gauss-Hermite-free: a fine quadrature of the normal over +-6 sigma.
+        let steps = 2400;
+        let mut ok = 0.0;
+        for k in 0..steps {
+            let z = -6.0 + 12.0 * (k as f64 + 0.5) / steps as f64;
+            let w = (-z * z / 2.0).exp() / (2.0 * std::f64::consts::PI).sqrt() * 12.0 / steps as f64;
+            ok += w * (1.0 - per(mean + p.shadowing_db * z - self.noise_floor_dbm(), on_air));
+        }
+        let good = p.burst_exit / (p.burst_enter + p.burst_exit);
+        ok * good * (1.0 - self.config.loss)
+    }
+
+    fn sum_event(&self, t_s: f64, pick: impl Fn(&Event) -> Option<(f64, Option<f64>)>) -> f64 {
+        self.config.events.iter().filter(|e| e.active(t_s)).filter_map(|e| pick(e).map(|(v, to)| e.ramp(t_s, v, to))).sum()
+    }
+
+    fn jammed(&self, t_s: f64, p: Vec2) -> bool {
+        self.config.events.iter().any(|e| match e {
+            Event::Jam { center_m, radius_m, .. } => e.active(t_s) && (p - Vec2::from(*center_m)).norm() <= *radius_m,
+            _ => false,
+        })
+    }
+
+    fn partitioned(&self, t_s: f64, a: usize, b: usize) -> bool {
+        self.config.events.iter().any(|e| match e {
+            Event::Partition { groups, .. } if e.active(t_s) => {
+                let group_of = |i: usize| groups.iter().position(|g| g.iter().any(|n| *n == self.names[i]));
+                matches!((group_of(a), group_of(b)), (Some(x), Some(y)) if x != y)
+            }
+            _ => false,
+        })
+    }
+
+    /// The pair's shadowing fade now (dB), stepped exactly from its last value.
+    fn fade(&mut self, a: usize, b: usize, t_s: f64, rng: &mut impl Rng) -> f64 {
+        let key = (a.min(b), a.max(b));
+        let (sigma, tau) = (self.p().shadowing_db, self.p().shadowing_time_s);
+        let n = normal(rng);
+        let fade = self.fades.entry(key).or_insert(Fade { db: sigma * n, at_s: t_s });
+        let decay = (-(t_s - fade.at_s).max(0.0) / tau).exp();
+        fade.db = fade.db * decay + sigma * (1.0 - decay * decay).sqrt() * n;
+        fade.at_s = t_s;
+        fade.db
+    }
+
+    /// Steps the link's burst chain for one packet; true while in the bad state.
+    fn burst(&mut self, a: usize, b: usize, rng: &mut impl Rng) -> bool {
+        let (enter, exit) = (self.p().burst_enter, self.p().burst_exit);
+        let u: f64 = rng.random();
+        let bad = self.bursts.entry((a, b)).or_insert(false);
+        *bad = if *bad { u >= exit } else { u < enter };
+        *bad
+    }
+
+    /// Decides the fate of every offer of the tick that starts at `t0_s` (offers in a fixed
+    /// order), scheduling them on the shared channel.
+    pub fn tick(&mut self, t0_s: f64, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
+        let extra_loss = self.sum_event(t0_s, |e| match e {
+            Event::Loss { value, to, .. } => Some((*value, *to)),
+            _ => None,
+        });
+        let extra_latency = self.sum_event(t0_s, |e| match e {
+            Event::Latency { value, to, .. } => Some((*value, *to)),
+            _ => None,
+        });
+        let attenuation = self.sum_event(t0_s, |e| match e {
+            Event::Attenuation { value, to, .. } => Some((*value, *to)),
+            _ => None,
+        });
+        let loss = 1.0 - (1.0 - self.config.loss) * (1.0 - extra_loss.clamp(0.0, 1.0));
+        let latency = self.config.latency_s + extra_latency;
+        match self.config.model {
+            ModelKind::Simple => self.tick_simple(t0_s, offers, nodes, loss, latency, attenuation, rng),
+            ModelKind::Physical => self.tick_physical(t0_s, offers, nodes, loss, latency, attenuation, rng),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn tick_simple(
+        &mut self,
+        t0_s: f64,
+        offers: &[Offer],
+        nodes: &[Node],
+        loss: f64,
+        latency: f64,
+        attenuation_db: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<Sent> {
+        let range = self.config.range_m.map(|r| r * 10f64.powf(-attenuation_db / 40.0));
+        offers
+            .iter()
+            .map(|o| {
+                let from = nodes[o.sender];
+                let receptions = (0..nodes.len())
+                    .filter(|r| *r != o.sender)
+                    .map(|r| {
+                        let to = nodes[r];
+                        let d = (to.position - from.position).norm();
+                        let draw: f64 = rng.random();
+                        let outcome = if !to.alive {
+                            Outcome::ReceiverDown
+                        } else if self.partitioned(t0_s, o.sender, r) {
+                            Outcome::Partition
+                        } else if self.jammed(t0_s, to.position) || self.jammed(t0_s, from.position) {
+                            Outcome::Jammed
+                        } else if range.is_some_and(|range| d > range) {
+                            Outcome::OutOfRange
+                        } else if draw < loss {
+                            Outcome::Lost
+                        } else {
+                            Outcome::Delivered { at_s: t0_s + latency }
+                        };
+                        (r, d, outcome)
+                    })
+                    .collect();
+                Sent { start_s: t0_s, end_s: t0_s, receptions }
+            })
+            .collect()
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn tick_physical(
+        &mut self,
+        t0_s: f64,
+        offers: &[Offer],
+        nodes: &[Node],
+        loss: f64,
+        latency: f64,
+        attenuation_db: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<Sent> {
+        let p = *self.p();
+        let n = nodes.len();
+        // Received power of every pair now (mean, dBm), fades applied per reception below.
+        let rx_mean = |a: usize, b: usize, links: &Links| {
+            let d = (nodes[a].position - nodes[b].position).norm();
+            links.mean_rx_dbm(d, nodes[a].antenna_m, nodes[b].antenna_m, attenuation_db)
+        };
+        // 1. Channel access: unslotted CSMA-CA as a discrete-event simulation. Each sender wishes
+        // to send at a uniform time within the tick; every clear-channel assessment is taken in
+        // time order, so a sender sees exactly what is on air at that instant.
+        let mut on_air: Vec<Option<(f64, f64)>> = vec![None; offers.len()];
+        let mut placed: Vec<(f64, f64, usize)> = Vec::new();
+        // (time of the next assessment, offer, backoff exponent, attempts so far)
+        let mut queue: std::collections::BinaryHeap<std::cmp::Reverse<(Ordered, usize, u32, u32)>> = offers
+            .iter()
+            .enumerate()
+            .map(|(i, _)| {
+                let wish = t0_s + rng.random::<f64>() * self.tick_s;
+                let slots = rng.random_range(0..(1u32 << p.min_backoff_exponent));
+                std::cmp::Reverse((Ordered(wish + slots as f64 * p.backoff_unit_s), i, p.min_backoff_exponent, 0))
+            })
+            .collect();
+        while let Some(std::cmp::Reverse((Ordered(t), i, exponent, attempts))) = queue.pop() {
+            let sender = offers[i].sender;
+            let busy = placed.iter().any(|(s, e, j)| *s <= t && t < *e && rx_mean(offers[*j].sender, sender, self) > p.cca_threshold_dbm);
+            if !busy {
+                let start = t + p.turnaround_s;
+                let end = start + self.airtime_s(offers[i].bytes);
+                on_air[i] = Some((start, end));
+                placed.push((start, end, i));
+            } else if attempts < p.max_backoffs {
+                let exponent = (exponent + 1).min(p.max_backoff_exponent);
+                let slots = rng.random_range(0..(1u32 << exponent));
+                queue.push(std::cmp::Reverse((Ordered(t + slots as f64 * p.backoff_unit_s), i, exponent, attempts + 1)));
+            }
+        }
+        // 2. Reception at every other node.
+        let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
+        let mut out = Vec::with_capacity(offers.len());
+        for (i, offer) in offers.iter().enumerate() {
+            let sender = offer.sender;
+            let bytes = offer.bytes as f64 + p.overhead_bytes;
+            let mut receptions = Vec::with_capacity(n - 1);
+            for r in (0..n).filter(|r| *r != sender) {
+                let d = (nodes[r].position - nodes[sender].position).norm();
+                // Fixed draws per reception, whatever the outcome: fade, burst, loss, jitter.
+                let fade = self.fade(sender, r, t0_s, rng);
+                let bad = self.burst(sender, r, rng);
+                let u: f64 = rng.random();
+                let jitter: f64 = rng.random::<f64>() * p.jitter_s;
+                let outcome = match on_air[i] {
+                    _ if !nodes[r].alive => Outcome::ReceiverDown,
+                    _ if self.partitioned(t0_s, sender, r) => Outcome::Partition,
+                    _ if self.jammed(t0_s, nodes[r].position) || self.jammed(t0_s, nodes[sender].position) => Outcome::Jammed,
+                    None => Outcome::ChannelBusy,
+                    Some((start, end)) => {
+                        let mean = rx_mean(sender, r, self);
+                        let signal = mean + fade;
+                        let p_mean = per(mean - self.noise_floor_dbm(), bytes);
+                        if bad {
+                            Outcome::Burst
+                        } else {
+                            // Interference: everything else on air during this packet, and the
+                            // receiver's own transmission (half duplex) ruins it outright.
+                            let mut interference_mw = 0.0;
+                            let mut deaf = false;
+                            for (s, e, j) in &placed {
+                                if *j == i || *e <= start || *s >= end {
+                                    continue;
+                                }
+                                let other = offers[*j].sender;
+                                if other == r {
+                                    deaf = true;
+                                } else {
+                                    interference_mw += 10f64.powf(rx_mean(other, r, self) / 10.0);
+                                }
+                            }
+                            let p_fade = per(signal - self.noise_floor_dbm(), bytes);
+                            let sinr = signal - 10.0 * (noise_mw + interference_mw).log10();
+                            let p_all = if deaf { 1.0 } else { per(sinr, bytes) };
+                            if u < p_all && p_mean >= 0.99 {
+                                // Lost where even the mean signal is hopeless: out of range.
+                                Outcome::OutOfRange
+                            } else if u < p_mean.min(p_fade) {
+                                Outcome::Lost
+                            } else if u < p_fade {
+                                Outcome::Shadowed
+                            } else if u < p_all {
+                                Outcome::Collision
+                            } else if u < p_all + (1.0 - p_all) * loss {
+                                Outcome::Lost
+                            } else {
+                                Outcome::Delivered { at_s: end + p.processing_s + jitter + latency }
+                            }
+                        }
+                    }
+                };
+                receptions.push((r, d, outcome));
+            }
+            let (start_s, end_s) = on_air[i].unwrap_or((t0_s, t0_s));
+            out.push(Sent { start_s, end_s, receptions });
+        }
+        out
     }
 }
 
@@ -62,23 +543,182 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    #[test]
-    fn latency_is_whole_ticks_and_at_least_one() {
-        let m = |latency_s| LinkModel::new(LinkConfig { range_m: None, loss: 0.0, latency_s }, 0.1).latency_ticks();
-        assert_eq!(m(0.0), 1);
-        assert_eq!(m(0.1), 1);
-        assert_eq!(m(0.3), 3);
-        assert_eq!(m(0.31), 4);
+    fn physical(events: Vec<Event>) -> LinkConfig {
+        LinkConfig {
+            model: ModelKind::Physical,
+            range_m: None,
+            loss: 0.0,
+            latency_s: 0.0,
+            physical: PhysicalConfig::default(),
+            relay_hops: 0,
+            events,
+        }
+    }
+
+    fn rng() -> rand_chacha::ChaCha8Rng {
+        rand_chacha::ChaCha8Rng::seed_from_u64(5)
+    }
+
+    fn buoy(x: f64) -> Node {
+        Node { position: Vec2::new(x, 0.0), antenna_m: 0.3, alive: true }
     }
 
     #[test]
-    fn range_and_loss() {
-        let model = LinkModel::new(LinkConfig { range_m: Some(50.0), loss: 0.25, latency_s: 0.1 }, 0.1);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        assert_eq!(model.outcome(60.0, &mut rng), Outcome::OutOfRange);
-        let n = 40_000;
-        let lost = (0..n).filter(|_| model.outcome(10.0, &mut rng) == Outcome::Lost).count();
-        // Binomial(40000, 0.25): standard deviation 87, so 5 sigma is 0.011 in the ratio.
-        assert!((lost as f64 / n as f64 - 0.25).abs() < 0.011, "{lost}");
+    fn per_curve_matches_the_sensitivity() {
+        // 1% errors for 20 bytes at the sensitivity, by construction of the noise floor.
+        assert!((per(SINR_AT_SENSITIVITY_DB, 20.0) - 0.01).abs() < 0.001, "{}", per(SINR_AT_SENSITIVITY_DB, 20.0));
+        assert!(per(-3.0, 20.0) > 0.9 && per(3.0, 20.0) < 1e-4);
+        assert!(per(0.0, 100.0) > per(0.0, 20.0), "longer packets fail more");
+    }
+
+    #[test]
+    fn path_loss_is_free_space_then_steeper() {
+        let links = Links::new(physical(vec![]), vec![], 0.1);
+        // Free space at 2.44 GHz: 40.2 dB at 1 m, +6 dB per doubling.
+        assert!((links.path_loss_db(1.0, 0.3, 0.3) - 40.2).abs() < 0.1);
+        let (a, b) = (links.path_loss_db(100.0, 0.3, 0.3), links.path_loss_db(200.0, 0.3, 0.3));
+        assert!((b - a - 12.04).abs() < 0.01, "beyond the breakpoint, 12 dB per doubling");
+        // A higher antenna (the shore station) moves the breakpoint out.
+        assert!(links.path_loss_db(100.0, 0.3, 2.0) < a);
+    }
+
+    /// Delivery ratio of one link over many single-packet ticks.
+    fn measured_delivery(d: f64, config: LinkConfig, packets: usize) -> (f64, Vec<usize>, Vec<f64>) {
+        let mut links = Links::new(config, vec!["a".into(), "b".into()], 0.1);
+        let nodes = [buoy(0.0), buoy(d)];
+        let mut r = rng();
+        let (mut ok, mut run, mut bursts, mut latencies) = (0usize, 0usize, Vec::new(), Vec::new());
+        for k in 0..packets {
+            let t0 = k as f64 * 0.1;
+            let sent = links.tick(t0, &[Offer { sender: 0, bytes: 60 }], &nodes, &mut r);
+            match sent[0].receptions[0].2 {
+                Outcome::Delivered { at_s } => {
+                    ok += 1;
+                    latencies.push(at_s - t0);
+                    if run > 0 {
+                        bursts.push(run);
+                    }
+                    run = 0;
+                }
+                Outcome::Burst => run += 1,
+                _ => {}
+            }
+        }
+        (ok as f64 / packets as f64, bursts, latencies)
+    }
+
+    #[test]
+    fn delivery_ratio_against_distance_matches_the_model() {
+        for d in [20.0, 120.0, 180.0, 230.0, 300.0] {
+            let config = physical(vec![]);
+            let expected = Links::new(config.clone(), vec![], 0.1).expected_delivery(d, 60);
+            let (got, _, _) = measured_delivery(d, config, 40_000);
+            // The fade is correlated over 10 s (100 packets): 40,000 packets are about 400
+            // independent fades, so the ratio is good to about 0.025 (1 sigma) where the fade
+            // matters; the tolerance is 3 sigma.
+            assert!((got - expected).abs() < 0.075, "at {d} m: measured {got:.3}, model {expected:.3}");
+        }
+        let model = Links::new(physical(vec![]), vec![], 0.1);
+        let curve: Vec<f64> = [20.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0].iter().map(|d| model.expected_delivery(*d, 60)).collect();
+        assert!(curve.windows(2).all(|w| w[1] <= w[0]), "delivery must fall with distance: {curve:?}");
+        assert!(curve[0] > 0.95 && curve[6] < 0.02, "{curve:?}");
+    }
+
+    #[test]
+    fn bursts_have_the_chains_mean_length() {
+        let (_, bursts, _) = measured_delivery(20.0, physical(vec![]), 200_000);
+        let mean = bursts.iter().sum::<usize>() as f64 / bursts.len() as f64;
+        // Geometric with mean 1 / burst_exit = 4; about 1,900 bursts: standard error 0.08.
+        assert!((mean - 4.0).abs() < 0.3, "mean burst length {mean} over {} bursts", bursts.len());
+    }
+
+    #[test]
+    fn latency_is_backoff_airtime_processing_and_jitter() {
+        let (_, _, lat) = measured_delivery(20.0, physical(vec![]), 20_000);
+        let p = PhysicalConfig::default();
+        let airtime = (60.0 + p.overhead_bytes) * 8.0 / p.data_rate_bps;
+        // The send wish is uniform in the tick (mean 50 ms); the first backoff averages 3.5
+        // slots; then turnaround, airtime, processing and half the jitter.
+        let expected = 0.05 + 3.5 * p.backoff_unit_s + p.turnaround_s + airtime + p.processing_s + p.jitter_s / 2.0;
+        let mean = lat.iter().sum::<f64>() / lat.len() as f64;
+        assert!((mean - expected).abs() < 0.002, "mean latency {mean} vs {expected}");
+        let min = lat.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(min >= p.turnaround_s + airtime + p.processing_s - 1e-12);
+        let max = lat.iter().copied().fold(0.0, f64::max);
+        assert!(max <= 0.1 + 7.0 * p.backoff_unit_s + p.turnaround_s + airtime + p.processing_s + p.jitter_s + 1e-12);
+    }
+
+    /// Delivery ratio when `n` buoys within a few metres of each other each send one packet a tick.
+    fn crowded(n: usize, ticks: usize) -> f64 {
+        let mut config = physical(vec![]);
+        config.physical.burst_enter = 0.0;
+        config.physical.shadowing_db = 0.0;
+        let names: Vec<String> = (0..n).map(|i| format!("b{i}")).collect();
+        let mut links = Links::new(config, names, 0.1);
+        let nodes: Vec<Node> = (0..n).map(|i| buoy(i as f64 * 2.0)).collect();
+        let offers: Vec<Offer> = (0..n).map(|i| Offer { sender: i, bytes: 60 }).collect();
+        let mut r = rng();
+        let (mut ok, mut all) = (0usize, 0usize);
+        for k in 0..ticks {
+            for s in links.tick(k as f64 * 0.1, &offers, &nodes, &mut r) {
+                for (_, _, o) in s.receptions {
+                    all += 1;
+                    ok += matches!(o, Outcome::Delivered { .. }) as usize;
+                }
+            }
+        }
+        ok as f64 / all as f64
+    }
+
+    #[test]
+    fn contention_lowers_delivery_as_the_channel_model_predicts() {
+        // Everyone hears everyone, so CSMA defers every send but those that start within one
+        // turnaround `tau` of another (both then go on air, and collide at every receiver). With
+        // k sends a tick of length T, a send is clean when no other starts within +-tau of it:
+        // - if starts were uniform over the tick: (1 - 2 tau / T)^(k - 1), an upper bound;
+        // - if all were squeezed into the idle part of the tick (busy fraction rho = k airtime /
+        //   T, deferred sends retrying into it): (1 - 2 tau / (T (1 - rho)))^(k - 1), a lower one.
+        let p = PhysicalConfig::default();
+        let airtime = (60.0 + p.overhead_bytes) * 8.0 / p.data_rate_bps;
+        let upper = |k: usize| (1.0 - 2.0 * p.turnaround_s / 0.1f64).powi(k as i32 - 1);
+        let lower = |k: usize| (1.0 - 2.0 * p.turnaround_s / (0.1 * (1.0 - k as f64 * airtime / 0.1))).powi(k as i32 - 1);
+        let (r10, r20) = (crowded(10, 3000), crowded(20, 3000));
+        println!("10 senders: {r10:.4} in [{:.4}, {:.4}]; 20 senders: {r20:.4} in [{:.4}, {:.4}]", lower(10), upper(10), lower(20), upper(20));
+        assert!(r20 < r10, "doubling the buoys must lower delivery: {r10} -> {r20}");
+        // Capture (a near sender heard through a far one's collision) lets a few collided packets
+        // through, which neither bound counts; 3000 ticks give 27,000 (k = 10) and 57,000
+        // (k = 20) packets, a standard error under 0.002. The tolerance is 0.01.
+        for (k, got) in [(10, r10), (20, r20)] {
+            assert!(got > lower(k) - 0.01 && got < upper(k) + 0.01, "{k} senders: {got:.4} outside [{:.4}, {:.4}]", lower(k), upper(k));
+        }
+    }
+
+    #[test]
+    fn scripted_events() {
+        let nodes = [buoy(0.0), buoy(10.0), buoy(20.0)];
+        let names = vec!["b0".to_string(), "b1".to_string(), "b2".to_string()];
+        let simple = |events| LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), loss: 0.0, latency_s: 0.1, physical: PhysicalConfig::default(), relay_hops: 0, events };
+        let fates = |config: LinkConfig, t: f64| {
+            let mut l = Links::new(config, names.clone(), 0.1);
+            l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng())[0].receptions.iter().map(|r| r.2).collect::<Vec<_>>()
+        };
+        let part = simple(vec![Event::Partition { from_s: 5.0, until_s: 10.0, groups: vec![vec!["b0".into()], vec!["b1".into(), "b2".into()]] }]);
+        assert!(fates(part.clone(), 6.0).iter().all(|o| *o == Outcome::Partition));
+        assert!(fates(part, 10.0).iter().all(|o| matches!(o, Outcome::Delivered { .. })), "healed at until_s");
+        let jam = simple(vec![Event::Jam { from_s: 0.0, until_s: 1.0, center_m: [20.0, 0.0], radius_m: 1.0 }]);
+        let f = fates(jam, 0.5);
+        assert!(matches!(f[0], Outcome::Delivered { .. }) && f[1] == Outcome::Jammed);
+        let late = simple(vec![Event::Latency { from_s: 0.0, until_s: 10.0, value: 0.0, to: Some(1.0) }]);
+        assert!(matches!(fates(late, 5.0)[0], Outcome::Delivered { at_s } if (at_s - 5.6).abs() < 1e-9));
+        let shrink = simple(vec![Event::Attenuation { from_s: 0.0, until_s: 10.0, value: 44.0, to: None }]);
+        assert!(fates(shrink, 1.0).iter().all(|o| *o == Outcome::OutOfRange), "under a tenth of the range");
+        let mut lossy = simple(vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.0, to: Some(1.0) }]);
+        lossy.range_m = None;
+        let mut l = Links::new(lossy, names.clone(), 0.1);
+        let mut r = rng();
+        let lost_at = |l: &mut Links, r: &mut rand_chacha::ChaCha8Rng, t: f64| {
+            (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Outcome::Lost).count() as f64 / 4000.0
+        };
+        assert!((lost_at(&mut l, &mut r, 25.0) - 0.25).abs() < 0.03 && (lost_at(&mut l, &mut r, 75.0) - 0.75).abs() < 0.03);
     }
 }

@@ -251,12 +251,43 @@ message!(WorldFrame, 20);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Fate {
-    /// Delivered at this time.
+    /// Delivered to the node at this time (the radio's exact time, before the tick).
     Delivered(SimNanos),
     OutOfRange,
+    /// Lost to a shadowing fade.
+    Shadowed,
+    /// Lost in a burst (the link's Gilbert-Elliott chain in its bad state).
+    Burst,
+    /// Lost to another transmission on air (or the receiver's own).
+    Collision,
+    /// The sender never got the channel.
+    ChannelBusy,
+    Jammed,
+    Partition,
+    /// Lost at random (independent loss, or a weak link).
     Lost,
     /// The receiver had failed.
     ReceiverDown,
+    /// Heard again through a relay, and suppressed.
+    Duplicate,
+}
+
+impl Fate {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Fate::Delivered(_) => "delivered",
+            Fate::OutOfRange => "out_of_range",
+            Fate::Shadowed => "shadowed",
+            Fate::Burst => "burst",
+            Fate::Collision => "collision",
+            Fate::ChannelBusy => "channel_busy",
+            Fate::Jammed => "jammed",
+            Fate::Partition => "partition",
+            Fate::Lost => "lost",
+            Fate::ReceiverDown => "receiver_down",
+            Fate::Duplicate => "duplicate",
+        }
+    }
 }
 
 /// One transmission to one receiver.
@@ -270,10 +301,17 @@ pub struct Reception {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Transmission {
     pub sender: String,
-    /// Key expression as the sender put it, `swarm/beacon/3`.
+    /// Key expression as the origin put it, `swarm/beacon/3`.
     pub key: String,
     pub bytes: u32,
+    /// The tick's time: when the node handed it to its radio.
     pub sent_ns: SimNanos,
+    /// On air.
+    pub start_ns: SimNanos,
+    pub end_ns: SimNanos,
+    /// A mesh relay: the node whose message this repeats, and the hop count.
+    pub relay_of: Option<String>,
+    pub hops: u32,
     pub receptions: Vec<Reception>,
 }
 
@@ -282,6 +320,9 @@ pub struct Transmission {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RadioFrame {
     pub tick: u64,
+    /// Wall-clock time the emulator spent on this tick (link model and deliveries), for the
+    /// benchmark; not part of the truth.
+    pub work_wall_ns: u64,
     /// Messages delivered so far to each radio node, including those due at `tick + 1`.
     pub delivered: Vec<(String, u64)>,
     pub transmissions: Vec<Transmission>,
