@@ -3,6 +3,7 @@
 //! `main.rs` only parses arguments and calls in here.
 
 pub mod bench;
+pub mod degrade;
 pub mod expect;
 pub mod fit;
 pub mod ideal;

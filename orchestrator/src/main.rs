@@ -77,6 +77,23 @@ enum Command {
         #[arg(long, value_name = "FACTOR")]
         realtime: Option<f64>,
     },
+    /// Degradation report: one scenario over a range of a radio parameter; writes degrade.csv and
+    /// degrade.svg (P_T, P_C and beacon delivery ratio against the parameter).
+    Degrade {
+        file: PathBuf,
+        #[arg(long, value_enum)]
+        param: orchestrator::degrade::Param,
+        /// Values of the parameter, comma-separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        values: Vec<f64>,
+        #[arg(long, value_delimiter = ',', default_value = "1")]
+        seeds: Vec<u64>,
+        #[arg(long, default_value = "out/degrade")]
+        out: PathBuf,
+        /// Stop each run at this simulated time.
+        #[arg(long)]
+        until: Option<f64>,
+    },
     /// Parses and validates scenario files.
     Check { files: Vec<PathBuf> },
     /// Benchmarks that print figures.
@@ -209,6 +226,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     100.0 * b.world_model_us / (b.wall_per_tick_ms * 1e3)
                 );
             }
+            Ok(())
+        }
+        Command::Degrade { file, param, values, seeds, out, until } => {
+            let loaded = scenario::load(&file)?;
+            loaded.run_section()?;
+            std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            let points = orchestrator::degrade::run(&loaded, param, &values, &seeds, &out, until)?;
+            orchestrator::degrade::write_csv(&out.join("degrade.csv"), &points)?;
+            let name = loaded.scenario.scenario.name.clone();
+            orchestrator::degrade::plot(&out.join("degrade.svg"), &points, param, &format!("{name}: performance against {}", param.label()))?;
+            println!("{:>10} {:>5} {:>8} {:>8} {:>10} {:>10}", "value", "seed", "P_T", "P_C", "delivery", "latency_s");
+            for p in &points {
+                let m = &p.summary;
+                println!("{:>10} {:>5} {:>8.3} {:>8.3} {:>10.3} {:>10.3}", p.value, p.seed, m.p_t_mean, m.p_c_mean, m.beacon_delivery_ratio, m.mean_latency_s);
+            }
+            println!("wrote {}/{{degrade.csv, degrade.svg, runs/}}", out.display());
             Ok(())
         }
         Command::Check { files } => {

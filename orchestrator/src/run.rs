@@ -57,6 +57,9 @@ pub struct Summary {
     /// delivered message.
     pub radio_us_per_tick: f64,
     pub radio_us_per_delivery: f64,
+    /// Delivered over attempted receptions by live nodes; and of beacons only.
+    pub delivery_ratio: f64,
+    pub beacon_delivery_ratio: f64,
     pub mean_latency_s: f64,
     /// The scenario's `[[expect]]`, checked.
     pub expectations: Vec<crate::expect::Checked>,
@@ -477,6 +480,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
     let expectations = crate::expect::check(&s.expect, &recorder, scenario.last_heal_s(), sim_time_s);
     let radio_us_per_tick = recorder.radio_work_ns as f64 * 1e-3 / ticks.max(1) as f64;
+    let delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, false);
+    let beacon_delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, true);
     let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial } = recorder.finish()?;
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
@@ -500,6 +505,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         world_model_us_per_tick,
         radio_us_per_tick,
         radio_us_per_delivery,
+        delivery_ratio,
+        beacon_delivery_ratio,
         mean_latency_s,
         expectations,
         ticks,

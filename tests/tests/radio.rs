@@ -87,3 +87,36 @@ fn a_failed_expectation_fails_the_run_and_says_which() {
     let failed: Vec<_> = s["expectations"].as_array().unwrap().iter().filter(|e| e["passed"] == false).collect();
     assert_eq!(failed.len(), 1, "{s}");
 }
+
+#[test]
+fn mesh_relaying_carries_the_mission_beyond_the_ground_station() {
+    // A line of buoys 15 m apart along the x axis, the ground station 25 m before the first, the
+    // simple radio's range 20 m: only b0 hears the station directly.
+    let dir = TestDir::new("relay");
+    let edits = |hops: &str| {
+        vec![
+            ("count = 4\nlaunch_m = [-20.0, 0.0]\nspacing_m = 2.0", "count = 4\npositions_m = [[0.0, 0.0], [15.0, 0.0], [30.0, 0.0], [45.0, 0.0]]".to_owned()),
+            ("count = 2\nlaunch_m = [-20.0, 6.0]\nspacing_m = 2.0", "count = 2\npositions_m = [[60.0, 0.0], [75.0, 0.0]]".to_owned()),
+            ("range_m = 300.0", format!("range_m = 20.0\nrelay_hops = {hops}")),
+            ("ground_station_m = [-30.0, 0.0]", "ground_station_m = [-15.0, 0.0]".to_owned()),
+            ("duration_s = 90.0", "duration_s = 5.0".to_owned()),
+        ]
+    };
+    let run_with = |hops: &str, name: &str| {
+        let e = edits(hops);
+        let e: Vec<(&str, &str)> = e.iter().map(|(a, b)| (*a, b.as_str())).collect();
+        let path = dir.scenario_from("quickstart.toml", &e);
+        let s = run(&path, &dir.path.join(name), &[]).unwrap();
+        std::fs::remove_file(&path).ok();
+        s
+    };
+    let direct = run_with("0", "direct");
+    let with_mission = |s: &serde_json::Value| s["buoys"].as_array().unwrap().iter().filter(|b| b["mission_seq"] == 1).count();
+    assert_eq!(with_mission(&direct), 1, "without relays only b0 hears the station: {direct}");
+    assert_eq!(direct["relays_sent"], 0);
+    let relayed = run_with("6", "relayed");
+    assert_eq!(with_mission(&relayed), 6, "with relays every buoy gets the mission: {relayed}");
+    assert!(relayed["relays_sent"].as_u64().unwrap() > 0 && relayed["duplicates"].as_u64().unwrap() > 0, "{relayed}");
+    // Relays cost airtime: each is a transmission of its own in the log.
+    assert!(relayed["messages_delivered"].as_u64().unwrap() > direct["messages_delivered"].as_u64().unwrap());
+}
