@@ -91,16 +91,22 @@ pub struct RunBench {
     pub agent_rss_mib: f64,
     /// The world's models per tick, µs.
     pub world_model_us: f64,
+    /// The radio emulator's work per tick and per delivered message, µs; messages delivered per
+    /// tick.
+    pub radio_us: f64,
+    pub radio_us_per_delivery: f64,
+    pub deliveries_per_tick: f64,
 }
 
 /// A scenario of `n` v1 buoys launched on a grid inside a disk, beacons at `beacon_hz`, control
 /// and ticks at 10 Hz, the radio on with unlimited range, every world model on.
-pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64) -> String {
+pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bool) -> String {
+    let model = if physical { "physical" } else { "simple" };
     let radius = 3.0 * (n as f64).sqrt();
     format!(
         "[scenario]\nname = \"bench-{n}\"\n\n[area]\nshape = \"disk\"\nradius_m = {radius:?}\n\n\
          [run]\nduration_s = {duration_s:?}\ntick_hz = 10.0\n\n[agent]\ncontrol_hz = 10.0\nbeacon_hz = {beacon_hz:?}\n\n\
-         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nlatency_s = 0.1\n\n\
+         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nmodel = \"{model}\"\nlatency_s = 0.0\n\n\
          [world.gps]\nrate_hz = 5.0\nnoise_m = 0.5\nbias_m = 1.5\nlatency_s = 0.1\nvelocity_noise_mps = 0.05\n\
          [world.compass]\nbias_deg = 3.0\nnoise_deg = 1.0\n[world.wind]\nspeed_mps = 3.0\ngust_mps = 1.0\nsurface_drift = 0.02\n\
          [world.current]\ngyre_radius_m = 20.0\ngyre_speed_mps = 0.05\n"
@@ -126,7 +132,7 @@ fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, f64>) {
 }
 
 /// Runs the emulated swarm for each size, `repeats` times, and reports the median run.
-pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, repeats: usize) -> anyhow::Result<Vec<RunBench>> {
+pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool, repeats: usize) -> anyhow::Result<Vec<RunBench>> {
     let mut out = Vec::new();
     for &n in sizes {
         let mut runs = Vec::new();
@@ -134,7 +140,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, repeats: usize
             let dir = std::env::temp_dir().join(format!("bst-bench-{}-{n}-{k}", std::process::id()));
             let path = dir.join("bench.toml");
             std::fs::create_dir_all(&dir)?;
-            std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz))?;
+            std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical))?;
             let loaded = crate::scenario::load(&path)?;
             let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
             let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -164,6 +170,9 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, repeats: usize
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks - 1) as f64,
                 agent_rss_mib: rss.get(rss.len() / 2).copied().unwrap_or(f64::NAN),
                 world_model_us: summary.world_model_us_per_tick,
+                radio_us: summary.radio_us_per_tick,
+                radio_us_per_delivery: summary.radio_us_per_delivery,
+                deliveries_per_tick: summary.radio.messages_delivered as f64 / summary.ticks as f64,
             });
             std::fs::remove_dir_all(&dir).ok();
         }

@@ -120,6 +120,9 @@ enum BenchWhat {
         duration: f64,
         #[arg(long, default_value_t = 1.0)]
         beacon_hz: f64,
+        /// The physical radio model instead of the simple one.
+        #[arg(long)]
+        physical: bool,
         /// Runs per size; the median is reported.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
@@ -213,9 +216,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             anyhow::ensure!(failed.is_empty(), "{} expectation(s) failed: {}", failed.len(), failed.join("; "));
             Ok(())
         }
-        Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, repeats } } => {
-            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, radio on, every world model on (median of {repeats} runs of {duration} s)");
-            for b in bench::emulated(&buoys, duration, beacon_hz, repeats)? {
+        Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, physical, repeats } } => {
+            let model = if physical { "physical" } else { "simple" };
+            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio, every world model on (median of {repeats} runs of {duration} s)");
+            for b in bench::emulated(&buoys, duration, beacon_hz, physical, repeats)? {
                 println!(
                     "  N = {:>3}: real-time factor {:>6.1}x, {:>6.2} ms wall per tick ({} ticks; {:.1} s with start-up and shut-down), agent RSS {:.1} MiB",
                     b.buoys, b.real_time_factor, b.wall_per_tick_ms, b.ticks, b.wall_s, b.agent_rss_mib
@@ -224,6 +228,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "           world models (sensors, wind, hulls) {:.0} us per tick, {:.1}% of the tick",
                     b.world_model_us,
                     100.0 * b.world_model_us / (b.wall_per_tick_ms * 1e3)
+                );
+                println!(
+                    "           radio emulator {:.0} us per tick ({:.1}% of the tick) for {:.0} deliveries: {:.2} us per delivered message",
+                    b.radio_us,
+                    100.0 * b.radio_us / (b.wall_per_tick_ms * 1e3),
+                    b.deliveries_per_tick,
+                    b.radio_us_per_delivery
                 );
             }
             Ok(())

@@ -103,7 +103,9 @@ pub struct Recorder {
     pub radio: RadioStats,
     beacon_senders: Vec<BTreeSet<String>>,
     radio_seconds: Vec<RadioSecond>,
-    links: BTreeMap<(String, String), LinkWindow>,
+    links: BTreeMap<(u32, u32), LinkWindow>,
+    /// Radio node names by index: the buoys, then the ground station.
+    node_names: Vec<String>,
     next_links_ns: SimNanos,
     /// Wall-clock time the radio emulator spent on its ticks, summed.
     pub radio_work_ns: u64,
@@ -134,6 +136,7 @@ impl Recorder {
             metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]),
         })?;
         let n = buoys.len();
+        let node_names = buoys.iter().map(|b| b.node.clone()).chain(["gs".to_owned()]).collect();
         Ok(Self {
             writer,
             channels: BTreeMap::new(),
@@ -159,6 +162,7 @@ impl Recorder {
             beacon_senders: vec![BTreeSet::new(); n],
             radio_seconds: Vec::new(),
             links: BTreeMap::new(),
+            node_names,
             next_links_ns: 0,
             radio_work_ns: 0,
             connected: Vec::new(),
@@ -352,7 +356,10 @@ impl Recorder {
         }
         self.radio_work_ns += frame.work_wall_ns;
         let mut log = Vec::with_capacity(frame.transmissions.len());
+        let names = self.node_names.clone();
+        let name = |i: u32| names.get(i as usize).cloned().unwrap_or_else(|| format!("node{i}"));
         for tx in &frame.transmissions {
+            let (sender, origin, origin_index) = (name(tx.sender), name(tx.relay_of.unwrap_or(tx.sender)), tx.relay_of.unwrap_or(tx.sender));
             if tx.hops == 0 {
                 self.radio.messages_sent += 1;
             } else {
@@ -362,7 +369,8 @@ impl Recorder {
             let mut fates = Vec::with_capacity(tx.receptions.len());
             for r in &tx.receptions {
                 let bucket = &mut self.radio_seconds[second];
-                let link = self.links.entry((tx.relay_of.clone().unwrap_or_else(|| tx.sender.clone()), r.receiver.clone())).or_default();
+                let receiver = name(r.receiver);
+                let link = self.links.entry((origin_index, r.receiver)).or_default();
                 let fate = match r.fate {
                     Fate::Delivered(at) => {
                         let latency_s = secs(at) - secs(tx.sent_ns);
@@ -375,15 +383,15 @@ impl Recorder {
                         link.latency_sum_s += latency_s;
                         if beacon {
                             bucket.beacon_delivered += 1;
-                            if let Some(i) = self.buoys.iter().position(|b| b.node == r.receiver) {
-                                self.beacon_senders[i].insert(tx.relay_of.clone().unwrap_or_else(|| tx.sender.clone()));
+                            if let Some(senders) = self.beacon_senders.get_mut(r.receiver as usize) {
+                                senders.insert(origin.clone());
                             }
                         }
-                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at), "latency_s": latency_s})
+                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at), "latency_s": latency_s})
                     }
                     Fate::Duplicate => {
                         self.radio.duplicates += 1;
-                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "duplicate"})
+                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "duplicate"})
                     }
                     other => {
                         if other != Fate::ReceiverDown {
@@ -397,7 +405,7 @@ impl Recorder {
                             Fate::ReceiverDown => self.radio.dropped_receiver_down += 1,
                             _ => {}
                         }
-                        json!({"to": r.receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": other.name()})
+                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": other.name()})
                     }
                 };
                 if !matches!(r.fate, Fate::ReceiverDown | Fate::Duplicate) {
@@ -407,7 +415,7 @@ impl Recorder {
                 }
                 fates.push(fate);
             }
-            log.push(json!({"from": tx.sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of, "hops": tx.hops,
+            log.push(json!({"from": sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of.map(|_| origin.clone()), "hops": tx.hops,
                 "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates}));
         }
         if !log.is_empty() {
@@ -422,7 +430,7 @@ impl Recorder {
                 .filter(|(_, l)| l.delivered + l.dropped > 0)
                 .map(|((from, to), l)| {
                     let n = l.delivered + l.dropped;
-                    json!({"from": from, "to": to, "delivery_ratio": l.delivered as f64 / n as f64, "packets": n,
+                    json!({"from": name(*from), "to": name(*to), "delivery_ratio": l.delivered as f64 / n as f64, "packets": n,
                         "mean_latency_s": if l.delivered > 0 { l.latency_sum_s / l.delivered as f64 } else { f64::NAN }})
                 })
                 .collect();

@@ -209,7 +209,10 @@ pub fn fleet(scenario: &Loaded, seed: u64) -> (Vec<world::BuoySetup>, Vec<f64>) 
             (None, Some(launch)) => grid(launch, entry.count, entry.spacing_m),
             (None, None) => unreachable!("validated"),
         };
-        let params = ClassParams::of(entry.class);
+        let mut params = ClassParams::of(entry.class);
+        if let Some(wh) = entry.battery_wh {
+            params.battery.capacity_wh = wh;
+        }
         for p in positions {
             let id = buoys.len() as u32;
             let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);

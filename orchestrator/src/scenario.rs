@@ -255,8 +255,10 @@ pub struct FleetEntry {
     pub spacing_m: f64,
     /// Start heading; default: drawn from the run's seed.
     pub heading_deg: Option<f64>,
-    /// `v0_i` of the control law; default: the class's full-command speed.
+    /// `v0_i` of the control law; default: the class's nominal speed.
     pub max_speed_mps: Option<f64>,
+    /// A battery of this capacity instead of the class's, Wh (an endurance pack).
+    pub battery_wh: Option<f64>,
 }
 
 fn default_spacing_m() -> f64 {
@@ -600,6 +602,9 @@ impl Loaded {
             positive(&at("spacing_m"), f.spacing_m)?;
             if let Some(v) = f.max_speed_mps {
                 positive(&at("max_speed_mps"), v)?;
+            }
+            if let Some(v) = f.battery_wh {
+                positive(&at("battery_wh"), v)?;
             }
         }
         let g = &s.world.gps;

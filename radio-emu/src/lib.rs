@@ -67,7 +67,7 @@ struct Delivery {
     receiver: usize,
     sender: usize,
     order: u64,
-    key: String,
+    key: Arc<str>,
     payload: Arc<Vec<u8>>,
 }
 
@@ -79,7 +79,7 @@ struct Outgoing {
     /// The origin's message number, for duplicate suppression and delivery order.
     number: u64,
     hops: u32,
-    key: String,
+    key: Arc<str>,
     payload: Arc<Vec<u8>>,
 }
 
@@ -134,7 +134,11 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let mut seen: Vec<BTreeMap<(usize, u64), u64>> = vec![BTreeMap::new(); names_by_index.len()];
     let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
     let wait = Duration::from_secs_f64(config.wait_s);
-    let mut publishers: BTreeMap<(usize, String), zenoh::pubsub::Publisher<'static>> = BTreeMap::new();
+    // Publishers by receiver and by (interned) key.
+    let mut publishers: Vec<std::collections::HashMap<usize, zenoh::pubsub::Publisher<'static>>> =
+        (0..names_by_index.len()).map(|_| std::collections::HashMap::new()).collect();
+    let mut keys: std::collections::HashMap<Arc<str>, usize> = std::collections::HashMap::new();
+    let mut key_names: Vec<Arc<str>> = Vec::new();
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
     wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
@@ -194,7 +198,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 let queue = guard.queues.entry(i).or_default();
                 while consumed[i] < want {
                     let Some((key, payload)) = queue.pop_front() else { break };
-                    outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, key, payload: Arc::new(payload) });
+                    outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, key: Arc::from(key), payload: Arc::new(payload) });
                     consumed[i] += 1;
                 }
             }
@@ -243,16 +247,16 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                     Outcome::Lost => Fate::Lost,
                     Outcome::ReceiverDown => Fate::ReceiverDown,
                 };
-                receptions.push(Reception { receiver: names_by_index[receiver].clone(), distance_m, fate });
+                receptions.push(Reception { receiver: receiver as u32, distance_m, fate });
             }
             transmissions.push(Transmission {
-                sender: names_by_index[o.sender].clone(),
-                key: o.key.clone(),
+                sender: o.sender as u32,
+                key: o.key.to_string(),
                 bytes: o.payload.len() as u32,
                 sent_ns: frame.t_ns,
                 start_ns: swarm_core::wire::nanos(s.start_s),
                 end_ns: swarm_core::wire::nanos(s.end_s),
-                relay_of: (o.hops > 0).then(|| names_by_index[o.origin].clone()),
+                relay_of: (o.hops > 0).then_some(o.origin as u32),
                 hops: o.hops,
                 receptions,
             });
@@ -276,10 +280,18 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             // undeclared key is routed from scratch each time. Not express: zenoh then batches
             // the tick's deliveries to one receiver into few transport frames, so a receiver
             // wakes once for them rather than once each.
-            let publisher = match publishers.entry((d.receiver, d.key)) {
-                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-                std::collections::btree_map::Entry::Vacant(e) => {
-                    let key = format!("emu/{}/{}", names_by_index[d.receiver], e.key().1);
+            let key_id = match keys.get(&d.key) {
+                Some(id) => *id,
+                None => {
+                    keys.insert(d.key.clone(), key_names.len());
+                    key_names.push(d.key.clone());
+                    key_names.len() - 1
+                }
+            };
+            let publisher = match publishers[d.receiver].entry(key_id) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    let key = format!("emu/{}/{}", names_by_index[d.receiver], key_names[key_id]);
                     let p = session
                         .declare_publisher(key.clone())
                         .congestion_control(CongestionControl::Block)
@@ -298,7 +310,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         out.send(&RadioFrame {
             tick,
             work_wall_ns: work_start.elapsed().as_nanos() as u64,
-            delivered: names_by_index.iter().cloned().zip(delivered.iter().copied()).collect(),
+            delivered: delivered.clone(),
             transmissions,
         })?;
         world.notify_id(radio_event(config.ipc.max_nodes))?;

@@ -293,14 +293,16 @@ impl Fate {
 /// One transmission to one receiver.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reception {
-    pub receiver: String,
+    /// Index of the receiving node (buoys by index, then the stations, as in `WorldFrame`).
+    pub receiver: u32,
     pub distance_m: f64,
     pub fate: Fate,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Transmission {
-    pub sender: String,
+    /// Index of the transmitting node.
+    pub sender: u32,
     /// Key expression as the origin put it, `swarm/beacon/3`.
     pub key: String,
     pub bytes: u32,
@@ -310,7 +312,7 @@ pub struct Transmission {
     pub start_ns: SimNanos,
     pub end_ns: SimNanos,
     /// A mesh relay: the node whose message this repeats, and the hop count.
-    pub relay_of: Option<String>,
+    pub relay_of: Option<u32>,
     pub hops: u32,
     pub receptions: Vec<Reception>,
 }
@@ -323,8 +325,8 @@ pub struct RadioFrame {
     /// Wall-clock time the emulator spent on this tick (link model and deliveries), for the
     /// benchmark; not part of the truth.
     pub work_wall_ns: u64,
-    /// Messages delivered so far to each radio node, including those due at `tick + 1`.
-    pub delivered: Vec<(String, u64)>,
+    /// Messages delivered so far to each radio node (by index), including those due at `tick + 1`.
+    pub delivered: Vec<u64>,
     pub transmissions: Vec<Transmission>,
 }
 message!(RadioFrame, 21);

@@ -360,10 +360,8 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 Err(e) => return Err(e.into()),
             }
         };
-        for (name, delivered) in &radio.delivered {
-            if let Some(node) = nodes.iter_mut().find(|n| &n.name == name) {
-                node.radio_delivered = *delivered;
-            }
+        for (node, delivered) in nodes.iter_mut().zip(&radio.delivered) {
+            node.radio_delivered = *delivered;
         }
 
         if tick >= world.last_tick() {
