@@ -620,6 +620,7 @@ mod tests {
         }
         let model = Links::new(physical(vec![]), vec![], 0.1);
         let curve: Vec<f64> = [20.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0].iter().map(|d| model.expected_delivery(*d, 60)).collect();
+        println!("expected delivery at 20, 100, 150, 200, 250, 300, 400 m: {curve:.3?}");
         assert!(curve.windows(2).all(|w| w[1] <= w[0]), "delivery must fall with distance: {curve:?}");
         assert!(curve[0] > 0.95 && curve[6] < 0.02, "{curve:?}");
     }
