@@ -977,6 +977,38 @@ max_samples = 100
         assert_eq!((e.line, e.field.as_str()), (Some(18), "sweep.protocol.dt"), "{e}");
     }
 
+    fn run_scenario(extra: &str) -> String {
+        format!(
+            "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\
+             [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n{extra}"
+        )
+    }
+
+    #[test]
+    fn radio_events_are_checked() {
+        let bad_name = run_scenario("[[radio.events]]\nkind = \"partition\"\nfrom_s = 1.0\nuntil_s = 2.0\ngroups = [[\"b0\"], [\"b7\"]]\n");
+        let e = err(&bad_name);
+        assert_eq!(e.field, "radio.events.0.groups", "{e}");
+        assert!(e.message.contains("\"b7\"") && e.message.contains("b0 to b2"), "{e}");
+        let backwards = run_scenario("[[radio.events]]\nkind = \"loss\"\nfrom_s = 5.0\nuntil_s = 2.0\nvalue = 0.1\n");
+        assert_eq!(err(&backwards).field, "radio.events.0.from_s");
+        let unknown_kind = run_scenario("[[radio.events]]\nkind = \"storm\"\nfrom_s = 1.0\nuntil_s = 2.0\n");
+        assert!(err(&unknown_kind).message.contains("storm"));
+        let too_lossy = run_scenario("[[radio.events]]\nkind = \"loss\"\nfrom_s = 1.0\nuntil_s = 2.0\nvalue = 0.0\nto = 1.5\n");
+        assert!(err(&too_lossy).message.contains("[0, 1]"));
+    }
+
+    #[test]
+    fn expectations_are_checked() {
+        let no_partition = run_scenario("[[expect]]\nmetric = \"reconnect_s\"\nop = \"<=\"\nvalue = 5.0\n");
+        let e = err(&no_partition);
+        assert_eq!((e.field.as_str(), e.line), ("expect.0.metric", Some(14)), "{e}");
+        let bad_op = run_scenario("[[expect]]\nmetric = \"p_c_mean\"\nop = \"about\"\nvalue = 5.0\n");
+        assert!(err(&bad_op).message.contains("about"));
+        let ok = run_scenario("[[expect]]\nmetric = \"p_c_mean\"\nop = \">=\"\nvalue = 0.5\nfrom_s = 2.0\n");
+        parse(Path::new("s.toml"), ok).unwrap();
+    }
+
     #[test]
     fn every_scenario_file_parses_and_validates() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
