@@ -99,9 +99,25 @@ pub struct Plan {
     pub agents: Vec<(PathBuf, PathBuf)>,
 }
 
+/// Removes the runtime directories of orchestrators that died without cleaning up (killed with
+/// SIGKILL: their children clean up their own files, but nobody is left to remove the directory).
+fn remove_stale_runtime_dirs() {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name.strip_prefix("bst-").and_then(|rest| rest.split('-').next()).and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
+}
+
 /// A unique, short directory for the run's sockets and iceoryx2 files (a unix socket path must
 /// stay under 108 bytes, whatever `--out` is).
 fn runtime_dir() -> anyhow::Result<PathBuf> {
+    remove_stale_runtime_dirs();
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
     let dir = std::env::temp_dir().join(format!("bst-{}-{nanos:x}", std::process::id()));
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
