@@ -467,3 +467,57 @@ fn join(
     }
     Ok(Some(failures))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(battery_wh: f64) -> WorldConfig {
+        let mut params = ClassParams::of(BuoyClass::V2);
+        params.battery.capacity_wh = battery_wh;
+        WorldConfig {
+            ipc: IpcSettings { prefix: "unused_".into(), run_id: "unused".into(), root_dir: "/nonexistent".into(), max_nodes: 2 },
+            seed: 1,
+            tick_s: 0.1,
+            duration_s: 100.0,
+            realtime_factor: None,
+            grace_s: 1.0,
+            substeps: 10,
+            origin: LatLon { lat_deg: 1.34, lon_deg: 103.93 },
+            buoys: vec![BuoySetup { id: 0, node: "b0".into(), class: BuoyClass::V2, params, start_m: [0.0, 0.0], start_heading_rad: 0.0 }],
+            stations: vec![],
+            gps: GpsConfig::perfect(10.0),
+            compass: CompassConfig { bias_rad: 0.0, noise_rad: 0.0 },
+            wind: WindConfig::default(),
+            current: CurrentConfig::default(),
+            startup_s: 1.0,
+        }
+    }
+
+    #[test]
+    fn an_empty_battery_stops_the_thrusters_and_says_so() {
+        // 0.01 Wh is 36 J: about a second and a half of full thrust.
+        let mut world = World::new(config(0.01));
+        // Full thrust along body x without torque: the others at half thrust (command 0.5^(1/2)).
+        let full = Some([1.0, -std::f64::consts::FRAC_1_SQRT_2, -std::f64::consts::FRAC_1_SQRT_2]);
+        for _ in 0..20 {
+            world.advance(&[full]);
+        }
+        let d = world.disturbance(0);
+        assert!(d.battery_empty && d.battery_fraction == 0.0, "{d:?}");
+        assert_eq!(world.sense(0).battery_fraction, 0.0);
+        let moving = world.hulls()[0].velocity.norm();
+        assert!(moving > 0.1, "it had been thrusting: {moving}");
+        for _ in 0..300 {
+            world.advance(&[full]);
+        }
+        let coasting = world.hulls()[0].velocity.norm();
+        assert!(coasting < 0.02, "commands must do nothing once empty: {coasting} m/s");
+        // With charge left the same commands keep it going.
+        let mut charged = World::new(config(100.0));
+        for _ in 0..320 {
+            charged.advance(&[full]);
+        }
+        assert!(charged.hulls()[0].velocity.norm() > 1.0 && !charged.disturbance(0).battery_empty);
+    }
+}
