@@ -26,7 +26,7 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Locality;
 
-use crate::link::{LinkConfig, Links, Node, Offer, Outcome};
+use crate::link::{LinkConfig, Links, Node, Offer};
 
 /// A radio node with no hardware: the ground station, on shore.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -214,7 +214,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             let mut receptions = Vec::with_capacity(s.receptions.len());
             for (receiver, distance_m, outcome) in s.receptions {
                 let fate = match outcome {
-                    Outcome::Delivered { at_s } => {
+                    Fate::Delivered(at_ns) => {
                         let id = (o.origin, o.number);
                         if receiver == o.origin || seen[receiver].contains_key(&id) {
                             Fate::Duplicate
@@ -226,6 +226,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                                 }
                             }
                             // Never before the next tick: the protocol's lookahead.
+                            let at_s = swarm_core::wire::secs(at_ns);
                             let due = ((at_s / config.tick_s - 1e-9).ceil() as u64).max(tick + 1);
                             pending.entry(due).or_default().push(Delivery {
                                 receiver,
@@ -234,18 +235,10 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                                 key: o.key.clone(),
                                 payload: o.payload.clone(),
                             });
-                            Fate::Delivered(swarm_core::wire::nanos(at_s))
+                            outcome
                         }
                     }
-                    Outcome::OutOfRange => Fate::OutOfRange,
-                    Outcome::Shadowed => Fate::Shadowed,
-                    Outcome::Burst => Fate::Burst,
-                    Outcome::Collision => Fate::Collision,
-                    Outcome::ChannelBusy => Fate::ChannelBusy,
-                    Outcome::Jammed => Fate::Jammed,
-                    Outcome::Partition => Fate::Partition,
-                    Outcome::Lost => Fate::Lost,
-                    Outcome::ReceiverDown => Fate::ReceiverDown,
+                    other => other,
                 };
                 receptions.push(Reception { receiver: receiver as u32, distance_m, fate });
             }

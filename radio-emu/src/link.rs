@@ -21,6 +21,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
+use swarm_core::wire::{Fate, nanos};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -162,23 +163,6 @@ impl Event {
     }
 }
 
-/// Why a reception failed, or when it was delivered.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Delivered at this simulated time (before rounding up to a tick).
-    Delivered { at_s: f64 },
-    OutOfRange,
-    Shadowed,
-    Burst,
-    Collision,
-    /// The sender never got the channel (CSMA gave up).
-    ChannelBusy,
-    Jammed,
-    Partition,
-    Lost,
-    ReceiverDown,
-}
-
 /// A transmission offered to the channel in one tick.
 #[derive(Debug, Clone)]
 pub struct Offer {
@@ -194,12 +178,21 @@ pub struct Node {
     pub alive: bool,
 }
 
+/// The tick's conditions after the scripted events.
+struct Conditions {
+    t0_s: f64,
+    loss: f64,
+    latency_s: f64,
+    attenuation_db: f64,
+}
+
 /// The outcome of one offer: its time on air, and each other node's outcome (index order).
 #[derive(Debug, Clone)]
 pub struct Sent {
     pub start_s: f64,
     pub end_s: f64,
-    pub receptions: Vec<(usize, f64, Outcome)>,
+    /// (receiver, distance, fate); never `Fate::Duplicate`, which only the relay knows.
+    pub receptions: Vec<(usize, f64, Fate)>,
 }
 
 /// A time that orders totally (no NaN reaches the channel).
@@ -370,26 +363,33 @@ impl Links {
             Event::Attenuation { value, to, .. } => Some((*value, *to)),
             _ => None,
         });
-        let loss = 1.0 - (1.0 - self.config.loss) * (1.0 - extra_loss.clamp(0.0, 1.0));
-        let latency = self.config.latency_s + extra_latency;
+        let c = Conditions {
+            t0_s,
+            loss: 1.0 - (1.0 - self.config.loss) * (1.0 - extra_loss.clamp(0.0, 1.0)),
+            latency_s: self.config.latency_s + extra_latency,
+            attenuation_db: attenuation,
+        };
         match self.config.model {
-            ModelKind::Simple => self.tick_simple(t0_s, offers, nodes, loss, latency, attenuation, rng),
-            ModelKind::Physical => self.tick_physical(t0_s, offers, nodes, loss, latency, attenuation, rng),
+            ModelKind::Simple => self.tick_simple(&c, offers, nodes, rng),
+            ModelKind::Physical => self.tick_physical(&c, offers, nodes, rng),
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn tick_simple(
-        &mut self,
-        t0_s: f64,
-        offers: &[Offer],
-        nodes: &[Node],
-        loss: f64,
-        latency: f64,
-        attenuation_db: f64,
-        rng: &mut impl Rng,
-    ) -> Vec<Sent> {
-        let range = self.config.range_m.map(|r| r * 10f64.powf(-attenuation_db / 40.0));
+    /// What scripted events (and a failed receiver) decide before any physics.
+    fn blocked(&self, t0_s: f64, sender: usize, receiver: usize, nodes: &[Node]) -> Option<Fate> {
+        if !nodes[receiver].alive {
+            Some(Fate::ReceiverDown)
+        } else if self.partitioned(t0_s, sender, receiver) {
+            Some(Fate::Partition)
+        } else if self.jammed(t0_s, nodes[receiver].position) || self.jammed(t0_s, nodes[sender].position) {
+            Some(Fate::Jammed)
+        } else {
+            None
+        }
+    }
+
+    fn tick_simple(&mut self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
+        let range = self.config.range_m.map(|r| r * 10f64.powf(-c.attenuation_db / 40.0));
         offers
             .iter()
             .map(|o| {
@@ -400,38 +400,25 @@ impl Links {
                         let to = nodes[r];
                         let d = (to.position - from.position).norm();
                         let draw: f64 = rng.random();
-                        let outcome = if !to.alive {
-                            Outcome::ReceiverDown
-                        } else if self.partitioned(t0_s, o.sender, r) {
-                            Outcome::Partition
-                        } else if self.jammed(t0_s, to.position) || self.jammed(t0_s, from.position) {
-                            Outcome::Jammed
+                        let outcome = if let Some(fate) = self.blocked(c.t0_s, o.sender, r, nodes) {
+                            fate
                         } else if range.is_some_and(|range| d > range) {
-                            Outcome::OutOfRange
-                        } else if draw < loss {
-                            Outcome::Lost
+                            Fate::OutOfRange
+                        } else if draw < c.loss {
+                            Fate::Lost
                         } else {
-                            Outcome::Delivered { at_s: t0_s + latency }
+                            Fate::Delivered(nanos(c.t0_s + c.latency_s))
                         };
                         (r, d, outcome)
                     })
                     .collect();
-                Sent { start_s: t0_s, end_s: t0_s, receptions }
+                Sent { start_s: c.t0_s, end_s: c.t0_s, receptions }
             })
             .collect()
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn tick_physical(
-        &mut self,
-        t0_s: f64,
-        offers: &[Offer],
-        nodes: &[Node],
-        loss: f64,
-        latency: f64,
-        attenuation_db: f64,
-        rng: &mut impl Rng,
-    ) -> Vec<Sent> {
+    fn tick_physical(&mut self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
+        let (t0_s, attenuation_db) = (c.t0_s, c.attenuation_db);
         let p = *self.p();
         let n = nodes.len();
         // Received power of every pair now (mean, dBm), fades applied per reception below.
@@ -483,16 +470,14 @@ impl Links {
                 let u: f64 = rng.random();
                 let jitter: f64 = rng.random::<f64>() * p.jitter_s;
                 let outcome = match on_air[i] {
-                    _ if !nodes[r].alive => Outcome::ReceiverDown,
-                    _ if self.partitioned(t0_s, sender, r) => Outcome::Partition,
-                    _ if self.jammed(t0_s, nodes[r].position) || self.jammed(t0_s, nodes[sender].position) => Outcome::Jammed,
-                    None => Outcome::ChannelBusy,
+                    _ if let Some(fate) = self.blocked(t0_s, sender, r, nodes) => fate,
+                    None => Fate::ChannelBusy,
                     Some((start, end)) => {
                         let mean = rx_mean(sender, r, self);
                         let signal = mean + fade;
                         let p_mean = per(mean - self.noise_floor_dbm(), bytes);
                         if bad {
-                            Outcome::Burst
+                            Fate::Burst
                         } else {
                             // Interference: everything else on air during this packet, and the
                             // receiver's own transmission (half duplex) ruins it outright.
@@ -514,17 +499,17 @@ impl Links {
                             let p_all = if deaf { 1.0 } else { per(sinr, bytes) };
                             if u < p_all && p_mean >= 0.99 {
                                 // Lost where even the mean signal is hopeless: out of range.
-                                Outcome::OutOfRange
+                                Fate::OutOfRange
                             } else if u < p_mean.min(p_fade) {
-                                Outcome::Lost
+                                Fate::Lost
                             } else if u < p_fade {
-                                Outcome::Shadowed
+                                Fate::Shadowed
                             } else if u < p_all {
-                                Outcome::Collision
-                            } else if u < p_all + (1.0 - p_all) * loss {
-                                Outcome::Lost
+                                Fate::Collision
+                            } else if u < p_all + (1.0 - p_all) * c.loss {
+                                Fate::Lost
                             } else {
-                                Outcome::Delivered { at_s: end + p.processing_s + jitter + latency }
+                                Fate::Delivered(nanos(end + p.processing_s + jitter + c.latency_s))
                             }
                         }
                     }
@@ -592,15 +577,15 @@ mod tests {
             let t0 = k as f64 * 0.1;
             let sent = links.tick(t0, &[Offer { sender: 0, bytes: 60 }], &nodes, &mut r);
             match sent[0].receptions[0].2 {
-                Outcome::Delivered { at_s } => {
+                Fate::Delivered(at) => {
                     ok += 1;
-                    latencies.push(at_s - t0);
+                    latencies.push(swarm_core::wire::secs(at) - t0);
                     if run > 0 {
                         bursts.push(run);
                     }
                     run = 0;
                 }
-                Outcome::Burst => run += 1,
+                Fate::Burst => run += 1,
                 _ => {}
             }
         }
@@ -664,7 +649,7 @@ mod tests {
             for s in links.tick(k as f64 * 0.1, &offers, &nodes, &mut r) {
                 for (_, _, o) in s.receptions {
                     all += 1;
-                    ok += matches!(o, Outcome::Delivered { .. }) as usize;
+                    ok += matches!(o, Fate::Delivered(_)) as usize;
                 }
             }
         }
@@ -704,21 +689,21 @@ mod tests {
             l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng())[0].receptions.iter().map(|r| r.2).collect::<Vec<_>>()
         };
         let part = simple(vec![Event::Partition { from_s: 5.0, until_s: 10.0, groups: vec![vec!["b0".into()], vec!["b1".into(), "b2".into()]] }]);
-        assert!(fates(part.clone(), 6.0).iter().all(|o| *o == Outcome::Partition));
-        assert!(fates(part, 10.0).iter().all(|o| matches!(o, Outcome::Delivered { .. })), "healed at until_s");
+        assert!(fates(part.clone(), 6.0).iter().all(|o| *o == Fate::Partition));
+        assert!(fates(part, 10.0).iter().all(|o| matches!(o, Fate::Delivered(_))), "healed at until_s");
         let jam = simple(vec![Event::Jam { from_s: 0.0, until_s: 1.0, center_m: [20.0, 0.0], radius_m: 1.0 }]);
         let f = fates(jam, 0.5);
-        assert!(matches!(f[0], Outcome::Delivered { .. }) && f[1] == Outcome::Jammed);
+        assert!(matches!(f[0], Fate::Delivered(_)) && f[1] == Fate::Jammed);
         let late = simple(vec![Event::Latency { from_s: 0.0, until_s: 10.0, value: 0.0, to: Some(1.0) }]);
-        assert!(matches!(fates(late, 5.0)[0], Outcome::Delivered { at_s } if (at_s - 5.6).abs() < 1e-9));
+        assert!(matches!(fates(late, 5.0)[0], Fate::Delivered(at) if at == nanos(5.6)));
         let shrink = simple(vec![Event::Attenuation { from_s: 0.0, until_s: 10.0, value: 44.0, to: None }]);
-        assert!(fates(shrink, 1.0).iter().all(|o| *o == Outcome::OutOfRange), "under a tenth of the range");
+        assert!(fates(shrink, 1.0).iter().all(|o| *o == Fate::OutOfRange), "under a tenth of the range");
         let mut lossy = simple(vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.0, to: Some(1.0) }]);
         lossy.range_m = None;
         let mut l = Links::new(lossy, names.clone(), 0.1);
         let mut r = rng();
         let lost_at = |l: &mut Links, r: &mut rand_chacha::ChaCha8Rng, t: f64| {
-            (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Outcome::Lost).count() as f64 / 4000.0
+            (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Fate::Lost).count() as f64 / 4000.0
         };
         assert!((lost_at(&mut l, &mut r, 25.0) - 0.25).abs() < 0.03 && (lost_at(&mut l, &mut r, 75.0) - 0.75).abs() < 0.03);
     }
