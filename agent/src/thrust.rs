@@ -91,16 +91,6 @@ pub fn commands_for_force(force_enu: Vec2, heading_rad: f64, hull: &HullCalibrat
     }
 }
 
-/// Commands for desired earth-frame velocity `v_enu` from calibration alone (no feedback): the
-/// calm-water drag at that speed, pushed along the velocity.
-pub fn commands_for_velocity(v_enu: Vec2, heading_rad: f64, hull: &HullCalibration) -> [f64; 3] {
-    let speed = v_enu.norm();
-    if speed == 0.0 {
-        return [0.0; 3];
-    }
-    commands_for_force(hull.drag_n(speed) / speed * v_enu, heading_rad, hull).0
-}
-
 /// Proportional-integral speed control over ground, on top of the calibrated feed-forward:
 /// `F = D(|v_d|) v_d/|v_d| + Kp (v_d - v) + Ki integral(v_d - v)`, `Kp = m / 1 s`, `Ki = Kp / 4 s`.
 /// The integral holds the speed against steady wind and current; it stops growing while the
@@ -172,7 +162,7 @@ mod tests {
     #[test]
     fn heading_rotates_into_the_body_frame() {
         // Heading north (pi/2): an eastward velocity is a push to the body's right (-y).
-        let c = commands_for_velocity(Vec2::new(0.3, 0.0), std::f64::consts::FRAC_PI_2, &hull());
+        let c = SpeedController::default().commands(Vec2::new(0.3, 0.0), None, std::f64::consts::FRAC_PI_2, &hull(), 0.1);
         let f = c.map(|ci| ci * 4.0);
         let (body, _) = wrench(f);
         assert!(body.x.abs() < 1e-9 && body.y < 0.0, "{body:?}");
@@ -199,7 +189,7 @@ mod tests {
     #[test]
     fn saturation_keeps_the_direction() {
         let v = Vec2::new(3.0, 1.0);
-        let c = commands_for_velocity(v, 0.3, &hull());
+        let c = SpeedController::default().commands(v, None, 0.3, &hull(), 0.1);
         assert!(c.iter().all(|ci| ci.abs() <= 1.0 + 1e-12));
         assert!(c.iter().any(|ci| (ci.abs() - 1.0).abs() < 1e-12));
         let (body, _) = wrench(c);

@@ -356,7 +356,8 @@ impl Recorder {
         }
         self.radio_work_ns += frame.work_wall_ns;
         let mut log = Vec::with_capacity(frame.transmissions.len());
-        let names = self.node_names.clone();
+        // Taken out for the frame (and put back below), so that naming nodes needs no copy.
+        let names = std::mem::take(&mut self.node_names);
         let name = |i: u32| names.get(i as usize).cloned().unwrap_or_else(|| format!("node{i}"));
         for tx in &frame.transmissions {
             let (sender, origin, origin_index) = (name(tx.sender), name(tx.relay_of.unwrap_or(tx.sender)), tx.relay_of.unwrap_or(tx.sender));
@@ -418,9 +419,11 @@ impl Recorder {
             log.push(json!({"from": sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of.map(|_| origin.clone()), "hops": tx.hops,
                 "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates}));
         }
-        if !log.is_empty() {
-            self.write("/radio/transmissions", "buoy_testbed.Transmissions", t, &json!({"tick": frame.tick, "transmissions": log}))?;
-        }
+        let written = if log.is_empty() {
+            Ok(())
+        } else {
+            self.write("/radio/transmissions", "buoy_testbed.Transmissions", t, &json!({"tick": frame.tick, "transmissions": log}))
+        };
         // Per-link delivery ratio and latency, every 10 s of simulated time.
         if t >= self.next_links_ns {
             self.next_links_ns = t + 10_000_000_000;
@@ -434,12 +437,15 @@ impl Recorder {
                         "mean_latency_s": if l.delivered > 0 { l.latency_sum_s / l.delivered as f64 } else { f64::NAN }})
                 })
                 .collect();
-            if !links.is_empty() {
-                self.write("/radio/links", "buoy_testbed.Links", t, &json!({"window_s": 10.0, "links": links}))?;
-            }
             self.links.clear();
+            if !links.is_empty() {
+                self.node_names = names;
+                written?;
+                return self.write("/radio/links", "buoy_testbed.Links", t, &json!({"window_s": 10.0, "links": links}));
+            }
         }
-        Ok(())
+        self.node_names = names;
+        written
     }
 
     /// Delivery ratio over `[from_s, until_s)`: of every reception (not to a failed node), or of

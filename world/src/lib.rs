@@ -143,9 +143,9 @@ impl World {
     fn update_environment(&mut self) {
         let wind = self.wind.velocity();
         for i in 0..self.hulls.len() {
+            let water = self.water_at(self.hulls[i].position);
             let d = &mut self.disturbances[i];
             d.wind_mps = [wind.x, wind.y];
-            let water = self.config.current.at(self.hulls[i].position) + self.wind.surface_drift();
             d.current_mps = [water.x, water.y];
             d.battery_fraction = self.batteries[i].fraction();
             d.battery_empty = self.batteries[i].empty();
