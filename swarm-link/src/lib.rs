@@ -140,9 +140,18 @@ impl Ipc {
         &self.settings
     }
 
-    /// True once SIGTERM or SIGINT has been received.
+    /// True once SIGTERM or SIGINT has been received, in every thread from then on. (iceoryx2
+    /// reports a signal once, to whichever thread asks first; this makes it stick.)
     pub fn terminated(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        static TERMINATED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+        if TERMINATED.load(std::sync::atomic::Ordering::Relaxed) {
+            return true;
+        }
+        let now = self.node.wait(Duration::ZERO).is_err();
+        if now {
+            TERMINATED.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        now
     }
 
     fn service_name(&self, name: &str) -> Result<ServiceName, LinkError> {
