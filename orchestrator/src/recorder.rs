@@ -330,13 +330,9 @@ impl Recorder {
                        "size": {"x": 1.0, "y": 1.0, "z": 1.0}, "color": color})
             })
             .collect();
-        let boundary: Vec<_> = self
-            .area_at(t)
-            .boundary(180)
-            .iter()
-            .chain(self.area_at(t).boundary(180).first())
-            .map(|p| json!({"x": p.x, "y": p.y, "z": 0.0}))
-            .collect();
+        // A closed line strip: the boundary, then its first point again.
+        let ring = self.area_at(t).boundary(180);
+        let boundary: Vec<_> = ring.iter().chain(ring.first()).map(|p| json!({"x": p.x, "y": p.y, "z": 0.0})).collect();
         let scene = json!({"deletions": [], "entities": [{
             "timestamp": time, "frame_id": "map", "id": "swarm", "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
             "metadata": [], "arrows": [], "cubes": [], "cylinders": [], "models": [], "texts": [], "triangles": [],
