@@ -552,14 +552,18 @@ impl Loaded {
         self.scenario.fleet.iter().map(|f| f.count).sum()
     }
 
+    fn check_positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v > 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must be positive, got {v}"))) }
+    }
+
+    fn check_non_negative(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
+        if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
+    }
+
     fn validate_run(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
-        let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must be positive, got {v}"))) }
-        };
-        let non_negative = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
-        };
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
+        let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         if !(-90.0..=90.0).contains(&s.site.origin_lat_deg) {
             return Err(self.error("site.origin_lat_deg", format!("must be in [-90, 90], got {}", s.site.origin_lat_deg)));
         }
@@ -700,12 +704,8 @@ impl Loaded {
         self.validate_run()?;
         let s = &self.scenario;
         let a = &s.area;
-        let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if v > 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must be positive, got {v}"))) }
-        };
-        let non_negative = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
-        };
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
+        let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         let only_for = |field: &str, present: bool, shape: &str| -> Result<(), ScenarioError> {
             if present { Err(self.error(field, format!("only applies to shape = \"{shape}\""))) } else { Ok(()) }
         };
