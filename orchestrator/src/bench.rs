@@ -164,15 +164,15 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             rss.sort_by(f64::total_cmp);
             runs.push(RunBench {
                 buoys: n,
-                ticks: summary.ticks,
+                ticks: summary.ticks_recorded,
                 wall_s: summary.wall_time_s,
                 real_time_factor: summary.tick_loop_real_time_factor,
-                wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks - 1) as f64,
+                wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
                 agent_rss_mib: rss.get(rss.len() / 2).copied().unwrap_or(f64::NAN),
                 world_model_us: summary.world_model_us_per_tick,
                 radio_us: summary.radio_us_per_tick,
                 radio_us_per_delivery: summary.radio_us_per_delivery,
-                deliveries_per_tick: summary.radio.messages_delivered as f64 / summary.ticks as f64,
+                deliveries_per_tick: summary.radio.messages_delivered as f64 / summary.ticks_recorded as f64,
             });
             std::fs::remove_dir_all(&dir).ok();
         }

@@ -86,10 +86,13 @@ impl Children {
         exited
     }
 
-    /// SIGTERM to every process still running, then SIGKILL to those that outlive `patience`.
+    /// SIGTERM to every process still running (and SIGCONT, so that a stopped one wakes to see
+    /// it and cleans up after itself), then SIGKILL to those that outlive `patience`.
     pub fn stop_all(&mut self, patience: Duration) {
         for p in self.procs.iter().filter(|p| p.exit.is_none()) {
-            let _ = kill(Pid::from_raw(p.child.id() as i32), Signal::SIGTERM);
+            let pid = Pid::from_raw(p.child.id() as i32);
+            let _ = kill(pid, Signal::SIGTERM);
+            let _ = kill(pid, Signal::SIGCONT);
         }
         let deadline = Instant::now() + patience;
         while self.procs.iter().any(|p| p.exit.is_none()) && Instant::now() < deadline {

@@ -9,6 +9,7 @@ pub mod fit;
 pub mod ideal;
 pub mod launch;
 pub mod metrics;
+pub mod outdir;
 pub mod recorder;
 pub mod replay;
 pub mod response;

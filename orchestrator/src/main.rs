@@ -76,6 +76,9 @@ enum Command {
         /// Pace simulated time at FACTOR times real time (default: as fast as possible).
         #[arg(long, value_name = "FACTOR")]
         realtime: Option<f64>,
+        /// Write into a non-empty output directory that no run made (never `/`).
+        #[arg(long)]
+        force: bool,
     },
     /// Degradation report: one scenario over a range of a radio parameter; writes degrade.csv and
     /// degrade.svg (P_T, P_C and beacon delivery ratio against the parameter).
@@ -148,7 +151,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Run { file, out, seed, until, realtime } => {
+        Command::Run { file, out, seed, until, realtime, force } => {
             let loaded = scenario::load(&file)?;
             loaded.run_section()?;
             let name = if loaded.scenario.scenario.name.is_empty() {
@@ -166,6 +169,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 until_s: until,
                 realtime,
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                force,
             };
             eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
             let s = orchestrator::run::run(&loaded, &opts)?;

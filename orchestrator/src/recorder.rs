@@ -81,7 +81,12 @@ pub struct Recorder {
     sequence: u32,
     last_flush: Instant,
     digest: Sha256,
+    /// World frames recorded.
     pub ticks: u64,
+    /// Ticks missing from the recording, as `[from, to)` ranges: never, unless something upstream
+    /// lost frames; the run then says so.
+    pub gaps: Vec<(u64, u64)>,
+    next_tick: u64,
     pub last_t_ns: SimNanos,
     /// Wall-clock time the world spent in its models, summed over the ticks.
     pub world_model_wall_ns: u64,
@@ -145,6 +150,8 @@ impl Recorder {
             last_flush: Instant::now(),
             digest: Sha256::new(),
             ticks: 0,
+            gaps: Vec::new(),
+            next_tick: 0,
             last_t_ns: 0,
             world_model_wall_ns: 0,
             first_tick_at: None,
@@ -238,6 +245,12 @@ impl Recorder {
 
     pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
         let t = frame.t_ns;
+        if frame.tick != self.next_tick {
+            self.gaps.push((self.next_tick, frame.tick));
+            let missing = json!({"event": "recording_gap", "from_tick": self.next_tick, "to_tick": frame.tick});
+            self.write("/events", "buoy_testbed.Event", t, &missing)?;
+        }
+        self.next_tick = frame.tick + 1;
         self.ticks += 1;
         self.last_t_ns = t;
         self.world_model_wall_ns += frame.model_wall_ns;

@@ -37,6 +37,8 @@ pub struct RunOptions {
     pub until_s: Option<f64>,
     pub realtime: Option<f64>,
     pub progress: bool,
+    /// Write into a non-empty output directory that no run made.
+    pub force: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -63,7 +65,13 @@ pub struct Summary {
     pub mean_latency_s: f64,
     /// The scenario's `[[expect]]`, checked.
     pub expectations: Vec<crate::expect::Checked>,
-    pub ticks: u64,
+    /// Ticks the world closed, as the ground station saw them; and ticks in the recording. A
+    /// completed run has recorded every tick it ran, or it is not `completed`.
+    pub ticks_run: u64,
+    pub ticks_recorded: u64,
+    /// The recorder: ticks it fell behind at worst, and how often the barrier waited for it.
+    pub recorder_max_lag_ticks: u64,
+    pub recorder_backpressure_waits: u64,
     pub agents_started: usize,
     pub agents_failed: usize,
     pub p_t_mean: f64,
@@ -83,8 +91,10 @@ pub struct Summary {
 
 /// Everything the processes of a run are told.
 pub struct Plan {
+    /// The output directory, locked for this run.
+    pub out_dir: crate::outdir::OutDir,
     pub run_dir: PathBuf,
-    pub runtime_dir: PathBuf,
+    pub runtime_dir: RuntimeDir,
     pub ipc: IpcSettings,
     pub endpoint: String,
     pub seed: u64,
@@ -115,16 +125,29 @@ fn remove_stale_runtime_dirs() {
 }
 
 /// A unique, short directory for the run's sockets and iceoryx2 files (a unix socket path must
-/// stay under 108 bytes, whatever `--out` is).
-fn runtime_dir() -> anyhow::Result<PathBuf> {
-    remove_stale_runtime_dirs();
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
-    let dir = std::env::temp_dir().join(format!("bst-{}-{nanos:x}", std::process::id()));
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    Ok(dir)
+/// stay under 108 bytes, whatever `--out` is), private to the user, and removed when dropped:
+/// whatever happens, nothing of the run's own files outlives it.
+pub struct RuntimeDir(pub PathBuf);
+
+impl RuntimeDir {
+    fn create() -> anyhow::Result<Self> {
+        remove_stale_runtime_dirs();
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
+        let dir = Self(std::env::temp_dir().join(format!("bst-{}-{nanos:x}", std::process::id())));
+        crate::outdir::private_dir(&dir.0)?;
+        Ok(dir)
+    }
+}
+
+impl Drop for RuntimeDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
+    // First, so that a refused directory leaves nothing behind.
+    let out_dir = crate::outdir::claim(&opts.out, opts.force)?;
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
     let seed = opts.seed.unwrap_or(run.seed);
@@ -132,17 +155,17 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let duration_s = opts.until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
     let origin = LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg };
     let n = scenario.fleet_size();
-    let runtime_dir = runtime_dir()?;
+    let runtime_dir = RuntimeDir::create()?;
     let run_dir = opts.out.clone();
-    std::fs::create_dir_all(run_dir.join("config")).with_context(|| format!("cannot create {}", run_dir.display()))?;
+    crate::outdir::private_dir(&run_dir.join("config"))?;
     std::fs::create_dir_all(run_dir.join("logs"))?;
     let ipc = IpcSettings {
         prefix: IPC_PREFIX.into(),
-        run_id: runtime_dir.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run").to_owned(),
-        root_dir: runtime_dir.join("iceoryx2"),
+        run_id: runtime_dir.0.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run").to_owned(),
+        root_dir: runtime_dir.0.join("iceoryx2"),
         max_nodes: n + 1,
     };
-    let endpoint = format!("unixsock-stream/{}", runtime_dir.join("radio.sock").display());
+    let endpoint = format!("unixsock-stream/{}", runtime_dir.0.join("radio.sock").display());
 
     let (buoys, speeds) = fleet(scenario, seed);
     let missions = missions(scenario)?;
@@ -182,7 +205,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         },
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
-        wait_s: 30.0,
+        wait_s: run.grace_s,
         startup_s: 60.0,
     };
     let config_dir = run_dir.join("config");
@@ -197,6 +220,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         agents.push((agent_path, zenoh_path));
     }
     Ok(Plan {
+        out_dir,
         run_dir,
         runtime_dir,
         ipc,
@@ -296,19 +320,43 @@ fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, 
     )
 }
 
-/// Shared between the supervising main thread and the ground station's thread.
+/// Shared between the supervising main thread, the ground station's thread and the recorder's.
 struct Shared {
     stop: AtomicBool,
     sim_ns: AtomicU64,
+    /// Wall-clock milliseconds from the run's start to the latest tick the ground station answered
+    /// (0: none yet): the supervisor's measure of progress.
+    last_tick_ms: AtomicU64,
+    /// World frames the recorder has written.
+    recorded: AtomicU64,
 }
 
-struct GroundResult {
-    recorder: Recorder,
+/// Frames on their way from the ground station's thread to the recorder's.
+enum Frame {
+    World(WorldFrame),
+    Radio(RadioFrame),
 }
 
-/// The ground station and recorder: a radio node that sends the mission, and the subscriber of
-/// the world's and the radio emulator's frames. Runs until told to stop, then drains what is left.
-fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared) -> anyhow::Result<GroundResult> {
+/// Frames the recorder may fall behind by (world and radio frames, two a tick) before the ground
+/// station stops answering ticks, and so holds the barrier, until it catches up.
+const RECORDER_QUEUE: usize = 64;
+
+/// What the ground station saw of the run.
+#[derive(Debug, Clone, Copy, Default)]
+struct GroundReport {
+    /// Ticks the world closed: the ground station answers tick `k` only after tick `k - 1` closed.
+    ticks_run: u64,
+    /// Times the recorder's queue was full, so that the barrier waited for the recorder.
+    backpressure_waits: u64,
+    /// The largest number of ticks the recorder was behind the ground station's answer.
+    max_lag_ticks: u64,
+}
+
+/// The ground station: a radio node that sends the mission and a participant of every tick. It
+/// hands every world and radio frame to the recorder's queue before it answers the next tick, so
+/// that iceoryx2's buffers never hold more than a tick's frames and a slow recorder holds up the
+/// barrier rather than losing frames. Runs until told to stop, then forwards what is left.
+fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame>, shared: &Shared) -> anyhow::Result<GroundReport> {
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
@@ -323,20 +371,32 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
         Ok(world.notify_id(index)?)
     };
     say_ready()?;
+    let mut report = GroundReport::default();
     let mut started = false;
     let mut next_mission_ns = 0;
     let mut sent_leg: Option<usize> = None;
-    let drain = |recorder: &mut Recorder| -> anyhow::Result<()> {
+    let forward = |report: &mut GroundReport| -> anyhow::Result<()> {
+        let mut hand = |frame: Frame| -> anyhow::Result<()> {
+            match queue.try_send(frame) {
+                Ok(()) => Ok(()),
+                Err(std::sync::mpsc::TrySendError::Full(frame)) => {
+                    report.backpressure_waits += 1;
+                    queue.send(frame).map_err(|_| anyhow::anyhow!("the recorder stopped"))
+                }
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => anyhow::bail!("the recorder stopped"),
+            }
+        };
         while let Some(f) = world_frames.try_recv::<WorldFrame>()? {
-            recorder.world(&f)?;
+            hand(Frame::World(f))?;
         }
         while let Some(f) = radio_frames.try_recv::<RadioFrame>()? {
             if f.tick != READY_TICK {
-                recorder.radio(&f, plan.tick_s)?;
+                hand(Frame::Radio(f))?;
             }
         }
         Ok(())
     };
+    let run_start = Instant::now();
     while !shared.stop.load(Ordering::Relaxed) {
         match wake.wait(&ipc, Duration::from_millis(100)) {
             // Until the first tick, keep saying ready: the world may not have been listening.
@@ -346,9 +406,11 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
             Err(LinkError::Terminated) => std::thread::sleep(Duration::from_millis(10)),
             Err(e) => return Err(e.into()),
         }
-        // Answer the tick first and record afterwards, so that recording overlaps the next tick
-        // instead of holding up the barrier.
-        while let Some(frame) = sensors.try_recv::<SensorFrame>()? {
+        loop {
+            // The frames of tick k - 1 were published before tick k's sensor frame: hand them on
+            // first, so that no frame waits in iceoryx2's buffer while the world moves on.
+            forward(&mut report)?;
+            let Some(frame) = sensors.try_recv::<SensorFrame>()? else { break };
             started = true;
             radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
             // The leg of the plan now in force; a new one goes out at once.
@@ -360,30 +422,55 @@ fn ground_station(plan: &PlanForGround, mut recorder: Recorder, shared: &Shared)
             }
             actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.sent(), telemetry: Telemetry::default() })?;
             world.notify_id(index)?;
+            report.ticks_run = report.ticks_run.max(frame.tick);
+            report.max_lag_ticks = report.max_lag_ticks.max(frame.tick.saturating_sub(shared.recorded.load(Ordering::Relaxed)));
             shared.sim_ns.store(frame.t_ns, Ordering::Relaxed);
+            shared.last_tick_ms.store(run_start.elapsed().as_millis() as u64 + 1, Ordering::Relaxed);
         }
-        drain(&mut recorder)?;
     }
-    drain(&mut recorder)?;
-    Ok(GroundResult { recorder })
+    forward(&mut report)?;
+    Ok(report)
 }
 
 struct PlanForGround {
     ipc: IpcSettings,
     endpoint: String,
-    tick_s: f64,
     missions: Vec<Mission>,
     rebroadcast_s: f64,
     index: usize,
 }
 
+/// The recorder's thread: writes every frame the ground station hands it, in order. `delay` slows
+/// it on purpose (`BST_RECORDER_DELAY_MS`), to test that a slow recorder loses nothing.
+fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick_s: f64, shared: &Shared, delay: Duration) -> anyhow::Result<Recorder> {
+    for frame in frames {
+        if !delay.is_zero() {
+            std::thread::sleep(delay);
+        }
+        match frame {
+            Frame::World(f) => {
+                recorder.world(&f)?;
+                shared.recorded.store(recorder.ticks, Ordering::Relaxed);
+            }
+            Frame::Radio(f) => recorder.radio(&f, tick_s)?,
+        }
+    }
+    Ok(recorder)
+}
+
+/// The message of the last ERROR line of a process's log, if any.
+fn last_error(log: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    let line = text.lines().rev().find(|l| l.contains(" ERROR "))?;
+    // `2026-... ERROR span{..}: target: message`: the message follows the target's colon.
+    let after = &line[line.find(" ERROR ")? + 7..];
+    Some(after.splitn(3, ": ").last().unwrap_or(after).trim().to_owned())
+}
+
 /// Runs the scenario; the summary says how it ended. An error means the run could not be done.
 pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
     let plan = plan(scenario, opts)?;
-    let result = execute(scenario, opts, &plan);
-    // Whatever happened, nothing of the run's own files outlives it.
-    std::fs::remove_dir_all(&plan.runtime_dir).ok();
-    result
+    execute(scenario, opts, &plan)
 }
 
 fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Summary> {
@@ -421,18 +508,28 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     }
     let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
 
-    let shared = Arc::new(Shared { stop: AtomicBool::new(false), sim_ns: AtomicU64::new(0) });
+    let shared = Arc::new(Shared {
+        stop: AtomicBool::new(false),
+        sim_ns: AtomicU64::new(0),
+        last_tick_ms: AtomicU64::new(0),
+        recorded: AtomicU64::new(0),
+    });
     let ground_plan = PlanForGround {
         ipc: plan.ipc.clone(),
         endpoint: plan.endpoint.clone(),
-        tick_s: plan.tick_s,
         missions: plan.missions.clone(),
         rebroadcast_s: plan.rebroadcast_s,
         index: n,
     };
+    let (queue, frames) = std::sync::mpsc::sync_channel(RECORDER_QUEUE);
+    let delay = Duration::from_millis(std::env::var("BST_RECORDER_DELAY_MS").ok().and_then(|v| v.parse().ok()).unwrap_or(0));
+    let recording = {
+        let (shared, tick_s) = (shared.clone(), plan.tick_s);
+        std::thread::Builder::new().name("recorder".into()).spawn(move || record(frames, recorder, tick_s, &shared, delay))?
+    };
     let ground = {
         let shared = shared.clone();
-        std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, recorder, &shared))?
+        std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, queue, &shared))?
     };
 
     let bar = opts.progress.then(|| {
@@ -442,6 +539,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         );
         bar
     });
+    // The longest a healthy run goes without a tick: the world waits up to one grace period for a
+    // hung buoy and up to two for the radio emulator. Longer, and the world itself is paused or hung.
+    let grace_s = scenario.run_section()?.grace_s;
+    let stalled_after_ms = ((3.0 * grace_s + 2.0) * 1e3) as u64;
+    let first_tick_by_ms = ((plan.world.startup_s + 3.0 * grace_s + 5.0) * 1e3) as u64;
     let outcome;
     loop {
         if ipc.terminated() {
@@ -457,15 +559,35 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             }
         }
         if let Some(status) = children.procs[world_idx].exit {
-            outcome = if status.success() { "completed".to_owned() } else { format!("world failed: {status}") };
+            outcome = if status.success() {
+                "completed".to_owned()
+            } else {
+                let why = last_error(&logs.join("world.log")).map(|e| format!(": {e}")).unwrap_or_default();
+                format!("world failed ({status}){why}")
+            };
             break;
         }
         if let Some(status) = children.procs[radio_idx].exit {
-            outcome = format!("radio emulator failed: {status}");
+            let why = last_error(&logs.join("radio-emu.log")).map(|e| format!(": {e}")).unwrap_or_default();
+            outcome = format!("radio emulator failed ({status}){why}");
             break;
         }
-        if ground.is_finished() {
+        if ground.is_finished() || recording.is_finished() {
             outcome = if ipc.terminated() { "interrupted".to_owned() } else { "ground station stopped".to_owned() };
+            break;
+        }
+        let now_ms = wall_start.elapsed().as_millis() as u64;
+        let last_ms = shared.last_tick_ms.load(Ordering::Relaxed);
+        if last_ms == 0 && now_ms > first_tick_by_ms {
+            outcome = format!("the world never started: no tick within {:.0} s", first_tick_by_ms as f64 * 1e-3);
+            break;
+        }
+        if last_ms > 0 && now_ms.saturating_sub(last_ms) > stalled_after_ms {
+            outcome = format!(
+                "the world stopped: no tick for {:.0} s after tick {} (a paused or hung world process)",
+                stalled_after_ms as f64 * 1e-3,
+                wire::secs(shared.sim_ns.load(Ordering::Relaxed)) / plan.tick_s
+            );
             break;
         }
         if let Some(bar) = &bar {
@@ -482,14 +604,30 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     children.stop_all(Duration::from_secs(5));
     shared.stop.store(true, Ordering::Relaxed);
     let ground = ground.join().map_err(|_| anyhow::anyhow!("the ground station's thread panicked"))?;
+    // The ground station's end drops the queue's sender: the recorder writes what is left and ends.
+    let recorder = recording.join().map_err(|_| anyhow::anyhow!("the recorder's thread panicked"))?.context("recorder")?;
     let wall_time_s = wall_start.elapsed().as_secs_f64();
     ipc.cleanup_dead_nodes();
     drop(control);
     drop(world_wake);
     drop(ipc);
 
-    let GroundResult { recorder } = ground.with_context(|| "ground station")?;
-    let ticks = recorder.ticks;
+    let (outcome, report) = match ground {
+        Ok(report) => (outcome, report),
+        Err(e) if outcome == "ground station stopped" => (format!("ground station failed: {e:#}"), GroundReport::default()),
+        Err(e) => (format!("{outcome}; ground station failed: {e:#}"), GroundReport::default()),
+    };
+    // Every tick the world closed is in the recording, in order, or the run says it is not.
+    let ticks_recorded = recorder.ticks;
+    let ticks_run = report.ticks_run.max(if outcome == "completed" { 0 } else { ticks_recorded });
+    let outcome = if recorder.gaps.is_empty() && ticks_recorded >= ticks_run {
+        outcome
+    } else if outcome == "completed" {
+        format!("recording incomplete: {ticks_recorded} of {ticks_run} ticks recorded, gaps {:?}", recorder.gaps)
+    } else {
+        format!("{outcome}; recording incomplete: {ticks_recorded} of {ticks_run} ticks recorded")
+    };
+    let ticks = ticks_recorded;
     let world_model_us_per_tick = recorder.world_model_wall_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let sim_time_s = wire::secs(recorder.last_t_ns);
     let tick_loop_wall_s = match (recorder.first_tick_at, recorder.last_tick_at) {
@@ -528,7 +666,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         beacon_delivery_ratio,
         mean_latency_s,
         expectations,
-        ticks,
+        ticks_run,
+        ticks_recorded,
+        recorder_max_lag_ticks: report.max_lag_ticks,
+        recorder_backpressure_waits: report.backpressure_waits,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),
         p_t_mean: mean(|m| m.1),

@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -147,7 +147,8 @@ impl Ipc {
         if TERMINATED.load(std::sync::atomic::Ordering::Relaxed) {
             return true;
         }
-        let now = self.node.wait(Duration::ZERO).is_err();
+        // `Interrupt` is any other signal (SIGCONT after a pause, SIGCHLD): not a request to stop.
+        let now = matches!(self.node.wait(Duration::ZERO), Err(iceoryx2::node::NodeWaitFailure::TerminationRequest));
         if now {
             TERMINATED.store(true, std::sync::atomic::Ordering::Relaxed);
         }
@@ -257,7 +258,9 @@ impl Wake {
 
 impl WakeListener {
     /// Blocks until woken (returning the event ids received), `timeout` passes (empty), or the
-    /// process is asked to terminate. Waits in slices so that termination is seen promptly.
+    /// process is asked to terminate. Waits in slices so that termination is seen promptly. A wait
+    /// interrupted by a signal that is not a termination request (the SIGCONT that ends a
+    /// `SIGSTOP`, a child's SIGCHLD) is simply resumed.
     pub fn wait(&self, ipc: &Ipc, timeout: Duration) -> Result<Vec<EventId>, LinkError> {
         let deadline = Instant::now() + timeout;
         let mut ids = Vec::new();
@@ -270,7 +273,10 @@ impl WakeListener {
                 return Ok(ids);
             }
             let slice = (deadline - now).min(Duration::from_millis(100));
-            self.listener.timed_wait(|e| ids.push(e.id), slice).map_err(|e| ipc_err("wait", e))?;
+            match self.listener.timed_wait(|e| ids.push(e.id), slice) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(ipc_err("wait", e)),
+            }
             if !ids.is_empty() {
                 return Ok(ids);
             }
@@ -280,8 +286,13 @@ impl WakeListener {
     /// Event ids already pending, without blocking.
     pub fn drain(&self) -> Result<Vec<EventId>, LinkError> {
         let mut ids = Vec::new();
-        self.listener.try_wait(|e| ids.push(e.id)).map_err(|e| ipc_err("wait", e))?;
-        Ok(ids)
+        loop {
+            match self.listener.try_wait(|e| ids.push(e.id)) {
+                Ok(_) => return Ok(ids),
+                Err(ListenerWaitError::InterruptSignal) => continue,
+                Err(e) => return Err(ipc_err("wait", e)),
+            }
+        }
     }
 }
 

@@ -77,7 +77,13 @@ pub struct Orchestrator {
 
 impl Orchestrator {
     pub fn start(scenario: &Path, out: &Path, extra: &[&str]) -> Self {
+        Self::start_with_env(scenario, out, extra, &[])
+    }
+
+    /// As [`Orchestrator::start`], with extra environment variables for the orchestrator.
+    pub fn start_with_env(scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
         let mut cmd = Command::new(binary("orchestrator"));
+        cmd.envs(env.iter().copied());
         // If this test process dies (a watchdog kills it), the orchestrator and, through it,
         // every testbed process go too.
         unsafe {
@@ -129,16 +135,39 @@ impl Orchestrator {
 }
 
 impl Drop for Orchestrator {
+    /// Stops the whole tree, whatever state the test left it in: SIGTERM to the orchestrator (it
+    /// stops its children and cleans up), SIGCONT to every process of the tree (a stopped one
+    /// cannot act on a signal), and SIGKILL to whatever is left after a while.
     fn drop(&mut self) {
-        let _ = self.child.kill();
+        if matches!(self.child.try_wait(), Ok(Some(_))) {
+            return;
+        }
+        let tree: Vec<i32> = std::iter::once(self.pid()).chain(self.children().into_iter().map(|(p, _)| p)).collect();
+        let signal_all = |signal: Signal| {
+            for pid in &tree {
+                let _ = kill(Pid::from_raw(*pid), signal);
+            }
+        };
+        let _ = kill(Pid::from_raw(self.pid()), Signal::SIGTERM);
+        signal_all(Signal::SIGCONT);
+        let deadline = Instant::now() + Duration::from_secs(15);
+        while Instant::now() < deadline && tree.iter().any(|p| alive(*p)) {
+            let _ = self.child.try_wait();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        signal_all(Signal::SIGKILL);
         let _ = self.child.wait();
     }
 }
 
+/// How long a test waits for a run before it kills it: inside nextest's own limit for a test
+/// (`.config/nextest.toml`), so that the test's own clean-up runs.
+pub const WATCHDOG: Duration = Duration::from_secs(240);
+
 /// Runs a scenario to its end and returns its summary.
 pub fn run(scenario: &Path, out: &Path, extra: &[&str]) -> anyhow::Result<serde_json::Value> {
     let mut o = Orchestrator::start(scenario, out, extra);
-    let status = o.wait(Duration::from_secs(600));
+    let status = o.wait(WATCHDOG);
     let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
     anyhow::ensure!(status.success(), "orchestrator failed ({status}):\n{stderr}");
     summary(out)
@@ -212,6 +241,40 @@ pub fn wait_for_text(path: &Path, needle: &str, watchdog: Duration) {
         std::thread::sleep(Duration::from_millis(20));
     }
     panic!("{} never said {needle:?}", path.display());
+}
+
+/// Messages of a completed recording, which must be whole (footer and summary present), per topic.
+pub fn mcap_messages_strict(path: &Path) -> anyhow::Result<std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>> {
+    let bytes = std::fs::read(path)?;
+    let mut out: std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>> = Default::default();
+    anyhow::ensure!(mcap::read::footer(&bytes).is_ok(), "{} has no footer", path.display());
+    for message in mcap::MessageStream::new(&bytes)? {
+        let m = message?;
+        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.into_owned()));
+    }
+    Ok(out)
+}
+
+/// The tick numbers of `/truth` in a recording, which must run 0, 1, 2, ... without a gap.
+pub fn truth_ticks_without_gap(topics: &std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>) -> u64 {
+    let truth = topics.get("/truth").map(Vec::as_slice).unwrap_or_default();
+    for (i, (_, json)) in truth.iter().enumerate() {
+        let v: serde_json::Value = serde_json::from_slice(json).expect("truth is JSON");
+        assert_eq!(v["tick"].as_u64(), Some(i as u64), "/truth message {i} is not tick {i}");
+    }
+    truth.len() as u64
+}
+
+/// Lines at ERROR level in a run's logs, as `file: line`.
+pub fn error_lines(out: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(out.join("logs")).into_iter().flatten().flatten() {
+        let text = std::fs::read_to_string(entry.path()).unwrap_or_default();
+        for line in text.lines().filter(|l| l.contains(" ERROR ")) {
+            found.push(format!("{}: {line}", entry.file_name().to_string_lossy()));
+        }
+    }
+    found
 }
 
 /// Messages in an MCAP file, reading as far as it is intact (an interrupted run's file has no

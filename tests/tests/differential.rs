@@ -9,7 +9,6 @@
 //! is `2L = 1.32 m` over the first minute. The agent's speed controller (feed-forward plus PI on
 //! the GPS's Doppler velocity) only shortens the lag: the run stays within 0.32 m.
 
-use std::time::Duration;
 
 use testbed_e2e::*;
 
@@ -30,7 +29,7 @@ fn emulated_run_follows_the_ideal_model() {
     );
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&path, &out, &["--until", "60"]);
-    assert!(o.wait(Duration::from_secs(300)).success());
+    assert!(o.wait(WATCHDOG).success());
 
     let loaded = orchestrator::scenario::load(&path).unwrap();
     let ideal = orchestrator::replay::ideal_trajectories(&loaded, 1, Some(60.0)).unwrap();

@@ -54,7 +54,7 @@ fn one_seed_one_digest() {
     let c = run(&scenario("quickstart.toml"), &dir.path.join("c"), &["--until", "30", "--seed", "7"]).unwrap();
     assert_eq!(a["truth_digest"], b["truth_digest"]);
     assert_ne!(a["truth_digest"], c["truth_digest"]);
-    assert_eq!(a["ticks"], 301);
+    assert_eq!(a["ticks_recorded"], 301);
 }
 
 #[test]
@@ -82,7 +82,7 @@ fn a_killed_agent_is_declared_failed_and_the_run_goes_on() {
     std::thread::sleep(Duration::from_secs(2));
     let victim = o.children().into_iter().find(|(_, name)| name == "agent").expect("an agent process");
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim.0), Signal::SIGKILL).unwrap();
-    assert!(o.wait(Duration::from_secs(300)).success());
+    assert!(o.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();
     assert_eq!(s["outcome"], "completed");
     assert_eq!(s["agents_failed"], 1, "{s}");
@@ -137,7 +137,7 @@ fn sigterm_ends_the_run_cleanly_with_a_recording() {
     assert!(stale_shm().is_empty(), "{:?}", stale_shm());
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     let ticks = topics["/truth"].len() as u64;
-    assert_eq!(ticks, s["ticks"].as_u64().unwrap());
+    assert_eq!(ticks, s["ticks_recorded"].as_u64().unwrap());
     assert!(ticks > 0);
 }
 
@@ -148,8 +148,8 @@ fn two_runs_at_once_do_not_interfere() {
     let solo = run(&scenario("quickstart.toml"), &dir.path.join("solo"), &until).unwrap();
     let mut a = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("a"), &until);
     let mut b = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("b"), &until);
-    assert!(a.wait(Duration::from_secs(300)).success());
-    assert!(b.wait(Duration::from_secs(300)).success());
+    assert!(a.wait(WATCHDOG).success());
+    assert!(b.wait(WATCHDOG).success());
     for out in ["a", "b"] {
         let s = summary(&dir.path.join(out)).unwrap();
         assert_eq!(s["outcome"], "completed");
@@ -167,7 +167,7 @@ fn a_hung_agent_is_declared_failed_after_the_grace_period() {
     let victim = o.children().into_iter().find(|(_, name)| name == "agent").expect("an agent process");
     // Stopped, not dead: only the grace period can tell.
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim.0), Signal::SIGSTOP).unwrap();
-    assert!(o.wait(Duration::from_secs(300)).success());
+    assert!(o.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();
     assert_eq!(s["agents_failed"], 1, "{s}");
     let failed = buoys(&s).iter().find(|b| b["failed"] == true).unwrap();

@@ -1,7 +1,6 @@
 //! The radio emulator in whole runs: scripted degradation, expectations, and the soak scenarios
 //! of `scenarios/`, in accelerated time (the long soak in a shortened form).
 
-use std::time::Duration;
 
 use testbed_e2e::*;
 
@@ -78,7 +77,7 @@ fn a_failed_expectation_fails_the_run_and_says_which() {
     let path = dir.scenario_from("soak-partition.toml", &[("value = 6.0", "value = 0.1")]);
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&path, &out, &["--until", "200"]);
-    let status = o.wait(Duration::from_secs(300));
+    let status = o.wait(WATCHDOG);
     assert_eq!(status.code(), Some(1), "a failed expectation must exit non-zero");
     let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap();
     assert!(stderr.contains("expectation(s) failed") && stderr.contains("reconnect_s <= 0.1 (measured 4."), "{stderr}");

@@ -287,6 +287,11 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 Err(e) => return Err(e.into()),
             };
             if ids.is_empty() {
+                // A station is the orchestrator's own ground station and recorder: without it the
+                // run can neither be commanded nor recorded, so it ends here, as failed.
+                if let Some(i) = pending.iter().find(|i| **i >= n_buoys) {
+                    anyhow::bail!("the station {} did not answer tick {tick} within {:.1} s", nodes[*i].name, grace.as_secs_f64());
+                }
                 for i in std::mem::take(&mut pending) {
                     let reason = format!("did not answer tick {tick} within {:.1} s", grace.as_secs_f64());
                     warn!(node = nodes[i].name, "{reason}");
@@ -337,9 +342,16 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         frames.send(&frame)?;
         radio_wake.notify()?;
 
-        // The radio emulator accounts for this tick's traffic and delivers what is due next.
+        // The radio emulator accounts for this tick's traffic and delivers what is due next. It
+        // may itself wait up to one grace period for messages still in zenoh's transport; a radio
+        // emulator silent for longer than twice that is hung, and the run cannot go on.
+        let radio_deadline = Instant::now() + 2 * grace;
         let radio = loop {
-            match wake.wait(&ipc, Duration::from_secs(3600)) {
+            let left = radio_deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                anyhow::bail!("the radio emulator did not account for tick {tick} within {:.1} s", 2.0 * grace.as_secs_f64());
+            }
+            match wake.wait(&ipc, left) {
                 Ok(ids) => {
                     // Drain: earlier frames (the emulator's repeated "ready") may be queued first.
                     let mut found = None;

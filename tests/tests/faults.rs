@@ -1,0 +1,187 @@
+//! Faults the testbed must survive without lying: a recorder that falls behind on a loaded
+//! machine, any process paused for less than the grace period (a debugger, a VM pause, a loaded
+//! CI host), a world or radio emulator that hangs, and two runs given the same output directory.
+//! Each test synchronises on what a process logged, never on a wall-clock guess, and asserts on
+//! what the run wrote.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use testbed_e2e::*;
+
+/// Keeps both cores busy until dropped.
+struct Load {
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Load {
+    fn start(threads: usize) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let threads = (0..threads)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    let mut x = 0u64;
+                    while !stop.load(Ordering::Relaxed) {
+                        x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                    }
+                })
+            })
+            .collect();
+        Self { stop, threads }
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+fn pid_of(o: &Orchestrator, name: &str) -> i32 {
+    o.children().into_iter().find(|(_, n)| n == name).unwrap_or_else(|| panic!("no {name} process")).0
+}
+
+/// Waits until every node has joined and the world has started its first tick.
+fn wait_until_running(out: &Path) {
+    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(120));
+}
+
+#[test]
+fn a_slow_recorder_on_a_loaded_machine_loses_no_frame() {
+    let dir = TestDir::new("slow-recorder");
+    let out = dir.path.join("out");
+    let load = Load::start(2);
+    // 3 ms a frame: far slower than the swarm's tick, so the recorder falls behind at once.
+    let mut o = Orchestrator::start_with_env(&scenario("quickstart.toml"), &out, &["--until", "30"], &[("BST_RECORDER_DELAY_MS", "3")]);
+    let status = o.wait(WATCHDOG);
+    drop(load);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{stderr}");
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!(s["ticks_run"], 301, "{s}");
+    assert_eq!(s["ticks_recorded"], 301, "{s}");
+    assert!(s["recorder_backpressure_waits"].as_u64().unwrap() > 0, "the recorder never fell behind: the test tested nothing");
+    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    assert_eq!(truth_ticks_without_gap(&topics), 301);
+    assert!(error_lines(&out).is_empty(), "{:?}", error_lines(&out));
+}
+
+/// `SIGSTOP`, a second, `SIGCONT`, once the run is under way.
+fn pause(pid: i32) {
+    kill(Pid::from_raw(pid), Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    kill(Pid::from_raw(pid), Signal::SIGCONT).unwrap();
+}
+
+#[test]
+fn pausing_any_process_for_a_second_changes_nothing() {
+    let dir = TestDir::new("pause");
+    // Paced, so that a pause lands in the middle of the run: 30 simulated seconds in 6 of wall time.
+    let args = ["--until", "30", "--realtime", "5"];
+    let baseline = run(&scenario("quickstart.toml"), &dir.path.join("baseline"), &args).unwrap();
+    for victim in ["agent", "world", "radio-emu", "orchestrator"] {
+        let out = dir.path.join(victim);
+        let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &args);
+        wait_until_running(&out);
+        std::thread::sleep(Duration::from_secs(1));
+        pause(if victim == "orchestrator" { o.pid() } else { pid_of(&o, victim) });
+        let status = o.wait(WATCHDOG);
+        let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+        assert!(status.success(), "pausing the {victim}: {stderr}");
+        let s = summary(&out).unwrap();
+        assert_eq!(s["outcome"], "completed", "pausing the {victim}");
+        assert_eq!(s["agents_failed"], 0, "pausing the {victim}: {s}");
+        assert_eq!(s["truth_digest"], baseline["truth_digest"], "pausing the {victim} changed the run");
+        assert!(error_lines(&out).is_empty(), "pausing the {victim}: {:?}", error_lines(&out));
+    }
+    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+}
+
+/// Stops `victim` for good once the run is under way; the run must end as failed, promptly, with
+/// a readable recording and nothing left running.
+fn hang(victim: &str, expected: &str) {
+    let dir = TestDir::new(&format!("hung-{victim}"));
+    let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\ngrace_s = 2.0\n")]);
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start(&path, &out, &["--realtime", "5"]);
+    wait_until_running(&out);
+    std::thread::sleep(Duration::from_secs(1));
+    let pid = pid_of(&o, victim);
+    let children = o.children();
+    kill(Pid::from_raw(pid), Signal::SIGSTOP).unwrap();
+    let stopped_at = Instant::now();
+    let status = o.wait(WATCHDOG);
+    let took = stopped_at.elapsed();
+    assert!(!status.success(), "a run whose {victim} hung must fail");
+    let s = summary(&out).unwrap();
+    let outcome = s["outcome"].as_str().unwrap();
+    assert!(outcome.contains(expected), "hung {victim}: outcome {outcome:?}, took {took:?}");
+    // Whole and readable, every tick the world closed in it.
+    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    let recorded = truth_ticks_without_gap(&topics);
+    assert_eq!(Some(recorded), s["ticks_recorded"].as_u64());
+    assert!(recorded > 0 && s["ticks_recorded"].as_u64() >= s["ticks_run"].as_u64(), "{s}");
+    let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
+    assert!(left.is_empty(), "still running: {left:?}");
+    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    eprintln!("hung {victim}: the run ended {took:?} after the stop: {outcome}");
+}
+
+#[test]
+fn a_hung_radio_emulator_fails_the_run() {
+    hang("radio-emu", "radio emulator did not account for tick");
+}
+
+#[test]
+fn a_hung_world_fails_the_run() {
+    hang("world", "the world stopped: no tick for");
+}
+
+#[test]
+fn a_second_run_into_the_same_directory_is_refused_at_once() {
+    let dir = TestDir::new("same-out");
+    let out = dir.path.join("out");
+    let mut first = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--until", "20", "--realtime", "4"]);
+    wait_until_running(&out);
+    let second = std::process::Command::new(binary("orchestrator"))
+        .args(["run", scenario("quickstart.toml").to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&format!("in use by another run (pid {})", first.pid())), "{stderr}");
+    assert!(first.wait(WATCHDOG).success());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed");
+    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    assert_eq!(truth_ticks_without_gap(&topics), 201);
+
+    // A directory no run made is left alone unless the user insists; `/` always.
+    let foreign = dir.path.join("foreign");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::write(foreign.join("data.csv"), "1,2,3").unwrap();
+    let scenario_path = scenario("quickstart.toml");
+    for (target, force, needle) in [(foreign.as_path(), false, "was not made by `orchestrator run`"), (Path::new("/"), true, "refusing to write a run into the root directory")] {
+        let mut cmd = std::process::Command::new(binary("orchestrator"));
+        cmd.arg("run").arg(&scenario_path).arg("--out").arg(target);
+        if force {
+            cmd.arg("--force");
+        }
+        let refused = cmd.output().unwrap();
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert_eq!(refused.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(needle), "{stderr}");
+    }
+    assert_eq!(std::fs::read_to_string(foreign.join("data.csv")).unwrap(), "1,2,3");
+    assert!(!Path::new("/run.mcap").exists() && !Path::new("/.bst-run").exists());
+}
