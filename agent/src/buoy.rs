@@ -4,6 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use swarm_core::auth::{Rejection, Rejections};
 use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, SimNanos, Telemetry, secs};
 use swarm_core::{LatLon, LocalFrame, Vec2};
 
@@ -19,6 +20,8 @@ pub struct BuoyParams {
     pub control_period_s: f64,
     pub beacon_period_s: f64,
     pub neighbour_expiry_s: f64,
+    /// A mission issued longer ago than this is stale.
+    pub mission_max_age_s: f64,
     pub hull: HullCalibration,
 }
 
@@ -115,6 +118,10 @@ pub struct Buoy {
     last_cycle_ns: Option<SimNanos>,
     beacons_received: u64,
     heard: BTreeSet<u32>,
+    /// The send time of the newest beacon accepted from each buoy: an older or equal one is a replay.
+    newest_beacon_ns: BTreeMap<u32, SimNanos>,
+    /// Messages dropped, by reason.
+    rejected: Rejections,
 }
 
 impl Buoy {
@@ -134,7 +141,43 @@ impl Buoy {
             last_cycle_ns: None,
             beacons_received: 0,
             heard: BTreeSet::new(),
+            newest_beacon_ns: BTreeMap::new(),
+            rejected: Rejections::default(),
         }
+    }
+
+    /// Counts a message dropped before it reached the behaviour (it failed its authenticator).
+    pub fn reject(&mut self, why: Rejection) {
+        self.rejected.count(why);
+    }
+
+    /// Messages dropped so far, by reason.
+    pub fn rejected(&self) -> &Rejections {
+        &self.rejected
+    }
+
+    /// Whether an authentic mission is one to act on: not stale, not older than the one in force,
+    /// and not a copy already seen (a newer copy of the mission in force refreshes it).
+    fn judge_mission(&self, m: &Mission, now: SimNanos) -> Result<bool, Rejection> {
+        if now.saturating_sub(m.issued_ns) > swarm_core::wire::nanos(self.params.mission_max_age_s) {
+            return Err(Rejection::Stale);
+        }
+        match &self.mission {
+            Some(cur) if (m.seq, m.issued_ns) <= (cur.seq, cur.issued_ns) => Err(Rejection::Replayed),
+            Some(cur) => Ok(m.seq > cur.seq),
+            None => Ok(true),
+        }
+    }
+
+    /// Whether an authentic beacon is news: newer than the last from its sender, and not stale.
+    fn judge_beacon(&self, b: &Beacon, now: SimNanos) -> Result<(), Rejection> {
+        if self.newest_beacon_ns.get(&b.id).is_some_and(|t| b.t_ns <= *t) {
+            return Err(Rejection::Replayed);
+        }
+        if now.saturating_sub(b.t_ns) > swarm_core::wire::nanos(self.params.neighbour_expiry_s) {
+            return Err(Rejection::Stale);
+        }
+        Ok(())
     }
 
     /// Ids of every buoy it has ever heard a beacon from.
@@ -151,25 +194,34 @@ impl Buoy {
         inbox.sort_by_key(Incoming::order_key);
         for msg in inbox {
             match msg {
-                Incoming::Mission(m) => {
-                    if self.mission.as_ref().is_none_or(|cur| m.seq > cur.seq) {
+                Incoming::Mission(m) => match self.judge_mission(&m, now) {
+                    Ok(true) => {
                         let frame = LocalFrame::new(m.origin);
                         for n in self.neighbours.values_mut() {
                             n.local = Some(frame.to_local(n.position));
                         }
                         self.mission = Some(m);
                     }
-                }
-                Incoming::Beacon(b) if b.id != self.params.id => {
-                    self.beacons_received += 1;
-                    self.heard.insert(b.id);
-                    let newer = self.neighbours.get(&b.id).is_none_or(|n| b.t_ns >= n.sent_ns);
-                    if newer {
+                    // A newer copy of the mission in force: the same orders, freshly issued.
+                    Ok(false) => {
+                        if let Some(cur) = &mut self.mission {
+                            cur.issued_ns = m.issued_ns;
+                        }
+                    }
+                    Err(why) => self.rejected.count(why),
+                },
+                // Its own beacon, heard back: another radio speaking in its name.
+                Incoming::Beacon(b) if b.id == self.params.id => self.rejected.count(Rejection::NotAuthorised),
+                Incoming::Beacon(b) => match self.judge_beacon(&b, now) {
+                    Ok(()) => {
+                        self.beacons_received += 1;
+                        self.heard.insert(b.id);
+                        self.newest_beacon_ns.insert(b.id, b.t_ns);
                         let local = self.mission.as_ref().map(|m| LocalFrame::new(m.origin).to_local(b.position));
                         self.neighbours.insert(b.id, Neighbour { position: b.position, local, sent_ns: b.t_ns });
                     }
-                }
-                Incoming::Beacon(_) => {}
+                    Err(why) => self.rejected.count(why),
+                },
             }
         }
         if let Some(fix) = &input.gps {
@@ -225,6 +277,7 @@ impl Buoy {
             neighbours_heard: self.heard.len() as u32,
             beacons_received: self.beacons_received,
             mission_seq: self.mission.as_ref().map(|m| m.seq),
+            rejected: self.rejected,
         };
         CycleOutput { thrusters, beacon, telemetry }
     }
@@ -258,6 +311,7 @@ mod tests {
             control_period_s: 0.1,
             beacon_period_s: 1.0,
             neighbour_expiry_s: 3.0,
+            mission_max_age_s: 60.0,
             hull: HullCalibration {
                 effective_mass_kg: 10.0,
                 max_thrust_n: 4.0,
@@ -287,6 +341,7 @@ mod tests {
             speed_rule: SpeedRule::Capped,
             start_ns: 0,
             active: true,
+            issued_ns: 0,
         }
     }
 
@@ -349,5 +404,63 @@ mod tests {
             count += b.cycle(input(k as f64 * 0.1, Vec2::zeros()), vec![]).beacon.is_some() as u32;
         }
         assert_eq!(count, 10);
+    }
+
+    fn rejected(b: &Buoy) -> Vec<(&'static str, u64)> {
+        b.rejected().by_reason().filter(|(_, n)| *n > 0).map(|(r, n)| (r.name(), n)).collect()
+    }
+
+    #[test]
+    fn replayed_and_stale_missions_are_dropped_and_counted_and_a_fresh_copy_is_not() {
+        let mut b = Buoy::new(params(0));
+        let at = |t_s: f64| input(t_s, Vec2::new(40.0, 0.0));
+        let first = Mission { issued_ns: 1_000_000_000, ..mission() };
+        b.cycle(at(1.0), vec![Incoming::Mission(first.clone())]);
+        assert_eq!(b.mission().map(|m| m.seq), Some(1));
+        // The same copy again: a replay. A later copy of the same orders: a refresh, not counted.
+        b.cycle(at(2.0), vec![Incoming::Mission(first.clone())]);
+        assert_eq!(rejected(&b), vec![("replayed", 1)]);
+        b.cycle(at(11.0), vec![Incoming::Mission(Mission { issued_ns: 11_000_000_000, ..first.clone() })]);
+        assert_eq!(rejected(&b), vec![("replayed", 1)]);
+        assert_eq!(b.mission().map(|m| m.issued_ns), Some(11_000_000_000));
+        // A newer mission replaces it; the old one, replayed later, is refused even when fresh.
+        let second = Mission { seq: 2, issued_ns: 12_000_000_000, target: TargetSpec::Disk(swarm_core::Disk::new(5.0, [20.0, 0.0]).unwrap()), ..first.clone() };
+        b.cycle(at(12.0), vec![Incoming::Mission(second)]);
+        b.cycle(at(13.0), vec![Incoming::Mission(Mission { issued_ns: 13_000_000_000, ..first.clone() })]);
+        assert_eq!(b.mission().map(|m| m.seq), Some(2));
+        assert_eq!(rejected(&b), vec![("replayed", 2)]);
+        // Issued more than the 60 s limit ago: stale, whatever its seq.
+        let mut late = Buoy::new(params(0));
+        late.cycle(at(100.0), vec![Incoming::Mission(Mission { seq: 9, issued_ns: 39_000_000_000, ..first.clone() })]);
+        assert_eq!(late.mission(), None);
+        assert_eq!(rejected(&late), vec![("stale", 1)]);
+        late.cycle(at(100.1), vec![Incoming::Mission(Mission { seq: 9, issued_ns: 40_100_000_000, ..first })]);
+        assert_eq!(late.mission().map(|m| m.seq), Some(9), "60 s old exactly is still fresh");
+    }
+
+    #[test]
+    fn replayed_stale_and_own_beacons_are_dropped_and_counted() {
+        let mut b = Buoy::new(params(0));
+        let beacon = |id, t_s: f64| {
+            Incoming::Beacon(Beacon {
+                id,
+                class: BuoyClass::V1,
+                seq: 0,
+                t_ns: swarm_core::wire::nanos(t_s),
+                position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(1.0, 0.0)),
+                velocity_mps: [0.0; 2],
+            })
+        };
+        let out = b.cycle(input(5.0, Vec2::zeros()), vec![beacon(7, 5.0)]);
+        assert_eq!(out.telemetry.neighbours, 1);
+        b.cycle(input(6.0, Vec2::zeros()), vec![beacon(7, 5.0)]);
+        assert_eq!(rejected(&b), vec![("replayed", 1)]);
+        // Older than the 3 s expiry when it arrives; and one in the buoy's own name.
+        b.cycle(input(9.5, Vec2::zeros()), vec![beacon(8, 6.0), beacon(0, 9.4)]);
+        assert_eq!(rejected(&b), vec![("replayed", 1), ("stale", 1), ("not_authorised", 1)]);
+        assert_eq!(b.heard().iter().copied().collect::<Vec<_>>(), vec![7]);
+        let out = b.cycle(input(9.6, Vec2::zeros()), vec![beacon(7, 9.0)]);
+        assert_eq!(out.telemetry.rejected, *b.rejected(), "the telemetry reports the counts");
+        assert_eq!(out.telemetry.neighbours, 1);
     }
 }

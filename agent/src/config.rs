@@ -34,9 +34,36 @@ pub struct AgentConfig {
     pub zenoh_config: PathBuf,
     pub hull: HullCalibration,
     pub hardware: HardwareConfig,
+    pub security: SecurityConfig,
     /// Log filter (`tracing` syntax), default `info`.
     #[serde(default)]
     pub log: Option<String>,
+}
+
+/// `[security]`: the keys the buoy checks its radio messages with (`docs/security.md`).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SecurityConfig {
+    /// The swarm's beacon key, 32 bytes in hex: shared by every buoy and the ground station.
+    pub swarm_key: String,
+    /// The ground station's Ed25519 public key, 32 bytes in hex: missions must be signed by it.
+    pub mission_public_key: String,
+    /// A mission issued longer ago than this (on the swarm's clock) is stale.
+    #[serde(default = "default_mission_max_age_s")]
+    pub mission_max_age_s: f64,
+}
+
+fn default_mission_max_age_s() -> f64 {
+    60.0
+}
+
+impl SecurityConfig {
+    pub fn keys(&self) -> Result<swarm_core::auth::Keys, (&'static str, swarm_core::auth::KeyError)> {
+        Ok(swarm_core::auth::Keys {
+            swarm: swarm_core::auth::SwarmKey::from_hex(&self.swarm_key).map_err(|e| ("security.swarm_key", e))?,
+            missions: swarm_core::auth::MissionVerifier::from_hex(&self.mission_public_key).map_err(|e| ("security.mission_public_key", e))?,
+        })
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +89,11 @@ impl AgentConfig {
             }
         }
         config.hull.validate().map_err(|m| invalid("hull", m))?;
+        config.security.keys().map_err(|(field, e)| invalid(field, e.to_string()))?;
+        let age = config.security.mission_max_age_s;
+        if !(age > 0.0 && age.is_finite()) {
+            return Err(invalid("security.mission_max_age_s", format!("must be positive, got {age}")));
+        }
         if config.zenoh_config.is_relative() {
             config.zenoh_config = path.parent().unwrap_or(Path::new(".")).join(&config.zenoh_config);
         }

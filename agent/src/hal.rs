@@ -28,8 +28,9 @@ pub trait Hardware {
     fn next_cycle(&mut self) -> Result<Option<Cycle>, LinkError>;
 
     /// Commands the thrusters (each in [-1, 1]) for the cycle just read, with what the buoy
-    /// reports about itself. `radio_sent` counts the radio messages sent so far.
-    fn command(&mut self, thrusters: [f64; 3], radio_sent: u64, telemetry: &Telemetry) -> Result<(), LinkError>;
+    /// reports about itself. `radio_sent`: the radio messages sent in the cycle, by
+    /// `wire::digest` (the lockstep emulation's accounting; real hardware ignores it).
+    fn command(&mut self, thrusters: [f64; 3], radio_sent: Vec<u64>, telemetry: &Telemetry) -> Result<(), LinkError>;
 }
 
 /// The testbed's world process, over iceoryx2.
@@ -63,7 +64,7 @@ impl Emulated {
     }
 
     fn say_ready(&self) -> Result<(), LinkError> {
-        let ready = ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: 0, telemetry: Telemetry::default() };
+        let ready = ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default() };
         self.actuators.send(&ready)?;
         self.answer.notify_id(self.index)
     }
@@ -95,7 +96,7 @@ impl Hardware for Emulated {
         }
     }
 
-    fn command(&mut self, thrusters: [f64; 3], radio_sent: u64, telemetry: &Telemetry) -> Result<(), LinkError> {
+    fn command(&mut self, thrusters: [f64; 3], radio_sent: Vec<u64>, telemetry: &Telemetry) -> Result<(), LinkError> {
         let frame = ActuatorFrame { tick: self.tick, thrusters, radio_sent, telemetry: telemetry.clone() };
         self.actuators.send(&frame)?;
         self.answer.notify_id(self.index)

@@ -17,8 +17,8 @@ pub mod thrust;
 
 use std::time::Duration;
 
-use swarm_core::wire::{self, Beacon, Mission};
-use tracing::{info, warn};
+use swarm_core::auth::{self, Rejection};
+use tracing::{debug, info};
 
 use crate::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
@@ -27,7 +27,9 @@ use crate::radio::Radio;
 
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
-    let mut radio = Radio::open(&config.zenoh_config, "swarm/**")?;
+    let keys = config.security.keys().map_err(|(field, e)| anyhow::anyhow!("{field}: {e}"))?;
+    let beacon_key = format!("swarm/beacon/{}", config.id);
+    let mut radio = Radio::open(&config.zenoh_config, "swarm/**", &beacon_key)?;
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
     };
@@ -38,37 +40,46 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         control_period_s: 1.0 / config.control_hz,
         beacon_period_s: 1.0 / config.beacon_hz,
         neighbour_expiry_s: config.neighbour_expiry_s,
+        mission_max_age_s: config.security.mission_max_age_s,
         hull: config.hull,
     });
-    let beacon_key = format!("swarm/beacon/{}", config.id);
     info!(class = config.class.name(), "buoy up");
     while let Some(cycle) = hardware.next_cycle()? {
         let span = tracing::info_span!("cycle", tick = cycle.tick);
         let _guard = span.enter();
         let heard = radio.take(cycle.radio_delivered, Duration::from_secs(60))?;
-        let inbox = heard.into_iter().filter_map(|(key, bytes)| decode(&key, &bytes)).collect();
+        for _ in 0..radio.take_impostors() {
+            buoy.reject(Rejection::NotAuthorised);
+        }
+        let mut inbox = Vec::with_capacity(heard.len());
+        for (key, bytes) in heard {
+            match open(&key, &bytes, &keys) {
+                Ok(msg) => inbox.push(msg),
+                Err(why) => {
+                    debug!(key, bytes = bytes.len(), reason = why.name(), "dropped a radio message");
+                    buoy.reject(why);
+                }
+            }
+        }
         let mission_before = buoy.mission().map(|m| m.seq);
         let out = buoy.cycle(CycleInput { t_ns: cycle.t_ns, gps: cycle.gps, heading_rad: cycle.heading_rad }, inbox);
         if buoy.mission().map(|m| m.seq) != mission_before {
             info!(seq = ?buoy.mission().map(|m| m.seq), "new mission");
         }
         if let Some(beacon) = &out.beacon {
-            radio.send(&beacon_key, wire::encode(beacon))?;
+            radio.send(&beacon_key, auth::seal_beacon(beacon, &keys.swarm))?;
         }
-        hardware.command(out.thrusters, radio.sent(), &out.telemetry)?;
+        hardware.command(out.thrusters, radio.take_sent(), &out.telemetry)?;
     }
     info!("shutting down");
     Ok(())
 }
 
-fn decode(key: &str, bytes: &[u8]) -> Option<Incoming> {
-    let decoded = match wire::kind_of(bytes) {
-        Some(k) if k == <Beacon as wire::Message>::KIND => wire::decode::<Beacon>(bytes).map(Incoming::Beacon),
-        Some(k) if k == <Mission as wire::Message>::KIND => wire::decode::<Mission>(bytes).map(Incoming::Mission),
-        _ => {
-            warn!(key, "ignoring a radio message the buoy does not understand");
-            return None;
-        }
-    };
-    decoded.map_err(|e| warn!(key, "ignoring a malformed radio message: {e}")).ok()
+/// A received radio message, authenticated and decoded; a beacon must be on its own sender's key.
+pub fn open(key: &str, bytes: &[u8], keys: &auth::Keys) -> Result<Incoming, Rejection> {
+    match auth::open(bytes, keys)? {
+        auth::Opened::Mission(m) if key == "swarm/mission" => Ok(Incoming::Mission(m)),
+        auth::Opened::Beacon(b) if key.strip_prefix("swarm/beacon/") == Some(b.id.to_string().as_str()) => Ok(Incoming::Beacon(b)),
+        _ => Err(Rejection::NotAuthorised),
+    }
 }

@@ -26,25 +26,31 @@ pub enum RadioError {
 struct Inbox {
     messages: Vec<(String, Vec<u8>)>,
     received: u64,
+    /// Messages heard on a key this node itself sends on: another radio in its name.
+    impostors: u64,
 }
 
 pub struct Radio {
     session: zenoh::Session,
     _subscriber: zenoh::pubsub::Subscriber<()>,
     inbox: Arc<(Mutex<Inbox>, Condvar)>,
-    sent: u64,
+    /// What was sent since the last [`Radio::take_sent`], by `wire::digest`.
+    sent: Vec<u64>,
 }
 
 impl Radio {
     /// Opens the session from its JSON5 configuration file and listens on `listen` (a key
-    /// expression such as `swarm/**`).
-    pub fn open(config_path: &Path, listen: &str) -> Result<Self, RadioError> {
+    /// expression such as `swarm/**`). `own_key` is the key the node sends on: nothing heard on it
+    /// is a delivery (no radio hands a node back its own message), so it is counted as an
+    /// impostor's and never as a message received.
+    pub fn open(config_path: &Path, listen: &str, own_key: &str) -> Result<Self, RadioError> {
         let text = std::fs::read_to_string(config_path)
             .map_err(|e| RadioError::Config { path: config_path.display().to_string(), detail: e.to_string() })?;
-        Self::open_with(&text, &config_path.display().to_string(), listen)
+        Self::open_with(&text, &config_path.display().to_string(), listen, own_key)
     }
 
-    pub fn open_with(config_json5: &str, name: &str, listen: &str) -> Result<Self, RadioError> {
+    pub fn open_with(config_json5: &str, name: &str, listen: &str, own_key: &str) -> Result<Self, RadioError> {
+        let own_key = own_key.to_owned();
         let config = zenoh::Config::from_json5(config_json5)
             .map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
         let session = zenoh::open(config).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
@@ -57,18 +63,24 @@ impl Radio {
             .callback(move |sample| {
                 let (lock, cond) = &*sink;
                 let mut inbox = lock.lock().expect("inbox lock");
-                inbox.messages.push((sample.key_expr().as_str().to_owned(), sample.payload().to_bytes().into_owned()));
+                let key = sample.key_expr().as_str();
+                if key == own_key {
+                    inbox.impostors += 1;
+                    return;
+                }
+                inbox.messages.push((key.to_owned(), sample.payload().to_bytes().into_owned()));
                 inbox.received += 1;
                 cond.notify_all();
             })
             .wait()
             .map_err(|e| RadioError::Zenoh(e.to_string()))?;
-        Ok(Self { session, _subscriber: subscriber, inbox, sent: 0 })
+        Ok(Self { session, _subscriber: subscriber, inbox, sent: Vec::new() })
     }
 
     /// Sends `payload` on `key`. Blocks rather than drop when the link is congested: the
     /// emulator decides what gets lost, not the local queue.
     pub fn send(&mut self, key: &str, payload: Vec<u8>) -> Result<(), RadioError> {
+        let digest = swarm_core::wire::digest(key, &payload);
         self.session
             .put(key, payload)
             .congestion_control(CongestionControl::Block)
@@ -76,13 +88,19 @@ impl Radio {
             .allowed_destination(Locality::Remote)
             .wait()
             .map_err(|e| RadioError::Zenoh(e.to_string()))?;
-        self.sent += 1;
+        self.sent.push(digest);
         Ok(())
     }
 
-    /// Messages sent so far.
-    pub fn sent(&self) -> u64 {
-        self.sent
+    /// What was sent since the last call, by `wire::digest`, in order: what a node declares on
+    /// its hardware link in emulation, so that the radio emulator relays nothing else in its name.
+    pub fn take_sent(&mut self) -> Vec<u64> {
+        std::mem::take(&mut self.sent)
+    }
+
+    /// Messages heard on the node's own key since the last call.
+    pub fn take_impostors(&self) -> u64 {
+        std::mem::take(&mut self.inbox.0.lock().expect("inbox lock").impostors)
     }
 
     /// Takes everything heard so far. With `until`, first waits (up to `timeout`) until the

@@ -111,3 +111,105 @@ impl Drop for Children {
         self.stop_all(Duration::from_secs(5));
     }
 }
+
+/// What one buoy costs this host, measured on the project's machine with `orchestrator run` and
+/// `/proc` (`docs/tick-protocol.md`, "Start-up"), with a margin.
+pub mod cost {
+    /// An agent's resident memory: 14.7 to 15.2 MiB measured.
+    pub const AGENT_BYTES: u64 = 16 << 20;
+    /// An agent's tasks (threads, each taking a pid): 6 measured.
+    pub const AGENT_TASKS: u64 = 8;
+    /// The world's file descriptors per radio node (iceoryx2 ports and their segments): about 20
+    /// measured.
+    pub const WORLD_FDS_PER_NODE: u64 = 24;
+    /// Memory left for the world, the radio emulator, the orchestrator and the rest of the host.
+    pub const RESERVE_BYTES: u64 = 1 << 30;
+}
+
+/// How many buoys this host can run, by each of its limits.
+#[derive(Debug, Clone, Copy)]
+pub struct Capacity {
+    pub by_memory: u64,
+    pub available_bytes: u64,
+    pub by_pids: u64,
+    pub free_pids: u64,
+    pub by_fds: u64,
+    pub fd_limit: u64,
+}
+
+impl Capacity {
+    pub fn of_this_host() -> Self {
+        let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+        let available_bytes = meminfo
+            .lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map_or(u64::MAX, |kib| kib * 1024);
+        let read_u64 = |path: &str| std::fs::read_to_string(path).ok().and_then(|t| t.trim().parse::<u64>().ok());
+        let pid_max = read_u64("/proc/sys/kernel/pid_max").unwrap_or(u64::MAX);
+        let threads_max = read_u64("/proc/sys/kernel/threads-max").unwrap_or(u64::MAX);
+        // `/proc/loadavg`: "0.1 0.2 0.3 running/total last-pid".
+        let tasks = std::fs::read_to_string("/proc/loadavg")
+            .ok()
+            .and_then(|t| t.split_whitespace().nth(3).and_then(|f| f.split('/').nth(1)).and_then(|n| n.parse::<u64>().ok()))
+            .unwrap_or(0);
+        let free_pids = pid_max.min(threads_max).saturating_sub(tasks);
+        // The world raises its soft limit to the hard one; a child inherits ours.
+        let limits = std::fs::read_to_string("/proc/self/limits").unwrap_or_default();
+        let fd_limit = limits
+            .lines()
+            .find(|l| l.starts_with("Max open files"))
+            .and_then(|l| l.split_whitespace().nth(4))
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(u64::MAX);
+        Self {
+            by_memory: available_bytes.saturating_sub(cost::RESERVE_BYTES) / cost::AGENT_BYTES,
+            available_bytes,
+            by_pids: free_pids / cost::AGENT_TASKS,
+            free_pids,
+            by_fds: (fd_limit.saturating_sub(64) / cost::WORLD_FDS_PER_NODE).saturating_sub(1),
+            fd_limit,
+        }
+    }
+
+    pub fn buoys(&self) -> u64 {
+        self.by_memory.min(self.by_pids).min(self.by_fds)
+    }
+
+    /// An error naming every limit, when `buoys` is more than the host can run.
+    pub fn check(&self, buoys: usize) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            buoys as u64 <= self.buoys(),
+            "a fleet of {buoys} buoys is more than this host can run ({} at most): memory allows {} ({} MiB an agent of {:.1} GiB available), \
+             processes {} ({} tasks an agent, {} pids free), the world's file descriptors {} ({} a buoy, limit {}); \
+             iceoryx2's services are sized from the fleet and set no limit of their own",
+            self.buoys(),
+            self.by_memory,
+            cost::AGENT_BYTES >> 20,
+            self.available_bytes as f64 / (1u64 << 30) as f64,
+            self.by_pids,
+            cost::AGENT_TASKS,
+            self.free_pids,
+            self.by_fds,
+            cost::WORLD_FDS_PER_NODE,
+            self.fd_limit,
+        );
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fleet_beyond_every_limit_is_refused_naming_them() {
+        let host = Capacity { by_memory: 1400, available_bytes: 23 << 30, by_pids: 4000, free_pids: 32000, by_fds: 800, fd_limit: 20000 };
+        assert!(host.check(800).is_ok());
+        let e = host.check(100_000).unwrap_err().to_string();
+        assert!(e.contains("100000 buoys") && e.contains("(800 at most)") && e.contains("memory allows 1400"), "{e}");
+        assert!(e.contains("processes 4000") && e.contains("file descriptors 800"), "{e}");
+        // This machine can run the suite's own fleets.
+        assert!(Capacity::of_this_host().buoys() >= 22, "{:?}", Capacity::of_this_host());
+    }
+}

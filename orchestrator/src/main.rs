@@ -108,6 +108,8 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// What authenticating the radio's messages costs: µs to seal and open, bytes on the air.
+    Auth,
     /// Control-law and metric evaluations per second; with --sweep, the wall time of a whole sweep.
     Model {
         #[arg(long)]
@@ -154,6 +156,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run { file, out, seed, until, realtime, force } => {
             let loaded = scenario::load(&file)?;
             loaded.run_section()?;
+            for w in &loaded.warnings {
+                eprintln!("warning: {w}");
+            }
             let name = if loaded.scenario.scenario.name.is_empty() {
                 file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into())
             } else {
@@ -246,6 +251,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Degrade { file, param, values, seeds, out, until } => {
             let loaded = scenario::load(&file)?;
             loaded.run_section()?;
+            for w in &loaded.warnings {
+                eprintln!("warning: {w}");
+            }
             std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
             let points = orchestrator::degrade::run(&loaded, param, &values, &seeds, &out, until)?;
             orchestrator::degrade::write_csv(&out.join("degrade.csv"), &points)?;
@@ -261,8 +269,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Check { files } => {
             for f in &files {
-                scenario::load(f)?;
+                let loaded = scenario::load(f)?;
+                for w in &loaded.warnings {
+                    eprintln!("warning: {w}");
+                }
                 println!("{}: ok", f.display());
+            }
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Auth } => {
+            let b = bench::auth();
+            println!("authentication benchmark (median of 9 batches)");
+            for (what, us) in &b.us_per_op {
+                println!("  {what:<44} {us:>8.2} µs");
+            }
+            for (what, plain, sealed) in &b.bytes {
+                println!("  {what:<44} {plain:>4} bytes, {sealed:>4} sealed (+{})", sealed - plain);
             }
             Ok(())
         }

@@ -36,6 +36,8 @@ pub struct BuoyStats {
     pub beacon_senders_delivered: usize,
     pub battery_fraction_end: f64,
     pub battery_empty: bool,
+    /// Radio messages the buoy dropped, by reason (`docs/security.md`).
+    pub messages_rejected: BTreeMap<String, u64>,
 }
 
 /// The radio's figures over the whole run. Counts are per reception (one transmission, one
@@ -56,6 +58,27 @@ pub struct RadioStats {
     #[serde(skip)]
     pub latency_sum_s: f64,
     pub latency_max_s: f64,
+}
+
+/// Radio messages dropped, wherever they were stopped: by the buoys' own checks, or by the radio
+/// emulator before anyone heard them.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct MessagesRejected {
+    pub total: u64,
+    pub by_reason: BTreeMap<String, u64>,
+    /// Dropped by a buoy, per buoy and reason.
+    pub by_buoy: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Refused by the radio emulator, per node whose namespace it came in (`unknown` for none of
+    /// the run's) and reason.
+    pub at_emulator: BTreeMap<String, BTreeMap<String, u64>>,
+}
+
+impl MessagesRejected {
+    fn add(&mut self, place: fn(&mut Self) -> &mut BTreeMap<String, BTreeMap<String, u64>>, who: &str, why: &str, n: u64) {
+        self.total += n;
+        *self.by_reason.entry(why.to_owned()).or_default() += n;
+        *place(self).entry(who.to_owned()).or_default().entry(why.to_owned()).or_default() += n;
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -116,6 +139,9 @@ pub struct Recorder {
     pub radio_work_ns: u64,
     /// Per tick: whether every live buoy knew every other live buoy.
     connected: Vec<(f64, bool)>,
+    /// What each buoy said it had dropped, as of its latest telemetry.
+    rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
+    pub rejected: MessagesRejected,
 }
 
 const SCENE_SCHEMA: &str = r#"{"type":"object","title":"foxglove.SceneUpdate"}"#;
@@ -173,6 +199,8 @@ impl Recorder {
             next_links_ns: 0,
             radio_work_ns: 0,
             connected: Vec::new(),
+            rejected_by_buoy: vec![Default::default(); n],
+            rejected: MessagesRejected::default(),
         })
     }
 
@@ -280,6 +308,12 @@ impl Recorder {
             if let Some(a) = &b.actuators {
                 self.write(&format!("/{node}/thrusters"), "buoy_testbed.Thrusters", t, &json!({"commands": a.thrusters}))?;
                 self.write(&format!("/{node}/telemetry"), "buoy_testbed.Telemetry", t, &serde_json::to_value(&a.telemetry)?)?;
+                let now = a.telemetry.rejected;
+                let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
+                for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
+                    self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
+                    self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "rejected", "reason": why.name(), "count": n - m}))?;
+                }
                 let stats = &mut self.buoys[b.id as usize];
                 stats.beacons_received = a.telemetry.beacons_received;
                 stats.neighbours_heard = a.telemetry.neighbours_heard;
@@ -368,6 +402,15 @@ impl Recorder {
         // Taken out for the frame (and put back below), so that naming nodes needs no copy.
         let names = std::mem::take(&mut self.node_names);
         let name = |i: u32| names.get(i as usize).cloned().unwrap_or_else(|| format!("node{i}"));
+        for r in &frame.rejected {
+            let who = r.node.map_or_else(|| "unknown".to_owned(), name);
+            self.rejected.add(|m| &mut m.at_emulator, &who, r.why.name(), 1);
+            let event = json!({"node": who, "event": "refused_by_radio", "reason": r.why.name(), "key": r.key, "bytes": r.bytes});
+            if let Err(e) = self.write("/events", "buoy_testbed.Event", t, &event) {
+                self.node_names = names;
+                return Err(e);
+            }
+        }
         for tx in &frame.transmissions {
             let (sender, origin, origin_index) = (name(tx.sender), name(tx.relay_of.unwrap_or(tx.sender)), tx.relay_of.unwrap_or(tx.sender));
             if tx.hops == 0 {
@@ -497,13 +540,14 @@ impl Recorder {
     pub fn finish(mut self) -> anyhow::Result<Recording> {
         self.writer.finish()?;
         let area = self.area_at(self.last_t_ns);
-        for (stats, senders) in self.buoys.iter_mut().zip(&self.beacon_senders) {
+        for ((stats, senders), rejected) in self.buoys.iter_mut().zip(&self.beacon_senders).zip(&self.rejected_by_buoy) {
+            stats.messages_rejected = rejected.by_reason().filter(|(_, n)| *n > 0).map(|(r, n)| (r.name().to_owned(), n)).collect();
             stats.beacon_senders_delivered = senders.len();
             stats.inside_area_at_end = area.contains(Vec2::from(stats.final_position_m));
         }
         let trial = self.course_m.is_some().then(|| self.trial_times());
         let truth_digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, metrics: self.metrics, trial })
+        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, metrics: self.metrics, trial, rejected: self.rejected })
     }
 }
 
@@ -517,4 +561,5 @@ pub struct Recording {
     pub metrics: Vec<(f64, f64, f64)>,
     /// Speed trial: per leg, per buoy, seconds over the course (`None`: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
+    pub rejected: MessagesRejected,
 }

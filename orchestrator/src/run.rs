@@ -82,11 +82,71 @@ pub struct Summary {
     pub p_c_end: f64,
     #[serde(flatten)]
     pub radio: RadioStats,
+    /// Resident memory of every process, after the first simulated minute and at the end.
+    pub memory: MemoryReport,
+    /// Radio messages dropped by the buoys' checks or refused by the radio emulator, by reason.
+    pub messages_rejected: crate::recorder::MessagesRejected,
     pub truth_digest: String,
     pub agent_pids: Vec<u32>,
     /// Speed trial: per leg of the plan, per buoy, seconds over the course (null: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub buoys: Vec<BuoyStats>,
+}
+
+/// Resident memory of each of the run's processes: after the first simulated minute and at the
+/// end (its last sample, taken about once a second of wall time), to show that a long run does
+/// not grow.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct MemoryReport {
+    /// The largest growth of any process from the first minute to the end (0.05: 5%); null for a
+    /// run shorter than a minute.
+    pub max_growth: Option<f64>,
+    /// Every process within 10% of its size after the first minute.
+    pub steady: Option<bool>,
+    pub processes: Vec<ProcessMemory>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ProcessMemory {
+    pub name: String,
+    pub first_minute_kib: Option<u64>,
+    pub end_kib: Option<u64>,
+}
+
+/// A process's resident set size, KiB.
+fn rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+impl MemoryReport {
+    fn new(names: impl Iterator<Item = String>) -> Self {
+        Self { processes: names.map(|name| ProcessMemory { name, ..Default::default() }).collect(), ..Default::default() }
+    }
+
+    /// Samples every process still running (`None` for those that have exited), and the
+    /// orchestrator itself last; `first_minute` marks the sample after the first minute.
+    fn sample(&mut self, pids: impl Iterator<Item = Option<u32>>, first_minute: bool) {
+        let own = std::process::id();
+        for (p, pid) in self.processes.iter_mut().zip(pids.chain([Some(own)])) {
+            if let Some(kib) = pid.and_then(rss_kib) {
+                p.end_kib = Some(kib);
+                if first_minute {
+                    p.first_minute_kib = Some(kib);
+                }
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        let growth: Vec<f64> = self
+            .processes
+            .iter()
+            .filter_map(|p| Some(p.end_kib? as f64 / p.first_minute_kib? as f64 - 1.0))
+            .collect();
+        self.max_growth = growth.iter().copied().reduce(f64::max);
+        self.steady = self.max_growth.map(|g| g <= 0.10);
+    }
 }
 
 /// Everything the processes of a run are told.
@@ -107,6 +167,59 @@ pub struct Plan {
     pub world: world::WorldConfig,
     pub radio: radio_emu::RadioConfig,
     pub agents: Vec<(PathBuf, PathBuf)>,
+    /// This run's keys and the ground station's zenoh password (`docs/security.md`).
+    pub secrets: Secrets,
+}
+
+/// A run's keys, made afresh for each run from the operating system's randomness: they decide no
+/// behaviour (signatures and tags are of fixed size), so the truth does not depend on them.
+pub struct Secrets {
+    pub swarm_key: swarm_core::auth::SwarmKey,
+    pub mission_signer: swarm_core::auth::MissionSigner,
+    /// What the buoys check missions with: the signer's own key unless the scenario says otherwise.
+    pub mission_verifier: swarm_core::auth::MissionVerifier,
+    /// zenoh password of each radio node, by name.
+    pub passwords: Vec<(String, String)>,
+}
+
+impl Secrets {
+    /// The scenario's keys where it gives them (validated when it was loaded), fresh ones otherwise.
+    fn generate(given: &crate::scenario::SecuritySection, nodes: impl Iterator<Item = String>) -> anyhow::Result<Self> {
+        use rand::RngCore;
+        use swarm_core::auth::{MissionSigner, MissionVerifier, SwarmKey};
+        let bytes = || {
+            let mut b = [0u8; 32];
+            rand::rng().fill_bytes(&mut b);
+            b
+        };
+        let swarm_key = given.swarm_key.as_deref().map_or_else(|| Ok(SwarmKey::from_bytes(bytes())), SwarmKey::from_hex)?;
+        let mission_signer = given.mission_signing_key.as_deref().map_or_else(|| Ok(MissionSigner::from_seed(bytes())), MissionSigner::from_hex)?;
+        let mission_verifier = given.mission_public_key.as_deref().map_or_else(|| Ok(mission_signer.verifier()), MissionVerifier::from_hex)?;
+        Ok(Self {
+            swarm_key,
+            mission_signer,
+            mission_verifier,
+            passwords: nodes.map(|n| (n, swarm_core::auth::to_hex(&bytes()[..16]))).collect(),
+        })
+    }
+
+    fn password(&self, node: &str) -> &str {
+        self.passwords.iter().find(|(n, _)| n == node).map_or("", |(_, p)| p.as_str())
+    }
+}
+
+/// Writes a file only its user can read.
+fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    file.write_all(text.as_bytes()).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Removes the runtime directories of orchestrators that died without cleaning up (killed with
@@ -146,7 +259,8 @@ impl Drop for RuntimeDir {
 }
 
 pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
-    // First, so that a refused directory leaves nothing behind.
+    // First, so that a refused fleet or directory leaves nothing behind.
+    crate::launch::Capacity::of_this_host().check(scenario.fleet_size())?;
     let out_dir = crate::outdir::claim(&opts.out, opts.force)?;
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
@@ -168,6 +282,9 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let endpoint = format!("unixsock-stream/{}", runtime_dir.0.join("radio.sock").display());
 
     let (buoys, speeds) = fleet(scenario, seed);
+    let secrets = Secrets::generate(&s.security, buoys.iter().map(|b| b.node.clone()).chain([GROUND.to_owned()]))?;
+    let credentials = run_dir.join("config").join("zenoh-credentials.txt");
+    write_private(&credentials, &secrets.passwords.iter().map(|(n, p)| format!("{n}:{p}\n")).collect::<String>())?;
     let missions = missions(scenario)?;
     let world = world::WorldConfig {
         ipc: ipc.clone(),
@@ -194,6 +311,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         seed,
         tick_s,
         endpoint: endpoint.clone(),
+        credentials_file: std::path::absolute(&credentials)?.display().to_string(),
         link: radio_emu::link::LinkConfig {
             model: s.radio.model,
             range_m: s.radio.range_m,
@@ -214,9 +332,9 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let mut agents = Vec::with_capacity(n);
     for (b, v0) in buoys.iter().zip(&speeds) {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
-        std::fs::write(&zenoh_path, swarm_link::zenoh_config::emulated_node(&endpoint, &b.node))?;
+        write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node)))?;
         let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
-        std::fs::write(&agent_path, agent_config(b, *v0, &zenoh_path, &ipc, scenario))?;
+        write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &ipc, scenario, &secrets))?;
         agents.push((agent_path, zenoh_path));
     }
     Ok(Plan {
@@ -234,6 +352,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         world,
         radio,
         agents,
+        secrets,
     })
 }
 
@@ -278,6 +397,7 @@ pub fn missions(scenario: &Loaded) -> anyhow::Result<Vec<Mission>> {
             speed_rule: s.control.speed_rule,
             start_ns: wire::nanos(start_s),
             active: true,
+            issued_ns: 0,
         })
         .collect())
 }
@@ -295,7 +415,7 @@ fn grid(launch: [f64; 2], count: usize, spacing_m: f64) -> Vec<[f64; 2]> {
 }
 
 /// The buoy's own configuration file, as a field crew would write it for this buoy.
-fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, scenario: &Loaded) -> String {
+fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, scenario: &Loaded, secrets: &Secrets) -> String {
     let a = &scenario.scenario.agent;
     let h = &b.params.hull;
     let file = zenoh.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
@@ -304,7 +424,10 @@ fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, 
          id = {id}\nclass = \"{class}\"\nmax_speed_mps = {v0:?}\ncontrol_hz = {control:?}\nbeacon_hz = {beacon:?}\n\
          neighbour_expiry_s = {expiry:?}\nzenoh_config = \"{file}\"\n\n\
          [hull]\neffective_mass_kg = {mass:?}\nmax_thrust_n = {thrust:?}\ndrag_linear_n_s_per_m = {lin:?}\ndrag_quadratic_n_s2_per_m2 = {quad:?}\nthrust_curve_exponent = {exp:?}\n\n\
+         [security]\nswarm_key = \"{swarm_key}\"\nmission_public_key = \"{mission_key}\"\n\n\
          [hardware]\nbackend = \"iceoryx2\"\nnode = \"{node}\"\n\n[hardware.ipc]\n{ipc}",
+        swarm_key = secrets.swarm_key.to_hex(),
+        mission_key = secrets.mission_verifier.to_hex(),
         id = b.id,
         class = b.class.name(),
         control = a.control_hz,
@@ -360,14 +483,14 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
-    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND), "ground station", "swarm/**")?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password), "ground station", "swarm/**", "swarm/mission")?;
     let sensors = ipc.subscriber(&names::sensors(GROUND))?;
     let actuators = ipc.publisher(&names::actuators(GROUND))?;
     let wake = ipc.listener(&names::wake(GROUND))?;
     let world = ipc.notifier(names::WORLD_WAKE)?;
     let index = EventId::new(plan.index);
     let say_ready = || -> anyhow::Result<()> {
-        actuators.send(&ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: 0, telemetry: Telemetry::default() })?;
+        actuators.send(&ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default() })?;
         Ok(world.notify_id(index)?)
     };
     say_ready()?;
@@ -416,11 +539,13 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
             // The leg of the plan now in force; a new one goes out at once.
             let leg = plan.missions.iter().rposition(|m| m.start_ns <= frame.t_ns).unwrap_or(0);
             if frame.t_ns >= next_mission_ns || sent_leg != Some(leg) {
-                radio.send("swarm/mission", wire::encode(&plan.missions[leg]))?;
+                // Each copy signed as it goes out, with the time it was issued.
+                let copy = Mission { issued_ns: frame.t_ns, ..plan.missions[leg].clone() };
+                radio.send("swarm/mission", swarm_core::auth::seal_mission(&copy, &plan.signer))?;
                 next_mission_ns = frame.t_ns + wire::nanos(plan.rebroadcast_s);
                 sent_leg = Some(leg);
             }
-            actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.sent(), telemetry: Telemetry::default() })?;
+            actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.take_sent(), telemetry: Telemetry::default() })?;
             world.notify_id(index)?;
             report.ticks_run = report.ticks_run.max(frame.tick);
             report.max_lag_ticks = report.max_lag_ticks.max(frame.tick.saturating_sub(shared.recorded.load(Ordering::Relaxed)));
@@ -435,6 +560,8 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
 struct PlanForGround {
     ipc: IpcSettings,
     endpoint: String,
+    password: String,
+    signer: swarm_core::auth::MissionSigner,
     missions: Vec<Mission>,
     rebroadcast_s: f64,
     index: usize,
@@ -503,8 +630,28 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let world_idx = children.spawn("world", &binary("world")?, &[config_dir.join("world.toml").as_os_str()], &logs.join("world.log"))?;
     let agent_bin = binary("agent")?;
     let mut agent_idx = Vec::with_capacity(n);
-    for (b, (cfg, _)) in plan.buoys.iter().zip(&plan.agents) {
+    // A large fleet takes a while to start: say how far it has got, on a bar at a terminal and
+    // every tenth of the fleet otherwise.
+    let starting = opts.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(n as u64);
+        bar.set_style(indicatif::ProgressStyle::with_template("starting agents [{bar:40}] {pos}/{len}").expect("valid template").progress_chars("=> "));
+        bar
+    });
+    let report_every = if opts.progress || n < 100 { usize::MAX } else { n.div_ceil(10) };
+    for (k, (b, (cfg, _))) in plan.buoys.iter().zip(&plan.agents).enumerate() {
         agent_idx.push(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?);
+        if let Some(bar) = &starting {
+            bar.inc(1);
+        }
+        if (k + 1) % report_every == 0 {
+            eprintln!("started {} of {n} agents", k + 1);
+        }
+    }
+    if let Some(bar) = starting {
+        bar.finish_and_clear();
+    }
+    if report_every != usize::MAX {
+        eprintln!("waiting for {n} agents to join");
     }
     let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
 
@@ -517,6 +664,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let ground_plan = PlanForGround {
         ipc: plan.ipc.clone(),
         endpoint: plan.endpoint.clone(),
+        password: plan.secrets.password(GROUND).to_owned(),
+        signer: swarm_core::auth::MissionSigner::from_hex(&plan.secrets.mission_signer.to_hex())?,
         missions: plan.missions.clone(),
         rebroadcast_s: plan.rebroadcast_s,
         index: n,
@@ -544,8 +693,19 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let grace_s = scenario.run_section()?.grace_s;
     let stalled_after_ms = ((3.0 * grace_s + 2.0) * 1e3) as u64;
     let first_tick_by_ms = ((plan.world.startup_s + 3.0 * grace_s + 5.0) * 1e3) as u64;
+    let mut memory = MemoryReport::new(children.procs.iter().map(|p| p.name.clone()).chain(["orchestrator".to_owned()]));
+    let mut next_sample_ms = 0;
+    let mut sampled_first_minute = false;
     let outcome;
     loop {
+        let now_ms = wall_start.elapsed().as_millis() as u64;
+        let past_first_minute = wire::secs(shared.sim_ns.load(Ordering::Relaxed)) >= 60.0;
+        if now_ms >= next_sample_ms || (past_first_minute && !sampled_first_minute) {
+            let first_minute = past_first_minute && !sampled_first_minute;
+            memory.sample(children.procs.iter().map(|p| p.exit.is_none().then(|| p.pid())), first_minute);
+            sampled_first_minute |= first_minute;
+            next_sample_ms = now_ms + 1000;
+        }
         if ipc.terminated() {
             outcome = "interrupted".to_owned();
             break;
@@ -576,7 +736,6 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             outcome = if ipc.terminated() { "interrupted".to_owned() } else { "ground station stopped".to_owned() };
             break;
         }
-        let now_ms = wall_start.elapsed().as_millis() as u64;
         let last_ms = shared.last_tick_ms.load(Ordering::Relaxed);
         if last_ms == 0 && now_ms > first_tick_by_ms {
             outcome = format!("the world never started: no tick within {:.0} s", first_tick_by_ms as f64 * 1e-3);
@@ -590,7 +749,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             );
             break;
         }
-        if let Some(bar) = &bar {
+        if let Some(bar) = &bar
+            && last_ms == 0
+        {
+            bar.set_message(format!("waiting for {n} agents, the world and the radio emulator to join ({:.0} s)", now_ms as f64 * 1e-3));
+        } else if let Some(bar) = &bar {
             let t = wire::secs(shared.sim_ns.load(Ordering::Relaxed));
             let wall = wall_start.elapsed().as_secs_f64();
             bar.set_position((t * 10.0).round() as u64);
@@ -601,6 +764,9 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
+    // The end: every process still running, as the run leaves it.
+    memory.sample(children.procs.iter().map(|p| p.exit.is_none().then(|| p.pid())), false);
+    memory.finish();
     children.stop_all(Duration::from_secs(5));
     shared.stop.store(true, Ordering::Relaxed);
     let ground = ground.join().map_err(|_| anyhow::anyhow!("the ground station's thread panicked"))?;
@@ -639,7 +805,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let radio_us_per_tick = recorder.radio_work_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, false);
     let beacon_delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, true);
-    let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial } = recorder.finish()?;
+    let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial, rejected } = recorder.finish()?;
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
     let mean_latency_s = radio.latency_sum_s / delivered;
@@ -679,6 +845,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         p_t_end: last.1,
         p_c_end: last.2,
         radio,
+        memory,
+        messages_rejected: rejected,
         truth_digest,
         agent_pids,
         trial,

@@ -417,6 +417,21 @@ fn default_latency_s() -> f64 {
     0.1
 }
 
+/// `[security]`: the run's keys (`docs/security.md`). Each one left out is made afresh for the run;
+/// a field crew rehearsing with the keys of its own buoys gives them here (they are secrets: keep
+/// such a file as private as the buoys' configuration).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SecuritySection {
+    /// The swarm's beacon key, 32 bytes in hex.
+    pub swarm_key: Option<String>,
+    /// The ground station's Ed25519 signing key (its 32-byte seed), in hex.
+    pub mission_signing_key: Option<String>,
+    /// The public key the buoys check missions with, in hex; default: the signing key's own. A
+    /// different one makes every buoy reject every mission (a rehearsal of a misconfigured fleet).
+    pub mission_public_key: Option<String>,
+}
+
 /// A whole scenario file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -445,7 +460,12 @@ pub struct Scenario {
     pub trial: Option<TrialSection>,
     #[serde(default)]
     pub expect: Vec<crate::expect::Expectation>,
+    #[serde(default)]
+    pub security: SecuritySection,
 }
+
+/// The most buoys one `[[fleet]]` entry may hold.
+pub const MAX_FLEET_ENTRY: usize = 1_000_000;
 
 /// A scenario loaded from a file, with what its errors need to point at lines.
 #[derive(Debug, Clone)]
@@ -453,6 +473,9 @@ pub struct Loaded {
     pub path: PathBuf,
     pub text: String,
     pub scenario: Scenario,
+    /// Settings that are legal but will not do what they seem to say, each saying what the run
+    /// will do instead (`file:line: field: ...`).
+    pub warnings: Vec<String>,
 }
 
 impl Loaded {
@@ -585,6 +608,14 @@ impl Loaded {
                 return Err(self.error("fleet", "a run needs at least one [[fleet]] entry"));
             }
         }
+        if let Some(r) = &s.run
+            && s.agent.control_hz > r.tick_hz
+        {
+            return Err(self.error(
+                "agent.control_hz",
+                format!("must not exceed run.tick_hz ({} Hz): the agent runs one cycle a tick, so it cannot control faster, got {}", r.tick_hz, s.agent.control_hz),
+            ));
+        }
         non_negative("mission.start_s", s.mission.start_s)?;
         positive("mission.rebroadcast_s", s.mission.rebroadcast_s)?;
         positive("agent.control_hz", s.agent.control_hz)?;
@@ -594,6 +625,11 @@ impl Loaded {
             let at = |field: &str| format!("fleet.{i}.{field}");
             if f.count < 1 {
                 return Err(self.error(&at("count"), format!("must be at least 1, got {}", f.count)));
+            }
+            // Far beyond any host (`orchestrator run` checks the host's own limit before it starts),
+            // and small enough that fleet sizes add up without overflow.
+            if f.count > MAX_FLEET_ENTRY {
+                return Err(self.error(&at("count"), format!("must be at most {MAX_FLEET_ENTRY}, got {}", f.count)));
             }
             match (&f.positions_m, &f.launch_m) {
                 (Some(p), None) if p.len() != f.count => {
@@ -694,10 +730,47 @@ impl Loaded {
                 }
             }
         }
+        let sec = &s.security;
+        if let Some(k) = &sec.swarm_key {
+            swarm_core::auth::SwarmKey::from_hex(k).map_err(|e| self.error("security.swarm_key", e.to_string()))?;
+        }
+        if let Some(k) = &sec.mission_signing_key {
+            swarm_core::auth::MissionSigner::from_hex(k).map_err(|e| self.error("security.mission_signing_key", e.to_string()))?;
+        }
+        if let Some(k) = &sec.mission_public_key {
+            swarm_core::auth::MissionVerifier::from_hex(k).map_err(|e| self.error("security.mission_public_key", e.to_string()))?;
+        }
         if !(0.0..=1.0).contains(&s.radio.loss) {
             return Err(self.error("radio.loss", format!("must be in [0, 1], got {}", s.radio.loss)));
         }
         Ok(())
+    }
+
+    /// What the run will do differently from what a setting seems to say.
+    fn warnings(&self) -> Vec<String> {
+        let s = &self.scenario;
+        let mut out = Vec::new();
+        let sec = &s.security;
+        if let Some(public) = &sec.mission_public_key {
+            let matches = sec.mission_signing_key.as_ref().and_then(|k| swarm_core::auth::MissionSigner::from_hex(k).ok()).map(|k| k.verifier().to_hex());
+            if matches.as_deref() != Some(public.trim()) {
+                out.push(self.error("security.mission_public_key", "is not the ground station's signing key's: every buoy will reject every mission").to_string());
+            }
+        }
+        if let Some(r) = &s.run {
+            let tick_s = 1.0 / r.tick_hz;
+            if s.radio.model == radio_emu::link::ModelKind::Simple && s.radio.latency_s < tick_s {
+                out.push(self.error(
+                    "radio.latency_s",
+                    format!(
+                        "{} s is below one tick ({tick_s} s): a message sent at one tick is delivered at the next at the earliest, so every message will take {tick_s} s",
+                        s.radio.latency_s
+                    ),
+                )
+                .to_string());
+            }
+        }
+        out
     }
 
     fn validate(&self) -> Result<(), ScenarioError> {
@@ -809,9 +882,45 @@ pub fn parse(path: &Path, text: String) -> Result<Loaded, ScenarioError> {
             message: e.message().trim().to_owned(),
         }
     })?;
-    let loaded = Loaded { path: path.to_owned(), text, scenario };
+    reject_non_finite(path, &text)?;
+    let mut loaded = Loaded { path: path.to_owned(), text, scenario, warnings: Vec::new() };
     loaded.validate()?;
+    loaded.warnings = loaded.warnings();
     Ok(loaded)
+}
+
+/// No number anywhere in a scenario may be `nan` or infinite: TOML allows them, and any one of
+/// them, wherever it stands, would reach a model or a geometry routine as garbage. Checked on the
+/// document itself, so that no field can be forgotten.
+fn reject_non_finite(path: &Path, text: &str) -> Result<(), ScenarioError> {
+    fn walk(value: &toml::Value, at: &mut Vec<String>) -> Option<(String, f64)> {
+        match value {
+            toml::Value::Float(f) if !f.is_finite() => Some((at.join("."), *f)),
+            toml::Value::Array(items) => items.iter().enumerate().find_map(|(i, v)| {
+                at.push(i.to_string());
+                let found = walk(v, at);
+                at.pop();
+                found
+            }),
+            toml::Value::Table(t) => t.iter().find_map(|(k, v)| {
+                at.push(k.clone());
+                let found = walk(v, at);
+                at.pop();
+                found
+            }),
+            _ => None,
+        }
+    }
+    let Ok(doc) = text.parse::<toml::Table>() else { return Ok(()) };
+    match walk(&toml::Value::Table(doc), &mut Vec::new()) {
+        None => Ok(()),
+        Some((field, v)) => Err(ScenarioError {
+            file: path.to_owned(),
+            line: locate(text, &field),
+            message: format!("must be a finite number, got {v}"),
+            field,
+        }),
+    }
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -1021,5 +1130,125 @@ max_samples = 100
             }
         }
         assert!(count >= 1, "no scenario files in {}", dir.display());
+    }
+
+    #[test]
+    fn a_non_finite_number_anywhere_is_a_located_error() {
+        let polygon = "[area]\nshape = \"polygon\"\nvertices_m = [[0.0, 0.0], [10.0, 0.0],\n  [nan, 8.0]]\n\n[run]\nduration_s = 10.0\n\n\
+                       [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n";
+        let e = err(polygon);
+        assert_eq!(e.field, "area.vertices_m.2.0", "{e}");
+        assert_eq!(e.line, Some(4), "{e}");
+        assert!(e.message.contains("finite") && e.message.contains("NaN"), "{e}");
+        for (extra, field) in [
+            ("[radio]\nground_station_m = [inf, 0.0]\n", "radio.ground_station_m.0"),
+            ("[[radio.events]]\nkind = \"attenuation\"\nfrom_s = 1.0\nuntil_s = 2.0\nvalue = nan\n", "radio.events.0.value"),
+            ("[world.current]\ndrift_mps = [-inf, 0.0]\n", "world.current.drift_mps.0"),
+        ] {
+            let e = err(&run_scenario(extra));
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.line.is_some(), "{e}");
+        }
+    }
+
+    #[test]
+    fn control_faster_than_the_tick_is_refused_and_a_sub_tick_latency_explained() {
+        let huge = run_scenario("").replace("count = 3", "count = 9223372036854775807");
+        assert_eq!(err(&huge).field, "fleet.0.count");
+        let e = err(&run_scenario("[agent]\ncontrol_hz = 20.0\n"));
+        assert_eq!(e.field, "agent.control_hz", "{e}");
+        assert!(e.message.contains("must not exceed run.tick_hz (10 Hz)"), "{e}");
+        let l = parse(Path::new("s.toml"), run_scenario("[radio]\nlatency_s = 0.02\n")).unwrap();
+        assert_eq!(l.warnings.len(), 1, "{:?}", l.warnings);
+        assert!(l.warnings[0].contains("radio.latency_s") && l.warnings[0].contains("every message will take 0.1 s"), "{:?}", l.warnings);
+        let l = parse(Path::new("s.toml"), run_scenario("[radio]\nlatency_s = 0.3\n")).unwrap();
+        assert!(l.warnings.is_empty(), "{:?}", l.warnings);
+    }
+
+    /// Leaf values of every kind TOML has, for the property test below.
+    fn any_value() -> impl proptest::strategy::Strategy<Value = toml::Value> {
+        use proptest::prelude::*;
+        let leaf = prop_oneof![
+            any::<f64>().prop_map(toml::Value::Float),
+            prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(-1.0), Just(0.0), Just(1e308), Just(-1e308)].prop_map(toml::Value::Float),
+            any::<i64>().prop_map(toml::Value::Integer),
+            prop_oneof![Just(-1i64), Just(0), Just(1), Just(i64::MAX)].prop_map(toml::Value::Integer),
+            any::<bool>().prop_map(toml::Value::Boolean),
+            "[a-z0-9_ ]{0,12}".prop_map(toml::Value::String),
+        ];
+        leaf.prop_recursive(2, 8, 4, |inner| {
+            prop_oneof![
+                proptest::collection::vec(inner.clone(), 0..4).prop_map(toml::Value::Array),
+                proptest::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| toml::Value::Table(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// Every leaf of a TOML document, by dotted path.
+    fn leaves(value: &toml::Value, at: String, out: &mut Vec<String>) {
+        match value {
+            toml::Value::Table(t) => t.iter().for_each(|(k, v)| leaves(v, if at.is_empty() { k.clone() } else { format!("{at}.{k}") }, out)),
+            toml::Value::Array(a) => a.iter().enumerate().for_each(|(i, v)| leaves(v, format!("{at}.{i}"), out)),
+            _ => out.push(at),
+        }
+    }
+
+    fn set(value: &mut toml::Value, path: &[&str], new: toml::Value) {
+        match (value, path) {
+            (v, []) => *v = new,
+            (toml::Value::Table(t), [k, rest @ ..]) => {
+                if let Some(v) = t.get_mut(*k) {
+                    set(v, rest, new)
+                }
+            }
+            (toml::Value::Array(a), [i, rest @ ..]) => {
+                if let Some(v) = i.parse::<usize>().ok().and_then(|i| a.get_mut(i)) {
+                    set(v, rest, new)
+                }
+            }
+            _ => {}
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        /// Every shipped scenario with any of its values replaced by anything TOML can hold: the
+        /// loader, and what a run derives from a loaded scenario, give errors, never a panic.
+        #[test]
+        fn arbitrary_values_in_real_scenarios_never_panic_the_loader(pick in 0usize..1000, replacement in any_value(), extra in any_value()) {
+            let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+            let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+            files.sort();
+            let file = &files[pick % files.len()];
+            let mut doc: toml::Value = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+            let mut paths = Vec::new();
+            leaves(&doc, String::new(), &mut paths);
+            let path = &paths[(pick / files.len()) % paths.len()];
+            set(&mut doc, &path.split('.').collect::<Vec<_>>(), replacement);
+            if let toml::Value::Table(t) = &mut doc {
+                t.insert("unexpected".into(), extra);
+            }
+            let Ok(text) = toml::to_string(&doc) else { return Ok(()) };
+            if let Ok(l) = parse(file, text.clone()) {
+                let _ = l.legs();
+                let _ = l.r0_m();
+                let _ = l.target(None);
+            }
+            // And without the stray key, so that validation, not only the grammar, is reached.
+            if let toml::Value::Table(t) = &mut doc {
+                t.remove("unexpected");
+            }
+            if let Ok(text) = toml::to_string(&doc)
+                && let Ok(l) = parse(file, text)
+            {
+                let _ = l.legs();
+                let _ = l.r0_m();
+                if l.scenario.run.is_some() {
+                    let _ = crate::run::fleet(&l, 1);
+                    let _ = crate::run::missions(&l);
+                }
+            }
+        }
     }
 }

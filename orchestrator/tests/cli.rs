@@ -27,3 +27,23 @@ fn run_needs_a_run_section() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("needs a [run] section"));
 }
+
+#[test]
+fn a_fleet_larger_than_the_host_is_refused_before_anything_starts() {
+    let dir = std::env::temp_dir().join(format!("bst-orch-cli-huge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("huge.toml");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/quickstart.toml")).unwrap();
+    std::fs::write(&path, text.replace("count = 4", "count = 100000")).unwrap();
+    let started = std::time::Instant::now();
+    let out = orchestrator().arg("run").arg(&path).arg("--out").arg(dir.join("out")).output().unwrap();
+    let took = started.elapsed();
+    let made_output = dir.join("out").exists();
+    std::fs::remove_dir_all(&dir).ok();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("a fleet of 100002 buoys is more than this host can run"), "{err}");
+    assert!(err.contains("memory allows") && err.contains("processes") && err.contains("file descriptors"), "{err}");
+    assert!(!made_output, "a refused run must leave nothing behind");
+    eprintln!("refused in {took:?}");
+}

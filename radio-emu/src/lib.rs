@@ -19,7 +19,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
-use swarm_core::wire::{Fate, READY_TICK, RadioFrame, Reception, Transmission, WorldFrame};
+use swarm_core::auth::{MAX_MESSAGE_BYTES, Rejection};
+use swarm_core::wire::{Fate, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
 use swarm_link::{Ipc, IpcSettings, LinkError, names, radio_event};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -45,6 +46,8 @@ pub struct RadioConfig {
     pub tick_s: f64,
     /// zenoh endpoint the router listens on (`unixsock-stream/...`).
     pub endpoint: String,
+    /// The radio nodes' zenoh log-ins, `name:password` a line (in the run's private directory).
+    pub credentials_file: String,
     pub link: LinkConfig,
     /// Buoy nodes in index order (as in the world's frames).
     pub buoys: Vec<String>,
@@ -58,9 +61,63 @@ pub struct RadioConfig {
 
 #[derive(Default)]
 struct Heard {
-    /// Per sender index, in arrival order (zenoh keeps one sender's order): key and payload.
-    queues: BTreeMap<usize, VecDeque<(String, Vec<u8>)>>,
-    received: BTreeMap<usize, u64>,
+    /// Per sender index, in arrival order: digest, key and payload of what came in its namespace
+    /// on a key it may use.
+    queues: BTreeMap<usize, VecDeque<(u64, String, Vec<u8>)>>,
+    /// What came where it should not, since the last tick was accounted for.
+    refused: Vec<Refused>,
+}
+
+impl Heard {
+    /// Whether everything `declared` (digests, with repeats) has arrived from `sender`.
+    fn has_all(&self, sender: usize, declared: &[u64]) -> bool {
+        let queue = self.queues.get(&sender);
+        let mut wanted: BTreeMap<u64, usize> = BTreeMap::new();
+        for d in declared {
+            *wanted.entry(*d).or_default() += 1;
+        }
+        wanted.iter().all(|(d, n)| queue.map_or(0, |q| q.iter().filter(|(h, _, _)| h == d).count()) >= *n)
+    }
+
+    /// Takes the messages `declared` from `sender`, in the declared order; whatever else came in
+    /// its name is refused: its own software never sent it.
+    fn take_declared(&mut self, sender: usize, declared: &[u64], alive: bool) -> Vec<(String, Vec<u8>)> {
+        let mut queue = self.queues.remove(&sender).unwrap_or_default();
+        let mut taken = Vec::with_capacity(declared.len());
+        for d in declared {
+            if let Some(at) = queue.iter().position(|(h, _, _)| h == d) {
+                let (_, key, payload) = queue.remove(at).expect("found");
+                taken.push((key, payload));
+            }
+        }
+        // A failed node's last words (sent, never declared) are not an intrusion: dropped unsaid.
+        if alive {
+            for (_, key, payload) in queue {
+                self.refused.push(Refused { node: Some(sender as u32), key, bytes: payload.len() as u32, why: Rejection::NotAuthorised });
+            }
+        }
+        taken
+    }
+}
+
+/// The keys each node may put on, by index: a buoy its own beacon, a station the mission.
+fn allowed_keys(buoys: usize, stations: usize) -> Vec<String> {
+    (0..buoys).map(|i| format!("swarm/beacon/{i}")).chain((0..stations).map(|_| "swarm/mission".to_owned())).collect()
+}
+
+/// Where a message heard on `key` goes: the sender's queue, or the refused list.
+fn admit(key: &str, payload: &[u8], index: &BTreeMap<String, usize>, allowed: &[String], heard: &mut Heard) {
+    let mut parts = key.splitn(3, '/');
+    let (_, node, rest) = (parts.next(), parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+    let refuse = |heard: &mut Heard, node: Option<usize>, why| {
+        heard.refused.push(Refused { node: node.map(|i| i as u32), key: key.to_owned(), bytes: payload.len() as u32, why });
+    };
+    match index.get(node) {
+        None => refuse(heard, None, Rejection::NotAuthorised),
+        Some(&i) if payload.len() > MAX_MESSAGE_BYTES => refuse(heard, Some(i), Rejection::TooLarge),
+        Some(&i) if allowed[i] != rest => refuse(heard, Some(i), Rejection::NotAuthorised),
+        Some(&i) => heard.queues.entry(i).or_default().push_back((swarm_core::wire::digest(rest, payload), rest.to_owned(), payload.to_vec())),
+    }
 }
 
 struct Delivery {
@@ -88,7 +145,9 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         config.buoys.iter().cloned().chain(config.stations.iter().map(|s| s.name.clone())).collect();
     let index_of: BTreeMap<String, usize> = names_by_index.iter().enumerate().map(|(i, n)| (n.clone(), i)).collect();
 
-    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&config.endpoint))
+    let allowed = allowed_keys(config.buoys.len(), config.stations.len());
+    let acl: Vec<(String, String)> = names_by_index.iter().cloned().zip(allowed.iter().cloned()).collect();
+    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&config.endpoint, &config.credentials_file, &acl))
         .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
     let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", config.endpoint))?;
     let heard: Arc<(Mutex<Heard>, Condvar)> = Arc::default();
@@ -98,17 +157,9 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         .declare_subscriber("emu/*/swarm/**")
         .allowed_origin(Locality::Remote)
         .callback(move |sample| {
-            let key = sample.key_expr().as_str();
-            let mut parts = key.splitn(3, '/');
-            let (_, node, rest) = (parts.next(), parts.next().unwrap_or(""), parts.next().unwrap_or(""));
-            let Some(&i) = index.get(node) else {
-                warn!(key, "message from a node that is not in the run");
-                return;
-            };
             let (lock, cond) = &*sink;
             let mut heard = lock.lock().expect("heard lock");
-            heard.queues.entry(i).or_default().push_back((rest.to_owned(), sample.payload().to_bytes().into_owned()));
-            *heard.received.entry(i).or_default() += 1;
+            admit(sample.key_expr().as_str(), &sample.payload().to_bytes(), &index, &allowed, &mut heard);
             cond.notify_all();
         })
         .wait()
@@ -142,7 +193,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
     wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
-        out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, delivered: Vec::new(), transmissions: Vec::new() })?;
+        out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, delivered: Vec::new(), transmissions: Vec::new(), rejected: Vec::new() })?;
         world.notify_id(radio_event(config.ipc.max_nodes))
     };
     say_ready()?;
@@ -180,28 +231,31 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             .collect();
 
         // Everything each node sent during this tick, in (sender, send order), then the relays.
+        // Exactly the messages each node declared on its hardware link, in its order.
         let mut outgoing: Vec<Outgoing> = Vec::new();
-        {
+        let refused = {
             let (lock, cond) = &*heard;
             let mut guard = lock.lock().expect("heard lock");
             let start = Instant::now();
             for (i, status) in frame.nodes.iter().enumerate() {
-                let want = status.radio_sent;
-                while status.alive && guard.received.get(&i).copied().unwrap_or(0) < want {
+                let declared = &status.radio_sent;
+                while status.alive && !guard.has_all(i, declared) {
                     let left = wait.saturating_sub(start.elapsed());
                     if left.is_zero() {
-                        warn!(node = status.name, want, "gave up waiting for messages the node sent");
+                        warn!(node = status.name, declared = declared.len(), "gave up waiting for messages the node sent");
                         break;
                     }
                     guard = cond.wait_timeout(guard, left).expect("heard lock").0;
                 }
-                let queue = guard.queues.entry(i).or_default();
-                while consumed[i] < want {
-                    let Some((key, payload)) = queue.pop_front() else { break };
+                for (key, payload) in guard.take_declared(i, declared, status.alive) {
                     outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, key: Arc::from(key), payload: Arc::new(payload) });
                     consumed[i] += 1;
                 }
             }
+            std::mem::take(&mut guard.refused)
+        };
+        for r in &refused {
+            tracing::debug!(node = ?r.node, key = r.key, bytes = r.bytes, reason = r.why.name(), "refused a message");
         }
         let work_start = Instant::now();
         outgoing.append(&mut relays);
@@ -305,6 +359,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             work_wall_ns: work_start.elapsed().as_nanos() as u64,
             delivered: delivered.clone(),
             transmissions,
+            rejected: refused,
         })?;
         world.notify_id(radio_event(config.ipc.max_nodes))?;
     }
@@ -335,4 +390,59 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], timeout: Dur
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn heard() -> (Heard, BTreeMap<String, usize>, Vec<String>) {
+        let index = BTreeMap::from([("b0".to_owned(), 0), ("b1".to_owned(), 1), ("gs".to_owned(), 2)]);
+        (Heard::default(), index, allowed_keys(2, 1))
+    }
+
+    #[test]
+    fn a_message_injected_in_a_nodes_name_never_takes_the_real_ones_place() {
+        let (mut h, index, allowed) = heard();
+        let real = b"b1's beacon".to_vec();
+        // The intruder's message arrives first, on b1's own key; then b1's.
+        admit("emu/b1/swarm/beacon/1", b"forged", &index, &allowed, &mut h);
+        admit("emu/b1/swarm/beacon/1", &real, &index, &allowed, &mut h);
+        let declared = [swarm_core::wire::digest("swarm/beacon/1", &real)];
+        assert!(h.has_all(1, &declared));
+        let taken = h.take_declared(1, &declared, true);
+        assert_eq!(taken, vec![("swarm/beacon/1".to_owned(), real)]);
+        assert_eq!(h.refused.len(), 1);
+        assert_eq!((h.refused[0].node, h.refused[0].why, h.refused[0].key.as_str()), (Some(1), Rejection::NotAuthorised, "swarm/beacon/1"));
+    }
+
+    #[test]
+    fn the_emulator_waits_for_what_was_declared_not_for_a_count() {
+        let (mut h, index, allowed) = heard();
+        let real = b"mission".to_vec();
+        let declared = [swarm_core::wire::digest("swarm/mission", &real)];
+        admit("emu/gs/swarm/mission", b"something else", &index, &allowed, &mut h);
+        assert!(!h.has_all(2, &declared), "one message heard, but not the declared one");
+        admit("emu/gs/swarm/mission", &real, &index, &allowed, &mut h);
+        assert!(h.has_all(2, &declared));
+    }
+
+    #[test]
+    fn wrong_keys_strangers_and_oversized_payloads_are_refused_on_arrival() {
+        let (mut h, index, allowed) = heard();
+        admit("emu/b0/swarm/beacon/1", b"b0 in b1's name", &index, &allowed, &mut h);
+        admit("emu/b0/swarm/mission", b"a buoy sending a mission", &index, &allowed, &mut h);
+        admit("emu/mallory/swarm/beacon/0", b"a stranger", &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon/0", &vec![0; MAX_MESSAGE_BYTES + 1], &index, &allowed, &mut h);
+        let why: Vec<_> = h.refused.iter().map(|r| (r.node, r.why)).collect();
+        assert_eq!(
+            why,
+            vec![(Some(0), Rejection::NotAuthorised), (Some(0), Rejection::NotAuthorised), (None, Rejection::NotAuthorised), (Some(0), Rejection::TooLarge)]
+        );
+        assert!(h.queues.is_empty(), "nothing refused may wait to be relayed");
+        // A failed node's last, undeclared words are dropped without an accusation.
+        admit("emu/b0/swarm/beacon/0", b"last words", &index, &allowed, &mut h);
+        assert!(h.take_declared(0, &[], false).is_empty());
+        assert_eq!(h.refused.len(), 4);
+    }
 }

@@ -28,12 +28,34 @@ pub struct Disk {
     pub center_m: [f64; 2],
 }
 
-/// A simple polygon (a site's shoreline, say); vertices in order, either orientation.
+/// A simple polygon (a site's shoreline, say); vertices in order, either orientation. Decoded
+/// (from a mission, say) through [`PolygonArea::new`], so that a decoded polygon is as valid as a
+/// constructed one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "PolygonVertices", into = "PolygonVertices")]
 pub struct PolygonArea {
     /// Counter-clockwise, without repeating the first vertex.
     vertices: Vec<Vec2>,
     surface_m2: f64,
+}
+
+/// A polygon as it travels: its vertices alone.
+#[derive(Serialize, Deserialize)]
+struct PolygonVertices {
+    vertices: Vec<Vec2>,
+}
+
+impl TryFrom<PolygonVertices> for PolygonArea {
+    type Error = AreaError;
+    fn try_from(p: PolygonVertices) -> Result<Self, AreaError> {
+        PolygonArea::new(p.vertices)
+    }
+}
+
+impl From<PolygonArea> for PolygonVertices {
+    fn from(p: PolygonArea) -> Self {
+        Self { vertices: p.vertices }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -46,6 +68,8 @@ pub enum AreaError {
     SelfIntersecting(usize, usize),
     #[error("{field} must be {expected}, got {got}")]
     OutOfRange { field: &'static str, expected: &'static str, got: f64 },
+    #[error("vertex {0} is not a finite point")]
+    NonFiniteVertex(usize),
 }
 
 /// One target area, as the agents and the metrics see it at one instant.
@@ -137,6 +161,9 @@ impl PolygonArea {
         }
         if vertices.len() < 3 {
             return Err(AreaError::TooFewVertices(vertices.len()));
+        }
+        if let Some(i) = vertices.iter().position(|v| !(v.x.is_finite() && v.y.is_finite())) {
+            return Err(AreaError::NonFiniteVertex(i));
         }
         let signed = shoelace(&vertices);
         if signed.abs() < 1e-12 {
@@ -319,6 +346,35 @@ impl TargetSpec {
     /// `S`, m², the same at every instant.
     pub fn surface_m2(&self) -> f64 {
         self.at(0.0).surface_m2()
+    }
+
+    /// Checks that every parameter is one the area's constructors accept: for a spec that was
+    /// decoded rather than built (a polygon is checked as it is decoded).
+    pub fn check(&self) -> Result<(), AreaError> {
+        let finite_centre = |c: &[f64; 2], field| {
+            if c.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(AreaError::OutOfRange { field, expected: "finite", got: c[0] + c[1] }) }
+        };
+        match self {
+            TargetSpec::Peanut { r0_m, axis_rad, center_m, law } => {
+                let alpha = match law {
+                    AlphaLaw::Fixed { alpha } => *alpha,
+                    AlphaLaw::Oscillating { omega_rad_per_s } if omega_rad_per_s.is_finite() && *omega_rad_per_s >= 0.0 => 0.0,
+                    AlphaLaw::Oscillating { omega_rad_per_s } => {
+                        return Err(AreaError::OutOfRange { field: "omega_rad_per_s", expected: "finite and not negative", got: *omega_rad_per_s });
+                    }
+                };
+                if !axis_rad.is_finite() {
+                    return Err(AreaError::OutOfRange { field: "axis_rad", expected: "finite", got: *axis_rad });
+                }
+                finite_centre(center_m, "center_m")?;
+                Peanut::new(*r0_m, alpha, *axis_rad, *center_m).map(|_| ())
+            }
+            TargetSpec::Disk(d) => {
+                finite_centre(&d.center_m, "center_m")?;
+                Disk::new(d.radius_m, d.center_m).map(|_| ())
+            }
+            TargetSpec::Polygon(_) => Ok(()),
+        }
     }
 }
 

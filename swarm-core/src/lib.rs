@@ -1,9 +1,11 @@
 //! What every process of the buoy-swarm testbed must agree on.
 //!
 //! This crate knows nothing of zenoh, iceoryx2 or the file system: it holds the target areas the
-//! swarm covers, the datum conversions, and the wire types the processes exchange.
+//! swarm covers, the datum conversions, the wire types the processes exchange, and the
+//! authentication of the buoys' radio messages.
 
 pub mod area;
+pub mod auth;
 pub mod geodesy;
 pub mod wire;
 

@@ -33,6 +33,11 @@ pub enum WireError {
 pub trait Message: Serialize + DeserializeOwned {
     const KIND: u8;
     const NAME: &'static str;
+
+    /// Checks the values of a message that decoded: one that fails is malformed.
+    fn check(&self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 pub fn encode<M: Message>(msg: &M) -> Vec<u8> {
@@ -51,7 +56,37 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, WireError> {
     if bytes[3] != M::KIND {
         return Err(WireError::Kind { expected: M::NAME, got: bytes[3] });
     }
-    postcard::from_bytes(&bytes[4..]).map_err(|e| WireError::Malformed { kind: M::NAME, reason: e.to_string() })
+    let (msg, rest): (M, _) = postcard::take_from_bytes(&bytes[4..]).map_err(|e| WireError::Malformed { kind: M::NAME, reason: e.to_string() })?;
+    if !rest.is_empty() {
+        return Err(WireError::Malformed { kind: M::NAME, reason: format!("{} bytes after the message", rest.len()) });
+    }
+    msg.check().map_err(|reason| WireError::Malformed { kind: M::NAME, reason })?;
+    Ok(msg)
+}
+
+/// What a node declares of each radio message it sends, on its hardware link: the first eight
+/// bytes of SHA-256 over the key and the payload. The radio emulator accepts from a node exactly
+/// the messages it declared, so that nothing else put in its name is ever relayed for it.
+pub fn digest(key: &str, payload: &[u8]) -> u64 {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    h.update(key.as_bytes());
+    h.update([0]);
+    h.update(payload);
+    u64::from_le_bytes(h.finalize()[..8].try_into().expect("SHA-256 has 32 bytes"))
+}
+
+fn finite(field: &str, values: &[f64]) -> Result<(), String> {
+    if values.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(format!("{field} is not finite: {values:?}")) }
+}
+
+fn on_earth(p: &LatLon) -> Result<(), String> {
+    finite("position", &[p.lat_deg, p.lon_deg])?;
+    if (-90.0..=90.0).contains(&p.lat_deg) && (-180.0..=180.0).contains(&p.lon_deg) {
+        Ok(())
+    } else {
+        Err(format!("position ({}, {}) is not on Earth", p.lat_deg, p.lon_deg))
+    }
 }
 
 /// The kind byte of a frame, to dispatch on before decoding.
@@ -114,7 +149,15 @@ pub struct Beacon {
     /// Its estimated velocity, east/north, m/s.
     pub velocity_mps: [f64; 2],
 }
-message!(Beacon, 1);
+
+impl Message for Beacon {
+    const KIND: u8 = 1;
+    const NAME: &'static str = "Beacon";
+    fn check(&self) -> Result<(), String> {
+        on_earth(&self.position)?;
+        finite("velocity_mps", &self.velocity_mps)
+    }
+}
 
 /// The ground station's command on `swarm/mission`; the newest `seq` wins.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -130,8 +173,22 @@ pub struct Mission {
     pub start_ns: SimNanos,
     /// false: stop and hold (zero thrust).
     pub active: bool,
+    /// When the ground station sent this copy, on the swarm's clock: signed with the rest, so a
+    /// captured mission goes stale.
+    pub issued_ns: SimNanos,
 }
-message!(Mission, 2);
+
+impl Message for Mission {
+    const KIND: u8 = 2;
+    const NAME: &'static str = "Mission";
+    fn check(&self) -> Result<(), String> {
+        on_earth(&self.origin)?;
+        if self.swarm_size == 0 {
+            return Err("swarm_size is 0".into());
+        }
+        self.target.check().map_err(|e| format!("target: {e}"))
+    }
+}
 
 // ---- The buoy's hardware link (iceoryx2), one pair of services per buoy ----
 
@@ -177,6 +234,8 @@ pub struct Telemetry {
     pub neighbours_heard: u32,
     pub beacons_received: u64,
     pub mission_seq: Option<u64>,
+    /// Radio messages dropped since start, by reason.
+    pub rejected: crate::auth::Rejections,
 }
 
 /// Buoy to world, once a tick: the answer that lets the world advance.
@@ -185,8 +244,8 @@ pub struct ActuatorFrame {
     pub tick: u64,
     /// Thruster commands, each in [-1, 1].
     pub thrusters: [f64; 3],
-    /// Lockstep only: radio messages this node has sent so far.
-    pub radio_sent: u64,
+    /// Lockstep only: the radio messages this node sent during the tick, by [`digest`], in order.
+    pub radio_sent: Vec<u64>,
     pub telemetry: Telemetry,
 }
 message!(ActuatorFrame, 11);
@@ -228,8 +287,8 @@ pub struct BuoyTick {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NodeStatus {
     pub name: String,
-    /// Radio messages it has sent so far.
-    pub radio_sent: u64,
+    /// The radio messages it declared sending during the tick, by [`digest`], in order.
+    pub radio_sent: Vec<u64>,
     pub alive: bool,
 }
 
@@ -328,8 +387,21 @@ pub struct RadioFrame {
     /// Messages delivered so far to each radio node (by index), including those due at `tick + 1`.
     pub delivered: Vec<u64>,
     pub transmissions: Vec<Transmission>,
+    /// Messages the emulator refused during the tick: never relayed, never counted as sent.
+    pub rejected: Vec<Refused>,
 }
 message!(RadioFrame, 21);
+
+/// A message that reached the radio emulator where it should not have.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Refused {
+    /// The node whose namespace it came in (by index), if it is one of the run's.
+    pub node: Option<u32>,
+    /// The key it was put on, as the emulator heard it.
+    pub key: String,
+    pub bytes: u32,
+    pub why: crate::auth::Rejection,
+}
 
 /// Orchestrator to world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -354,6 +426,7 @@ mod tests {
             speed_rule: SpeedRule::Capped,
             start_ns: 5,
             active: true,
+            issued_ns: 7,
         };
         assert_eq!(decode::<Mission>(&encode(&m)).unwrap(), m);
     }
@@ -370,5 +443,77 @@ mod tests {
         assert_eq!(decode::<Beacon>(b"hello"), Err(WireError::NotAMessage));
         let truncated = &encode(&b)[..8];
         assert!(matches!(decode::<Beacon>(truncated), Err(WireError::Malformed { .. })));
+    }
+
+    #[test]
+    fn a_beacon_that_decodes_with_a_nan_position_or_velocity_is_malformed() {
+        let good = Beacon { id: 1, class: BuoyClass::V1, seq: 0, t_ns: 0, position: LatLon { lat_deg: 1.3, lon_deg: 103.9 }, velocity_mps: [0.1, 0.0] };
+        assert!(decode::<Beacon>(&encode(&good)).is_ok());
+        for bad in [
+            Beacon { position: LatLon { lat_deg: f64::NAN, lon_deg: 103.9 }, ..good.clone() },
+            Beacon { position: LatLon { lat_deg: 1.3, lon_deg: f64::INFINITY }, ..good.clone() },
+            Beacon { position: LatLon { lat_deg: 91.0, lon_deg: 0.0 }, ..good.clone() },
+            Beacon { velocity_mps: [f64::NAN, 0.0], ..good.clone() },
+        ] {
+            assert!(matches!(decode::<Beacon>(&encode(&bad)), Err(WireError::Malformed { kind: "Beacon", .. })), "{bad:?}");
+        }
+    }
+
+    /// Every decoder of the wire, given the same bytes: an error or a message, never a panic.
+    fn decode_every_kind(bytes: &[u8]) {
+        let _ = decode::<Beacon>(bytes);
+        let _ = decode::<Mission>(bytes);
+        let _ = decode::<SensorFrame>(bytes);
+        let _ = decode::<ActuatorFrame>(bytes);
+        let _ = decode::<WorldFrame>(bytes);
+        let _ = decode::<RadioFrame>(bytes);
+        let _ = decode::<Control>(bytes);
+        let _ = kind_of(bytes);
+        let keys = crate::auth::Keys {
+            swarm: crate::auth::SwarmKey::from_bytes([1; 32]),
+            missions: crate::auth::MissionSigner::from_seed([2; 32]).verifier(),
+        };
+        let _ = crate::auth::open(bytes, &keys);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn arbitrary_bytes_never_panic_a_decoder(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600)) {
+            decode_every_kind(&bytes);
+        }
+
+        #[test]
+        fn arbitrary_bodies_behind_a_valid_header_never_panic_a_decoder(
+            kind in proptest::prelude::any::<u8>(),
+            body in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600),
+        ) {
+            let mut bytes = vec![MAGIC[0], MAGIC[1], VERSION, kind];
+            bytes.extend(body);
+            decode_every_kind(&bytes);
+        }
+
+        #[test]
+        fn a_real_frame_with_bytes_flipped_never_panics_a_decoder(flips in proptest::collection::vec((0usize..4096, proptest::prelude::any::<u8>()), 1..8)) {
+            let m = Mission {
+                seq: 3,
+                origin: LatLon { lat_deg: 1.33, lon_deg: 103.93 },
+                target: TargetSpec::Polygon(crate::area::PolygonArea::new(vec![
+                    crate::Vec2::new(0.0, 0.0), crate::Vec2::new(10.0, 0.0), crate::Vec2::new(5.0, 8.0),
+                ]).unwrap()),
+                swarm_size: 22,
+                speed_rule: SpeedRule::Capped,
+                start_ns: 5,
+                active: true,
+                issued_ns: 7,
+            };
+            let mut bytes = encode(&m);
+            for (at, x) in flips {
+                let i = at % bytes.len();
+                bytes[i] ^= x;
+            }
+            decode_every_kind(&bytes);
+        }
     }
 }

@@ -298,27 +298,60 @@ impl WakeListener {
 
 /// zenoh session configurations, as JSON5 text.
 pub mod zenoh_config {
-    /// The radio emulator's router: listens only on `endpoint`, no scouting, no gossip.
-    pub fn router(endpoint: &str) -> String {
+    /// The radio emulator's router: listens only on `endpoint`, no scouting, no gossip; every
+    /// session must log in with a name and password from `dictionary_file` (`name:password` lines).
+    /// Each radio node `(name, key)` of `nodes` may put only on its own outgoing key, `emu/<name>/<key>`,
+    /// and subscribe only to its own deliveries, `emu/<name>/**`: it can neither speak in another
+    /// node's name nor hear another node's deliveries, and a second session with its log-in can
+    /// reach its own node only on the key that node itself sends on (which the node never counts
+    /// as a delivery). The emulator's own session is inside the router and not subject to the rules.
+    pub fn router(endpoint: &str, dictionary_file: &str, nodes: &[(String, String)]) -> String {
+        let rule = |id: String, message: &str, flow: &str, key: String| {
+            serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] })
+        };
+        let mut rules: Vec<serde_json::Value> = Vec::new();
+        for (n, key) in nodes {
+            rules.push(rule(format!("up-{n}"), "put", "ingress", format!("emu/{n}/{key}")));
+            rules.push(rule(format!("down-{n}"), "put", "egress", format!("emu/{n}/**")));
+            rules.push(rule(format!("listen-{n}"), "declare_subscriber", "ingress", format!("emu/{n}/**")));
+        }
+        // Every node learns of the emulator's subscription, without which its session would not
+        // send at all; it learns no other node's.
+        rules.push(rule("emulator-subscription".into(), "declare_subscriber", "egress", "emu/*/swarm/**".into()));
+        let subjects: Vec<serde_json::Value> = nodes.iter().map(|(n, _)| serde_json::json!({ "id": n, "usernames": [n] })).collect();
+        let policies: Vec<serde_json::Value> = nodes
+            .iter()
+            .map(|(n, _)| serde_json::json!({ "rules": [format!("up-{n}"), format!("down-{n}"), format!("listen-{n}"), "emulator-subscription"], "subjects": [n] }))
+            .collect();
         serde_json::json!({
             "mode": "router",
             "listen": { "endpoints": [endpoint] },
             "connect": { "endpoints": [] },
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
+            "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } } },
+            "access_control": {
+                "enabled": true,
+                "default_permission": "deny",
+                "rules": rules,
+                "subjects": subjects,
+                "policies": policies,
+            },
         })
         .to_string()
     }
 
     /// A radio node's session in emulation: a client of the radio emulator only, inside its own
-    /// namespace `emu/<node>`, so that the emulator is the only path to any other node.
-    pub fn emulated_node(endpoint: &str, node: &str) -> String {
+    /// namespace `emu/<node>`, logged in as `node`, so that the emulator is the only path to any
+    /// other node and the router knows who is speaking.
+    pub fn emulated_node(endpoint: &str, node: &str, password: &str) -> String {
         serde_json::json!({
             "mode": "client",
             "namespace": format!("emu/{node}"),
             "connect": { "endpoints": [endpoint], "timeout_ms": 10000, "exit_on_failure": true },
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
+            "transport": { "auth": { "usrpwd": { "user": node, "password": password } } },
         })
         .to_string()
     }
@@ -329,7 +362,20 @@ pub mod zenoh_config {
 pub mod process {
     use std::path::Path;
 
+    /// Raises this process's soft limit of open files to its hard limit: the world holds a few
+    /// dozen iceoryx2 descriptors per buoy, more than the usual soft limit of 1,024 allows for a
+    /// large fleet.
+    pub fn raise_fd_limit() {
+        use nix::sys::resource::{Resource, getrlimit, setrlimit};
+        if let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE)
+            && soft < hard
+        {
+            let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
+        }
+    }
+
     pub fn init_logging(filter: Option<&str>) {
+        raise_fd_limit();
         let filter = match filter {
             Some(f) => tracing_subscriber::EnvFilter::new(f),
             None => tracing_subscriber::EnvFilter::try_from_env("BST_LOG").unwrap_or_else(|_| "info".into()),

@@ -34,7 +34,7 @@ fn layers_point_one_way() {
         ("world", &["swarm-core", "swarm-link"][..]),
         ("radio-emu", &["swarm-core", "swarm-link"][..]),
         ("orchestrator", &["swarm-core", "swarm-link", "agent", "world", "radio-emu"][..]),
-        ("testbed-e2e", &["orchestrator"][..]),
+        ("testbed-e2e", &["orchestrator", "swarm-core"][..]),
     ]);
     for (krate, deps) in workspace_deps() {
         let ok = allowed.get(krate.as_str()).unwrap_or_else(|| panic!("{krate} is not in the layer table"));

@@ -207,7 +207,8 @@ struct Participant {
     actuators: Rx,
     wake: Wake,
     alive: bool,
-    radio_sent: u64,
+    /// What it declared sending this tick, by `wire::digest`.
+    radio_sent: Vec<u64>,
     radio_delivered: u64,
 }
 
@@ -224,7 +225,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             wake: ipc.notifier(&names::wake(&name))?,
             name,
             alive: true,
-            radio_sent: 0,
+            radio_sent: Vec::new(),
             radio_delivered: 0,
         });
     }
@@ -275,6 +276,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         }
 
         // Barrier: every live node answers this tick, or is declared failed.
+        for node in nodes.iter_mut() {
+            node.radio_sent.clear();
+        }
         let mut answers: Vec<Option<ActuatorFrame>> = vec![None; nodes.len()];
         let mut pending: BTreeSet<usize> = (0..nodes.len()).filter(|i| nodes[*i].alive).collect();
         let mut failures = std::mem::take(&mut carried_failures);
@@ -309,7 +313,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                     let i = id.as_value();
                     while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                         if frame.tick == tick && pending.remove(&i) {
-                            nodes[i].radio_sent = frame.radio_sent;
+                            nodes[i].radio_sent = frame.radio_sent.clone();
                             answers[i] = Some(frame);
                         }
                     }
@@ -333,7 +337,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             buoys,
             nodes: nodes
                 .iter()
-                .map(|n| NodeStatus { name: n.name.clone(), radio_sent: n.radio_sent, alive: n.alive })
+                .map(|n| NodeStatus { name: n.name.clone(), radio_sent: n.radio_sent.clone(), alive: n.alive })
                 .collect(),
             failures,
             model_wall_ns,

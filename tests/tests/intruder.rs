@@ -1,0 +1,154 @@
+//! An intruder on the emulated radio: a zenoh session on the run's socket, while the swarm runs.
+//! Without credentials, or with a wrong password, it cannot connect at all. With a buoy's stolen
+//! credentials (the worst case short of owning the host) it tries everything: garbage, empty and
+//! 1 MB payloads on every key shape, in its own namespace and in others', messages under another
+//! node's name, eavesdropping on other nodes' deliveries, and a captured mission replayed and
+//! forged. None of it may change what the swarm does, and all of what reaches the emulator must
+//! be counted.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use testbed_e2e::*;
+use zenoh::Wait;
+
+fn client(endpoint: &str, auth: serde_json::Value) -> zenoh::Result<zenoh::Session> {
+    let config = serde_json::json!({
+        "mode": "client",
+        "connect": { "endpoints": [endpoint], "timeout_ms": 3000, "exit_on_failure": true },
+        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+        "timestamping": { "enabled": false },
+        "transport": { "auth": { "usrpwd": auth } },
+    });
+    zenoh::open(zenoh::Config::from_json5(&config.to_string()).expect("valid config")).wait()
+}
+
+/// The run's socket and b3's password, as a local attacker who can read the run's files has them.
+fn stolen(out: &std::path::Path) -> (String, String) {
+    let zenoh = std::fs::read_to_string(out.join("config/zenoh-b3.json5")).expect("b3's zenoh configuration");
+    let v: serde_json::Value = serde_json::from_str(&zenoh).unwrap();
+    (v["connect"]["endpoints"][0].as_str().unwrap().to_owned(), v["transport"]["auth"]["usrpwd"]["password"].as_str().unwrap().to_owned())
+}
+
+#[test]
+fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
+    let dir = TestDir::new("intruder");
+    let args = ["--until", "60", "--realtime", "4"];
+    let clean = run(&scenario("quickstart.toml"), &dir.path.join("clean"), &args).unwrap();
+
+    let out = dir.path.join("attacked");
+    let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &args);
+    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(120));
+    let (endpoint, password) = stolen(&out);
+
+    // With b3's credentials: what can it hear? Only what is delivered to b3, never another node's.
+    let session = client(&endpoint, serde_json::json!({ "user": "b3", "password": password })).expect("b3's credentials");
+    let foreign = Arc::new(AtomicU64::new(0));
+    let counter = foreign.clone();
+    let _eavesdrop = session.declare_subscriber("emu/**").allowed_origin(zenoh::sample::Locality::Remote).callback(move |s| {
+        if !s.key_expr().as_str().starts_with("emu/b3/") {
+            counter.fetch_add(1, Ordering::Relaxed);
+        }
+    }).wait().expect("a declaration is sent, whatever the router does with it");
+    let other = foreign.clone();
+    let _b4 = session.declare_subscriber("emu/b4/**").allowed_origin(zenoh::sample::Locality::Remote).callback(move |_| {
+        other.fetch_add(1, Ordering::Relaxed);
+    }).wait().expect("a declaration is sent, whatever the router does with it");
+    let captured: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
+    let sink = captured.clone();
+    let _b3 = session.declare_subscriber("emu/b3/swarm/mission").callback(move |s| {
+        *sink.lock().unwrap() = Some(s.payload().to_bytes().into_owned());
+    }).wait().expect("b3 may subscribe to its own deliveries");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mission = loop {
+        if let Some(m) = captured.lock().unwrap().clone() {
+            break m;
+        }
+        assert!(Instant::now() < deadline, "never heard a mission delivered to b3");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // No credentials, or the wrong ones: no session at all.
+    assert!(client(&endpoint, serde_json::json!({})).is_err(), "a session without credentials was let in");
+    assert!(client(&endpoint, serde_json::json!({ "user": "b3", "password": "guess" })).is_err(), "a wrong password was let in");
+    // A forgery: the captured mission with its seq (the first body byte) raised.
+    let mut forged = mission.clone();
+    forged[4] = forged[4].wrapping_add(5);
+
+    let payloads: Vec<(&str, Vec<u8>)> = vec![
+        ("garbage", b"\x00\xffnot a message at all".to_vec()),
+        ("empty", Vec::new()),
+        ("1 MB", vec![0x42; 1 << 20]),
+        ("replayed mission", mission.clone()),
+        ("forged mission", forged),
+    ];
+    // b3's log-in may put only on b3's own beacon key; the router's access control drops the rest.
+    let keys = [
+        "emu/b4/swarm/beacon/4",
+        "emu/gs/swarm/mission",
+        "emu/b4/swarm/mission",
+        "emu/nobody/swarm/beacon/9",
+        "emu/b3/swarm/beacon/4",
+        "emu/b3/swarm/mission",
+        "emu/b3/swarm/other/thing",
+        // Let through: the emulator refuses it (b3's agent never declared it) and b3's agent
+        // counts it as an impostor's (nobody hands a buoy back its own beacon).
+        "emu/b3/swarm/beacon/3",
+    ];
+    for key in keys {
+        for (_, payload) in &payloads {
+            session.put(key, payload.clone()).wait().expect("a put is sent, whatever the router does with it");
+        }
+    }
+    let let_through = payloads.len() as u64;
+    let status = o.wait(WATCHDOG);
+    drop(session);
+    assert!(status.success(), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
+
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!(s["truth_digest"], clean["truth_digest"], "the intruder changed what the swarm did");
+    assert_eq!(foreign.load(Ordering::Relaxed), 0, "the intruder heard another node's deliveries");
+    // Only b3 heard anything, on its own beacon key, and dropped it all.
+    for b in s["buoys"].as_array().unwrap() {
+        let expected = if b["node"] == "b3" { serde_json::json!({ "not_authorised": let_through }) } else { serde_json::json!({}) };
+        assert_eq!(b["messages_rejected"], expected, "{b}");
+    }
+    // What was let into b3's namespace reached the emulator, was refused, and said so.
+    let at_emulator = &s["messages_rejected"]["at_emulator"];
+    assert_eq!(at_emulator, &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 } }), "{}", s["messages_rejected"]);
+    assert_eq!(s["messages_rejected"]["total"], 2 * let_through);
+    let events = mcap_messages_strict(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
+    let logged = events
+        .iter()
+        .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["event"] == "refused_by_radio")
+        .count() as u64;
+    assert_eq!(logged, let_through, "every refusal is on /events with its simulated time");
+    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+}
+
+/// The buoys' own check, end to end: a fleet given the wrong ground-station key (a field crew's
+/// mistake) must refuse every mission, say why, and stay where it is.
+#[test]
+fn buoys_holding_the_wrong_mission_key_refuse_every_mission() {
+    use swarm_core::auth::{MissionSigner, to_hex};
+    let dir = TestDir::new("wrong-key");
+    let signing = to_hex(&[1; 32]);
+    let other = MissionSigner::from_seed([2; 32]).verifier().to_hex();
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).unwrap()
+        + &format!("\n[security]\nmission_signing_key = \"{signing}\"\nmission_public_key = \"{other}\"\n");
+    let path = dir.path.join("wrong-key.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path.join("out");
+    let s = run(&path, &out, &["--until", "25"]).unwrap();
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap();
+    assert!(stderr.contains("security.mission_public_key: is not the ground station's signing key's"), "{stderr}");
+    assert_eq!(s["outcome"], "completed");
+    // Missions go out at 0, 10 and 20 s: three, each refused by every buoy.
+    for b in s["buoys"].as_array().unwrap() {
+        assert_eq!(b["mission_seq"], serde_json::Value::Null, "{b}");
+        assert_eq!(b["messages_rejected"], serde_json::json!({ "bad_signature": 3 }), "{b}");
+    }
+    assert!(s["p_c_end"].as_f64().unwrap() < 0.05, "the swarm moved without a mission: {}", s["p_c_end"]);
+}
