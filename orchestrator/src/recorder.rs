@@ -137,8 +137,11 @@ pub struct Recorder {
     next_links_ns: SimNanos,
     /// Wall-clock time the radio emulator spent on its ticks, summed.
     pub radio_work_ns: u64,
-    /// Per tick: whether every live buoy knew every other live buoy.
-    connected: Vec<(f64, bool)>,
+    /// By tick number: whether every live buoy knew every other live buoy (a byte a tick: a
+    /// day-long soak must not grow the orchestrator).
+    connected: Vec<bool>,
+    /// The tick's period, from the first frames.
+    tick_ns: SimNanos,
     /// What each buoy said it had dropped, as of its latest telemetry.
     rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
     pub rejected: MessagesRejected,
@@ -159,7 +162,10 @@ impl Recorder {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(None)
-            .chunk_size(Some(256 * 1024))
+            // Large chunks: the writer keeps an index entry per chunk until the end (for the file's
+            // summary), so small ones would grow the orchestrator over a long soak. A flush still
+            // closes the chunk every second of wall time.
+            .chunk_size(Some(4 << 20))
             .profile("")
             .create(BufWriter::new(file))?;
         writer.write_metadata(&mcap::records::Metadata {
@@ -199,6 +205,7 @@ impl Recorder {
             next_links_ns: 0,
             radio_work_ns: 0,
             connected: Vec::new(),
+            tick_ns: 0,
             rejected_by_buoy: vec![Default::default(); n],
             rejected: MessagesRejected::default(),
         })
@@ -337,7 +344,14 @@ impl Recorder {
             .iter()
             .filter(|b| b.alive)
             .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
-        self.connected.push((secs(t), knows_all));
+        if frame.tick > 0 && self.tick_ns == 0 {
+            self.tick_ns = t / frame.tick;
+        }
+        let k = frame.tick as usize;
+        if self.connected.len() <= k {
+            self.connected.resize(k + 1, false);
+        }
+        self.connected[k] = knows_all;
         for (index, reason) in &frame.failures {
             if let Some(stats) = self.buoys.get_mut(*index as usize) {
                 stats.failed = true;
@@ -533,7 +547,8 @@ impl Recorder {
 
     /// Seconds from `heal_s` until every live buoy again knows every other live buoy.
     pub fn reconnect_s(&self, heal_s: f64) -> Option<f64> {
-        self.connected.iter().find(|(t, ok)| *t >= heal_s && *ok).map(|(t, _)| t - heal_s)
+        let t_of = |k: usize| secs(k as u64 * self.tick_ns);
+        self.connected.iter().enumerate().find(|(k, ok)| t_of(*k) >= heal_s && **ok).map(|(k, _)| t_of(k) - heal_s)
     }
 
     /// Closes the file (summary and footer) and returns what the summary needs.

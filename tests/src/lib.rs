@@ -42,6 +42,7 @@ pub struct TestDir {
 
 impl TestDir {
     pub fn new(name: &str) -> Self {
+        remove_stale_test_dirs();
         let path = std::env::temp_dir().join(format!("bst-e2e-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&path);
         std::fs::create_dir_all(&path).expect("create test directory");
@@ -61,9 +62,27 @@ impl TestDir {
     }
 }
 
+/// A failed test keeps its directory for inspection; the next test run removes those whose test
+/// process is gone (`bst-e2e-<pid>-...`), so nothing piles up in the temp directory.
+fn remove_stale_test_dirs() {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let pid = name.strip_prefix("bst-e2e-").and_then(|rest| rest.split('-').next()).and_then(|p| p.parse::<i32>().ok());
+        if let Some(pid) = pid
+            && pid != std::process::id() as i32
+            && !Path::new(&format!("/proc/{pid}")).exists()
+        {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
+}
+
 impl Drop for TestDir {
     fn drop(&mut self) {
-        if !std::thread::panicking() {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {} (removed by the next test run)", self.path.display());
+        } else {
             let _ = std::fs::remove_dir_all(&self.path);
         }
     }
