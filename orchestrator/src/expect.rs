@@ -99,26 +99,35 @@ pub struct Checked {
 
 /// Checks every expectation against a finished run's recording. `heal_s` is the end of the last
 /// partition, if the scenario has one.
-pub fn check(expectations: &[Expectation], recorder: &Recorder, heal_s: Option<f64>, end_s: f64) -> Vec<Checked> {
+impl Expectation {
+    /// The window of simulated time it is measured over, `[from, until)`.
+    pub fn window(&self) -> (f64, f64) {
+        (self.from_s.unwrap_or(0.0), self.until_s.unwrap_or(f64::INFINITY))
+    }
+}
+
+/// The windows a run must keep sums for, to check these expectations.
+pub fn windows(expectations: &[Expectation]) -> Vec<(f64, f64)> {
+    expectations.iter().map(Expectation::window).collect()
+}
+
+/// Checks every expectation against a finished run's recording, which was told their windows.
+pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> {
     expectations
         .iter()
         .map(|e| {
-            let (from, until) = (e.from_s.unwrap_or(0.0), e.until_s.unwrap_or(f64::INFINITY).min(end_s + 1.0));
-            let window = |get: fn(&(f64, f64, f64)) -> f64| {
-                let vals: Vec<f64> = recorder.metrics.iter().filter(|m| m.0 >= from && m.0 < until).map(get).collect();
-                (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64)
-            };
+            let (from, until) = e.window();
             let finite = |v: f64| v.is_finite().then_some(v);
             let measured = match e.metric {
-                Metric::PTMean => window(|m| m.1),
-                Metric::PCMean => window(|m| m.2),
-                Metric::PTEnd => recorder.metrics.last().map(|m| m.1),
-                Metric::PCEnd => recorder.metrics.last().map(|m| m.2),
+                Metric::PTMean => recorder.mean_metrics(from, until).map(|m| m.0),
+                Metric::PCMean => recorder.mean_metrics(from, until).map(|m| m.1),
+                Metric::PTEnd => recorder.last_metrics.map(|m| m.1),
+                Metric::PCEnd => recorder.last_metrics.map(|m| m.2),
                 Metric::AgentsFailed => Some(recorder.buoys.iter().filter(|b| b.failed).count() as f64),
                 Metric::DeliveryRatio => finite(recorder.delivery_ratio(from, until, false)),
                 Metric::BeaconDeliveryRatio => finite(recorder.delivery_ratio(from, until, true)),
                 Metric::MeanLatencyS => finite(recorder.mean_latency_s(from, until)),
-                Metric::ReconnectS => heal_s.and_then(|h| recorder.reconnect_s(h)),
+                Metric::ReconnectS => recorder.reconnect_s(),
             };
             let passed = measured.is_some_and(|m| e.op.holds(m, e.value));
             Checked { expectation: e.describe(), measured, passed }

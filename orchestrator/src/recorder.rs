@@ -90,6 +90,24 @@ struct RadioSecond {
     latency_sum_s: f64,
 }
 
+/// Sums over `[from_s, until_s)` of simulated time: of the metric samples, and of the receptions
+/// (by the simulated second of their tick).
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    from_s: f64,
+    until_s: f64,
+    p_t_sum: f64,
+    p_c_sum: f64,
+    samples: u64,
+    radio: RadioSecond,
+}
+
+impl Window {
+    fn covers(&self, t_s: f64) -> bool {
+        t_s >= self.from_s && t_s < self.until_s
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct LinkWindow {
     delivered: u64,
@@ -125,23 +143,25 @@ pub struct Recorder {
     metrics_every_ns: SimNanos,
     next_metrics_ns: SimNanos,
     sensing_radius_m: f64,
-    /// `(t_s, P_T, P_C)` samples.
-    pub metrics: Vec<(f64, f64, f64)>,
+    /// Running sums over every window of simulated time the run will be asked about (the
+    /// expectations', the summary's), so that a day-long soak keeps no series in memory.
+    windows: Vec<Window>,
+    /// The first and the latest `(t_s, P_T, P_C)` sample.
+    pub first_metrics: Option<(f64, f64, f64)>,
+    pub last_metrics: Option<(f64, f64, f64)>,
     pub buoys: Vec<BuoyStats>,
     pub radio: RadioStats,
     beacon_senders: Vec<BTreeSet<String>>,
-    radio_seconds: Vec<RadioSecond>,
     links: BTreeMap<(u32, u32), LinkWindow>,
     /// Radio node names by index: the buoys, then the ground station.
     node_names: Vec<String>,
     next_links_ns: SimNanos,
     /// Wall-clock time the radio emulator spent on its ticks, summed.
     pub radio_work_ns: u64,
-    /// By tick number: whether every live buoy knew every other live buoy (a byte a tick: a
-    /// day-long soak must not grow the orchestrator).
-    connected: Vec<bool>,
-    /// The tick's period, from the first frames.
-    tick_ns: SimNanos,
+    /// The end of the last partition, and the first tick from then on at which every live buoy
+    /// knew every other live buoy.
+    heal_s: Option<f64>,
+    reconnected_s: Option<f64>,
     /// What each buoy said it had dropped, as of its latest telemetry.
     rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
     pub rejected: MessagesRejected,
@@ -158,14 +178,19 @@ impl Recorder {
         metrics_hz: f64,
         sensing_radius_m: f64,
         buoys: Vec<BuoyStats>,
+        windows: &[(f64, f64)],
+        heal_s: Option<f64>,
     ) -> anyhow::Result<Self> {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(None)
-            // Large chunks: the writer keeps an index entry per chunk until the end (for the file's
-            // summary), so small ones would grow the orchestrator over a long soak. A flush still
-            // closes the chunk every second of wall time.
+            // Large chunks, without per-chunk message indexes (optional in MCAP: a reader finds a
+            // message in a chunk by reading it): the writer keeps every chunk's index entry until
+            // the end, for the file's summary, and with a message-index offset per channel in
+            // each, a six-hour soak grew the orchestrator by a tenth. A flush still closes the
+            // chunk every second of wall time.
             .chunk_size(Some(4 << 20))
+            .emit_message_indexes(false)
             .profile("")
             .create(BufWriter::new(file))?;
         writer.write_metadata(&mcap::records::Metadata {
@@ -195,17 +220,21 @@ impl Recorder {
             metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
             next_metrics_ns: 0,
             sensing_radius_m,
-            metrics: Vec::new(),
+            windows: windows
+                .iter()
+                .map(|&(from_s, until_s)| Window { from_s, until_s, p_t_sum: 0.0, p_c_sum: 0.0, samples: 0, radio: RadioSecond::default() })
+                .collect(),
+            first_metrics: None,
+            last_metrics: None,
             buoys,
             radio: RadioStats::default(),
             beacon_senders: vec![BTreeSet::new(); n],
-            radio_seconds: Vec::new(),
             links: BTreeMap::new(),
             node_names,
             next_links_ns: 0,
             radio_work_ns: 0,
-            connected: Vec::new(),
-            tick_ns: 0,
+            heal_s,
+            reconnected_s: None,
             rejected_by_buoy: vec![Default::default(); n],
             rejected: MessagesRejected::default(),
         })
@@ -344,14 +373,13 @@ impl Recorder {
             .iter()
             .filter(|b| b.alive)
             .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
-        if frame.tick > 0 && self.tick_ns == 0 {
-            self.tick_ns = t / frame.tick;
+        if let Some(heal) = self.heal_s
+            && self.reconnected_s.is_none()
+            && knows_all
+            && secs(t) >= heal
+        {
+            self.reconnected_s = Some(secs(t));
         }
-        let k = frame.tick as usize;
-        if self.connected.len() <= k {
-            self.connected.resize(k + 1, false);
-        }
-        self.connected[k] = knows_all;
         for (index, reason) in &frame.failures {
             if let Some(stats) = self.buoys.get_mut(*index as usize) {
                 stats.failed = true;
@@ -364,7 +392,14 @@ impl Recorder {
             self.next_metrics_ns = t + self.metrics_every_ns;
             let positions: Vec<Vec2> = frame.buoys.iter().filter(|b| b.alive).map(|b| Vec2::from(b.truth.position_m)).collect();
             let perf = MetricArea::new(&self.area_at(t)).performance(&positions, self.sensing_radius_m);
-            self.metrics.push((secs(t), perf.p_t, perf.p_c));
+            let sample = (secs(t), perf.p_t, perf.p_c);
+            self.first_metrics.get_or_insert(sample);
+            self.last_metrics = Some(sample);
+            for w in self.windows.iter_mut().filter(|w| w.covers(sample.0)) {
+                w.p_t_sum += perf.p_t;
+                w.p_c_sum += perf.p_c;
+                w.samples += 1;
+            }
             self.write("/metrics", "buoy_testbed.Metrics", t, &json!({"p_t": perf.p_t, "p_c": perf.p_c, "alive": positions.len()}))?;
         }
         if self.last_flush.elapsed() > Duration::from_secs(1) {
@@ -407,10 +442,8 @@ impl Recorder {
 
     pub fn radio(&mut self, frame: &RadioFrame, tick_s: f64) -> anyhow::Result<()> {
         let t = swarm_core::wire::nanos(frame.tick as f64 * tick_s);
-        let second = (frame.tick as f64 * tick_s).floor() as usize;
-        if self.radio_seconds.len() <= second {
-            self.radio_seconds.resize(second + 1, RadioSecond::default());
-        }
+        let second = (frame.tick as f64 * tick_s).floor();
+        let mut tally = RadioSecond::default();
         self.radio_work_ns += frame.work_wall_ns;
         let mut log = Vec::with_capacity(frame.transmissions.len());
         // Taken out for the frame (and put back below), so that naming nodes needs no copy.
@@ -435,7 +468,7 @@ impl Recorder {
             let beacon = tx.key.starts_with("swarm/beacon/");
             let mut fates = Vec::with_capacity(tx.receptions.len());
             for r in &tx.receptions {
-                let bucket = &mut self.radio_seconds[second];
+                let bucket = &mut tally;
                 let receiver = name(r.receiver);
                 let link = self.links.entry((origin_index, r.receiver)).or_default();
                 let fate = match r.fate {
@@ -476,7 +509,7 @@ impl Recorder {
                     }
                 };
                 if !matches!(r.fate, Fate::ReceiverDown | Fate::Duplicate) {
-                    let bucket = &mut self.radio_seconds[second];
+                    let bucket = &mut tally;
                     bucket.considered += 1;
                     bucket.beacon_considered += beacon as u64;
                 }
@@ -484,6 +517,13 @@ impl Recorder {
             }
             log.push(json!({"from": sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of.map(|_| origin.clone()), "hops": tx.hops,
                 "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates}));
+        }
+        for w in self.windows.iter_mut().filter(|w| w.covers(second)) {
+            w.radio.delivered += tally.delivered;
+            w.radio.considered += tally.considered;
+            w.radio.beacon_delivered += tally.beacon_delivered;
+            w.radio.beacon_considered += tally.beacon_considered;
+            w.radio.latency_sum_s += tally.latency_sum_s;
         }
         let written = if log.is_empty() {
             Ok(())
@@ -514,41 +554,36 @@ impl Recorder {
         written
     }
 
+    /// The window `[from_s, until_s)`, which must have been named when the recorder was created.
+    fn window(&self, from_s: f64, until_s: f64) -> Option<&Window> {
+        self.windows.iter().find(|w| w.from_s == from_s && w.until_s == until_s)
+    }
+
+    /// Mean `(P_T, P_C)` over `[from_s, until_s)`, if it has a sample.
+    pub fn mean_metrics(&self, from_s: f64, until_s: f64) -> Option<(f64, f64)> {
+        let w = self.window(from_s, until_s)?;
+        (w.samples > 0).then(|| (w.p_t_sum / w.samples as f64, w.p_c_sum / w.samples as f64))
+    }
+
     /// Delivery ratio over `[from_s, until_s)`: of every reception (not to a failed node), or of
     /// beacons only.
     pub fn delivery_ratio(&self, from_s: f64, until_s: f64, beacons_only: bool) -> f64 {
-        let (mut ok, mut all) = (0u64, 0u64);
-        for (s, b) in self.radio_seconds.iter().enumerate() {
-            if (s as f64) < from_s || (s as f64) >= until_s {
-                continue;
-            }
-            if beacons_only {
-                ok += b.beacon_delivered;
-                all += b.beacon_considered;
-            } else {
-                ok += b.delivered;
-                all += b.considered;
-            }
-        }
+        let Some(w) = self.window(from_s, until_s) else { return f64::NAN };
+        let (ok, all) = if beacons_only { (w.radio.beacon_delivered, w.radio.beacon_considered) } else { (w.radio.delivered, w.radio.considered) };
         if all == 0 { f64::NAN } else { ok as f64 / all as f64 }
     }
 
     /// Mean delivery latency over `[from_s, until_s)`, s.
     pub fn mean_latency_s(&self, from_s: f64, until_s: f64) -> f64 {
-        let (mut sum, mut n) = (0.0, 0u64);
-        for (s, b) in self.radio_seconds.iter().enumerate() {
-            if (s as f64) >= from_s && (s as f64) < until_s {
-                sum += b.latency_sum_s;
-                n += b.delivered;
-            }
+        match self.window(from_s, until_s) {
+            Some(w) if w.radio.delivered > 0 => w.radio.latency_sum_s / w.radio.delivered as f64,
+            _ => f64::NAN,
         }
-        if n == 0 { f64::NAN } else { sum / n as f64 }
     }
 
-    /// Seconds from `heal_s` until every live buoy again knows every other live buoy.
-    pub fn reconnect_s(&self, heal_s: f64) -> Option<f64> {
-        let t_of = |k: usize| secs(k as u64 * self.tick_ns);
-        self.connected.iter().enumerate().find(|(k, ok)| t_of(*k) >= heal_s && **ok).map(|(k, _)| t_of(k) - heal_s)
+    /// Seconds from the end of the last partition until every live buoy again knew every other.
+    pub fn reconnect_s(&self) -> Option<f64> {
+        Some(self.reconnected_s? - self.heal_s?)
     }
 
     /// Closes the file (summary and footer) and returns what the summary needs.
@@ -562,7 +597,7 @@ impl Recorder {
         }
         let trial = self.course_m.is_some().then(|| self.trial_times());
         let truth_digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, metrics: self.metrics, trial, rejected: self.rejected })
+        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, trial, rejected: self.rejected })
     }
 }
 
@@ -572,8 +607,6 @@ pub struct Recording {
     pub truth_digest: String,
     pub buoys: Vec<BuoyStats>,
     pub radio: RadioStats,
-    /// `(t_s, P_T, P_C)`.
-    pub metrics: Vec<(f64, f64, f64)>,
     /// Speed trial: per leg, per buoy, seconds over the course (`None`: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub rejected: MessagesRejected,

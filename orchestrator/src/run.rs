@@ -585,6 +585,11 @@ fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick
     Ok(recorder)
 }
 
+/// Where the summary's `p_t_mean` and `p_c_mean` start: `[run] metrics_from_s`, or the mission's start.
+fn metrics_from_s(scenario: &Loaded, plan: &Plan) -> anyhow::Result<f64> {
+    Ok(scenario.run_section()?.metrics_from_s.unwrap_or(wire::secs(plan.missions[0].start_ns)))
+}
+
 /// The message of the last ERROR line of a process's log, if any.
 fn last_error(log: &Path) -> Option<String> {
     let text = std::fs::read_to_string(log).ok()?;
@@ -618,6 +623,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         scenario.run_section()?.metrics_hz,
         sensing_radius_m,
         stats,
+        &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], crate::expect::windows(&s.expect)].concat(),
+        scenario.last_heal_s(),
     )?;
     let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
     let control = ipc.publisher(names::CONTROL)?;
@@ -801,21 +808,18 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         _ => 0.0,
     };
     let looped_sim_s = sim_time_s - if ticks > 0 { 0.0 } else { sim_time_s };
-    let expectations = crate::expect::check(&s.expect, &recorder, scenario.last_heal_s(), sim_time_s);
+    let expectations = crate::expect::check(&s.expect, &recorder);
     let radio_us_per_tick = recorder.radio_work_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, false);
     let beacon_delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, true);
-    let crate::recorder::Recording { truth_digest, buoys, radio, metrics, trial, rejected } = recorder.finish()?;
+    let from_s = metrics_from_s(scenario, plan)?;
+    let (p_t_mean, p_c_mean) = recorder.mean_metrics(from_s, f64::INFINITY).unwrap_or((f64::NAN, f64::NAN));
+    let first = recorder.first_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
+    let last = recorder.last_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
+    let crate::recorder::Recording { truth_digest, buoys, radio, trial, rejected } = recorder.finish()?;
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
     let mean_latency_s = radio.latency_sum_s / delivered;
-    let from_s = scenario.run_section()?.metrics_from_s.unwrap_or(wire::secs(plan.missions[0].start_ns));
-    let after_start: Vec<&(f64, f64, f64)> = metrics.iter().filter(|m| m.0 >= from_s).collect();
-    let mean = |get: fn(&(f64, f64, f64)) -> f64| {
-        if after_start.is_empty() { f64::NAN } else { after_start.iter().map(|m| get(m)).sum::<f64>() / after_start.len() as f64 }
-    };
-    let first = metrics.first().copied().unwrap_or((0.0, f64::NAN, f64::NAN));
-    let last = metrics.last().copied().unwrap_or((0.0, f64::NAN, f64::NAN));
     let summary = Summary {
         scenario: scenario.path.display().to_string(),
         outcome,
@@ -838,8 +842,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         recorder_backpressure_waits: report.backpressure_waits,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),
-        p_t_mean: mean(|m| m.1),
-        p_c_mean: mean(|m| m.2),
+        p_t_mean,
+        p_c_mean,
         p_t_start: first.1,
         p_c_start: first.2,
         p_t_end: last.1,
