@@ -76,6 +76,9 @@ struct Estimator {
 }
 
 const MAX_DEAD_RECKONING_S: f64 = 30.0;
+/// A Doppler velocity older than this is not acted on (the speed controller falls back to
+/// feed-forward).
+const MAX_VELOCITY_AGE_S: f64 = 1.0;
 
 impl Estimator {
     fn update(&mut self, fix: &GpsFix) {
@@ -87,14 +90,16 @@ impl Estimator {
     /// The position estimate at `now`, if any.
     fn position(&self, now: SimNanos) -> Option<LatLon> {
         let (t, p) = self.last?;
-        let age = secs(now.saturating_sub(t));
-        (age <= MAX_DEAD_RECKONING_S).then(|| self.frame.expect("set with last").to_geodetic(p + age * self.velocity))
+        // Ages compare in whole nanoseconds: 30 s is 30 s, not 30.000000000000004.
+        let age_ns = now.saturating_sub(t);
+        (age_ns <= swarm_core::wire::nanos(MAX_DEAD_RECKONING_S))
+            .then(|| self.frame.expect("set with last").to_geodetic(p + secs(age_ns) * self.velocity))
     }
 
     /// The velocity estimate at `now`, if fresh enough to act on.
     fn velocity(&self, now: SimNanos) -> Option<Vec2> {
         let (t, _) = self.last?;
-        (secs(now.saturating_sub(t)) <= 1.0).then_some(self.velocity)
+        (now.saturating_sub(t) <= swarm_core::wire::nanos(MAX_VELOCITY_AGE_S)).then_some(self.velocity)
     }
 }
 
@@ -367,11 +372,77 @@ mod tests {
             position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(1.0, 0.0)),
             velocity_mps: [0.0; 2],
         };
-        let out = b.cycle(input(0.0, Vec2::zeros()), vec![Incoming::Beacon(other)]);
+        let out = b.cycle(input(0.0, Vec2::zeros()), vec![Incoming::Beacon(other.clone())]);
         assert_eq!(out.telemetry.neighbours, 1);
         assert_eq!(b.heard().iter().copied().collect::<Vec<_>>(), vec![7]);
-        let out = b.cycle(input(3.5, Vec2::zeros()), vec![]);
+        // Kept up to the 3 s expiry exactly, gone one cycle after; still counted as heard.
+        let out = b.cycle(input(3.0, Vec2::zeros()), vec![]);
+        assert_eq!(out.telemetry.neighbours, 1, "an entry as old as the expiry is kept");
+        let out = b.cycle(input(3.1, Vec2::zeros()), vec![]);
         assert_eq!(out.telemetry.neighbours, 0, "entry older than the expiry must go");
+        assert_eq!(out.telemetry.neighbours_heard, 1);
+        // A fresh beacon brings it back, and it is what the control law sees: alone in a disk's
+        // centre a buoy has no reason to move; with a neighbour 1 m east it is pushed west.
+        let mut m = Buoy::new(params(0));
+        let at = |t: f64| input(t, Vec2::zeros());
+        m.cycle(at(0.0), vec![Incoming::Mission(mission())]);
+        let alone = Vec2::from(m.cycle(at(0.1), vec![]).telemetry.desired_velocity_mps);
+        assert!(alone.norm() < 1e-5, "{alone:?}");
+        let beacon = |t: f64| Incoming::Beacon(Beacon { t_ns: swarm_core::wire::nanos(t), ..other.clone() });
+        let pushed = m.cycle(at(0.2), vec![beacon(0.2)]).telemetry.desired_velocity_mps;
+        assert!(pushed[0] < -0.1 && pushed[1].abs() < 1e-6, "{pushed:?}");
+        // Once it expires the push goes with it.
+        let after = Vec2::from(m.cycle(at(3.3), vec![]).telemetry.desired_velocity_mps);
+        assert!(after.norm() < 1e-5, "{after:?}");
+    }
+
+    fn fix(t_s: f64, at: Vec2, velocity: Vec2) -> GpsFix {
+        GpsFix {
+            position: LocalFrame::new(ORIGIN).to_geodetic(at),
+            quality: FixQuality::Fix3D,
+            t_ns: swarm_core::wire::nanos(t_s),
+            velocity_mps: [velocity.x, velocity.y],
+        }
+    }
+
+    #[test]
+    fn the_estimator_dead_reckons_for_30_s_and_trusts_velocity_for_1_s() {
+        let mut e = Estimator::default();
+        let t = swarm_core::wire::nanos;
+        assert_eq!(e.position(t(0.0)), None);
+        assert_eq!(e.velocity(t(0.0)), None);
+        e.update(&fix(10.0, Vec2::new(5.0, -2.0), Vec2::new(0.5, 0.25)));
+        let local = |p: LatLon| LocalFrame::new(ORIGIN).to_local(p);
+        // Extrapolated along the Doppler velocity: 4 s later, 2 m east and 1 m north of the fix.
+        let p = local(e.position(t(14.0)).unwrap());
+        assert!((p - Vec2::new(7.0, -1.0)).norm() < 1e-6, "{p:?}");
+        let p = local(e.position(t(40.0)).unwrap());
+        assert!((p - Vec2::new(20.0, 5.5)).norm() < 1e-5, "30 s after the fix: {p:?}");
+        assert_eq!(e.position(t(40.1)), None, "beyond 30 s of dead reckoning there is no estimate");
+        // The velocity is acted on for 1 s after its fix only.
+        assert_eq!(e.velocity(t(11.0)), Some(Vec2::new(0.5, 0.25)));
+        assert_eq!(e.velocity(t(11.1)), None);
+        // A new fix replaces both, in the frame of the first.
+        e.update(&fix(50.0, Vec2::new(-3.0, 1.0), Vec2::zeros()));
+        let p = local(e.position(t(55.0)).unwrap());
+        assert!((p - Vec2::new(-3.0, 1.0)).norm() < 1e-6, "{p:?}");
+        assert_eq!(e.velocity(t(50.5)), Some(Vec2::zeros()));
+    }
+
+    #[test]
+    fn without_gps_the_buoy_beacons_its_dead_reckoning_then_falls_silent() {
+        let mut b = Buoy::new(params(0));
+        let no_gps = |t_s: f64| CycleInput { t_ns: swarm_core::wire::nanos(t_s), gps: None, heading_rad: Some(0.0) };
+        let first = CycleInput { gps: Some(fix(0.0, Vec2::new(1.0, 0.0), Vec2::new(0.1, 0.0))), ..no_gps(0.0) };
+        let mut beacons = vec![];
+        for k in 0..400 {
+            let out = b.cycle(if k == 0 { first } else { no_gps(k as f64 * 0.1) }, vec![]);
+            beacons.extend(out.beacon.map(|b| (secs(b.t_ns), LocalFrame::new(ORIGIN).to_local(b.position))));
+        }
+        // Buoy 0 beacons at phase 0: at 0, 1, ..., 30 s, then nothing.
+        assert_eq!(beacons.len(), 31, "{beacons:?}");
+        let (t, p) = beacons[30];
+        assert!((t - 30.0).abs() < 1e-9 && (p - Vec2::new(4.0, 0.0)).norm() < 1e-5, "{t} {p:?}");
     }
 
     #[test]

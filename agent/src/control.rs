@@ -161,6 +161,64 @@ mod tests {
         }
     }
 
+    /// Closed-form values of the printed law, each worked by hand from the formula: the ideal
+    /// model, the replay and the differential test all run this code, so only these can tell a
+    /// misprinted law.
+    #[test]
+    fn repulsion_at_half_a_r_is_64_times_the_unit_vector_away() {
+        let params = ControlParams::paper(400.0, 16, SpeedRule::Capped);
+        let a_r = params.repulsion_m;
+        // (a_R / (a_R/2))^6 = 2^6 = 64, along (r_i - r_j) / r_ij.
+        let r = repulsion(Vec2::zeros(), [Vec2::new(a_r / 2.0, 0.0)], &params);
+        assert!((r - Vec2::new(-64.0, 0.0)).norm() < 1e-9, "{r:?}");
+        // At a_R exactly: 1; at 2 a_R: 2^-6; from two sides: they cancel; they add up linearly.
+        let r = repulsion(Vec2::zeros(), [Vec2::new(0.0, a_r)], &params);
+        assert!((r - Vec2::new(0.0, -1.0)).norm() < 1e-12, "{r:?}");
+        let r = repulsion(Vec2::zeros(), [Vec2::new(-2.0 * a_r, 0.0)], &params);
+        assert!((r - Vec2::new(1.0 / 64.0, 0.0)).norm() < 1e-12, "{r:?}");
+        let r = repulsion(Vec2::zeros(), [Vec2::new(a_r, 0.0), Vec2::new(-a_r, 0.0)], &params);
+        assert!(r.norm() < 1e-12, "{r:?}");
+        let r = repulsion(Vec2::new(1.0, 1.0), [Vec2::new(1.0 + a_r, 1.0), Vec2::new(1.0, 1.0 + a_r)], &params);
+        assert!((r - Vec2::new(-1.0, -1.0)).norm() < 1e-12, "{r:?}");
+    }
+
+    #[test]
+    fn attraction_weighs_one_half_on_the_boundary_and_follows_the_sigmoid_elsewhere() {
+        // Disk of radius 10: A = |r|^2 - 100, S = 100 pi, beta = 40 / S.
+        let area = disk();
+        let params = ControlParams::paper(area.surface_m2(), 10, SpeedRule::Capped);
+        assert!((params.beta_per_m2 - 40.0 / (100.0 * std::f64::consts::PI)).abs() < 1e-15);
+        // On the boundary A = 0 and s(0) = 1/2, pointing inward.
+        let a = attraction(&area, Vec2::new(0.0, 10.0), &params);
+        assert!((a - Vec2::new(0.0, -0.5)).norm() < 1e-12, "{a:?}");
+        // At radius 5: A = -75, weight 1 / (1 + e^(75 beta)) = 7.125e-5 (worked by hand: 75 beta = 9.549).
+        let a = attraction(&area, Vec2::new(-5.0, 0.0), &params);
+        assert!((a.x - 7.125e-5).abs() < 0.001e-5 && a.y.abs() < 1e-15, "{a:?}");
+        // At radius 15: A = 125, weight 1 / (1 + e^(-15.915)) = 1 - 1.225e-7.
+        let a = attraction(&area, Vec2::new(15.0, 0.0), &params);
+        assert!((a.x + 1.0 - 1.225e-7).abs() < 0.001e-7, "{a:?}");
+    }
+
+    #[test]
+    fn the_speed_rule_caps_or_normalises_the_target() {
+        let t = Vec2::new(0.3, 0.4);
+        // |T| = 0.5: capped keeps it (v0 T), constant brings it to v0.
+        assert!((velocity(t, 2.0, SpeedRule::Capped) - Vec2::new(0.6, 0.8)).norm() < 1e-12);
+        assert!((velocity(t, 2.0, SpeedRule::Constant) - Vec2::new(1.2, 1.6)).norm() < 1e-12);
+        // |T| = 64: both give v0 along T.
+        let t = Vec2::new(-64.0, 0.0);
+        for rule in [SpeedRule::Capped, SpeedRule::Constant] {
+            assert!((velocity(t, 0.5, rule) - Vec2::new(-0.5, 0.0)).norm() < 1e-12, "{rule:?}");
+        }
+        // On the boundary with a neighbour at a_R/2 straight inward: T = (64 - 0.5, 0),
+        // the repulsion outward, the attraction inward.
+        let area = disk();
+        let params = ControlParams::paper(area.surface_m2(), 10, SpeedRule::Capped);
+        let own = Vec2::new(10.0, 0.0);
+        let t = coverage_target(&area, own, [own - Vec2::new(params.repulsion_m / 2.0, 0.0)], &params);
+        assert!((t - Vec2::new(64.0 - 0.5, 0.0)).norm() < 1e-9, "{t:?}");
+    }
+
     #[test]
     fn paper_parameters() {
         let p = ControlParams::paper(400.0, 16, SpeedRule::Capped);

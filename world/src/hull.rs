@@ -176,6 +176,7 @@ impl Hull {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::class::ClassParams;
 
     /// Commands that push along body x with all three thrusters, at force `1.5 f` on the axis.
     fn along_x(p: &HullParams, f: f64) -> [f64; 3] {
@@ -190,17 +191,6 @@ mod tests {
         hull
     }
 
-    /// The command of each class's nominal operation: thrust that holds its nominal speed
-    /// (v1 0.5 m/s, v2 0.9 m/s) in calm water, along the weakest direction.
-    fn nominal(class: BuoyClass) -> [f64; 3] {
-        let p = HullParams::of(class);
-        let v0 = match class {
-            BuoyClass::V1 => 0.5,
-            BuoyClass::V2 => 0.9,
-        };
-        along_x(&p, p.drag_n(v0) / 1.5)
-    }
-
     #[test]
     fn terminal_speed_matches_the_closed_form() {
         for class in [BuoyClass::V1, BuoyClass::V2] {
@@ -212,15 +202,37 @@ mod tests {
         }
     }
 
+    /// The thruster command (thruster 0, along body x) that holds `speed_mps` in calm water, found
+    /// by bisection on the simulated hull: a measurement, not the drag law solved backwards.
+    fn measured_command_for(class: BuoyClass, speed_mps: f64) -> f64 {
+        let p = HullParams::of(class);
+        let (mut lo, mut hi) = (0.0, p.max_thrust_n);
+        for _ in 0..40 {
+            let f = 0.5 * (lo + hi);
+            if run_to_steady(class, along_x(&p, f)).velocity.norm() < speed_mps {
+                lo = f;
+            } else {
+                hi = f;
+            }
+        }
+        p.command_for(0.5 * (lo + hi))
+    }
+
     #[test]
     fn v2_is_about_80_percent_faster_in_nominal_operation() {
-        let v1 = run_to_steady(BuoyClass::V1, nominal(BuoyClass::V1)).velocity.norm();
-        let v2 = run_to_steady(BuoyClass::V2, nominal(BuoyClass::V2)).velocity.norm();
-        assert!((v1 - 0.5).abs() < 1e-3, "v1 nominal speed {v1}");
-        let ratio = v2 / v1;
-        assert!((1.75..=1.85).contains(&ratio), "v2/v1 = {ratio}");
-        // v1 runs near its limit, v2 far below it.
-        assert!(nominal(BuoyClass::V1)[0] > 0.85 && nominal(BuoyClass::V2)[0] < 0.45);
+        // The paper: v1 runs at about 0.5 m/s, v2 "about 80% faster than v1 in nominal test
+        // operations, although the thrusters are capable of performing at much higher intensity".
+        let (v1, v2) = (ClassParams::of(BuoyClass::V1).nominal_speed_mps, ClassParams::of(BuoyClass::V2).nominal_speed_mps);
+        assert_eq!(v1, 0.5);
+        assert!((v2 / v1 - 1.8).abs() < 1e-12, "v2/v1 = {}", v2 / v1);
+        // What each hull needs for it, worked by hand from docs/world-models.md's table (drag
+        // d_lin v + d_quad v^2 on the 1.5 f of the along-x pattern, thrust T_max c^2): v1
+        // (1.0 x 0.5 + 15.6 x 0.25) / 1.5 / 3.66 N = 0.801 of full thrust, c = 0.895, near its
+        // limit, as the paper's v1 that "drastically underperformed"; v2 (0.5 x 0.9 + 6.3 x 0.81)
+        // / 1.5 / 23.1 N (the T100's datasheet) = 0.160, c = 0.400, far below it.
+        let (c1, c2) = (measured_command_for(BuoyClass::V1, v1), measured_command_for(BuoyClass::V2, v2));
+        assert!((c1 - 0.895).abs() < 0.002, "v1 holds 0.5 m/s at command {c1:.4}");
+        assert!((c2 - 0.400).abs() < 0.002, "v2 holds 0.9 m/s at command {c2:.4}");
     }
 
     #[test]
