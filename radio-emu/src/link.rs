@@ -594,14 +594,26 @@ mod tests {
 
     #[test]
     fn delivery_ratio_against_distance_matches_the_model() {
-        for d in [20.0, 120.0, 180.0, 230.0, 300.0] {
+        // Close in, the link budget has tens of dB to spare and only the burst chain loses
+        // packets: the share of time in the good state, burst_exit / (burst_enter + burst_exit)
+        // = 0.25 / 0.26 = 0.9615, worked by hand and not by the model's code. 40,000 packets
+        // hold about 385 bursts of mean length 4 (variance 12): the ratio is good to 0.0026
+        // (1 sigma); the tolerance is 3 sigma. Without bursts it would be 1.
+        let (close, _, _) = measured_delivery(20.0, physical(vec![]), 40_000);
+        assert!((close - 0.9615).abs() < 0.008, "at 20 m: measured {close:.4}");
+        let mut no_bursts = physical(vec![]);
+        no_bursts.physical.burst_enter = 0.0;
+        let (clean, _, _) = measured_delivery(20.0, no_bursts, 40_000);
+        assert_eq!(clean, 1.0, "at 20 m without bursts nothing is lost");
+        for d in [120.0, 180.0, 230.0, 300.0] {
             let config = physical(vec![]);
             let expected = Links::new(config.clone(), vec![], 0.1).expected_delivery(d, 60);
             let (got, _, _) = measured_delivery(d, config, 40_000);
             // The fade is correlated over 10 s (100 packets): 40,000 packets are about 400
-            // independent fades, so the ratio is good to about 0.025 (1 sigma) where the fade
-            // matters; the tolerance is 3 sigma.
-            assert!((got - expected).abs() < 0.075, "at {d} m: measured {got:.3}, model {expected:.3}");
+            // independent fades, so the ratio is good to sqrt(p (1 - p) / 400) (1 sigma) at
+            // most; the tolerance is 3 sigma of that, and never under 0.01.
+            let tolerance = (3.0 * (expected * (1.0 - expected) / 400.0).sqrt()).max(0.01);
+            assert!((got - expected).abs() < tolerance, "at {d} m: measured {got:.3}, model {expected:.3} (tolerance {tolerance:.3})");
         }
         let model = Links::new(physical(vec![]), vec![], 0.1);
         let curve: Vec<f64> = [20.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0].iter().map(|d| model.expected_delivery(*d, 60)).collect();

@@ -1,45 +1,112 @@
 //! The crates' layers point one way: what each workspace crate may depend on. A new arrow must be
-//! a decision (and a line in ARCHITECTURE.md), not an accident.
+//! a decision (and a line in ARCHITECTURE.md), not an accident. The members are read from the
+//! workspace's `Cargo.toml`, so a new crate that is not in the table fails the test, and the
+//! transport-free core is checked on the resolved dependency graph (`Cargo.lock`), so that no
+//! crate brings zenoh, iceoryx2 or tokio into it by the back door.
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use testbed_e2e::repo_root;
 
+fn read_toml(path: &std::path::Path) -> toml::Table {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).parse().unwrap()
+}
+
+/// The workspace's members' directories, from its `Cargo.toml`.
+fn members() -> Vec<String> {
+    let root = read_toml(&repo_root().join("Cargo.toml"));
+    root["workspace"]["members"].as_array().expect("workspace.members").iter().map(|m| m.as_str().unwrap().to_owned()).collect()
+}
+
+/// Each member's package name and the members it depends on, in any section.
 fn workspace_deps() -> BTreeMap<String, BTreeSet<String>> {
-    let members = ["swarm-core", "swarm-link", "agent", "world", "radio-emu", "orchestrator", "tests"];
+    let docs: Vec<toml::Table> = members().iter().map(|m| read_toml(&repo_root().join(m).join("Cargo.toml"))).collect();
+    let names: BTreeSet<String> = docs.iter().map(|d| d["package"]["name"].as_str().unwrap().to_owned()).collect();
     let mut out = BTreeMap::new();
-    for m in members {
-        let text = std::fs::read_to_string(repo_root().join(m).join("Cargo.toml")).unwrap();
-        let doc: toml::Table = text.parse().unwrap();
-        let name = doc["package"]["name"].as_str().unwrap().to_owned();
+    for doc in &docs {
         let mut deps = BTreeSet::new();
         for section in ["dependencies", "dev-dependencies", "build-dependencies"] {
             if let Some(t) = doc.get(section).and_then(|d| d.as_table()) {
-                for dep in t.keys().filter(|d| members.iter().any(|m| m == &d.as_str()) || *d == "testbed-e2e") {
-                    deps.insert(dep.clone());
-                }
+                deps.extend(t.keys().filter(|d| names.contains(*d)).cloned());
             }
         }
-        out.insert(name, deps);
+        out.insert(doc["package"]["name"].as_str().unwrap().to_owned(), deps);
     }
     out
 }
 
+const ALLOWED: &[(&str, &[&str])] = &[
+    ("swarm-core", &[]),
+    ("swarm-link", &["swarm-core"]),
+    ("agent", &["swarm-core", "swarm-link"]),
+    ("world", &["swarm-core", "swarm-link"]),
+    ("radio-emu", &["swarm-core", "swarm-link"]),
+    ("orchestrator", &["swarm-core", "swarm-link", "agent", "world", "radio-emu"]),
+    ("testbed-e2e", &["orchestrator", "swarm-core"]),
+];
+
+fn check_layers(deps: &BTreeMap<String, BTreeSet<String>>) -> Result<(), String> {
+    let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
+    for (krate, deps) in deps {
+        let ok = allowed.get(krate.as_str()).ok_or_else(|| format!("{krate} is not in the layer table"))?;
+        if let Some(d) = deps.iter().find(|d| !ok.contains(&d.as_str())) {
+            return Err(format!("{krate} must not depend on {d}"));
+        }
+    }
+    Ok(())
+}
+
 #[test]
 fn layers_point_one_way() {
-    let allowed: BTreeMap<&str, &[&str]> = BTreeMap::from([
-        ("swarm-core", &[][..]),
-        ("swarm-link", &["swarm-core"][..]),
-        ("agent", &["swarm-core", "swarm-link"][..]),
-        ("world", &["swarm-core", "swarm-link"][..]),
-        ("radio-emu", &["swarm-core", "swarm-link"][..]),
-        ("orchestrator", &["swarm-core", "swarm-link", "agent", "world", "radio-emu"][..]),
-        ("testbed-e2e", &["orchestrator", "swarm-core"][..]),
-    ]);
-    for (krate, deps) in workspace_deps() {
-        let ok = allowed.get(krate.as_str()).unwrap_or_else(|| panic!("{krate} is not in the layer table"));
-        for d in deps {
-            assert!(ok.contains(&d.as_str()), "{krate} must not depend on {d}");
+    let deps = workspace_deps();
+    assert_eq!(deps.len(), members().len());
+    assert!(deps.len() >= ALLOWED.len(), "a crate of the table is no longer a member: {:?}", deps.keys());
+    check_layers(&deps).unwrap();
+    // The check itself can fail: a back arrow and an unknown crate are caught.
+    let mut back = deps.clone();
+    back.get_mut("swarm-core").unwrap().insert("agent".into());
+    assert_eq!(check_layers(&back).unwrap_err(), "swarm-core must not depend on agent");
+    let mut stranger = deps;
+    stranger.insert("new-crate".into(), BTreeSet::new());
+    assert!(check_layers(&stranger).unwrap_err().contains("new-crate is not in the layer table"));
+}
+
+/// Every package `root` pulls in, directly or not, by name, from `Cargo.lock`.
+fn closure(lock: &toml::Table, root: &str) -> BTreeSet<String> {
+    let packages = lock["package"].as_array().expect("packages");
+    let deps_of = |name: &str| -> Vec<String> {
+        packages
+            .iter()
+            .filter(|p| p["name"].as_str() == Some(name))
+            .flat_map(|p| p.get("dependencies").and_then(|d| d.as_array()).cloned().unwrap_or_default())
+            // "name" or "name version" or "name version (source)"
+            .map(|d| d.as_str().unwrap().split(' ').next().unwrap().to_owned())
+            .collect()
+    };
+    let mut seen = BTreeSet::new();
+    let mut todo = vec![root.to_owned()];
+    while let Some(p) = todo.pop() {
+        for d in deps_of(&p) {
+            if seen.insert(d.clone()) {
+                todo.push(d);
+            }
         }
+    }
+    seen
+}
+
+#[test]
+fn the_core_knows_no_transport() {
+    let lock = read_toml(&repo_root().join("Cargo.lock"));
+    let transports = ["zenoh", "iceoryx2", "tokio", "swarm-link", "mio"];
+    let core = closure(&lock, "swarm-core");
+    assert!(!core.is_empty(), "swarm-core has no dependencies in Cargo.lock: the check would be empty");
+    for t in transports {
+        assert!(!core.contains(t), "swarm-core pulls in {t}, through: {core:?}");
+    }
+    // The same walk finds them where they are.
+    let agent = closure(&lock, "agent");
+    for t in ["zenoh", "iceoryx2", "tokio", "swarm-link"] {
+        assert!(agent.contains(t), "the agent's closure lacks {t}: the walk is broken");
     }
 }

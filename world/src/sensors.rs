@@ -240,6 +240,31 @@ mod tests {
     }
 
     #[test]
+    fn the_compass_has_a_fixed_bias_per_buoy_and_white_noise_and_wraps() {
+        let config = CompassConfig { bias_rad: 0.05, noise_rad: 0.02 };
+        // Across 4,000 buoys the biases have the set spread (standard error 1.1%), and one buoy's
+        // readings of a fixed heading scatter about its bias with the noise's spread.
+        let biases: Vec<f64> = (0..4000).map(|seed| {
+            let mut c = Compass::new(CompassConfig { noise_rad: 0.0, ..config }, seed);
+            let b = c.read(1.0) - 1.0;
+            assert!((c.read(1.0) - 1.0 - b).abs() < 1e-12, "the bias is fixed");
+            b
+        }).collect();
+        let rms = |xs: &[f64]| (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt();
+        assert!((rms(&biases) / 0.05 - 1.0).abs() < 0.05, "bias spread {}", rms(&biases));
+        let mut c = Compass::new(config, 7);
+        let readings: Vec<f64> = (0..4000).map(|_| c.read(1.0) - 1.0).collect();
+        let mean = readings.iter().sum::<f64>() / readings.len() as f64;
+        let spread: Vec<f64> = readings.iter().map(|r| r - mean).collect();
+        assert!((rms(&spread) / 0.02 - 1.0).abs() < 0.05, "noise spread {}", rms(&spread));
+        assert!((mean - biases[7]).abs() < 0.002, "buoy 7's readings centre on its bias: {mean} vs {}", biases[7]);
+        // Headings stay in [0, 2 pi): just below zero reads near 2 pi.
+        let mut exact = Compass::new(CompassConfig { bias_rad: 0.0, noise_rad: 0.0 }, 1);
+        assert!((exact.read(-0.1) - (std::f64::consts::TAU - 0.1)).abs() < 1e-12);
+        assert!((exact.read(std::f64::consts::TAU + 0.2) - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
     fn zero_noise_is_exact() {
         let e = errors(GpsConfig::perfect(10.0), 1, 0.1);
         assert!(e.iter().all(|(_, e)| e.norm() < 1e-6));
