@@ -35,8 +35,14 @@ impl Param {
         }
     }
 
-    /// The scenario with this parameter set to `value`.
+    /// The scenario with this parameter set to `value`, checked as a scenario file is.
     pub fn apply(self, scenario: &Loaded, value: f64) -> anyhow::Result<Loaded> {
+        let s = self.set(scenario, value).map_err(|e| anyhow::anyhow!("--values {value}: {e}"))?;
+        s.validate().map_err(|e| anyhow::anyhow!("--values {value}: {e}"))?;
+        Ok(s)
+    }
+
+    fn set(self, scenario: &Loaded, value: f64) -> anyhow::Result<Loaded> {
         let mut s = scenario.clone();
         let radio = &mut s.scenario.radio;
         match self {
@@ -70,6 +76,11 @@ pub struct Point {
 
 /// Runs every `(value, seed)`, one after the other (each run is its own set of processes).
 pub fn run(scenario: &Loaded, param: Param, values: &[f64], seeds: &[u64], out: &Path, until_s: Option<f64>) -> anyhow::Result<Vec<Point>> {
+    // Every value first, so that a bad one at the end does not waste the runs before it.
+    for &value in values {
+        param.apply(scenario, value)?;
+    }
+    RunOptions { until_s, ..Default::default() }.check()?;
     let mut points = Vec::new();
     for &value in values {
         for &seed in seeds {

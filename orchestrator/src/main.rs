@@ -165,9 +165,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 loaded.scenario.scenario.name.clone()
             };
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
-            if let Some(f) = realtime {
-                anyhow::ensure!(f > 0.0 && f.is_finite(), "--realtime must be positive, got {f}");
-            }
             let opts = orchestrator::run::RunOptions {
                 out: out.clone(),
                 seed,

@@ -258,7 +258,21 @@ impl Drop for RuntimeDir {
     }
 }
 
+impl RunOptions {
+    /// The options a run can honour, or what is wrong with them (before anything is started).
+    pub fn check(&self) -> anyhow::Result<()> {
+        if let Some(u) = self.until_s {
+            anyhow::ensure!(u > 0.0 && u.is_finite(), "--until must be a positive number of simulated seconds, got {u}");
+        }
+        if let Some(f) = self.realtime {
+            anyhow::ensure!(f > 0.0 && f.is_finite(), "--realtime must be a positive factor, got {f}");
+        }
+        Ok(())
+    }
+}
+
 pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
+    opts.check()?;
     // First, so that a refused fleet or directory leaves nothing behind.
     crate::launch::Capacity::of_this_host().check(scenario.fleet_size())?;
     let out_dir = crate::outdir::claim(&opts.out, opts.force)?;

@@ -467,6 +467,13 @@ pub struct Scenario {
 /// The most buoys one `[[fleet]]` entry may hold.
 pub const MAX_FLEET_ENTRY: usize = 1_000_000;
 
+/// How far from the site's origin a point of the scenario may lie, m, on either axis: the local
+/// tangent frame is good to centimetres over tens of kilometres, not across a continent.
+pub const MAX_OFFSET_M: f64 = 100_000.0;
+
+/// The fastest water current a scenario may set, m/s: several times any buoy's speed.
+pub const MAX_CURRENT_MPS: f64 = 10.0;
+
 /// A scenario loaded from a file, with what its errors need to point at lines.
 #[derive(Debug, Clone)]
 pub struct Loaded {
@@ -583,6 +590,61 @@ impl Loaded {
         if v >= 0.0 && v.is_finite() { Ok(()) } else { Err(self.error(field, format!("must not be negative, got {v}"))) }
     }
 
+    /// The checks of an `[area]`-like table at dotted path `at`: `[area]` and each plan leg's.
+    fn validate_area(&self, a: &AreaSection, at: &str) -> Result<(), ScenarioError> {
+        let field = |name: &str| format!("{at}.{name}");
+        let only_for = |name: &str, present: bool, shape: &str| -> Result<(), ScenarioError> {
+            if present { Err(self.error(&field(name), format!("only applies to shape = \"{shape}\""))) } else { Ok(()) }
+        };
+        if a.shape != Shape::Peanut {
+            only_for("r0_m", a.r0_m.is_some(), "peanut")?;
+            only_for("alpha", a.alpha.is_some(), "peanut")?;
+            only_for("omega_rad_per_s", a.omega_rad_per_s.is_some(), "peanut")?;
+        }
+        if a.shape != Shape::Disk {
+            only_for("radius_m", a.radius_m.is_some(), "disk")?;
+        }
+        if a.shape != Shape::Polygon {
+            only_for("vertices_m", a.vertices_m.is_some(), "polygon")?;
+        }
+        if let Some(r0) = a.r0_m {
+            self.check_positive(&field("r0_m"), r0)?;
+        }
+        if let Some(r) = a.radius_m {
+            self.check_positive(&field("radius_m"), r)?;
+        }
+        if let Some(alpha) = a.alpha {
+            if !(0.0..=2.0).contains(&alpha) {
+                return Err(self.error(&field("alpha"), format!("must be in [0, 2], got {alpha}")));
+            }
+            if a.omega_rad_per_s.is_some() {
+                return Err(self.error(&field("alpha"), "give either a fixed alpha or omega_rad_per_s, not both"));
+            }
+        }
+        if let Some(omega) = a.omega_rad_per_s {
+            self.check_non_negative(&field("omega_rad_per_s"), omega)?;
+        }
+        self.check_angle(&field("axis_deg"), a.axis_deg)?;
+        self.check_point(&field("center_m"), a.center_m)?;
+        for (i, v) in a.vertices_m.iter().flatten().enumerate() {
+            self.check_point(&format!("{at}.vertices_m.{i}"), *v)?;
+        }
+        Ok(())
+    }
+
+    /// A point of the local frame: within [`MAX_OFFSET_M`] of the site's origin on both axes.
+    fn check_point(&self, field: &str, p: [f64; 2]) -> Result<(), ScenarioError> {
+        if p.iter().all(|c| c.is_finite() && c.abs() <= MAX_OFFSET_M) {
+            Ok(())
+        } else {
+            Err(self.error(field, format!("must be within {} km of the site's origin (the local frame's reach), got [{}, {}]", MAX_OFFSET_M / 1000.0, p[0], p[1])))
+        }
+    }
+
+    fn check_angle(&self, field: &str, deg: f64) -> Result<(), ScenarioError> {
+        if deg.is_finite() && deg.abs() <= 360.0 { Ok(()) } else { Err(self.error(field, format!("must be an angle in [-360, 360] degrees, got {deg}"))) }
+    }
+
     fn validate_run(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
@@ -616,6 +678,14 @@ impl Loaded {
                 format!("must not exceed run.tick_hz ({} Hz): the agent runs one cycle a tick, so it cannot control faster, got {}", r.tick_hz, s.agent.control_hz),
             ));
         }
+        if let Some(r) = &s.run
+            && s.agent.beacon_hz > r.tick_hz
+        {
+            return Err(self.error(
+                "agent.beacon_hz",
+                format!("must not exceed run.tick_hz ({} Hz): a buoy sends at most one beacon a tick, got {}", r.tick_hz, s.agent.beacon_hz),
+            ));
+        }
         non_negative("mission.start_s", s.mission.start_s)?;
         positive("mission.rebroadcast_s", s.mission.rebroadcast_s)?;
         positive("agent.control_hz", s.agent.control_hz)?;
@@ -640,6 +710,15 @@ impl Loaded {
                 _ => {}
             }
             positive(&at("spacing_m"), f.spacing_m)?;
+            for (k, p) in f.positions_m.iter().flatten().enumerate() {
+                self.check_point(&format!("fleet.{i}.positions_m.{k}"), *p)?;
+            }
+            if let Some(p) = f.launch_m {
+                self.check_point(&at("launch_m"), p)?;
+            }
+            if let Some(h) = f.heading_deg {
+                self.check_angle(&at("heading_deg"), h)?;
+            }
             if let Some(v) = f.max_speed_mps {
                 positive(&at("max_speed_mps"), v)?;
             }
@@ -656,9 +735,9 @@ impl Loaded {
         non_negative("world.gps.velocity_noise_mps", g.velocity_noise_mps)?;
         non_negative("world.gps.dropouts_per_hour", g.dropouts_per_hour)?;
         positive("world.gps.dropout_mean_s", g.dropout_mean_s)?;
-        for [a, b] in &g.outages_s {
-            if !(a.is_finite() && b.is_finite() && a < b) {
-                return Err(self.error("world.gps.outages_s", format!("an outage [{a}, {b}] must start before it ends")));
+        for (i, [a, b]) in g.outages_s.iter().enumerate() {
+            if !(*a >= 0.0 && a < b && b.is_finite()) {
+                return Err(self.error(&format!("world.gps.outages_s.{i}"), format!("an outage [{a}, {b}] must start at 0 s or later, before it ends")));
             }
         }
         non_negative("world.compass.noise_deg", s.world.compass.noise_deg)?;
@@ -670,7 +749,15 @@ impl Loaded {
         if !(0.0..=0.1).contains(&w.surface_drift) {
             return Err(self.error("world.wind.surface_drift", format!("must be in [0, 0.1], got {}", w.surface_drift)));
         }
-        non_negative("world.current.gyre_radius_m", s.world.current.gyre_radius_m)?;
+        self.check_angle("world.wind.towards_deg", w.towards_deg)?;
+        let c = &s.world.current;
+        non_negative("world.current.gyre_radius_m", c.gyre_radius_m)?;
+        self.check_point("world.current.gyre_center_m", c.gyre_center_m)?;
+        for (field, v) in [("world.current.drift_mps", (c.drift_mps[0].hypot(c.drift_mps[1]))), ("world.current.gyre_speed_mps", c.gyre_speed_mps.abs())] {
+            if !(v <= MAX_CURRENT_MPS) {
+                return Err(self.error(field, format!("must be at most {MAX_CURRENT_MPS} m/s (faster than any buoy), got {v}")));
+            }
+        }
         let mut previous = s.mission.start_s;
         for (i, leg) in s.mission.plan.iter().enumerate() {
             if !(leg.at_s > previous) {
@@ -686,16 +773,24 @@ impl Loaded {
             if e.metric == crate::expect::Metric::ReconnectS && !partitioned {
                 return Err(self.error(&format!("expect.{i}.metric"), "reconnect_s needs a partition in [[radio.events]]"));
             }
+            non_negative(&format!("expect.{i}.value"), e.value)?;
+            for (name, t) in [("from_s", e.from_s), ("until_s", e.until_s)] {
+                if let Some(t) = t {
+                    non_negative(&format!("expect.{i}.{name}"), t)?;
+                }
+            }
             if let (Some(a), Some(b)) = (e.from_s, e.until_s)
                 && a >= b
             {
-                return Err(self.error(&format!("expect.{i}.from_s"), format!("the window [{a}, {b}) must start before it ends")));
+                return Err(self.error(&format!("expect.{i}.until_s"), format!("must be after from_s: the window [{a}, {b}) must start before it ends")));
             }
         }
         if let Some(r) = s.radio.range_m {
             non_negative("radio.range_m", r)?;
         }
         non_negative("radio.latency_s", s.radio.latency_s)?;
+        self.check_point("radio.ground_station_m", s.radio.ground_station_m)?;
+        s.radio.physical.check().map_err(|(field, message)| self.error(&format!("radio.physical.{field}"), message))?;
         if s.radio.model == radio_emu::link::ModelKind::Physical && s.radio.range_m.is_some() {
             return Err(self.error("radio.range_m", "only applies to model = \"simple\"; the physical model's range follows from its link budget"));
         }
@@ -703,24 +798,33 @@ impl Loaded {
         for (i, e) in s.radio.events.iter().enumerate() {
             let at = |f: &str| format!("radio.events.{i}.{f}");
             let (from, until) = e.window();
-            if !(from.is_finite() && until.is_finite() && from < until) {
-                return Err(self.error(&at("from_s"), format!("the window [{from}, {until}) must start before it ends")));
+            non_negative(&at("from_s"), from)?;
+            if !(until > from) {
+                return Err(self.error(&at("until_s"), format!("must be after from_s: the window [{from}, {until}) must start before it ends")));
             }
             match e {
                 radio_emu::link::Event::Loss { value, to, .. } => {
-                    for v in std::iter::once(value).chain(to.iter()) {
+                    for (name, v) in std::iter::once(("value", value)).chain(to.iter().map(|t| ("to", t))) {
                         if !(0.0..=1.0).contains(v) {
-                            return Err(self.error(&at("value"), format!("a loss probability must be in [0, 1], got {v}")));
+                            return Err(self.error(&at(name), format!("a loss probability must be in [0, 1], got {v}")));
                         }
                     }
                 }
                 radio_emu::link::Event::Latency { value, to, .. } => {
-                    for v in std::iter::once(value).chain(to.iter()) {
-                        non_negative(&at("value"), *v)?;
+                    for (name, v) in std::iter::once(("value", value)).chain(to.iter().map(|t| ("to", t))) {
+                        non_negative(&at(name), *v)?;
                     }
                 }
-                radio_emu::link::Event::Attenuation { .. } => {}
-                radio_emu::link::Event::Jam { radius_m, .. } => positive(&at("radius_m"), *radius_m)?,
+                radio_emu::link::Event::Attenuation { value, to, .. } => {
+                    non_negative(&at("value"), *value)?;
+                    if let Some(to) = to {
+                        non_negative(&at("to"), *to)?;
+                    }
+                }
+                radio_emu::link::Event::Jam { radius_m, center_m, .. } => {
+                    positive(&at("radius_m"), *radius_m)?;
+                    self.check_point(&at("center_m"), *center_m)?;
+                }
                 radio_emu::link::Event::Partition { groups, .. } => {
                     for n in groups.iter().flatten() {
                         if !names.contains(n) {
@@ -773,39 +877,16 @@ impl Loaded {
         out
     }
 
-    fn validate(&self) -> Result<(), ScenarioError> {
+    /// Every check of a loaded scenario (again, after a program changed it: `degrade`).
+    pub(crate) fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_run()?;
         let s = &self.scenario;
         let a = &s.area;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
         let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
-        let only_for = |field: &str, present: bool, shape: &str| -> Result<(), ScenarioError> {
-            if present { Err(self.error(field, format!("only applies to shape = \"{shape}\""))) } else { Ok(()) }
-        };
-        if a.shape != Shape::Peanut {
-            only_for("area.r0_m", a.r0_m.is_some(), "peanut")?;
-            only_for("area.alpha", a.alpha.is_some(), "peanut")?;
-            only_for("area.omega_rad_per_s", a.omega_rad_per_s.is_some(), "peanut")?;
-        }
-        if a.shape != Shape::Disk {
-            only_for("area.radius_m", a.radius_m.is_some(), "disk")?;
-        }
-        if a.shape != Shape::Polygon {
-            only_for("area.vertices_m", a.vertices_m.is_some(), "polygon")?;
-        }
-        if let Some(r0) = a.r0_m {
-            positive("area.r0_m", r0)?;
-        }
-        if let Some(alpha) = a.alpha {
-            if !(0.0..=2.0).contains(&alpha) {
-                return Err(self.error("area.alpha", format!("must be in [0, 2], got {alpha}")));
-            }
-            if a.omega_rad_per_s.is_some() {
-                return Err(self.error("area.alpha", "give either a fixed alpha or omega_rad_per_s, not both"));
-            }
-        }
-        if let Some(omega) = a.omega_rad_per_s {
-            non_negative("area.omega_rad_per_s", omega)?;
+        self.validate_area(a, "area")?;
+        for (i, leg) in s.mission.plan.iter().enumerate() {
+            self.validate_area(&leg.area, &format!("mission.plan.{i}.area"))?;
         }
         self.legs()?;
         if let Some(r) = s.metrics.sensing_radius_m {
@@ -1100,7 +1181,7 @@ max_samples = 100
         assert_eq!(e.field, "radio.events.0.groups", "{e}");
         assert!(e.message.contains("\"b7\"") && e.message.contains("b0 to b2"), "{e}");
         let backwards = run_scenario("[[radio.events]]\nkind = \"loss\"\nfrom_s = 5.0\nuntil_s = 2.0\nvalue = 0.1\n");
-        assert_eq!(err(&backwards).field, "radio.events.0.from_s");
+        assert_eq!(err(&backwards).field, "radio.events.0.until_s");
         let unknown_kind = run_scenario("[[radio.events]]\nkind = \"storm\"\nfrom_s = 1.0\nuntil_s = 2.0\n");
         assert!(err(&unknown_kind).message.contains("storm"));
         let too_lossy = run_scenario("[[radio.events]]\nkind = \"loss\"\nfrom_s = 1.0\nuntil_s = 2.0\nvalue = 0.0\nto = 1.5\n");
@@ -1163,6 +1244,236 @@ max_samples = 100
         assert!(l.warnings[0].contains("radio.latency_s") && l.warnings[0].contains("every message will take 0.1 s"), "{:?}", l.warnings);
         let l = parse(Path::new("s.toml"), run_scenario("[radio]\nlatency_s = 0.3\n")).unwrap();
         assert!(l.warnings.is_empty(), "{:?}", l.warnings);
+    }
+
+    /// A scenario that sets every numeric field there is (with the physical radio; the simple
+    /// radio's fields are in [`EVERY_FIELD_SIMPLE`]).
+    const EVERY_FIELD: &str = r#"
+[site]
+origin_lat_deg = 1.34
+origin_lon_deg = 103.93
+
+[area]
+shape = "peanut"
+r0_m = 20.0
+axis_deg = 30.0
+center_m = [1.0, 2.0]
+omega_rad_per_s = 0.02
+
+[metrics]
+sensing_radius_m = 5.0
+
+[run]
+duration_s = 100.0
+tick_hz = 10.0
+seed = 3
+grace_s = 5.0
+metrics_hz = 1.0
+metrics_from_s = 10.0
+
+[mission]
+start_s = 1.0
+rebroadcast_s = 10.0
+
+[[mission.plan]]
+at_s = 50.0
+[mission.plan.area]
+shape = "disk"
+radius_m = 15.0
+center_m = [3.0, 4.0]
+
+[[mission.plan]]
+at_s = 60.0
+[mission.plan.area]
+shape = "polygon"
+vertices_m = [[0.0, 0.0], [10.0, 0.0], [5.0, 8.0]]
+
+[agent]
+control_hz = 10.0
+beacon_hz = 1.0
+neighbour_expiry_s = 5.0
+
+[[fleet]]
+class = "v1"
+count = 2
+launch_m = [-20.0, 0.0]
+spacing_m = 2.0
+heading_deg = 90.0
+max_speed_mps = 0.5
+battery_wh = 50.0
+
+[[fleet]]
+class = "v2"
+count = 2
+positions_m = [[1.0, 1.0], [2.0, 2.0]]
+
+[world.gps]
+rate_hz = 5.0
+noise_m = 0.5
+bias_m = 1.0
+bias_time_s = 60.0
+latency_s = 0.1
+velocity_noise_mps = 0.05
+outages_s = [[10.0, 20.0]]
+dropouts_per_hour = 0.5
+dropout_mean_s = 10.0
+
+[world.compass]
+bias_deg = 2.0
+noise_deg = 1.0
+
+[world.wind]
+speed_mps = 3.0
+towards_deg = 45.0
+gust_mps = 1.0
+gust_time_s = 10.0
+surface_drift = 0.02
+
+[world.current]
+drift_mps = [0.05, 0.0]
+gyre_center_m = [10.0, 10.0]
+gyre_radius_m = 30.0
+gyre_speed_mps = 0.1
+
+[radio]
+model = "physical"
+latency_s = 0.1
+loss = 0.01
+ground_station_m = [-30.0, 0.0]
+relay_hops = 2
+
+[radio.physical]
+frequency_hz = 2.44e9
+tx_power_dbm = 8.0
+antenna_gain_dbi = 2.1
+sensitivity_dbm = -103.0
+buoy_antenna_m = 0.3
+station_antenna_m = 2.0
+far_exponent = 4.0
+shadowing_db = 4.0
+shadowing_time_s = 10.0
+burst_enter = 0.01
+burst_exit = 0.25
+data_rate_bps = 250000.0
+overhead_bytes = 30.0
+processing_s = 0.005
+jitter_s = 0.002
+cca_threshold_dbm = -85.0
+backoff_unit_s = 0.00032
+min_backoff_exponent = 3
+max_backoff_exponent = 5
+max_backoffs = 4
+turnaround_s = 0.000192
+
+[[radio.events]]
+kind = "loss"
+from_s = 10.0
+until_s = 20.0
+value = 0.1
+to = 0.2
+
+[[radio.events]]
+kind = "latency"
+from_s = 10.0
+until_s = 20.0
+value = 0.1
+to = 0.2
+
+[[radio.events]]
+kind = "attenuation"
+from_s = 10.0
+until_s = 20.0
+value = 3.0
+to = 6.0
+
+[[radio.events]]
+kind = "jam"
+from_s = 10.0
+until_s = 20.0
+center_m = [0.0, 0.0]
+radius_m = 5.0
+
+[[radio.events]]
+kind = "partition"
+from_s = 30.0
+until_s = 40.0
+groups = [["b0", "b1"], ["b2", "b3"]]
+
+[trial]
+course_m = 100.0
+
+[[expect]]
+metric = "p_c_mean"
+op = ">="
+value = 0.5
+from_s = 20.0
+until_s = 90.0
+
+[[expect]]
+metric = "reconnect_s"
+op = "<="
+value = 10.0
+"#;
+
+    const EVERY_FIELD_SIMPLE: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\
+        [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n[radio]\nrange_m = 50.0\nlatency_s = 0.2\nloss = 0.1\n";
+
+    /// Fields where -1 is a legal value: coordinates, angles and powers in dB.
+    fn signed(path: &str) -> bool {
+        let parts: Vec<&str> = path.split('.').collect();
+        let named = |name: &str| parts.contains(&name);
+        ["center_m", "vertices_m", "positions_m", "launch_m", "ground_station_m", "drift_mps", "gyre_center_m"].iter().any(|n| named(n))
+            || ["origin_lat_deg", "origin_lon_deg", "axis_deg", "heading_deg", "towards_deg", "gyre_speed_mps"].iter().any(|n| path.ends_with(n))
+            || ["tx_power_dbm", "antenna_gain_dbi", "sensitivity_dbm", "cca_threshold_dbm"].iter().any(|n| path.ends_with(n))
+    }
+
+    /// Every numeric field of a scenario set to `nan`, `inf` and `-1` in turn: each gives an error
+    /// located at that field (file, line and dotted path), except -1 where it is legal.
+    #[test]
+    fn every_numeric_field_set_to_nan_inf_or_minus_one_is_a_located_error() {
+        let (mut tried, mut wrong) = (0, Vec::new());
+        for base in [EVERY_FIELD, EVERY_FIELD_SIMPLE] {
+            parse(Path::new("s.toml"), base.to_owned()).unwrap_or_else(|e| panic!("the base scenario must be valid: {e}"));
+            let doc: toml::Value = toml::from_str(base).unwrap();
+            let mut paths = Vec::new();
+            leaves(&doc, String::new(), &mut paths);
+            for path in paths {
+                let keys: Vec<&str> = path.split('.').collect();
+                let leaf = keys.iter().try_fold(&doc, |v, k| match v {
+                    toml::Value::Table(t) => t.get(*k),
+                    toml::Value::Array(a) => k.parse::<usize>().ok().and_then(|i| a.get(i)),
+                    _ => None,
+                });
+                let replacements: Vec<toml::Value> = match leaf {
+                    Some(toml::Value::Float(_)) => vec![toml::Value::Float(f64::NAN), toml::Value::Float(f64::INFINITY), toml::Value::Float(-1.0)],
+                    Some(toml::Value::Integer(_)) => vec![toml::Value::Integer(-1)],
+                    _ => continue,
+                };
+                for new in replacements {
+                    let minus_one = matches!(new, toml::Value::Float(v) if v == -1.0) || matches!(new, toml::Value::Integer(-1));
+                    let shown = new.to_string();
+                    let mut edited = doc.clone();
+                    set(&mut edited, &keys, new);
+                    let text = toml::to_string(&edited).unwrap();
+                    tried += 1;
+                    match parse(Path::new("s.toml"), text) {
+                        Ok(_) if minus_one && signed(&path) => {}
+                        Ok(_) => wrong.push(format!("{path} = {shown} was accepted")),
+                        Err(e) if minus_one && signed(&path) => wrong.push(format!("{path} = -1 is legal, but: {e}")),
+                        Err(e) if !path.starts_with(&e.field) => wrong.push(format!("{path} = {shown}: the error names {}: {e}", e.field)),
+                        Err(e) if e.line.is_none() => wrong.push(format!("{path} = {shown}: no line in {e}")),
+                        Err(_) => {}
+                    }
+                }
+            }
+        }
+        assert!(wrong.is_empty(), "{} of {tried} cases wrong:\n{}", wrong.len(), wrong.join("\n"));
+        assert!(tried > 200, "only {tried} cases");
+        // Finite but absurd: a buoy 1,000 km away, a current faster than any boat.
+        let far = parse(Path::new("s.toml"), EVERY_FIELD_SIMPLE.replace("launch_m = [0.0, 0.0]", "launch_m = [1e6, 0.0]")).unwrap_err();
+        assert_eq!((far.field.as_str(), far.line), ("fleet.0.launch_m", Some(11)), "{far}");
+        let fast = parse(Path::new("s.toml"), format!("{EVERY_FIELD_SIMPLE}\n[world.current]\ndrift_mps = [30.0, 0.0]\n")).unwrap_err();
+        assert_eq!(fast.field, "world.current.drift_mps", "{fast}");
     }
 
     /// Leaf values of every kind TOML has, for the property test below.

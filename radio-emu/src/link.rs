@@ -97,6 +97,64 @@ impl Default for PhysicalConfig {
     }
 }
 
+impl PhysicalConfig {
+    /// Values the model can work with, or the first field that is not, with why.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let finite = [
+            ("tx_power_dbm", self.tx_power_dbm),
+            ("antenna_gain_dbi", self.antenna_gain_dbi),
+            ("sensitivity_dbm", self.sensitivity_dbm),
+            ("cca_threshold_dbm", self.cca_threshold_dbm),
+        ];
+        for (field, v) in finite {
+            if !v.is_finite() {
+                return Err((field, format!("must be a finite number of dB, got {v}")));
+            }
+        }
+        let positive = [
+            ("frequency_hz", self.frequency_hz),
+            ("buoy_antenna_m", self.buoy_antenna_m),
+            ("station_antenna_m", self.station_antenna_m),
+            ("shadowing_time_s", self.shadowing_time_s),
+            ("data_rate_bps", self.data_rate_bps),
+            ("backoff_unit_s", self.backoff_unit_s),
+        ];
+        for (field, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err((field, format!("must be positive, got {v}")));
+            }
+        }
+        let non_negative = [
+            ("shadowing_db", self.shadowing_db),
+            ("overhead_bytes", self.overhead_bytes),
+            ("processing_s", self.processing_s),
+            ("jitter_s", self.jitter_s),
+            ("turnaround_s", self.turnaround_s),
+        ];
+        for (field, v) in non_negative {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err((field, format!("must not be negative, got {v}")));
+            }
+        }
+        if !(self.far_exponent >= 2.0 && self.far_exponent <= 8.0) {
+            return Err(("far_exponent", format!("must be in [2, 8] (2: free space), got {}", self.far_exponent)));
+        }
+        if !(0.0..=1.0).contains(&self.burst_enter) {
+            return Err(("burst_enter", format!("is a probability, in [0, 1], got {}", self.burst_enter)));
+        }
+        if !(self.burst_exit > 0.0 && self.burst_exit <= 1.0) {
+            return Err(("burst_exit", format!("is a probability in (0, 1] (0 would never leave a burst), got {}", self.burst_exit)));
+        }
+        if self.max_backoff_exponent > 10 {
+            return Err(("max_backoff_exponent", format!("must be at most 10, got {}", self.max_backoff_exponent)));
+        }
+        if self.min_backoff_exponent > self.max_backoff_exponent {
+            return Err(("min_backoff_exponent", format!("must not exceed max_backoff_exponent ({}), got {}", self.max_backoff_exponent, self.min_backoff_exponent)));
+        }
+        Ok(())
+    }
+}
+
 /// SINR (dB) at which a 20-byte packet sees 1% errors under [`per`]: sets the noise floor from
 /// the sensitivity.
 pub const SINR_AT_SENSITIVITY_DB: f64 = 0.42;

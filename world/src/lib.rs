@@ -238,7 +238,6 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let grace = Duration::from_secs_f64(config.grace_s);
     let pace = config.realtime_factor;
     let mut world = World::new(config);
-    let wall_start = Instant::now();
     let mut carried_failures: Vec<(u32, String)>;
     let mut model_wall_ns = 0u64;
     info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
@@ -247,13 +246,17 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         Some(failed) => carried_failures = failed,
     }
     info!(alive = nodes.iter().filter(|n| n.alive).count(), "all nodes ready");
+    // Paced from the first tick, not from start-up: a slow start must not be caught up on by
+    // running the first ticks faster than asked.
+    let wall_start = Instant::now();
+    let start_ns = world.now();
 
     loop {
         let tick = world.tick();
         let span = tracing::info_span!("tick", tick);
         let _guard = span.enter();
         if let Some(factor) = pace {
-            let due = wall_start + Duration::from_secs_f64(swarm_core::wire::secs(world.now()) / factor);
+            let due = wall_start + Duration::from_secs_f64(swarm_core::wire::secs(world.now() - start_ns) / factor);
             let now = Instant::now();
             if due > now {
                 std::thread::sleep(due - now);
