@@ -83,3 +83,34 @@ pub fn open(key: &str, bytes: &[u8], keys: &auth::Keys) -> Result<Incoming, Reje
         _ => Err(Rejection::NotAuthorised),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarm_core::wire::{Beacon, BuoyClass};
+    use swarm_core::LatLon;
+
+    fn keys() -> auth::Keys {
+        auth::Keys { swarm: auth::SwarmKey::from_bytes([7; 32]), missions: auth::MissionSigner::from_seed([8; 32]).verifier() }
+    }
+
+    /// A beacon from a buoy with the swarm's key (a faulty GPS, a bug in a new firmware) that
+    /// authenticates but carries a position that is not a number: dropped as malformed, before
+    /// it can reach the control law as NaN thrust.
+    #[test]
+    fn an_authentic_beacon_with_a_non_finite_position_is_dropped_as_malformed() {
+        let keys = keys();
+        let good = Beacon { id: 3, class: BuoyClass::V1, seq: 0, t_ns: 0, position: LatLon { lat_deg: 1.34, lon_deg: 103.93 }, velocity_mps: [0.0; 2] };
+        assert!(matches!(open("swarm/beacon/3", &auth::seal_beacon(&good, &keys.swarm), &keys), Ok(Incoming::Beacon(_))));
+        for bad in [
+            Beacon { position: LatLon { lat_deg: f64::NAN, lon_deg: 103.93 }, ..good.clone() },
+            Beacon { position: LatLon { lat_deg: 1.34, lon_deg: f64::NEG_INFINITY }, ..good.clone() },
+            Beacon { velocity_mps: [f64::INFINITY, 0.0], ..good.clone() },
+        ] {
+            let sealed = auth::seal_beacon(&bad, &keys.swarm);
+            assert_eq!(open("swarm/beacon/3", &sealed, &keys).unwrap_err(), Rejection::Malformed, "{bad:?}");
+        }
+        // On its own key only: b3's beacon on b4's key is another's name.
+        assert_eq!(open("swarm/beacon/4", &auth::seal_beacon(&good, &keys.swarm), &keys).unwrap_err(), Rejection::NotAuthorised);
+    }
+}

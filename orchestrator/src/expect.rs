@@ -134,3 +134,141 @@ pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> 
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recorder::BuoyStats;
+    use swarm_core::wire::{ActuatorFrame, BuoyTick, Disturbance, Fate, RadioFrame, Reception, Telemetry, Transmission, TruthState, WorldFrame, nanos};
+
+    fn expect(metric: Metric, op: Op, value: f64, window: Option<(f64, f64)>) -> Expectation {
+        Expectation { metric, op, value, from_s: window.map(|w| w.0), until_s: window.map(|w| w.1) }
+    }
+
+    #[test]
+    fn operators_and_the_tolerance_of_equality() {
+        assert!(Op::Ge.holds(1.0, 1.0) && !Op::Gt.holds(1.0, 1.0) && Op::Gt.holds(1.0 + 1e-12, 1.0));
+        assert!(Op::Le.holds(1.0, 1.0) && !Op::Lt.holds(1.0, 1.0) && Op::Lt.holds(1.0 - 1e-12, 1.0));
+        assert!(!Op::Ge.holds(0.999, 1.0) && !Op::Le.holds(1.001, 1.0));
+        // `==` is equal to 1e-9 of the value (absolute 1e-9 below 1): floating sums that should be
+        // exact pass, anything a person would call different does not.
+        assert!(Op::Eq.holds(0.1 + 0.2, 0.3));
+        assert!(Op::Eq.holds(1000.0 + 5e-7, 1000.0) && !Op::Eq.holds(1000.0 + 2e-6, 1000.0));
+        assert!(Op::Eq.holds(0.0, 5e-10) && !Op::Eq.holds(0.0, 2e-9));
+        assert!(!Op::Eq.holds(f64::NAN, f64::NAN), "a NaN measurement never passes");
+    }
+
+    #[test]
+    fn descriptions_name_the_window() {
+        assert_eq!(expect(Metric::PCMean, Op::Ge, 0.5, None).describe(), "p_c_mean >= 0.5");
+        assert_eq!(expect(Metric::ReconnectS, Op::Le, 10.0, Some((180.0, 300.0))).describe(), "reconnect_s <= 10 over [180, 300) s");
+        let open = Expectation { from_s: Some(60.0), ..expect(Metric::DeliveryRatio, Op::Gt, 0.9, None) };
+        assert_eq!(open.describe(), "delivery_ratio > 0.9 over [60, end) s");
+        assert_eq!(open.window(), (60.0, f64::INFINITY));
+    }
+
+    const TICK_S: f64 = 0.1;
+
+    fn recorder(dir: &std::path::Path, windows: &[(f64, f64)], heal_s: Option<f64>) -> Recorder {
+        let buoys = (0..2).map(|i| BuoyStats { id: i, node: format!("b{i}"), class: "v1".into(), ..Default::default() }).collect();
+        let area = swarm_core::TargetSpec::Disk(swarm_core::Disk::new(10.0, [0.0, 0.0]).unwrap());
+        Recorder::create(&dir.join("run.mcap"), "", vec![(0, area)], None, 1.0, 1.0, buoys, windows, heal_s).unwrap()
+    }
+
+    /// One tick of radio: b0's beacon to b1 (delivered after 0.1 s; from 10 s to 20 s every other
+    /// one is lost and the rest take 0.2 s) and to the ground station (down: not counted), and at
+    /// tick 0 the ground station's mission to both buoys.
+    fn radio_frame(tick: u64) -> RadioFrame {
+        let sent = nanos(tick as f64 * TICK_S);
+        let degraded = (100..200).contains(&tick);
+        let fate = match (degraded, tick % 2) {
+            (true, 1) => Fate::Lost,
+            (true, _) => Fate::Delivered(sent + nanos(0.2)),
+            (false, _) => Fate::Delivered(sent + nanos(0.1)),
+        };
+        let tx = |sender, key: &str, receptions| Transmission { sender, key: key.into(), bytes: 50, sent_ns: sent, start_ns: sent, end_ns: sent, relay_of: None, hops: 0, receptions };
+        let mut transmissions = vec![tx(0, "swarm/beacon/b0", vec![Reception { receiver: 1, distance_m: 5.0, fate }, Reception { receiver: 2, distance_m: 9.0, fate: Fate::ReceiverDown }])];
+        if tick == 0 {
+            let delivered = Fate::Delivered(sent + nanos(0.1));
+            transmissions.push(tx(2, "swarm/mission", vec![Reception { receiver: 0, distance_m: 9.0, fate: delivered }, Reception { receiver: 1, distance_m: 9.0, fate: delivered }]));
+        }
+        RadioFrame { tick, work_wall_ns: 0, delivered: vec![], transmissions, rejected: vec![] }
+    }
+
+    /// One tick of world: two buoys that know each other only from 8 s on.
+    fn world_frame(tick: u64) -> WorldFrame {
+        let t_ns = nanos(tick as f64 * TICK_S);
+        let neighbours = (tick >= 80) as u32;
+        let buoy = |id: u32| BuoyTick {
+            id,
+            truth: TruthState { position_m: [id as f64 * 3.0, 0.0], velocity_mps: [0.0; 2], heading_rad: 0.0, yaw_rate_rad_s: 0.0 },
+            disturbance: Disturbance::default(),
+            alive: true,
+            sensors: None,
+            actuators: Some(ActuatorFrame { tick, thrusters: [0.0; 3], radio_sent: vec![], telemetry: Telemetry { neighbours, ..Default::default() } }),
+        };
+        WorldFrame { tick, t_ns, buoys: vec![buoy(0), buoy(1)], nodes: vec![], failures: vec![], model_wall_ns: 0 }
+    }
+
+    #[test]
+    fn the_recorder_measures_delivery_latency_and_reconnection_over_windows() {
+        let dir = std::env::temp_dir().join(format!("bst-expect-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let expectations = [
+            // Whole run: 250 of 300 beacons, 252 of 302 messages; mean latency (200 x 0.1 + 50 x 0.2 + 2 x 0.1) / 252.
+            expect(Metric::DeliveryRatio, Op::Eq, 252.0 / 302.0, None),
+            expect(Metric::BeaconDeliveryRatio, Op::Eq, 250.0 / 300.0, None),
+            expect(Metric::MeanLatencyS, Op::Eq, 30.2 / 252.0, None),
+            // From 10 s to 20 s: half the beacons, each 0.2 s late.
+            expect(Metric::BeaconDeliveryRatio, Op::Eq, 0.5, Some((10.0, 20.0))),
+            expect(Metric::MeanLatencyS, Op::Lt, 0.2, Some((10.0, 20.0))),
+            // A window with no radio traffic has no ratio: the expectation fails, not passes.
+            expect(Metric::DeliveryRatio, Op::Ge, 0.0, Some((40.0, 50.0))),
+            // Healed at 5 s, every buoy knows every other from 8 s.
+            expect(Metric::ReconnectS, Op::Eq, 3.0, None),
+            expect(Metric::AgentsFailed, Op::Eq, 0.0, None),
+            expect(Metric::PCMean, Op::Ge, 0.0, Some((10.0, 20.0))),
+        ];
+        let mut r = recorder(&dir, &windows(&expectations), Some(5.0));
+        for tick in 0..300 {
+            r.world(&world_frame(tick)).unwrap();
+            r.radio(&radio_frame(tick), TICK_S).unwrap();
+        }
+        let checked = check(&expectations, &r);
+        let measured: Vec<Option<f64>> = checked.iter().map(|c| c.measured).collect();
+        let passed: Vec<bool> = checked.iter().map(|c| c.passed).collect();
+        assert_eq!(passed, [true, true, true, true, false, false, true, true, true], "{measured:?}");
+        assert_eq!(measured[4], Some(0.2));
+        assert_eq!(measured[5], None);
+        // The window's mean P_C is the mean of the samples the recording holds for it.
+        let mean = r.mean_metrics(10.0, 20.0).unwrap();
+        r.finish().unwrap();
+        let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+        let samples: Vec<f64> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .filter(|m| m.channel.topic == "/metrics" && (10e9..20e9).contains(&(m.log_time as f64)))
+            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["p_c"].as_f64().unwrap())
+            .collect();
+        assert_eq!(samples.len(), 10, "one sample a second");
+        assert!((mean.1 - samples.iter().sum::<f64>() / 10.0).abs() < 1e-12);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_swarm_that_never_reconnects_and_a_missing_tick_are_reported() {
+        let dir = std::env::temp_dir().join(format!("bst-expect-gap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let never = [expect(Metric::ReconnectS, Op::Le, 100.0, None)];
+        let mut r = recorder(&dir, &windows(&never), Some(9.0));
+        for tick in (0..79).filter(|t| *t != 50) {
+            r.world(&world_frame(tick)).unwrap();
+        }
+        let checked = check(&never, &r);
+        assert_eq!((checked[0].measured, checked[0].passed), (None, false));
+        assert_eq!(r.gaps, vec![(50, 51)]);
+        assert_eq!(r.ticks, 78);
+        r.finish().unwrap();
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

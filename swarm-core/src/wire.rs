@@ -431,6 +431,49 @@ mod tests {
         assert_eq!(decode::<Mission>(&encode(&m)).unwrap(), m);
     }
 
+    /// Every kind of frame, with every optional part present and values that are not defaults,
+    /// comes back as it went.
+    #[test]
+    fn every_frame_kind_round_trips() {
+        fn same<M: Message + PartialEq + std::fmt::Debug>(m: M) {
+            let bytes = encode(&m);
+            assert_eq!(kind_of(&bytes), Some(M::KIND), "{}", M::NAME);
+            assert_eq!(decode::<M>(&bytes).unwrap(), m, "{}", M::NAME);
+        }
+        let at = LatLon { lat_deg: -33.9, lon_deg: 151.2 };
+        let fix = GpsFix { position: at, quality: FixQuality::Fix2D, t_ns: 123_456_789, velocity_mps: [0.25, -0.5] };
+        same(Beacon { id: 21, class: BuoyClass::V2, seq: u64::MAX, t_ns: 9, position: at, velocity_mps: [-0.1, 0.2] });
+        let targets = [
+            TargetSpec::Peanut { r0_m: 25.0, axis_rad: 0.3, center_m: [1.0, -2.0], law: AlphaLaw::Fixed { alpha: 1.5 } },
+            TargetSpec::Disk(crate::area::Disk::new(7.5, [3.0, 4.0]).unwrap()),
+            TargetSpec::Polygon(crate::area::PolygonArea::new(vec![crate::Vec2::new(0.0, 0.0), crate::Vec2::new(10.0, 0.0), crate::Vec2::new(5.0, 8.0)]).unwrap()),
+        ];
+        for target in targets {
+            same(Mission { seq: 4, origin: at, target, swarm_size: 1000, speed_rule: SpeedRule::Constant, start_ns: 1, active: false, issued_ns: 2 });
+        }
+        let sensors = SensorFrame { tick: 77, t_ns: 7_700_000_000, gps: Some(fix), heading_rad: Some(6.2), battery_fraction: 0.42, radio_delivered: 12 };
+        same(sensors.clone());
+        same(SensorFrame { gps: None, heading_rad: None, ..sensors.clone() });
+        let mut rejected = crate::auth::Rejections::default();
+        rejected.count(crate::auth::Rejection::Replayed);
+        let telemetry = Telemetry { estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
+        let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry };
+        same(actuators.clone());
+        let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
+        let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, battery_fraction: 0.9, battery_empty: true };
+        let buoys = (0..40)
+            .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
+            .collect();
+        let nodes = vec![NodeStatus { name: "b0".into(), radio_sent: vec![5], alive: true }, NodeStatus { name: "gs".into(), radio_sent: vec![], alive: false }];
+        same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234 });
+        let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
+        let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
+        let tx = Transmission { sender: 2, key: "swarm/beacon/b2".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions };
+        let refused = Refused { node: Some(3), key: "swarm/beacon/b4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
+        same(RadioFrame { tick: 77, work_wall_ns: 5, delivered: vec![1, 2, 3], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
+        same(Control::NodeDied { id: 5, reason: "did not answer".into() });
+    }
+
     #[test]
     fn other_version_or_kind_is_a_clear_error() {
         let b = Beacon { id: 1, class: BuoyClass::V2, seq: 0, t_ns: 0, position: LatLon { lat_deg: 0.0, lon_deg: 0.0 }, velocity_mps: [0.0; 2] };
