@@ -18,7 +18,7 @@ pub mod thrust;
 use std::time::Duration;
 
 use swarm_core::auth::{self, Rejection};
-use tracing::{debug, info};
+use tracing::{debug, info, warn};
 
 use crate::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
@@ -29,7 +29,18 @@ use crate::radio::Radio;
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     let keys = config.security.keys().map_err(|(field, e)| anyhow::anyhow!("{field}: {e}"))?;
     let beacon_key = format!("swarm/beacon/{}", config.id);
+    let fault = injected_fault(config.id);
+    if fault == Some(Fault::HangBeforeJoin) {
+        warn!("fault injected: hanging before joining");
+        loop {
+            std::thread::sleep(Duration::from_secs(3600));
+        }
+    }
     let mut radio = Radio::open(&config.zenoh_config, "swarm/**", &beacon_key)?;
+    if fault == Some(Fault::ExitWhileJoining) {
+        warn!("fault injected: exiting while joining, its radio up and its hardware not");
+        std::process::exit(3);
+    }
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
     };
@@ -73,6 +84,28 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     }
     info!("shutting down");
     Ok(())
+}
+
+/// Faults the test suite injects into one buoy's start, named in `BST_INJECT_AGENT_FAULT` as
+/// `b<id>:<fault>`: what a broken build or a buoy that browns out at power-on does. Nothing else
+/// reads the variable, and a buoy on the water never has it set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// `hang-before-join`: never opens its radio or its hardware.
+    HangBeforeJoin,
+    /// `exit-while-joining`: opens its radio, then exits (status 3) before its hardware is up.
+    ExitWhileJoining,
+}
+
+fn injected_fault(id: u32) -> Option<Fault> {
+    let spec = std::env::var("BST_INJECT_AGENT_FAULT").ok()?;
+    let (node, fault) = spec.split_once(':')?;
+    (node == format!("b{id}")).then_some(())?;
+    match fault {
+        "hang-before-join" => Some(Fault::HangBeforeJoin),
+        "exit-while-joining" => Some(Fault::ExitWhileJoining),
+        _ => None,
+    }
 }
 
 /// A received radio message, authenticated and decoded; a beacon must be on its own sender's key.

@@ -318,7 +318,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         },
         wind: s.world.wind.config(),
         current: s.world.current,
-        startup_s: 60.0,
+        startup_s: run.startup_s,
     };
     let radio = radio_emu::RadioConfig {
         ipc: ipc.clone(),
@@ -338,7 +338,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
         wait_s: run.grace_s,
-        startup_s: 60.0,
+        startup_s: run.startup_s,
     };
     let config_dir = run_dir.join("config");
     std::fs::write(config_dir.join("world.toml"), toml::to_string(&world)?)?;

@@ -163,6 +163,14 @@ pub struct RunSection {
     /// `p_t_mean` and `p_c_mean` average from this simulated time on (default: the mission's
     /// start), to leave out the swarm's arrival.
     pub metrics_from_s: Option<f64>,
+    /// How long the world and the radio emulator wait for every agent to come up before they
+    /// declare the missing ones failed and start, wall-clock seconds.
+    #[serde(default = "default_startup_s")]
+    pub startup_s: f64,
+}
+
+fn default_startup_s() -> f64 {
+    60.0
 }
 
 fn default_tick_hz() -> f64 {
@@ -659,6 +667,7 @@ impl Loaded {
             positive("run.duration_s", r.duration_s)?;
             positive("run.tick_hz", r.tick_hz)?;
             positive("run.grace_s", r.grace_s)?;
+            positive("run.startup_s", r.startup_s)?;
             positive("run.metrics_hz", r.metrics_hz)?;
             if let Some(from) = r.metrics_from_s {
                 non_negative("run.metrics_from_s", from)?;
@@ -1270,6 +1279,7 @@ seed = 3
 grace_s = 5.0
 metrics_hz = 1.0
 metrics_from_s = 10.0
+startup_s = 30.0
 
 [mission]
 start_s = 1.0

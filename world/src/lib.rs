@@ -241,7 +241,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let mut carried_failures: Vec<(u32, String)>;
     let mut model_wall_ns = 0u64;
     info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
-    match join(&ipc, &wake, &radio_frames, &mut nodes, Duration::from_secs_f64(world.config.startup_s))? {
+    match join(&ipc, &wake, &radio_frames, &control, &mut nodes, Duration::from_secs_f64(world.config.startup_s), 2 * grace)? {
         None => return Ok(Ending::Terminated),
         Some(failed) => carried_failures = failed,
     }
@@ -443,20 +443,27 @@ fn handle_control(control: &Rx, nodes: &mut [Participant], failures: &mut Vec<(u
     Ok(failed)
 }
 
-/// Waits until every node and the radio emulator have said they are ready. Nodes that have not by
-/// `timeout` are declared failed; a radio emulator that has not is an error. `None`: terminated.
+/// Waits until every node and the radio emulator have said they are ready. A node the
+/// orchestrator reports dead meanwhile is failed at once, with its reason; nodes that have not
+/// come up by `timeout` are declared failed. The radio emulator waits as long for the nodes'
+/// radios, so it gets `timeout + radio_extra` before its absence is an error. `None`: terminated.
 fn join(
     ipc: &Ipc,
     wake: &WakeListener,
     radio_frames: &Rx,
+    control: &Rx,
     nodes: &mut [Participant],
     timeout: Duration,
+    radio_extra: Duration,
 ) -> anyhow::Result<Option<Vec<(u32, String)>>> {
     let mut pending: BTreeSet<usize> = (0..nodes.len()).collect();
     let mut radio_ready = false;
-    let deadline = Instant::now() + timeout;
-    while !pending.is_empty() || !radio_ready {
-        if Instant::now() >= deadline {
+    let mut failures = Vec::new();
+    let start = Instant::now();
+    let (nodes_deadline, radio_deadline) = (start + timeout, start + timeout + radio_extra);
+    loop {
+        let now = Instant::now();
+        if (pending.is_empty() || now >= nodes_deadline) && (radio_ready || now >= radio_deadline) {
             break;
         }
         // Poll everyone: a node may have said ready before this listener existed.
@@ -468,6 +475,9 @@ fn join(
         while let Some(r) = radio_frames.try_recv::<RadioFrame>()? {
             radio_ready |= r.tick == READY_TICK;
         }
+        for i in handle_control(control, nodes, &mut failures)? {
+            pending.remove(&i);
+        }
         for i in pending.clone() {
             while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                 if frame.tick == READY_TICK {
@@ -476,8 +486,7 @@ fn join(
             }
         }
     }
-    anyhow::ensure!(radio_ready, "the radio emulator did not come up within {:.0} s", timeout.as_secs_f64());
-    let mut failures = Vec::new();
+    anyhow::ensure!(radio_ready, "the radio emulator did not come up within {:.0} s", (timeout + radio_extra).as_secs_f64());
     for i in pending {
         let reason = format!("did not come up within {:.0} s", timeout.as_secs_f64());
         warn!(node = nodes[i].name, "{reason}");
