@@ -169,6 +169,23 @@ mod tests {
 
     const TICK_S: f64 = 0.1;
 
+    /// A temporary directory, removed however the test ends.
+    struct TempDir(std::path::PathBuf);
+
+    impl TempDir {
+        fn new(name: &str) -> Self {
+            let path = std::env::temp_dir().join(format!("bst-expect-{name}-{}", std::process::id()));
+            std::fs::create_dir_all(&path).unwrap();
+            Self(path)
+        }
+    }
+
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
     fn recorder(dir: &std::path::Path, windows: &[(f64, f64)], heal_s: Option<f64>) -> Recorder {
         let buoys = (0..2).map(|i| BuoyStats { id: i, node: format!("b{i}"), class: "v1".into(), ..Default::default() }).collect();
         let area = swarm_core::TargetSpec::Disk(swarm_core::Disk::new(10.0, [0.0, 0.0]).unwrap());
@@ -212,8 +229,8 @@ mod tests {
 
     #[test]
     fn the_recorder_measures_delivery_latency_and_reconnection_over_windows() {
-        let dir = std::env::temp_dir().join(format!("bst-expect-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = TempDir::new("windows");
+        let dir = &tmp.0;
         let expectations = [
             // Whole run: 250 of 300 beacons, 252 of 302 messages; mean latency (200 x 0.1 + 50 x 0.2 + 2 x 0.1) / 252.
             expect(Metric::DeliveryRatio, Op::Eq, 252.0 / 302.0, None),
@@ -229,7 +246,7 @@ mod tests {
             expect(Metric::AgentsFailed, Op::Eq, 0.0, None),
             expect(Metric::PCMean, Op::Ge, 0.0, Some((10.0, 20.0))),
         ];
-        let mut r = recorder(&dir, &windows(&expectations), Some(5.0));
+        let mut r = recorder(dir, &windows(&expectations), Some(5.0));
         for tick in 0..300 {
             r.world(&world_frame(tick)).unwrap();
             r.radio(&radio_frame(tick), TICK_S).unwrap();
@@ -252,15 +269,14 @@ mod tests {
             .collect();
         assert_eq!(samples.len(), 10, "one sample a second");
         assert!((mean.1 - samples.iter().sum::<f64>() / 10.0).abs() < 1e-12);
-        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
     fn a_swarm_that_never_reconnects_and_a_missing_tick_are_reported() {
-        let dir = std::env::temp_dir().join(format!("bst-expect-gap-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = TempDir::new("gap");
+        let dir = &tmp.0;
         let never = [expect(Metric::ReconnectS, Op::Le, 100.0, None)];
-        let mut r = recorder(&dir, &windows(&never), Some(9.0));
+        let mut r = recorder(dir, &windows(&never), Some(9.0));
         for tick in (0..79).filter(|t| *t != 50) {
             r.world(&world_frame(tick)).unwrap();
         }
@@ -269,6 +285,5 @@ mod tests {
         assert_eq!(r.gaps, vec![(50, 51)]);
         assert_eq!(r.ticks, 78);
         r.finish().unwrap();
-        std::fs::remove_dir_all(&dir).ok();
     }
 }

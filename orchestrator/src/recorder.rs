@@ -381,11 +381,15 @@ impl Recorder {
             self.reconnected_s = Some(secs(t));
         }
         for (index, reason) in &frame.failures {
-            if let Some(stats) = self.buoys.get_mut(*index as usize) {
-                stats.failed = true;
-                stats.failure = Some(reason.clone());
-            }
-            self.write("/events", "buoy_testbed.Event", t, &json!({"node": index, "event": "failed", "reason": reason}))?;
+            let node = match self.buoys.get_mut(*index as usize) {
+                Some(stats) => {
+                    stats.failed = true;
+                    stats.failure = Some(reason.clone());
+                    stats.node.clone()
+                }
+                None => format!("node{index}"),
+            };
+            self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "failed", "reason": reason}))?;
         }
         self.scene(frame)?;
         if t >= self.next_metrics_ns {

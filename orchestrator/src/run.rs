@@ -534,6 +534,9 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
         Ok(())
     };
     let run_start = Instant::now();
+    // For the test suite: the ground station fails at this tick (a test hook, like
+    // BST_INJECT_AGENT_FAULT; see docs/tick-protocol.md).
+    let fail_at_tick: Option<u64> = std::env::var("BST_INJECT_GROUND_FAULT_AT_TICK").ok().and_then(|t| t.parse().ok());
     while !shared.stop.load(Ordering::Relaxed) {
         match wake.wait(&ipc, Duration::from_millis(100)) {
             // Until the first tick, keep saying ready: the world may not have been listening.
@@ -549,6 +552,9 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
             forward(&mut report)?;
             let Some(frame) = sensors.try_recv::<SensorFrame>()? else { break };
             started = true;
+            if fail_at_tick == Some(frame.tick) {
+                anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
+            }
             radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
             // The leg of the plan now in force; a new one goes out at once.
             let leg = plan.missions.iter().rposition(|m| m.start_ns <= frame.t_ns).unwrap_or(0);

@@ -3,8 +3,10 @@
 //! that kills it if it hangs, and reads back what it wrote.
 //!
 //! Every process a test starts is stopped when the test ends, pass or fail: [`Orchestrator`]
-//! kills its process on drop, and the orchestrator's children die with it (they get SIGTERM on
-//! their parent's death).
+//! stops its whole process tree on drop (SIGCONT first, for stopped ones), and the orchestrator's
+//! children die with it (they get SIGTERM on their parent's death). Shared memory is checked
+//! against a snapshot each [`TestDir`] takes when it is made, so that what an earlier failed test
+//! left cannot fail this one.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -38,6 +40,8 @@ pub fn scenario(name: &str) -> PathBuf {
 /// A fresh, empty directory for one test, removed when the test passes.
 pub struct TestDir {
     pub path: PathBuf,
+    /// iceoryx2's files in /dev/shm when the test began.
+    shm_before: std::collections::BTreeSet<String>,
 }
 
 impl TestDir {
@@ -46,7 +50,13 @@ impl TestDir {
         let path = std::env::temp_dir().join(format!("bst-e2e-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&path);
         std::fs::create_dir_all(&path).expect("create test directory");
-        Self { path }
+        Self { path, shm_before: shm_files() }
+    }
+
+    /// iceoryx2 files in /dev/shm that were not there when the test began (other than its
+    /// persistent per-prefix node counter): what this test's runs left behind.
+    pub fn shm_left(&self) -> Vec<String> {
+        shm_files().difference(&self.shm_before).cloned().collect()
     }
 
     /// Writes a scenario derived from `base` with `edits` (text replacements) applied.
@@ -151,6 +161,17 @@ impl Orchestrator {
     pub fn children(&self) -> Vec<(i32, String)> {
         descendants_of(self.pid())
     }
+
+    /// The pid of the agent process of buoy `node` (`b3`), from its command line.
+    pub fn agent(&self, node: &str) -> i32 {
+        let config = format!("agent-{node}.toml");
+        self.children()
+            .into_iter()
+            .filter(|(_, name)| name == "agent")
+            .find(|(pid, _)| std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(&config)))
+            .unwrap_or_else(|| panic!("no agent process for {node}"))
+            .0
+    }
 }
 
 impl Drop for Orchestrator {
@@ -237,8 +258,8 @@ pub fn alive(pid: i32) -> bool {
     }
 }
 
-/// iceoryx2 files in /dev/shm other than its persistent per-prefix node counter.
-pub fn stale_shm() -> Vec<String> {
+/// The testbed's iceoryx2 files in /dev/shm, other than its persistent per-prefix node counter.
+fn shm_files() -> std::collections::BTreeSet<String> {
     std::fs::read_dir("/dev/shm")
         .map(|d| {
             d.flatten()
@@ -262,10 +283,14 @@ pub fn wait_for_text(path: &Path, needle: &str, watchdog: Duration) {
     panic!("{} never said {needle:?}", path.display());
 }
 
-/// Messages of a completed recording, which must be whole (footer and summary present), per topic.
-pub fn mcap_messages_strict(path: &Path) -> anyhow::Result<std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>> {
+/// Messages per topic, `(log time, payload)`.
+pub type Topics = std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>;
+
+/// Messages of a completed recording, which must be whole (footer present and every record
+/// readable), per topic.
+pub fn mcap_messages(path: &Path) -> anyhow::Result<Topics> {
     let bytes = std::fs::read(path)?;
-    let mut out: std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>> = Default::default();
+    let mut out = Topics::default();
     anyhow::ensure!(mcap::read::footer(&bytes).is_ok(), "{} has no footer", path.display());
     for message in mcap::MessageStream::new(&bytes)? {
         let m = message?;
@@ -275,7 +300,7 @@ pub fn mcap_messages_strict(path: &Path) -> anyhow::Result<std::collections::BTr
 }
 
 /// The tick numbers of `/truth` in a recording, which must run 0, 1, 2, ... without a gap.
-pub fn truth_ticks_without_gap(topics: &std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>) -> u64 {
+pub fn truth_ticks_without_gap(topics: &Topics) -> u64 {
     let truth = topics.get("/truth").map(Vec::as_slice).unwrap_or_default();
     for (i, (_, json)) in truth.iter().enumerate() {
         let v: serde_json::Value = serde_json::from_slice(json).expect("truth is JSON");
@@ -296,15 +321,43 @@ pub fn error_lines(out: &Path) -> Vec<String> {
     found
 }
 
-/// Messages in an MCAP file, reading as far as it is intact (an interrupted run's file has no
-/// footer), per topic.
-pub fn mcap_messages(path: &Path) -> anyhow::Result<std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>> {
+/// Messages of a recording that is still being written or was cut short (no footer), as far
+/// as it is intact, per topic.
+pub fn mcap_messages_so_far(path: &Path) -> anyhow::Result<Topics> {
     let bytes = std::fs::read(path)?;
-    let mut out: std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>> = Default::default();
+    let mut out = Topics::default();
     let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?;
     for message in stream {
         let Ok(m) = message else { break };
         out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.into_owned()));
     }
     Ok(out)
+}
+
+/// The newest tick a running recording holds so far (its chunks are closed every second).
+pub fn recorded_tick(out: &Path) -> Option<u64> {
+    let topics = mcap_messages_so_far(&out.join("run.mcap")).ok()?;
+    let (_, json) = topics.get("/truth")?.last()?;
+    serde_json::from_slice::<serde_json::Value>(json).ok()?["tick"].as_u64()
+}
+
+/// Waits until a running recording holds tick `tick`: a point of the run in simulated time, not
+/// a guess in wall-clock time. Panics after `watchdog`.
+pub fn wait_for_tick(out: &Path, tick: u64, watchdog: Duration) -> u64 {
+    let deadline = Instant::now() + watchdog;
+    while Instant::now() < deadline {
+        if let Some(t) = recorded_tick(out).filter(|t| *t >= tick) {
+            return t;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("{} never reached tick {tick}", out.display());
+}
+
+/// `/events` of a completed recording, as JSON, with their simulated time in seconds.
+pub fn events(topics: &Topics) -> Vec<(f64, serde_json::Value)> {
+    topics
+        .get("/events")
+        .map(|e| e.iter().map(|(t, json)| (*t as f64 * 1e-9, serde_json::from_slice(json).expect("events are JSON"))).collect())
+        .unwrap_or_default()
 }

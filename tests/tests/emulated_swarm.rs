@@ -1,9 +1,11 @@
 //! The emulated swarm end to end: the real orchestrator, world, radio emulator and one agent
 //! process per buoy, on the scenarios in `scenarios/`. Guards the lifecycle (nothing outlives a
-//! run), determinism, the radio's range cutoff and failure handling.
+//! run), determinism, the radio's range cutoff and failure handling. Faults are timed by the
+//! simulated tick the recording has reached, never by a wall-clock sleep, and each assertion names
+//! the victim.
 
 use std::collections::BTreeSet;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
 use testbed_e2e::*;
@@ -42,19 +44,81 @@ fn quickstart_runs_to_the_end() {
     for topic in ["/scene", "/metrics", "/radio/transmissions", "/b0/sensors", "/b0/thrusters", "/b5/telemetry"] {
         assert!(topics.get(topic).is_some_and(|m| !m.is_empty()), "no {topic} in the recording");
     }
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+/// `paper-field-22.toml` with every random stream in use within a minute: GPS noise, bias and
+/// dropouts, the compass, gusts, a current, and the physical radio with CSMA, bursts and mesh
+/// relays.
+fn every_stream(dir: &TestDir) -> std::path::PathBuf {
+    dir.scenario_from(
+        "paper-field-22.toml",
+        &[
+            ("dropouts_per_hour = 0.5", "dropouts_per_hour = 120.0"),
+            ("[radio]                   # the mesh", "[world.current]\ndrift_mps = [0.03, -0.01]\n\n[radio]                   # the mesh"),
+            ("model = \"physical\"", "model = \"physical\"\nrelay_hops = 2"),
+        ],
+    )
 }
 
 #[test]
-fn one_seed_one_digest() {
+fn one_seed_one_digest_alone_or_alongside_another_run() {
     let dir = TestDir::new("digest");
-    let until = ["--until", "30"];
-    let a = run(&scenario("quickstart.toml"), &dir.path.join("a"), &until).unwrap();
-    let b = run(&scenario("quickstart.toml"), &dir.path.join("b"), &until).unwrap();
-    let c = run(&scenario("quickstart.toml"), &dir.path.join("c"), &["--until", "30", "--seed", "7"]).unwrap();
-    assert_eq!(a["truth_digest"], b["truth_digest"]);
-    assert_ne!(a["truth_digest"], c["truth_digest"]);
-    assert_eq!(a["ticks_recorded"], 301);
+    let path = every_stream(&dir);
+    let until = ["--until", "40"];
+    let seed = |s: &'static str| ["--until", "40", "--seed", s];
+    let a = run(&path, &dir.path.join("a"), &until).unwrap();
+    let b = run(&path, &dir.path.join("b"), &seed("2")).unwrap();
+    assert_ne!(a["truth_digest"], b["truth_digest"], "another seed must give another run");
+    // The streams were all drawn from: relays, bursts and collisions on the air, GPS dropouts.
+    assert!(a["relays_sent"].as_u64().unwrap() > 0, "{a}");
+    for reason in ["burst", "collision", "channel_busy"] {
+        assert!(a["dropped_by_reason"][reason].as_u64().is_some_and(|n| n > 0), "no {reason}: {}", a["dropped_by_reason"]);
+    }
+    let topics = mcap_messages(&dir.path.join("a/run.mcap")).unwrap();
+    let outages = (0..22)
+        .flat_map(|b| topics[&format!("/b{b}/disturbance")].iter())
+        .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["gps_outage"] == true)
+        .count();
+    assert!(outages > 0, "no GPS dropout in the run: the stream went unused");
+    // The same two runs at once, each against its own run alone: cross-talk between runs would
+    // carry the other seed's content and change the digest.
+    let mut a2 = Orchestrator::start(&path, &dir.path.join("a2"), &until);
+    let mut b2 = Orchestrator::start(&path, &dir.path.join("b2"), &seed("2"));
+    assert!(a2.wait(WATCHDOG).success());
+    assert!(b2.wait(WATCHDOG).success());
+    for (out, alone) in [("a2", &a), ("b2", &b)] {
+        let s = summary(&dir.path.join(out)).unwrap();
+        assert_eq!(s["outcome"], "completed");
+        assert_eq!(s["truth_digest"], alone["truth_digest"], "run {out} alongside another differs from the same run alone");
+    }
+    assert_eq!(a["ticks_recorded"], 401);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn the_papers_22_buoy_field_test_runs() {
+    let dir = TestDir::new("field-22");
+    let out = dir.path.join("out");
+    let s = run(&scenario("paper-field-22.toml"), &out, &["--until", "120"]).unwrap();
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!((s["agents_started"].as_u64(), s["agents_failed"].as_u64()), (Some(22), Some(0)), "{s}");
+    // Every buoy got the mission and heard others, over the physical radio from the shore.
+    for b in buoys(&s) {
+        assert_eq!(b["mission_seq"], 1, "{b}");
+        assert!(b["neighbours_heard"].as_u64().unwrap() >= 5, "{b}");
+    }
+    // World frames of 22 buoys span several 4 KiB slices; every buoy's state is in every tick.
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    assert_eq!(truth_ticks_without_gap(&topics), 1201);
+    for (_, json) in &topics["/truth"] {
+        let frame: serde_json::Value = serde_json::from_slice(json).unwrap();
+        assert_eq!(frame["buoys"].as_array().unwrap().len(), 22);
+    }
+    for topic in ["/b21/sensors", "/b21/telemetry", "/b21/thrusters"] {
+        assert!(topics.get(topic).is_some_and(|m| m.len() > 1000), "{topic}");
+    }
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
 #[test]
@@ -78,24 +142,29 @@ fn a_killed_agent_is_declared_failed_and_the_run_goes_on() {
     let dir = TestDir::new("kill-agent");
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "6"]);
-    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_secs(2));
-    let victim = o.children().into_iter().find(|(_, name)| name == "agent").expect("an agent process");
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim.0), Signal::SIGKILL).unwrap();
+    let at = wait_for_tick(&out, 100, Duration::from_secs(120));
+    let victim = o.agent("b3");
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim), Signal::SIGKILL).unwrap();
     assert!(o.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();
     assert_eq!(s["outcome"], "completed");
     assert_eq!(s["agents_failed"], 1, "{s}");
     let failed: Vec<_> = buoys(&s).iter().filter(|b| b["failed"] == true).collect();
-    assert_eq!(failed.len(), 1);
-    assert!(failed[0]["failure"].as_str().unwrap().contains("exited"), "{}", failed[0]);
+    assert_eq!((failed.len(), failed[0]["node"].as_str()), (1, Some("b3")), "{failed:?}");
+    assert!(failed[0]["failure"].as_str().unwrap().contains("exited: signal: 9"), "{}", failed[0]);
+    // Declared when it died, not at start-up or at the end: after the tick it was seen alive at.
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let died = events(&topics).into_iter().find(|(_, e)| e["event"] == "failed").expect("a failed event");
+    assert_eq!(died.1["node"], "b3", "{died:?}");
+    assert!(died.0 >= at as f64 * 0.1 && died.0 < 90.0, "declared failed at {} s, killed after {} s", died.0, at as f64 * 0.1);
     // The others keep covering the area.
     for b in buoys(&s).iter().filter(|b| b["failed"] == false) {
         assert_eq!(b["inside_area_at_end"], true, "{b}");
     }
     let (start, end) = (s["p_c_start"].as_f64().unwrap(), s["p_c_end"].as_f64().unwrap());
     assert!(end > start + 0.3, "P_C went from {start} to {end}");
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(!alive(victim));
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
 #[test]
@@ -103,8 +172,7 @@ fn killing_the_orchestrator_leaves_nothing_behind() {
     let dir = TestDir::new("kill-orchestrator");
     let out = dir.path.join("out");
     let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
-    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_secs(3));
+    wait_for_tick(&out, 30, Duration::from_secs(120));
     let children = o.children();
     assert!(children.iter().filter(|(_, n)| n == "agent").count() == 6, "{children:?}");
     o.signal(Signal::SIGKILL);
@@ -114,10 +182,10 @@ fn killing_the_orchestrator_leaves_nothing_behind() {
     }
     let left: Vec<_> = children.iter().filter(|(pid, _)| alive(*pid)).collect();
     assert!(left.is_empty(), "still running after the orchestrator's death: {left:?}");
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
-    // What was recorded up to the kill is readable.
-    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
-    assert!(topics.get("/truth").is_some_and(|t| !t.is_empty()), "nothing readable in the recording");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+    // What was recorded up to the kill is readable, in order, at least to the tick seen before.
+    let topics = mcap_messages_so_far(&out.join("run.mcap")).unwrap();
+    assert!(truth_ticks_without_gap(&topics) >= 31, "the recording lost what it had");
 }
 
 #[test]
@@ -125,8 +193,7 @@ fn sigterm_ends_the_run_cleanly_with_a_recording() {
     let dir = TestDir::new("sigterm");
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
-    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(60));
-    std::thread::sleep(Duration::from_secs(2));
+    let seen = wait_for_tick(&out, 20, Duration::from_secs(120));
     let children = o.children();
     o.signal(Signal::SIGTERM);
     let status = o.wait(Duration::from_secs(60));
@@ -134,27 +201,14 @@ fn sigterm_ends_the_run_cleanly_with_a_recording() {
     let s = summary(&out).unwrap();
     assert_eq!(s["outcome"], "interrupted");
     assert!(children.iter().all(|(pid, _)| !alive(*pid)));
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+    // The recording is closed properly (footer read strictly), and holds every tick from 0 to the
+    // last the world closed, without a gap, past the one seen before the signal.
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
-    let ticks = topics["/truth"].len() as u64;
-    assert_eq!(ticks, s["ticks_recorded"].as_u64().unwrap());
-    assert!(ticks > 0);
-}
-
-#[test]
-fn two_runs_at_once_do_not_interfere() {
-    let dir = TestDir::new("parallel");
-    let until = ["--until", "20"];
-    let solo = run(&scenario("quickstart.toml"), &dir.path.join("solo"), &until).unwrap();
-    let mut a = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("a"), &until);
-    let mut b = Orchestrator::start(&scenario("quickstart.toml"), &dir.path.join("b"), &until);
-    assert!(a.wait(WATCHDOG).success());
-    assert!(b.wait(WATCHDOG).success());
-    for out in ["a", "b"] {
-        let s = summary(&dir.path.join(out)).unwrap();
-        assert_eq!(s["outcome"], "completed");
-        assert_eq!(s["truth_digest"], solo["truth_digest"], "run {out} differs from the same run alone");
-    }
+    let ticks = truth_ticks_without_gap(&topics);
+    assert!(ticks > seen, "{ticks} ticks recorded, tick {seen} was seen before the signal");
+    assert_eq!(s["ticks_run"], ticks, "{s}");
+    assert_eq!(s["ticks_recorded"], ticks, "{s}");
 }
 
 #[test]
@@ -163,15 +217,29 @@ fn a_hung_agent_is_declared_failed_after_the_grace_period() {
     let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\ngrace_s = 5.0\n")]);
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&path, &out, &["--until", "60", "--realtime", "10"]);
-    wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(60));
-    let victim = o.children().into_iter().find(|(_, name)| name == "agent").expect("an agent process");
+    let seen = wait_for_tick(&out, 50, Duration::from_secs(120));
+    let victim = o.agent("b2");
     // Stopped, not dead: only the grace period can tell.
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim.0), Signal::SIGSTOP).unwrap();
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(victim), Signal::SIGSTOP).unwrap();
+    let stopped = Instant::now();
+    wait_for_text(&out.join("logs/world.log"), "did not answer tick", Duration::from_secs(60));
+    let noticed = stopped.elapsed();
     assert!(o.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();
     assert_eq!(s["agents_failed"], 1, "{s}");
     let failed = buoys(&s).iter().find(|b| b["failed"] == true).unwrap();
-    assert!(failed["failure"].as_str().unwrap().contains("did not answer"), "{failed}");
-    assert!(!alive(victim.0), "the stopped agent outlived its run");
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert_eq!(failed["node"], "b2", "the stopped buoy is the failed one: {failed}");
+    let reason = failed["failure"].as_str().unwrap();
+    assert!(reason.contains("within 5.0 s"), "{reason}");
+    // The grace period decided it: not before 5 s of wall-clock time had passed (it cannot be
+    // sooner), at a tick after the one recorded before the stop.
+    assert!(noticed >= Duration::from_secs(5), "declared failed {noticed:?} after the stop");
+    let tick: u64 = reason.split("tick ").nth(1).and_then(|r| r.split(' ').next()).and_then(|t| t.parse().ok()).expect("the tick in the reason");
+    assert!(tick > seen, "failed at tick {tick}, but tick {seen} was recorded before the stop");
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let event = events(&topics).into_iter().find(|(_, e)| e["event"] == "failed").expect("a failed event");
+    assert_eq!(event.1["node"], "b2", "{event:?}");
+    assert!((event.0 - tick as f64 * 0.1).abs() < 0.15, "the event at {} s, the reason says tick {tick}", event.0);
+    assert!(!alive(victim), "the stopped agent outlived its run");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }

@@ -71,7 +71,7 @@ fn a_slow_recorder_on_a_loaded_machine_loses_no_frame() {
     assert_eq!(s["ticks_run"], 301, "{s}");
     assert_eq!(s["ticks_recorded"], 301, "{s}");
     assert!(s["recorder_backpressure_waits"].as_u64().unwrap() > 0, "the recorder never fell behind: the test tested nothing");
-    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     assert_eq!(truth_ticks_without_gap(&topics), 301);
     assert!(error_lines(&out).is_empty(), "{:?}", error_lines(&out));
 }
@@ -104,7 +104,7 @@ fn pausing_any_process_for_a_second_changes_nothing() {
         assert_eq!(s["truth_digest"], baseline["truth_digest"], "pausing the {victim} changed the run");
         assert!(error_lines(&out).is_empty(), "pausing the {victim}: {:?}", error_lines(&out));
     }
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
 /// Stops `victim` for good once the run is under way; the run must end as failed, promptly, with
@@ -127,13 +127,13 @@ fn hang(victim: &str, expected: &str) {
     let outcome = s["outcome"].as_str().unwrap();
     assert!(outcome.contains(expected), "hung {victim}: outcome {outcome:?}, took {took:?}");
     // Whole and readable, every tick the world closed in it.
-    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     let recorded = truth_ticks_without_gap(&topics);
     assert_eq!(Some(recorded), s["ticks_recorded"].as_u64());
     assert!(recorded > 0 && s["ticks_recorded"].as_u64() >= s["ticks_run"].as_u64(), "{s}");
     let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
     assert!(left.is_empty(), "still running: {left:?}");
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
     eprintln!("hung {victim}: the run ended {took:?} after the stop: {outcome}");
 }
 
@@ -163,7 +163,7 @@ fn a_second_run_into_the_same_directory_is_refused_at_once() {
     assert!(first.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();
     assert_eq!(s["outcome"], "completed");
-    let topics = mcap_messages_strict(&out.join("run.mcap")).unwrap();
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     assert_eq!(truth_ticks_without_gap(&topics), 201);
 
     // A directory no run made is left alone unless the user insists; `/` always.

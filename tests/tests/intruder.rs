@@ -119,13 +119,13 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     let at_emulator = &s["messages_rejected"]["at_emulator"];
     assert_eq!(at_emulator, &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 } }), "{}", s["messages_rejected"]);
     assert_eq!(s["messages_rejected"]["total"], 2 * let_through);
-    let events = mcap_messages_strict(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
+    let events = mcap_messages(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
     let logged = events
         .iter()
         .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["event"] == "refused_by_radio")
         .count() as u64;
     assert_eq!(logged, let_through, "every refusal is on /events with its simulated time");
-    assert!(stale_shm().is_empty(), "{:?}", stale_shm());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
 /// The buoys' own check, end to end: a fleet given the wrong ground-station key (a field crew's
