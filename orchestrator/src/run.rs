@@ -723,6 +723,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let mut memory = MemoryReport::new(children.procs.iter().map(|p| p.name.clone()).chain(["orchestrator".to_owned()]));
     let mut next_sample_ms = 0;
     let mut sampled_first_minute = false;
+    let mut died_before_start: Vec<(u32, String)> = Vec::new();
+    let mut next_resend_ms = 0;
     let outcome;
     loop {
         let now_ms = wall_start.elapsed().as_millis() as u64;
@@ -740,10 +742,23 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         for i in children.reap() {
             if let Some(k) = agent_idx.iter().position(|a| *a == i) {
                 let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
-                control.send(&Control::NodeDied { id: k as u32, reason })?;
+                control.send(&Control::NodeDied { id: k as u32, reason: reason.clone() })?;
                 world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
                 ipc.cleanup_dead_nodes();
+                died_before_start.push((k as u32, reason));
             }
+        }
+        // An agent that died before the world subscribed to its control channel (a crash at
+        // start-up): iceoryx2 dropped that message, so it is sent again until the first tick
+        // (the world ignores a death it already knows).
+        if shared.last_tick_ms.load(Ordering::Relaxed) > 0 {
+            died_before_start.clear();
+        } else if !died_before_start.is_empty() && now_ms >= next_resend_ms {
+            for (id, reason) in &died_before_start {
+                control.send(&Control::NodeDied { id: *id, reason: reason.clone() })?;
+            }
+            world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
+            next_resend_ms = now_ms + 200;
         }
         if let Some(status) = children.procs[world_idx].exit {
             outcome = if status.success() {

@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
 use swarm_core::auth::{MAX_MESSAGE_BYTES, Rejection};
-use swarm_core::wire::{Fate, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
+use swarm_core::wire::{Control, Fate, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
 use swarm_link::{Ipc, IpcSettings, LinkError, names, radio_event};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -169,6 +169,8 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let wake = ipc.listener(names::RADIO_WAKE)?;
     let out = ipc.publisher(names::RADIO_FRAMES)?;
+    // Only to stop waiting at start-up for a node that has died (the world frames say so later).
+    let control = ipc.subscriber(names::CONTROL)?;
     let world = ipc.notifier(names::WORLD_WAKE)?;
     let mut links = Links::new(config.link.clone(), names_by_index.clone(), config.tick_s);
     let relay_hops = config.link.relay_hops;
@@ -191,7 +193,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let mut keys: std::collections::HashMap<Arc<str>, usize> = std::collections::HashMap::new();
     let mut key_names: Vec<Arc<str>> = Vec::new();
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
-    wait_for_subscribers(&session, &names_by_index, Duration::from_secs_f64(config.startup_s))?;
+    wait_for_subscribers(&session, &names_by_index, &control, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
         out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, delivered: Vec::new(), transmissions: Vec::new(), rejected: Vec::new() })?;
         world.notify_id(radio_event(config.ipc.max_nodes))
@@ -368,9 +370,12 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
 /// Waits until every node's session has subscribed, so that no delivery can precede its
 /// subscription (zenoh routes a put only to subscriptions it already knows). Nodes that have not
 /// subscribed by `timeout` are left to the world to declare failed.
-fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], timeout: Duration) -> anyhow::Result<()> {
+/// Waits until every node's radio has subscribed, up to `timeout`; a node the orchestrator
+/// reports dead meanwhile (on `control`) is not waited for.
+fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], control: &swarm_link::Rx, timeout: Duration) -> anyhow::Result<()> {
     let deadline = Instant::now() + timeout;
-    for node in nodes {
+    let mut dead = std::collections::BTreeSet::new();
+    for (index, node) in nodes.iter().enumerate() {
         let probe = session
             .declare_publisher(format!("emu/{node}/swarm/mission"))
             .allowed_destination(Locality::Remote)
@@ -378,6 +383,13 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], timeout: Dur
             .map_err(|e| anyhow::anyhow!("zenoh publisher: {e}"))?;
         tracing::debug!(node, "waiting for its subscription");
         loop {
+            while let Some(Control::NodeDied { id, .. }) = control.try_recv::<Control>()? {
+                dead.insert(id as usize);
+            }
+            if dead.contains(&index) {
+                warn!(node, "died before it subscribed");
+                break;
+            }
             let matching = probe.matching_status().wait().map_err(|e| anyhow::anyhow!("zenoh matching status: {e}"))?.matching();
             if matching {
                 break;

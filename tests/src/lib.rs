@@ -72,16 +72,21 @@ impl TestDir {
     }
 }
 
-/// A failed test keeps its directory for inspection; the next test run removes those whose test
-/// process is gone (`bst-e2e-<pid>-...`), so nothing piles up in the temp directory.
+/// A failed test keeps its directory for inspection; a later test removes those whose test
+/// process is gone (`bst-e2e-<pid>-...`) once they are an hour old, so nothing piles up in the
+/// temp directory.
 fn remove_stale_test_dirs() {
     let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return };
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
         let pid = name.strip_prefix("bst-e2e-").and_then(|rest| rest.split('-').next()).and_then(|p| p.parse::<i32>().ok());
+        // An hour old: a failed test's directory stays for inspection through the rest of
+        // its run (nextest runs each test in a process of its own, soon dead).
+        let old = entry.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_some_and(|age| age > Duration::from_secs(3600));
         if let Some(pid) = pid
             && pid != std::process::id() as i32
             && !Path::new(&format!("/proc/{pid}")).exists()
+            && old
         {
             let _ = std::fs::remove_dir_all(entry.path());
         }
@@ -91,7 +96,7 @@ fn remove_stale_test_dirs() {
 impl Drop for TestDir {
     fn drop(&mut self) {
         if std::thread::panicking() {
-            eprintln!("kept for inspection: {} (removed by the next test run)", self.path.display());
+            eprintln!("kept for inspection: {} (removed by a test an hour from now)", self.path.display());
         } else {
             let _ = std::fs::remove_dir_all(&self.path);
         }

@@ -1,6 +1,7 @@
 //! Faults the testbed must survive without lying: a recorder that falls behind on a loaded
 //! machine, any process paused for less than the grace period (a debugger, a VM pause, a loaded
-//! CI host), a world or radio emulator that hangs, and two runs given the same output directory.
+//! CI host), a world or radio emulator that hangs or dies, an agent that never comes up or dies
+//! while joining, a ground station that fails, and two runs given the same output directory.
 //! Each test synchronises on what a process logged, never on a wall-clock guess, and asserts on
 //! what the run wrote.
 
@@ -92,8 +93,7 @@ fn pausing_any_process_for_a_second_changes_nothing() {
     for victim in ["agent", "world", "radio-emu", "orchestrator"] {
         let out = dir.path.join(victim);
         let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &args);
-        wait_until_running(&out);
-        std::thread::sleep(Duration::from_secs(1));
+        wait_for_tick(&out, 50, Duration::from_secs(120));
         pause(if victim == "orchestrator" { o.pid() } else { pid_of(&o, victim) });
         let status = o.wait(WATCHDOG);
         let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
@@ -114,8 +114,7 @@ fn hang(victim: &str, expected: &str) {
     let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\ngrace_s = 2.0\n")]);
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&path, &out, &["--realtime", "5"]);
-    wait_until_running(&out);
-    std::thread::sleep(Duration::from_secs(1));
+    wait_for_tick(&out, 30, Duration::from_secs(120));
     let pid = pid_of(&o, victim);
     let children = o.children();
     kill(Pid::from_raw(pid), Signal::SIGSTOP).unwrap();
@@ -184,4 +183,85 @@ fn a_second_run_into_the_same_directory_is_refused_at_once() {
     }
     assert_eq!(std::fs::read_to_string(foreign.join("data.csv")).unwrap(), "1,2,3");
     assert!(!Path::new("/run.mcap").exists() && !Path::new("/.bst-run").exists());
+}
+
+/// Kills `victim` (SIGKILL) once the run is under way, or injects a ground-station failure with
+/// `env`; the run must end as failed, with `expected` in its outcome, a whole recording of every
+/// tick the world closed, and nothing left running.
+fn dies(victim: Option<&str>, env: &[(&str, &str)], expected: &str) {
+    let dir = TestDir::new(&format!("dies-{}", victim.unwrap_or("ground")));
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start_with_env(&scenario("quickstart.toml"), &out, &["--realtime", "5"], env);
+    let seen = wait_for_tick(&out, 30, Duration::from_secs(120));
+    let children = o.children();
+    if let Some(victim) = victim {
+        kill(Pid::from_raw(pid_of(&o, victim)), Signal::SIGKILL).unwrap();
+    }
+    let status = o.wait(WATCHDOG);
+    assert_eq!(status.code(), Some(1), "a run whose {victim:?} died must fail");
+    let s = summary(&out).unwrap();
+    let outcome = s["outcome"].as_str().unwrap();
+    assert!(outcome.contains(expected), "{victim:?}: outcome {outcome:?}");
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let recorded = truth_ticks_without_gap(&topics);
+    assert!(recorded > seen, "{recorded} ticks recorded, {seen} seen before");
+    assert_eq!(s["ticks_recorded"].as_u64(), Some(recorded), "{s}");
+    let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
+    assert!(left.is_empty(), "still running: {left:?}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn a_world_that_dies_mid_run_fails_the_run() {
+    dies(Some("world"), &[], "world failed (signal: 9");
+}
+
+#[test]
+fn a_radio_emulator_that_dies_mid_run_fails_the_run() {
+    dies(Some("radio-emu"), &[], "radio emulator failed (signal: 9");
+}
+
+#[test]
+fn a_ground_station_that_fails_mid_run_fails_the_run() {
+    dies(None, &[("BST_INJECT_GROUND_FAULT_AT_TICK", "40")], "ground station failed: fault injected: the ground station fails at tick 40");
+}
+
+/// A run with a start-up fault injected into buoy b2; returns its summary.
+fn faulty_start(name: &str, fault: &str, startup_s: &str) -> (TestDir, serde_json::Value) {
+    let dir = TestDir::new(name);
+    let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", &format!("seed = 1\nstartup_s = {startup_s}\n"))]);
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start_with_env(&path, &out, &["--until", "20"], &[("BST_INJECT_AGENT_FAULT", fault)]);
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{fault}: {stderr}");
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed", "{fault}");
+    assert_eq!(s["agents_failed"], 1, "{fault}: {s}");
+    let failed: Vec<_> = s["buoys"].as_array().unwrap().iter().filter(|b| b["failed"] == true).collect();
+    assert_eq!(failed[0]["node"], "b2", "{fault}: {failed:?}");
+    // The others ran the mission.
+    for b in s["buoys"].as_array().unwrap().iter().filter(|b| b["failed"] == false) {
+        assert_eq!(b["mission_seq"], 1, "{fault}: {b}");
+        assert_eq!(b["neighbours_heard"], 4, "{fault}: the four other live buoys: {b}");
+    }
+    assert_eq!(truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).unwrap()), 201);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+    (dir, s)
+}
+
+#[test]
+fn an_agent_that_never_comes_up_is_failed_after_the_start_up_time() {
+    let (dir, s) = faulty_start("never-up", "b2:hang-before-join", "4.0");
+    assert_eq!(s["buoys"][2]["failure"], "did not come up within 4 s", "{}", s["buoys"][2]);
+    let agents: Vec<u64> = s["agent_pids"].as_array().unwrap().iter().map(|p| p.as_u64().unwrap()).collect();
+    assert!(agents.iter().all(|p| !alive(*p as i32)), "the hung agent outlived its run");
+    drop(dir);
+}
+
+#[test]
+fn an_agent_that_dies_while_joining_is_failed_at_once() {
+    // With a minute of start-up: had the world waited it out instead, the reason would say so.
+    let (_dir, s) = faulty_start("dies-joining", "b2:exit-while-joining", "60.0");
+    assert_eq!(s["buoys"][2]["failure"], "process exited: exit status: 3", "{}", s["buoys"][2]);
 }

@@ -120,8 +120,12 @@ fn mesh_relaying_carries_the_mission_beyond_the_ground_station() {
     let with_mission = |s: &serde_json::Value| s["buoys"].as_array().unwrap().iter().filter(|b| b["mission_seq"] == 1).count();
     assert_eq!(with_mission(&direct), 1, "without relays only b0 hears the station: {direct}");
     assert_eq!(direct["relays_sent"], 0);
-    let relayed = run_with("6", "relayed");
-    assert_eq!(with_mission(&relayed), 6, "with relays every buoy gets the mission: {relayed}");
+    // Station -> b0 direct, then b0 to b4 each relay once more: b5 is five relays away.
+    let short = run_with("4", "four-hops");
+    assert_eq!(with_mission(&short), 5, "four relays reach b4, not b5: {short}");
+    assert_eq!(short["buoys"][5]["mission_seq"], serde_json::Value::Null, "{short}");
+    let relayed = run_with("5", "relayed");
+    assert_eq!(with_mission(&relayed), 6, "five relays reach every buoy: {relayed}");
     assert!(relayed["relays_sent"].as_u64().unwrap() > 0 && relayed["duplicates"].as_u64().unwrap() > 0, "{relayed}");
     // Relays cost airtime: each is a transmission of its own in the log.
     assert!(relayed["messages_delivered"].as_u64().unwrap() > direct["messages_delivered"].as_u64().unwrap());
