@@ -1,0 +1,72 @@
+//! The orchestrator's subcommands that start the testbed's processes: `degrade`, `bench run`, and
+//! `run --realtime`'s pacing. (Those that start none are in `orchestrator/tests/cli.rs`.)
+
+use std::process::Command;
+
+use testbed_e2e::*;
+
+fn orchestrator() -> Command {
+    Command::new(binary("orchestrator"))
+}
+
+#[test]
+fn degrade_runs_each_value_and_draws_what_it_measured() {
+    let dir = TestDir::new("degrade");
+    let out = dir.path.join("out");
+    let done = orchestrator()
+        .arg("degrade")
+        .arg(scenario("quickstart.toml"))
+        .args(["--param", "loss", "--values", "0,0.6", "--until", "15", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(done.status.success(), "{stderr}");
+    let csv = std::fs::read_to_string(out.join("degrade.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect()).collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    let delivery: Vec<f64> = rows.iter().map(|r| r[col("beacon_delivery_ratio")]).collect();
+    // No loss: every beacon delivered; 60% loss: about 40% of them (1 of 6 x 150 beacons each).
+    assert_eq!(delivery[0], 1.0, "{csv}");
+    assert!((delivery[1] - 0.4).abs() < 0.08, "{csv}");
+    let svg = std::fs::read_to_string(out.join("degrade.svg")).unwrap();
+    assert!(svg.starts_with("<svg"), "not an SVG");
+    for value in ["0", "0.6"] {
+        let s = summary(&out.join(format!("runs/{value}-seed1"))).unwrap();
+        assert_eq!(s["outcome"], "completed");
+    }
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn bench_run_prints_its_figures() {
+    let dir = TestDir::new("bench-run");
+    let done = orchestrator().args(["bench", "run", "--buoys", "4", "--duration", "5", "--repeats", "1"]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&done.stdout);
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let line = stdout.lines().find(|l| l.contains("N =   4:")).unwrap_or_else(|| panic!("no line for 4 buoys:\n{stdout}"));
+    let factor: f64 = line.split("real-time factor").nth(1).and_then(|r| r.trim().split('x').next()).and_then(|f| f.trim().parse().ok()).expect("a factor");
+    assert!(factor > 0.0, "{line}");
+    assert!(line.contains("(51 ticks") && line.contains("agent RSS"), "{line}");
+    assert!(stdout.contains("radio emulator") && stdout.contains("us per delivered message"), "{stdout}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+/// `--realtime F` paces the ticks to F times the wall clock: never faster (the tick loop's
+/// factor, start-up excluded, is at most F, give or take the 3% that a late record of the first
+/// tick can add over 5 s), and on an idle enough machine close to it. The lower bound is loose
+/// (half of F) so that a loaded machine cannot fail it; the measured figure is printed. Pacing
+/// that counted from start-up instead of the first tick ran the first ticks unpaced to catch up:
+/// a clock started 0.6 s early measured 4.55x here.
+#[test]
+fn realtime_pacing_holds_the_requested_factor() {
+    let dir = TestDir::new("realtime");
+    let s = run(&scenario("quickstart.toml"), &dir.path.join("out"), &["--until", "20", "--realtime", "4"]).unwrap();
+    let factor = s["tick_loop_real_time_factor"].as_f64().unwrap();
+    println!("requested 4x, measured {factor:.3}x over {:.2} s of ticks", s["tick_loop_wall_s"].as_f64().unwrap());
+    assert!(factor <= 4.0 * 1.03, "ran faster than asked: {factor}x");
+    assert!(factor > 2.0, "far slower than asked: {factor}x");
+}
