@@ -1,19 +1,16 @@
-//! The buoy's software. The control law lives here so that the buoy binary and the orchestrator's
-//! ideal simulation run the very same code.
+//! The buoy's software: its behaviour (from `buoy-behaviour`, transport-free, so that the
+//! analysis's ideal model runs the very same control law) on its hardware and radio.
 //!
-//! - [`control`]: the paper's cooperative control law;
-//! - [`buoy`]: the behaviour, one cycle at a time (neighbour table, mission, beacons);
-//! - [`thrust`]: desired velocity to three thruster commands;
+//! - [`control`], [`buoy`], [`thrust`]: the behaviour, re-exported from `buoy-behaviour`;
 //! - [`hal`]: the hardware trait and its emulated backend;
 //! - [`radio`]: the zenoh radio node;
 //! - [`run`]: the binary's main loop.
 
-pub mod buoy;
+pub use buoy_behaviour::{buoy, control, thrust};
+
 pub mod config;
-pub mod control;
 pub mod hal;
 pub mod radio;
-pub mod thrust;
 
 use std::time::Duration;
 

@@ -1,18 +1,19 @@
-//! The orchestrator: scenario files, the ideal model and its sweeps, the coverage metrics, and
-//! the emulated run (`run`): process supervision, the ground station and the recording.
-//! `main.rs` only parses arguments and calls in here.
+//! The orchestrator: the emulated run (`run`: configuration, keys, process supervision, the
+//! ground station and the recording), the checks of its expectations, degradation reports and
+//! benchmarks. The scenario format and the analysis are crates of their own, re-exported here as
+//! [`scenario`] and [`ideal`], [`metrics`], [`sweep`], [`fit`], [`response`]. `main.rs` only
+//! parses arguments and calls in here.
 
 pub mod bench;
 pub mod degrade;
 pub mod expect;
-pub mod fit;
-pub mod ideal;
 pub mod launch;
-pub mod metrics;
 pub mod outdir;
 pub mod recorder;
 pub mod replay;
-pub mod response;
 pub mod run;
-pub mod scenario;
-pub mod sweep;
+
+/// The scenario format, from `swarm-scenario`.
+pub use swarm_scenario as scenario;
+/// The ideal model, the metrics and the sweep analysis, from `swarm-analysis`.
+pub use swarm_analysis::{fit, ideal, metrics, response, sweep};

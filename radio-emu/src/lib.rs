@@ -9,7 +9,8 @@
 //! In lockstep it accounts for every message of a tick before the world may advance: the world's
 //! frame says how many messages each node has sent, and the emulator waits for exactly those.
 
-pub mod link;
+/// The link model, from `radio-model`.
+pub use radio_model as link;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex};

@@ -1,8 +1,9 @@
 //! The crates' layers point one way: what each workspace crate may depend on. A new arrow must be
 //! a decision (and a line in ARCHITECTURE.md), not an accident. The members are read from the
 //! workspace's `Cargo.toml`, so a new crate that is not in the table fails the test, and the
-//! transport-free core is checked on the resolved dependency graph (`Cargo.lock`), so that no
-//! crate brings zenoh, iceoryx2 or tokio into it by the back door.
+//! transport-free crates (the core, the behaviour and models, the scenario format, the analysis)
+//! are checked on the resolved dependency graph (`Cargo.lock`), so that no crate brings zenoh,
+//! iceoryx2 or tokio into them by the back door.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -38,12 +39,24 @@ fn workspace_deps() -> BTreeMap<String, BTreeSet<String>> {
 const ALLOWED: &[(&str, &[&str])] = &[
     ("swarm-core", &[]),
     ("swarm-link", &["swarm-core"]),
-    ("agent", &["swarm-core", "swarm-link"]),
-    ("world", &["swarm-core", "swarm-link"]),
-    ("radio-emu", &["swarm-core", "swarm-link"]),
-    ("orchestrator", &["swarm-core", "swarm-link", "agent", "world", "radio-emu"]),
+    ("buoy-behaviour", &["swarm-core"]),
+    ("world-model", &["swarm-core"]),
+    ("radio-model", &["swarm-core"]),
+    ("swarm-scenario", &["swarm-core", "world-model", "radio-model"]),
+    ("swarm-analysis", &["swarm-core", "buoy-behaviour", "swarm-scenario"]),
+    ("agent", &["swarm-core", "swarm-link", "buoy-behaviour"]),
+    ("world", &["swarm-core", "swarm-link", "world-model"]),
+    ("radio-emu", &["swarm-core", "swarm-link", "radio-model"]),
+    (
+        "orchestrator",
+        &["swarm-core", "swarm-link", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis", "agent", "world", "radio-emu"],
+    ),
     ("testbed-e2e", &["orchestrator", "swarm-core"]),
 ];
+
+/// The crates that must build without any transport: the core, the behaviour and models, the
+/// scenario format and the analysis (a notebook or another tool can use them alone).
+const TRANSPORT_FREE: &[&str] = &["swarm-core", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis"];
 
 fn check_layers(deps: &BTreeMap<String, BTreeSet<String>>) -> Result<(), String> {
     let allowed: BTreeMap<&str, &[&str]> = ALLOWED.iter().copied().collect();
@@ -96,13 +109,15 @@ fn closure(lock: &toml::Table, root: &str) -> BTreeSet<String> {
 }
 
 #[test]
-fn the_core_knows_no_transport() {
+fn the_core_the_models_the_scenario_format_and_the_analysis_know_no_transport() {
     let lock = read_toml(&repo_root().join("Cargo.lock"));
     let transports = ["zenoh", "iceoryx2", "tokio", "swarm-link", "mio"];
-    let core = closure(&lock, "swarm-core");
-    assert!(!core.is_empty(), "swarm-core has no dependencies in Cargo.lock: the check would be empty");
-    for t in transports {
-        assert!(!core.contains(t), "swarm-core pulls in {t}, through: {core:?}");
+    for krate in TRANSPORT_FREE {
+        let closure = closure(&lock, krate);
+        assert!(!closure.is_empty(), "{krate} has no dependencies in Cargo.lock: the check would be empty");
+        for t in transports {
+            assert!(!closure.contains(t), "{krate} pulls in {t}, through: {closure:?}");
+        }
     }
     // The same walk finds them where they are.
     let agent = closure(&lock, "agent");

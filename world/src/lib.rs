@@ -1,16 +1,11 @@
 //! The world process: ground truth for every buoy, and the clock.
 //!
-//! Models are modules, each tested on its own: [`hull`] (planar dynamics of both designs),
-//! [`wind`], [`current`], [`sensors`] (GPS and compass), [`battery`]; [`class`] holds the two
-//! designs' parameters. [`World`] puts them together for one tick; [`run`] is the lockstep loop of
-//! the tick protocol over iceoryx2 (`docs/tick-protocol.md`). Sources: `docs/world-models.md`.
+//! The models come from `world-model` (re-exported here): [`hull`], [`wind`], [`current`],
+//! [`sensors`], [`battery`], [`class`]. [`World`] puts them together for one tick; [`run`] is the
+//! lockstep loop of the tick protocol over iceoryx2 (`docs/tick-protocol.md`). Sources:
+//! `docs/world-models.md`.
 
-pub mod battery;
-pub mod class;
-pub mod current;
-pub mod hull;
-pub mod sensors;
-pub mod wind;
+pub use world_model::{battery, class, current, hull, sensors, wind};
 
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};

@@ -1,8 +1,8 @@
 //! The paper's ideal model: first-order kinematics (`dr/dt` is the commanded velocity) and perfect
 //! information (every agent knows every other's position), integrated with forward Euler. The
-//! velocities come from `agent::control`, the code the buoy binary runs.
+//! velocities come from `buoy_behaviour::control`, the code the buoy binary runs.
 
-use agent::control::{ControlParams, control};
+use buoy_behaviour::control::{ControlParams, control};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use swarm_core::{Area, TargetSpec, Vec2};
@@ -70,7 +70,7 @@ pub fn uniform_start(area: &Area, n: usize, seed: u64) -> Vec<Vec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use agent::control::SpeedRule;
+    use buoy_behaviour::control::SpeedRule;
     use swarm_core::AlphaLaw;
 
     #[test]

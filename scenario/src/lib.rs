@@ -3,10 +3,13 @@
 //! A scenario is one TOML file. Every section is optional in the file's grammar; each command
 //! says which ones it needs (`sweep` needs `[sweep]`). Unknown keys are errors.
 
+pub mod expect;
+pub mod paths;
+
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use agent::control::SpeedRule;
+use swarm_core::SpeedRule;
 use serde::Deserialize;
 use swarm_core::{AlphaLaw, Disk, PolygonArea, TargetSpec, Vec2};
 
@@ -285,7 +288,7 @@ pub struct WorldSection {
     #[serde(default)]
     pub wind: WindSection,
     #[serde(default)]
-    pub current: world::current::CurrentConfig,
+    pub current: world_model::current::CurrentConfig,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -325,8 +328,8 @@ impl Default for GpsSection {
 }
 
 impl GpsSection {
-    pub fn config(&self) -> world::sensors::GpsConfig {
-        world::sensors::GpsConfig {
+    pub fn config(&self) -> world_model::sensors::GpsConfig {
+        world_model::sensors::GpsConfig {
             rate_hz: self.rate_hz,
             noise_m: self.noise_m,
             bias_m: self.bias_m,
@@ -376,8 +379,8 @@ impl Default for WindSection {
 }
 
 impl WindSection {
-    pub fn config(&self) -> world::wind::WindConfig {
-        world::wind::WindConfig {
+    pub fn config(&self) -> world_model::wind::WindConfig {
+        world_model::wind::WindConfig {
             speed_mps: self.speed_mps,
             towards_deg: self.towards_deg,
             gust_mps: self.gust_mps,
@@ -394,7 +397,7 @@ pub struct RadioSection {
     /// `simple` (range, loss, latency) or `physical` (path loss, shadowing, bursts, a shared
     /// channel; parameters in `[radio.physical]`).
     #[serde(default)]
-    pub model: radio_emu::link::ModelKind,
+    pub model: radio_model::ModelKind,
     /// Simple model: omit for unlimited range.
     pub range_m: Option<f64>,
     #[serde(default = "default_latency_s")]
@@ -405,14 +408,14 @@ pub struct RadioSection {
     #[serde(default)]
     pub ground_station_m: [f64; 2],
     #[serde(default)]
-    pub physical: radio_emu::link::PhysicalConfig,
+    pub physical: radio_model::PhysicalConfig,
     /// Mesh relaying, up to this many hops (0: off).
     #[serde(default)]
     pub relay_hops: u32,
     /// Scripted degradation: `[[radio.events]]` with `kind` = loss, latency, attenuation, jam or
     /// partition.
     #[serde(default)]
-    pub events: Vec<radio_emu::link::Event>,
+    pub events: Vec<radio_model::Event>,
 }
 
 impl Default for RadioSection {
@@ -580,7 +583,7 @@ impl Loaded {
             .radio
             .events
             .iter()
-            .filter(|e| matches!(e, radio_emu::link::Event::Partition { .. }))
+            .filter(|e| matches!(e, radio_model::Event::Partition { .. }))
             .map(|e| e.window().1)
             .reduce(f64::max)
     }
@@ -777,7 +780,7 @@ impl Loaded {
         if let Some(t) = &s.trial {
             positive("trial.course_m", t.course_m)?;
         }
-        let partitioned = s.radio.events.iter().any(|e| matches!(e, radio_emu::link::Event::Partition { .. }));
+        let partitioned = s.radio.events.iter().any(|e| matches!(e, radio_model::Event::Partition { .. }));
         for (i, e) in s.expect.iter().enumerate() {
             if e.metric == crate::expect::Metric::ReconnectS && !partitioned {
                 return Err(self.error(&format!("expect.{i}.metric"), "reconnect_s needs a partition in [[radio.events]]"));
@@ -800,7 +803,7 @@ impl Loaded {
         non_negative("radio.latency_s", s.radio.latency_s)?;
         self.check_point("radio.ground_station_m", s.radio.ground_station_m)?;
         s.radio.physical.check().map_err(|(field, message)| self.error(&format!("radio.physical.{field}"), message))?;
-        if s.radio.model == radio_emu::link::ModelKind::Physical && s.radio.range_m.is_some() {
+        if s.radio.model == radio_model::ModelKind::Physical && s.radio.range_m.is_some() {
             return Err(self.error("radio.range_m", "only applies to model = \"simple\"; the physical model's range follows from its link budget"));
         }
         let names: Vec<String> = (0..self.fleet_size()).map(|i| format!("b{i}")).chain(["gs".to_owned()]).collect();
@@ -812,29 +815,29 @@ impl Loaded {
                 return Err(self.error(&at("until_s"), format!("must be after from_s: the window [{from}, {until}) must start before it ends")));
             }
             match e {
-                radio_emu::link::Event::Loss { value, to, .. } => {
+                radio_model::Event::Loss { value, to, .. } => {
                     for (name, v) in std::iter::once(("value", value)).chain(to.iter().map(|t| ("to", t))) {
                         if !(0.0..=1.0).contains(v) {
                             return Err(self.error(&at(name), format!("a loss probability must be in [0, 1], got {v}")));
                         }
                     }
                 }
-                radio_emu::link::Event::Latency { value, to, .. } => {
+                radio_model::Event::Latency { value, to, .. } => {
                     for (name, v) in std::iter::once(("value", value)).chain(to.iter().map(|t| ("to", t))) {
                         non_negative(&at(name), *v)?;
                     }
                 }
-                radio_emu::link::Event::Attenuation { value, to, .. } => {
+                radio_model::Event::Attenuation { value, to, .. } => {
                     non_negative(&at("value"), *value)?;
                     if let Some(to) = to {
                         non_negative(&at("to"), *to)?;
                     }
                 }
-                radio_emu::link::Event::Jam { radius_m, center_m, .. } => {
+                radio_model::Event::Jam { radius_m, center_m, .. } => {
                     positive(&at("radius_m"), *radius_m)?;
                     self.check_point(&at("center_m"), *center_m)?;
                 }
-                radio_emu::link::Event::Partition { groups, .. } => {
+                radio_model::Event::Partition { groups, .. } => {
                     for n in groups.iter().flatten() {
                         if !names.contains(n) {
                             return Err(self.error(&at("groups"), format!("no radio node {n:?}: buoys are b0 to b{}, the ground station gs", names.len() - 2)));
@@ -872,7 +875,7 @@ impl Loaded {
         }
         if let Some(r) = &s.run {
             let tick_s = 1.0 / r.tick_hz;
-            if s.radio.model == radio_emu::link::ModelKind::Simple && s.radio.latency_s < tick_s {
+            if s.radio.model == radio_model::ModelKind::Simple && s.radio.latency_s < tick_s {
                 out.push(self.error(
                     "radio.latency_s",
                     format!(
@@ -887,7 +890,7 @@ impl Loaded {
     }
 
     /// Every check of a loaded scenario (again, after a program changed it: `degrade`).
-    pub(crate) fn validate(&self) -> Result<(), ScenarioError> {
+    pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_run()?;
         let s = &self.scenario;
         let a = &s.area;
@@ -1446,7 +1449,7 @@ value = 10.0
             parse(Path::new("s.toml"), base.to_owned()).unwrap_or_else(|e| panic!("the base scenario must be valid: {e}"));
             let doc: toml::Value = toml::from_str(base).unwrap();
             let mut paths = Vec::new();
-            leaves(&doc, String::new(), &mut paths);
+            paths::leaves(&doc, String::new(), &mut paths);
             for path in paths {
                 let keys: Vec<&str> = path.split('.').collect();
                 let leaf = keys.iter().try_fold(&doc, |v, k| match v {
@@ -1463,7 +1466,7 @@ value = 10.0
                     let minus_one = matches!(new, toml::Value::Float(v) if v == -1.0) || matches!(new, toml::Value::Integer(-1));
                     let shown = new.to_string();
                     let mut edited = doc.clone();
-                    set(&mut edited, &keys, new);
+                    paths::set(&mut edited, &keys, new);
                     let text = toml::to_string(&edited).unwrap();
                     tried += 1;
                     match parse(Path::new("s.toml"), text) {
@@ -1486,90 +1489,4 @@ value = 10.0
         assert_eq!(fast.field, "world.current.drift_mps", "{fast}");
     }
 
-    /// Leaf values of every kind TOML has, for the property test below.
-    fn any_value() -> impl proptest::strategy::Strategy<Value = toml::Value> {
-        use proptest::prelude::*;
-        let leaf = prop_oneof![
-            any::<f64>().prop_map(toml::Value::Float),
-            prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(-1.0), Just(0.0), Just(1e308), Just(-1e308)].prop_map(toml::Value::Float),
-            any::<i64>().prop_map(toml::Value::Integer),
-            prop_oneof![Just(-1i64), Just(0), Just(1), Just(i64::MAX)].prop_map(toml::Value::Integer),
-            any::<bool>().prop_map(toml::Value::Boolean),
-            "[a-z0-9_ ]{0,12}".prop_map(toml::Value::String),
-        ];
-        leaf.prop_recursive(2, 8, 4, |inner| {
-            prop_oneof![
-                proptest::collection::vec(inner.clone(), 0..4).prop_map(toml::Value::Array),
-                proptest::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| toml::Value::Table(m.into_iter().collect())),
-            ]
-        })
-    }
-
-    /// Every leaf of a TOML document, by dotted path.
-    fn leaves(value: &toml::Value, at: String, out: &mut Vec<String>) {
-        match value {
-            toml::Value::Table(t) => t.iter().for_each(|(k, v)| leaves(v, if at.is_empty() { k.clone() } else { format!("{at}.{k}") }, out)),
-            toml::Value::Array(a) => a.iter().enumerate().for_each(|(i, v)| leaves(v, format!("{at}.{i}"), out)),
-            _ => out.push(at),
-        }
-    }
-
-    fn set(value: &mut toml::Value, path: &[&str], new: toml::Value) {
-        match (value, path) {
-            (v, []) => *v = new,
-            (toml::Value::Table(t), [k, rest @ ..]) => {
-                if let Some(v) = t.get_mut(*k) {
-                    set(v, rest, new)
-                }
-            }
-            (toml::Value::Array(a), [i, rest @ ..]) => {
-                if let Some(v) = i.parse::<usize>().ok().and_then(|i| a.get_mut(i)) {
-                    set(v, rest, new)
-                }
-            }
-            _ => {}
-        }
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
-
-        /// Every shipped scenario with any of its values replaced by anything TOML can hold: the
-        /// loader, and what a run derives from a loaded scenario, give errors, never a panic.
-        #[test]
-        fn arbitrary_values_in_real_scenarios_never_panic_the_loader(pick in 0usize..1000, replacement in any_value(), extra in any_value()) {
-            let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
-            let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
-            files.sort();
-            let file = &files[pick % files.len()];
-            let mut doc: toml::Value = toml::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-            let mut paths = Vec::new();
-            leaves(&doc, String::new(), &mut paths);
-            let path = &paths[(pick / files.len()) % paths.len()];
-            set(&mut doc, &path.split('.').collect::<Vec<_>>(), replacement);
-            if let toml::Value::Table(t) = &mut doc {
-                t.insert("unexpected".into(), extra);
-            }
-            let Ok(text) = toml::to_string(&doc) else { return Ok(()) };
-            if let Ok(l) = parse(file, text.clone()) {
-                let _ = l.legs();
-                let _ = l.r0_m();
-                let _ = l.target(None);
-            }
-            // And without the stray key, so that validation, not only the grammar, is reached.
-            if let toml::Value::Table(t) = &mut doc {
-                t.remove("unexpected");
-            }
-            if let Ok(text) = toml::to_string(&doc)
-                && let Ok(l) = parse(file, text)
-            {
-                let _ = l.legs();
-                let _ = l.r0_m();
-                if l.scenario.run.is_some() {
-                    let _ = crate::run::fleet(&l, 1);
-                    let _ = crate::run::missions(&l);
-                }
-            }
-        }
-    }
 }

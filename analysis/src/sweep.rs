@@ -9,14 +9,14 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::Path;
 
-use agent::control::{ControlParams, SpeedRule};
+use buoy_behaviour::control::{ControlParams, SpeedRule};
 use anyhow::Context;
 use rayon::prelude::*;
 use swarm_core::{TargetSpec, Vec2};
 
 use crate::ideal::{IdealSwarm, uniform_start};
 use crate::metrics::{MetricArea, equal_area_radius};
-use crate::scenario::{Loaded, Protocol, ScenarioError};
+use swarm_scenario::{Loaded, Protocol, ScenarioError};
 
 /// Everything a run needs that does not change between runs.
 #[derive(Debug, Clone)]
@@ -252,7 +252,7 @@ pub fn trace(setup: &SweepSetup, point: RunPoint, duration_s: f64, every_s: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::parse;
+    use swarm_scenario::parse;
 
     fn setup(v0: f64) -> SweepSetup {
         let text = format!(

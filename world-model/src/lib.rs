@@ -1,0 +1,11 @@
+//! The world's models, free of any transport, each tested on its own: [`hull`] (planar dynamics
+//! of both designs), [`wind`], [`current`], [`sensors`] (GPS and compass), [`battery`]; [`class`]
+//! holds the two designs' parameters. The `world` process runs them in its tick loop; the scenario
+//! format names their parameters. Sources: `docs/world-models.md`.
+
+pub mod battery;
+pub mod class;
+pub mod current;
+pub mod hull;
+pub mod sensors;
+pub mod wind;
