@@ -656,6 +656,7 @@ impl Loaded {
         if deg.is_finite() && deg.abs() <= 360.0 { Ok(()) } else { Err(self.error(field, format!("must be an angle in [-360, 360] degrees, got {deg}"))) }
     }
 
+    /// The site, `[run]`, `[mission]`'s timing and `[agent]`, then each part of the scenario.
     fn validate_run(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
@@ -703,6 +704,17 @@ impl Loaded {
         positive("agent.control_hz", s.agent.control_hz)?;
         positive("agent.beacon_hz", s.agent.beacon_hz)?;
         positive("agent.neighbour_expiry_s", s.agent.neighbour_expiry_s)?;
+        self.validate_fleet()?;
+        self.validate_world()?;
+        self.validate_plan_and_expectations()?;
+        self.validate_radio()?;
+        self.validate_security()
+    }
+
+    /// Each `[[fleet]]` entry: its size, where it starts, its overrides.
+    fn validate_fleet(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
         for (i, f) in s.fleet.iter().enumerate() {
             let at = |field: &str| format!("fleet.{i}.{field}");
             if f.count < 1 {
@@ -738,6 +750,14 @@ impl Loaded {
                 positive(&at("battery_wh"), v)?;
             }
         }
+        Ok(())
+    }
+
+    /// `[world]`: GPS, compass, wind and current.
+    fn validate_world(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
+        let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         let g = &s.world.gps;
         positive("world.gps.rate_hz", g.rate_hz)?;
         non_negative("world.gps.noise_m", g.noise_m)?;
@@ -770,6 +790,14 @@ impl Loaded {
                 return Err(self.error(field, format!("must be at most {MAX_CURRENT_MPS} m/s (faster than any buoy), got {v}")));
             }
         }
+        Ok(())
+    }
+
+    /// The mission plan's order, the speed trial, and `[[expect]]`.
+    fn validate_plan_and_expectations(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
+        let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         let mut previous = s.mission.start_s;
         for (i, leg) in s.mission.plan.iter().enumerate() {
             if !(leg.at_s > previous) {
@@ -797,6 +825,14 @@ impl Loaded {
                 return Err(self.error(&format!("expect.{i}.until_s"), format!("must be after from_s: the window [{a}, {b}) must start before it ends")));
             }
         }
+        Ok(())
+    }
+
+    /// `[radio]`: the model, its parameters and its scripted events.
+    fn validate_radio(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let positive = |field: &str, v: f64| self.check_positive(field, v);
+        let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         if let Some(r) = s.radio.range_m {
             non_negative("radio.range_m", r)?;
         }
@@ -846,6 +882,15 @@ impl Loaded {
                 }
             }
         }
+        if !(0.0..=1.0).contains(&s.radio.loss) {
+            return Err(self.error("radio.loss", format!("must be in [0, 1], got {}", s.radio.loss)));
+        }
+        Ok(())
+    }
+
+    /// `[security]`: keys that parse.
+    fn validate_security(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
         let sec = &s.security;
         if let Some(k) = &sec.swarm_key {
             swarm_core::auth::SwarmKey::from_hex(k).map_err(|e| self.error("security.swarm_key", e.to_string()))?;
@@ -855,9 +900,6 @@ impl Loaded {
         }
         if let Some(k) = &sec.mission_public_key {
             swarm_core::auth::MissionVerifier::from_hex(k).map_err(|e| self.error("security.mission_public_key", e.to_string()))?;
-        }
-        if !(0.0..=1.0).contains(&s.radio.loss) {
-            return Err(self.error("radio.loss", format!("must be in [0, 1], got {}", s.radio.loss)));
         }
         Ok(())
     }
