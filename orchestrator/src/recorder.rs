@@ -336,50 +336,10 @@ impl Recorder {
             .collect();
         self.write("/truth", "buoy_testbed.Truth", t, &json!({"tick": frame.tick, "t_s": secs(t), "buoys": truth}))?;
         for b in &frame.buoys {
-            let node = self.buoys[b.id as usize].node.clone();
-            if let Some(s) = &b.sensors {
-                let gps = s.gps.map(|g| json!({"lat_deg": g.position.lat_deg, "lon_deg": g.position.lon_deg, "quality": format!("{:?}", g.quality)}));
-                self.write(&format!("/{node}/sensors"), "buoy_testbed.Sensors", t, &json!({"gps": gps, "heading_rad": s.heading_rad, "battery": s.battery_fraction}))?;
-            }
-            if let Some(a) = &b.actuators {
-                self.write(&format!("/{node}/thrusters"), "buoy_testbed.Thrusters", t, &json!({"commands": a.thrusters}))?;
-                self.write(&format!("/{node}/telemetry"), "buoy_testbed.Telemetry", t, &serde_json::to_value(&a.telemetry)?)?;
-                let now = a.telemetry.rejected;
-                let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
-                for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
-                    self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
-                    self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "rejected", "reason": why.name(), "count": n - m}))?;
-                }
-                let stats = &mut self.buoys[b.id as usize];
-                stats.beacons_received = a.telemetry.beacons_received;
-                stats.neighbours_heard = a.telemetry.neighbours_heard;
-                stats.mission_seq = a.telemetry.mission_seq;
-            }
-            let d = &b.disturbance;
-            self.write(&format!("/{node}/disturbance"), "buoy_testbed.Disturbance", t, &serde_json::to_value(d)?)?;
-            if d.battery_empty && !self.battery_empty[b.id as usize] {
-                self.battery_empty[b.id as usize] = true;
-                self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "battery_empty"}))?;
-            }
-            let stats = &mut self.buoys[b.id as usize];
-            stats.final_position_m = b.truth.position_m;
-            stats.battery_fraction_end = d.battery_fraction;
-            stats.battery_empty |= d.battery_empty;
+            self.buoy(b, t)?;
         }
         self.trial(frame);
-        let alive = frame.buoys.iter().filter(|b| b.alive).count() as u32;
-        let knows_all = frame
-            .buoys
-            .iter()
-            .filter(|b| b.alive)
-            .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
-        if let Some(heal) = self.heal_s
-            && self.reconnected_s.is_none()
-            && knows_all
-            && secs(t) >= heal
-        {
-            self.reconnected_s = Some(secs(t));
-        }
+        self.track_reconnection(frame);
         for (index, reason) in &frame.failures {
             let node = match self.buoys.get_mut(*index as usize) {
                 Some(stats) => {
@@ -393,23 +353,83 @@ impl Recorder {
         }
         self.scene(frame)?;
         if t >= self.next_metrics_ns {
-            self.next_metrics_ns = t + self.metrics_every_ns;
-            let positions: Vec<Vec2> = frame.buoys.iter().filter(|b| b.alive).map(|b| Vec2::from(b.truth.position_m)).collect();
-            let perf = MetricArea::new(&self.area_at(t)).performance(&positions, self.sensing_radius_m);
-            let sample = (secs(t), perf.p_t, perf.p_c);
-            self.first_metrics.get_or_insert(sample);
-            self.last_metrics = Some(sample);
-            for w in self.windows.iter_mut().filter(|w| w.covers(sample.0)) {
-                w.p_t_sum += perf.p_t;
-                w.p_c_sum += perf.p_c;
-                w.samples += 1;
-            }
-            self.write("/metrics", "buoy_testbed.Metrics", t, &json!({"p_t": perf.p_t, "p_c": perf.p_c, "alive": positions.len()}))?;
+            self.sample_metrics(frame)?;
         }
         if self.last_flush.elapsed() > Duration::from_secs(1) {
             self.writer.flush()?;
             self.last_flush = Instant::now();
         }
+        Ok(())
+    }
+
+    /// One buoy's share of a world frame: its topics, what it said it dropped, its figures for
+    /// the summary, an empty battery.
+    fn buoy(&mut self, b: &swarm_core::wire::BuoyTick, t: SimNanos) -> anyhow::Result<()> {
+        let node = self.buoys[b.id as usize].node.clone();
+        if let Some(s) = &b.sensors {
+            let gps = s.gps.map(|g| json!({"lat_deg": g.position.lat_deg, "lon_deg": g.position.lon_deg, "quality": format!("{:?}", g.quality)}));
+            self.write(&format!("/{node}/sensors"), "buoy_testbed.Sensors", t, &json!({"gps": gps, "heading_rad": s.heading_rad, "battery": s.battery_fraction}))?;
+        }
+        if let Some(a) = &b.actuators {
+            self.write(&format!("/{node}/thrusters"), "buoy_testbed.Thrusters", t, &json!({"commands": a.thrusters}))?;
+            self.write(&format!("/{node}/telemetry"), "buoy_testbed.Telemetry", t, &serde_json::to_value(&a.telemetry)?)?;
+            let now = a.telemetry.rejected;
+            let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
+            for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
+                self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
+                self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "rejected", "reason": why.name(), "count": n - m}))?;
+            }
+            let stats = &mut self.buoys[b.id as usize];
+            stats.beacons_received = a.telemetry.beacons_received;
+            stats.neighbours_heard = a.telemetry.neighbours_heard;
+            stats.mission_seq = a.telemetry.mission_seq;
+        }
+        let d = &b.disturbance;
+        self.write(&format!("/{node}/disturbance"), "buoy_testbed.Disturbance", t, &serde_json::to_value(d)?)?;
+        if d.battery_empty && !self.battery_empty[b.id as usize] {
+            self.battery_empty[b.id as usize] = true;
+            self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "battery_empty"}))?;
+        }
+        let stats = &mut self.buoys[b.id as usize];
+        stats.final_position_m = b.truth.position_m;
+        stats.battery_fraction_end = d.battery_fraction;
+        stats.battery_empty |= d.battery_empty;
+        Ok(())
+    }
+
+    /// After the last partition heals: the first tick at which every live buoy knows every other.
+    fn track_reconnection(&mut self, frame: &WorldFrame) {
+        let t = frame.t_ns;
+        let alive = frame.buoys.iter().filter(|b| b.alive).count() as u32;
+        let knows_all = frame
+            .buoys
+            .iter()
+            .filter(|b| b.alive)
+            .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
+        if let Some(heal) = self.heal_s
+            && self.reconnected_s.is_none()
+            && knows_all
+            && secs(t) >= heal
+        {
+            self.reconnected_s = Some(secs(t));
+        }
+    }
+
+    /// `P_T` and `P_C` of the live buoys now: on `/metrics`, and into every window that covers it.
+    fn sample_metrics(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
+        self.next_metrics_ns = t + self.metrics_every_ns;
+        let positions: Vec<Vec2> = frame.buoys.iter().filter(|b| b.alive).map(|b| Vec2::from(b.truth.position_m)).collect();
+        let perf = MetricArea::new(&self.area_at(t)).performance(&positions, self.sensing_radius_m);
+        let sample = (secs(t), perf.p_t, perf.p_c);
+        self.first_metrics.get_or_insert(sample);
+        self.last_metrics = Some(sample);
+        for w in self.windows.iter_mut().filter(|w| w.covers(sample.0)) {
+            w.p_t_sum += perf.p_t;
+            w.p_c_sum += perf.p_c;
+            w.samples += 1;
+        }
+        self.write("/metrics", "buoy_testbed.Metrics", t, &json!({"p_t": perf.p_t, "p_c": perf.p_c, "alive": positions.len()}))?;
         Ok(())
     }
 
