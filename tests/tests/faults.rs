@@ -252,8 +252,10 @@ fn faulty_start(name: &str, fault: &str, startup_s: &str) -> (TestDir, serde_jso
 
 #[test]
 fn an_agent_that_never_comes_up_is_failed_after_the_start_up_time() {
-    let (dir, s) = faulty_start("never-up", "b2:hang-before-join", "4.0");
-    assert_eq!(s["buoys"][2]["failure"], "did not come up within 4 s", "{}", s["buoys"][2]);
+    // 15 s: long enough for the five healthy agents to come up on a loaded machine, since the
+    // test asserts that only b2 failed.
+    let (dir, s) = faulty_start("never-up", "b2:hang-before-join", "15.0");
+    assert_eq!(s["buoys"][2]["failure"], "did not come up within 15 s", "{}", s["buoys"][2]);
     let agents: Vec<u64> = s["agent_pids"].as_array().unwrap().iter().map(|p| p.as_u64().unwrap()).collect();
     assert!(agents.iter().all(|p| !alive(*p as i32)), "the hung agent outlived its run");
     drop(dir);
