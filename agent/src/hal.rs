@@ -11,16 +11,17 @@ use swarm_core::wire::{ActuatorFrame, GpsFix, READY_TICK, SensorFrame, SimNanos,
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, names};
 
 /// One control cycle's worth of sensor readings, and the time.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Cycle {
     pub tick: u64,
     pub t_ns: SimNanos,
     pub gps: Option<GpsFix>,
     pub heading_rad: Option<f64>,
     pub battery_fraction: f64,
-    /// In lockstep emulation, how many radio messages this node has been delivered up to now;
-    /// the cycle must not be processed before they are all in. `None` on real hardware.
-    pub radio_delivered: Option<u64>,
+    /// In lockstep emulation, the radio messages delivered to this node for this cycle, by
+    /// `wire::digest`; the cycle must not be processed before they are all in. `None` on real
+    /// hardware.
+    pub radio_delivered: Option<Vec<u64>>,
 }
 
 pub trait Hardware {

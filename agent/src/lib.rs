@@ -25,7 +25,7 @@ use crate::radio::Radio;
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     let keys = config.security.keys().map_err(|(field, e)| anyhow::anyhow!("{field}: {e}"))?;
-    let beacon_key = format!("swarm/beacon/{}", config.id);
+    let beacon_key = BEACON_KEY;
     let fault = injected_fault(config.id);
     if fault == Some(Fault::HangBeforeJoin) {
         warn!("fault injected: hanging before joining");
@@ -33,7 +33,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             std::thread::sleep(Duration::from_secs(3600));
         }
     }
-    let mut radio = Radio::open(&config.zenoh_config, "swarm/**", &beacon_key)?;
+    let mut radio = Radio::open(&config.zenoh_config, "swarm/**")?;
     if fault == Some(Fault::ExitWhileJoining) {
         warn!("fault injected: exiting while joining, its radio up and its hardware not");
         std::process::exit(3);
@@ -55,13 +55,14 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     while let Some(cycle) = hardware.next_cycle()? {
         let span = tracing::info_span!("cycle", tick = cycle.tick);
         let _guard = span.enter();
-        let heard = radio.take(cycle.radio_delivered, Duration::from_secs(60))?;
-        for _ in 0..radio.take_impostors() {
+        let heard = radio.take(cycle.radio_delivered.as_deref(), Duration::from_secs(60))?;
+        // Heard in its name, but never delivered by the radio: another session with its log-in.
+        for _ in 0..heard.undelivered {
             buoy.reject(Rejection::NotAuthorised);
         }
-        let mut inbox = Vec::with_capacity(heard.len());
-        for (key, bytes) in heard {
-            match open(&key, &bytes, &keys) {
+        let mut inbox = Vec::with_capacity(heard.messages.len());
+        for (key, bytes) in heard.messages {
+            match open(&key, &bytes, config.id, &keys) {
                 Ok(msg) => inbox.push(msg),
                 Err(why) => {
                     debug!(key, bytes = bytes.len(), reason = why.name(), "dropped a radio message");
@@ -75,7 +76,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             info!(seq = ?buoy.mission().map(|m| m.seq), "new mission");
         }
         if let Some(beacon) = &out.beacon {
-            radio.send(&beacon_key, auth::seal_beacon(beacon, &keys.swarm))?;
+            radio.send(beacon_key, auth::seal_beacon(beacon, &keys.swarm))?;
         }
         hardware.command(out.thrusters, radio.take_sent(), &out.telemetry)?;
     }
@@ -105,11 +106,19 @@ fn injected_fault(id: u32) -> Option<Fault> {
     }
 }
 
-/// A received radio message, authenticated and decoded; a beacon must be on its own sender's key.
-pub fn open(key: &str, bytes: &[u8], keys: &auth::Keys) -> Result<Incoming, Rejection> {
+/// The key every buoy sends its beacon on, and hears the others' on: the sender is named in the
+/// authenticated payload.
+pub const BEACON_KEY: &str = "swarm/beacon";
+/// The key of the ground station's missions.
+pub const MISSION_KEY: &str = "swarm/mission";
+
+/// A received radio message, authenticated and decoded, for buoy `own_id`: a message on the key
+/// of its kind, and never a beacon in the buoy's own name (no radio hands a node back its own
+/// beacon: another radio is using its id).
+pub fn open(key: &str, bytes: &[u8], own_id: u32, keys: &auth::Keys) -> Result<Incoming, Rejection> {
     match auth::open(bytes, keys)? {
-        auth::Opened::Mission(m) if key == "swarm/mission" => Ok(Incoming::Mission(m)),
-        auth::Opened::Beacon(b) if key.strip_prefix("swarm/beacon/") == Some(b.id.to_string().as_str()) => Ok(Incoming::Beacon(b)),
+        auth::Opened::Mission(m) if key == MISSION_KEY => Ok(Incoming::Mission(m)),
+        auth::Opened::Beacon(b) if key == BEACON_KEY && b.id != own_id => Ok(Incoming::Beacon(b)),
         _ => Err(Rejection::NotAuthorised),
     }
 }
@@ -131,16 +140,18 @@ mod tests {
     fn an_authentic_beacon_with_a_non_finite_position_is_dropped_as_malformed() {
         let keys = keys();
         let good = Beacon { id: 3, class: BuoyClass::V1, seq: 0, t_ns: 0, position: LatLon { lat_deg: 1.34, lon_deg: 103.93 }, velocity_mps: [0.0; 2] };
-        assert!(matches!(open("swarm/beacon/3", &auth::seal_beacon(&good, &keys.swarm), &keys), Ok(Incoming::Beacon(_))));
+        assert!(matches!(open(BEACON_KEY, &auth::seal_beacon(&good, &keys.swarm), 5, &keys), Ok(Incoming::Beacon(_))));
         for bad in [
             Beacon { position: LatLon { lat_deg: f64::NAN, lon_deg: 103.93 }, ..good.clone() },
             Beacon { position: LatLon { lat_deg: 1.34, lon_deg: f64::NEG_INFINITY }, ..good.clone() },
             Beacon { velocity_mps: [f64::INFINITY, 0.0], ..good.clone() },
         ] {
             let sealed = auth::seal_beacon(&bad, &keys.swarm);
-            assert_eq!(open("swarm/beacon/3", &sealed, &keys).unwrap_err(), Rejection::Malformed, "{bad:?}");
+            assert_eq!(open(BEACON_KEY, &sealed, 5, &keys).unwrap_err(), Rejection::Malformed, "{bad:?}");
         }
-        // On its own key only: b3's beacon on b4's key is another's name.
-        assert_eq!(open("swarm/beacon/4", &auth::seal_beacon(&good, &keys.swarm), &keys).unwrap_err(), Rejection::NotAuthorised);
+        // A beacon in the receiver's own name is another radio using its id; a beacon on the
+        // missions' key is out of place.
+        assert_eq!(open(BEACON_KEY, &auth::seal_beacon(&good, &keys.swarm), 3, &keys).unwrap_err(), Rejection::NotAuthorised);
+        assert_eq!(open(MISSION_KEY, &auth::seal_beacon(&good, &keys.swarm), 5, &keys).unwrap_err(), Rejection::NotAuthorised);
     }
 }

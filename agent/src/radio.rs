@@ -1,8 +1,10 @@
 //! A radio node: a zenoh session, what it hears queued in an inbox, and what it sends counted.
 //!
 //! Deployed, the session is a peer on the mesh interface; emulated, a client of the radio
-//! emulator in its own namespace. The key expressions are the same either way. The buoy binary
-//! and the orchestrator's ground station both use it.
+//! emulator in its own namespace. The key expressions are the same either way: one key per kind
+//! of message (`swarm/beacon`, `swarm/mission`), the sender named inside the authenticated
+//! payload, so that a receiver's subscriptions and the emulator's routes grow with the fleet, not
+//! with its square. The buoy binary and the orchestrator's ground station both use it.
 
 use std::path::Path;
 use std::sync::{Arc, Condvar, Mutex};
@@ -19,15 +21,25 @@ pub enum RadioError {
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error("waited {waited_s:.0} s for {missing} radio message(s) the emulator says were delivered")]
-    Missing { missing: u64, waited_s: f64 },
+    Missing { missing: usize, waited_s: f64 },
 }
 
 #[derive(Default)]
 struct Inbox {
-    messages: Vec<(String, Vec<u8>)>,
-    received: u64,
-    /// Messages heard on a key this node itself sends on: another radio in its name.
-    impostors: u64,
+    /// Digest, key and payload of everything heard since the last take, in arrival order.
+    messages: Vec<(u64, String, Vec<u8>)>,
+    /// How many messages the taker is waiting for: it is woken only once that many are in.
+    wanted: usize,
+}
+
+/// What one [`Radio::take`] returns.
+#[derive(Debug, Default, PartialEq)]
+pub struct Heard {
+    /// `(key, payload)`, in delivery order (lockstep) or arrival order.
+    pub messages: Vec<(String, Vec<u8>)>,
+    /// Lockstep only: messages heard that the radio never delivered (another session in this
+    /// node's name). They are dropped unread, and cannot displace a delivery.
+    pub undelivered: u64,
 }
 
 pub struct Radio {
@@ -40,17 +52,14 @@ pub struct Radio {
 
 impl Radio {
     /// Opens the session from its JSON5 configuration file and listens on `listen` (a key
-    /// expression such as `swarm/**`). `own_key` is the key the node sends on: nothing heard on it
-    /// is a delivery (no radio hands a node back its own message), so it is counted as an
-    /// impostor's and never as a message received.
-    pub fn open(config_path: &Path, listen: &str, own_key: &str) -> Result<Self, RadioError> {
+    /// expression such as `swarm/**`).
+    pub fn open(config_path: &Path, listen: &str) -> Result<Self, RadioError> {
         let text = std::fs::read_to_string(config_path)
             .map_err(|e| RadioError::Config { path: config_path.display().to_string(), detail: e.to_string() })?;
-        Self::open_with(&text, &config_path.display().to_string(), listen, own_key)
+        Self::open_with(&text, &config_path.display().to_string(), listen)
     }
 
-    pub fn open_with(config_json5: &str, name: &str, listen: &str, own_key: &str) -> Result<Self, RadioError> {
-        let own_key = own_key.to_owned();
+    pub fn open_with(config_json5: &str, name: &str, listen: &str) -> Result<Self, RadioError> {
         let config = zenoh::Config::from_json5(config_json5)
             .map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
         let session = zenoh::open(config).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
@@ -61,16 +70,15 @@ impl Radio {
             // Only what arrives over the air: never the node's own puts.
             .allowed_origin(Locality::Remote)
             .callback(move |sample| {
+                let key = sample.key_expr().as_str().to_owned();
+                let payload = sample.payload().to_bytes().into_owned();
+                let digest = swarm_core::wire::digest(&key, &payload);
                 let (lock, cond) = &*sink;
                 let mut inbox = lock.lock().expect("inbox lock");
-                let key = sample.key_expr().as_str();
-                if key == own_key {
-                    inbox.impostors += 1;
-                    return;
+                inbox.messages.push((digest, key, payload));
+                if inbox.messages.len() >= inbox.wanted {
+                    cond.notify_all();
                 }
-                inbox.messages.push((key.to_owned(), sample.payload().to_bytes().into_owned()));
-                inbox.received += 1;
-                cond.notify_all();
             })
             .wait()
             .map_err(|e| RadioError::Zenoh(e.to_string()))?;
@@ -98,26 +106,78 @@ impl Radio {
         std::mem::take(&mut self.sent)
     }
 
-    /// Messages heard on the node's own key since the last call.
-    pub fn take_impostors(&self) -> u64 {
-        std::mem::take(&mut self.inbox.0.lock().expect("inbox lock").impostors)
-    }
-
-    /// Takes everything heard so far. With `until`, first waits (up to `timeout`) until the
-    /// node has heard that many messages in all: the lockstep barrier.
-    pub fn take(&self, until: Option<u64>, timeout: Duration) -> Result<Vec<(String, Vec<u8>)>, RadioError> {
+    /// Takes what was heard. With `delivered` (lockstep: the digests the emulator says it
+    /// delivered for this cycle), first waits up to `timeout` until every one of them is in, then
+    /// takes exactly those, in that order, and counts the rest as undelivered. Without, takes
+    /// everything heard so far (on the water).
+    pub fn take(&self, delivered: Option<&[u64]>, timeout: Duration) -> Result<Heard, RadioError> {
         let (lock, cond) = &*self.inbox;
         let mut inbox = lock.lock().expect("inbox lock");
-        if let Some(target) = until {
-            let start = Instant::now();
-            while inbox.received < target {
-                let left = timeout.saturating_sub(start.elapsed());
-                if left.is_zero() {
-                    return Err(RadioError::Missing { missing: target - inbox.received, waited_s: timeout.as_secs_f64() });
-                }
-                inbox = cond.wait_timeout(inbox, left).expect("inbox lock").0;
+        let Some(delivered) = delivered else {
+            let messages = std::mem::take(&mut inbox.messages).into_iter().map(|(_, k, p)| (k, p)).collect();
+            return Ok(Heard { messages, undelivered: 0 });
+        };
+        let start = Instant::now();
+        loop {
+            let missing = missing(&inbox.messages, delivered);
+            if missing == 0 {
+                break;
             }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                inbox.wanted = 0;
+                return Err(RadioError::Missing { missing, waited_s: timeout.as_secs_f64() });
+            }
+            // Woken only once at least as many more have come as are missing.
+            inbox.wanted = inbox.messages.len() + missing;
+            inbox = cond.wait_timeout(inbox, left).expect("inbox lock").0;
         }
-        Ok(std::mem::take(&mut inbox.messages))
+        inbox.wanted = 0;
+        let mut heard = std::mem::take(&mut inbox.messages);
+        drop(inbox);
+        let mut messages = Vec::with_capacity(delivered.len());
+        for d in delivered {
+            let at = heard.iter().position(|(h, _, _)| h == d).expect("every delivery is in");
+            let (_, key, payload) = heard.swap_remove(at);
+            messages.push((key, payload));
+        }
+        Ok(Heard { messages, undelivered: heard.len() as u64 })
+    }
+}
+
+/// How many of `delivered` (digests, with repeats) are not among `heard`.
+fn missing(heard: &[(u64, String, Vec<u8>)], delivered: &[u64]) -> usize {
+    let mut have: Vec<u64> = heard.iter().map(|(d, _, _)| *d).collect();
+    have.sort_unstable();
+    let mut want = delivered.to_vec();
+    want.sort_unstable();
+    let (mut i, mut found) = (0, 0);
+    for w in &want {
+        while i < have.len() && have[i] < *w {
+            i += 1;
+        }
+        if i < have.len() && have[i] == *w {
+            found += 1;
+            i += 1;
+        }
+    }
+    want.len() - found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(d: u64) -> (u64, String, Vec<u8>) {
+        (d, "swarm/beacon".into(), vec![d as u8])
+    }
+
+    #[test]
+    fn a_delivery_is_missing_until_its_digest_is_heard_as_often_as_delivered() {
+        assert_eq!(missing(&[], &[]), 0);
+        assert_eq!(missing(&[msg(1), msg(2)], &[2, 1]), 0);
+        assert_eq!(missing(&[msg(1), msg(9)], &[1, 2]), 1, "another message does not stand in for a delivery");
+        assert_eq!(missing(&[msg(1)], &[1, 1]), 1, "one copy heard, two delivered");
+        assert_eq!(missing(&[msg(1), msg(1), msg(3)], &[1, 1]), 0);
     }
 }

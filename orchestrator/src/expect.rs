@@ -108,7 +108,7 @@ mod tests {
             (false, _) => Fate::Delivered(sent + nanos(0.1)),
         };
         let tx = |sender, key: &str, receptions| Transmission { sender, key: key.into(), bytes: 50, sent_ns: sent, start_ns: sent, end_ns: sent, relay_of: None, hops: 0, receptions };
-        let mut transmissions = vec![tx(0, "swarm/beacon/b0", vec![Reception { receiver: 1, distance_m: 5.0, fate }, Reception { receiver: 2, distance_m: 9.0, fate: Fate::ReceiverDown }])];
+        let mut transmissions = vec![tx(0, "swarm/beacon", vec![Reception { receiver: 1, distance_m: 5.0, fate }, Reception { receiver: 2, distance_m: 9.0, fate: Fate::ReceiverDown }])];
         if tick == 0 {
             let delivered = Fate::Delivered(sent + nanos(0.1));
             transmissions.push(tx(2, "swarm/mission", vec![Reception { receiver: 0, distance_m: 9.0, fate: delivered }, Reception { receiver: 1, distance_m: 9.0, fate: delivered }]));

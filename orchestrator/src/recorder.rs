@@ -489,7 +489,7 @@ impl Recorder {
             } else {
                 self.radio.relays_sent += 1;
             }
-            let beacon = tx.key.starts_with("swarm/beacon/");
+            let beacon = tx.key == "swarm/beacon";
             let mut fates = Vec::with_capacity(tx.receptions.len());
             for r in &tx.receptions {
                 let bucket = &mut tally;

@@ -497,7 +497,7 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
-    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password), "ground station", "swarm/**", "swarm/mission")?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password), "ground station", "swarm/**")?;
     let sensors = ipc.subscriber(&names::sensors(GROUND))?;
     let actuators = ipc.publisher(&names::actuators(GROUND))?;
     let wake = ipc.listener(&names::wake(GROUND))?;
@@ -555,7 +555,10 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
             if fail_at_tick == Some(frame.tick) {
                 anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
             }
-            radio.take(Some(frame.radio_delivered), Duration::from_secs(60))?;
+            let heard = radio.take(Some(&frame.radio_delivered), Duration::from_secs(60))?;
+            if heard.undelivered > 0 {
+                eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);
+            }
             // The leg of the plan now in force; a new one goes out at once.
             let leg = plan.missions.iter().rposition(|m| m.start_ns <= frame.t_ns).unwrap_or(0);
             if frame.t_ns >= next_mission_ns || sent_leg != Some(leg) {

@@ -82,13 +82,12 @@ impl Heard {
 
     /// Takes the messages `declared` from `sender`, in the declared order; whatever else came in
     /// its name is refused: its own software never sent it.
-    fn take_declared(&mut self, sender: usize, declared: &[u64], alive: bool) -> Vec<(String, Vec<u8>)> {
+    fn take_declared(&mut self, sender: usize, declared: &[u64], alive: bool) -> Vec<(u64, String, Vec<u8>)> {
         let mut queue = self.queues.remove(&sender).unwrap_or_default();
         let mut taken = Vec::with_capacity(declared.len());
         for d in declared {
             if let Some(at) = queue.iter().position(|(h, _, _)| h == d) {
-                let (_, key, payload) = queue.remove(at).expect("found");
-                taken.push((key, payload));
+                taken.push(queue.remove(at).expect("found"));
             }
         }
         // A failed node's last words (sent, never declared) are not an intrusion: dropped unsaid.
@@ -101,10 +100,13 @@ impl Heard {
     }
 }
 
-/// The keys each node may put on, by index: a buoy its own beacon, a station the mission.
+/// The keys each node may put on, by index: a buoy beacons, a station missions.
 fn allowed_keys(buoys: usize, stations: usize) -> Vec<String> {
-    (0..buoys).map(|i| format!("swarm/beacon/{i}")).chain((0..stations).map(|_| "swarm/mission".to_owned())).collect()
+    std::iter::repeat_n(BEACON_KEY.to_owned(), buoys).chain(std::iter::repeat_n(MISSION_KEY.to_owned(), stations)).collect()
 }
+
+const BEACON_KEY: &str = "swarm/beacon";
+const MISSION_KEY: &str = "swarm/mission";
 
 /// Where a message heard on `key` goes: the sender's queue, or the refused list.
 fn admit(key: &str, payload: &[u8], index: &BTreeMap<String, usize>, allowed: &[String], heard: &mut Heard) {
@@ -117,6 +119,10 @@ fn admit(key: &str, payload: &[u8], index: &BTreeMap<String, usize>, allowed: &[
         None => refuse(heard, None, Rejection::NotAuthorised),
         Some(&i) if payload.len() > MAX_MESSAGE_BYTES => refuse(heard, Some(i), Rejection::TooLarge),
         Some(&i) if allowed[i] != rest => refuse(heard, Some(i), Rejection::NotAuthorised),
+        // A beacon names its sender: a node may speak only in its own.
+        Some(&i) if rest == BEACON_KEY && swarm_core::auth::claimed_beacon_sender(payload) != Some(i as u32) => {
+            refuse(heard, Some(i), Rejection::NotAuthorised)
+        }
         Some(&i) => heard.queues.entry(i).or_default().push_back((swarm_core::wire::digest(rest, payload), rest.to_owned(), payload.to_vec())),
     }
 }
@@ -125,6 +131,7 @@ struct Delivery {
     receiver: usize,
     sender: usize,
     order: u64,
+    digest: u64,
     key: Arc<str>,
     payload: Arc<Vec<u8>>,
 }
@@ -137,6 +144,8 @@ struct Outgoing {
     /// The origin's message number, for duplicate suppression and delivery order.
     number: u64,
     hops: u32,
+    /// `wire::digest` of key and payload: how the receiver's radio knows a delivery.
+    digest: u64,
     key: Arc<str>,
     payload: Arc<Vec<u8>>,
 }
@@ -180,7 +189,6 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x7261_6469_6f00);
     let mut consumed: Vec<u64> = vec![0; names_by_index.len()];
-    let mut delivered: Vec<u64> = vec![0; names_by_index.len()];
     let mut pending: BTreeMap<u64, Vec<Delivery>> = BTreeMap::new();
     // Relays to send at the next tick, and which messages each node has (for duplicate
     // suppression): (origin, origin's message number) -> the tick it was first heard.
@@ -250,8 +258,8 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                     }
                     guard = cond.wait_timeout(guard, left).expect("heard lock").0;
                 }
-                for (key, payload) in guard.take_declared(i, declared, status.alive) {
-                    outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, key: Arc::from(key), payload: Arc::new(payload) });
+                for (digest, key, payload) in guard.take_declared(i, declared, status.alive) {
+                    outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, digest, key: Arc::from(key), payload: Arc::new(payload) });
                     consumed[i] += 1;
                 }
             }
@@ -289,6 +297,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                                 receiver,
                                 sender: o.origin,
                                 order: o.number,
+                                digest: o.digest,
                                 key: o.key.clone(),
                                 payload: o.payload.clone(),
                             });
@@ -321,6 +330,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
 
         // Deliver what is due at the next tick, in (receiver, sender, send order).
         let mut due = pending.remove(&(tick + 1)).unwrap_or_default();
+        let mut delivered: Vec<Vec<u64>> = vec![Vec::new(); names_by_index.len()];
         due.sort_by_key(|d| (d.receiver, d.sender, d.order));
         for d in due {
             if !nodes[d.receiver].alive {
@@ -355,12 +365,12 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 .put(d.payload.as_slice())
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
-            delivered[d.receiver] += 1;
+            delivered[d.receiver].push(d.digest);
         }
         out.send(&RadioFrame {
             tick,
             work_wall_ns: work_start.elapsed().as_nanos() as u64,
-            delivered: delivered.clone(),
+            delivered,
             transmissions,
             rejected: refused,
         })?;
@@ -409,6 +419,13 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], control: &sw
 mod tests {
     use super::*;
 
+    /// A sealed beacon from buoy `id`.
+    fn beacon(id: u32, seq: u64) -> Vec<u8> {
+        use swarm_core::wire::{Beacon, BuoyClass};
+        let b = Beacon { id, class: BuoyClass::V1, seq, t_ns: 0, position: swarm_core::LatLon { lat_deg: 1.0, lon_deg: 103.0 }, velocity_mps: [0.0; 2] };
+        swarm_core::auth::seal_beacon(&b, &swarm_core::auth::SwarmKey::from_bytes([1; 32]))
+    }
+
     fn heard() -> (Heard, BTreeMap<String, usize>, Vec<String>) {
         let index = BTreeMap::from([("b0".to_owned(), 0), ("b1".to_owned(), 1), ("gs".to_owned(), 2)]);
         (Heard::default(), index, allowed_keys(2, 1))
@@ -417,16 +434,16 @@ mod tests {
     #[test]
     fn a_message_injected_in_a_nodes_name_never_takes_the_real_ones_place() {
         let (mut h, index, allowed) = heard();
-        let real = b"b1's beacon".to_vec();
+        let real = beacon(1, 0);
         // The intruder's message arrives first, on b1's own key; then b1's.
-        admit("emu/b1/swarm/beacon/1", b"forged", &index, &allowed, &mut h);
-        admit("emu/b1/swarm/beacon/1", &real, &index, &allowed, &mut h);
-        let declared = [swarm_core::wire::digest("swarm/beacon/1", &real)];
+        admit("emu/b1/swarm/beacon", &beacon(1, 7), &index, &allowed, &mut h);
+        admit("emu/b1/swarm/beacon", &real, &index, &allowed, &mut h);
+        let declared = [swarm_core::wire::digest(BEACON_KEY, &real)];
         assert!(h.has_all(1, &declared));
         let taken = h.take_declared(1, &declared, true);
-        assert_eq!(taken, vec![("swarm/beacon/1".to_owned(), real)]);
+        assert_eq!(taken, vec![(declared[0], BEACON_KEY.to_owned(), real)]);
         assert_eq!(h.refused.len(), 1);
-        assert_eq!((h.refused[0].node, h.refused[0].why, h.refused[0].key.as_str()), (Some(1), Rejection::NotAuthorised, "swarm/beacon/1"));
+        assert_eq!((h.refused[0].node, h.refused[0].why, h.refused[0].key.as_str()), (Some(1), Rejection::NotAuthorised, BEACON_KEY));
     }
 
     #[test]
@@ -443,19 +460,23 @@ mod tests {
     #[test]
     fn wrong_keys_strangers_and_oversized_payloads_are_refused_on_arrival() {
         let (mut h, index, allowed) = heard();
-        admit("emu/b0/swarm/beacon/1", b"b0 in b1's name", &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon", &beacon(1, 0), &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon/1", &beacon(0, 0), &index, &allowed, &mut h);
         admit("emu/b0/swarm/mission", b"a buoy sending a mission", &index, &allowed, &mut h);
-        admit("emu/mallory/swarm/beacon/0", b"a stranger", &index, &allowed, &mut h);
-        admit("emu/b0/swarm/beacon/0", &vec![0; MAX_MESSAGE_BYTES + 1], &index, &allowed, &mut h);
+        admit("emu/mallory/swarm/beacon", &beacon(0, 0), &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon", &vec![0; MAX_MESSAGE_BYTES + 1], &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon", b"not a beacon", &index, &allowed, &mut h);
         let why: Vec<_> = h.refused.iter().map(|r| (r.node, r.why)).collect();
+        let not_authorised = (Some(0), Rejection::NotAuthorised);
         assert_eq!(
             why,
-            vec![(Some(0), Rejection::NotAuthorised), (Some(0), Rejection::NotAuthorised), (None, Rejection::NotAuthorised), (Some(0), Rejection::TooLarge)]
+            vec![not_authorised, not_authorised, not_authorised, (None, Rejection::NotAuthorised), (Some(0), Rejection::TooLarge), not_authorised],
+            "b0 in b1's name, on a key of its own making, sending a mission, a stranger, too large, not a beacon"
         );
         assert!(h.queues.is_empty(), "nothing refused may wait to be relayed");
         // A failed node's last, undeclared words are dropped without an accusation.
-        admit("emu/b0/swarm/beacon/0", b"last words", &index, &allowed, &mut h);
+        admit("emu/b0/swarm/beacon", &beacon(0, 3), &index, &allowed, &mut h);
         assert!(h.take_declared(0, &[], false).is_empty());
-        assert_eq!(h.refused.len(), 4);
+        assert_eq!(h.refused.len(), 6);
     }
 }

@@ -224,6 +224,16 @@ fn decoded<M: Message>(body: &[u8]) -> Result<M, Rejection> {
 
 /// Checks a received message's size and authenticator, then decodes it. A frame that would decode
 /// as it is, with nothing after it, is `Unsigned`; one whose authenticator fails, `BadSignature`.
+/// The buoy a beacon says it is from, read without checking its authenticator (which only
+/// holders of the swarm key can): for the radio emulator, to hold each node to its own name.
+/// `None` if `bytes` is not a beacon.
+pub fn claimed_beacon_sender(bytes: &[u8]) -> Option<u32> {
+    if wire::kind_of(bytes)? != Beacon::KIND || bytes.len() < 4 + MIC_BYTES {
+        return None;
+    }
+    wire::decode::<Beacon>(&bytes[..bytes.len() - MIC_BYTES]).ok().map(|b| b.id)
+}
+
 pub fn open(bytes: &[u8], keys: &Keys) -> Result<Opened, Rejection> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(Rejection::TooLarge);

@@ -136,7 +136,7 @@ impl BuoyClass {
 
 // ---- Radio traffic (zenoh) ----
 
-/// A buoy's periodic broadcast on `swarm/beacon/<id>`.
+/// A buoy's periodic broadcast on `swarm/beacon`, every buoy's key: the sender is `id`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Beacon {
     pub id: u32,
@@ -218,9 +218,10 @@ pub struct SensorFrame {
     /// Compass heading, radians counter-clockwise from east.
     pub heading_rad: Option<f64>,
     pub battery_fraction: f64,
-    /// Lockstep only: how many radio messages have been delivered to this node up to this tick.
-    /// The node processes a tick only once it holds them all.
-    pub radio_delivered: u64,
+    /// Lockstep only: the radio messages delivered to this node for this tick, by `wire::digest`
+    /// of (key, payload), in delivery order. The node processes a tick only once it holds them
+    /// all; whatever else it heard was never delivered by the radio (an impostor's).
+    pub radio_delivered: Vec<u64>,
 }
 message!(SensorFrame, 10);
 
@@ -362,7 +363,7 @@ pub struct Reception {
 pub struct Transmission {
     /// Index of the transmitting node.
     pub sender: u32,
-    /// Key expression as the origin put it, `swarm/beacon/3`.
+    /// Key expression as the origin put it, `swarm/beacon`.
     pub key: String,
     pub bytes: u32,
     /// The tick's time: when the node handed it to its radio.
@@ -384,8 +385,9 @@ pub struct RadioFrame {
     /// Wall-clock time the emulator spent on this tick (link model and deliveries), for the
     /// benchmark; not part of the truth.
     pub work_wall_ns: u64,
-    /// Messages delivered so far to each radio node (by index), including those due at `tick + 1`.
-    pub delivered: Vec<u64>,
+    /// Messages delivered to each radio node (by index) due at `tick + 1`, by `wire::digest`, in
+    /// delivery order.
+    pub delivered: Vec<Vec<u64>>,
     pub transmissions: Vec<Transmission>,
     /// Messages the emulator refused during the tick: never relayed, never counted as sent.
     pub rejected: Vec<Refused>,
@@ -451,7 +453,7 @@ mod tests {
         for target in targets {
             same(Mission { seq: 4, origin: at, target, swarm_size: 1000, speed_rule: SpeedRule::Constant, start_ns: 1, active: false, issued_ns: 2 });
         }
-        let sensors = SensorFrame { tick: 77, t_ns: 7_700_000_000, gps: Some(fix), heading_rad: Some(6.2), battery_fraction: 0.42, radio_delivered: 12 };
+        let sensors = SensorFrame { tick: 77, t_ns: 7_700_000_000, gps: Some(fix), heading_rad: Some(6.2), battery_fraction: 0.42, radio_delivered: vec![12, 13] };
         same(sensors.clone());
         same(SensorFrame { gps: None, heading_rad: None, ..sensors.clone() });
         let mut rejected = crate::auth::Rejections::default();
@@ -468,9 +470,9 @@ mod tests {
         same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234 });
         let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
         let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
-        let tx = Transmission { sender: 2, key: "swarm/beacon/b2".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions };
-        let refused = Refused { node: Some(3), key: "swarm/beacon/b4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
-        same(RadioFrame { tick: 77, work_wall_ns: 5, delivered: vec![1, 2, 3], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
+        let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions };
+        let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
+        same(RadioFrame { tick: 77, work_wall_ns: 5, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
         same(Control::NodeDied { id: 5, reason: "did not answer".into() });
     }
 

@@ -85,16 +85,17 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     ];
     // b3's log-in may put only on b3's own beacon key; the router's access control drops the rest.
     let keys = [
-        "emu/b4/swarm/beacon/4",
+        "emu/b4/swarm/beacon",
         "emu/gs/swarm/mission",
         "emu/b4/swarm/mission",
-        "emu/nobody/swarm/beacon/9",
+        "emu/nobody/swarm/beacon",
         "emu/b3/swarm/beacon/4",
+        "emu/b3/swarm/beacon/3",
         "emu/b3/swarm/mission",
         "emu/b3/swarm/other/thing",
         // Let through: the emulator refuses it (b3's agent never declared it) and b3's agent
-        // counts it as an impostor's (nobody hands a buoy back its own beacon).
-        "emu/b3/swarm/beacon/3",
+        // counts it as heard but never delivered.
+        "emu/b3/swarm/beacon",
     ];
     for key in keys {
         for (_, payload) in &payloads {

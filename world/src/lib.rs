@@ -162,7 +162,7 @@ impl World {
             gps: measured.map(|m| m.fix),
             heading_rad: Some(heading),
             battery_fraction: self.batteries[i].fraction(),
-            radio_delivered: 0,
+            radio_delivered: Vec::new(),
         }
     }
 
@@ -204,7 +204,8 @@ struct Participant {
     alive: bool,
     /// What it declared sending this tick, by `wire::digest`.
     radio_sent: Vec<u64>,
-    radio_delivered: u64,
+    /// What the radio emulator delivered to it for the coming tick, by `wire::digest`.
+    radio_delivered: Vec<u64>,
 }
 
 /// The lockstep loop: one tick at a time, each closed only when every live node has answered and
@@ -221,7 +222,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             name,
             alive: true,
             radio_sent: Vec::new(),
-            radio_delivered: 0,
+            radio_delivered: Vec::new(),
         });
     }
     let wake: WakeListener = ipc.listener(names::WORLD_WAKE)?;
@@ -258,16 +259,16 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             }
         }
         let mut sensors: Vec<Option<SensorFrame>> = vec![None; nodes.len()];
-        for (i, node) in nodes.iter().enumerate().filter(|(_, n)| n.alive) {
+        for (i, node) in nodes.iter_mut().enumerate().filter(|(_, n)| n.alive) {
             let mut frame = if i < n_buoys {
                 let start = Instant::now();
                 let f = world.sense(i);
                 model_wall_ns += start.elapsed().as_nanos() as u64;
                 f
             } else {
-                SensorFrame { tick, t_ns: world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: 0 }
+                SensorFrame { tick, t_ns: world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: Vec::new() }
             };
-            frame.radio_delivered = node.radio_delivered;
+            frame.radio_delivered = std::mem::take(&mut node.radio_delivered);
             node.sensors.send(&frame)?;
             node.wake.notify()?;
             sensors[i] = Some(frame);
@@ -374,8 +375,8 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 Err(e) => return Err(e.into()),
             }
         };
-        for (node, delivered) in nodes.iter_mut().zip(&radio.delivered) {
-            node.radio_delivered = *delivered;
+        for (node, delivered) in nodes.iter_mut().zip(radio.delivered) {
+            node.radio_delivered = delivered;
         }
 
         if tick >= world.last_tick() {
@@ -390,7 +391,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                     gps: None,
                     heading_rad: None,
                     battery_fraction: 1.0,
-                    radio_delivered: node.radio_delivered,
+                    radio_delivered: node.radio_delivered.clone(),
                 })?;
                 node.wake.notify()?;
             }
