@@ -107,7 +107,7 @@ mod tests {
             (true, _) => Fate::Delivered(sent + nanos(0.2)),
             (false, _) => Fate::Delivered(sent + nanos(0.1)),
         };
-        let tx = |sender, key: &str, receptions| Transmission { sender, key: key.into(), bytes: 50, sent_ns: sent, start_ns: sent, end_ns: sent, relay_of: None, hops: 0, receptions };
+        let tx = |sender, key: &str, receptions| Transmission { sender, key: key.into(), bytes: 50, sent_ns: sent, start_ns: sent, end_ns: sent, relay_of: None, hops: 0, receptions, out_of_range: 0 };
         let mut transmissions = vec![tx(0, "swarm/beacon", vec![Reception { receiver: 1, distance_m: 5.0, fate }, Reception { receiver: 2, distance_m: 9.0, fate: Fate::ReceiverDown }])];
         if tick == 0 {
             let delivered = Fate::Delivered(sent + nanos(0.1));

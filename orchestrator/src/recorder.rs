@@ -539,8 +539,17 @@ impl Recorder {
                 }
                 fates.push(fate);
             }
+            // Beyond the model's reach: out of range, counted as dropped receptions like any other.
+            let far = tx.out_of_range as u64;
+            self.radio.messages_dropped += far;
+            self.radio.dropped_out_of_range += far;
+            if far > 0 {
+                *self.radio.dropped_by_reason.entry(Fate::OutOfRange.name().to_owned()).or_default() += far;
+            }
+            tally.considered += far;
+            tally.beacon_considered += if beacon { far } else { 0 };
             log.push(json!({"from": sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of.map(|_| origin.clone()), "hops": tx.hops,
-                "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates}));
+                "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates, "out_of_range": tx.out_of_range}));
         }
         for w in self.windows.iter_mut().filter(|w| w.covers(second)) {
             w.radio.delivered += tally.delivered;

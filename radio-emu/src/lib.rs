@@ -318,6 +318,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 relay_of: (o.hops > 0).then_some(o.origin as u32),
                 hops: o.hops,
                 receptions,
+                out_of_range: s.out_of_range,
             });
         }
         if relay_hops > 0 {

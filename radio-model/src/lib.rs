@@ -244,13 +244,69 @@ struct Conditions {
     attenuation_db: f64,
 }
 
-/// The outcome of one offer: its time on air, and each other node's outcome (index order).
+/// The outcome of one offer: its time on air, and the outcome at each other node within the
+/// model's reach (index order).
 #[derive(Debug, Clone)]
 pub struct Sent {
     pub start_s: f64,
     pub end_s: f64,
     /// (receiver, distance, fate); never `Fate::Duplicate`, which only the relay knows.
     pub receptions: Vec<(usize, f64, Fate)>,
+    /// Live nodes beyond the model's reach ([`Links::reach_m`]): out of range, not listed, so
+    /// that a tick's work grows with the receptions that can happen, not with the fleet squared.
+    pub out_of_range: u32,
+}
+
+/// The nodes of a tick in an R*-tree, for the receivers within reach of each sender. A receiver
+/// `r` is within reach of `s` when their distance is at most `reach(antenna_s, antenna_r)`.
+struct Within {
+    tree: rstar::RTree<rstar::primitives::GeomWithData<[f64; 2], usize>>,
+    /// The lowest antenna of the run (the buoys'); nodes with a higher one (the stations) are
+    /// checked one by one, since they reach further.
+    low_m: f64,
+    tall: Vec<usize>,
+    /// `reach(antenna_a, antenna_b)` for the antenna heights of the run; `None`: unlimited.
+    reach: Vec<((u64, u64), Option<f64>)>,
+}
+
+impl Within {
+    fn new(nodes: &[Node], reach: impl Fn(f64, f64) -> Option<f64>) -> Self {
+        let mut heights: Vec<f64> = nodes.iter().map(|n| n.antenna_m).collect();
+        heights.sort_by(f64::total_cmp);
+        heights.dedup();
+        let low_m = heights.first().copied().unwrap_or(0.0);
+        let reach: Vec<_> = heights.iter().flat_map(|a| heights.iter().map(move |b| (*a, *b))).map(|(a, b)| ((a.to_bits(), b.to_bits()), reach(a, b))).collect();
+        let tall = nodes.iter().enumerate().filter(|(_, n)| n.antenna_m > low_m).map(|(i, _)| i).collect();
+        let points = nodes.iter().enumerate().map(|(i, n)| rstar::primitives::GeomWithData::new([n.position.x, n.position.y], i)).collect();
+        Self { tree: rstar::RTree::bulk_load(points), low_m, tall, reach }
+    }
+
+    fn reach(&self, a: f64, b: f64) -> Option<f64> {
+        self.reach.iter().find(|(k, _)| *k == (a.to_bits(), b.to_bits())).and_then(|(_, r)| *r)
+    }
+
+    /// The other nodes within reach of `sender`, in index order, and how many live ones are not.
+    fn receivers(&self, sender: usize, nodes: &[Node]) -> (Vec<usize>, u32) {
+        let s = nodes[sender];
+        let within = |r: usize| {
+            r != sender && self.reach(s.antenna_m, nodes[r].antenna_m).is_none_or(|reach| (nodes[r].position - s.position).norm() <= reach)
+        };
+        let mut found: Vec<usize> = match self.reach(s.antenna_m, self.low_m) {
+            None => (0..nodes.len()).filter(|r| within(*r)).collect(),
+            Some(reach) => self
+                .tree
+                .locate_within_distance([s.position.x, s.position.y], reach * reach)
+                .map(|g| g.data)
+                .chain(self.tall.iter().copied())
+                .filter(|r| within(*r))
+                .collect(),
+        };
+        found.sort_unstable();
+        found.dedup();
+        let alive = nodes.iter().enumerate().filter(|(i, n)| n.alive && *i != sender).count();
+        let alive_within = found.iter().filter(|r| nodes[**r].alive).count();
+        (found, (alive - alive_within) as u32)
+    }
 }
 
 /// A time that orders totally (no NaN reaches the channel).
@@ -446,22 +502,43 @@ impl Links {
         }
     }
 
+    /// The distance beyond which the model delivers nothing between antennas at `ha` and `hb` m
+    /// under `attenuation_db`: the simple model's range (none: unlimited); for the physical
+    /// model, the distance at which even a fade of five standard deviations up (a chance of 3e-7)
+    /// leaves the shortest packet an error rate above 99.99 % with no interference at all.
+    pub fn reach_m(&self, ha: f64, hb: f64, attenuation_db: f64) -> Option<f64> {
+        match self.config.model {
+            ModelKind::Simple => self.config.range_m.map(|r| r * 10f64.powf(-attenuation_db / 40.0)),
+            ModelKind::Physical => {
+                let p = *self.p();
+                let hopeless = |d: f64| per(self.mean_rx_dbm(d, ha, hb, attenuation_db) + 5.0 * p.shadowing_db - self.noise_floor_dbm(), p.overhead_bytes) > 0.9999;
+                let (mut near, mut far) = (1.0, 1.0e7);
+                if !hopeless(far) {
+                    return None;
+                }
+                for _ in 0..60 {
+                    let mid = (near * far).sqrt();
+                    if hopeless(mid) { far = mid } else { near = mid }
+                }
+                Some(far)
+            }
+        }
+    }
+
     fn tick_simple(&mut self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
-        let range = self.config.range_m.map(|r| r * 10f64.powf(-c.attenuation_db / 40.0));
+        let within = Within::new(nodes, |a, b| self.reach_m(a, b, c.attenuation_db));
         offers
             .iter()
             .map(|o| {
                 let from = nodes[o.sender];
-                let receptions = (0..nodes.len())
-                    .filter(|r| *r != o.sender)
+                let (receivers, out_of_range) = within.receivers(o.sender, nodes);
+                let receptions = receivers
+                    .into_iter()
                     .map(|r| {
-                        let to = nodes[r];
-                        let d = (to.position - from.position).norm();
+                        let d = (nodes[r].position - from.position).norm();
                         let draw: f64 = rng.random();
                         let outcome = if let Some(fate) = self.blocked(c.t0_s, o.sender, r, nodes) {
                             fate
-                        } else if range.is_some_and(|range| d > range) {
-                            Fate::OutOfRange
                         } else if draw < c.loss {
                             Fate::Lost
                         } else {
@@ -470,7 +547,7 @@ impl Links {
                         (r, d, outcome)
                     })
                     .collect();
-                Sent { start_s: c.t0_s, end_s: c.t0_s, receptions }
+                Sent { start_s: c.t0_s, end_s: c.t0_s, receptions, out_of_range }
             })
             .collect()
     }
@@ -478,7 +555,6 @@ impl Links {
     fn tick_physical(&mut self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
         let (t0_s, attenuation_db) = (c.t0_s, c.attenuation_db);
         let p = *self.p();
-        let n = nodes.len();
         // Received power of every pair now (mean, dBm), fades applied per reception below.
         let rx_mean = |a: usize, b: usize, links: &Links| {
             let d = (nodes[a].position - nodes[b].position).norm();
@@ -515,12 +591,14 @@ impl Links {
         }
         // 2. Reception at every other node.
         let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
+        let within = Within::new(nodes, |a, b| self.reach_m(a, b, attenuation_db));
         let mut out = Vec::with_capacity(offers.len());
         for (i, offer) in offers.iter().enumerate() {
             let sender = offer.sender;
             let bytes = offer.bytes as f64 + p.overhead_bytes;
-            let mut receptions = Vec::with_capacity(n - 1);
-            for r in (0..n).filter(|r| *r != sender) {
+            let (receivers, out_of_range) = within.receivers(sender, nodes);
+            let mut receptions = Vec::with_capacity(receivers.len());
+            for r in receivers {
                 let d = (nodes[r].position - nodes[sender].position).norm();
                 // Fixed draws per reception, whatever the outcome: fade, burst, loss, jitter.
                 let fade = self.fade(sender, r, t0_s, rng);
@@ -575,7 +653,7 @@ impl Links {
                 receptions.push((r, d, outcome));
             }
             let (start_s, end_s) = on_air[i].unwrap_or((t0_s, t0_s));
-            out.push(Sent { start_s, end_s, receptions });
+            out.push(Sent { start_s, end_s, receptions, out_of_range });
         }
         out
     }
@@ -747,6 +825,50 @@ mod tests {
         for (k, got) in [(10, r10), (20, r20)] {
             assert!(got > lower(k) - 0.01 && got < upper(k) + 0.01, "{k} senders: {got:.4} outside [{:.4}, {:.4}]", lower(k), upper(k));
         }
+    }
+
+    /// The range query returns exactly the nodes within reach, and counts the live ones beyond.
+    #[test]
+    fn receivers_within_reach_are_exactly_those_a_brute_force_finds() {
+        let mut r = rng();
+        let nodes: Vec<Node> = (0..300)
+            .map(|i| Node { position: Vec2::new(r.random::<f64>() * 200.0, r.random::<f64>() * 200.0), antenna_m: 0.3, alive: i % 7 != 0 })
+            .collect();
+        let within = Within::new(&nodes, |_, _| Some(30.0));
+        for sender in [0, 1, 150, 299] {
+            let (got, beyond) = within.receivers(sender, &nodes);
+            let near = |j: usize| (nodes[j].position - nodes[sender].position).norm() <= 30.0;
+            let want: Vec<usize> = (0..nodes.len()).filter(|j| *j != sender && near(*j)).collect();
+            assert_eq!(got, want);
+            let far = (0..nodes.len()).filter(|j| *j != sender && !near(*j) && nodes[*j].alive).count();
+            assert_eq!(beyond as usize, far);
+        }
+        let (all, beyond) = Within::new(&nodes, |_, _| None).receivers(5, &nodes);
+        assert_eq!((all.len(), beyond), (299, 0));
+        // A taller antenna (a station's) reaches further, both ways.
+        let mut nodes = nodes;
+        nodes[7].antenna_m = 2.0;
+        let within = Within::new(&nodes, |a, b| Some(if a.max(b) > 1.0 { 1000.0 } else { 30.0 }));
+        assert_eq!(within.receivers(7, &nodes).0.len(), 299, "the station hears everyone");
+        assert!(within.receivers(0, &nodes).0.contains(&7), "everyone hears the station");
+    }
+
+    /// The physical model's reach: nothing is ever delivered beyond it, something well inside it.
+    #[test]
+    fn the_physical_reach_is_where_delivery_has_become_hopeless() {
+        let links = Links::new(physical(vec![]), vec![], 0.1);
+        let p = PhysicalConfig::default();
+        let reach = links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 0.0).expect("a finite reach");
+        assert!(links.expected_delivery(reach, 0) < 1e-7, "{}", links.expected_delivery(reach, 0));
+        // Buoy to buoy (lower antennas than the station's, for which the reach is reckoned), half
+        // of all packets get through well inside it.
+        let half = (1..2000).map(|d| d as f64).find(|d| links.expected_delivery(*d, 0) < 0.5).expect("a distance of 50 % delivery");
+        println!("reach {reach:.0} m; buoy to buoy 50 % delivery at {half:.0} m");
+        assert!(half < reach / 2.0, "{half} {reach}");
+        let weaker = links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 12.0).expect("a finite reach");
+        let station = links.reach_m(p.buoy_antenna_m, p.station_antenna_m, 0.0).expect("a finite reach");
+        assert!(station > reach, "{station} {reach}");
+        assert!((weaker / reach - 0.5).abs() < 0.02, "12 dB halves the reach at exponent 4: {reach} -> {weaker}");
     }
 
     #[test]

@@ -374,7 +374,10 @@ pub struct Transmission {
     /// A mesh relay: the node whose message this repeats, and the hop count.
     pub relay_of: Option<u32>,
     pub hops: u32,
+    /// The receivers within the link model's reach, in index order.
     pub receptions: Vec<Reception>,
+    /// Live nodes beyond its reach: out of range, not listed one by one.
+    pub out_of_range: u32,
 }
 
 /// Radio emulator to world and recorder, once it has accounted for tick `tick`'s traffic and
@@ -470,7 +473,7 @@ mod tests {
         same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234 });
         let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
         let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
-        let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions };
+        let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions, out_of_range: 4 };
         let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
         same(RadioFrame { tick: 77, work_wall_ns: 5, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
         same(Control::NodeDied { id: 5, reason: "did not answer".into() });
