@@ -98,15 +98,25 @@ pub struct RunBench {
     pub deliveries_per_tick: f64,
 }
 
-/// A scenario of `n` v1 buoys launched on a grid inside a disk, beacons at `beacon_hz`, control
-/// and ticks at 10 Hz, the radio on with unlimited range, every world model on.
-pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bool) -> String {
+/// The bench fleet's grid spacing, m: the swarm starts spread over its disk at about the density
+/// it keeps.
+pub const SPACING_M: f64 = 5.0;
+
+/// The radio range that gives each buoy of the bench's grid about `neighbours` others in range.
+pub fn range_for_neighbours(neighbours: f64) -> f64 {
+    SPACING_M * (neighbours / std::f64::consts::PI).sqrt()
+}
+
+/// A scenario of `n` v1 buoys launched on a grid filling a disk, beacons at `beacon_hz`, control
+/// and ticks at 10 Hz, the radio on with `range_m` (none: unlimited), every world model on.
+pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bool, range_m: Option<f64>) -> String {
     let model = if physical { "physical" } else { "simple" };
-    let radius = 3.0 * (n as f64).sqrt();
+    let radius = SPACING_M * (n as f64 / std::f64::consts::PI).sqrt();
+    let range = range_m.map(|r| format!("range_m = {r:?}\n")).unwrap_or_default();
     format!(
         "[scenario]\nname = \"bench-{n}\"\n\n[area]\nshape = \"disk\"\nradius_m = {radius:?}\n\n\
          [run]\nduration_s = {duration_s:?}\ntick_hz = 10.0\n\n[agent]\ncontrol_hz = 10.0\nbeacon_hz = {beacon_hz:?}\n\n\
-         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = 2.5\n\n[radio]\nmodel = \"{model}\"\nlatency_s = 0.0\n\n\
+         [[fleet]]\nclass = \"v1\"\ncount = {n}\nlaunch_m = [0.0, 0.0]\nspacing_m = {SPACING_M:?}\n\n[radio]\nmodel = \"{model}\"\nlatency_s = 0.0\n{range}\n\
          [world.gps]\nrate_hz = 5.0\nnoise_m = 0.5\nbias_m = 1.5\nlatency_s = 0.1\nvelocity_noise_mps = 0.05\n\
          [world.compass]\nbias_deg = 3.0\nnoise_deg = 1.0\n[world.wind]\nspeed_mps = 3.0\ngust_mps = 1.0\nsurface_drift = 0.02\n\
          [world.current]\ngyre_radius_m = 20.0\ngyre_speed_mps = 0.05\n"
@@ -132,7 +142,7 @@ fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, f64>) {
 }
 
 /// Runs the emulated swarm for each size, `repeats` times, and reports the median run.
-pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool, repeats: usize) -> anyhow::Result<Vec<RunBench>> {
+pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool, range_m: Option<f64>, repeats: usize) -> anyhow::Result<Vec<RunBench>> {
     let mut out = Vec::new();
     for &n in sizes {
         let mut runs = Vec::new();
@@ -140,7 +150,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let dir = std::env::temp_dir().join(format!("bst-bench-{}-{n}-{k}", std::process::id()));
             let path = dir.join("bench.toml");
             std::fs::create_dir_all(&dir)?;
-            std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical))?;
+            std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical, range_m))?;
             let loaded = crate::scenario::load(&path)?;
             let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
             let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

@@ -128,6 +128,10 @@ enum BenchWhat {
         /// The physical radio model instead of the simple one.
         #[arg(long)]
         physical: bool,
+        /// The simple radio's range, m (0: unlimited). The default gives each buoy about 25
+        /// others in range.
+        #[arg(long)]
+        range_m: Option<f64>,
         /// Runs per size; the median is reported.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
@@ -222,10 +226,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             anyhow::ensure!(failed.is_empty(), "{} expectation(s) failed: {}", failed.len(), failed.join("; "));
             Ok(())
         }
-        Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, physical, repeats } } => {
+        Command::Bench { what: BenchWhat::Run { buoys, duration, beacon_hz, physical, range_m, repeats } } => {
+            let range_m = match range_m {
+                Some(r) if r <= 0.0 => None,
+                Some(r) => Some(r),
+                None => Some(bench::range_for_neighbours(25.0)),
+            };
             let model = if physical { "physical" } else { "simple" };
             println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio, every world model on (median of {repeats} runs of {duration} s)");
-            for b in bench::emulated(&buoys, duration, beacon_hz, physical, repeats)? {
+            for b in bench::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)? {
                 println!(
                     "  N = {:>3}: real-time factor {:>6.1}x, {:>6.2} ms wall per tick ({} ticks; {:.1} s with start-up and shut-down), agent RSS {:.1} MiB",
                     b.buoys, b.real_time_factor, b.wall_per_tick_ms, b.ticks, b.wall_s, b.agent_rss_mib
