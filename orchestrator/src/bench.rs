@@ -96,6 +96,8 @@ pub struct RunBench {
     pub radio_us: f64,
     pub radio_us_per_delivery: f64,
     pub deliveries_per_tick: f64,
+    /// The recording's size per buoy and simulated second, bytes.
+    pub recording_bytes_per_buoy_s: f64,
 }
 
 /// The bench fleet's grid spacing, m: the swarm starts spread over its disk at about the density
@@ -183,6 +185,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 radio_us: summary.radio_us_per_tick,
                 radio_us_per_delivery: summary.radio_us_per_delivery,
                 deliveries_per_tick: summary.radio.messages_delivered as f64 / summary.ticks_recorded as f64,
+                recording_bytes_per_buoy_s: summary.recording_bytes_per_buoy_second,
             });
             std::fs::remove_dir_all(&dir).ok();
         }

@@ -93,7 +93,7 @@ mod tests {
     fn recorder(dir: &std::path::Path, windows: &[(f64, f64)], heal_s: Option<f64>) -> Recorder {
         let buoys = (0..2).map(|i| BuoyStats { id: i, node: format!("b{i}"), class: "v1".into(), ..Default::default() }).collect();
         let area = swarm_core::TargetSpec::Disk(swarm_core::Disk::new(10.0, [0.0, 0.0]).unwrap());
-        Recorder::create(&dir.join("run.mcap"), "", vec![(0, area)], None, 1.0, 1.0, buoys, windows, heal_s).unwrap()
+        Recorder::create(&dir.join("run.mcap"), "", vec![(0, area)], None, 1.0, 1.0, buoys, windows, heal_s, Default::default()).unwrap()
     }
 
     /// One tick of radio: b0's beacon to b1 (delivered after 0.1 s; from 10 s to 20 s every other
@@ -165,11 +165,10 @@ mod tests {
         let mean = r.mean_metrics(10.0, 20.0).unwrap();
         r.finish().unwrap();
         let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
-        let samples: Vec<f64> = mcap::MessageStream::new(&bytes)
-            .unwrap()
-            .map(Result::unwrap)
-            .filter(|m| m.channel.topic == "/metrics" && (10e9..20e9).contains(&(m.log_time as f64)))
-            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["p_c"].as_f64().unwrap())
+        let samples: Vec<f64> = crate::record::read_json(&bytes, true).unwrap()["/metrics"]
+            .iter()
+            .filter(|(t, _)| (10e9..20e9).contains(&(*t as f64)))
+            .map(|(_, m)| m["p_c"].as_f64().unwrap())
             .collect();
         assert_eq!(samples.len(), 10, "one sample a second");
         assert!((mean.1 - samples.iter().sum::<f64>() / 10.0).abs() < 1e-12);

@@ -79,6 +79,10 @@ enum Command {
         /// Write into a non-empty output directory that no run made (never `/`).
         #[arg(long)]
         force: bool,
+        /// What the recording keeps: everything, or truth (truth, events and metrics only);
+        /// default: the scenario's `[run] record`, else everything.
+        #[arg(long, value_name = "LEVEL")]
+        record: Option<orchestrator::recorder::RecordLevel>,
     },
     /// Degradation report: one scenario over a range of a radio parameter; writes degrade.csv and
     /// degrade.svg (P_T, P_C and beacon delivery ratio against the parameter).
@@ -157,7 +161,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Run { file, out, seed, until, realtime, force } => {
+        Command::Run { file, out, seed, until, realtime, force, record } => {
             let loaded = scenario::load(&file)?;
             loaded.run_section()?;
             for w in &loaded.warnings {
@@ -176,6 +180,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 realtime,
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 force,
+                record,
             };
             eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
             let s = orchestrator::run::run(&loaded, &opts)?;
@@ -251,6 +256,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     b.deliveries_per_tick,
                     b.radio_us_per_delivery
                 );
+                println!("           recording {:.0} bytes per buoy-second", b.recording_bytes_per_buoy_s);
             }
             Ok(())
         }

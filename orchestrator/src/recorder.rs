@@ -1,9 +1,11 @@
 //! The run's recording, `run.mcap`, and the figures of its summary.
 //!
-//! JSON messages with JSON schemas, which Foxglove reads without configuration; `/scene` uses
-//! Foxglove's own `foxglove.SceneUpdate` so the 3D panel shows the buoys and the target area. Log
-//! times are simulated time. The file is flushed (chunk closed) about once a second of wall time,
-//! so a run that is killed still leaves a file readable up to the last flush.
+//! Protobuf messages, each channel with its real schema ([`crate::record`]), in zstd-compressed
+//! chunks; `/scene` uses Foxglove's own `foxglove.SceneUpdate` so the 3D panel shows the buoys
+//! and the target area (redrawn only when it has moved). Log times are simulated time. The file
+//! is flushed (chunk closed) about once a second of wall time, so a run that is killed still
+//! leaves a file readable up to the last flush. At the `truth` level only `/truth`, `/events`
+//! and `/metrics` are written; the summary's figures are the same at every level.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
@@ -12,12 +14,15 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use serde_json::json;
+use foxglove::Encode;
+use foxglove::messages::{Color, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3};
 use sha2::{Digest, Sha256};
 use swarm_core::wire::{Fate, RadioFrame, SimNanos, WorldFrame, secs};
 use swarm_core::{Area, TargetSpec, Vec2};
 
 use crate::metrics::MetricArea;
+use crate::record::{self, Event};
+pub use swarm_scenario::RecordLevel;
 
 /// Per-buoy figures for the summary.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -118,7 +123,10 @@ struct LinkWindow {
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
     channels: BTreeMap<String, u16>,
-    schemas: BTreeMap<&'static str, u16>,
+    schemas: BTreeMap<String, u16>,
+    level: RecordLevel,
+    /// The boundary last drawn on `/scene`, to redraw it only when it moves.
+    drawn_area: Vec<Vec2>,
     sequence: u32,
     last_flush: Instant,
     digest: Sha256,
@@ -167,8 +175,6 @@ pub struct Recorder {
     pub rejected: MessagesRejected,
 }
 
-const SCENE_SCHEMA: &str = r#"{"type":"object","title":"foxglove.SceneUpdate"}"#;
-
 impl Recorder {
     pub fn create(
         path: &Path,
@@ -180,10 +186,11 @@ impl Recorder {
         buoys: Vec<BuoyStats>,
         windows: &[(f64, f64)],
         heal_s: Option<f64>,
+        level: RecordLevel,
     ) -> anyhow::Result<Self> {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
-            .compression(None)
+            .compression(Some(mcap::Compression::Zstd))
             // Large chunks, without per-chunk message indexes (optional in MCAP: a reader finds a
             // message in a chunk by reading it): the writer keeps every chunk's index entry until
             // the end, for the file's summary, and with a message-index offset per channel in
@@ -203,6 +210,8 @@ impl Recorder {
             writer,
             channels: BTreeMap::new(),
             schemas: BTreeMap::new(),
+            level,
+            drawn_area: Vec::new(),
             sequence: 0,
             last_flush: Instant::now(),
             digest: Sha256::new(),
@@ -240,32 +249,37 @@ impl Recorder {
         })
     }
 
-    fn write(&mut self, topic: &str, schema: &'static str, t_ns: SimNanos, value: &serde_json::Value) -> anyhow::Result<()> {
+    fn write<T: Encode>(&mut self, topic: &str, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
         let channel = match self.channels.get(topic) {
             Some(c) => *c,
             None => {
-                let schema_id = match self.schemas.get(schema) {
+                let (name, encoding, data) = record::schema_of::<T>();
+                let schema_id = match self.schemas.get(&name) {
                     Some(s) => *s,
                     None => {
-                        let (name, body) = if schema == "foxglove.SceneUpdate" {
-                            (schema, SCENE_SCHEMA.to_owned())
-                        } else {
-                            (schema, format!(r#"{{"type":"object","title":"{schema}"}}"#))
-                        };
-                        let id = self.writer.add_schema(name, "jsonschema", body.as_bytes())?;
-                        self.schemas.insert(schema, id);
+                        let id = self.writer.add_schema(&name, &encoding, &data)?;
+                        self.schemas.insert(name, id);
                         id
                     }
                 };
-                let id = self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?;
+                let id = self.writer.add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
                 self.channels.insert(topic.to_owned(), id);
                 id
             }
         };
         self.sequence += 1;
         let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
-        self.writer.write_to_known_channel(&header, &serde_json::to_vec(value)?)?;
+        self.writer.write_to_known_channel(&header, &record::encode(value))?;
         Ok(())
+    }
+
+    fn event(&mut self, t_ns: SimNanos, event: Event) -> anyhow::Result<()> {
+        self.write("/events", t_ns, &event)
+    }
+
+    /// Whether the per-buoy, scene and radio channels are written.
+    fn detailed(&self) -> bool {
+        self.level == RecordLevel::Everything
     }
 
     /// The leg of the plan in force at `t_ns`.
@@ -311,8 +325,8 @@ impl Recorder {
         let t = frame.t_ns;
         if frame.tick != self.next_tick {
             self.gaps.push((self.next_tick, frame.tick));
-            let missing = json!({"event": "recording_gap", "from_tick": self.next_tick, "to_tick": frame.tick});
-            self.write("/events", "buoy_testbed.Event", t, &missing)?;
+            let missing = Event { event: "recording_gap".into(), from_tick: Some(self.next_tick), to_tick: Some(frame.tick), ..Default::default() };
+            self.event(t, missing)?;
         }
         self.next_tick = frame.tick + 1;
         self.ticks += 1;
@@ -328,13 +342,20 @@ impl Recorder {
                 self.digest.update(v.to_le_bytes());
             }
         }
-        let truth: Vec<_> = frame
+        let buoys = frame
             .buoys
             .iter()
-            .map(|b| json!({"id": b.id, "alive": b.alive, "x": b.truth.position_m[0], "y": b.truth.position_m[1],
-                "vx": b.truth.velocity_mps[0], "vy": b.truth.velocity_mps[1], "heading_rad": b.truth.heading_rad}))
+            .map(|b| record::BuoyTruth {
+                id: b.id,
+                alive: b.alive,
+                x: b.truth.position_m[0],
+                y: b.truth.position_m[1],
+                vx: b.truth.velocity_mps[0],
+                vy: b.truth.velocity_mps[1],
+                heading_rad: b.truth.heading_rad,
+            })
             .collect();
-        self.write("/truth", "buoy_testbed.Truth", t, &json!({"tick": frame.tick, "t_s": secs(t), "buoys": truth}))?;
+        self.write("/truth", t, &record::Truth { tick: frame.tick, t_s: secs(t), buoys })?;
         for b in &frame.buoys {
             self.buoy(b, t)?;
         }
@@ -349,9 +370,11 @@ impl Recorder {
                 }
                 None => format!("node{index}"),
             };
-            self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "failed", "reason": reason}))?;
+            self.event(t, Event { event: "failed".into(), node: Some(node), reason: Some(reason.clone()), ..Default::default() })?;
         }
-        self.scene(frame)?;
+        if self.detailed() {
+            self.scene(frame)?;
+        }
         if t >= self.next_metrics_ns {
             self.sample_metrics(frame)?;
         }
@@ -366,18 +389,32 @@ impl Recorder {
     /// the summary, an empty battery.
     fn buoy(&mut self, b: &swarm_core::wire::BuoyTick, t: SimNanos) -> anyhow::Result<()> {
         let node = self.buoys[b.id as usize].node.clone();
-        if let Some(s) = &b.sensors {
-            let gps = s.gps.map(|g| json!({"lat_deg": g.position.lat_deg, "lon_deg": g.position.lon_deg, "quality": format!("{:?}", g.quality)}));
-            self.write(&format!("/{node}/sensors"), "buoy_testbed.Sensors", t, &json!({"gps": gps, "heading_rad": s.heading_rad, "battery": s.battery_fraction}))?;
+        let detailed = self.detailed();
+        if let Some(s) = b.sensors.as_ref().filter(|_| detailed) {
+            let gps = s.gps.map(|g| record::Gps { lat_deg: g.position.lat_deg, lon_deg: g.position.lon_deg, quality: format!("{:?}", g.quality) });
+            self.write(&format!("/{node}/sensors"), t, &record::Sensors { gps, heading_rad: s.heading_rad, battery: s.battery_fraction })?;
         }
         if let Some(a) = &b.actuators {
-            self.write(&format!("/{node}/thrusters"), "buoy_testbed.Thrusters", t, &json!({"commands": a.thrusters}))?;
-            self.write(&format!("/{node}/telemetry"), "buoy_testbed.Telemetry", t, &serde_json::to_value(&a.telemetry)?)?;
+            if detailed {
+                let m = &a.telemetry;
+                let telemetry = record::Telemetry {
+                    estimate_m: m.estimate_m.map(Vec::from).unwrap_or_default(),
+                    desired_velocity_mps: m.desired_velocity_mps.to_vec(),
+                    neighbours: m.neighbours,
+                    neighbours_heard: m.neighbours_heard,
+                    beacons_received: m.beacons_received,
+                    mission_seq: m.mission_seq,
+                    rejected: m.rejected.by_reason().filter(|(_, n)| *n > 0).map(|(why, count)| record::Count { reason: why.name().into(), count }).collect(),
+                };
+                self.write(&format!("/{node}/thrusters"), t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
+                self.write(&format!("/{node}/telemetry"), t, &telemetry)?;
+            }
             let now = a.telemetry.rejected;
             let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
             for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
                 self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
-                self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "rejected", "reason": why.name(), "count": n - m}))?;
+                let event = Event { event: "rejected".into(), node: Some(node.clone()), reason: Some(why.name().into()), count: Some(n - m), ..Default::default() };
+                self.event(t, event)?;
             }
             let stats = &mut self.buoys[b.id as usize];
             stats.beacons_received = a.telemetry.beacons_received;
@@ -385,10 +422,20 @@ impl Recorder {
             stats.mission_seq = a.telemetry.mission_seq;
         }
         let d = &b.disturbance;
-        self.write(&format!("/{node}/disturbance"), "buoy_testbed.Disturbance", t, &serde_json::to_value(d)?)?;
+        if detailed {
+            let disturbance = record::Disturbance {
+                wind_mps: d.wind_mps.to_vec(),
+                current_mps: d.current_mps.to_vec(),
+                gps_error_m: d.gps_error_m.map(Vec::from).unwrap_or_default(),
+                gps_outage: d.gps_outage,
+                battery_fraction: d.battery_fraction,
+                battery_empty: d.battery_empty,
+            };
+            self.write(&format!("/{node}/disturbance"), t, &disturbance)?;
+        }
         if d.battery_empty && !self.battery_empty[b.id as usize] {
             self.battery_empty[b.id as usize] = true;
-            self.write("/events", "buoy_testbed.Event", t, &json!({"node": node, "event": "battery_empty"}))?;
+            self.event(t, Event { event: "battery_empty".into(), node: Some(node), ..Default::default() })?;
         }
         let stats = &mut self.buoys[b.id as usize];
         stats.final_position_m = b.truth.position_m;
@@ -429,39 +476,52 @@ impl Recorder {
             w.p_c_sum += perf.p_c;
             w.samples += 1;
         }
-        self.write("/metrics", "buoy_testbed.Metrics", t, &json!({"p_t": perf.p_t, "p_c": perf.p_c, "alive": positions.len()}))?;
+        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32 })?;
         Ok(())
     }
 
+    /// `/scene`: the buoys every tick (entity `buoys`); the target area (entity `area`, which
+    /// Foxglove keeps until it is replaced) only when some point of its boundary has moved by
+    /// more than `AREA_REDRAW_M`.
     fn scene(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        const AREA_REDRAW_M: f64 = 0.05;
         let t = frame.t_ns;
-        let time = json!({"sec": t / 1_000_000_000, "nsec": t % 1_000_000_000});
-        let spheres: Vec<_> = frame
+        let timestamp = Some(Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32));
+        let color = |r, g, b| Some(Color { r, g, b, a: 1.0 });
+        let flat = |x, y| Some(Vector3 { x, y, z: 0.0 });
+        let spheres = frame
             .buoys
             .iter()
-            .map(|b| {
-                let color = match (b.alive, self.buoys[b.id as usize].class.as_str()) {
-                    (false, _) => json!({"r": 0.5, "g": 0.5, "b": 0.5, "a": 1.0}),
-                    (true, "v2") => json!({"r": 0.85, "g": 0.15, "b": 0.15, "a": 1.0}),
-                    _ => json!({"r": 0.1, "g": 0.1, "b": 0.1, "a": 1.0}),
-                };
-                json!({"pose": {"position": {"x": b.truth.position_m[0], "y": b.truth.position_m[1], "z": 0.0},
-                                 "orientation": {"x": 0.0, "y": 0.0, "z": (b.truth.heading_rad / 2.0).sin(), "w": (b.truth.heading_rad / 2.0).cos()}},
-                       "size": {"x": 1.0, "y": 1.0, "z": 1.0}, "color": color})
+            .map(|b| SpherePrimitive {
+                pose: Some(Pose {
+                    position: flat(b.truth.position_m[0], b.truth.position_m[1]),
+                    orientation: Some(Quaternion { x: 0.0, y: 0.0, z: (b.truth.heading_rad / 2.0).sin(), w: (b.truth.heading_rad / 2.0).cos() }),
+                }),
+                size: Some(Vector3 { x: 1.0, y: 1.0, z: 1.0 }),
+                color: match (b.alive, self.buoys[b.id as usize].class.as_str()) {
+                    (false, _) => color(0.5, 0.5, 0.5),
+                    (true, "v2") => color(0.85, 0.15, 0.15),
+                    _ => color(0.1, 0.1, 0.1),
+                },
             })
             .collect();
-        // A closed line strip: the boundary, then its first point again.
+        let mut entities = vec![SceneEntity { timestamp, frame_id: "map".into(), id: "buoys".into(), spheres, ..Default::default() }];
         let ring = self.area_at(t).boundary(180);
-        let boundary: Vec<_> = ring.iter().chain(ring.first()).map(|p| json!({"x": p.x, "y": p.y, "z": 0.0})).collect();
-        let scene = json!({"deletions": [], "entities": [{
-            "timestamp": time, "frame_id": "map", "id": "swarm", "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": false,
-            "metadata": [], "arrows": [], "cubes": [], "cylinders": [], "models": [], "texts": [], "triangles": [],
-            "spheres": spheres,
-            "lines": [{"type": 0, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
-                       "thickness": 0.3, "scale_invariant": false, "points": boundary, "color": {"r": 0.1, "g": 0.4, "b": 0.9, "a": 1.0},
-                       "colors": [], "indices": []}]
-        }]});
-        self.write("/scene", "foxglove.SceneUpdate", t, &scene)
+        let moved = ring.len() != self.drawn_area.len() || ring.iter().zip(&self.drawn_area).any(|(a, b)| (a - b).norm() > AREA_REDRAW_M);
+        if moved {
+            // A closed line strip: the boundary, then its first point again.
+            let points = ring.iter().chain(ring.first()).map(|p| Point3 { x: p.x, y: p.y, z: 0.0 }).collect();
+            let line = LinePrimitive {
+                pose: Some(Pose { position: flat(0.0, 0.0), orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }) }),
+                thickness: 0.3,
+                points,
+                color: color(0.1, 0.4, 0.9),
+                ..Default::default()
+            };
+            entities.push(SceneEntity { timestamp, frame_id: "map".into(), id: "area".into(), lines: vec![line], ..Default::default() });
+            self.drawn_area = ring;
+        }
+        self.write("/scene", t, &SceneUpdate { deletions: vec![], entities })
     }
 
     pub fn radio(&mut self, frame: &RadioFrame, tick_s: f64) -> anyhow::Result<()> {
@@ -476,8 +536,15 @@ impl Recorder {
         for r in &frame.rejected {
             let who = r.node.map_or_else(|| "unknown".to_owned(), name);
             self.rejected.add(|m| &mut m.at_emulator, &who, r.why.name(), 1);
-            let event = json!({"node": who, "event": "refused_by_radio", "reason": r.why.name(), "key": r.key, "bytes": r.bytes});
-            if let Err(e) = self.write("/events", "buoy_testbed.Event", t, &event) {
+            let event = Event {
+                event: "refused_by_radio".into(),
+                node: Some(who),
+                reason: Some(r.why.name().into()),
+                key: Some(r.key.clone()),
+                bytes: Some(r.bytes),
+                ..Default::default()
+            };
+            if let Err(e) = self.event(t, event) {
                 self.node_names = names;
                 return Err(e);
             }
@@ -511,11 +578,11 @@ impl Recorder {
                                 senders.insert(origin.clone());
                             }
                         }
-                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "delivered", "at_s": secs(at), "latency_s": latency_s})
+                        record::Reception { to: receiver, distance_m: r.distance_m, fate: "delivered".into(), reason: None, at_s: Some(secs(at)), latency_s: Some(latency_s) }
                     }
                     Fate::Duplicate => {
                         self.radio.duplicates += 1;
-                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "duplicate"})
+                        record::Reception { to: receiver, distance_m: r.distance_m, fate: "duplicate".into(), reason: None, at_s: None, latency_s: None }
                     }
                     other => {
                         if other != Fate::ReceiverDown {
@@ -529,7 +596,7 @@ impl Recorder {
                             Fate::ReceiverDown => self.radio.dropped_receiver_down += 1,
                             _ => {}
                         }
-                        json!({"to": receiver, "distance_m": r.distance_m, "fate": "dropped", "reason": other.name()})
+                        record::Reception { to: receiver, distance_m: r.distance_m, fate: "dropped".into(), reason: Some(other.name().into()), at_s: None, latency_s: None }
                     }
                 };
                 if !matches!(r.fate, Fate::ReceiverDown | Fate::Duplicate) {
@@ -548,8 +615,17 @@ impl Recorder {
             }
             tally.considered += far;
             tally.beacon_considered += if beacon { far } else { 0 };
-            log.push(json!({"from": sender, "key": tx.key, "bytes": tx.bytes, "relay_of": tx.relay_of.map(|_| origin.clone()), "hops": tx.hops,
-                "start_s": secs(tx.start_ns), "end_s": secs(tx.end_ns), "receptions": fates, "out_of_range": tx.out_of_range}));
+            log.push(record::Transmission {
+                from: sender,
+                key: tx.key.clone(),
+                bytes: tx.bytes,
+                relay_of: tx.relay_of.map(|_| origin.clone()),
+                hops: tx.hops,
+                start_s: secs(tx.start_ns),
+                end_s: secs(tx.end_ns),
+                receptions: fates,
+                out_of_range: tx.out_of_range,
+            });
         }
         for w in self.windows.iter_mut().filter(|w| w.covers(second)) {
             w.radio.delivered += tally.delivered;
@@ -558,10 +634,10 @@ impl Recorder {
             w.radio.beacon_considered += tally.beacon_considered;
             w.radio.latency_sum_s += tally.latency_sum_s;
         }
-        let written = if log.is_empty() {
+        let written = if log.is_empty() || !self.detailed() {
             Ok(())
         } else {
-            self.write("/radio/transmissions", "buoy_testbed.Transmissions", t, &json!({"tick": frame.tick, "transmissions": log}))
+            self.write("/radio/transmissions", t, &record::Transmissions { tick: frame.tick, transmissions: log })
         };
         // Per-link delivery ratio and latency, every 10 s of simulated time.
         if t >= self.next_links_ns {
@@ -572,15 +648,20 @@ impl Recorder {
                 .filter(|(_, l)| l.delivered + l.dropped > 0)
                 .map(|((from, to), l)| {
                     let n = l.delivered + l.dropped;
-                    json!({"from": name(*from), "to": name(*to), "delivery_ratio": l.delivered as f64 / n as f64, "packets": n,
-                        "mean_latency_s": if l.delivered > 0 { l.latency_sum_s / l.delivered as f64 } else { f64::NAN }})
+                    record::Link {
+                        from: name(*from),
+                        to: name(*to),
+                        delivery_ratio: l.delivered as f64 / n as f64,
+                        packets: n,
+                        mean_latency_s: if l.delivered > 0 { l.latency_sum_s / l.delivered as f64 } else { f64::NAN },
+                    }
                 })
                 .collect();
             self.links.clear();
-            if !links.is_empty() {
+            if !links.is_empty() && self.detailed() {
                 self.node_names = names;
                 written?;
-                return self.write("/radio/links", "buoy_testbed.Links", t, &json!({"window_s": 10.0, "links": links}));
+                return self.write("/radio/links", t, &record::Links { window_s: 10.0, links });
             }
         }
         self.node_names = names;

@@ -39,6 +39,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Write into a non-empty output directory that no run made.
     pub force: bool,
+    /// The recording level, over the scenario's `[run] record`.
+    pub record: Option<crate::recorder::RecordLevel>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -87,6 +89,10 @@ pub struct Summary {
     /// Radio messages dropped by the buoys' checks or refused by the radio emulator, by reason.
     pub messages_rejected: crate::recorder::MessagesRejected,
     pub truth_digest: String,
+    /// The recording: its level, its size, and its size per buoy and simulated second.
+    pub record: crate::recorder::RecordLevel,
+    pub recording_bytes: u64,
+    pub recording_bytes_per_buoy_second: f64,
     pub agent_pids: Vec<u32>,
     /// Speed trial: per leg of the plan, per buoy, seconds over the course (null: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
@@ -638,6 +644,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         .iter()
         .map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() })
         .collect();
+    let record_level = opts.record.unwrap_or(scenario.run_section()?.record);
     let recorder = Recorder::create(
         &plan.run_dir.join("run.mcap"),
         &scenario.text,
@@ -648,6 +655,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         stats,
         &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], crate::expect::windows(&s.expect)].concat(),
         scenario.last_heal_s(),
+        record_level,
     )?;
     let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
     let control = ipc.publisher(names::CONTROL)?;
@@ -858,6 +866,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
     let mean_latency_s = radio.latency_sum_s / delivered;
+    let recording_bytes = std::fs::metadata(plan.run_dir.join("run.mcap")).map(|m| m.len()).unwrap_or(0);
     let summary = Summary {
         scenario: scenario.path.display().to_string(),
         outcome,
@@ -890,6 +899,9 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         memory,
         messages_rejected: rejected,
         truth_digest,
+        record: record_level,
+        recording_bytes,
+        recording_bytes_per_buoy_second: recording_bytes as f64 / (n.max(1) as f64 * sim_time_s.max(1e-9)),
         agent_pids,
         trial,
         buoys,

@@ -170,6 +170,33 @@ pub struct RunSection {
     /// declare the missing ones failed and start, wall-clock seconds.
     #[serde(default = "default_startup_s")]
     pub startup_s: f64,
+    /// What the recording holds: `everything` (the default), or `truth` (`/truth`, `/events`
+    /// and `/metrics` only, for long soaks). The summary is the same either way.
+    #[serde(default)]
+    pub record: RecordLevel,
+}
+
+/// How much of a run the recording keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordLevel {
+    /// Truth, scene, events, metrics, each buoy's sensors, commands, telemetry and disturbances,
+    /// every transmission.
+    #[default]
+    Everything,
+    /// Truth, events and metrics.
+    Truth,
+}
+
+impl std::str::FromStr for RecordLevel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "everything" => Ok(Self::Everything),
+            "truth" => Ok(Self::Truth),
+            other => Err(format!("unknown recording level {other:?}: everything or truth")),
+        }
+    }
 }
 
 fn default_startup_s() -> f64 {

@@ -292,16 +292,15 @@ pub fn wait_for_text(path: &Path, needle: &str, watchdog: Duration) {
 pub type Topics = std::collections::BTreeMap<String, Vec<(u64, Vec<u8>)>>;
 
 /// Messages of a completed recording, which must be whole (footer present and every record
-/// readable), per topic.
+/// readable), per topic, each decoded by its channel's schema and given as JSON bytes.
 pub fn mcap_messages(path: &Path) -> anyhow::Result<Topics> {
+    decoded(path, true)
+}
+
+fn decoded(path: &Path, whole: bool) -> anyhow::Result<Topics> {
     let bytes = std::fs::read(path)?;
-    let mut out = Topics::default();
-    anyhow::ensure!(mcap::read::footer(&bytes).is_ok(), "{} has no footer", path.display());
-    for message in mcap::MessageStream::new(&bytes)? {
-        let m = message?;
-        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.into_owned()));
-    }
-    Ok(out)
+    let topics = orchestrator::record::read_json(&bytes, whole).map_err(|e| anyhow::anyhow!("{}: {e:#}", path.display()))?;
+    Ok(topics.into_iter().map(|(topic, messages)| (topic, messages.into_iter().map(|(t, v)| (t, serde_json::to_vec(&v).expect("JSON"))).collect())).collect())
 }
 
 /// The tick numbers of `/truth` in a recording, which must run 0, 1, 2, ... without a gap.
@@ -329,14 +328,7 @@ pub fn error_lines(out: &Path) -> Vec<String> {
 /// Messages of a recording that is still being written or was cut short (no footer), as far
 /// as it is intact, per topic.
 pub fn mcap_messages_so_far(path: &Path) -> anyhow::Result<Topics> {
-    let bytes = std::fs::read(path)?;
-    let mut out = Topics::default();
-    let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?;
-    for message in stream {
-        let Ok(m) = message else { break };
-        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, m.data.into_owned()));
-    }
-    Ok(out)
+    decoded(path, false)
 }
 
 /// The newest tick a running recording holds so far (its chunks are closed every second).

@@ -1,0 +1,467 @@
+//! The recording's messages: protobuf, each channel with its real schema (a `FileDescriptorSet`
+//! derived from these types), so that Foxglove lists every field to plot; `/scene` uses
+//! Foxglove's own `foxglove.SceneUpdate`. [`Decoder`] turns any message of a recording back into
+//! JSON with the schema the file carries, for the tests, `orchestrator dump` and anyone's scripts.
+
+use std::collections::BTreeMap;
+
+use foxglove::Encode;
+use prost::Message;
+use foxglove::prost_types::field_descriptor_proto::{Label, Type};
+use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};
+use serde_json::{Map, Value, json};
+
+/// `/truth`: every buoy's true state at a tick.
+#[derive(Encode)]
+pub struct Truth {
+    pub tick: u64,
+    pub t_s: f64,
+    pub buoys: Vec<BuoyTruth>,
+}
+
+#[derive(Encode)]
+pub struct BuoyTruth {
+    pub id: u32,
+    pub alive: bool,
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub heading_rad: f64,
+}
+
+/// `/<buoy>/sensors`: what the world told the buoy this tick.
+#[derive(Encode)]
+pub struct Sensors {
+    pub gps: Option<Gps>,
+    pub heading_rad: Option<f64>,
+    pub battery: f64,
+}
+
+#[derive(Encode)]
+pub struct Gps {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub quality: String,
+}
+
+/// `/<buoy>/thrusters`: the commands, each in [-1, 1].
+#[derive(Encode)]
+pub struct Thrusters {
+    pub commands: Vec<f64>,
+}
+
+/// `/<buoy>/telemetry`: what the buoy said of itself.
+#[derive(Encode)]
+pub struct Telemetry {
+    /// Its position estimate, m (empty: none yet).
+    pub estimate_m: Vec<f64>,
+    pub desired_velocity_mps: Vec<f64>,
+    pub neighbours: u32,
+    pub neighbours_heard: u32,
+    pub beacons_received: u64,
+    pub mission_seq: Option<u64>,
+    /// Radio messages dropped since start, by reason.
+    pub rejected: Vec<Count>,
+}
+
+#[derive(Encode)]
+pub struct Count {
+    pub reason: String,
+    pub count: u64,
+}
+
+/// `/<buoy>/disturbance`: the world's forces and errors on the buoy.
+#[derive(Encode)]
+pub struct Disturbance {
+    pub wind_mps: Vec<f64>,
+    pub current_mps: Vec<f64>,
+    /// Error of the GPS fix delivered this tick, m (empty: none was).
+    pub gps_error_m: Vec<f64>,
+    pub gps_outage: bool,
+    pub battery_fraction: f64,
+    pub battery_empty: bool,
+}
+
+/// `/events`: something happened (`event` says what); the other fields as it applies.
+#[derive(Encode, Default)]
+pub struct Event {
+    pub event: String,
+    pub node: Option<String>,
+    pub reason: Option<String>,
+    pub count: Option<u64>,
+    pub key: Option<String>,
+    pub bytes: Option<u32>,
+    pub from_tick: Option<u64>,
+    pub to_tick: Option<u64>,
+}
+
+/// `/metrics`: the paper's two performance measures over the live buoys.
+#[derive(Encode)]
+pub struct Metrics {
+    pub p_t: f64,
+    pub p_c: f64,
+    pub alive: u32,
+}
+
+/// `/radio/transmissions`: every transmission of a tick and its fate at each receiver in reach.
+#[derive(Encode)]
+pub struct Transmissions {
+    pub tick: u64,
+    pub transmissions: Vec<Transmission>,
+}
+
+#[derive(Encode)]
+pub struct Transmission {
+    pub from: String,
+    pub key: String,
+    pub bytes: u32,
+    pub relay_of: Option<String>,
+    pub hops: u32,
+    pub start_s: f64,
+    pub end_s: f64,
+    pub receptions: Vec<Reception>,
+    /// Live nodes beyond the model's reach.
+    pub out_of_range: u32,
+}
+
+#[derive(Encode)]
+pub struct Reception {
+    pub to: String,
+    pub distance_m: f64,
+    /// `delivered`, `duplicate` or `dropped`.
+    pub fate: String,
+    pub reason: Option<String>,
+    pub at_s: Option<f64>,
+    pub latency_s: Option<f64>,
+}
+
+/// `/radio/links`: per link, over the last window.
+#[derive(Encode)]
+pub struct Links {
+    pub window_s: f64,
+    pub links: Vec<Link>,
+}
+
+#[derive(Encode)]
+pub struct Link {
+    pub from: String,
+    pub to: String,
+    pub delivery_ratio: f64,
+    pub packets: u64,
+    pub mean_latency_s: f64,
+}
+
+/// Turns a recording's protobuf messages into JSON, by the schemas the recording carries.
+#[derive(Default)]
+pub struct Decoder {
+    /// Message types by full name (`package.Name`).
+    messages: BTreeMap<String, DescriptorProto>,
+    /// Enum values by enum type's full name.
+    enums: BTreeMap<String, BTreeMap<i32, String>>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    #[error("schema {0}: not a protobuf FileDescriptorSet")]
+    Schema(String),
+    #[error("no message type {0} in the schema")]
+    Unknown(String),
+    #[error("message {0}: cut short or not this type")]
+    Truncated(String),
+}
+
+impl Decoder {
+    /// Learns the types of a schema record's data (a `FileDescriptorSet`).
+    pub fn add_schema(&mut self, name: &str, data: &[u8]) -> Result<(), DecodeError> {
+        let set = FileDescriptorSet::decode(data).map_err(|_| DecodeError::Schema(name.to_owned()))?;
+        for file in set.file {
+            let package = file.package.clone().unwrap_or_default();
+            let prefix = if package.is_empty() { String::new() } else { format!("{package}.") };
+            for m in file.message_type {
+                self.add_message(&prefix, m);
+            }
+            for e in file.enum_type {
+                self.add_enum(&prefix, &e);
+            }
+        }
+        Ok(())
+    }
+
+    fn add_message(&mut self, prefix: &str, m: DescriptorProto) {
+        let full = format!("{prefix}{}", m.name());
+        for nested in &m.nested_type {
+            self.add_message(&format!("{full}."), nested.clone());
+        }
+        for e in &m.enum_type {
+            self.add_enum(&format!("{full}."), e);
+        }
+        self.messages.insert(full, m);
+    }
+
+    fn add_enum(&mut self, prefix: &str, e: &foxglove::prost_types::EnumDescriptorProto) {
+        let values = e.value.iter().map(|v| (v.number(), v.name().to_owned())).collect();
+        self.enums.insert(format!("{prefix}{}", e.name()), values);
+    }
+
+    /// A message of type `name` as a JSON object: every field of the type, absent scalars at
+    /// their default, absent optional fields and sub-messages `null`, enums by name.
+    pub fn decode(&self, name: &str, bytes: &[u8]) -> Result<Value, DecodeError> {
+        let name = name.trim_start_matches('.');
+        let m = self.messages.get(name).ok_or_else(|| DecodeError::Unknown(name.to_owned()))?;
+        let cut = || DecodeError::Truncated(name.to_owned());
+        let mut fields: BTreeMap<i32, Vec<Value>> = BTreeMap::new();
+        let mut at = 0;
+        while at < bytes.len() {
+            let tag = varint(bytes, &mut at).ok_or_else(cut)?;
+            let (number, wire) = ((tag >> 3) as i32, tag & 7);
+            let field = m.field.iter().find(|f| f.number() == number);
+            let raw: Raw = match wire {
+                0 => Raw::Varint(varint(bytes, &mut at).ok_or_else(cut)?),
+                1 => Raw::Fixed64(u64::from_le_bytes(take(bytes, &mut at, 8).ok_or_else(cut)?.try_into().expect("8 bytes"))),
+                2 => {
+                    let len = varint(bytes, &mut at).ok_or_else(cut)? as usize;
+                    Raw::Bytes(take(bytes, &mut at, len).ok_or_else(cut)?)
+                }
+                5 => Raw::Fixed32(u32::from_le_bytes(take(bytes, &mut at, 4).ok_or_else(cut)?.try_into().expect("4 bytes"))),
+                _ => return Err(cut()),
+            };
+            let Some(field) = field else { continue };
+            let values = self.values(name, field, raw).ok_or_else(cut)?;
+            fields.entry(number).or_default().extend(values);
+        }
+        let mut out = Map::new();
+        for f in &m.field {
+            let got = fields.remove(&f.number());
+            let value = if f.label() == Label::Repeated {
+                Value::Array(got.unwrap_or_default())
+            } else if let Some(mut v) = got {
+                v.pop().expect("at least one")
+            } else if f.proto3_optional() || f.r#type() == Type::Message {
+                Value::Null
+            } else {
+                default_of(f.r#type())
+            };
+            out.insert(f.name().to_owned(), value);
+        }
+        Ok(Value::Object(out))
+    }
+
+    /// The value(s) of one occurrence of a field (several: a packed repeated scalar).
+    /// The full name that `type_name`, as written in message `scope`, refers to: protobuf's
+    /// scoping, innermost first.
+    fn resolve(&self, scope: &str, type_name: &str, known: impl Fn(&str) -> bool) -> Option<String> {
+        if let Some(full) = type_name.strip_prefix('.') {
+            return Some(full.to_owned());
+        }
+        let mut scope = scope;
+        loop {
+            let candidate = if scope.is_empty() { type_name.to_owned() } else { format!("{scope}.{type_name}") };
+            if known(&candidate) {
+                return Some(candidate);
+            }
+            if scope.is_empty() {
+                return None;
+            }
+            scope = scope.rsplit_once('.').map_or("", |(outer, _)| outer);
+        }
+    }
+
+    fn values(&self, scope: &str, f: &foxglove::prost_types::FieldDescriptorProto, raw: Raw) -> Option<Vec<Value>> {
+        use Type::*;
+        let t = f.r#type();
+        if let Raw::Bytes(b) = raw {
+            match t {
+                String => return Some(vec![Value::String(std::string::String::from_utf8_lossy(b).into_owned())]),
+                Bytes => return Some(vec![json!(b)]),
+                Message => {
+                    let full = self.resolve(scope, f.type_name(), |n| self.messages.contains_key(n))?;
+                    return self.decode(&full, b).ok().map(|v| vec![v]);
+                }
+                _ => {
+                    // Packed scalars.
+                    let width = match t {
+                        Double | Fixed64 | Sfixed64 => Some(8),
+                        Float | Fixed32 | Sfixed32 => Some(4),
+                        _ => None,
+                    };
+                    let mut out = Vec::new();
+                    let mut at = 0;
+                    while at < b.len() {
+                        let raw = match width {
+                            Some(8) => Raw::Fixed64(u64::from_le_bytes(take(b, &mut at, 8)?.try_into().ok()?)),
+                            Some(_) => Raw::Fixed32(u32::from_le_bytes(take(b, &mut at, 4)?.try_into().ok()?)),
+                            None => Raw::Varint(varint(b, &mut at)?),
+                        };
+                        out.push(self.scalar(scope, f, raw)?);
+                    }
+                    return Some(out);
+                }
+            }
+        }
+        Some(vec![self.scalar(scope, f, raw)?])
+    }
+
+    fn scalar(&self, scope: &str, f: &foxglove::prost_types::FieldDescriptorProto, raw: Raw) -> Option<Value> {
+        use Type::*;
+        Some(match (f.r#type(), raw) {
+            (Double, Raw::Fixed64(v)) => json!(f64::from_bits(v)),
+            (Float, Raw::Fixed32(v)) => json!(f32::from_bits(v)),
+            (Fixed64, Raw::Fixed64(v)) => json!(v),
+            (Sfixed64, Raw::Fixed64(v)) => json!(v as i64),
+            (Fixed32, Raw::Fixed32(v)) => json!(v),
+            (Sfixed32, Raw::Fixed32(v)) => json!(v as i32),
+            (Bool, Raw::Varint(v)) => json!(v != 0),
+            (Uint64 | Uint32, Raw::Varint(v)) => json!(v),
+            (Int64, Raw::Varint(v)) => json!(v as i64),
+            (Int32, Raw::Varint(v)) => json!(v as i64 as i32),
+            (Sint32 | Sint64, Raw::Varint(v)) => json!(((v >> 1) as i64) ^ -((v & 1) as i64)),
+            (Enum, Raw::Varint(v)) => match self.resolve(scope, f.type_name(), |n| self.enums.contains_key(n)).and_then(|n| self.enums.get(&n)?.get(&(v as i32))) {
+                Some(name) => json!(name),
+                None => json!(v as i32),
+            },
+            _ => return None,
+        })
+    }
+}
+
+enum Raw<'a> {
+    Varint(u64),
+    Fixed64(u64),
+    Fixed32(u32),
+    Bytes(&'a [u8]),
+}
+
+fn default_of(t: Type) -> Value {
+    match t {
+        Type::Double | Type::Float => json!(0.0),
+        Type::Bool => json!(false),
+        Type::String => json!(""),
+        Type::Bytes => json!([]),
+        _ => json!(0),
+    }
+}
+
+fn varint(b: &[u8], at: &mut usize) -> Option<u64> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let byte = *b.get(*at)?;
+        *at += 1;
+        v |= ((byte & 0x7f) as u64) << shift;
+        if byte & 0x80 == 0 {
+            return Some(v);
+        }
+    }
+    None
+}
+
+fn take<'a>(b: &'a [u8], at: &mut usize, n: usize) -> Option<&'a [u8]> {
+    let out = b.get(*at..at.checked_add(n)?)?;
+    *at += n;
+    Some(out)
+}
+
+/// Every message of a recording, per topic: `(log time, message as JSON)`, each decoded by its
+/// channel's own schema. With `whole`, the file must be complete (its footer there, every record
+/// readable); without, it is read as far as it is intact (a recording still being written, or a
+/// killed run's).
+pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, Vec<(u64, Value)>>> {
+    let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    let mut decoder = Decoder::default();
+    let mut known = std::collections::BTreeSet::new();
+    let stream = if whole {
+        anyhow::ensure!(mcap::read::footer(bytes).is_ok(), "the recording has no footer: it was not closed");
+        mcap::MessageStream::new(bytes)?
+    } else {
+        mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
+    };
+    for message in stream {
+        let m = match message {
+            Ok(m) => m,
+            Err(e) if whole => return Err(e.into()),
+            Err(_) => break,
+        };
+        let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow::anyhow!("channel {} has no schema", m.channel.topic))?;
+        anyhow::ensure!(schema.encoding == "protobuf", "channel {}: schema encoding {:?}, not protobuf", m.channel.topic, schema.encoding);
+        if known.insert(schema.id) {
+            decoder.add_schema(&schema.name, &schema.data)?;
+        }
+        let value = decoder.decode(&schema.name, &m.data).map_err(|e| anyhow::anyhow!("{} at {} ns: {e}", m.channel.topic, m.log_time))?;
+        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, value));
+    }
+    Ok(out)
+}
+
+/// The schema record of `T`: name, encoding and data.
+pub fn schema_of<T: Encode>() -> (String, String, Vec<u8>) {
+    let s = T::get_schema().expect("every recorded type has a schema");
+    (s.name, s.encoding, s.data.into_owned())
+}
+
+/// `T` encoded.
+pub fn encode<T: Encode>(value: &T) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(value.encoded_len().unwrap_or(64));
+    value.encode(&mut buf).expect("a Vec grows");
+    buf
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn round_trip<T: Encode>(value: &T) -> Value {
+        let (name, encoding, data) = schema_of::<T>();
+        assert_eq!(encoding, "protobuf");
+        let mut d = Decoder::default();
+        d.add_schema(&name, &data).unwrap();
+        d.decode(&name, &encode(value)).unwrap()
+    }
+
+    #[test]
+    fn every_field_comes_back_under_its_own_name() {
+        let truth = Truth { tick: 7, t_s: 0.7, buoys: vec![BuoyTruth { id: 3, alive: true, x: -1.5, y: 2.25, vx: 0.0, vy: 0.1, heading_rad: 3.0 }] };
+        assert_eq!(
+            round_trip(&truth),
+            json!({"tick": 7, "t_s": 0.7, "buoys": [{"id": 3, "alive": true, "x": -1.5, "y": 2.25, "vx": 0.0, "vy": 0.1, "heading_rad": 3.0}]})
+        );
+        let e = Event { event: "failed".into(), node: Some("b3".into()), reason: Some("exited".into()), ..Default::default() };
+        let v = round_trip(&e);
+        assert_eq!((&v["event"], &v["node"], &v["reason"], &v["count"]), (&json!("failed"), &json!("b3"), &json!("exited"), &Value::Null));
+        let s = Sensors { gps: None, heading_rad: Some(1.0), battery: 0.5 };
+        assert_eq!(round_trip(&s), json!({"gps": null, "heading_rad": 1.0, "battery": 0.5}));
+        let t = Telemetry {
+            estimate_m: vec![1.0, 2.0],
+            desired_velocity_mps: vec![0.0, 0.0],
+            neighbours: 0,
+            neighbours_heard: 4,
+            beacons_received: 9,
+            mission_seq: Some(0),
+            rejected: vec![Count { reason: "replayed".into(), count: 2 }],
+        };
+        let v = round_trip(&t);
+        assert_eq!(v["estimate_m"], json!([1.0, 2.0]));
+        assert_eq!((&v["neighbours"], &v["mission_seq"]), (&json!(0), &json!(0)), "a zero is a zero, an optional zero is present");
+        assert_eq!(v["rejected"], json!([{"reason": "replayed", "count": 2}]));
+    }
+
+    #[test]
+    fn foxglove_scene_updates_decode_by_their_own_schema() {
+        use foxglove::messages::{SceneEntity, SceneUpdate};
+        let scene = SceneUpdate { deletions: vec![], entities: vec![SceneEntity { id: "swarm".into(), frame_id: "map".into(), ..Default::default() }] };
+        let v = round_trip(&scene);
+        assert_eq!(v["entities"][0]["id"], "swarm");
+        assert_eq!(v["entities"][0]["frame_id"], "map");
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        let (name, _, data) = schema_of::<Truth>();
+        let mut d = Decoder::default();
+        assert!(d.add_schema("x", b"\xff\xff\xff").is_err());
+        d.add_schema(&name, &data).unwrap();
+        for bytes in [&b"\x0a\xff\xff\xff\xff\x0f"[..], b"\x09\x01", b"\x80", b"\x0f"] {
+            assert!(d.decode(&name, bytes).is_err(), "{bytes:?}");
+        }
+        assert!(d.decode("no.Such", b"").is_err());
+    }
+}
