@@ -53,7 +53,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     });
     info!(class = config.class.name(), "buoy up");
     while let Some(cycle) = hardware.next_cycle()? {
-        let span = tracing::info_span!("cycle", tick = cycle.tick);
+        let span = tracing::debug_span!("cycle", tick = cycle.tick);
         let _guard = span.enter();
         let heard = radio.take(cycle.radio_delivered.as_deref(), Duration::from_secs(60))?;
         // Heard in its name, but never delivered by the radio: another session with its log-in.
@@ -78,7 +78,8 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         if let Some(beacon) = &out.beacon {
             radio.send(beacon_key, auth::seal_beacon(beacon, &keys.swarm))?;
         }
-        hardware.command(out.thrusters, radio.take_sent(), &out.telemetry)?;
+        let telemetry = swarm_core::wire::Telemetry { cpu_ns: swarm_link::process::cpu_ns(), ..out.telemetry };
+        hardware.command(out.thrusters, radio.take_sent(), &telemetry)?;
     }
     info!("shutting down");
     Ok(())

@@ -11,6 +11,7 @@ struct Cli {
 }
 
 fn main() {
+    swarm_link::zenoh_config::use_small_runtime();
     let cli = Cli::parse();
     let config = match agent::config::AgentConfig::load(&cli.config) {
         Ok(c) => c,

@@ -283,6 +283,7 @@ impl Buoy {
             beacons_received: self.beacons_received,
             mission_seq: self.mission.as_ref().map(|m| m.seq),
             rejected: self.rejected,
+            cpu_ns: 0,
         };
         CycleOutput { thrusters, beacon, telemetry }
     }

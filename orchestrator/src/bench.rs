@@ -78,7 +78,7 @@ pub fn model(sizes: &[usize]) -> ModelBench {
 }
 
 /// One emulated run's cost.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RunBench {
     pub buoys: usize,
     pub ticks: u64,
@@ -98,6 +98,9 @@ pub struct RunBench {
     pub deliveries_per_tick: f64,
     /// The recording's size per buoy and simulated second, bytes.
     pub recording_bytes_per_buoy_s: f64,
+    /// CPU time per tick by process, ms; the radio emulator's per delivered message, µs.
+    pub cpu: crate::recorder::CpuPerTick,
+    pub radio_cpu_us_per_delivery: f64,
 }
 
 /// The bench fleet's grid spacing, m: the swarm starts spread over its disk at about the density
@@ -186,11 +189,13 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 radio_us_per_delivery: summary.radio_us_per_delivery,
                 deliveries_per_tick: summary.radio.messages_delivered as f64 / summary.ticks_recorded as f64,
                 recording_bytes_per_buoy_s: summary.recording_bytes_per_buoy_second,
+                cpu: summary.cpu_ms_per_tick.clone(),
+                radio_cpu_us_per_delivery: summary.radio_cpu_us_per_delivery,
             });
             std::fs::remove_dir_all(&dir).ok();
         }
         runs.sort_by(|a, b| a.wall_s.total_cmp(&b.wall_s));
-        out.push(runs[runs.len() / 2]);
+        out.push(runs.swap_remove(runs.len() / 2));
     }
     Ok(out)
 }

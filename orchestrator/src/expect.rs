@@ -113,7 +113,7 @@ mod tests {
             let delivered = Fate::Delivered(sent + nanos(0.1));
             transmissions.push(tx(2, "swarm/mission", vec![Reception { receiver: 0, distance_m: 9.0, fate: delivered }, Reception { receiver: 1, distance_m: 9.0, fate: delivered }]));
         }
-        RadioFrame { tick, work_wall_ns: 0, delivered: vec![], transmissions, rejected: vec![] }
+        RadioFrame { tick, work_wall_ns: 0, cpu_ns: 0, delivered: vec![], transmissions, rejected: vec![] }
     }
 
     /// One tick of world: two buoys that know each other only from 8 s on.
@@ -128,7 +128,7 @@ mod tests {
             sensors: None,
             actuators: Some(ActuatorFrame { tick, thrusters: [0.0; 3], radio_sent: vec![], telemetry: Telemetry { neighbours, ..Default::default() } }),
         };
-        WorldFrame { tick, t_ns, buoys: vec![buoy(0), buoy(1)], nodes: vec![], failures: vec![], model_wall_ns: 0 }
+        WorldFrame { tick, t_ns, buoys: vec![buoy(0), buoy(1)], nodes: vec![], failures: vec![], model_wall_ns: 0, cpu_ns: 0 }
     }
 
     #[test]

@@ -257,6 +257,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     b.radio_us_per_delivery
                 );
                 println!("           recording {:.0} bytes per buoy-second", b.recording_bytes_per_buoy_s);
+                let c = &b.cpu;
+                println!(
+                    "           CPU per tick {:.2} ms: agents {:.2} ({:.0} us each), world {:.2}, radio emulator {:.2} ({:.2} us per delivery), orchestrator {:.2}",
+                    c.total, c.agents, c.agent_mean * 1e3, c.world, c.radio_emulator, b.radio_cpu_us_per_delivery, c.orchestrator
+                );
             }
             Ok(())
         }

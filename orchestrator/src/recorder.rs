@@ -113,6 +113,42 @@ impl Window {
     }
 }
 
+/// A process's CPU time (ns) at the first and the latest tick it reported.
+#[derive(Debug, Clone, Copy, Default)]
+struct CpuSpan {
+    first: Option<(u64, u64)>,
+    last: (u64, u64),
+}
+
+impl CpuSpan {
+    /// At `tick`, the process had used `cpu_ns`.
+    fn see(&mut self, tick: u64, cpu_ns: u64) {
+        self.first.get_or_insert((tick, cpu_ns));
+        self.last = (tick, cpu_ns);
+    }
+
+    /// Mean CPU per tick between the first and the latest report, ms.
+    fn ms_per_tick(&self) -> Option<f64> {
+        let (t0, c0) = self.first?;
+        let (t1, c1) = self.last;
+        (t1 > t0).then(|| c1.saturating_sub(c0) as f64 * 1e-6 / (t1 - t0) as f64)
+    }
+}
+
+/// Where a tick's CPU time went, ms per tick, between the first and the last tick recorded.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct CpuPerTick {
+    /// Every agent process together, and the mean of one.
+    pub agents: f64,
+    pub agent_mean: f64,
+    pub world: f64,
+    /// The radio emulator, its zenoh router's threads included.
+    pub radio_emulator: f64,
+    /// The orchestrator: recorder, ground station, supervision.
+    pub orchestrator: f64,
+    pub total: f64,
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct LinkWindow {
     delivered: u64,
@@ -170,6 +206,10 @@ pub struct Recorder {
     /// knew every other live buoy.
     heal_s: Option<f64>,
     reconnected_s: Option<f64>,
+    cpu_world: CpuSpan,
+    cpu_radio: CpuSpan,
+    cpu_orchestrator: CpuSpan,
+    cpu_agents: Vec<CpuSpan>,
     /// What each buoy said it had dropped, as of its latest telemetry.
     rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
     pub rejected: MessagesRejected,
@@ -245,6 +285,10 @@ impl Recorder {
             heal_s,
             reconnected_s: None,
             rejected_by_buoy: vec![Default::default(); n],
+            cpu_world: CpuSpan::default(),
+            cpu_radio: CpuSpan::default(),
+            cpu_orchestrator: CpuSpan::default(),
+            cpu_agents: vec![CpuSpan::default(); n],
             rejected: MessagesRejected::default(),
         })
     }
@@ -332,6 +376,8 @@ impl Recorder {
         self.ticks += 1;
         self.last_t_ns = t;
         self.world_model_wall_ns += frame.model_wall_ns;
+        self.cpu_world.see(frame.tick, frame.cpu_ns);
+        self.cpu_orchestrator.see(frame.tick, swarm_link::process::cpu_ns());
         let now = Instant::now();
         self.first_tick_at.get_or_insert(now);
         self.last_tick_at = Some(now);
@@ -409,6 +455,7 @@ impl Recorder {
                 self.write(&format!("/{node}/thrusters"), t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
                 self.write(&format!("/{node}/telemetry"), t, &telemetry)?;
             }
+            self.cpu_agents[b.id as usize].see(a.tick, a.telemetry.cpu_ns);
             let now = a.telemetry.rejected;
             let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
             for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
@@ -529,6 +576,7 @@ impl Recorder {
         let second = (frame.tick as f64 * tick_s).floor();
         let mut tally = RadioSecond::default();
         self.radio_work_ns += frame.work_wall_ns;
+        self.cpu_radio.see(frame.tick, frame.cpu_ns);
         let mut log = Vec::with_capacity(frame.transmissions.len());
         // Taken out for the frame (and put back below), so that naming nodes needs no copy.
         let names = std::mem::take(&mut self.node_names);
@@ -698,6 +746,22 @@ impl Recorder {
     /// Seconds from the end of the last partition until every live buoy again knew every other.
     pub fn reconnect_s(&self) -> Option<f64> {
         Some(self.reconnected_s? - self.heal_s?)
+    }
+
+    /// Where the tick loop's CPU time went.
+    pub fn cpu_per_tick(&self) -> CpuPerTick {
+        let agents: Vec<f64> = self.cpu_agents.iter().filter_map(CpuSpan::ms_per_tick).collect();
+        let sum: f64 = agents.iter().sum();
+        let (world, radio, orch) = (self.cpu_world.ms_per_tick(), self.cpu_radio.ms_per_tick(), self.cpu_orchestrator.ms_per_tick());
+        let [world, radio_emulator, orchestrator] = [world, radio, orch].map(|v| v.unwrap_or(f64::NAN));
+        CpuPerTick {
+            agents: sum,
+            agent_mean: if agents.is_empty() { f64::NAN } else { sum / agents.len() as f64 },
+            world,
+            radio_emulator,
+            orchestrator,
+            total: sum + world + radio_emulator + orchestrator,
+        }
     }
 
     /// Closes the file (summary and footer) and returns what the summary needs.

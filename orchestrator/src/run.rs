@@ -61,6 +61,10 @@ pub struct Summary {
     /// delivered message.
     pub radio_us_per_tick: f64,
     pub radio_us_per_delivery: f64,
+    /// Where the tick loop's CPU time went, ms per tick, by process; and the radio emulator's CPU
+    /// time (all its threads) per delivered message, µs.
+    pub cpu_ms_per_tick: crate::recorder::CpuPerTick,
+    pub radio_cpu_us_per_delivery: f64,
     /// Delivered over attempted receptions by live nodes; and of beacons only.
     pub delivery_ratio: f64,
     pub beacon_delivery_ratio: f64,
@@ -862,9 +866,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let (p_t_mean, p_c_mean) = recorder.mean_metrics(from_s, f64::INFINITY).unwrap_or((f64::NAN, f64::NAN));
     let first = recorder.first_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
     let last = recorder.last_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
+    let cpu_ms_per_tick = recorder.cpu_per_tick();
     let crate::recorder::Recording { truth_digest, buoys, radio, trial, rejected } = recorder.finish()?;
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
+    let radio_cpu_us_per_delivery = cpu_ms_per_tick.radio_emulator * 1e3 * ticks as f64 / delivered;
     let mean_latency_s = radio.latency_sum_s / delivered;
     let recording_bytes = std::fs::metadata(plan.run_dir.join("run.mcap")).map(|m| m.len()).unwrap_or(0);
     let summary = Summary {
@@ -879,6 +885,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         world_model_us_per_tick,
         radio_us_per_tick,
         radio_us_per_delivery,
+        cpu_ms_per_tick,
+        radio_cpu_us_per_delivery,
         delivery_ratio,
         beacon_delivery_ratio,
         mean_latency_s,

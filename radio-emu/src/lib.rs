@@ -204,7 +204,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
     wait_for_subscribers(&session, &names_by_index, &control, Duration::from_secs_f64(config.startup_s))?;
     let say_ready = || -> Result<(), LinkError> {
-        out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, delivered: Vec::new(), transmissions: Vec::new(), rejected: Vec::new() })?;
+        out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, cpu_ns: 0, delivered: Vec::new(), transmissions: Vec::new(), rejected: Vec::new() })?;
         world.notify_id(radio_event(config.ipc.max_nodes))
     };
     say_ready()?;
@@ -229,7 +229,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             }
         };
         let tick = frame.tick;
-        let span = tracing::info_span!("tick", tick);
+        let span = tracing::debug_span!("tick", tick);
         let _guard = span.enter();
         let nodes: Vec<Node> = frame
             .buoys
@@ -371,6 +371,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         out.send(&RadioFrame {
             tick,
             work_wall_ns: work_start.elapsed().as_nanos() as u64,
+            cpu_ns: swarm_link::process::cpu_ns(),
             delivered,
             transmissions,
             rejected: refused,

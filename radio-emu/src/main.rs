@@ -11,6 +11,7 @@ struct Cli {
 }
 
 fn main() {
+    swarm_link::zenoh_config::use_small_runtime();
     let cli = Cli::parse();
     swarm_link::process::init_logging(None);
     let result = swarm_link::process::read_config(&cli.config).map_err(anyhow::Error::from).and_then(radio_emu::run);

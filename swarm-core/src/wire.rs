@@ -237,6 +237,9 @@ pub struct Telemetry {
     pub mission_seq: Option<u64>,
     /// Radio messages dropped since start, by reason.
     pub rejected: crate::auth::Rejections,
+    /// CPU time the buoy's software has used since it started, ns (its load).
+    #[serde(default)]
+    pub cpu_ns: u64,
 }
 
 /// Buoy to world, once a tick: the answer that lets the world advance.
@@ -306,6 +309,8 @@ pub struct WorldFrame {
     /// Wall-clock time the world spent in its models for the previous tick (sensors and
     /// dynamics), for the benchmark; not part of the truth.
     pub model_wall_ns: u64,
+    /// CPU time the world process has used so far, ns.
+    pub cpu_ns: u64,
 }
 message!(WorldFrame, 20);
 
@@ -388,6 +393,8 @@ pub struct RadioFrame {
     /// Wall-clock time the emulator spent on this tick (link model and deliveries), for the
     /// benchmark; not part of the truth.
     pub work_wall_ns: u64,
+    /// CPU time the emulator process has used so far (every thread, zenoh's included), ns.
+    pub cpu_ns: u64,
     /// Messages delivered to each radio node (by index) due at `tick + 1`, by `wire::digest`, in
     /// delivery order.
     pub delivered: Vec<Vec<u64>>,
@@ -461,7 +468,7 @@ mod tests {
         same(SensorFrame { gps: None, heading_rad: None, ..sensors.clone() });
         let mut rejected = crate::auth::Rejections::default();
         rejected.count(crate::auth::Rejection::Replayed);
-        let telemetry = Telemetry { estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
+        let telemetry = Telemetry { cpu_ns: 12_345, estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
         let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry };
         same(actuators.clone());
         let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
@@ -470,12 +477,12 @@ mod tests {
             .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
             .collect();
         let nodes = vec![NodeStatus { name: "b0".into(), radio_sent: vec![5], alive: true }, NodeStatus { name: "gs".into(), radio_sent: vec![], alive: false }];
-        same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234 });
+        same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234, cpu_ns: 99 });
         let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
         let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
         let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions, out_of_range: 4 };
         let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
-        same(RadioFrame { tick: 77, work_wall_ns: 5, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
+        same(RadioFrame { tick: 77, work_wall_ns: 5, cpu_ns: 6, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
         same(Control::NodeDied { id: 5, reason: "did not answer".into() });
     }
 

@@ -341,6 +341,22 @@ pub mod zenoh_config {
         .to_string()
     }
 
+    /// zenoh's runtime for a process with one session of modest traffic (a buoy's radio, the
+    /// radio emulator): every one of zenoh's runtimes handed over to a single worker thread,
+    /// instead of six threads that wake one another for each message. Measured at 100 buoys
+    /// (`orchestrator bench run`), it cut each agent's CPU per tick from 119 to 94 us.
+    pub const SMALL_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+
+    /// Sets [`SMALL_RUNTIME`] unless `ZENOH_RUNTIME` is already set. Call it first thing in
+    /// `main`, before the process has any other thread.
+    pub fn use_small_runtime() {
+        if std::env::var_os("ZENOH_RUNTIME").is_none() {
+            // SAFETY: called before any other thread exists (the caller's contract), so nothing
+            // reads the environment concurrently.
+            unsafe { std::env::set_var("ZENOH_RUNTIME", SMALL_RUNTIME) };
+        }
+    }
+
     /// A radio node's session in emulation: a client of the radio emulator only, inside its own
     /// namespace `emu/<node>`, logged in as `node`, so that the emulator is the only path to any
     /// other node and the router knows who is speaking.
@@ -372,6 +388,13 @@ pub mod process {
         {
             let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
         }
+    }
+
+    /// CPU time this process has used so far, all threads, ns: what the run's figures of where
+    /// a tick's time goes are made of (wall time on a busy machine includes waiting for a core).
+    pub fn cpu_ns() -> u64 {
+        use nix::time::{ClockId, clock_gettime};
+        clock_gettime(ClockId::CLOCK_PROCESS_CPUTIME_ID).map(|t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64).unwrap_or(0)
     }
 
     pub fn init_logging(filter: Option<&str>) {

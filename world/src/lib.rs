@@ -249,7 +249,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
 
     loop {
         let tick = world.tick();
-        let span = tracing::info_span!("tick", tick);
+        let span = tracing::debug_span!("tick", tick);
         let _guard = span.enter();
         if let Some(factor) = pace {
             let due = wall_start + Duration::from_secs_f64(swarm_core::wire::secs(world.now() - start_ns) / factor);
@@ -340,6 +340,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 .collect(),
             failures,
             model_wall_ns,
+            cpu_ns: swarm_link::process::cpu_ns(),
         };
         model_wall_ns = 0;
         frames.send(&frame)?;
