@@ -85,9 +85,11 @@ impl Hardware for Emulated {
                     radio_delivered: Some(frame.radio_delivered),
                 }));
             }
-            // Until the first tick, keep saying ready: the world may not have been listening.
+            // Until the first tick, keep saying ready, once a second: the world may not have been
+            // listening. (A thousand buoys at 10 Hz would be 10,000 wake-ups a second for a world
+            // that is still waiting for the last of them.)
             let waiting_to_start = self.tick == READY_TICK;
-            let timeout = if waiting_to_start { Duration::from_millis(100) } else { Duration::from_secs(3600) };
+            let timeout = if waiting_to_start { Duration::from_secs(1) } else { Duration::from_secs(3600) };
             match self.wake.wait(&self.ipc, timeout) {
                 Ok(ids) if ids.is_empty() && waiting_to_start => self.say_ready()?,
                 Ok(_) => {}

@@ -115,13 +115,16 @@ impl Drop for Children {
 /// What one buoy costs this host, measured on the project's machine with `orchestrator run` and
 /// `/proc` (`docs/tick-protocol.md`, "Start-up"), with a margin.
 pub mod cost {
-    /// An agent's resident memory: 14.7 to 15.2 MiB measured.
-    pub const AGENT_BYTES: u64 = 16 << 20;
-    /// An agent's tasks (threads, each taking a pid): 6 measured.
-    pub const AGENT_TASKS: u64 = 8;
-    /// The world's file descriptors per radio node (iceoryx2 ports and their segments): about 20
-    /// measured.
-    pub const WORLD_FDS_PER_NODE: u64 = 24;
+    /// An agent's own memory: its proportional set size is 3.0 MiB (2.9 MiB of it private) at 200
+    /// buoys. Its resident set (16.3 MiB) also counts the 13 MiB of the binary's code that every
+    /// agent shares, which the host holds once.
+    pub const AGENT_BYTES: u64 = 6 << 20;
+    /// An agent's tasks (threads, each taking a pid): 2 measured (zenoh on one worker thread).
+    pub const AGENT_TASKS: u64 = 4;
+    /// The world's file descriptors per radio node (iceoryx2 ports, their segments and port
+    /// tags): 17.2 measured at 200 buoys (3,462 for 201 nodes). Under a hard limit of 20,000 that
+    /// allows 1,100 buoys.
+    pub const WORLD_FDS_PER_NODE: u64 = 18;
     /// Memory left for the world, the radio emulator, the orchestrator and the rest of the host.
     pub const RESERVE_BYTES: u64 = 1 << 30;
 }

@@ -143,6 +143,9 @@ enum BenchWhat {
 }
 
 fn main() {
+    // Before any thread: what the host can run is judged on the raised limits, which every
+    // process of the run inherits.
+    swarm_link::process::raise_fd_limit();
     if let Err(e) = run(Cli::parse()) {
         eprintln!("error: {e:#}");
         std::process::exit(1);

@@ -356,7 +356,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let mut agents = Vec::with_capacity(n);
     for (b, v0) in buoys.iter().zip(&speeds) {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
-        write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node)))?;
+        write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s))?;
         let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
         write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &ipc, scenario, &secrets))?;
         agents.push((agent_path, zenoh_path));
@@ -507,7 +507,7 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
-    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password), "ground station", "swarm/**")?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password, plan.connect_s), "ground station", "swarm/**")?;
     let sensors = ipc.subscriber(&names::sensors(GROUND))?;
     let actuators = ipc.publisher(&names::actuators(GROUND))?;
     let wake = ipc.listener(&names::wake(GROUND))?;
@@ -598,6 +598,8 @@ struct PlanForGround {
     missions: Vec<Mission>,
     rebroadcast_s: f64,
     index: usize,
+    /// How long its radio keeps trying to connect to the emulator, s.
+    connect_s: f64,
 }
 
 /// The recorder's thread: writes every frame the ground station hands it, in order. `delay` slows
@@ -711,6 +713,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         missions: plan.missions.clone(),
         rebroadcast_s: plan.rebroadcast_s,
         index: n,
+        connect_s: plan.world.startup_s,
     };
     let (queue, frames) = std::sync::mpsc::sync_channel(RECORDER_QUEUE);
     let delay = Duration::from_millis(std::env::var("BST_RECORDER_DELAY_MS").ok().and_then(|v| v.parse().ok()).unwrap_or(0));

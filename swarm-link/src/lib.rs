@@ -61,6 +61,12 @@ impl IpcSettings {
             root.push('/');
         }
         config.global.set_root_path(&Path::new(root.as_bytes()).map_err(|e| ipc_err(format!("root {root:?}"), e))?);
+        // By default every node, as it is created and as it goes, reads every other node's
+        // description to clean up after dead ones: with a thousand buoys, a million files parsed
+        // at start-up and again at shut-down. The orchestrator cleans up once, at the end
+        // (`Ipc::cleanup_dead_nodes`), and every run has a directory of its own.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
         Ok(config)
     }
 }
@@ -272,7 +278,10 @@ impl WakeListener {
             if now >= deadline {
                 return Ok(ids);
             }
-            let slice = (deadline - now).min(Duration::from_millis(100));
+            // A signal interrupts the wait, so a termination request is seen at once; the slice
+            // only bounds the wait for one that came just before it began. A second, not less: a
+            // thousand idle processes waking ten times a second would cost a core.
+            let slice = (deadline - now).min(Duration::from_secs(1));
             match self.listener.timed_wait(|e| ids.push(e.id), slice) {
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
                 Err(e) => return Err(ipc_err("wait", e)),
@@ -360,11 +369,13 @@ pub mod zenoh_config {
     /// A radio node's session in emulation: a client of the radio emulator only, inside its own
     /// namespace `emu/<node>`, logged in as `node`, so that the emulator is the only path to any
     /// other node and the router knows who is speaking.
-    pub fn emulated_node(endpoint: &str, node: &str, password: &str) -> String {
+    /// It keeps trying to connect for `connect_s` (the run's start-up time: a thousand agents
+    /// starting at once queue at the router for tens of seconds on two cores).
+    pub fn emulated_node(endpoint: &str, node: &str, password: &str, connect_s: f64) -> String {
         serde_json::json!({
             "mode": "client",
             "namespace": format!("emu/{node}"),
-            "connect": { "endpoints": [endpoint], "timeout_ms": 10000, "exit_on_failure": true },
+            "connect": { "endpoints": [endpoint], "timeout_ms": (connect_s * 1e3).round() as u64, "exit_on_failure": true },
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
             "transport": { "auth": { "usrpwd": { "user": node, "password": password } } },
@@ -378,15 +389,19 @@ pub mod zenoh_config {
 pub mod process {
     use std::path::Path;
 
-    /// Raises this process's soft limit of open files to its hard limit: the world holds a few
-    /// dozen iceoryx2 descriptors per buoy, more than the usual soft limit of 1,024 allows for a
-    /// large fleet.
+    /// Raises this process's limit of open files as far as it may: to the kernel's ceiling
+    /// (`fs.nr_open`) where the process is allowed to raise its hard limit (root), else its soft
+    /// limit to its hard one. The world holds a couple of dozen iceoryx2 descriptors per buoy,
+    /// more than the usual soft limit of 1,024 (and a hard limit of 20,000) allows for a thousand
+    /// buoys. Children inherit the raised limits.
     pub fn raise_fd_limit() {
         use nix::sys::resource::{Resource, getrlimit, setrlimit};
-        if let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE)
-            && soft < hard
-        {
-            let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
+        let ceiling = std::fs::read_to_string("/proc/sys/fs/nr_open").ok().and_then(|t| t.trim().parse::<u64>().ok());
+        if let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE) {
+            let raised = ceiling.filter(|c| *c > hard).is_some_and(|c| setrlimit(Resource::RLIMIT_NOFILE, c, c).is_ok());
+            if !raised && soft < hard {
+                let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
+            }
         }
     }
 
