@@ -69,7 +69,8 @@ impl MetricArea {
         if positions.is_empty() {
             return 0.0;
         }
-        let largest = (0..positions.len()).map(|i| self.clipped_cell_area(positions, i)).fold(0.0, f64::max);
+        let tree = tree_of(positions);
+        let largest = (0..positions.len()).map(|i| self.clipped_cell_area(positions, &tree, i)).fold(0.0, f64::max);
         if largest <= 0.0 {
             return 0.0;
         }
@@ -90,13 +91,23 @@ impl MetricArea {
     /// the bisector half-plane of every other agent (Sutherland-Hodgman, which is exact for a
     /// non-convex subject against a convex clip: pieces that fall apart stay joined by zero-width
     /// bridges that add no area). Coincident agents split nothing and each get the shared cell.
-    fn clipped_cell_area(&self, positions: &[Vec2], i: usize) -> f64 {
+    ///
+    /// The others are taken nearest first (from `tree`), and the clipping stops at the first
+    /// whose bisector lies beyond the cell's farthest vertex: it and every farther one leave the
+    /// cell whole. So a cell costs its neighbours, not the swarm (at 300 buoys this was 41 % of
+    /// the recorder's time).
+    fn clipped_cell_area(&self, positions: &[Vec2], tree: &Tree, i: usize) -> f64 {
         let own = positions[i];
         let mut poly: Vec<Vec2> = self.boundary.clone();
         let mut next = Vec::with_capacity(poly.len() + 8);
-        for (j, other) in positions.iter().enumerate() {
-            if j == i || *other == own || poly.is_empty() {
+        let mut reach = poly.iter().map(|p| (p - own).norm()).fold(0.0, f64::max);
+        for neighbour in tree.nearest_neighbor_iter([own.x, own.y]) {
+            let (j, other) = (neighbour.data, &positions[neighbour.data]);
+            if j == i || *other == own {
                 continue;
+            }
+            if poly.is_empty() || (other - own).norm() > 2.0 * reach {
+                break;
             }
             // Keep x with (x - m) . n <= 0: the side of the bisector nearer to `own`.
             let n = other - own;
@@ -114,9 +125,16 @@ impl MetricArea {
                 }
             }
             std::mem::swap(&mut poly, &mut next);
+            reach = poly.iter().map(|p| (p - own).norm()).fold(0.0, f64::max);
         }
         shoelace(&poly).abs()
     }
+}
+
+type Tree = rstar::RTree<rstar::primitives::GeomWithData<[f64; 2], usize>>;
+
+fn tree_of(positions: &[Vec2]) -> Tree {
+    rstar::RTree::bulk_load(positions.iter().enumerate().map(|(i, p)| rstar::primitives::GeomWithData::new([p.x, p.y], i)).collect())
 }
 
 /// A regular polygon with the area of the disk of radius `radius_m`.
@@ -225,12 +243,51 @@ mod tests {
     }
 
     #[test]
+    fn cells_clipped_by_their_neighbours_alone_are_the_cells_clipped_by_everyone() {
+        // The reference: every cell clipped by every other agent, in index order.
+        fn brute(m: &MetricArea, positions: &[Vec2], i: usize) -> f64 {
+            let own = positions[i];
+            let mut poly = m.boundary.clone();
+            for other in positions.iter().filter(|o| **o != own) {
+                let (n, mid) = (other - own, 0.5 * (own + other));
+                let side = |p: &Vec2| (p - mid).dot(&n);
+                let mut next = Vec::new();
+                for k in 0..poly.len() {
+                    let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+                    let (sa, sb) = (side(&a), side(&b));
+                    if sa <= 0.0 {
+                        next.push(a);
+                    }
+                    if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
+                        next.push(a + (b - a) * (sa / (sa - sb)));
+                    }
+                }
+                poly = next;
+            }
+            shoelace(&poly).abs()
+        }
+        let area = Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap());
+        let m = MetricArea::new(&area);
+        let mut state = 12345u64;
+        let mut uniform = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let positions: Vec<Vec2> = (0..150).map(|_| Vec2::new(uniform() * 120.0 - 60.0, uniform() * 80.0 - 40.0)).collect();
+        let tree = tree_of(&positions);
+        for i in 0..positions.len() {
+            let (fast, slow) = (m.clipped_cell_area(&positions, &tree, i), brute(&m, &positions, i));
+            assert!((fast - slow).abs() <= 1e-9 * slow.max(1.0), "cell {i}: {fast} against {slow}");
+        }
+    }
+
+    #[test]
     fn bunched_swarm_in_a_large_area() {
         // Three agents within a metre of each other in a 100 m square: the outer cells reach the
         // far sides. Agent at the origin corner of the bunch owns the region x + y < 1.
         let m = MetricArea::new(&square(100.0));
         let agents = [Vec2::new(50.0, 50.0), Vec2::new(51.0, 50.0), Vec2::new(50.0, 51.0)];
-        let cells: Vec<f64> = (0..3).map(|i| m.clipped_cell_area(&agents, i)).collect();
+        let cells: Vec<f64> = (0..3).map(|i| m.clipped_cell_area(&agents, &tree_of(&agents), i)).collect();
         assert!((cells.iter().sum::<f64>() - 10_000.0).abs() < 1e-6, "{cells:?}");
         // The bisector x = y + ... splits symmetrically: agents 1 and 2 are mirror images.
         assert!((cells[1] - cells[2]).abs() < 1e-6, "{cells:?}");
