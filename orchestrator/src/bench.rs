@@ -87,8 +87,14 @@ pub struct RunBench {
     /// Of the tick loop alone.
     pub real_time_factor: f64,
     pub wall_per_tick_ms: f64,
-    /// Median over the agent processes of their peak resident memory, MiB.
+    /// Median over the agent processes of their peak resident and proportional set sizes, MiB.
     pub agent_rss_mib: f64,
+    pub agent_pss_mib: f64,
+    /// The run's wall time outside its tick loop: start-up (every agent up and joined) and
+    /// shut-down, s.
+    pub startup_and_shutdown_s: f64,
+    /// The lockstep protocol's floor at this size ([`wake_floor`]), ms a tick.
+    pub floor_ms_per_tick: f64,
     /// The world's models per tick, µs.
     pub world_model_us: f64,
     /// The radio emulator's work per tick and per delivered message, µs; messages delivered per
@@ -128,8 +134,10 @@ pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bo
     )
 }
 
-/// Peak VmRSS of every live `agent` process that is a child of this one, by pid, MiB.
-fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, f64>) {
+/// Peak resident and proportional set sizes (RSS, PSS) of every live `agent` process that is a
+/// child of this one, by pid, MiB. PSS shares each page among the processes that map it: what an
+/// agent costs the host, where RSS counts the binary's code once for every agent.
+fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, (f64, f64)>) {
     let me = std::process::id() as i32;
     let Ok(dir) = std::fs::read_dir("/proc") else { return };
     for entry in dir.flatten() {
@@ -139,9 +147,13 @@ fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, f64>) {
         if field("Name:").as_deref() != Some("agent") || field("PPid:").and_then(|p| p.parse::<i32>().ok()) != Some(me) {
             continue;
         }
-        if let Some(kib) = field("VmRSS:").and_then(|v| v.trim_end_matches("kB").trim().parse::<f64>().ok()) {
-            let peak = peaks.entry(pid).or_insert(0.0);
-            *peak = peak.max(kib / 1024.0);
+        let Ok(rollup) = std::fs::read_to_string(entry.path().join("smaps_rollup")) else { continue };
+        let mib = |name: &str| {
+            rollup.lines().find(|l| l.starts_with(name)).and_then(|l| l[name.len()..].trim().trim_end_matches("kB").trim().parse::<f64>().ok()).map(|k| k / 1024.0)
+        };
+        if let (Some(rss), Some(pss)) = (mib("Rss:"), mib("Pss:")) {
+            let peak = peaks.entry(pid).or_insert((0.0, 0.0));
+            *peak = (peak.0.max(rss), peak.1.max(pss));
         }
     }
 }
@@ -153,6 +165,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
         let mut runs = Vec::new();
         for k in 0..repeats {
             let dir = std::env::temp_dir().join(format!("bst-bench-{}-{n}-{k}", std::process::id()));
+            let _removed = RemovedOnDrop(dir.clone());
             let path = dir.join("bench.toml");
             std::fs::create_dir_all(&dir)?;
             std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical, range_m))?;
@@ -165,7 +178,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                     let mut peaks = std::collections::BTreeMap::new();
                     while !done.load(std::sync::atomic::Ordering::Relaxed) {
                         sample_agent_rss(&mut peaks);
-                        std::thread::sleep(Duration::from_millis(500));
+                        std::thread::sleep(Duration::from_secs(1));
                     }
                     peaks
                 })
@@ -175,15 +188,21 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let peaks = sampler.join().expect("sampler");
             let summary = summary?;
             anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
-            let mut rss: Vec<f64> = peaks.values().copied().collect();
-            rss.sort_by(f64::total_cmp);
+            let median = |pick: fn(&(f64, f64)) -> f64| {
+                let mut v: Vec<f64> = peaks.values().map(pick).collect();
+                v.sort_by(f64::total_cmp);
+                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            };
             runs.push(RunBench {
                 buoys: n,
                 ticks: summary.ticks_recorded,
                 wall_s: summary.wall_time_s,
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
-                agent_rss_mib: rss.get(rss.len() / 2).copied().unwrap_or(f64::NAN),
+                agent_rss_mib: median(|p| p.0),
+                agent_pss_mib: median(|p| p.1),
+                startup_and_shutdown_s: summary.wall_time_s - summary.tick_loop_wall_s,
+                floor_ms_per_tick: f64::NAN,
                 world_model_us: summary.world_model_us_per_tick,
                 radio_us: summary.radio_us_per_tick,
                 radio_us_per_delivery: summary.radio_us_per_delivery,
@@ -192,10 +211,11 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 cpu: summary.cpu_ms_per_tick.clone(),
                 radio_cpu_us_per_delivery: summary.radio_cpu_us_per_delivery,
             });
-            std::fs::remove_dir_all(&dir).ok();
         }
         runs.sort_by(|a, b| a.wall_s.total_cmp(&b.wall_s));
-        out.push(runs.swap_remove(runs.len() / 2));
+        let mut median = runs.swap_remove(runs.len() / 2);
+        median.floor_ms_per_tick = wake_floor(n, 200, repeats)?;
+        out.push(median);
     }
     Ok(out)
 }
@@ -242,4 +262,92 @@ pub fn auth() -> AuthBench {
         ("mission (peanut area)", wire::encode(&mission).len(), sealed_mission.len()),
     ];
     AuthBench { us_per_op, bytes }
+}
+
+/// Removes a directory when dropped, on every way out.
+struct RemovedOnDrop(std::path::PathBuf);
+
+impl Drop for RemovedOnDrop {
+    fn drop(&mut self) {
+        std::fs::remove_dir_all(&self.0).ok();
+    }
+}
+
+/// The lockstep protocol's floor: wall time per tick for the world's side of the tick (a sensor
+/// frame and a wake-up to each of `n` processes, and their answers) when those processes do
+/// nothing else: the agent's own hardware link ([`agent::hal::Emulated`]) answering every cycle
+/// with no radio, no control law, no recorder and no world models. Median of `repeats` runs of
+/// `ticks` ticks, ms.
+pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
+    use swarm_core::wire::{ActuatorFrame, READY_TICK, SensorFrame};
+    use swarm_link::{Ipc, IpcSettings, names};
+    let dir = std::env::temp_dir().join(format!("bst-floor-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let settings = IpcSettings {
+        prefix: crate::run::IPC_PREFIX.into(),
+        run_id: format!("bst-floor-{}-{n}", std::process::id()),
+        root_dir: dir.join("iceoryx2"),
+        max_nodes: n + 1,
+    };
+    let settings_path = dir.join("ipc.toml");
+    std::fs::write(&settings_path, toml::to_string(&settings)?)?;
+    let result = (|| -> anyhow::Result<f64> {
+        let ipc = Ipc::new(&settings, "floor-world")?;
+        let wake = ipc.listener(names::WORLD_WAKE)?;
+        let mut nodes = Vec::with_capacity(n);
+        for i in 0..n {
+            let node = format!("f{i}");
+            nodes.push((ipc.publisher(&names::sensors(&node))?, ipc.subscriber(&names::actuators(&node))?, ipc.notifier(&names::wake(&node))?));
+        }
+        let mut children = crate::launch::Children::default();
+        let exe = std::env::current_exe()?;
+        for i in 0..n {
+            let index = i.to_string();
+            let args: [&std::ffi::OsStr; 4] = ["bench".as_ref(), "echo".as_ref(), settings_path.as_os_str(), index.as_ref()];
+            children.spawn(&format!("f{i}"), &exe, &args, &dir.join(format!("f{i}.log")))?;
+        }
+        // Every process says ready; then ticks, each closed when all have answered it.
+        let answered = |tick: u64, nodes: &[(swarm_link::Tx, swarm_link::Rx, swarm_link::Wake)], got: &mut Vec<bool>| -> anyhow::Result<()> {
+            let deadline = Instant::now() + Duration::from_secs(120);
+            while got.iter().any(|g| !g) {
+                anyhow::ensure!(Instant::now() < deadline, "wake floor: {} of {n} processes never answered tick {tick}", got.iter().filter(|g| !**g).count());
+                wake.wait(&ipc, Duration::from_millis(200))?;
+                for (i, (_, rx, _)) in nodes.iter().enumerate() {
+                    while let Some(a) = rx.try_recv::<ActuatorFrame>()? {
+                        got[i] |= a.tick == tick;
+                    }
+                }
+            }
+            Ok(())
+        };
+        answered(READY_TICK, &nodes, &mut vec![false; n])?;
+        let mut per_tick_ms = Vec::new();
+        for _ in 0..repeats {
+            let start = Instant::now();
+            for tick in 0..ticks {
+                for (tx, _, notify) in &nodes {
+                    tx.send(&SensorFrame { tick, t_ns: tick * 100_000_000, gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: Vec::new() })?;
+                    notify.notify()?;
+                }
+                answered(tick, &nodes, &mut vec![false; n])?;
+            }
+            per_tick_ms.push(start.elapsed().as_secs_f64() * 1e3 / ticks as f64);
+        }
+        children.stop_all(Duration::from_secs(10));
+        per_tick_ms.sort_by(f64::total_cmp);
+        Ok(per_tick_ms[per_tick_ms.len() / 2])
+    })();
+    std::fs::remove_dir_all(&dir).ok();
+    result
+}
+
+/// The other end of [`wake_floor`]: a buoy's hardware link answering every cycle at once.
+pub fn echo(settings_path: &std::path::Path, index: usize) -> anyhow::Result<()> {
+    use agent::hal::Hardware;
+    let settings: swarm_link::IpcSettings = swarm_link::process::read_config(settings_path)?;
+    let mut hw = agent::hal::Emulated::open(&settings, &format!("f{index}"), index)?;
+    while hw.next_cycle()?.is_some() {
+        hw.command([0.0; 3], Vec::new(), &swarm_core::wire::Telemetry::default())?;
+    }
+    Ok(())
 }

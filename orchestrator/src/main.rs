@@ -119,6 +119,9 @@ enum BenchWhat {
         #[arg(long)]
         sweep: Option<PathBuf>,
     },
+    /// The answering end of the wake-up floor's measurement (run by `bench run`).
+    #[command(hide = true)]
+    Echo { settings: PathBuf, index: usize },
     /// The emulated swarm in lockstep: real-time factor, wall time per tick, agent memory.
     Run {
         /// Swarm sizes.
@@ -241,31 +244,37 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 None => Some(bench::range_for_neighbours(25.0)),
             };
             let model = if physical { "physical" } else { "simple" };
-            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio, every world model on (median of {repeats} runs of {duration} s)");
-            for b in bench::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)? {
-                println!(
-                    "  N = {:>3}: real-time factor {:>6.1}x, {:>6.2} ms wall per tick ({} ticks; {:.1} s with start-up and shut-down), agent RSS {:.1} MiB",
-                    b.buoys, b.real_time_factor, b.wall_per_tick_ms, b.ticks, b.wall_s, b.agent_rss_mib
-                );
-                println!(
-                    "           world models (sensors, wind, hulls) {:.0} us per tick, {:.1}% of the tick",
-                    b.world_model_us,
-                    100.0 * b.world_model_us / (b.wall_per_tick_ms * 1e3)
-                );
-                println!(
-                    "           radio emulator {:.0} us per tick ({:.1}% of the tick) for {:.0} deliveries: {:.2} us per delivered message",
-                    b.radio_us,
-                    100.0 * b.radio_us / (b.wall_per_tick_ms * 1e3),
-                    b.deliveries_per_tick,
-                    b.radio_us_per_delivery
-                );
-                println!("           recording {:.0} bytes per buoy-second", b.recording_bytes_per_buoy_s);
+            let range = range_m.map_or_else(|| "unlimited range".to_owned(), |r| format!("range {r:.1} m"));
+            println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio ({range}), every world model on (median of {repeats} runs of {duration} s)");
+            let runs = bench::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)?;
+            println!(
+                "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS / PSS, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
+            );
+            println!("|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|");
+            for b in &runs {
                 let c = &b.cpu;
                 println!(
-                    "           CPU per tick {:.2} ms: agents {:.2} ({:.0} us each), world {:.2}, radio emulator {:.2} ({:.2} us per delivery), orchestrator {:.2}",
-                    c.total, c.agents, c.agent_mean * 1e3, c.world, c.radio_emulator, b.radio_cpu_us_per_delivery, c.orchestrator
+                    "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1} | {:.0} | {:.1} |",
+                    b.buoys,
+                    b.real_time_factor,
+                    b.wall_per_tick_ms,
+                    b.floor_ms_per_tick,
+                    c.total,
+                    c.agents,
+                    c.world,
+                    c.radio_emulator,
+                    c.orchestrator,
+                    b.radio_cpu_us_per_delivery,
+                    b.deliveries_per_tick,
+                    b.agent_rss_mib,
+                    b.agent_pss_mib,
+                    b.recording_bytes_per_buoy_s,
+                    b.startup_and_shutdown_s,
                 );
             }
+            println!("(agent CPU per tick, each: {}; the radio emulator's wall time per delivery: {})",
+                runs.iter().map(|b| format!("{:.0} us at {}", b.cpu.agent_mean * 1e3, b.buoys)).collect::<Vec<_>>().join(", "),
+                runs.iter().map(|b| format!("{:.1} us at {}", b.radio_us_per_delivery, b.buoys)).collect::<Vec<_>>().join(", "));
             Ok(())
         }
         Command::Degrade { file, param, values, seeds, out, until } => {
@@ -297,6 +306,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Bench { what: BenchWhat::Echo { settings, index } } => bench::echo(&settings, index),
         Command::Bench { what: BenchWhat::Auth } => {
             let b = bench::auth();
             println!("authentication benchmark (median of 9 batches)");
