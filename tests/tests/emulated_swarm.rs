@@ -243,3 +243,34 @@ fn a_hung_agent_is_declared_failed_after_the_grace_period() {
     assert!(!alive(victim), "the stopped agent outlived its run");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
+
+/// Three hundred buoy processes end to end, with the radio at a realistic range (about 25 others
+/// in range): nothing fails, every tick the world ran is in the recording, and nothing is left.
+#[test]
+fn three_hundred_buoys_run_end_to_end_and_leave_nothing() {
+    let dir = TestDir::new("fleet-300");
+    let range = orchestrator::bench::range_for_neighbours(25.0);
+    let path = dir.path.join("fleet-300.toml");
+    std::fs::write(&path, orchestrator::bench::run_scenario_text(300, 5.0, 1.0, false, Some(range))).unwrap();
+    let out = dir.path.join("out");
+    let s = run(&path, &out, &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{}", s["outcome"]);
+    assert_eq!((s["agents_started"].as_u64(), s["agents_failed"].as_u64()), (Some(300), Some(0)));
+    assert_eq!(s["ticks_run"], s["ticks_recorded"]);
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    assert_eq!(truth_ticks_without_gap(&topics), s["ticks_recorded"].as_u64().unwrap());
+    assert_eq!(s["ticks_recorded"], 51, "5 s at 10 Hz, ticks 0 to 50");
+    // Every buoy is in every truth frame, and every buoy heard its neighbours, not the fleet.
+    for (_, json) in &topics["/truth"] {
+        let v: serde_json::Value = serde_json::from_slice(json).unwrap();
+        assert_eq!(v["buoys"].as_array().unwrap().len(), 300);
+    }
+    for b in buoys(&s) {
+        let heard = b["beacon_senders_delivered"].as_u64().unwrap();
+        assert!((5..=60).contains(&heard), "{b}");
+    }
+    assert!(s["dropped_out_of_range"].as_u64().unwrap() > 0);
+    let pids: Vec<i32> = s["agent_pids"].as_array().unwrap().iter().map(|p| p.as_i64().unwrap() as i32).collect();
+    assert!(pids.iter().all(|p| !alive(*p)), "an agent outlived the run");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
