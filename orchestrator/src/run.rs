@@ -328,7 +328,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         },
         wind: s.world.wind.config(),
         current: s.world.current,
-        startup_s: run.startup_s,
+        startup_s: run.startup_s(n),
     };
     let radio = radio_emu::RadioConfig {
         ipc: ipc.clone(),
@@ -348,7 +348,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
         wait_s: run.grace_s,
-        startup_s: run.startup_s,
+        startup_s: run.startup_s(n),
     };
     let config_dir = run_dir.join("config");
     std::fs::write(config_dir.join("world.toml"), toml::to_string(&world)?)?;
@@ -356,7 +356,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let mut agents = Vec::with_capacity(n);
     for (b, v0) in buoys.iter().zip(&speeds) {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
-        write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s))?;
+        write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s(n)))?;
         let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
         write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &ipc, scenario, &secrets))?;
         agents.push((agent_path, zenoh_path));
@@ -672,32 +672,6 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let config_dir = plan.run_dir.join("config");
     let radio_idx = children.spawn("radio-emu", &binary("radio-emu")?, &[config_dir.join("radio.toml").as_os_str()], &logs.join("radio-emu.log"))?;
     let world_idx = children.spawn("world", &binary("world")?, &[config_dir.join("world.toml").as_os_str()], &logs.join("world.log"))?;
-    let agent_bin = binary("agent")?;
-    let mut agent_idx = Vec::with_capacity(n);
-    // A large fleet takes a while to start: say how far it has got, on a bar at a terminal and
-    // every tenth of the fleet otherwise.
-    let starting = opts.progress.then(|| {
-        let bar = indicatif::ProgressBar::new(n as u64);
-        bar.set_style(indicatif::ProgressStyle::with_template("starting agents [{bar:40}] {pos}/{len}").expect("valid template").progress_chars("=> "));
-        bar
-    });
-    let report_every = if opts.progress || n < 100 { usize::MAX } else { n.div_ceil(10) };
-    for (k, (b, (cfg, _))) in plan.buoys.iter().zip(&plan.agents).enumerate() {
-        agent_idx.push(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?);
-        if let Some(bar) = &starting {
-            bar.inc(1);
-        }
-        if (k + 1) % report_every == 0 {
-            eprintln!("started {} of {n} agents", k + 1);
-        }
-    }
-    if let Some(bar) = starting {
-        bar.finish_and_clear();
-    }
-    if report_every != usize::MAX {
-        eprintln!("waiting for {n} agents to join");
-    }
-    let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
 
     let shared = Arc::new(Shared {
         stop: AtomicBool::new(false),
@@ -725,6 +699,34 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         let shared = shared.clone();
         std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, queue, &shared))?
     };
+    // The agents after the ground station, so that its radio is first in the router's queue:
+    // a thousand agents connecting at once keep it busy for tens of seconds.
+    let agent_bin = binary("agent")?;
+    let mut agent_idx = Vec::with_capacity(n);
+    // A large fleet takes a while to start: say how far it has got, on a bar at a terminal and
+    // every tenth of the fleet otherwise.
+    let starting = opts.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(n as u64);
+        bar.set_style(indicatif::ProgressStyle::with_template("starting agents [{bar:40}] {pos}/{len}").expect("valid template").progress_chars("=> "));
+        bar
+    });
+    let report_every = if opts.progress || n < 100 { usize::MAX } else { n.div_ceil(10) };
+    for (k, (b, (cfg, _))) in plan.buoys.iter().zip(&plan.agents).enumerate() {
+        agent_idx.push(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?);
+        if let Some(bar) = &starting {
+            bar.inc(1);
+        }
+        if (k + 1) % report_every == 0 {
+            eprintln!("started {} of {n} agents", k + 1);
+        }
+    }
+    if let Some(bar) = starting {
+        bar.finish_and_clear();
+    }
+    if report_every != usize::MAX {
+        eprintln!("waiting for {n} agents to join");
+    }
+    let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
 
     let bar = opts.progress.then(|| {
         let bar = indicatif::ProgressBar::new((plan.duration_s * 10.0).round() as u64);

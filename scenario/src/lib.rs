@@ -167,9 +167,9 @@ pub struct RunSection {
     /// start), to leave out the swarm's arrival.
     pub metrics_from_s: Option<f64>,
     /// How long the world and the radio emulator wait for every agent to come up before they
-    /// declare the missing ones failed and start, wall-clock seconds.
-    #[serde(default = "default_startup_s")]
-    pub startup_s: f64,
+    /// declare the missing ones failed and start, wall-clock seconds. Default: 60 s, or 0.12 s a
+    /// buoy for a fleet of more than 500 (a thousand took 75 s on two cores).
+    pub startup_s: Option<f64>,
     /// What the recording holds: `everything` (the default), or `truth` (`/truth`, `/events`
     /// and `/metrics` only, for long soaks). The summary is the same either way.
     #[serde(default)]
@@ -199,8 +199,11 @@ impl std::str::FromStr for RecordLevel {
     }
 }
 
-fn default_startup_s() -> f64 {
-    60.0
+impl RunSection {
+    /// The start-up time for a fleet of `buoys`: `startup_s`, or its default.
+    pub fn startup_s(&self, buoys: usize) -> f64 {
+        self.startup_s.unwrap_or((0.12 * buoys as f64).max(60.0))
+    }
 }
 
 fn default_tick_hz() -> f64 {
@@ -698,7 +701,9 @@ impl Loaded {
             positive("run.duration_s", r.duration_s)?;
             positive("run.tick_hz", r.tick_hz)?;
             positive("run.grace_s", r.grace_s)?;
-            positive("run.startup_s", r.startup_s)?;
+            if let Some(s) = r.startup_s {
+                positive("run.startup_s", s)?;
+            }
             positive("run.metrics_hz", r.metrics_hz)?;
             if let Some(from) = r.metrics_from_s {
                 non_negative("run.metrics_from_s", from)?;
