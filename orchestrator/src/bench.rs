@@ -188,6 +188,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let peaks = sampler.join().expect("sampler");
             let summary = summary?;
             anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
+            anyhow::ensure!(summary.agents_failed == 0, "bench run with {n} buoys: {} agents failed", summary.agents_failed);
             let median = |pick: fn(&(f64, f64)) -> f64| {
                 let mut v: Vec<f64> = peaks.values().map(pick).collect();
                 v.sort_by(f64::total_cmp);
