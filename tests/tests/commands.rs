@@ -47,11 +47,19 @@ fn bench_run_prints_its_figures() {
     let done = orchestrator().args(["bench", "run", "--buoys", "4", "--duration", "5", "--repeats", "1"]).output().unwrap();
     let stdout = String::from_utf8_lossy(&done.stdout);
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
-    let line = stdout.lines().find(|l| l.contains("N =   4:")).unwrap_or_else(|| panic!("no line for 4 buoys:\n{stdout}"));
-    let factor: f64 = line.split("real-time factor").nth(1).and_then(|r| r.trim().split('x').next()).and_then(|f| f.trim().parse().ok()).expect("a factor");
-    assert!(factor > 0.0, "{line}");
-    assert!(line.contains("(51 ticks") && line.contains("agent RSS"), "{line}");
-    assert!(stdout.contains("radio emulator") && stdout.contains("us per delivered message"), "{stdout}");
+    let row = stdout.lines().find(|l| l.starts_with("| 4 |")).unwrap_or_else(|| panic!("no row for 4 buoys:\n{stdout}"));
+    let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+    assert_eq!(cells.len(), 10, "{row}");
+    let number = |cell: &str| cell.trim_end_matches('x').parse::<f64>().unwrap_or_else(|_| panic!("{cell:?} in {row}"));
+    let (factor, ms, floor) = (number(cells[1]), number(cells[2]), number(cells[3]));
+    assert!(factor > 0.0 && ms > 0.0, "{row}");
+    assert!(floor > 0.0 && floor < ms, "the floor is part of a tick: {row}");
+    let cpu: Vec<f64> = cells[4].split([':', ',']).map(|c| number(c.trim())).collect();
+    assert_eq!(cpu.len(), 5, "{row}");
+    assert!((cpu[0] - cpu[1..].iter().sum::<f64>()).abs() < 0.02, "the total is the sum of the parts: {row}");
+    let (rss, pss) = cells[7].split_once('/').map(|(a, b)| (number(a.trim()), number(b.trim()))).expect("RSS / PSS");
+    assert!(pss > 0.0 && pss <= rss, "{row}");
+    assert!(number(cells[8]) > 0.0, "recording bytes: {row}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
