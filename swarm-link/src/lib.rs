@@ -131,7 +131,19 @@ pub struct WakeListener {
 
 impl Ipc {
     pub fn new(settings: &IpcSettings, name: &str) -> Result<Self, LinkError> {
-        let config = settings.config()?;
+        Self::with_config(settings, name, settings.config()?)
+    }
+
+    /// The same, for a process that outlives most of the run's others (the world): when it goes,
+    /// it removes what the run's dead processes left (an orchestrator killed outright leaves its
+    /// own node behind, which only another node can remove).
+    pub fn new_cleaning_up(settings: &IpcSettings, name: &str) -> Result<Self, LinkError> {
+        let mut config = settings.config()?;
+        config.global.node.cleanup_dead_nodes_on_destruction = true;
+        Self::with_config(settings, name, config)
+    }
+
+    fn with_config(settings: &IpcSettings, name: &str, config: Config) -> Result<Self, LinkError> {
         let node_name = NodeName::new(name).map_err(|e| ipc_err(format!("node name {name:?}"), e))?;
         let node = NodeBuilder::new()
             .name(&node_name)

@@ -111,15 +111,25 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     assert_eq!(s["outcome"], "completed");
     assert_eq!(s["truth_digest"], clean["truth_digest"], "the intruder changed what the swarm did");
     assert_eq!(foreign.load(Ordering::Relaxed), 0, "the intruder heard another node's deliveries");
-    // Only b3 heard anything, on its own beacon key, and dropped it all.
+    // Only b3 heard anything, on its own beacon key, and dropped all it heard. zenoh may drop the
+    // intruder's droppable puts on their way to b3 once the 1 MB one loads b3's link (it did
+    // with zenoh on one thread in the agent): what b3 never hears it cannot count, so b3 counts
+    // at least the two sent before the 1 MB one, and at most all of them.
+    let mut b3_counted = 0;
     for b in s["buoys"].as_array().unwrap() {
-        let expected = if b["node"] == "b3" { serde_json::json!({ "not_authorised": let_through }) } else { serde_json::json!({}) };
-        assert_eq!(b["messages_rejected"], expected, "{b}");
+        if b["node"] == "b3" {
+            let reasons = b["messages_rejected"].as_object().unwrap();
+            assert_eq!(reasons.keys().collect::<Vec<_>>(), ["not_authorised"], "{b}");
+            b3_counted = reasons["not_authorised"].as_u64().unwrap();
+            assert!((2..=let_through).contains(&b3_counted), "{b}");
+        } else {
+            assert_eq!(b["messages_rejected"], serde_json::json!({}), "{b}");
+        }
     }
     // What was let into b3's namespace reached the emulator, was refused, and said so.
     let at_emulator = &s["messages_rejected"]["at_emulator"];
     assert_eq!(at_emulator, &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 } }), "{}", s["messages_rejected"]);
-    assert_eq!(s["messages_rejected"]["total"], 2 * let_through);
+    assert_eq!(s["messages_rejected"]["total"], let_through + b3_counted);
     let events = mcap_messages(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
     let logged = events
         .iter()

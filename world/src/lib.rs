@@ -211,7 +211,7 @@ struct Participant {
 /// The lockstep loop: one tick at a time, each closed only when every live node has answered and
 /// the radio emulator has accounted for the tick's traffic.
 pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
-    let ipc = Ipc::new(&config.ipc, "world")?;
+    let ipc = Ipc::new_cleaning_up(&config.ipc, "world")?;
     let n_buoys = config.buoys.len();
     let mut nodes = Vec::new();
     for name in config.buoys.iter().map(|b| b.node.clone()).chain(config.stations.iter().cloned()) {
