@@ -339,6 +339,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         link: radio_emu::link::LinkConfig {
             model: s.radio.model,
             range_m: s.radio.range_m,
+            station_range_m: s.radio.station_range_m,
             loss: s.radio.loss,
             latency_s: s.radio.latency_s,
             physical: s.radio.physical,

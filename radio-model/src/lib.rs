@@ -166,6 +166,10 @@ pub struct LinkConfig {
     pub model: ModelKind,
     /// Simple model: nothing is received beyond this distance; none: unlimited.
     pub range_m: Option<f64>,
+    /// Simple model: the range of a link with a station at one end (an antenna higher than the
+    /// buoys', as a shore station's mast); none: `range_m`.
+    #[serde(default)]
+    pub station_range_m: Option<f64>,
     /// Independent loss probability at every receiver (both models).
     pub loss: f64,
     /// Extra delivery latency (both models); delivery is never before the next tick.
@@ -508,7 +512,11 @@ impl Links {
     /// leaves the shortest packet an error rate above 99.99 % with no interference at all.
     pub fn reach_m(&self, ha: f64, hb: f64, attenuation_db: f64) -> Option<f64> {
         match self.config.model {
-            ModelKind::Simple => self.config.range_m.map(|r| r * 10f64.powf(-attenuation_db / 40.0)),
+            ModelKind::Simple => {
+                let buoy_m = self.p().buoy_antenna_m;
+                let range_m = if ha > buoy_m || hb > buoy_m { self.config.station_range_m.or(self.config.range_m) } else { self.config.range_m };
+                range_m.map(|r| r * 10f64.powf(-attenuation_db / 40.0))
+            }
             ModelKind::Physical => {
                 let p = *self.p();
                 let hopeless = |d: f64| per(self.mean_rx_dbm(d, ha, hb, attenuation_db) + 5.0 * p.shadowing_db - self.noise_floor_dbm(), p.overhead_bytes) > 0.9999;
@@ -668,6 +676,7 @@ mod tests {
         LinkConfig {
             model: ModelKind::Physical,
             range_m: None,
+            station_range_m: None,
             loss: 0.0,
             latency_s: 0.0,
             physical: PhysicalConfig::default(),
@@ -871,11 +880,30 @@ mod tests {
         assert!((weaker / reach - 0.5).abs() < 0.02, "12 dB halves the reach at exponent 4: {reach} -> {weaker}");
     }
 
+    /// The simple model's station range: a buoy 60 m from the station hears it and is heard by it
+    /// with `station_range_m = 80`, while buoys 25 m apart do not hear each other with 15.
+    #[test]
+    fn the_simple_station_range_is_for_links_with_the_station_only() {
+        let p = PhysicalConfig::default();
+        let config = LinkConfig { model: ModelKind::Simple, range_m: Some(15.0), station_range_m: Some(80.0), loss: 0.0, latency_s: 0.0, physical: p, relay_hops: 0, events: vec![] };
+        let mut links = Links::new(config.clone(), vec!["b0".into(), "b1".into(), "gs".into()], 0.1);
+        let station = Node { position: Vec2::new(-60.0, 0.0), antenna_m: p.station_antenna_m, alive: true };
+        let nodes = [buoy(0.0), buoy(25.0), station];
+        let sent = links.tick(0.0, &[Offer { sender: 2, bytes: 10 }, Offer { sender: 0, bytes: 10 }], &nodes, &mut rng());
+        let heard = |k: usize| sent[k].receptions.iter().filter(|r| matches!(r.2, Fate::Delivered(_))).map(|r| r.0).collect::<Vec<_>>();
+        assert_eq!(heard(0), vec![0], "the station reaches b0 at 60 m, not b1 at 85");
+        assert_eq!(heard(1), vec![2], "b0 reaches the station, not b1 at 25 m");
+        assert_eq!(links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 0.0), Some(15.0));
+        assert_eq!(links.reach_m(p.station_antenna_m, p.buoy_antenna_m, 0.0), Some(80.0));
+        let without = Links::new(LinkConfig { station_range_m: None, ..config }, vec![], 0.1);
+        assert_eq!(without.reach_m(p.station_antenna_m, p.buoy_antenna_m, 0.0), Some(15.0), "default: the buoys' range");
+    }
+
     #[test]
     fn scripted_events() {
         let nodes = [buoy(0.0), buoy(10.0), buoy(20.0)];
         let names = vec!["b0".to_string(), "b1".to_string(), "b2".to_string()];
-        let simple = |events| LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), loss: 0.0, latency_s: 0.1, physical: PhysicalConfig::default(), relay_hops: 0, events };
+        let simple = |events| LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), station_range_m: None, loss: 0.0, latency_s: 0.1, physical: PhysicalConfig::default(), relay_hops: 0, events };
         let fates = |config: LinkConfig, t: f64| {
             let mut l = Links::new(config, names.clone(), 0.1);
             l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng())[0].receptions.iter().map(|r| r.2).collect::<Vec<_>>()

@@ -430,6 +430,9 @@ pub struct RadioSection {
     pub model: radio_model::ModelKind,
     /// Simple model: omit for unlimited range.
     pub range_m: Option<f64>,
+    /// Simple model: the range of links to and from the ground station, whose mast stands higher
+    /// than a buoy's antenna (`[radio.physical] station_antenna_m`); omit for `range_m`.
+    pub station_range_m: Option<f64>,
     #[serde(default = "default_latency_s")]
     pub latency_s: f64,
     #[serde(default)]
@@ -868,11 +871,16 @@ impl Loaded {
         if let Some(r) = s.radio.range_m {
             non_negative("radio.range_m", r)?;
         }
+        if let Some(r) = s.radio.station_range_m {
+            non_negative("radio.station_range_m", r)?;
+        }
         non_negative("radio.latency_s", s.radio.latency_s)?;
         self.check_point("radio.ground_station_m", s.radio.ground_station_m)?;
         s.radio.physical.check().map_err(|(field, message)| self.error(&format!("radio.physical.{field}"), message))?;
-        if s.radio.model == radio_model::ModelKind::Physical && s.radio.range_m.is_some() {
-            return Err(self.error("radio.range_m", "only applies to model = \"simple\"; the physical model's range follows from its link budget"));
+        for (field, set) in [("radio.range_m", s.radio.range_m.is_some()), ("radio.station_range_m", s.radio.station_range_m.is_some())] {
+            if s.radio.model == radio_model::ModelKind::Physical && set {
+                return Err(self.error(field, "only applies to model = \"simple\"; the physical model's range follows from its link budget"));
+            }
         }
         let names: Vec<String> = (0..self.fleet_size()).map(|i| format!("b{i}")).chain(["gs".to_owned()]).collect();
         for (i, e) in s.radio.events.iter().enumerate() {
