@@ -71,7 +71,7 @@ pub struct RadioStats {
 pub struct MessagesRejected {
     pub total: u64,
     pub by_reason: BTreeMap<String, u64>,
-    /// Dropped by a buoy, per buoy and reason.
+    /// Dropped by a buoy (or the ground station, `gs`), per node and reason.
     pub by_buoy: BTreeMap<String, BTreeMap<String, u64>>,
     /// Refused by the radio emulator, per node whose namespace it came in (`unknown` for none of
     /// the run's) and reason.
@@ -79,7 +79,7 @@ pub struct MessagesRejected {
 }
 
 impl MessagesRejected {
-    fn add(&mut self, place: fn(&mut Self) -> &mut BTreeMap<String, BTreeMap<String, u64>>, who: &str, why: &str, n: u64) {
+    pub(crate) fn add(&mut self, place: fn(&mut Self) -> &mut BTreeMap<String, BTreeMap<String, u64>>, who: &str, why: &str, n: u64) {
         self.total += n;
         *self.by_reason.entry(why.to_owned()).or_default() += n;
         *place(self).entry(who.to_owned()).or_default().entry(why.to_owned()).or_default() += n;
@@ -160,6 +160,8 @@ pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
     channels: BTreeMap<String, u16>,
     schemas: BTreeMap<String, u16>,
+    /// Each buoy's channel ids, by [`BuoyTopic`], once written: no topic string is made per message.
+    buoy_channels: Vec<[Option<u16>; BuoyTopic::ALL.len()]>,
     level: RecordLevel,
     /// The boundary last drawn on `/scene`, to redraw it only when it moves.
     drawn_area: Vec<Vec2>,
@@ -250,6 +252,7 @@ impl Recorder {
             writer,
             channels: BTreeMap::new(),
             schemas: BTreeMap::new(),
+            buoy_channels: vec![[None; BuoyTopic::ALL.len()]; n],
             level,
             drawn_area: Vec::new(),
             sequence: 0,
@@ -296,21 +299,40 @@ impl Recorder {
     fn write<T: Encode>(&mut self, topic: &str, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
         let channel = match self.channels.get(topic) {
             Some(c) => *c,
+            None => self.add_channel::<T>(topic)?,
+        };
+        self.write_to(channel, t_ns, value)
+    }
+
+    /// Writes on one of a buoy's own channels, `/bN/<topic>`.
+    fn write_buoy<T: Encode>(&mut self, id: usize, topic: BuoyTopic, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
+        let channel = match self.buoy_channels[id][topic as usize] {
+            Some(c) => c,
             None => {
-                let (name, encoding, data) = record::schema_of::<T>();
-                let schema_id = match self.schemas.get(&name) {
-                    Some(s) => *s,
-                    None => {
-                        let id = self.writer.add_schema(&name, &encoding, &data)?;
-                        self.schemas.insert(name, id);
-                        id
-                    }
-                };
-                let id = self.writer.add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
-                self.channels.insert(topic.to_owned(), id);
+                let c = self.add_channel::<T>(&format!("/{}/{}", self.buoys[id].node, topic.name()))?;
+                self.buoy_channels[id][topic as usize] = Some(c);
+                c
+            }
+        };
+        self.write_to(channel, t_ns, value)
+    }
+
+    fn add_channel<T: Encode>(&mut self, topic: &str) -> anyhow::Result<u16> {
+        let (name, encoding, data) = record::schema_of::<T>();
+        let schema_id = match self.schemas.get(&name) {
+            Some(s) => *s,
+            None => {
+                let id = self.writer.add_schema(&name, &encoding, &data)?;
+                self.schemas.insert(name, id);
                 id
             }
         };
+        let id = self.writer.add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
+        self.channels.insert(topic.to_owned(), id);
+        Ok(id)
+    }
+
+    fn write_to<T: Encode>(&mut self, channel: u16, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
         self.sequence += 1;
         let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
         self.writer.write_to_known_channel(&header, &record::encode(value))?;
@@ -434,11 +456,12 @@ impl Recorder {
     /// One buoy's share of a world frame: its topics, what it said it dropped, its figures for
     /// the summary, an empty battery.
     fn buoy(&mut self, b: &swarm_core::wire::BuoyTick, t: SimNanos) -> anyhow::Result<()> {
-        let node = self.buoys[b.id as usize].node.clone();
+        let id = b.id as usize;
+        let node = self.buoys[id].node.clone();
         let detailed = self.detailed();
         if let Some(s) = b.sensors.as_ref().filter(|_| detailed) {
             let gps = s.gps.map(|g| record::Gps { lat_deg: g.position.lat_deg, lon_deg: g.position.lon_deg, quality: format!("{:?}", g.quality) });
-            self.write(&format!("/{node}/sensors"), t, &record::Sensors { gps, heading_rad: s.heading_rad, battery: s.battery_fraction })?;
+            self.write_buoy(id, BuoyTopic::Sensors, t, &record::Sensors { gps, heading_rad: s.heading_rad, battery: s.battery_fraction })?;
         }
         if let Some(a) = &b.actuators {
             if detailed {
@@ -452,8 +475,8 @@ impl Recorder {
                     mission_seq: m.mission_seq,
                     rejected: m.rejected.by_reason().filter(|(_, n)| *n > 0).map(|(why, count)| record::Count { reason: why.name().into(), count }).collect(),
                 };
-                self.write(&format!("/{node}/thrusters"), t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
-                self.write(&format!("/{node}/telemetry"), t, &telemetry)?;
+                self.write_buoy(id, BuoyTopic::Thrusters, t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
+                self.write_buoy(id, BuoyTopic::Telemetry, t, &telemetry)?;
             }
             self.cpu_agents[b.id as usize].see(a.tick, a.telemetry.cpu_ns);
             let now = a.telemetry.rejected;
@@ -478,7 +501,7 @@ impl Recorder {
                 battery_fraction: d.battery_fraction,
                 battery_empty: d.battery_empty,
             };
-            self.write(&format!("/{node}/disturbance"), t, &disturbance)?;
+            self.write_buoy(id, BuoyTopic::Disturbance, t, &disturbance)?;
         }
         if d.battery_empty && !self.battery_empty[b.id as usize] {
             self.battery_empty[b.id as usize] = true;
@@ -788,4 +811,26 @@ pub struct Recording {
     /// Speed trial: per leg, per buoy, seconds over the course (`None`: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub rejected: MessagesRejected,
+}
+
+/// The channels each buoy has of its own, `/bN/<name>`.
+#[derive(Debug, Clone, Copy)]
+enum BuoyTopic {
+    Sensors,
+    Thrusters,
+    Telemetry,
+    Disturbance,
+}
+
+impl BuoyTopic {
+    const ALL: [BuoyTopic; 4] = [BuoyTopic::Sensors, BuoyTopic::Thrusters, BuoyTopic::Telemetry, BuoyTopic::Disturbance];
+
+    fn name(self) -> &'static str {
+        match self {
+            BuoyTopic::Sensors => "sensors",
+            BuoyTopic::Thrusters => "thrusters",
+            BuoyTopic::Telemetry => "telemetry",
+            BuoyTopic::Disturbance => "disturbance",
+        }
+    }
 }

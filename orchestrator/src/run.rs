@@ -498,6 +498,9 @@ struct GroundReport {
     backpressure_waits: u64,
     /// The largest number of ticks the recorder was behind the ground station's answer.
     max_lag_ticks: u64,
+    /// Messages its radio heard that the emulator never delivered (another session with its
+    /// log-in), as a buoy counts them: `not_authorised`.
+    undelivered: u64,
 }
 
 /// The ground station: a radio node that sends the mission and a participant of every tick. It
@@ -567,6 +570,7 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
                 anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
             }
             let heard = radio.take(Some(&frame.radio_delivered), Duration::from_secs(60))?;
+            report.undelivered += heard.undelivered;
             if heard.undelivered > 0 {
                 eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);
             }
@@ -746,6 +750,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let mut sampled_first_minute = false;
     let mut died_before_start: Vec<(u32, String)> = Vec::new();
     let mut next_resend_ms = 0;
+    let report_every_s = plan.duration_s / 10.0;
+    let mut next_report_s = report_every_s;
     let outcome;
     loop {
         let now_ms = wall_start.elapsed().as_millis() as u64;
@@ -812,6 +818,15 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             );
             break;
         }
+        // Without a terminal, a line every tenth of a long run: a day-long soak says how far it
+        // has got.
+        if bar.is_none() && last_ms > 0 && plan.duration_s >= 600.0 {
+            let t = wire::secs(shared.sim_ns.load(Ordering::Relaxed));
+            if t >= next_report_s && t < plan.duration_s {
+                eprintln!("simulated {t:.0} of {:.0} s, {:.1}x real time", plan.duration_s, t / wall_start.elapsed().as_secs_f64().max(1e-9));
+                next_report_s = (t / report_every_s).floor() * report_every_s + report_every_s;
+            }
+        }
         if let Some(bar) = &bar
             && last_ms == 0
         {
@@ -873,7 +888,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let first = recorder.first_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
     let last = recorder.last_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
     let cpu_ms_per_tick = recorder.cpu_per_tick();
-    let crate::recorder::Recording { truth_digest, buoys, radio, trial, rejected } = recorder.finish()?;
+    let crate::recorder::Recording { truth_digest, buoys, radio, trial, mut rejected } = recorder.finish()?;
+    if report.undelivered > 0 {
+        rejected.add(|r| &mut r.by_buoy, GROUND, swarm_core::auth::Rejection::NotAuthorised.name(), report.undelivered);
+    }
     let delivered = radio.messages_delivered.max(1) as f64;
     let radio_us_per_delivery = radio_us_per_tick * ticks as f64 / delivered;
     let radio_cpu_us_per_delivery = cpu_ms_per_tick.radio_emulator * 1e3 * ticks as f64 / delivered;

@@ -271,6 +271,8 @@ struct Within {
     tall: Vec<usize>,
     /// `reach(antenna_a, antenna_b)` for the antenna heights of the run; `None`: unlimited.
     reach: Vec<((u64, u64), Option<f64>)>,
+    /// The live nodes of the tick.
+    alive: usize,
 }
 
 impl Within {
@@ -282,7 +284,8 @@ impl Within {
         let reach: Vec<_> = heights.iter().flat_map(|a| heights.iter().map(move |b| (*a, *b))).map(|(a, b)| ((a.to_bits(), b.to_bits()), reach(a, b))).collect();
         let tall = nodes.iter().enumerate().filter(|(_, n)| n.antenna_m > low_m).map(|(i, _)| i).collect();
         let points = nodes.iter().enumerate().map(|(i, n)| rstar::primitives::GeomWithData::new([n.position.x, n.position.y], i)).collect();
-        Self { tree: rstar::RTree::bulk_load(points), low_m, tall, reach }
+        let alive = nodes.iter().filter(|n| n.alive).count();
+        Self { tree: rstar::RTree::bulk_load(points), low_m, tall, reach, alive }
     }
 
     fn reach(&self, a: f64, b: f64) -> Option<f64> {
@@ -307,9 +310,9 @@ impl Within {
         };
         found.sort_unstable();
         found.dedup();
-        let alive = nodes.iter().enumerate().filter(|(i, n)| n.alive && *i != sender).count();
+        let alive_others = self.alive - usize::from(s.alive);
         let alive_within = found.iter().filter(|r| nodes[**r].alive).count();
-        (found, (alive - alive_within) as u32)
+        (found, (alive_others - alive_within) as u32)
     }
 }
 

@@ -3,8 +3,8 @@
 //! credentials (the worst case short of owning the host) it tries everything: garbage, empty and
 //! 1 MB payloads on every key shape, in its own namespace and in others', messages under another
 //! node's name, eavesdropping on other nodes' deliveries, and a captured mission replayed and
-//! forged. None of it may change what the swarm does, and all of what reaches the emulator must
-//! be counted.
+//! forged; with the ground station's, the mission replayed. None of it may change what the swarm
+//! does, and all of what reaches the emulator must be counted.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -103,7 +103,15 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
         }
     }
     let let_through = payloads.len() as u64;
+    // The ground station's log-in, from the run's credentials file, replaying the captured
+    // mission on the station's own key: the emulator refuses it, and the station, which hears its
+    // own namespace, counts it as heard but never delivered.
+    let credentials = std::fs::read_to_string(out.join("config/zenoh-credentials.txt")).expect("the run's credentials");
+    let gs_password = credentials.lines().find_map(|l| l.strip_prefix("gs:")).expect("the ground station's log-in").to_owned();
+    let station = client(&endpoint, serde_json::json!({ "user": "gs", "password": gs_password })).expect("the station's credentials");
+    station.put("emu/gs/swarm/mission", mission.clone()).wait().expect("a put is sent");
     let status = o.wait(WATCHDOG);
+    drop(station);
     drop(session);
     assert!(status.success(), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
 
@@ -128,14 +136,20 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     }
     // What was let into b3's namespace reached the emulator, was refused, and said so.
     let at_emulator = &s["messages_rejected"]["at_emulator"];
-    assert_eq!(at_emulator, &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 } }), "{}", s["messages_rejected"]);
-    assert_eq!(s["messages_rejected"]["total"], let_through + b3_counted);
+    assert_eq!(
+        at_emulator,
+        &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 }, "gs": { "not_authorised": 1 } }),
+        "{}",
+        s["messages_rejected"]
+    );
+    assert_eq!(s["messages_rejected"]["by_buoy"]["gs"], serde_json::json!({ "not_authorised": 1 }), "{}", s["messages_rejected"]);
+    assert_eq!(s["messages_rejected"]["total"], let_through + b3_counted + 2);
     let events = mcap_messages(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
     let logged = events
         .iter()
         .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["event"] == "refused_by_radio")
         .count() as u64;
-    assert_eq!(logged, let_through, "every refusal is on /events with its simulated time");
+    assert_eq!(logged, let_through + 1, "every refusal is on /events with its simulated time");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 

@@ -458,24 +458,32 @@ fn join(
     let mut failures = Vec::new();
     let start = Instant::now();
     let (nodes_deadline, radio_deadline) = (start + timeout, start + timeout + radio_extra);
+    let mut next_sweep = start;
     loop {
         let now = Instant::now();
         if (pending.is_empty() || now >= nodes_deadline) && (radio_ready || now >= radio_deadline) {
             break;
         }
-        // Poll everyone: a node may have said ready before this listener existed.
-        match wake.wait(ipc, Duration::from_millis(100)) {
-            Ok(_) => {}
+        let woken = match wake.wait(ipc, Duration::from_millis(100)) {
+            Ok(ids) => ids,
             Err(LinkError::Terminated) => return Ok(None),
             Err(e) => return Err(e.into()),
-        }
+        };
         while let Some(r) = radio_frames.try_recv::<RadioFrame>()? {
             radio_ready |= r.tick == READY_TICK;
         }
         for i in handle_control(control, nodes, &mut failures)? {
             pending.remove(&i);
         }
-        for i in pending.clone() {
+        // The nodes that woke the world, and once a second everyone: a node may have said ready
+        // before this listener existed. Polling every pending node at every wake-up would cost
+        // a thousand polls for each of a thousand agents' ready.
+        let sweep = now >= next_sweep;
+        if sweep {
+            next_sweep = now + Duration::from_secs(1);
+        }
+        let polled: Vec<usize> = if sweep { pending.iter().copied().collect() } else { woken.iter().map(|id| id.as_value()).filter(|i| pending.contains(i)).collect() };
+        for i in polled {
             while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                 if frame.tick == READY_TICK {
                     pending.remove(&i);
