@@ -119,11 +119,13 @@ pub fn range_for_neighbours(neighbours: f64) -> f64 {
 }
 
 /// A scenario of `n` v1 buoys launched on a grid filling a disk, beacons at `beacon_hz`, control
-/// and ticks at 10 Hz, the radio on with `range_m` (none: unlimited), every world model on.
+/// and ticks at 10 Hz, the radio on with `range_m` (none: unlimited), every world model on. The
+/// ground station, at the grid's centre, reaches the whole grid (with the simple model, a
+/// `station_range_m` of 1 km), so that every buoy has the mission and works it.
 pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bool, range_m: Option<f64>) -> String {
     let model = if physical { "physical" } else { "simple" };
     let radius = SPACING_M * (n as f64 / std::f64::consts::PI).sqrt();
-    let range = range_m.map(|r| format!("range_m = {r:?}\n")).unwrap_or_default();
+    let range = range_m.map(|r| format!("range_m = {r:?}\nstation_range_m = 1000.0\n")).unwrap_or_default();
     format!(
         "[scenario]\nname = \"bench-{n}\"\n\n[area]\nshape = \"disk\"\nradius_m = {radius:?}\n\n\
          [run]\nduration_s = {duration_s:?}\ntick_hz = 10.0\n\n[agent]\ncontrol_hz = 10.0\nbeacon_hz = {beacon_hz:?}\n\n\
@@ -176,9 +178,14 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 let done = done.clone();
                 std::thread::spawn(move || {
                     let mut peaks = std::collections::BTreeMap::new();
-                    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                    // Ten times a second for the first two seconds (a small fleet's whole run),
+                    // then once a second (a thousand agents' /proc is not free to read).
+                    for k in 0u32.. {
+                        if done.load(std::sync::atomic::Ordering::Relaxed) {
+                            break;
+                        }
                         sample_agent_rss(&mut peaks);
-                        std::thread::sleep(Duration::from_secs(1));
+                        std::thread::sleep(Duration::from_millis(if k < 20 { 100 } else { 1000 }));
                     }
                     peaks
                 })

@@ -234,37 +234,64 @@ fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
 
 /// Removes the runtime directories of orchestrators that died without cleaning up (killed with
 /// SIGKILL: their children clean up their own files, but nobody is left to remove the directory).
+/// Where iceoryx2 keeps a run's service descriptions: tmpfs. iceoryx2 syncs each description to
+/// its file system as it creates it; on a disk that is a flush per service, three per buoy, and
+/// a thousand buoys' world spent 47 s creating them.
+fn ipc_parent_dir() -> PathBuf {
+    let shm = Path::new("/dev/shm");
+    if shm.is_dir() { shm.to_owned() } else { std::env::temp_dir() }
+}
+
+/// Runtime directories of runs whose orchestrator is gone (killed outright, so that its drop
+/// never ran): removed.
 fn remove_stale_runtime_dirs() {
-    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return };
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let Some(pid) = name.strip_prefix("bst-").and_then(|rest| rest.split('-').next()).and_then(|p| p.parse::<u32>().ok()) else {
-            continue;
-        };
-        if !Path::new(&format!("/proc/{pid}")).exists() {
-            let _ = std::fs::remove_dir_all(entry.path());
+    for parent in [std::env::temp_dir(), ipc_parent_dir()] {
+        let Ok(entries) = std::fs::read_dir(parent) else { continue };
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(pid) = name.strip_prefix("bst-").and_then(|rest| rest.split('-').next()).and_then(|p| p.parse::<u32>().ok()) else {
+                continue;
+            };
+            if !Path::new(&format!("/proc/{pid}")).exists() {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
         }
     }
 }
 
-/// A unique, short directory for the run's sockets and iceoryx2 files (a unix socket path must
-/// stay under 108 bytes, whatever `--out` is), private to the user, and removed when dropped:
-/// whatever happens, nothing of the run's own files outlives it.
-pub struct RuntimeDir(pub PathBuf);
+/// A unique, short directory for the run's sockets (a unix socket path must stay under 108
+/// bytes, whatever `--out` is), and one of the same name on tmpfs for its iceoryx2 files, both
+/// private to the user and removed when dropped: whatever happens, nothing of the run's own files
+/// outlives it.
+pub struct RuntimeDir {
+    pub sockets: PathBuf,
+    pub ipc_root: PathBuf,
+}
 
 impl RuntimeDir {
     fn create() -> anyhow::Result<Self> {
         remove_stale_runtime_dirs();
         let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
-        let dir = Self(std::env::temp_dir().join(format!("bst-{}-{nanos:x}", std::process::id())));
-        crate::outdir::private_dir(&dir.0)?;
+        let name = format!("bst-{}-{nanos:x}", std::process::id());
+        let dir = Self { sockets: std::env::temp_dir().join(&name), ipc_root: ipc_parent_dir().join(&name).join("iceoryx2") };
+        crate::outdir::private_dir(&dir.sockets)?;
+        crate::outdir::private_dir(dir.ipc_root.parent().expect("a parent"))?;
+        crate::outdir::private_dir(&dir.ipc_root)?;
         Ok(dir)
+    }
+
+    /// The run's name: the directories' own.
+    pub fn name(&self) -> &str {
+        self.sockets.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run")
     }
 }
 
 impl Drop for RuntimeDir {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        let _ = std::fs::remove_dir_all(&self.sockets);
+        if let Some(parent) = self.ipc_root.parent() {
+            let _ = std::fs::remove_dir_all(parent);
+        }
     }
 }
 
@@ -299,11 +326,11 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     std::fs::create_dir_all(run_dir.join("logs"))?;
     let ipc = IpcSettings {
         prefix: IPC_PREFIX.into(),
-        run_id: runtime_dir.0.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run").to_owned(),
-        root_dir: runtime_dir.0.join("iceoryx2"),
+        run_id: runtime_dir.name().to_owned(),
+        root_dir: runtime_dir.ipc_root.clone(),
         max_nodes: n + 1,
     };
-    let endpoint = format!("unixsock-stream/{}", runtime_dir.0.join("radio.sock").display());
+    let endpoint = format!("unixsock-stream/{}", runtime_dir.sockets.join("radio.sock").display());
 
     let (buoys, speeds) = fleet(scenario, seed);
     let secrets = Secrets::generate(&s.security, buoys.iter().map(|b| b.node.clone()).chain([GROUND.to_owned()]))?;

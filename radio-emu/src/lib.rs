@@ -196,13 +196,15 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let mut seen: Vec<BTreeMap<(usize, u64), u64>> = vec![BTreeMap::new(); names_by_index.len()];
     let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
     let wait = Duration::from_secs_f64(config.wait_s);
-    // Publishers by receiver and by (interned) key.
-    let mut publishers: Vec<std::collections::HashMap<usize, zenoh::pubsub::Publisher<'static>>> =
-        (0..names_by_index.len()).map(|_| std::collections::HashMap::new()).collect();
-    let mut keys: std::collections::HashMap<Arc<str>, usize> = std::collections::HashMap::new();
-    let mut key_names: Vec<Arc<str>> = Vec::new();
+    // Publishers by receiver and by (interned) key: every receiver's, for every key a node may
+    // send on, declared before the first tick (a thousand declared at once in the tick that
+    // first delivers the mission to every buoy held that tick up for longer than the world's
+    // grace).
+    let mut key_names: Vec<Arc<str>> = [BEACON_KEY, MISSION_KEY].map(Arc::from).to_vec();
+    let mut keys: std::collections::HashMap<Arc<str>, usize> = key_names.iter().cloned().zip(0..).collect();
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
-    wait_for_subscribers(&session, &names_by_index, &control, Duration::from_secs_f64(config.startup_s))?;
+    let mut publishers = wait_for_subscribers(&session, &names_by_index, &key_names, &control, Duration::from_secs_f64(config.startup_s))?;
+    info!("every node's subscription seen, its publishers declared");
     let say_ready = || -> Result<(), LinkError> {
         out.send(&RadioFrame { tick: READY_TICK, work_wall_ns: 0, cpu_ns: 0, delivered: Vec::new(), transmissions: Vec::new(), rejected: Vec::new() })?;
         world.notify_id(radio_event(config.ipc.max_nodes))
@@ -338,9 +340,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 continue;
             }
             // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
-            // undeclared key is routed from scratch each time. Not express: zenoh then batches
-            // the tick's deliveries to one receiver into few transport frames, so a receiver
-            // wakes once for them rather than once each.
+            // undeclared key is routed from scratch each time.
             let key_id = match keys.get(&d.key) {
                 Some(id) => *id,
                 None => {
@@ -351,16 +351,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             };
             let publisher = match publishers[d.receiver].entry(key_id) {
                 std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-                std::collections::hash_map::Entry::Vacant(e) => {
-                    let key = format!("emu/{}/{}", names_by_index[d.receiver], key_names[key_id]);
-                    let p = session
-                        .declare_publisher(key.clone())
-                        .congestion_control(CongestionControl::Block)
-                        .allowed_destination(Locality::Remote)
-                        .wait()
-                        .map_err(|err| anyhow::anyhow!("zenoh publisher {key}: {err}"))?;
-                    e.insert(p)
-                }
+                std::collections::hash_map::Entry::Vacant(e) => e.insert(declare(&session, &names_by_index[d.receiver], &key_names[key_id])?),
             };
             publisher
                 .put(d.payload.as_slice())
@@ -385,15 +376,30 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
 /// subscribed by `timeout` are left to the world to declare failed.
 /// Waits until every node's radio has subscribed, up to `timeout`; a node the orchestrator
 /// reports dead meanwhile (on `control`) is not waited for.
-fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], control: &swarm_link::Rx, timeout: Duration) -> anyhow::Result<()> {
+type Publishers = Vec<std::collections::HashMap<usize, zenoh::pubsub::Publisher<'static>>>;
+
+/// The emulator's publisher to `receiver` on `key`: not express, so that zenoh batches a tick's
+/// deliveries to one receiver into few transport frames and the receiver wakes once for them.
+fn declare(session: &zenoh::Session, receiver: &str, key: &str) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    let key = format!("emu/{receiver}/{key}");
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .allowed_destination(Locality::Remote)
+        .wait()
+        .map_err(|err| anyhow::anyhow!("zenoh publisher {key}: {err}"))
+}
+
+/// Declares every node's publishers, one per key of `keys` (their ids are the indices), and waits
+/// until each node's subscription is seen on the first, up to `timeout` in all; a node that has
+/// died or never subscribes is given up on (the world fails it).
+fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], keys: &[Arc<str>], control: &swarm_link::Rx, timeout: Duration) -> anyhow::Result<Publishers> {
     let deadline = Instant::now() + timeout;
     let mut dead = std::collections::BTreeSet::new();
+    let mut publishers = Vec::with_capacity(nodes.len());
     for (index, node) in nodes.iter().enumerate() {
-        let probe = session
-            .declare_publisher(format!("emu/{node}/swarm/mission"))
-            .allowed_destination(Locality::Remote)
-            .wait()
-            .map_err(|e| anyhow::anyhow!("zenoh publisher: {e}"))?;
+        let declared: std::collections::HashMap<usize, zenoh::pubsub::Publisher<'static>> =
+            keys.iter().enumerate().map(|(id, key)| Ok((id, declare(session, node, key)?))).collect::<anyhow::Result<_>>()?;
         tracing::debug!(node, "waiting for its subscription");
         loop {
             while let Some(Control::NodeDied { id, .. }) = control.try_recv::<Control>()? {
@@ -403,7 +409,7 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], control: &sw
                 warn!(node, "died before it subscribed");
                 break;
             }
-            let matching = probe.matching_status().wait().map_err(|e| anyhow::anyhow!("zenoh matching status: {e}"))?.matching();
+            let matching = declared[&0].matching_status().wait().map_err(|e| anyhow::anyhow!("zenoh matching status: {e}"))?.matching();
             if matching {
                 break;
             }
@@ -413,13 +419,28 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], control: &sw
             }
             std::thread::sleep(Duration::from_millis(5));
         }
+        publishers.push(declared);
     }
-    Ok(())
+    Ok(publishers)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// zenoh admits 1,000 sessions by default: the router must take a thousand buoys and the
+    /// ground station, and keep zenoh's defaults otherwise (100 links accepted at once: more made
+    /// a thousand buoys' start-up fail, see `zenoh_config::router`).
+    #[test]
+    fn the_router_admits_every_node() {
+        let nodes: Vec<(String, String)> = (0..1001).map(|i| (format!("b{i}"), BEACON_KEY.to_owned())).collect();
+        let text = swarm_link::zenoh_config::router("unixsock-stream//tmp/radio.sock", "/tmp/credentials.txt", &nodes);
+        let config = zenoh::Config::from_json5(&text).expect("a valid router configuration");
+        let get = |key: &str| config.get_json(key).expect(key).parse::<usize>().expect(key);
+        assert!(get("transport/unicast/max_sessions") > 1001);
+        assert_eq!(get("transport/unicast/accept_pending"), 100, "zenoh's default");
+        assert_eq!(get("transport/unicast/accept_timeout"), 10_000, "zenoh's default");
+    }
 
     /// A sealed beacon from buoy `id`.
     fn beacon(id: u32, seq: u64) -> Vec<u8> {

@@ -73,17 +73,19 @@ impl IpcSettings {
 
 /// Service names of the tick protocol.
 pub mod names {
+    /// What every service of one node's own begins with.
+    pub const NODE_PREFIX: &str = "node/";
     /// World to buoy `id`: `SensorFrame`s.
     pub fn sensors(node: &str) -> String {
-        format!("node/{node}/sensors")
+        format!("{NODE_PREFIX}{node}/sensors")
     }
     /// Buoy `id` to world: `ActuatorFrame`s.
     pub fn actuators(node: &str) -> String {
-        format!("node/{node}/actuators")
+        format!("{NODE_PREFIX}{node}/actuators")
     }
     /// World wakes a node for its tick.
     pub fn wake(node: &str) -> String {
-        format!("node/{node}/wake")
+        format!("{NODE_PREFIX}{node}/wake")
     }
     /// Nodes (event id = their index), the radio emulator and the orchestrator wake the world.
     pub const WORLD_WAKE: &str = "world/wake";
@@ -96,6 +98,10 @@ pub mod names {
     /// Orchestrator's `Control` messages to the world.
     pub const CONTROL: &str = "world/control";
 }
+
+/// Nodes (iceoryx2's, one per process) and notifiers a node's own service admits: the world, the
+/// node, and room for observers (a test, the bench).
+const NODE_SERVICE_CAPACITY: usize = 8;
 
 /// Event ids on `WORLD_WAKE` beyond the node indices.
 pub fn radio_event(max_nodes: usize) -> EventId {
@@ -178,14 +184,21 @@ impl Ipc {
         ServiceName::new(&full).map_err(|e| ipc_err(format!("service name {full:?}"), e))
     }
 
+    /// How many nodes (and, for an event, notifiers) a service takes: a node's own services
+    /// (`node/...`) have the world, the node and a few observers; the shared ones every node. A
+    /// thousand buoys' 3,000 own services sized for the fleet would be sized for N² in all.
+    fn capacity(&self, name: &str) -> usize {
+        if name.starts_with(names::NODE_PREFIX) { NODE_SERVICE_CAPACITY } else { self.settings.max_nodes + 8 }
+    }
+
     fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>, LinkError> {
-        let n = self.settings.max_nodes;
+        let n = self.capacity(name);
         self.node
             .service_builder(&self.service_name(name)?)
             .publish_subscribe::<[u8]>()
             .max_publishers(4)
             .max_subscribers(4)
-            .max_nodes(n + 8)
+            .max_nodes(n)
             .subscriber_max_buffer_size(16)
             .history_size(0)
             // Lockstep leaves at most a frame or two pending; overflow (a peer that stopped reading,
@@ -196,14 +209,14 @@ impl Ipc {
     }
 
     fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, LinkError> {
-        let n = self.settings.max_nodes;
+        let n = self.capacity(name);
         self.node
             .service_builder(&self.service_name(name)?)
             .event()
-            .max_notifiers(n + 8)
+            .max_notifiers(n)
             .max_listeners(4)
-            .max_nodes(n + 8)
-            .event_id_max_value(n + 8)
+            .max_nodes(n)
+            .event_id_max_value(n)
             .open_or_create()
             .map_err(|e| ipc_err(format!("event {name}"), e))
     }
@@ -350,7 +363,16 @@ pub mod zenoh_config {
             "connect": { "endpoints": [] },
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
-            "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } } },
+            // zenoh admits 1,000 sessions by default: with a thousand buoys and the ground
+            // station, the last to connect was refused (`INVALID`) until it gave up. Not raised:
+            // the 100 links zenoh accepts at once. With room for every buoy at once, a thousand
+            // handshakes at a time on the router's one thread left 270 to 630 of the buoys
+            // never receiving a delivery (each run of three), failed at the first tick that
+            // delivered to them; the cause inside zenoh was not found.
+            "transport": {
+                "unicast": { "max_sessions": nodes.len() + 16 },
+                "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
+            },
             "access_control": {
                 "enabled": true,
                 "default_permission": "deny",

@@ -265,14 +265,24 @@ pub fn alive(pid: i32) -> bool {
 
 /// The testbed's iceoryx2 files in /dev/shm, other than its persistent per-prefix node counter.
 fn shm_files() -> std::collections::BTreeSet<String> {
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with("iox2_bst_") && !n.ends_with(".global_mgmt"))
-                .collect()
-        })
-        .unwrap_or_default()
+    fn files_under(dir: &std::path::Path, out: &mut std::collections::BTreeSet<String>) {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() { files_under(&path, out) } else { out.insert(path.display().to_string()); }
+        }
+    }
+    let mut found = std::collections::BTreeSet::new();
+    for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        // iceoryx2's shared memory, and the files in a run's directory of iceoryx2 files (its
+        // empty directories, when the orchestrator was killed outright, the next run removes).
+        if name.starts_with("iox2_bst_") && !name.ends_with(".global_mgmt") {
+            found.insert(name);
+        } else if name.starts_with("bst-") {
+            files_under(&e.path(), &mut found);
+        }
+    }
+    found
 }
 
 /// Waits until `path` contains `needle` (for synchronising with a running test's logs); panics

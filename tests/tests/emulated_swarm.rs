@@ -260,14 +260,16 @@ fn three_hundred_buoys_run_end_to_end_and_leave_nothing() {
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     assert_eq!(truth_ticks_without_gap(&topics), s["ticks_recorded"].as_u64().unwrap());
     assert_eq!(s["ticks_recorded"], 51, "5 s at 10 Hz, ticks 0 to 50");
-    // Every buoy is in every truth frame, and every buoy heard its neighbours, not the fleet.
+    // Every buoy is in every truth frame.
     for (_, json) in &topics["/truth"] {
         let v: serde_json::Value = serde_json::from_slice(json).unwrap();
         assert_eq!(v["buoys"].as_array().unwrap().len(), 300);
     }
+    // Every buoy heard its neighbours, not the fleet, and the ground station's mission.
     for b in buoys(&s) {
         let heard = b["beacon_senders_delivered"].as_u64().unwrap();
         assert!((5..=60).contains(&heard), "{b}");
+        assert!(b["mission_seq"].is_u64(), "{b}");
     }
     assert!(s["dropped_out_of_range"].as_u64().unwrap() > 0);
     let pids: Vec<i32> = s["agent_pids"].as_array().unwrap().iter().map(|p| p.as_i64().unwrap() as i32).collect();
