@@ -197,9 +197,8 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let stations: Vec<Vec2> = config.stations.iter().map(|s| Vec2::from(s.position_m)).collect();
     let wait = Duration::from_secs_f64(config.wait_s);
     // Publishers by receiver and by (interned) key: every receiver's, for every key a node may
-    // send on, declared before the first tick (a thousand declared at once in the tick that
-    // first delivers the mission to every buoy held that tick up for longer than the world's
-    // grace).
+    // send on, declared before the first tick, so that their cost is start-up's, not that of the
+    // tick that first delivers the mission to a thousand buoys.
     let mut key_names: Vec<Arc<str>> = [BEACON_KEY, MISSION_KEY].map(Arc::from).to_vec();
     let mut keys: std::collections::HashMap<Arc<str>, usize> = key_names.iter().cloned().zip(0..).collect();
     info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
