@@ -232,8 +232,6 @@ fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
     file.write_all(text.as_bytes()).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Removes the runtime directories of orchestrators that died without cleaning up (killed with
-/// SIGKILL: their children clean up their own files, but nobody is left to remove the directory).
 /// Where iceoryx2 keeps a run's service descriptions: tmpfs. iceoryx2 syncs each description to
 /// its file system as it creates it; on a disk that is a flush per service, three per buoy, and
 /// a thousand buoys' world spent 47 s creating them.
@@ -242,8 +240,8 @@ fn ipc_parent_dir() -> PathBuf {
     if shm.is_dir() { shm.to_owned() } else { std::env::temp_dir() }
 }
 
-/// Runtime directories of runs whose orchestrator is gone (killed outright, so that its drop
-/// never ran): removed.
+/// Removes the runtime directories of orchestrators that died without cleaning up (killed with
+/// SIGKILL: their children clean up their own files, but nobody is left to remove the directory).
 fn remove_stale_runtime_dirs() {
     for parent in [std::env::temp_dir(), ipc_parent_dir()] {
         let Ok(entries) = std::fs::read_dir(parent) else { continue };

@@ -370,11 +370,6 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     }
 }
 
-/// Waits until every node's session has subscribed, so that no delivery can precede its
-/// subscription (zenoh routes a put only to subscriptions it already knows). Nodes that have not
-/// subscribed by `timeout` are left to the world to declare failed.
-/// Waits until every node's radio has subscribed, up to `timeout`; a node the orchestrator
-/// reports dead meanwhile (on `control`) is not waited for.
 type Publishers = Vec<std::collections::HashMap<usize, zenoh::pubsub::Publisher<'static>>>;
 
 /// The emulator's publisher to `receiver` on `key`: not express, so that zenoh batches a tick's
@@ -390,8 +385,9 @@ fn declare(session: &zenoh::Session, receiver: &str, key: &str) -> anyhow::Resul
 }
 
 /// Declares every node's publishers, one per key of `keys` (their ids are the indices), and waits
-/// until each node's subscription is seen on the first, up to `timeout` in all; a node that has
-/// died or never subscribes is given up on (the world fails it).
+/// until each node's subscription is seen on the first, up to `timeout` in all, so that no
+/// delivery can precede its subscription (zenoh routes a put only to subscriptions it already
+/// knows); a node that has died or never subscribes is given up on (the world fails it).
 fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], keys: &[Arc<str>], control: &swarm_link::Rx, timeout: Duration) -> anyhow::Result<Publishers> {
     let deadline = Instant::now() + timeout;
     let mut dead = std::collections::BTreeSet::new();
