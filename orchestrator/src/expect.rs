@@ -28,6 +28,7 @@ pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> 
                 Metric::PTEnd => recorder.last_metrics.map(|m| m.1),
                 Metric::PCEnd => recorder.last_metrics.map(|m| m.2),
                 Metric::AgentsFailed => Some(recorder.buoys.iter().filter(|b| b.failed).count() as f64),
+                Metric::Groundings => Some(recorder.buoys.iter().filter(|b| b.grounded_s.is_some_and(|t| t >= from && t < until)).count() as f64),
                 Metric::DeliveryRatio => finite(recorder.delivery_ratio(from, until, false)),
                 Metric::BeaconDeliveryRatio => finite(recorder.delivery_ratio(from, until, true)),
                 Metric::MeanLatencyS => finite(recorder.mean_latency_s(from, until)),

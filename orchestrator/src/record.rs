@@ -81,6 +81,8 @@ pub struct Disturbance {
     pub gps_outage: bool,
     pub battery_fraction: f64,
     pub battery_empty: bool,
+    /// It has run aground on the site's shore.
+    pub grounded: bool,
 }
 
 /// `/events`: something happened (`event` says what); the other fields as it applies.

@@ -41,6 +41,8 @@ pub struct BuoyStats {
     pub beacon_senders_delivered: usize,
     pub battery_fraction_end: f64,
     pub battery_empty: bool,
+    /// When it ran aground on the site's shore, simulated seconds (null: it did not).
+    pub grounded_s: Option<f64>,
     /// Radio messages the buoy dropped, by reason (`docs/security.md`).
     pub messages_rejected: BTreeMap<String, u64>,
 }
@@ -165,6 +167,8 @@ pub struct Recorder {
     level: RecordLevel,
     /// The boundary last drawn on `/scene`, to redraw it only when it moves.
     drawn_area: Vec<Vec2>,
+    /// The site's shorelines, drawn on the first `/scene` (then taken).
+    shore: Option<world::shore::Water>,
     sequence: u32,
     last_flush: Instant,
     digest: Sha256,
@@ -255,6 +259,7 @@ impl Recorder {
             buoy_channels: vec![[None; BuoyTopic::ALL.len()]; n],
             level,
             drawn_area: Vec::new(),
+            shore: None,
             sequence: 0,
             last_flush: Instant::now(),
             digest: Sha256::new(),
@@ -294,6 +299,12 @@ impl Recorder {
             cpu_agents: vec![CpuSpan::default(); n],
             rejected: MessagesRejected::default(),
         })
+    }
+
+    /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
+    pub fn with_shore(mut self, water: Option<world::shore::Water>) -> Self {
+        self.shore = water;
+        self
     }
 
     fn write<T: Encode>(&mut self, topic: &str, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
@@ -500,12 +511,17 @@ impl Recorder {
                 gps_outage: d.gps_outage,
                 battery_fraction: d.battery_fraction,
                 battery_empty: d.battery_empty,
+                grounded: d.grounded,
             };
             self.write_buoy(id, BuoyTopic::Disturbance, t, &disturbance)?;
         }
         if d.battery_empty && !self.battery_empty[b.id as usize] {
             self.battery_empty[b.id as usize] = true;
-            self.event(t, Event { event: "battery_empty".into(), node: Some(node), ..Default::default() })?;
+            self.event(t, Event { event: "battery_empty".into(), node: Some(node.clone()), ..Default::default() })?;
+        }
+        if d.grounded && self.buoys[b.id as usize].grounded_s.is_none() {
+            self.buoys[b.id as usize].grounded_s = Some(secs(t));
+            self.event(t, Event { event: "grounded".into(), node: Some(node), ..Default::default() })?;
         }
         let stats = &mut self.buoys[b.id as usize];
         stats.final_position_m = b.truth.position_m;
@@ -590,6 +606,21 @@ impl Recorder {
             };
             entities.push(SceneEntity { timestamp, frame_id: "map".into(), id: "area".into(), lines: vec![line], ..Default::default() });
             self.drawn_area = ring;
+        }
+        if let Some(water) = self.shore.take() {
+            let lines = water
+                .bodies()
+                .iter()
+                .flat_map(|b| std::iter::once(&b.outline_m).chain(&b.islands_m))
+                .map(|ring| LinePrimitive {
+                    pose: Some(Pose { position: flat(0.0, 0.0), orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }) }),
+                    thickness: 0.5,
+                    points: ring.iter().map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }).collect(),
+                    color: color(0.45, 0.3, 0.1),
+                    ..Default::default()
+                })
+                .collect();
+            entities.push(SceneEntity { timestamp, frame_id: "map".into(), id: "shore".into(), lines, ..Default::default() });
         }
         self.write("/scene", t, &SceneUpdate { deletions: vec![], entities })
     }

@@ -15,7 +15,6 @@ use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use swarm_core::wire::{self, ActuatorFrame, Control, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
-use swarm_core::LatLon;
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, control_event, names};
 use world::class::ClassParams;
 
@@ -80,6 +79,8 @@ pub struct Summary {
     pub recorder_backpressure_waits: u64,
     pub agents_started: usize,
     pub agents_failed: usize,
+    /// Buoys that ran aground on the site's shore (each buoy's `grounded_s` says when).
+    pub groundings: usize,
     pub p_t_mean: f64,
     pub p_c_mean: f64,
     pub p_t_start: f64,
@@ -316,7 +317,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let seed = opts.seed.unwrap_or(run.seed);
     let tick_s = 1.0 / run.tick_hz;
     let duration_s = opts.until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
-    let origin = LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg };
+    let origin = scenario.origin();
     let n = scenario.fleet_size();
     let runtime_dir = RuntimeDir::create()?;
     let run_dir = opts.out.clone();
@@ -354,6 +355,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         wind: s.world.wind.config(),
         current: s.world.current,
         startup_s: run.startup_s(n),
+        water: scenario.site.as_ref().map(|site| site.water.clone()),
     };
     let radio = radio_emu::RadioConfig {
         ipc: ipc.clone(),
@@ -372,7 +374,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
             events: s.radio.events.clone(),
         },
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
-        stations: vec![radio_emu::Station { name: GROUND.into(), position_m: s.radio.ground_station_m }],
+        stations: vec![radio_emu::Station { name: GROUND.into(), position_m: scenario.ground_station_m() }],
         wait_s: run.grace_s,
         startup_s: run.startup_s(n),
     };
@@ -441,7 +443,7 @@ pub fn missions(scenario: &Loaded) -> anyhow::Result<Vec<Mission>> {
         .enumerate()
         .map(|(i, (start_s, target))| Mission {
             seq: i as u64 + 1,
-            origin: LatLon { lat_deg: s.site.origin_lat_deg, lon_deg: s.site.origin_lon_deg },
+            origin: scenario.origin(),
             target,
             swarm_size: scenario.fleet_size() as u32,
             speed_rule: s.control.speed_rule,
@@ -692,7 +694,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], crate::expect::windows(&s.expect)].concat(),
         scenario.last_heal_s(),
         record_level,
-    )?;
+    )?
+    .with_shore(plan.world.water.clone());
     let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
     let control = ipc.publisher(names::CONTROL)?;
     let world_wake = ipc.notifier(names::WORLD_WAKE)?;
@@ -946,6 +949,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         recorder_backpressure_waits: report.backpressure_waits,
         agents_started: n,
         agents_failed: buoys.iter().filter(|b| b.failed).count(),
+        groundings: buoys.iter().filter(|b| b.grounded_s.is_some()).count(),
         p_t_mean,
         p_c_mean,
         p_t_start: first.1,

@@ -21,6 +21,8 @@ pub enum Metric {
     PTEnd,
     PCEnd,
     AgentsFailed,
+    /// Buoys that ran aground on the site's shore within the window.
+    Groundings,
     /// Delivered over attempted receptions (to live nodes), over the window; and of beacons only.
     DeliveryRatio,
     BeaconDeliveryRatio,

@@ -5,6 +5,7 @@
 
 pub mod expect;
 pub mod paths;
+pub mod site;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -133,20 +134,22 @@ pub struct Protocol {
     pub max_samples: u32,
 }
 
-/// `[site]`: the datum of the local east/north frame.
-#[derive(Debug, Clone, Copy, Deserialize)]
+/// `[site]`: where the trial is. Either the datum of the local east/north frame (open water
+/// everywhere), or a site file in GeoJSON (`docs/site.md`) whose water, area, launch points and
+/// ground station replace the scenario's own coordinates.
+#[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SiteSection {
-    pub origin_lat_deg: f64,
-    pub origin_lon_deg: f64,
+    /// Default: Bedok Reservoir, Singapore, where the paper's field tests ran.
+    pub origin_lat_deg: Option<f64>,
+    pub origin_lon_deg: Option<f64>,
+    /// A site file, relative to the scenario's directory.
+    pub geojson: Option<PathBuf>,
 }
 
-impl Default for SiteSection {
-    /// Bedok Reservoir, Singapore, where the paper's field tests ran.
-    fn default() -> Self {
-        Self { origin_lat_deg: 1.3404, origin_lon_deg: 103.9306 }
-    }
-}
+/// The datum when a scenario gives none: Bedok Reservoir, Singapore, where the paper's field
+/// tests ran.
+pub const DEFAULT_ORIGIN: swarm_core::LatLon = swarm_core::LatLon { lat_deg: 1.3404, lon_deg: 103.9306 };
 
 /// `[run]`: an emulated run.
 #[derive(Debug, Clone, Deserialize)]
@@ -292,6 +295,8 @@ pub struct FleetEntry {
     pub count: usize,
     pub positions_m: Option<Vec<[f64; 2]>>,
     pub launch_m: Option<[f64; 2]>,
+    /// A launch point of the site file, by name; with a site of one launch point, the default.
+    pub launch: Option<String>,
     #[serde(default = "default_spacing_m")]
     pub spacing_m: f64,
     /// Start heading; default: drawn from the run's seed.
@@ -437,9 +442,8 @@ pub struct RadioSection {
     pub latency_s: f64,
     #[serde(default)]
     pub loss: f64,
-    /// Where the ground station stands.
-    #[serde(default)]
-    pub ground_station_m: [f64; 2],
+    /// Where the ground station stands; default: the site file's, or the origin.
+    pub ground_station_m: Option<[f64; 2]>,
     #[serde(default)]
     pub physical: radio_model::PhysicalConfig,
     /// Mesh relaying, up to this many hops (0: off).
@@ -484,7 +488,8 @@ pub struct Scenario {
     pub scenario: Meta,
     #[serde(default)]
     pub site: SiteSection,
-    pub area: AreaSection,
+    /// Required, unless the site file gives the area.
+    pub area: Option<AreaSection>,
     #[serde(default)]
     pub control: ControlSection,
     #[serde(default)]
@@ -524,6 +529,9 @@ pub struct Loaded {
     pub path: PathBuf,
     pub text: String,
     pub scenario: Scenario,
+    /// The site file, when `[site] geojson` names one: its area, launch points and ground
+    /// station are already in `scenario`.
+    pub site: Option<site::Site>,
     /// Settings that are legal but will not do what they seem to say, each saying what the run
     /// will do instead (`file:line: field: ...`).
     pub warnings: Vec<String>,
@@ -542,7 +550,26 @@ impl Loaded {
 
     /// The target area, with the law's omega replaced by `omega_override` when given.
     pub fn target(&self, omega_override: Option<f64>) -> Result<TargetSpec, ScenarioError> {
-        self.area_target(&self.scenario.area, "area", omega_override)
+        self.area_target(self.area()?, "area", omega_override)
+    }
+
+    /// `[area]`, or the site file's area.
+    pub fn area(&self) -> Result<&AreaSection, ScenarioError> {
+        self.scenario.area.as_ref().ok_or_else(|| self.error("area", "a scenario needs an [area] table (or a site file with an area feature)"))
+    }
+
+    /// The datum of the local frame: the site file's, `[site]`'s, or [`DEFAULT_ORIGIN`].
+    pub fn origin(&self) -> swarm_core::LatLon {
+        match (&self.site, self.scenario.site.origin_lat_deg, self.scenario.site.origin_lon_deg) {
+            (Some(site), _, _) => site.datum,
+            (None, Some(lat_deg), Some(lon_deg)) => swarm_core::LatLon { lat_deg, lon_deg },
+            _ => DEFAULT_ORIGIN,
+        }
+    }
+
+    /// Where the ground station stands, m.
+    pub fn ground_station_m(&self) -> [f64; 2] {
+        self.scenario.radio.ground_station_m.unwrap_or_default()
     }
 
     /// The target area of an `[area]`-like table at dotted path `at`.
@@ -694,11 +721,12 @@ impl Loaded {
         let s = &self.scenario;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
         let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
-        if !(-90.0..=90.0).contains(&s.site.origin_lat_deg) {
-            return Err(self.error("site.origin_lat_deg", format!("must be in [-90, 90], got {}", s.site.origin_lat_deg)));
-        }
-        if !(-180.0..=180.0).contains(&s.site.origin_lon_deg) {
-            return Err(self.error("site.origin_lon_deg", format!("must be in [-180, 180], got {}", s.site.origin_lon_deg)));
+        match (s.site.origin_lat_deg, s.site.origin_lon_deg) {
+            (Some(lat), _) if !(-90.0..=90.0).contains(&lat) => return Err(self.error("site.origin_lat_deg", format!("must be in [-90, 90], got {lat}"))),
+            (_, Some(lon)) if !(-180.0..=180.0).contains(&lon) => return Err(self.error("site.origin_lon_deg", format!("must be in [-180, 180], got {lon}"))),
+            (Some(_), None) => return Err(self.error("site.origin_lat_deg", "give origin_lon_deg too")),
+            (None, Some(_)) => return Err(self.error("site.origin_lon_deg", "give origin_lat_deg too")),
+            _ => {}
         }
         if let Some(r) = &s.run {
             positive("run.duration_s", r.duration_s)?;
@@ -760,12 +788,15 @@ impl Loaded {
             if f.count > MAX_FLEET_ENTRY {
                 return Err(self.error(&at("count"), format!("must be at most {MAX_FLEET_ENTRY}, got {}", f.count)));
             }
+            if f.launch.is_some() {
+                return Err(self.error(&at("launch"), "names a launch point of a site file: needs [site] geojson"));
+            }
             match (&f.positions_m, &f.launch_m) {
                 (Some(p), None) if p.len() != f.count => {
                     return Err(self.error(&at("positions_m"), format!("lists {} positions for count = {}", p.len(), f.count)));
                 }
                 (Some(_), Some(_)) => return Err(self.error(&at("launch_m"), "give positions_m or launch_m, not both")),
-                (None, None) => return Err(self.error(&at("count"), "needs positions_m or launch_m")),
+                (None, None) => return Err(self.error(&at("count"), "needs positions_m, launch_m or (a site file's launch point) launch")),
                 _ => {}
             }
             positive(&at("spacing_m"), f.spacing_m)?;
@@ -875,7 +906,7 @@ impl Loaded {
             non_negative("radio.station_range_m", r)?;
         }
         non_negative("radio.latency_s", s.radio.latency_s)?;
-        self.check_point("radio.ground_station_m", s.radio.ground_station_m)?;
+        self.check_point("radio.ground_station_m", self.ground_station_m())?;
         s.radio.physical.check().map_err(|(field, message)| self.error(&format!("radio.physical.{field}"), message))?;
         for (field, set) in [("radio.range_m", s.radio.range_m.is_some()), ("radio.station_range_m", s.radio.station_range_m.is_some())] {
             if s.radio.model == radio_model::ModelKind::Physical && set {
@@ -955,6 +986,23 @@ impl Loaded {
                 out.push(self.error("security.mission_public_key", "is not the ground station's signing key's: every buoy will reject every mission").to_string());
             }
         }
+        if let Some(site) = &self.site {
+            let on_land = |p: [f64; 2]| !site.water.contains(Vec2::from(p));
+            for (i, f) in s.fleet.iter().enumerate() {
+                for (k, p) in f.launch_m.iter().chain(f.positions_m.iter().flatten()).enumerate() {
+                    if on_land(*p) {
+                        let field = if f.launch_m.is_some() { format!("fleet.{i}.launch_m") } else { format!("fleet.{i}.positions_m.{k}") };
+                        out.push(self.error(&field, format!("[{:.1}, {:.1}] is not on the site's water: its buoys will be aground from the start", p[0], p[1])).to_string());
+                    }
+                }
+            }
+            if let Some(a) = &s.area
+                && on_land(a.center_m)
+                && a.vertices_m.is_none()
+            {
+                out.push(self.error("area.center_m", "the area's centre is not on the site's water (`orchestrator preflight` checks the whole area)").to_string());
+            }
+        }
         if let Some(r) = &s.run {
             let tick_s = 1.0 / r.tick_hz;
             if s.radio.model == radio_model::ModelKind::Simple && s.radio.latency_s < tick_s {
@@ -975,7 +1023,7 @@ impl Loaded {
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_run()?;
         let s = &self.scenario;
-        let a = &s.area;
+        let a = self.area()?;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
         let non_negative = |field: &str, v: f64| self.check_non_negative(field, v);
         self.validate_area(a, "area")?;
@@ -1058,10 +1106,55 @@ pub fn parse(path: &Path, text: String) -> Result<Loaded, ScenarioError> {
         }
     })?;
     reject_non_finite(path, &text)?;
-    let mut loaded = Loaded { path: path.to_owned(), text, scenario, warnings: Vec::new() };
+    let mut loaded = Loaded { path: path.to_owned(), text, scenario, site: None, warnings: Vec::new() };
+    loaded.place_on_site()?;
     loaded.validate()?;
     loaded.warnings = loaded.warnings();
     Ok(loaded)
+}
+
+impl Loaded {
+    /// With `[site] geojson`: loads the site file and puts its area, launch points and ground
+    /// station into the scenario, refusing any the scenario also gives.
+    fn place_on_site(&mut self) -> Result<(), ScenarioError> {
+        let Some(geojson) = self.scenario.site.geojson.clone() else { return Ok(()) };
+        for (field, given) in [("site.origin_lat_deg", self.scenario.site.origin_lat_deg.is_some()), ("site.origin_lon_deg", self.scenario.site.origin_lon_deg.is_some())] {
+            if given {
+                return Err(self.error(field, "the site file's datum is the origin: give one or the other"));
+            }
+        }
+        let file = self.path.parent().unwrap_or(Path::new("")).join(&geojson);
+        let site = site::load(&file)?;
+        let in_file = format!("the site file {} gives it", file.display());
+        match (&self.scenario.area, &site.area) {
+            (Some(_), Some(_)) => return Err(self.error("area", format!("{in_file}: give one or the other"))),
+            (None, Some(a)) => self.scenario.area = Some(a.clone()),
+            _ => {}
+        }
+        match (self.scenario.radio.ground_station_m, site.ground_station_m) {
+            (Some(_), Some(_)) => return Err(self.error("radio.ground_station_m", format!("{in_file}: give one or the other"))),
+            (None, Some(g)) => self.scenario.radio.ground_station_m = Some(g),
+            _ => {}
+        }
+        let names = site.launches.iter().map(|l| format!("{:?}", l.name)).collect::<Vec<_>>().join(", ");
+        for i in 0..self.scenario.fleet.len() {
+            let f = &self.scenario.fleet[i];
+            let name = match (&f.launch, &f.positions_m, &f.launch_m, site.launches.as_slice()) {
+                (Some(name), None, None, _) => name.clone(),
+                (Some(_), _, _, _) => return Err(self.error(&format!("fleet.{i}.launch"), "give launch, launch_m or positions_m, only one")),
+                (None, None, None, [only]) => only.name.clone(),
+                _ => continue,
+            };
+            let launch = site.launch(&name).ok_or_else(|| {
+                self.error(&format!("fleet.{i}.launch"), format!("the site file {} has no launch point {name:?}; it has {}", file.display(), if names.is_empty() { "none".into() } else { names.clone() }))
+            })?;
+            let f = &mut self.scenario.fleet[i];
+            f.launch_m = Some(launch.position_m);
+            f.launch = None;
+        }
+        self.site = Some(site);
+        Ok(())
+    }
 }
 
 /// No number anywhere in a scenario may be `nan` or infinite: TOML allows them, and any one of

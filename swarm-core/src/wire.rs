@@ -15,7 +15,7 @@ use crate::area::{SpeedRule, TargetSpec};
 use crate::geodesy::LatLon;
 
 pub const MAGIC: [u8; 2] = *b"BS";
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum WireError {
@@ -276,6 +276,8 @@ pub struct Disturbance {
     pub gps_outage: bool,
     pub battery_fraction: f64,
     pub battery_empty: bool,
+    /// It has run aground on the site's shore.
+    pub grounded: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -472,7 +474,7 @@ mod tests {
         let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry };
         same(actuators.clone());
         let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
-        let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, battery_fraction: 0.9, battery_empty: true };
+        let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, grounded: true, battery_fraction: 0.9, battery_empty: true };
         let buoys = (0..40)
             .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
             .collect();

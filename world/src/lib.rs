@@ -5,7 +5,7 @@
 //! lockstep loop of the tick protocol over iceoryx2 (`docs/tick-protocol.md`). Sources:
 //! `docs/world-models.md`.
 
-pub use world_model::{battery, class, current, hull, sensors, wind};
+pub use world_model::{battery, class, current, hull, sensors, shore, wind};
 
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
@@ -64,6 +64,9 @@ pub struct WorldConfig {
     pub current: CurrentConfig,
     /// Wall-clock time the nodes and the radio emulator have to come up.
     pub startup_s: f64,
+    /// The site's water (a site file's); none: open water everywhere.
+    #[serde(default)]
+    pub water: Option<shore::Water>,
 }
 
 /// Ground truth and environment models, free of any transport.
@@ -74,6 +77,8 @@ pub struct World {
     gps: Vec<Gps>,
     compasses: Vec<Compass>,
     batteries: Vec<Battery>,
+    /// Buoys that have run aground: they stay where they hit the shore.
+    grounded: Vec<bool>,
     disturbances: Vec<Disturbance>,
     wind: Wind,
     rng: ChaCha8Rng,
@@ -94,6 +99,8 @@ impl World {
         let compasses = config.buoys.iter().map(|b| Compass::new(config.compass, stream(b.id, 2))).collect();
         let batteries = config.buoys.iter().map(|b| Battery::full(b.params.battery)).collect();
         let wind = Wind::new(config.wind, &mut rng);
+        // A buoy launched on land is aground from the start.
+        let grounded = config.buoys.iter().map(|b| config.water.as_ref().is_some_and(|w| !w.contains(Vec2::from(b.start_m)))).collect();
         let mut world = Self {
             frame: LocalFrame::new(config.origin),
             disturbances: vec![Disturbance::default(); config.buoys.len()],
@@ -102,6 +109,7 @@ impl World {
             gps,
             compasses,
             batteries,
+            grounded,
             wind,
             tick: 0,
             config,
@@ -144,6 +152,7 @@ impl World {
             d.current_mps = [water.x, water.y];
             d.battery_fraction = self.batteries[i].fraction();
             d.battery_empty = self.batteries[i].empty();
+            d.grounded = self.grounded[i];
         }
     }
 
@@ -167,7 +176,8 @@ impl World {
     }
 
     /// Advances every hull by one tick under its commands (none: idle). A buoy whose battery is
-    /// empty gets no thrust.
+    /// empty gets no thrust; one whose path leaves the water stops where it meets the shore, and
+    /// stays there aground.
     pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) {
         let dt = self.config.tick_s;
         let wind = self.wind.velocity();
@@ -181,7 +191,20 @@ impl World {
             };
             let thrusts = commands.map(|c| params.hull.thrust_n(c));
             self.batteries[i].drain(thrusts, dt);
+            if self.grounded[i] {
+                continue;
+            }
+            let before = self.hulls[i].position;
             self.hulls[i].step(commands, &env, dt, self.config.substeps);
+            if let Some(water) = &self.config.water
+                && !water.contains(self.hulls[i].position)
+            {
+                let hull = &mut self.hulls[i];
+                hull.position = water.shoreline_on(before, hull.position);
+                hull.velocity = Vec2::zeros();
+                hull.yaw_rate_rad_s = 0.0;
+                self.grounded[i] = true;
+            }
         }
         self.wind.step(dt, &mut self.rng);
         self.tick += 1;
@@ -524,6 +547,7 @@ mod tests {
             wind: WindConfig::default(),
             current: CurrentConfig::default(),
             startup_s: 1.0,
+            water: None,
         }
     }
 
@@ -552,5 +576,35 @@ mod tests {
             charged.advance(&[full]);
         }
         assert!(charged.hulls()[0].velocity.norm() > 1.0 && !charged.disturbance(0).battery_empty);
+    }
+
+    #[test]
+    fn a_buoy_driven_onto_the_shore_stays_at_the_shoreline() {
+        // The shore 5 m east of the buoy, which heads east at full thrust.
+        let mut with_shore = config(100.0);
+        with_shore.water = Some(shore::Water::new(vec![shore::WaterBody {
+            outline_m: vec![[-50.0, -50.0], [5.0, -50.0], [5.0, 50.0], [-50.0, 50.0], [-50.0, -50.0]],
+            islands_m: vec![],
+        }]));
+        let mut world = World::new(with_shore);
+        let full = Some([1.0, -std::f64::consts::FRAC_1_SQRT_2, -std::f64::consts::FRAC_1_SQRT_2]);
+        let mut aground_at = None;
+        for k in 0..200 {
+            world.advance(&[full]);
+            if aground_at.is_none() && world.disturbance(0).grounded {
+                aground_at = Some((k, world.hulls()[0].position));
+            }
+        }
+        let (k, p) = aground_at.expect("it must run aground");
+        assert!(k > 5, "v2 needs more than half a second to cover 5 m: tick {k}");
+        assert!(p.x < 5.0 && p.x > 4.98 && p.y.abs() < 0.5, "at the shoreline: {p}");
+        assert_eq!(world.hulls()[0].position, p, "it must not move once aground");
+        assert_eq!(world.hulls()[0].velocity.norm(), 0.0);
+        // Without the shore it goes on.
+        let mut open = World::new(config(100.0));
+        for _ in 0..200 {
+            open.advance(&[full]);
+        }
+        assert!(open.hulls()[0].position.x > 10.0 && !open.disturbance(0).grounded);
     }
 }
