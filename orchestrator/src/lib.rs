@@ -9,6 +9,7 @@ pub mod degrade;
 pub mod expect;
 pub mod launch;
 pub mod outdir;
+pub mod preflight;
 pub mod record;
 pub mod recorder;
 pub mod replay;

@@ -103,6 +103,13 @@ enum Command {
     },
     /// Parses and validates scenario files.
     Check { files: Vec<PathBuf> },
+    /// Before the trial: whether the fleet will work on its site (water, endurance, transit,
+    /// radio); writes preflight.svg and preflight.json to DIR and exits non-zero if not.
+    Preflight {
+        file: PathBuf,
+        #[arg(long, default_value = "out/preflight")]
+        out: PathBuf,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -304,6 +311,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
                 println!("{}: ok", f.display());
             }
+            Ok(())
+        }
+        Command::Preflight { file, out } => {
+            let loaded = scenario::load(&file)?;
+            for w in &loaded.warnings {
+                eprintln!("warning: {w}");
+            }
+            let report = orchestrator::preflight::check(&loaded)?;
+            std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            std::fs::write(out.join("preflight.json"), serde_json::to_string_pretty(&report)?)?;
+            orchestrator::preflight::draw_map(&loaded, &report, &out.join("preflight.svg"))?;
+            print!("{}", report.text());
+            println!("wrote {}/{{preflight.svg, preflight.json}}", out.display());
+            let failed: Vec<&str> = report.checks.iter().filter(|c| c.verdict == orchestrator::preflight::Verdict::Fail).map(|c| c.name.as_str()).collect();
+            anyhow::ensure!(failed.is_empty(), "preflight failed: {}", failed.join(", "));
+            println!("preflight passed");
             Ok(())
         }
         Command::Bench { what: BenchWhat::Echo { settings, index } } => bench::echo(&settings, index),

@@ -317,7 +317,6 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let seed = opts.seed.unwrap_or(run.seed);
     let tick_s = 1.0 / run.tick_hz;
     let duration_s = opts.until_s.map_or(run.duration_s, |u| u.min(run.duration_s));
-    let origin = scenario.origin();
     let n = scenario.fleet_size();
     let runtime_dir = RuntimeDir::create()?;
     let run_dir = opts.out.clone();
@@ -337,25 +336,9 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     write_private(&credentials, &secrets.passwords.iter().map(|(n, p)| format!("{n}:{p}\n")).collect::<String>())?;
     let missions = missions(scenario)?;
     let world = world::WorldConfig {
-        ipc: ipc.clone(),
-        seed,
-        tick_s,
-        duration_s,
         realtime_factor: opts.realtime,
-        grace_s: run.grace_s,
-        substeps: 10,
-        origin,
-        buoys: buoys.clone(),
-        stations: vec![GROUND.into()],
-        gps: s.world.gps.config(),
-        compass: world::sensors::CompassConfig {
-            bias_rad: s.world.compass.bias_deg.to_radians(),
-            noise_rad: s.world.compass.noise_deg.to_radians(),
-        },
-        wind: s.world.wind.config(),
-        current: s.world.current,
         startup_s: run.startup_s(n),
-        water: scenario.site.as_ref().map(|site| site.water.clone()),
+        ..world_config(scenario, ipc.clone(), seed, duration_s, buoys.clone())
     };
     let radio = radio_emu::RadioConfig {
         ipc: ipc.clone(),
@@ -406,6 +389,41 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         agents,
         secrets,
     })
+}
+
+/// The world's configuration for `buoys` of `scenario`, paced as fast as it can go.
+pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: f64, buoys: Vec<world::BuoySetup>) -> world::WorldConfig {
+    let s = &scenario.scenario;
+    let run = scenario.run_section().expect("a run's scenario has [run]");
+    world::WorldConfig {
+        ipc,
+        seed,
+        tick_s: 1.0 / run.tick_hz,
+        duration_s,
+        realtime_factor: None,
+        grace_s: run.grace_s,
+        substeps: 10,
+        origin: scenario.origin(),
+        stations: vec![GROUND.into()],
+        gps: s.world.gps.config(),
+        compass: world::sensors::CompassConfig { bias_rad: s.world.compass.bias_deg.to_radians(), noise_rad: s.world.compass.noise_deg.to_radians() },
+        wind: s.world.wind.config(),
+        current: s.world.current,
+        startup_s: run.startup_s(buoys.len()),
+        water: scenario.site.as_ref().map(|site| site.water.clone()),
+        buoys,
+    }
+}
+
+/// The agent's knowledge of its own hull, from calibration: the world's hull as it is.
+pub fn hull_calibration(h: &world::hull::HullParams) -> agent::thrust::HullCalibration {
+    agent::thrust::HullCalibration {
+        effective_mass_kg: h.mass_kg + h.added_mass_kg,
+        max_thrust_n: h.max_thrust_n,
+        drag_linear_n_s_per_m: h.drag_linear_n_s_per_m,
+        drag_quadratic_n_s2_per_m2: h.drag_quadratic_n_s2_per_m2,
+        thrust_curve_exponent: h.thrust_curve_exponent,
+    }
 }
 
 /// Every buoy of the fleet, with its start and its `v0_i`: ids in the order of the `[[fleet]]`

@@ -412,8 +412,15 @@ impl Links {
     /// the shadowing and the burst chain, with no interference: what the per-link statistics
     /// should converge to.
     pub fn expected_delivery(&self, d: f64, bytes: usize) -> f64 {
+        let h = self.p().buoy_antenna_m;
+        self.expected_delivery_between(d, bytes, h, h)
+    }
+
+    /// As [`Links::expected_delivery`], between antennas at `ha` and `hb` m (a buoy and the
+    /// ground station's mast).
+    pub fn expected_delivery_between(&self, d: f64, bytes: usize, ha: f64, hb: f64) -> f64 {
         let p = self.p();
-        let mean = self.mean_rx_dbm(d, p.buoy_antenna_m, p.buoy_antenna_m, 0.0);
+        let mean = self.mean_rx_dbm(d, ha, hb, 0.0);
         let on_air = bytes as f64 + p.overhead_bytes;
         // Gauss-Hermite-free: a fine quadrature of the normal over +-6 sigma.
         let steps = 2400;

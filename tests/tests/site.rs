@@ -105,3 +105,89 @@ fn the_rehearsal_site_runs_clear_of_the_shore() {
     assert_eq!(shore.len(), 1, "the shore is drawn once");
     assert_eq!(shore[0]["lines"].as_array().unwrap().len(), 2, "the outline and the island");
 }
+
+/// `orchestrator preflight` on a copy of the rehearsal's site and scenario, edited: its exit
+/// status, its report, and the verdict of each named check.
+fn preflight(dir: &TestDir, name: &str, site_edit: Option<(&str, &str)>, scenario_edit: Option<(&str, &str)>) -> (bool, String, serde_json::Value) {
+    let root = dir.path.join(name);
+    std::fs::create_dir_all(root.join("sites")).unwrap();
+    std::fs::create_dir_all(root.join("scenarios")).unwrap();
+    let mut site = std::fs::read_to_string(repo_root().join("sites/practice-reservoir.geojson")).unwrap();
+    if let Some((from, to)) = site_edit {
+        assert!(site.contains(from), "{from}");
+        site = site.replace(from, to);
+    }
+    std::fs::write(root.join("sites/practice-reservoir.geojson"), site).unwrap();
+    let mut text = std::fs::read_to_string(scenario("rehearsal-site.toml")).unwrap();
+    if let Some((from, to)) = scenario_edit {
+        assert!(text.contains(from), "{from}");
+        text = text.replace(from, to);
+    }
+    let file = root.join("scenarios/rehearsal-site.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = root.join("preflight");
+    let o = std::process::Command::new(binary("orchestrator")).arg("preflight").arg(&file).arg("--out").arg(&out).output().unwrap();
+    let printed = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("preflight.json")).unwrap()).unwrap();
+    let svg = std::fs::read_to_string(out.join("preflight.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("ground station") && svg.contains("jetty"), "the map");
+    (o.status.success(), printed, report)
+}
+
+fn verdict(report: &serde_json::Value, check: &str) -> Vec<String> {
+    report["checks"].as_array().unwrap().iter().filter(|c| c["name"] == check).map(|c| c["verdict"].as_str().unwrap().to_owned()).collect()
+}
+
+#[test]
+fn preflight_passes_the_rehearsal_and_fails_what_will_not_work() {
+    let dir = TestDir::new("preflight");
+    let (ok, printed, report) = preflight(&dir, "as-shipped", None, None);
+    assert!(ok && report["passed"] == true, "{printed}");
+    for check in ["launch on water", "area on water", "endurance", "transit", "shore", "radio"] {
+        assert!(!verdict(&report, check).is_empty() && verdict(&report, check).iter().all(|v| v == "ok"), "{check}: {printed}");
+    }
+    // The energy is the fleet's own, measured on the battery model: v2 draws more than v1.
+    let e = report["endurance"].as_array().unwrap();
+    assert!(e[1]["station_power_w"].as_f64().unwrap() > e[0]["station_power_w"].as_f64().unwrap(), "{printed}");
+
+    // The ground station moved 2.2 km east, on the same bank: beyond any 2.4 GHz link here.
+    let station = r#""ground_station", "name": "control tent on the south bank"}, "geometry": {"type": "Point", "coordinates": [103.9306"#;
+    let (ok, printed, report) = preflight(&dir, "far-station", Some((station, &station.replace("103.9306", "103.9506"))), None);
+    assert!(!ok && printed.contains("preflight failed: radio"), "{printed}");
+    assert_eq!(verdict(&report, "radio"), ["fail"], "{printed}");
+    assert!(report["worst_link_m"].as_f64().unwrap() > 2000.0, "{printed}");
+
+    // Batteries of 2 Wh: neither class lasts the 15 minutes.
+    let (ok, printed, report) = preflight(&dir, "small-batteries", None, Some(("launch = \"jetty\"\n", "launch = \"jetty\"\nbattery_wh = 2.0\n")));
+    assert!(!ok && printed.contains("endurance"), "{printed}");
+    assert_eq!(verdict(&report, "endurance"), ["fail", "ok"], "{printed}");
+
+    // The v2 launched from a point on land, south of the bank.
+    let (ok, printed, report) = preflight(&dir, "launch-on-land", None, Some(("launch = \"east-slip\"", "launch_m = [200.0, -40.0]")));
+    assert!(!ok, "{printed}");
+    assert_eq!(verdict(&report, "launch on water"), ["fail"], "{printed}");
+    assert!(printed.contains("4 of 12 buoys start on land"), "{printed}");
+}
+
+#[test]
+fn preflight_energy_is_what_the_emulated_fleet_draws() {
+    // The quickstart fleet, emulated (real agents, radio emulator) and then rehearsed in-process
+    // by preflight: the hungriest buoy of each class should draw the same energy within 15%.
+    let dir = TestDir::new("preflight-energy");
+    let s = run(&scenario("quickstart.toml"), &dir.path.join("run"), &[]).unwrap();
+    let out = dir.path.join("preflight");
+    let o = std::process::Command::new(binary("orchestrator")).arg("preflight").arg(scenario("quickstart.toml")).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("preflight.json")).unwrap()).unwrap();
+    for (entry, (class, capacity_wh)) in [("v1", 74.0), ("v2", 111.0)].into_iter().enumerate() {
+        let drawn = s["buoys"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|b| b["class"] == class)
+            .map(|b| (1.0 - b["battery_fraction_end"].as_f64().unwrap()) * capacity_wh)
+            .fold(0.0, f64::max);
+        let predicted = report["endurance"][entry]["energy_wh"].as_f64().unwrap();
+        assert!((predicted / drawn - 1.0).abs() < 0.15, "{class}: preflight {predicted:.3} Wh, emulated {drawn:.3} Wh");
+    }
+}
