@@ -65,7 +65,7 @@ impl Emulated {
     }
 
     fn say_ready(&self) -> Result<(), LinkError> {
-        let ready = ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default() };
+        let ready = ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default(), faults: Vec::new() };
         self.actuators.send(&ready)?;
         self.answer.notify_id(self.index)
     }
@@ -100,7 +100,7 @@ impl Hardware for Emulated {
     }
 
     fn command(&mut self, thrusters: [f64; 3], radio_sent: Vec<u64>, telemetry: &Telemetry) -> Result<(), LinkError> {
-        let frame = ActuatorFrame { tick: self.tick, thrusters, radio_sent, telemetry: telemetry.clone() };
+        let frame = ActuatorFrame { tick: self.tick, thrusters, radio_sent, telemetry: telemetry.clone(), faults: Vec::new() };
         self.actuators.send(&frame)?;
         self.answer.notify_id(self.index)
     }

@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use swarm_core::auth::{Rejection, Rejections};
-use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, SimNanos, Telemetry, secs};
+use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, MissionMode, SimNanos, Telemetry, secs};
 use swarm_core::{LatLon, LocalFrame, Vec2};
 
 use crate::control::{ControlParams, control};
@@ -109,9 +109,17 @@ pub fn beacon_phase_s(id: u32, period_s: f64) -> f64 {
     (id as f64 * 0.618_033_988_75).fract() * period_s
 }
 
+/// Hold and recall: the speed towards the point held is this gain times the distance, up to
+/// `v0` (so a buoy slows as it arrives rather than overshooting), 1/s.
+pub const HOMING_GAIN_PER_S: f64 = 0.25;
+
 pub struct Buoy {
     params: BuoyParams,
     estimator: Estimator,
+    /// Its launch point: the first GPS fix it had since it powered up.
+    home: Option<LatLon>,
+    /// Under a hold: where it was when the hold arrived (set at the first fix after).
+    hold_at: Option<LatLon>,
     heading_rad: Option<f64>,
     neighbours: BTreeMap<u32, Neighbour>,
     mission: Option<Mission>,
@@ -135,6 +143,8 @@ impl Buoy {
         Self {
             params,
             estimator: Estimator::default(),
+            home: None,
+            hold_at: None,
             heading_rad: None,
             neighbours: BTreeMap::new(),
             mission: None,
@@ -205,6 +215,9 @@ impl Buoy {
                         for n in self.neighbours.values_mut() {
                             n.local = Some(frame.to_local(n.position));
                         }
+                        // A new hold is held where the order finds the buoy, even if it was
+                        // already holding elsewhere.
+                        self.hold_at = None;
                         self.mission = Some(m);
                     }
                     // A newer copy of the mission in force: the same orders, freshly issued.
@@ -231,6 +244,7 @@ impl Buoy {
         }
         if let Some(fix) = &input.gps {
             self.estimator.update(fix);
+            self.home.get_or_insert(fix.position);
         }
         if input.heading_rad.is_some() {
             self.heading_rad = input.heading_rad;
@@ -238,7 +252,7 @@ impl Buoy {
         let expiry_ns = swarm_core::wire::nanos(self.params.neighbour_expiry_s);
         self.neighbours.retain(|_, n| now.saturating_sub(n.sent_ns) <= expiry_ns);
 
-        let active = self.mission.as_ref().is_some_and(|m| m.active && now >= m.start_ns);
+        let active = self.mission.as_ref().is_some_and(|m| Self::acting(m, now));
         if now >= self.next_control_ns {
             self.next_control_ns = now + swarm_core::wire::nanos(self.params.control_period_s);
             self.desired_velocity = self.control(now).unwrap_or_else(Vec2::zeros);
@@ -288,16 +302,40 @@ impl Buoy {
         CycleOutput { thrusters, beacon, telemetry }
     }
 
-    /// The control law's velocity, when there is an active mission and a position to act on.
-    fn control(&self, now: SimNanos) -> Option<Vec2> {
-        let mission = self.mission.as_ref().filter(|m| m.active && now >= m.start_ns)?;
+    /// Whether a mission has the buoy under way: covering from the mission's start, holding or
+    /// returning at once.
+    fn acting(m: &Mission, now: SimNanos) -> bool {
+        match m.mode {
+            MissionMode::Cover => now >= m.start_ns,
+            MissionMode::Hold | MissionMode::Recall => true,
+            MissionMode::Stop => false,
+        }
+    }
+
+    /// The velocity the mission asks for, when there is one to act on and a position to act
+    /// from: the control law's while covering, towards the point held otherwise.
+    fn control(&mut self, now: SimNanos) -> Option<Vec2> {
+        let mission = self.mission.as_ref().filter(|m| Self::acting(m, now))?;
         let fix = self.estimator.position(now)?;
         let frame = LocalFrame::new(mission.origin);
-        let area = mission.target.at(secs(now - mission.start_ns));
-        let params = ControlParams::paper(area.surface_m2(), mission.swarm_size as usize, mission.speed_rule);
         let own = frame.to_local(fix);
-        let others = self.neighbours.values().filter_map(|n| n.local);
-        Some(control(&area, own, others, self.params.max_speed_mps, &params))
+        let v0 = self.params.max_speed_mps;
+        let toward = |point: LatLon| {
+            let offset = frame.to_local(point) - own;
+            let d = offset.norm();
+            if d < 1e-9 { Vec2::zeros() } else { offset / d * (HOMING_GAIN_PER_S * d).min(v0) }
+        };
+        match mission.mode {
+            MissionMode::Cover => {
+                let area = mission.target.at(secs(now - mission.start_ns));
+                let params = ControlParams::paper(area.surface_m2(), mission.swarm_size as usize, mission.speed_rule);
+                let others = self.neighbours.values().filter_map(|n| n.local);
+                Some(control(&area, own, others, v0, &params))
+            }
+            MissionMode::Hold => Some(toward(*self.hold_at.get_or_insert(fix))),
+            MissionMode::Recall => Some(toward(self.home.unwrap_or(fix))),
+            MissionMode::Stop => None,
+        }
     }
 }
 
@@ -346,7 +384,7 @@ mod tests {
             swarm_size: 4,
             speed_rule: SpeedRule::Capped,
             start_ns: 0,
-            active: true,
+            mode: swarm_core::wire::MissionMode::Cover,
             issued_ns: 0,
         }
     }
@@ -534,5 +572,36 @@ mod tests {
         let out = b.cycle(input(9.6, Vec2::zeros()), vec![beacon(7, 9.0)]);
         assert_eq!(out.telemetry.rejected, *b.rejected(), "the telemetry reports the counts");
         assert_eq!(out.telemetry.neighbours, 1);
+    }
+
+    #[test]
+    fn a_recall_brings_it_home_and_a_hold_keeps_it_where_the_order_found_it() {
+        let mut b = Buoy::new(params(0));
+        let desired = |out: CycleOutput| Vec2::from(out.telemetry.desired_velocity_mps);
+        // Powered up at (5, 5): its launch point. Then it covers, and is found at (30, 5).
+        b.cycle(input(0.0, Vec2::new(5.0, 5.0)), vec![]);
+        b.cycle(input(1.0, Vec2::new(30.0, 5.0)), vec![Incoming::Mission(mission())]);
+        let recall = Mission { seq: 2, mode: MissionMode::Recall, issued_ns: swarm_core::wire::nanos(2.0), ..mission() };
+        let v = desired(b.cycle(input(2.0, Vec2::new(30.0, 5.0)), vec![Incoming::Mission(recall)]));
+        // 25 m out: full speed (0.5 m/s), due west.
+        assert!((v - Vec2::new(-0.5, 0.0)).norm() < 1e-6, "{v}");
+        // 0.4 m out: 0.25 1/s times 0.4 m.
+        let v = desired(b.cycle(input(3.0, Vec2::new(5.4, 5.0)), vec![]));
+        assert!((v - Vec2::new(-0.1, 0.0)).norm() < 1e-6, "{v}");
+        assert_ne!(b.cycle(input(3.1, Vec2::new(5.4, 5.0)), vec![]).thrusters, [0.0; 3], "it keeps station under thrust");
+
+        // A hold at (20, -3): it stays there, and comes back when pushed off.
+        let hold = Mission { seq: 3, mode: MissionMode::Hold, issued_ns: swarm_core::wire::nanos(4.0), ..mission() };
+        let v = desired(b.cycle(input(4.0, Vec2::new(20.0, -3.0)), vec![Incoming::Mission(hold)]));
+        assert!(v.norm() < 1e-9, "{v}");
+        let v = desired(b.cycle(input(5.0, Vec2::new(20.0, 1.0)), vec![]));
+        assert!((v - Vec2::new(0.0, -0.5)).norm() < 1e-6, "4 m north of the hold: back south at v0, {v}");
+        // A second hold, elsewhere, is held where it finds the buoy.
+        let again = Mission { seq: 4, mode: MissionMode::Hold, issued_ns: swarm_core::wire::nanos(6.0), ..mission() };
+        let v = desired(b.cycle(input(6.0, Vec2::new(20.0, 1.0)), vec![Incoming::Mission(again)]));
+        assert!(v.norm() < 1e-9, "{v}");
+        // Stop: no thrust at all.
+        let stop = Mission { seq: 5, mode: MissionMode::Stop, issued_ns: swarm_core::wire::nanos(7.0), ..mission() };
+        assert_eq!(b.cycle(input(7.0, Vec2::new(25.0, 1.0)), vec![Incoming::Mission(stop)]).thrusters, [0.0; 3]);
     }
 }

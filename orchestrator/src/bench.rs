@@ -251,7 +251,7 @@ pub fn auth() -> AuthBench {
         swarm_size: 22,
         speed_rule: SpeedRule::Capped,
         start_ns: 0,
-        active: true,
+        mode: swarm_core::wire::MissionMode::Cover,
         issued_ns: 600_000_000_000,
     };
     let sealed_beacon = seal_beacon(&beacon, &keys.swarm);

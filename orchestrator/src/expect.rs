@@ -127,9 +127,9 @@ mod tests {
             disturbance: Disturbance::default(),
             alive: true,
             sensors: None,
-            actuators: Some(ActuatorFrame { tick, thrusters: [0.0; 3], radio_sent: vec![], telemetry: Telemetry { neighbours, ..Default::default() } }),
+            actuators: Some(ActuatorFrame { tick, thrusters: [0.0; 3], radio_sent: vec![], telemetry: Telemetry { neighbours, ..Default::default() }, faults: Vec::new() }),
         };
-        WorldFrame { tick, t_ns, buoys: vec![buoy(0), buoy(1)], nodes: vec![], failures: vec![], model_wall_ns: 0, cpu_ns: 0 }
+        WorldFrame { tick, t_ns, buoys: vec![buoy(0), buoy(1)], nodes: vec![], failures: vec![], model_wall_ns: 0, cpu_ns: 0, faults: Vec::new() }
     }
 
     #[test]

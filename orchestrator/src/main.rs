@@ -83,6 +83,15 @@ enum Command {
         /// default: the scenario's `[run] record`, else everything.
         #[arg(long, value_name = "LEVEL")]
         record: Option<orchestrator::recorder::RecordLevel>,
+        /// Repeat an earlier run's operator commands (its operator.toml) at the same ticks.
+        #[arg(long, value_name = "OPERATOR_TOML")]
+        replay_operator: Option<PathBuf>,
+    },
+    /// Commands a running run (RUN: its output directory), as the operator would on the day.
+    Ctl {
+        run: PathBuf,
+        #[command(subcommand)]
+        command: CtlCommand,
     },
     /// Degradation report: one scenario over a range of a radio parameter; writes degrade.csv and
     /// degrade.svg (P_T, P_C and beacon delivery ratio against the parameter).
@@ -115,6 +124,108 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
+}
+
+#[derive(Subcommand)]
+enum CtlCommand {
+    /// A new target area, covered from now: an [area] table from a file, or its keys here.
+    Area {
+        /// A TOML file with an [area] table (a scenario will do).
+        #[arg(long, conflicts_with_all = ["shape"])]
+        file: Option<PathBuf>,
+        #[arg(long, value_enum)]
+        shape: Option<ShapeArg>,
+        #[arg(long)]
+        radius_m: Option<f64>,
+        #[arg(long)]
+        r0_m: Option<f64>,
+        /// East,north, m.
+        #[arg(long, value_delimiter = ',', num_args = 2)]
+        center_m: Option<Vec<f64>>,
+        #[arg(long)]
+        axis_deg: Option<f64>,
+        #[arg(long)]
+        omega_rad_per_s: Option<f64>,
+    },
+    /// Every buoy back to its launch point.
+    Recall,
+    /// Every buoy holds station where the order finds it.
+    Hold,
+    /// Back to covering the area in force.
+    Resume,
+    /// Thrusters off.
+    Stop,
+    /// Kill a buoy's agent process.
+    Kill { buoy: String },
+    /// A buoy's GPS gives no fix for SECONDS.
+    GpsOutage { buoy: String, seconds: f64 },
+    /// Jam the radio for SECONDS (everywhere, or within --radius-m of --center-m).
+    Jam {
+        seconds: f64,
+        #[arg(long, value_delimiter = ',', num_args = 2)]
+        center_m: Option<Vec<f64>>,
+        #[arg(long)]
+        radius_m: Option<f64>,
+    },
+    /// Split the radio into GROUPS for SECONDS: `b0,b1,gs/b2,b3`.
+    Partition { groups: String, seconds: f64 },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ShapeArg {
+    Peanut,
+    Disk,
+}
+
+impl CtlCommand {
+    fn entry(self) -> anyhow::Result<orchestrator::operator::OperatorEntry> {
+        use orchestrator::operator::{CommandKind, OperatorEntry};
+        let pair = |v: Option<Vec<f64>>| v.map(|v| [v[0], v[1]]);
+        Ok(match self {
+            CtlCommand::Area { file: Some(file), .. } => {
+                #[derive(serde::Deserialize)]
+                struct WithArea {
+                    area: scenario::AreaSection,
+                }
+                let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
+                let table: toml::Table = text.parse().with_context(|| format!("{}: not TOML", file.display()))?;
+                let area = toml::Table::from_iter(table.get("area").cloned().map(|a| ("area".to_owned(), a)));
+                let with: WithArea = area.try_into().with_context(|| format!("{}: no valid [area] table", file.display()))?;
+                OperatorEntry { area: Some(with.area), ..OperatorEntry::new(CommandKind::Area) }
+            }
+            CtlCommand::Area { file: None, shape, radius_m, r0_m, center_m, axis_deg, omega_rad_per_s } => {
+                let shape = shape.ok_or_else(|| anyhow::anyhow!("give --file or --shape"))?;
+                let area = scenario::AreaSection {
+                    shape: match shape {
+                        ShapeArg::Peanut => scenario::Shape::Peanut,
+                        ShapeArg::Disk => scenario::Shape::Disk,
+                    },
+                    r0_m,
+                    axis_deg: axis_deg.unwrap_or(0.0),
+                    center_m: pair(center_m).unwrap_or_default(),
+                    alpha: None,
+                    omega_rad_per_s,
+                    radius_m,
+                    vertices_m: None,
+                };
+                OperatorEntry { area: Some(area), ..OperatorEntry::new(CommandKind::Area) }
+            }
+            CtlCommand::Recall => OperatorEntry::new(CommandKind::Recall),
+            CtlCommand::Hold => OperatorEntry::new(CommandKind::Hold),
+            CtlCommand::Resume => OperatorEntry::new(CommandKind::Resume),
+            CtlCommand::Stop => OperatorEntry::new(CommandKind::Stop),
+            CtlCommand::Kill { buoy } => OperatorEntry { buoy: Some(buoy), ..OperatorEntry::new(CommandKind::Kill) },
+            CtlCommand::GpsOutage { buoy, seconds } => OperatorEntry { buoy: Some(buoy), seconds: Some(seconds), ..OperatorEntry::new(CommandKind::GpsOutage) },
+            CtlCommand::Jam { seconds, center_m, radius_m } => {
+                OperatorEntry { seconds: Some(seconds), center_m: pair(center_m), radius_m, ..OperatorEntry::new(CommandKind::Jam) }
+            }
+            CtlCommand::Partition { groups, seconds } => OperatorEntry {
+                groups: Some(groups.split('/').map(|g| g.split(',').map(|n| n.trim().to_owned()).filter(|n| !n.is_empty()).collect()).collect()),
+                seconds: Some(seconds),
+                ..OperatorEntry::new(CommandKind::Partition)
+            },
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -174,9 +285,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Run { file, out, seed, until, realtime, force, record } => {
-            let loaded = scenario::load(&file)?;
+        Command::Ctl { run, command } => {
+            println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);
+            Ok(())
+        }
+        Command::Run { file, out, seed, until, realtime, force, record, replay_operator } => {
+            let mut loaded = scenario::load(&file)?;
             loaded.run_section()?;
+            if let Some(replay) = &replay_operator {
+                loaded.add_operator(scenario::operator::load_file(replay)?, replay)?;
+            }
             for w in &loaded.warnings {
                 eprintln!("warning: {w}");
             }

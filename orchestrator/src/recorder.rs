@@ -186,6 +186,8 @@ pub struct Recorder {
     pub last_tick_at: Option<Instant>,
     /// The mission plan: (start, area) of each leg.
     legs: Vec<(SimNanos, TargetSpec)>,
+    /// The areas in force over the run, by start: the plan's legs and the operator's areas.
+    in_force: Vec<(SimNanos, TargetSpec)>,
     /// Speed trial: the course length, and per leg and buoy the start position and finish time.
     course_m: Option<f64>,
     trial: Vec<Vec<(Vec2, Option<f64>)>>,
@@ -272,6 +274,7 @@ impl Recorder {
             last_tick_at: None,
             trial: Vec::new(),
             battery_empty: vec![false; n],
+            in_force: legs.clone(),
             legs,
             course_m,
             metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
@@ -366,8 +369,19 @@ impl Recorder {
 
     /// The area at simulated time `t_ns`, in its leg's mission time.
     fn area_at(&self, t_ns: SimNanos) -> Area {
-        let (start, target) = &self.legs[self.leg_at(t_ns)];
+        let k = self.in_force.iter().rposition(|(start, _)| *start <= t_ns).unwrap_or(0);
+        let (start, target) = &self.in_force[k];
         target.at(secs(t_ns.saturating_sub(*start)))
+    }
+
+    /// An operator's command, taken by the ground station at `t_ns`: on `/events`, and a new area
+    /// in force for the metrics and the scene.
+    pub fn operator(&mut self, t_ns: SimNanos, entry: &crate::operator::OperatorEntry, area: Option<(SimNanos, TargetSpec)>) -> anyhow::Result<()> {
+        if let Some((start, target)) = area {
+            let at = self.in_force.iter().rposition(|(s, _)| *s <= start).map_or(0, |k| k + 1);
+            self.in_force.insert(at, (start, target));
+        }
+        self.event(t_ns, Event { event: "operator".into(), node: entry.buoy.clone(), reason: Some(entry.describe()), ..Default::default() })
     }
 
     /// Speed trial: each leg is a course towards its area's centre; a buoy finishes when it has

@@ -466,7 +466,7 @@ pub fn missions(scenario: &Loaded) -> anyhow::Result<Vec<Mission>> {
             swarm_size: scenario.fleet_size() as u32,
             speed_rule: s.control.speed_rule,
             start_ns: wire::nanos(start_s),
-            active: true,
+            mode: swarm_core::wire::MissionMode::Cover,
             issued_ns: 0,
         })
         .collect())
@@ -522,12 +522,17 @@ struct Shared {
     last_tick_ms: AtomicU64,
     /// World frames the recorder has written.
     recorded: AtomicU64,
+    /// Buoys the operator killed, and the tick: their processes are killed once the world has
+    /// closed it.
+    kills: std::sync::Mutex<Vec<(String, u64)>>,
 }
 
 /// Frames on their way from the ground station's thread to the recorder's.
 enum Frame {
     World(WorldFrame),
     Radio(RadioFrame),
+    /// An operator's command the ground station took, and the area it put in force.
+    Operator(wire::SimNanos, crate::operator::OperatorEntry, Option<(wire::SimNanos, swarm_core::TargetSpec)>),
 }
 
 /// Frames the recorder may fall behind by (world and radio frames, two a tick) before the ground
@@ -552,7 +557,7 @@ struct GroundReport {
 /// hands every world and radio frame to the recorder's queue before it answers the next tick, so
 /// that iceoryx2's buffers never hold more than a tick's frames and a slow recorder holds up the
 /// barrier rather than losing frames. Runs until told to stop, then forwards what is left.
-fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame>, shared: &Shared) -> anyhow::Result<GroundReport> {
+fn ground_station(plan: &PlanForGround, mut console: crate::operator::Console, queue: std::sync::mpsc::SyncSender<Frame>, shared: &Shared) -> anyhow::Result<GroundReport> {
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
@@ -563,14 +568,13 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
     let world = ipc.notifier(names::WORLD_WAKE)?;
     let index = EventId::new(plan.index);
     let say_ready = || -> anyhow::Result<()> {
-        actuators.send(&ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default() })?;
+        actuators.send(&ActuatorFrame { tick: READY_TICK, thrusters: [0.0; 3], radio_sent: Vec::new(), telemetry: Telemetry::default(), faults: Vec::new() })?;
         Ok(world.notify_id(index)?)
     };
     say_ready()?;
     let mut report = GroundReport::default();
     let mut started = false;
     let mut next_mission_ns = 0;
-    let mut sent_leg: Option<usize> = None;
     let forward = |report: &mut GroundReport| -> anyhow::Result<()> {
         let mut hand = |frame: Frame| -> anyhow::Result<()> {
             match queue.try_send(frame) {
@@ -619,16 +623,25 @@ fn ground_station(plan: &PlanForGround, queue: std::sync::mpsc::SyncSender<Frame
             if heard.undelivered > 0 {
                 eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);
             }
-            // The leg of the plan now in force; a new one goes out at once.
-            let leg = plan.missions.iter().rposition(|m| m.start_ns <= frame.t_ns).unwrap_or(0);
-            if frame.t_ns >= next_mission_ns || sent_leg != Some(leg) {
-                // Each copy signed as it goes out, with the time it was issued.
-                let copy = Mission { issued_ns: frame.t_ns, ..plan.missions[leg].clone() };
-                radio.send("swarm/mission", swarm_core::auth::seal_mission(&copy, &plan.signer))?;
-                next_mission_ns = frame.t_ns + wire::nanos(plan.rebroadcast_s);
-                sent_leg = Some(leg);
+            // The leg of the plan now in force, and the operator's commands due: a new mission
+            // goes out at once, the same one again every rebroadcast period.
+            let orders = console.tick(frame.tick, frame.t_ns)?;
+            for (entry, area) in orders.applied {
+                if entry.command == crate::operator::CommandKind::Kill
+                    && let Some(b) = &entry.buoy
+                {
+                    shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick));
+                }
+                eprintln!("operator: {} at t = {:.1} s", entry.describe(), entry.at_s);
+                queue.send(Frame::Operator(frame.t_ns, entry, area)).map_err(|_| anyhow::anyhow!("the recorder stopped"))?;
             }
-            actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.take_sent(), telemetry: Telemetry::default() })?;
+            let due = orders.mission.or_else(|| (frame.t_ns >= next_mission_ns).then(|| Mission { issued_ns: frame.t_ns, ..console.current().clone() }));
+            if let Some(mission) = due {
+                // Each copy signed as it goes out, with the time it was issued.
+                radio.send("swarm/mission", swarm_core::auth::seal_mission(&mission, &plan.signer))?;
+                next_mission_ns = frame.t_ns + wire::nanos(plan.rebroadcast_s);
+            }
+            actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.take_sent(), telemetry: Telemetry::default(), faults: orders.faults })?;
             world.notify_id(index)?;
             report.ticks_run = report.ticks_run.max(frame.tick);
             report.max_lag_ticks = report.max_lag_ticks.max(frame.tick.saturating_sub(shared.recorded.load(Ordering::Relaxed)));
@@ -645,7 +658,6 @@ struct PlanForGround {
     endpoint: String,
     password: String,
     signer: swarm_core::auth::MissionSigner,
-    missions: Vec<Mission>,
     rebroadcast_s: f64,
     index: usize,
     /// How long its radio keeps trying to connect to the emulator, s.
@@ -665,6 +677,7 @@ fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick
                 shared.recorded.store(recorder.ticks, Ordering::Relaxed);
             }
             Frame::Radio(f) => recorder.radio(&f, tick_s)?,
+            Frame::Operator(t_ns, entry, area) => recorder.operator(t_ns, &entry, area)?,
         }
     }
     Ok(recorder)
@@ -729,13 +742,13 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         sim_ns: AtomicU64::new(0),
         last_tick_ms: AtomicU64::new(0),
         recorded: AtomicU64::new(0),
+        kills: std::sync::Mutex::new(Vec::new()),
     });
     let ground_plan = PlanForGround {
         ipc: plan.ipc.clone(),
         endpoint: plan.endpoint.clone(),
         password: plan.secrets.password(GROUND).to_owned(),
         signer: swarm_core::auth::MissionSigner::from_hex(&plan.secrets.mission_signer.to_hex())?,
-        missions: plan.missions.clone(),
         rebroadcast_s: plan.rebroadcast_s,
         index: n,
         connect_s: plan.world.startup_s,
@@ -746,9 +759,23 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         let (shared, tick_s) = (shared.clone(), plan.tick_s);
         std::thread::Builder::new().name("recorder".into()).spawn(move || record(frames, recorder, tick_s, &shared, delay))?
     };
+    // The operator: the scenario's and a replayed file's entries, and the run's control socket.
+    let (to_ground, live) = std::sync::mpsc::channel();
+    let console = crate::operator::Console::new(scenario, plan.missions.clone(), plan.tick_s, Some(live), Some(&plan.run_dir.join("operator.toml")))?;
+    let control_socket = match crate::operator::listen(&plan.run_dir) {
+        Ok((listener, path)) => {
+            let (shared, scenario) = (shared.clone(), scenario.clone());
+            let thread = std::thread::Builder::new().name("ctl".into()).spawn(move || crate::operator::serve(listener, scenario, to_ground, &shared.stop))?;
+            Some((thread, path))
+        }
+        Err(e) => {
+            eprintln!("warning: {e:#}; the run cannot be commanded with `orchestrator ctl`");
+            None
+        }
+    };
     let ground = {
         let shared = shared.clone();
-        std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, queue, &shared))?
+        std::thread::Builder::new().name("ground".into()).spawn(move || ground_station(&ground_plan, console, queue, &shared))?
     };
     // The agents after the ground station, so that its radio is first in the router's queue:
     // a thousand agents connecting at once keep it busy for tens of seconds.
@@ -812,6 +839,20 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             outcome = "interrupted".to_owned();
             break;
         }
+        // The operator's kills: once the world has closed the tick, so that the buoy is down from
+        // the next one whenever its process goes.
+        let ticked = wire::secs(shared.sim_ns.load(Ordering::Relaxed)) / plan.tick_s;
+        shared.kills.lock().expect("kills lock").retain(|(node, tick)| {
+            if ticked < *tick as f64 + 0.5 {
+                return true;
+            }
+            if let Some(k) = plan.buoys.iter().position(|b| b.node == *node)
+                && children.procs[agent_idx[k]].exit.is_none()
+            {
+                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[agent_idx[k]].pid() as i32), nix::sys::signal::Signal::SIGKILL);
+            }
+            false
+        });
         for i in children.reap() {
             if let Some(k) = agent_idx.iter().position(|a| *a == i) {
                 let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
@@ -893,6 +934,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     memory.finish();
     children.stop_all(Duration::from_secs(5));
     shared.stop.store(true, Ordering::Relaxed);
+    if let Some((thread, path)) = control_socket {
+        let _ = thread.join();
+        let _ = std::fs::remove_file(path);
+    }
     let ground = ground.join().map_err(|_| anyhow::anyhow!("the ground station's thread panicked"))?;
     // The ground station's end drops the queue's sender: the recorder writes what is left and ends.
     let recorder = recording.join().map_err(|_| anyhow::anyhow!("the recorder's thread panicked"))?.context("recorder")?;

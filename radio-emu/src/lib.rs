@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
 use swarm_core::auth::{MAX_MESSAGE_BYTES, Rejection};
-use swarm_core::wire::{Control, Fate, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
+use swarm_core::wire::{Control, Fate, Fault, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
 use swarm_link::{Ipc, IpcSettings, LinkError, names, radio_event};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -273,6 +273,18 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         outgoing.append(&mut relays);
         let offers: Vec<Offer> = outgoing.iter().map(|o| Offer { sender: o.sender, bytes: o.payload.len() }).collect();
         let t0_s = tick as f64 * config.tick_s;
+        // The operator's jams and partitions, from this tick on (`orchestrator ctl`).
+        for fault in &frame.faults {
+            match fault {
+                Fault::Jam { seconds, center_m, radius_m } => {
+                    links.config.events.push(link::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
+                }
+                Fault::Partition { groups, seconds } => {
+                    links.config.events.push(link::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
+                }
+                Fault::Kill { .. } | Fault::GpsOutage { .. } => {}
+            }
+        }
         let sent = links.tick(t0_s, &offers, &nodes, &mut rng);
 
         let mut transmissions = Vec::with_capacity(outgoing.len());

@@ -4,6 +4,7 @@
 //! says which ones it needs (`sweep` needs `[sweep]`). Unknown keys are errors.
 
 pub mod expect;
+pub mod operator;
 pub mod paths;
 pub mod site;
 
@@ -48,7 +49,7 @@ pub struct Meta {
     pub description: String,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Shape {
     Peanut,
@@ -57,7 +58,7 @@ pub enum Shape {
 }
 
 /// `[area]`: the target area and its time law.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct AreaSection {
     pub shape: Shape,
@@ -511,6 +512,9 @@ pub struct Scenario {
     pub expect: Vec<crate::expect::Expectation>,
     #[serde(default)]
     pub security: SecuritySection,
+    /// What the operator does during the run (`operator`).
+    #[serde(default)]
+    pub operator: Vec<operator::OperatorEntry>,
 }
 
 /// The most buoys one `[[fleet]]` entry may hold.
@@ -771,7 +775,56 @@ impl Loaded {
         self.validate_world()?;
         self.validate_plan_and_expectations()?;
         self.validate_radio()?;
-        self.validate_security()
+        self.validate_security()?;
+        self.validate_operator()
+    }
+
+    /// `[[operator]]`: each entry's command and its parameters, against the fleet and the run.
+    fn validate_operator(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let duration_s = s.run.as_ref().map_or(f64::INFINITY, |r| r.duration_s);
+        for (i, e) in s.operator.iter().enumerate() {
+            e.check(self.fleet_size(), duration_s).map_err(|(field, message)| self.error(&format!("operator.{i}.{field}"), message))?;
+            if let Some(a) = &e.area {
+                self.validate_area(a, &format!("operator.{i}.area"))?;
+                self.area_target(a, &format!("operator.{i}.area"), None)?;
+            }
+            if let Some(c) = e.center_m {
+                self.check_point(&format!("operator.{i}.center_m"), c)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds the entries of an `operator.toml` (`--replay-operator`), checked as the scenario's own;
+    /// an error names `file` and the entry.
+    pub fn add_operator(&mut self, entries: Vec<operator::OperatorEntry>, file: &Path) -> Result<(), ScenarioError> {
+        let before = self.scenario.operator.len();
+        self.scenario.operator.extend(entries);
+        if let Err(mut e) = self.validate_operator() {
+            if let Some(k) = e.field.strip_prefix("operator.").and_then(|rest| rest.split('.').next()).and_then(|k| k.parse::<usize>().ok())
+                && k >= before
+            {
+                e.field = e.field.replacen(&format!("operator.{k}"), &format!("operator.{}", k - before), 1);
+                e.file = file.to_owned();
+                e.line = None;
+            }
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// The operator's entries, in the order they take effect.
+    pub fn operator_schedule(&self) -> Vec<operator::OperatorEntry> {
+        let mut entries = self.scenario.operator.clone();
+        entries.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        entries
+    }
+
+    /// An `[area]`-like table's target area, checked as `[area]` is.
+    pub fn target_of(&self, a: &AreaSection, at: &str) -> Result<TargetSpec, ScenarioError> {
+        self.validate_area(a, at)?;
+        self.area_target(a, at, None)
     }
 
     /// Each `[[fleet]]` entry: its size, where it starts, its overrides.

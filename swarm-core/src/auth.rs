@@ -292,7 +292,7 @@ mod tests {
             swarm_size: 22,
             speed_rule: SpeedRule::Capped,
             start_ns: 0,
-            active: true,
+            mode: crate::wire::MissionMode::Cover,
             issued_ns: 5_000_000_000,
         }
     }

@@ -15,7 +15,7 @@ use crate::area::{SpeedRule, TargetSpec};
 use crate::geodesy::LatLon;
 
 pub const MAGIC: [u8; 2] = *b"BS";
-pub const VERSION: u8 = 2;
+pub const VERSION: u8 = 3;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum WireError {
@@ -159,6 +159,20 @@ impl Message for Beacon {
     }
 }
 
+/// What a mission tells the buoys to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum MissionMode {
+    /// Spread over the target area and track it (the paper's control law).
+    #[default]
+    Cover,
+    /// Hold station where each buoy was when the order arrived.
+    Hold,
+    /// Return to each buoy's launch point (its first GPS fix) and hold there.
+    Recall,
+    /// Thrusters off.
+    Stop,
+}
+
 /// The ground station's command on `swarm/mission`; the newest `seq` wins.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Mission {
@@ -171,8 +185,8 @@ pub struct Mission {
     pub speed_rule: SpeedRule,
     /// Mission time zero (the area's `t = 0`), on the swarm's clock.
     pub start_ns: SimNanos,
-    /// false: stop and hold (zero thrust).
-    pub active: bool,
+    /// What the buoys do: cover the area, or what the operator has told them instead.
+    pub mode: MissionMode,
     /// When the ground station sent this copy, on the swarm's clock: signed with the rest, so a
     /// captured mission goes stale.
     pub issued_ns: SimNanos,
@@ -251,6 +265,23 @@ pub struct ActuatorFrame {
     /// Lockstep only: the radio messages this node sent during the tick, by [`digest`], in order.
     pub radio_sent: Vec<u64>,
     pub telemetry: Telemetry,
+    /// The ground station only (the world ignores a buoy's): the operator's faults, from the end
+    /// of this tick.
+    pub faults: Vec<Fault>,
+}
+
+/// A fault the operator injects (`orchestrator ctl`), acting from the end of the tick the ground
+/// station sent it with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Fault {
+    /// The buoy's node is down from the next tick (its process is then killed).
+    Kill { id: u32 },
+    /// The buoy's GPS gives no fix for `seconds`.
+    GpsOutage { id: u32, seconds: f64 },
+    /// The radio is jammed within `radius_m` of `center_m` for `seconds`.
+    Jam { seconds: f64, center_m: [f64; 2], radius_m: f64 },
+    /// The radio nodes are split into `groups` for `seconds`.
+    Partition { groups: Vec<Vec<String>>, seconds: f64 },
 }
 message!(ActuatorFrame, 11);
 
@@ -308,6 +339,9 @@ pub struct WorldFrame {
     pub nodes: Vec<NodeStatus>,
     /// Nodes (by index) declared failed at this tick, and why.
     pub failures: Vec<(u32, String)>,
+    /// The operator's faults taken at this tick (the radio emulator applies jams and partitions
+    /// from this tick's time).
+    pub faults: Vec<Fault>,
     /// Wall-clock time the world spent in its models for the previous tick (sensors and
     /// dynamics), for the benchmark; not part of the truth.
     pub model_wall_ns: u64,
@@ -439,7 +473,7 @@ mod tests {
             swarm_size: 22,
             speed_rule: SpeedRule::Capped,
             start_ns: 5,
-            active: true,
+            mode: MissionMode::Cover,
             issued_ns: 7,
         };
         assert_eq!(decode::<Mission>(&encode(&m)).unwrap(), m);
@@ -463,7 +497,7 @@ mod tests {
             TargetSpec::Polygon(crate::area::PolygonArea::new(vec![crate::Vec2::new(0.0, 0.0), crate::Vec2::new(10.0, 0.0), crate::Vec2::new(5.0, 8.0)]).unwrap()),
         ];
         for target in targets {
-            same(Mission { seq: 4, origin: at, target, swarm_size: 1000, speed_rule: SpeedRule::Constant, start_ns: 1, active: false, issued_ns: 2 });
+            same(Mission { seq: 4, origin: at, target, swarm_size: 1000, speed_rule: SpeedRule::Constant, start_ns: 1, mode: MissionMode::Stop, issued_ns: 2 });
         }
         let sensors = SensorFrame { tick: 77, t_ns: 7_700_000_000, gps: Some(fix), heading_rad: Some(6.2), battery_fraction: 0.42, radio_delivered: vec![12, 13] };
         same(sensors.clone());
@@ -471,15 +505,22 @@ mod tests {
         let mut rejected = crate::auth::Rejections::default();
         rejected.count(crate::auth::Rejection::Replayed);
         let telemetry = Telemetry { cpu_ns: 12_345, estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
-        let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry };
+        let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry, faults: vec![] };
         same(actuators.clone());
+        let faults = vec![
+            Fault::Kill { id: 3 },
+            Fault::GpsOutage { id: 1, seconds: 30.0 },
+            Fault::Jam { seconds: 5.0, center_m: [1.0, 2.0], radius_m: f64::MAX },
+            Fault::Partition { groups: vec![vec!["b0".into()], vec!["b1".into(), "gs".into()]], seconds: 20.0 },
+        ];
+        same(ActuatorFrame { faults: faults.clone(), ..actuators.clone() });
         let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
         let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, grounded: true, battery_fraction: 0.9, battery_empty: true };
         let buoys = (0..40)
             .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
             .collect();
         let nodes = vec![NodeStatus { name: "b0".into(), radio_sent: vec![5], alive: true }, NodeStatus { name: "gs".into(), radio_sent: vec![], alive: false }];
-        same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], model_wall_ns: 1234, cpu_ns: 99 });
+        same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], faults, model_wall_ns: 1234, cpu_ns: 99 });
         let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
         let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
         let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions, out_of_range: 4 };
@@ -562,7 +603,7 @@ mod tests {
                 swarm_size: 22,
                 speed_rule: SpeedRule::Capped,
                 start_ns: 5,
-                active: true,
+                mode: MissionMode::Cover,
                 issued_ns: 7,
             };
             let mut bytes = encode(&m);

@@ -108,6 +108,11 @@ impl Gps {
     }
 
     /// True while the receiver has no fix.
+    /// An outage from `from_s` to `until_s` on top of the configured ones (the operator's).
+    pub fn add_outage(&mut self, from_s: f64, until_s: f64) {
+        self.config.outages_s.push([from_s, until_s]);
+    }
+
     pub fn in_outage(&self, now: SimNanos) -> bool {
         let t = secs(now);
         self.config.outages_s.iter().any(|[a, b]| t >= *a && t < *b)

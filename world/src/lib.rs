@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use swarm_core::wire::{
-    ActuatorFrame, BuoyClass, BuoyTick, Control, Disturbance, NodeStatus, READY_TICK, RadioFrame, SensorFrame, SimNanos, WorldFrame, nanos,
+    ActuatorFrame, BuoyClass, BuoyTick, Control, Disturbance, Fault, NodeStatus, READY_TICK, RadioFrame, SensorFrame, SimNanos, WorldFrame, nanos,
 };
 use swarm_core::{LatLon, LocalFrame, Vec2};
 use swarm_link::{Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, control_event, names};
@@ -132,6 +132,12 @@ impl World {
 
     pub fn hulls(&self) -> &[Hull] {
         &self.hulls
+    }
+
+    /// The operator's GPS outage of buoy `i`: no fix from now for `seconds`.
+    pub fn gps_outage(&mut self, i: usize, seconds: f64) {
+        let now_s = swarm_core::wire::secs(self.now());
+        self.gps[i].add_outage(now_s, now_s + seconds);
     }
 
     /// What the environment does to buoy `i` now.
@@ -343,6 +349,8 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             }
         }
 
+        // The operator's faults come with the ground station's answer; a buoy's are ignored.
+        let faults: Vec<Fault> = answers[n_buoys..].iter_mut().flatten().flat_map(|a| std::mem::take(&mut a.faults)).collect();
         let buoys = (0..n_buoys)
             .map(|i| BuoyTick {
                 id: world.config.buoys[i].id,
@@ -364,10 +372,23 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             failures,
             model_wall_ns,
             cpu_ns: swarm_link::process::cpu_ns(),
+            faults: faults.clone(),
         };
         model_wall_ns = 0;
         frames.send(&frame)?;
         radio_wake.notify()?;
+        for fault in &faults {
+            match *fault {
+                Fault::Kill { id } if (id as usize) < n_buoys && nodes[id as usize].alive => {
+                    let reason = "killed by the operator".to_owned();
+                    warn!(node = nodes[id as usize].name, "{reason}");
+                    nodes[id as usize].alive = false;
+                    carried_failures.push((id, reason));
+                }
+                Fault::GpsOutage { id, seconds } if (id as usize) < n_buoys => world.gps_outage(id as usize, seconds),
+                _ => {}
+            }
+        }
 
         // The radio emulator accounts for this tick's traffic and delivers what is due next. It
         // may itself wait up to one grace period for messages still in zenoh's transport; a radio

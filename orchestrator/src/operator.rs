@@ -1,0 +1,250 @@
+//! The operator in the loop: commands during a run, from the scenario's `[[operator]]` entries, a
+//! replayed `operator.toml`, or live over the run's control socket (`orchestrator ctl RUN ...`).
+//!
+//! The ground station takes them at a tick: the [`Console`] turns each into the mission it sends
+//! next (`area`, `recall`, `hold`, `resume`, `stop`: a new mission, signed and sent over the
+//! emulated radio) or a fault for the world and the radio emulator, and writes it to the run's
+//! `operator.toml` with the tick's simulated time, so that the same commands replay at the same
+//! ticks. The control socket is `RUN/ctl.sock` (mode 0600): one JSON object a line, one line of
+//! answer (`ok: ...` or `error: ...`).
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use swarm_core::TargetSpec;
+use swarm_core::wire::{Fault, Mission, MissionMode, SimNanos};
+
+pub use crate::scenario::operator::{CommandKind, OperatorEntry};
+use crate::scenario::Loaded;
+
+/// The control socket's name in the run directory.
+pub const SOCKET: &str = "ctl.sock";
+/// The longest line the control socket reads.
+pub const MAX_LINE: usize = 16 * 1024;
+/// How long a connection may take to send its line.
+const READ_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long the socket waits for the ground station to take a command before it answers.
+const APPLY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A command from the socket, with where to say what became of it.
+pub struct Live {
+    pub entry: OperatorEntry,
+    pub reply: mpsc::Sender<String>,
+}
+
+/// What the ground station does at a tick for the operator.
+#[derive(Debug, Default)]
+pub struct Orders {
+    /// A new mission to send now (the rebroadcast aside).
+    pub mission: Option<Mission>,
+    pub faults: Vec<Fault>,
+    /// Each command taken at this tick, and the target area it put in force (for the
+    /// recording's metrics).
+    pub applied: Vec<(OperatorEntry, Option<(SimNanos, TargetSpec)>)>,
+}
+
+/// The ground station's mission state and the operator's schedule.
+pub struct Console {
+    scenario: Loaded,
+    /// The plan's legs, as the ground station would send them without an operator.
+    legs: Vec<Mission>,
+    leg: Option<usize>,
+    current: Mission,
+    /// The scheduled entries not yet taken, in order.
+    schedule: std::collections::VecDeque<OperatorEntry>,
+    live: Option<mpsc::Receiver<Live>>,
+    log: Option<std::fs::File>,
+    tick_s: f64,
+    node_names: Vec<String>,
+}
+
+impl Console {
+    pub fn new(scenario: &Loaded, legs: Vec<Mission>, tick_s: f64, live: Option<mpsc::Receiver<Live>>, log: Option<&Path>) -> anyhow::Result<Self> {
+        let log = match log {
+            Some(path) => {
+                let mut f = std::fs::File::create(path)?;
+                f.write_all(crate::scenario::operator::file_header(&scenario.path).as_bytes())?;
+                Some(f)
+            }
+            None => None,
+        };
+        Ok(Self {
+            current: Mission { seq: 0, ..legs[0].clone() },
+            schedule: scenario.operator_schedule().into(),
+            scenario: scenario.clone(),
+            legs,
+            leg: None,
+            live,
+            log,
+            tick_s,
+            node_names: crate::run::fleet(scenario, 0).0.into_iter().map(|b| b.node).collect(),
+        })
+    }
+
+    /// The tick at which an entry scheduled at `at_s` takes effect: the first at or after it.
+    fn tick_of(&self, at_s: f64) -> u64 {
+        let ticks = at_s / self.tick_s;
+        // A time written from a tick (`k * tick_s`) is that tick, whatever its last bits.
+        if (ticks - ticks.round()).abs() < 1e-6 { ticks.round() as u64 } else { ticks.ceil() as u64 }
+    }
+
+    /// The mission in force, as last sent.
+    pub fn current(&self) -> &Mission {
+        &self.current
+    }
+
+    /// Takes the plan's leg and the operator's commands due at `tick`.
+    pub fn tick(&mut self, tick: u64, t_ns: SimNanos) -> anyhow::Result<Orders> {
+        let mut orders = Orders::default();
+        let mut changed = false;
+        let leg = self.legs.iter().rposition(|m| m.start_ns <= t_ns).unwrap_or(0);
+        if self.leg != Some(leg) {
+            self.leg = Some(leg);
+            self.current.target = self.legs[leg].target.clone();
+            self.current.start_ns = self.legs[leg].start_ns;
+            changed = true;
+        }
+        let mut due = Vec::new();
+        while self.schedule.front().is_some_and(|e| self.tick_of(e.at_s) <= tick) {
+            due.push((self.schedule.pop_front().expect("checked"), None));
+        }
+        if let Some(live) = &self.live {
+            while let Ok(l) = live.try_recv() {
+                due.push((l.entry, Some(l.reply)));
+            }
+        }
+        let t_s = tick as f64 * self.tick_s;
+        for (mut entry, reply) in due {
+            entry.at_s = t_s;
+            let mut area = None;
+            match entry.command {
+                CommandKind::Area => {
+                    let table = entry.area.as_ref().expect("checked: area has its table");
+                    let target = self.scenario.target_of(table, "area")?;
+                    self.current.target = target.clone();
+                    self.current.start_ns = t_ns;
+                    self.current.mode = MissionMode::Cover;
+                    area = Some((t_ns, target));
+                }
+                CommandKind::Recall => self.current.mode = MissionMode::Recall,
+                CommandKind::Hold => self.current.mode = MissionMode::Hold,
+                CommandKind::Resume => self.current.mode = MissionMode::Cover,
+                CommandKind::Stop => self.current.mode = MissionMode::Stop,
+                CommandKind::Kill => orders.faults.push(Fault::Kill { id: self.buoy_id(&entry)? }),
+                CommandKind::GpsOutage => orders.faults.push(Fault::GpsOutage { id: self.buoy_id(&entry)?, seconds: entry.seconds.unwrap_or(0.0) }),
+                CommandKind::Jam => orders.faults.push(Fault::Jam {
+                    seconds: entry.seconds.unwrap_or(0.0),
+                    center_m: entry.center_m.unwrap_or_default(),
+                    radius_m: entry.radius_m.unwrap_or(f64::MAX),
+                }),
+                CommandKind::Partition => orders.faults.push(Fault::Partition { groups: entry.groups.clone().unwrap_or_default(), seconds: entry.seconds.unwrap_or(0.0) }),
+            }
+            changed |= entry.command.is_mission();
+            if let Some(log) = &mut self.log {
+                log.write_all(format!("\n{}\n", crate::scenario::operator::to_toml(&entry).trim_end()).as_bytes())?;
+                log.flush()?;
+            }
+            if let Some(reply) = reply {
+                let _ = reply.send(format!("ok: {} at t = {t_s:.1} s (tick {tick})", entry.describe()));
+            }
+            orders.applied.push((entry, area));
+        }
+        if changed {
+            self.current.seq += 1;
+            self.current.issued_ns = t_ns;
+            orders.mission = Some(self.current.clone());
+        }
+        Ok(orders)
+    }
+
+    fn buoy_id(&self, entry: &OperatorEntry) -> anyhow::Result<u32> {
+        let name = entry.buoy.as_deref().unwrap_or_default();
+        self.node_names.iter().position(|n| n == name).map(|i| i as u32).ok_or_else(|| anyhow::anyhow!("no buoy {name:?}"))
+    }
+}
+
+/// The control socket: accepts one connection at a time until `stop`, each one line of JSON (an
+/// [`OperatorEntry`] without `at_s`), checked as a scenario's entry would be, handed to the
+/// ground station, and answered with what it made of it. Garbage, a line too long or a
+/// connection that says nothing in time gets an error, and the run goes on.
+pub fn serve(listener: UnixListener, scenario: Loaded, to_ground: mpsc::Sender<Live>, stop: &AtomicBool) {
+    let _ = listener.set_nonblocking(true);
+    let buoys = scenario.fleet_size();
+    let duration_s = scenario.run_section().map_or(f64::INFINITY, |r| r.duration_s);
+    while !stop.load(Ordering::Relaxed) {
+        match listener.accept() {
+            Ok((stream, _)) => {
+                let answer = answer(&stream, &scenario, buoys, duration_s, &to_ground);
+                let mut stream = stream;
+                let _ = stream.write_all(format!("{answer}\n").as_bytes());
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(20)),
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
+fn answer(stream: &UnixStream, scenario: &Loaded, buoys: usize, duration_s: f64, to_ground: &mpsc::Sender<Live>) -> String {
+    let _ = stream.set_nonblocking(false);
+    let _ = stream.set_read_timeout(Some(READ_TIMEOUT));
+    let mut line = String::new();
+    match BufReader::new(stream.take(MAX_LINE as u64 + 1)).read_line(&mut line) {
+        Ok(_) if line.len() > MAX_LINE => return format!("error: a command is one line of at most {MAX_LINE} bytes"),
+        Ok(0) => return "error: no command".into(),
+        Ok(_) => {}
+        Err(e) => return format!("error: reading the command: {e}"),
+    }
+    let mut entry: OperatorEntry = match serde_json::from_str(line.trim()) {
+        Ok(e) => e,
+        Err(e) => return format!("error: not a command: {e}"),
+    };
+    entry.at_s = 0.0;
+    if let Err((field, message)) = entry.check(buoys, duration_s) {
+        return format!("error: {field}: {message}");
+    }
+    if let Some(a) = &entry.area
+        && let Err(e) = scenario.target_of(a, "area")
+    {
+        return format!("error: {}: {}", e.field, e.message);
+    }
+    let (reply, answered) = mpsc::channel();
+    if to_ground.send(Live { entry, reply }).is_err() {
+        return "error: the run is ending".into();
+    }
+    answered.recv_timeout(APPLY_TIMEOUT).unwrap_or_else(|_| format!("ok: queued; the ground station has not taken it within {} s", APPLY_TIMEOUT.as_secs()))
+}
+
+/// Opens the run's control socket, readable and writable by its owner only.
+pub fn listen(run_dir: &Path) -> anyhow::Result<(UnixListener, PathBuf)> {
+    use std::os::unix::fs::PermissionsExt;
+    let path = run_dir.join(SOCKET);
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).map_err(|e| anyhow::anyhow!("cannot open the control socket {}: {e}", path.display()))?;
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))?;
+    Ok((listener, path))
+}
+
+/// `orchestrator ctl`: sends one command to a running run, and returns its answer.
+pub fn send(run_dir: &Path, entry: &OperatorEntry) -> anyhow::Result<String> {
+    let path = run_dir.join(SOCKET);
+    let mut stream = UnixStream::connect(&path)
+        .map_err(|e| anyhow::anyhow!("no run is listening at {}: {e} (is the run still going, and is {} its output directory?)", path.display(), run_dir.display()))?;
+    stream.set_read_timeout(Some(APPLY_TIMEOUT + Duration::from_secs(5)))?;
+    let mut json = serde_json::to_value(entry)?;
+    if let Some(o) = json.as_object_mut() {
+        o.remove("at_s");
+    }
+    stream.write_all(format!("{json}\n").as_bytes())?;
+    let mut answer = String::new();
+    BufReader::new(stream).read_line(&mut answer)?;
+    let answer = answer.trim().to_owned();
+    anyhow::ensure!(!answer.is_empty(), "the run closed the connection without an answer");
+    if let Some(why) = answer.strip_prefix("error: ") {
+        anyhow::bail!("{why}");
+    }
+    Ok(answer)
+}

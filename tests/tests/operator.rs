@@ -1,0 +1,205 @@
+//! The operator in the loop: commands sent with `orchestrator ctl` while a run goes on travel as
+//! signed missions over the emulated radio (recall, hold) or act on the world and the radio
+//! (kill, GPS outage, jam, partition); the run writes them to `operator.toml`, whose replay
+//! reproduces the run's truth; the control socket survives garbage.
+
+use std::io::{Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::time::Duration;
+
+use swarm_core::Vec2;
+use testbed_e2e::*;
+
+fn ctl(run: &Path, args: &[&str]) -> (bool, String) {
+    let o = std::process::Command::new(binary("orchestrator")).arg("ctl").arg(run).args(args).output().unwrap();
+    (o.status.success(), format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)))
+}
+
+/// Every buoy's position in every `/truth` frame, by tick.
+fn tracks(out: &Path) -> Vec<Vec<Vec2>> {
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    topics["/truth"]
+        .iter()
+        .map(|(_, json)| {
+            let frame: serde_json::Value = serde_json::from_slice(json).unwrap();
+            frame["buoys"].as_array().unwrap().iter().map(|b| Vec2::new(b["x"].as_f64().unwrap(), b["y"].as_f64().unwrap())).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn a_recall_sent_with_ctl_brings_every_buoy_home_and_its_replay_is_the_same_run() {
+    let dir = TestDir::new("recall");
+    let file = dir.scenario_from("quickstart.toml", &[("duration_s = 90.0", "duration_s = 200.0")]);
+    let out = dir.path.join("live");
+    // Paced, so that the command meets the run in its first minute; where exactly does not matter.
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "8"]);
+    wait_for_tick(&out, 400, WATCHDOG);
+    let (ok, said) = ctl(&out, &["recall"]);
+    assert!(ok && said.starts_with("ok: recall at t = "), "{said}");
+    assert!(run.wait(WATCHDOG).success());
+    let s = summary(&out).unwrap();
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");
+
+    // Every buoy is back within 5 m of where it was launched, having left it.
+    let track = tracks(&out);
+    let (first, last) = (&track[0], track.last().unwrap());
+    for (i, (home, end)) in first.iter().zip(last).enumerate() {
+        let farthest = track.iter().map(|t| (t[i] - home).norm()).fold(0.0, f64::max);
+        assert!(farthest > 8.0, "b{i} never left its launch point ({farthest:.1} m)");
+        assert!((end - home).norm() < 5.0, "b{i} ends {:.1} m from its launch point", (end - home).norm());
+    }
+    // It reached them as a mission: each buoy holds the recall's sequence number.
+    assert!(s["buoys"].as_array().unwrap().iter().all(|b| b["mission_seq"] == 2), "{s}");
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let recalls: Vec<f64> = events(&topics).into_iter().filter(|(_, e)| e["event"] == "operator" && e["reason"] == "recall").map(|(t, _)| t).collect();
+    assert_eq!(recalls.len(), 1, "one recall on /events");
+
+    // The run's operator.toml, replayed in lockstep, gives the same truth.
+    let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
+    assert!(operator.contains("command = \"recall\"") && operator.contains(&format!("at_s = {}", recalls[0])), "{operator}");
+    let replay = dir.path.join("replay");
+    let again = testbed_e2e::run(&file, &replay, &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    assert_eq!(again["truth_digest"], s["truth_digest"], "the replay must reproduce the rehearsal");
+    // Without the operator, another run.
+    let plain = testbed_e2e::run(&file, &dir.path.join("plain"), &[]).unwrap();
+    assert_ne!(plain["truth_digest"], s["truth_digest"]);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+const SCRIPT: &str = r#"
+[[operator]]
+at_s = 20.0
+command = "hold"
+
+[[operator]]
+at_s = 25.0
+command = "gps-outage"
+buoy = "b1"
+seconds = 5.0
+
+[[operator]]
+at_s = 30.0
+command = "jam"
+seconds = 3.0
+
+[[operator]]
+at_s = 35.0
+command = "partition"
+groups = [["b0", "b1", "b2"], ["b3", "b4", "b5", "gs"]]
+seconds = 4.0
+
+[[operator]]
+at_s = 40.0
+command = "kill"
+buoy = "b3"
+
+[[operator]]
+at_s = 45.0
+command = "resume"
+"#;
+
+#[test]
+fn a_scripted_operator_holds_jams_partitions_kills_and_resumes() {
+    let dir = TestDir::new("scripted-operator");
+    let file = dir.scenario_from("quickstart.toml", &[("[radio]", &format!("{SCRIPT}\n[radio]"))]);
+    let out = dir.path.join("run");
+    let s = testbed_e2e::run(&file, &out, &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+
+    // The kill: b3 is down from 40 s, its process gone, the reason on record.
+    let failed: Vec<&serde_json::Value> = s["buoys"].as_array().unwrap().iter().filter(|b| b["failed"] == true).collect();
+    assert_eq!(failed.len(), 1, "{s}");
+    assert_eq!((failed[0]["node"].as_str(), failed[0]["failure"].as_str()), (Some("b3"), Some("killed by the operator")));
+    let pid = s["agent_pids"][3].as_i64().unwrap() as i32;
+    assert!(!alive(pid), "b3's process must be gone");
+
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let json = |topic: &str| -> Vec<(f64, serde_json::Value)> {
+        topics[topic].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).collect()
+    };
+    // The GPS outage: b1 had no fix from 25 to 30 s, and had one on either side.
+    let b1 = json("/b1/disturbance");
+    let out_at = |t0: f64, t1: f64| b1.iter().filter(|(t, _)| *t >= t0 && *t < t1).all(|(_, d)| d["gps_outage"] == true);
+    assert!(out_at(25.2, 29.9), "no fix during the outage");
+    assert!(b1.iter().filter(|(t, _)| (20.0..24.9).contains(t) || (30.2..35.0).contains(t)).all(|(_, d)| d["gps_outage"] == false));
+    // The jam and the partition: the radio dropped messages for each, within their windows.
+    let dropped = &s["dropped_by_reason"];
+    assert!(dropped["jammed"].as_u64().unwrap_or(0) > 0 && dropped["partition"].as_u64().unwrap_or(0) > 0, "{dropped}");
+    // The hold: from 20 s (plus the radio's 0.1 s) until the resume at 45 s the buoys stay within
+    // a couple of metres of where it found them; after the resume they move on.
+    let track = tracks(&out);
+    let at = |t: f64| &track[(t * 10.0).round() as usize];
+    for i in [0usize, 1, 2, 4, 5] {
+        let drift = (at(44.0)[i] - at(22.0)[i]).norm();
+        assert!(drift < 3.0, "b{i} moved {drift:.1} m under the hold");
+    }
+    let moved: f64 = [0usize, 1, 2, 4, 5].iter().map(|&i| (at(80.0)[i] - at(45.0)[i]).norm()).sum();
+    assert!(moved > 5.0, "the buoys must resume: {moved:.1} m in all");
+    // Every command is on /events at its time.
+    let taken: Vec<(f64, String)> =
+        events(&topics).into_iter().filter(|(_, e)| e["event"] == "operator").map(|(t, e)| ((t * 10.0).round() / 10.0, e["reason"].as_str().unwrap().to_owned())).collect();
+    let names: Vec<&str> = taken.iter().map(|(_, r)| r.split(' ').next().unwrap()).collect();
+    assert_eq!(names, ["hold", "gps-outage", "jam", "partition", "kill", "resume"], "{taken:?}");
+    assert_eq!(taken.iter().map(|(t, _)| *t).collect::<Vec<_>>(), [20.0, 25.0, 30.0, 35.0, 40.0, 45.0]);
+
+    // The same entries, replayed into the plain scenario, are the same run.
+    let plain = dir.scenario_from("quickstart.toml", &[]);
+    let again = testbed_e2e::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    assert_eq!(again["truth_digest"], s["truth_digest"]);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+fn raw(socket: &Path, bytes: &[u8]) -> String {
+    let mut s = UnixStream::connect(socket).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    let _ = s.write_all(bytes);
+    let _ = s.shutdown(std::net::Shutdown::Write);
+    let mut answer = String::new();
+    let _ = s.read_to_string(&mut answer);
+    answer
+}
+
+#[test]
+fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = TestDir::new("ctl-garbage");
+    let file = dir.scenario_from("quickstart.toml", &[("duration_s = 90.0", "duration_s = 60.0")]);
+    let out = dir.path.join("run");
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "2"]);
+    wait_for_tick(&out, 20, WATCHDOG);
+    let socket = out.join("ctl.sock");
+    assert_eq!(std::fs::metadata(&socket).unwrap().permissions().mode() & 0o777, 0o600, "only its owner may command the swarm");
+    let cases: Vec<(Vec<u8>, &str)> = vec![
+        (b"garbage\n".to_vec(), "not a command"),
+        (vec![0xff, 0xfe, 0x00, b'\n'], "error"),
+        (b"".to_vec(), "no command"),
+        (vec![b'{'; 20_000], "at most"),
+        (b"{\"command\": \"self-destruct\"}\n".to_vec(), "unknown variant"),
+        (b"{\"command\": \"kill\", \"buoy\": \"b99\"}\n".to_vec(), "no buoy"),
+        (b"{\"command\": \"kill\"}\n".to_vec(), "needs buoy"),
+        (b"{\"command\": \"jam\", \"seconds\": -1}\n".to_vec(), "positive"),
+        (b"{\"command\": \"hold\", \"buoy\": \"b1\"}\n".to_vec(), "does not apply"),
+        (b"{\"command\": \"area\", \"area\": {\"shape\": \"disk\", \"radius_m\": 0.0}}\n".to_vec(), "positive"),
+        (b"{\"command\": \"partition\", \"groups\": [[\"b0\"], [\"mallory\"]], \"seconds\": 3}\n".to_vec(), "no radio node"),
+    ];
+    for (bytes, expected) in &cases {
+        let answer = raw(&socket, bytes);
+        assert!(answer.starts_with("error") && answer.contains(expected), "{:?}: {answer}", String::from_utf8_lossy(&bytes[..bytes.len().min(40)]));
+    }
+    // A connection that says nothing is dropped in time, and does not block the next.
+    let silent = UnixStream::connect(&socket).unwrap();
+    // A command sent with a time of its own is taken at the ground station's tick, not at that time.
+    let answer = raw(&socket, b"{\"command\": \"hold\", \"at_s\": 0.5}\n");
+    assert!(answer.starts_with("ok: hold at t = ") && !answer.contains("t = 0.5 s"), "{answer}");
+    drop(silent);
+    assert!(run.wait(WATCHDOG).success());
+    let s = summary(&out).unwrap();
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");
+    assert!(!socket.exists(), "the socket goes with the run");
+    let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
+    assert_eq!(operator.matches("[[operator]]").count(), 1, "only the one good command: {operator}");
+    let (ok, said) = ctl(&out, &["hold"]);
+    assert!(!ok && said.contains("no run is listening"), "{said}");
+}
