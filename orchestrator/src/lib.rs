@@ -8,6 +8,7 @@ pub mod bench;
 pub mod degrade;
 pub mod expect;
 pub mod launch;
+pub mod live;
 pub mod operator;
 pub mod outdir;
 pub mod preflight;

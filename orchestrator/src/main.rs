@@ -83,6 +83,9 @@ enum Command {
         /// default: the scenario's `[run] record`, else everything.
         #[arg(long, value_name = "LEVEL")]
         record: Option<orchestrator::recorder::RecordLevel>,
+        /// Serve the run live to Foxglove (WebSocket) on HOST:PORT while it goes on.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        live: Option<String>,
         /// Repeat an earlier run's operator commands (its operator.toml) at the same ticks.
         #[arg(long, value_name = "OPERATOR_TOML")]
         replay_operator: Option<PathBuf>,
@@ -289,7 +292,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);
             Ok(())
         }
-        Command::Run { file, out, seed, until, realtime, force, record, replay_operator } => {
+        Command::Run { file, out, seed, until, realtime, force, record, live, replay_operator } => {
             let mut loaded = scenario::load(&file)?;
             loaded.run_section()?;
             if let Some(replay) = &replay_operator {
@@ -312,6 +315,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 force,
                 record,
+                live,
             };
             eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
             let s = orchestrator::run::run(&loaded, &opts)?;

@@ -104,6 +104,9 @@ pub struct Metrics {
     pub p_t: f64,
     pub p_c: f64,
     pub alive: u32,
+    /// Delivered over attempted receptions by live nodes since the previous sample (none: no
+    /// traffic).
+    pub delivery_ratio: Option<f64>,
 }
 
 /// `/radio/transmissions`: every transmission of a tick and its fate at each receiver in reach.

@@ -169,6 +169,8 @@ pub struct Recorder {
     drawn_area: Vec<Vec2>,
     /// The site's shorelines, drawn on the first `/scene` (then taken).
     shore: Option<world::shore::Water>,
+    /// The live view, which gets every message the recording does.
+    live: Option<crate::live::Live>,
     sequence: u32,
     last_flush: Instant,
     digest: Sha256,
@@ -205,6 +207,8 @@ pub struct Recorder {
     pub radio: RadioStats,
     beacon_senders: Vec<BTreeSet<String>>,
     links: BTreeMap<(u32, u32), LinkWindow>,
+    /// Receptions since the last `/metrics` sample, for its delivery ratio.
+    radio_since_metrics: RadioSecond,
     /// Radio node names by index: the buoys, then the ground station.
     node_names: Vec<String>,
     next_links_ns: SimNanos,
@@ -262,6 +266,7 @@ impl Recorder {
             level,
             drawn_area: Vec::new(),
             shore: None,
+            live: None,
             sequence: 0,
             last_flush: Instant::now(),
             digest: Sha256::new(),
@@ -290,6 +295,7 @@ impl Recorder {
             radio: RadioStats::default(),
             beacon_senders: vec![BTreeSet::new(); n],
             links: BTreeMap::new(),
+            radio_since_metrics: RadioSecond::default(),
             node_names,
             next_links_ns: 0,
             radio_work_ns: 0,
@@ -307,6 +313,12 @@ impl Recorder {
     /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
     pub fn with_shore(mut self, water: Option<world::shore::Water>) -> Self {
         self.shore = water;
+        self
+    }
+
+    /// Mirrors the recording to a live view (`--live`).
+    pub fn with_live(mut self, live: Option<crate::live::Live>) -> Self {
+        self.live = live;
         self
     }
 
@@ -337,19 +349,26 @@ impl Recorder {
             Some(s) => *s,
             None => {
                 let id = self.writer.add_schema(&name, &encoding, &data)?;
-                self.schemas.insert(name, id);
+                self.schemas.insert(name.clone(), id);
                 id
             }
         };
         let id = self.writer.add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
         self.channels.insert(topic.to_owned(), id);
+        if let Some(live) = &mut self.live {
+            live.add_channel(id, topic, &name, &encoding, &data)?;
+        }
         Ok(id)
     }
 
     fn write_to<T: Encode>(&mut self, channel: u16, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
         self.sequence += 1;
         let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
-        self.writer.write_to_known_channel(&header, &record::encode(value))?;
+        let bytes = record::encode(value);
+        self.writer.write_to_known_channel(&header, &bytes)?;
+        if let Some(live) = &self.live {
+            live.log(channel, t_ns, &bytes);
+        }
         Ok(())
     }
 
@@ -414,6 +433,10 @@ impl Recorder {
 
     pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
         let t = frame.t_ns;
+        if self.ticks == 0 {
+            // The event log opens with the run: a live view's event panel has its channel at once.
+            self.event(t, Event { event: "started".into(), count: Some(frame.buoys.len() as u64), ..Default::default() })?;
+        }
         if frame.tick != self.next_tick {
             self.gaps.push((self.next_tick, frame.tick));
             let missing = Event { event: "recording_gap".into(), from_tick: Some(self.next_tick), to_tick: Some(frame.tick), ..Default::default() };
@@ -422,6 +445,9 @@ impl Recorder {
         self.next_tick = frame.tick + 1;
         self.ticks += 1;
         self.last_t_ns = t;
+        if let Some(live) = &mut self.live {
+            live.world(frame);
+        }
         self.world_model_wall_ns += frame.model_wall_ns;
         self.cpu_world.see(frame.tick, frame.cpu_ns);
         self.cpu_orchestrator.see(frame.tick, swarm_link::process::cpu_ns());
@@ -576,7 +602,9 @@ impl Recorder {
             w.p_c_sum += perf.p_c;
             w.samples += 1;
         }
-        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32 })?;
+        let radio = std::mem::take(&mut self.radio_since_metrics);
+        let delivery_ratio = (radio.considered > 0).then(|| radio.delivered as f64 / radio.considered as f64);
+        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32, delivery_ratio })?;
         Ok(())
     }
 
@@ -619,6 +647,9 @@ impl Recorder {
                 ..Default::default()
             };
             entities.push(SceneEntity { timestamp, frame_id: "map".into(), id: "area".into(), lines: vec![line], ..Default::default() });
+            if let Some(live) = &mut self.live {
+                live.area(&ring);
+            }
             self.drawn_area = ring;
         }
         if let Some(water) = self.shore.take() {
@@ -749,6 +780,11 @@ impl Recorder {
             w.radio.beacon_delivered += tally.beacon_delivered;
             w.radio.beacon_considered += tally.beacon_considered;
             w.radio.latency_sum_s += tally.latency_sum_s;
+        }
+        {
+            let r = &mut self.radio_since_metrics;
+            r.delivered += tally.delivered;
+            r.considered += tally.considered;
         }
         let written = if log.is_empty() || !self.detailed() {
             Ok(())

@@ -40,6 +40,8 @@ pub struct RunOptions {
     pub force: bool,
     /// The recording level, over the scenario's `[run] record`.
     pub record: Option<crate::recorder::RecordLevel>,
+    /// Serve the run live over the Foxglove WebSocket protocol on this `host:port`.
+    pub live: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -726,7 +728,17 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         scenario.last_heal_s(),
         record_level,
     )?
-    .with_shore(plan.world.water.clone());
+    .with_shore(plan.world.water.clone())
+    .with_live(match &opts.live {
+        Some(addr) => {
+            let nodes: Vec<(String, String)> = plan.buoys.iter().map(|b| (b.node.clone(), b.class.name().to_owned())).collect();
+            let live = crate::live::Live::start(addr, scenario, &nodes)?;
+            eprintln!("live view: {} (Foxglove: open a connection, Foxglove WebSocket; layout foxglove/rehearsal-layout.json)", live.url);
+            std::fs::write(plan.run_dir.join("live.url"), format!("{}\n", live.url))?;
+            Some(live)
+        }
+        None => None,
+    });
     let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
     let control = ipc.publisher(names::CONTROL)?;
     let world_wake = ipc.notifier(names::WORLD_WAKE)?;

@@ -1,0 +1,93 @@
+//! The live view: a real WebSocket client speaking Foxglove's protocol (`foxglove.sdk.v1`) connects to a run served
+//! with `--live`, subscribes to every buoy's location, and sees them arrive while the run goes on.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use prost::Message as _;
+use testbed_e2e::*;
+use tungstenite::Message;
+use tungstenite::client::IntoClientRequest;
+
+#[test]
+fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
+    let dir = TestDir::new("live");
+    let file = dir.scenario_from("quickstart.toml", &[("duration_s = 90.0", "duration_s = 60.0")]);
+    let out = dir.path.join("run");
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "4", "--live", "127.0.0.1:0"]);
+    wait_for_tick(&out, 10, WATCHDOG);
+    let url = std::fs::read_to_string(out.join("live.url")).unwrap().trim().to_owned();
+    assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
+
+    let mut request = url.as_str().into_client_request().unwrap();
+    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let stream = std::net::TcpStream::connect(url.trim_start_matches("ws://")).unwrap();
+    stream.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let (mut ws, response) = tungstenite::client(request, stream).unwrap();
+    assert_eq!(response.headers()["Sec-WebSocket-Protocol"], "foxglove.sdk.v1");
+
+    // The advertised channels: every buoy's location, true and believed, the map, and the
+    // recording's own.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut channels: BTreeMap<String, (u64, String)> = BTreeMap::new();
+    while !(0..6).all(|i| channels.contains_key(&format!("/b{i}/location"))) || !channels.contains_key("/truth") {
+        assert!(Instant::now() < deadline, "advertised only {:?}", channels.keys().collect::<Vec<_>>());
+        if let Message::Text(text) = ws.read().unwrap() {
+            let msg: serde_json::Value = serde_json::from_str(&text).unwrap();
+            if msg["op"] == "advertise" {
+                for c in msg["channels"].as_array().unwrap() {
+                    channels.insert(c["topic"].as_str().unwrap().to_owned(), (c["id"].as_u64().unwrap(), c["schemaName"].as_str().unwrap().to_owned()));
+                }
+            }
+        }
+    }
+    assert_eq!(channels["/b0/location"].1, "foxglove.LocationFix");
+    assert_eq!(channels["/b0/location_believed"].1, "foxglove.LocationFix");
+    // Every topic the shipped layout opens is served.
+    let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
+    let mut wanted = vec!["/map/area".to_owned()];
+    for panel in layout["configById"].as_object().unwrap().values() {
+        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
+        let topics = panel["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
+        for path in paths.chain(topics).chain(panel["topicPath"].as_str().map(str::to_owned)) {
+            wanted.push(path.split('.').next().unwrap().to_owned());
+        }
+    }
+    while !wanted.iter().all(|t| channels.contains_key(t)) {
+        assert!(Instant::now() < deadline, "the layout wants {wanted:?}; served {:?}", channels.keys().collect::<Vec<_>>());
+        if let Message::Text(text) = ws.read().unwrap() {
+            let msg: serde_json::Value = serde_json::from_str(&text).unwrap();
+            for c in msg["channels"].as_array().into_iter().flatten() {
+                channels.insert(c["topic"].as_str().unwrap().to_owned(), (c["id"].as_u64().unwrap(), c["schemaName"].as_str().unwrap().to_owned()));
+            }
+        }
+    }
+    assert!(wanted.len() >= 5, "{wanted:?}");
+
+    // Subscribe to each buoy's true location; subscription k is buoy k.
+    let subscriptions: Vec<serde_json::Value> = (0..6).map(|i| serde_json::json!({"id": i, "channelId": channels[&format!("/b{i}/location")].0})).collect();
+    ws.send(Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string())).unwrap();
+    let mut fixes: Vec<Vec<(u64, f64, f64)>> = vec![Vec::new(); 6];
+    while fixes.iter().any(|f| f.len() < 20) {
+        assert!(Instant::now() < deadline, "fixes so far: {:?}", fixes.iter().map(Vec::len).collect::<Vec<_>>());
+        if let Message::Binary(bytes) = ws.read().unwrap() {
+            // Message data: op 1, subscription id (u32), log time (u64), payload.
+            assert_eq!(bytes[0], 1);
+            let sub = u32::from_le_bytes(bytes[1..5].try_into().unwrap()) as usize;
+            let t = u64::from_le_bytes(bytes[5..13].try_into().unwrap());
+            let fix = foxglove::messages::LocationFix::decode(&bytes[13..]).unwrap();
+            fixes[sub].push((t, fix.latitude, fix.longitude));
+        }
+    }
+    // The run was still going while they came, at the site (the default origin, Bedok), in order.
+    assert!(!out.join("summary.json").exists(), "the fixes must come while the run goes on");
+    for (i, f) in fixes.iter().enumerate() {
+        assert!(f.windows(2).all(|w| w[0].0 < w[1].0), "b{i}'s fixes in simulated-time order");
+        assert!(f.iter().all(|(_, lat, lon)| (lat - 1.3404).abs() < 0.001 && (lon - 103.9306).abs() < 0.001), "b{i}: {:?}", f[0]);
+    }
+    let _ = ws.close(None);
+    assert!(run.wait(WATCHDOG).success());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed");
+    assert!(dir.shm_left().is_empty());
+}
