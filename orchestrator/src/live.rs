@@ -168,3 +168,44 @@ impl Drop for Live {
         }
     }
 }
+
+/// A viewer, for the benchmark: connects to `url` as Foxglove does (`foxglove.sdk.v1`),
+/// subscribes to every channel advertised, and counts what it gets until the server goes away
+/// or `stop` is set. Returns (messages, bytes).
+pub fn watch(url: &str, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<(u64, u64)> {
+    use tungstenite::Message;
+    use tungstenite::client::IntoClientRequest;
+    let mut request = url.into_client_request()?;
+    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse()?);
+    let stream = std::net::TcpStream::connect(url.trim_start_matches("ws://"))?;
+    stream.set_read_timeout(Some(Duration::from_millis(200)))?;
+    let (mut ws, _) = tungstenite::client(request, stream).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (mut messages, mut bytes, mut next_id) = (0u64, 0u64, 0u64);
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        match ws.read() {
+            Ok(Message::Text(text)) => {
+                let msg: serde_json::Value = serde_json::from_str(&text)?;
+                let subscriptions: Vec<serde_json::Value> = msg["channels"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .map(|c| {
+                        next_id += 1;
+                        serde_json::json!({"id": next_id, "channelId": c["id"]})
+                    })
+                    .collect();
+                if !subscriptions.is_empty() {
+                    ws.send(Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string()))?;
+                }
+            }
+            Ok(Message::Binary(b)) => {
+                messages += 1;
+                bytes += b.len() as u64;
+            }
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(_) => break,
+        }
+    }
+    Ok((messages, bytes))
+}

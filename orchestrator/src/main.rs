@@ -235,6 +235,16 @@ impl CtlCommand {
 enum BenchWhat {
     /// What authenticating the radio's messages costs: µs to seal and open, bytes on the air.
     Auth,
+    /// What the live view (--live) costs a tick: off, served without a viewer, and watched by one
+    /// viewer subscribed to every channel.
+    Live {
+        #[arg(long, value_delimiter = ',', default_value = "22,100")]
+        buoys: Vec<usize>,
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Control-law and metric evaluations per second; with --sweep, the wall time of a whole sweep.
     Model {
         #[arg(long)]
@@ -452,6 +462,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Bench { what: BenchWhat::Echo { settings, index } } => bench::echo(&settings, index),
+        Command::Bench { what: BenchWhat::Live { buoys, duration, repeats } } => {
+            let rows = bench::live(&buoys, duration, repeats)?;
+            println!("| buoys | live view | ms a tick | orchestrator CPU ms a tick | viewer messages/s | viewer kB/s |");
+            println!("|---:|---|---:|---:|---:|---:|");
+            for r in &rows {
+                println!(
+                    "| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |",
+                    r.buoys, r.variant, r.wall_per_tick_ms, r.orchestrator_cpu_ms_per_tick, r.messages_per_s, r.bytes_per_s / 1e3
+                );
+            }
+            Ok(())
+        }
         Command::Bench { what: BenchWhat::Auth } => {
             let b = bench::auth();
             println!("authentication benchmark (median of 9 batches)");

@@ -167,7 +167,7 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
     let dir = TestDir::new("ctl-garbage");
     let file = dir.scenario_from("quickstart.toml", &[("duration_s = 90.0", "duration_s = 60.0")]);
     let out = dir.path.join("run");
-    let mut run = Orchestrator::start(&file, &out, &["--realtime", "2"]);
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "3"]);
     wait_for_tick(&out, 20, WATCHDOG);
     let socket = out.join("ctl.sock");
     assert_eq!(std::fs::metadata(&socket).unwrap().permissions().mode() & 0o777, 0o600, "only its owner may command the swarm");
