@@ -248,3 +248,53 @@ pub fn send(run_dir: &Path, entry: &OperatorEntry) -> anyhow::Result<String> {
     }
     Ok(answer)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SCENARIO: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 100.0\ntick_hz = 10.0\n\n\
+        [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n\
+        [[mission.plan]]\nat_s = 50.0\narea = { shape = \"disk\", radius_m = 20.0 }\n\n\
+        [[operator]]\nat_s = 12.3\ncommand = \"hold\"\n\n\
+        [[operator]]\nat_s = 12.35\ncommand = \"jam\"\nseconds = 2.0\n\n\
+        [[operator]]\nat_s = 60.0\ncommand = \"resume\"\n";
+
+    fn console() -> (Console, mpsc::Sender<Live>) {
+        let loaded = crate::scenario::parse(Path::new("s.toml"), SCENARIO.into()).unwrap();
+        let legs = crate::run::missions(&loaded).unwrap();
+        let (tx, rx) = mpsc::channel();
+        (Console::new(&loaded, legs, 0.1, Some(rx), None).unwrap(), tx)
+    }
+
+    #[test]
+    fn commands_take_effect_at_their_ticks_and_a_leg_keeps_the_operators_mode() {
+        let (mut c, live) = console();
+        let ns = |t: f64| swarm_core::wire::nanos(t);
+        // Tick 0 sends the first leg: sequence 1, covering.
+        let o = c.tick(0, 0).unwrap();
+        assert_eq!(o.mission.as_ref().map(|m| (m.seq, m.mode)), Some((1, MissionMode::Cover)));
+        assert!(c.tick(1, ns(0.1)).unwrap().mission.is_none(), "nothing new, nothing sent (the rebroadcast is the ground station's)");
+        // 12.3 s is tick 123 exactly, whatever its last bits; 12.35 s is due at the next tick after.
+        assert!(c.tick(122, ns(12.2)).unwrap().applied.is_empty());
+        let o = c.tick(123, ns(12.3)).unwrap();
+        assert_eq!(o.mission.as_ref().map(|m| (m.seq, m.mode)), Some((2, MissionMode::Hold)));
+        assert!(o.faults.is_empty());
+        let o = c.tick(124, ns(12.4)).unwrap();
+        assert_eq!(o.faults, [Fault::Jam { seconds: 2.0, center_m: [0.0, 0.0], radius_m: f64::MAX }]);
+        assert!(o.mission.is_none(), "a fault is not a mission");
+        assert_eq!(o.applied[0].0.at_s, 12.4, "the entry is stamped with the tick that took it");
+        // The plan's second leg at 50 s: the new area goes out, still holding.
+        let o = c.tick(500, ns(50.0)).unwrap();
+        let m = o.mission.unwrap();
+        assert_eq!((m.seq, m.mode, m.start_ns), (3, MissionMode::Hold, ns(50.0)));
+        assert!(matches!(m.target, TargetSpec::Disk(d) if d.radius_m == 20.0));
+        // A live command, taken at the next tick and answered.
+        let (reply, answer) = mpsc::channel();
+        live.send(Live { entry: OperatorEntry::new(CommandKind::Recall), reply }).unwrap();
+        let o = c.tick(501, ns(50.1)).unwrap();
+        assert_eq!(o.mission.map(|m| (m.seq, m.mode)), Some((4, MissionMode::Recall)));
+        assert_eq!(answer.recv().unwrap(), "ok: recall at t = 50.1 s (tick 501)");
+        assert_eq!(c.tick(600, ns(60.0)).unwrap().mission.map(|m| (m.seq, m.mode)), Some((5, MissionMode::Cover)));
+    }
+}

@@ -1415,6 +1415,57 @@ max_samples = 100
     }
 
     #[test]
+    fn operator_entries_are_checked_and_name_the_entry() {
+        let entry = |body: &str| run_scenario(&format!("[[operator]]\nat_s = 1.0\ncommand = \"hold\"\n\n[[operator]]\n{body}\n"));
+        let ok = parse(Path::new("s.toml"), entry("at_s = 5.0\ncommand = \"gps-outage\"\nbuoy = \"b2\"\nseconds = 3.0")).unwrap();
+        assert_eq!(ok.operator_schedule().iter().map(|e| e.command.name()).collect::<Vec<_>>(), ["hold", "gps-outage"]);
+        let cases = [
+            ("at_s = 5.0\ncommand = \"kill\"\nbuoy = \"b3\"", "operator.1.buoy", "b0 to b2"),
+            ("at_s = 50.0\ncommand = \"recall\"", "operator.1.at_s", "within the run"),
+            ("at_s = 5.0\ncommand = \"hold\"\nseconds = 3.0", "operator.1.seconds", "does not apply"),
+            ("at_s = 5.0\ncommand = \"area\"", "operator.1.area", "needs area"),
+            ("at_s = 5.0\ncommand = \"area\"\narea = { shape = \"disk\", radius_m = -1.0 }", "operator.1.area.radius_m", "positive"),
+            ("at_s = 5.0\ncommand = \"jam\"\nseconds = 0.0", "operator.1.seconds", "positive"),
+            ("at_s = 5.0\ncommand = \"partition\"\nseconds = 2.0\ngroups = [[\"b0\"]]", "operator.1.groups", "two groups"),
+            ("at_s = 5.0\ncommand = \"explode\"", "operator.1.command", "unknown variant"),
+        ];
+        for (body, field, words) in cases {
+            let e = err(&entry(body));
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.message.contains(words), "{e}");
+            assert!(e.line.is_some(), "located: {e}");
+        }
+        // A replayed file's entries are checked the same way, and an error names that file.
+        let mut loaded = parse(Path::new("s.toml"), run_scenario("")).unwrap();
+        let bad = operator::OperatorEntry { at_s: 2.0, buoy: Some("b7".into()), ..operator::OperatorEntry::new(operator::CommandKind::Kill) };
+        let e = loaded.add_operator(vec![operator::OperatorEntry::new(operator::CommandKind::Hold), bad], Path::new("operator.toml")).unwrap_err();
+        assert_eq!((e.file.as_path(), e.field.as_str()), (Path::new("operator.toml"), "operator.1.buoy"), "{e}");
+    }
+
+    #[test]
+    fn an_operator_file_round_trips_and_garbage_is_an_error() {
+        let dir = std::env::temp_dir().join(format!("bst-scenario-operator-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("operator.toml");
+        let entries = vec![
+            operator::OperatorEntry { at_s: 0.1 * 123.0, ..operator::OperatorEntry::new(operator::CommandKind::Recall) },
+            operator::OperatorEntry { at_s: 20.0, groups: Some(vec![vec!["b0".into()], vec!["gs".into()]]), seconds: Some(4.0), ..operator::OperatorEntry::new(operator::CommandKind::Partition) },
+        ];
+        let text = entries.iter().map(operator::to_toml).collect::<Vec<_>>().join("\n");
+        std::fs::write(&path, format!("{}{text}", operator::file_header(Path::new("s.toml")))).unwrap();
+        assert_eq!(operator::load_file(&path).unwrap(), entries, "at_s survives to the last bit");
+        use proptest::prelude::*;
+        proptest!(ProptestConfig::with_cases(200), |(bytes in proptest::collection::vec(any::<u8>(), 0..300))| {
+            std::fs::write(&path, &bytes).unwrap();
+            let _ = operator::load_file(&path);
+        });
+        std::fs::write(&path, "[[operator]]\nat_s = 1.0\ncommand = \"hold\"\nwhen = 3\n").unwrap();
+        let e = operator::load_file(&path).unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (Some(4), "operator.0.when"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn radio_events_are_checked() {
         let bad_name = run_scenario("[[radio.events]]\nkind = \"partition\"\nfrom_s = 1.0\nuntil_s = 2.0\ngroups = [[\"b0\"], [\"b7\"]]\n");
         let e = err(&bad_name);
