@@ -160,6 +160,13 @@ enum CtlCommand {
     Stop,
     /// Kill a buoy's agent process.
     Kill { buoy: String },
+    /// Kill a buoy's agent process and start it again, with no memory: it rejoins the run
+    /// --boot-s simulated seconds later (default 10) and must find the mission again.
+    Restart {
+        buoy: String,
+        #[arg(long)]
+        boot_s: Option<f64>,
+    },
     /// A buoy's GPS gives no fix for SECONDS.
     GpsOutage { buoy: String, seconds: f64 },
     /// Jam the radio for SECONDS (everywhere, or within --radius-m of --center-m).
@@ -218,6 +225,7 @@ impl CtlCommand {
             CtlCommand::Resume => OperatorEntry::new(CommandKind::Resume),
             CtlCommand::Stop => OperatorEntry::new(CommandKind::Stop),
             CtlCommand::Kill { buoy } => OperatorEntry { buoy: Some(buoy), ..OperatorEntry::new(CommandKind::Kill) },
+            CtlCommand::Restart { buoy, boot_s } => OperatorEntry { buoy: Some(buoy), seconds: boot_s, ..OperatorEntry::new(CommandKind::Restart) },
             CtlCommand::GpsOutage { buoy, seconds } => OperatorEntry { buoy: Some(buoy), seconds: Some(seconds), ..OperatorEntry::new(CommandKind::GpsOutage) },
             CtlCommand::Jam { seconds, center_m, radius_m } => {
                 OperatorEntry { seconds: Some(seconds), center_m: pair(center_m), radius_m, ..OperatorEntry::new(CommandKind::Jam) }

@@ -135,6 +135,10 @@ impl Console {
                 CommandKind::Resume => self.current.mode = MissionMode::Cover,
                 CommandKind::Stop => self.current.mode = MissionMode::Stop,
                 CommandKind::Kill => orders.faults.push(Fault::Kill { id: self.buoy_id(&entry)? }),
+                CommandKind::Restart => {
+                    let boot_s = entry.seconds.unwrap_or(crate::scenario::operator::RESTART_BOOT_S);
+                    orders.faults.push(Fault::Restart { id: self.buoy_id(&entry)?, rejoin_tick: tick + 1 + (boot_s / self.tick_s).ceil() as u64 });
+                }
                 CommandKind::GpsOutage => orders.faults.push(Fault::GpsOutage { id: self.buoy_id(&entry)?, seconds: entry.seconds.unwrap_or(0.0) }),
                 CommandKind::Jam => orders.faults.push(Fault::Jam {
                     seconds: entry.seconds.unwrap_or(0.0),

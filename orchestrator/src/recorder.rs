@@ -43,6 +43,8 @@ pub struct BuoyStats {
     pub battery_empty: bool,
     /// When it ran aground on the site's shore, simulated seconds (null: it did not).
     pub grounded_s: Option<f64>,
+    /// Times the operator restarted it (`orchestrator ctl RUN restart bN`).
+    pub restarts: u32,
     /// Radio messages the buoy dropped, by reason (`docs/security.md`).
     pub messages_rejected: BTreeMap<String, u64>,
 }
@@ -447,6 +449,13 @@ impl Recorder {
         self.last_t_ns = t;
         if let Some(live) = &mut self.live {
             live.world(frame);
+        }
+        for fault in &frame.faults {
+            if let swarm_core::wire::Fault::Restart { id, .. } = fault
+                && let Some(b) = self.buoys.get_mut(*id as usize)
+            {
+                b.restarts += 1;
+            }
         }
         self.world_model_wall_ns += frame.model_wall_ns;
         self.cpu_world.see(frame.tick, frame.cpu_ns);

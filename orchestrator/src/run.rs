@@ -524,9 +524,9 @@ struct Shared {
     last_tick_ms: AtomicU64,
     /// World frames the recorder has written.
     recorded: AtomicU64,
-    /// Buoys the operator killed, and the tick: their processes are killed once the world has
-    /// closed it.
-    kills: std::sync::Mutex<Vec<(String, u64)>>,
+    /// Buoys the operator killed or restarted, the tick, and whether to start them again: their
+    /// processes are killed once the world has closed it.
+    kills: std::sync::Mutex<Vec<(String, u64, bool)>>,
 }
 
 /// Frames on their way from the ground station's thread to the recorder's.
@@ -629,10 +629,11 @@ fn ground_station(plan: &PlanForGround, mut console: crate::operator::Console, q
             // goes out at once, the same one again every rebroadcast period.
             let orders = console.tick(frame.tick, frame.t_ns)?;
             for (entry, area) in orders.applied {
-                if entry.command == crate::operator::CommandKind::Kill
+                let restart = entry.command == crate::operator::CommandKind::Restart;
+                if (entry.command == crate::operator::CommandKind::Kill || restart)
                     && let Some(b) = &entry.buoy
                 {
-                    shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick));
+                    shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick, restart));
                 }
                 eprintln!("operator: {} at t = {:.1} s", entry.describe(), entry.at_s);
                 queue.send(Frame::Operator(frame.t_ns, entry, area)).map_err(|_| anyhow::anyhow!("the recorder stopped"))?;
@@ -837,6 +838,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let mut next_resend_ms = 0;
     let report_every_s = plan.duration_s / 10.0;
     let mut next_report_s = report_every_s;
+    let mut restarts = 0;
     let outcome;
     loop {
         let now_ms = wall_start.elapsed().as_millis() as u64;
@@ -854,18 +856,27 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         // The operator's kills: once the world has closed the tick, so that the buoy is down from
         // the next one whenever its process goes.
         let ticked = wire::secs(shared.sim_ns.load(Ordering::Relaxed)) / plan.tick_s;
-        shared.kills.lock().expect("kills lock").retain(|(node, tick)| {
-            if ticked < *tick as f64 + 0.5 {
-                return true;
-            }
-            if let Some(k) = plan.buoys.iter().position(|b| b.node == *node)
-                && children.procs[agent_idx[k]].exit.is_none()
-            {
+        let due: Vec<(String, u64, bool)> = {
+            let mut kills = shared.kills.lock().expect("kills lock");
+            let (due, later) = kills.drain(..).partition(|(_, tick, _)| ticked >= *tick as f64 + 0.5);
+            *kills = later;
+            due
+        };
+        for (node, _, restart) in due {
+            let Some(k) = plan.buoys.iter().position(|b| b.node == node) else { continue };
+            if children.procs[agent_idx[k]].exit.is_none() {
                 let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[agent_idx[k]].pid() as i32), nix::sys::signal::Signal::SIGKILL);
             }
-            false
-        });
+            if restart {
+                // The same configuration, no memory: a new process that joins at the tick the
+                // world waits for it. The old one, once reaped, is no longer this buoy's.
+                restarts += 1;
+                let log = logs.join(format!("{node}.restart-{restarts}.log"));
+                agent_idx[k] = children.spawn(&node, &agent_bin, &[plan.agents[k].0.as_os_str()], &log)?;
+            }
+        }
         for i in children.reap() {
+            ipc.cleanup_dead_nodes();
             if let Some(k) = agent_idx.iter().position(|a| *a == i) {
                 let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
                 control.send(&Control::NodeDied { id: k as u32, reason: reason.clone() })?;

@@ -210,6 +210,9 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     };
     say_ready()?;
     let mut started = false;
+    // Whether each node was alive in the previous frame: one that comes back (a restart) gets no
+    // delivery until its new session's subscription has reached the router.
+    let mut was_alive: Vec<bool> = vec![true; names_by_index.len()];
 
     loop {
         let frame = loop {
@@ -232,6 +235,20 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         let tick = frame.tick;
         let span = tracing::debug_span!("tick", tick);
         let _guard = span.enter();
+        for (i, status) in frame.nodes.iter().enumerate() {
+            if status.alive && !was_alive[i] {
+                let first = publishers[i].values().next();
+                let deadline = Instant::now() + wait;
+                while let Some(p) = first
+                    && !p.matching_status().wait().map_err(|e| anyhow::anyhow!("zenoh matching status: {e}"))?.matching()
+                    && Instant::now() < deadline
+                {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                info!(node = status.name, "back on the radio");
+            }
+            was_alive[i] = status.alive;
+        }
         let nodes: Vec<Node> = frame
             .buoys
             .iter()
@@ -282,7 +299,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 Fault::Partition { groups, seconds } => {
                     links.config.events.push(link::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
                 }
-                Fault::Kill { .. } | Fault::GpsOutage { .. } => {}
+                Fault::Kill { .. } | Fault::Restart { .. } | Fault::GpsOutage { .. } => {}
             }
         }
         let sent = links.tick(t0_s, &offers, &nodes, &mut rng);

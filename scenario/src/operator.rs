@@ -5,7 +5,7 @@
 //! ```toml
 //! [[operator]]
 //! at_s = 120.0
-//! command = "hold"          # area, recall, hold, resume, stop, kill, gps-outage, jam, partition
+//! command = "hold"          # area, recall, hold, resume, stop, kill, restart, gps-outage, jam, partition
 //!
 //! [[operator]]
 //! at_s = 300.0
@@ -29,6 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::{AreaSection, ScenarioError};
 
+/// How long a restarted buoy takes to boot and rejoin when the command does not say, simulated s.
+pub const RESTART_BOOT_S: f64 = 10.0;
+
 /// One operator command: at `at_s` (when sent live: the tick at which the ground station took it).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -40,10 +43,10 @@ pub struct OperatorEntry {
     /// `area`: the new target area (an `[area]` table, local metres).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub area: Option<AreaSection>,
-    /// `kill`, `gps-outage`: the buoy (`b0`, `b1`, ...).
+    /// `kill`, `restart`, `gps-outage`: the buoy (`b0`, `b1`, ...).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub buoy: Option<String>,
-    /// `gps-outage`, `jam`, `partition`: how long, s.
+    /// `gps-outage`, `jam`, `partition`: how long, s; `restart`: its boot time.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seconds: Option<f64>,
     /// `jam`: where and how far; default: everywhere (the whole site).
@@ -71,6 +74,9 @@ pub enum CommandKind {
     Stop,
     /// The buoy's agent process is killed.
     Kill,
+    /// The buoy's agent process is killed and started again, with no memory, `seconds` later
+    /// (its boot time; default [`RESTART_BOOT_S`]); it must rejoin the mission.
+    Restart,
     /// The buoy's GPS receiver gives no fix for `seconds`.
     GpsOutage,
     /// The radio is jammed for `seconds`.
@@ -88,6 +94,7 @@ impl CommandKind {
             CommandKind::Resume => "resume",
             CommandKind::Stop => "stop",
             CommandKind::Kill => "kill",
+            CommandKind::Restart => "restart",
             CommandKind::GpsOutage => "gps-outage",
             CommandKind::Jam => "jam",
             CommandKind::Partition => "partition",
@@ -133,12 +140,12 @@ impl OperatorEntry {
         let c = self.command;
         needs("area", self.area.is_some() || c != CommandKind::Area)?;
         refuses("area", self.area.is_some() && c != CommandKind::Area)?;
-        let with_buoy = matches!(c, CommandKind::Kill | CommandKind::GpsOutage);
+        let with_buoy = matches!(c, CommandKind::Kill | CommandKind::Restart | CommandKind::GpsOutage);
         needs("buoy", self.buoy.is_some() || !with_buoy)?;
         refuses("buoy", self.buoy.is_some() && !with_buoy)?;
         let timed = matches!(c, CommandKind::GpsOutage | CommandKind::Jam | CommandKind::Partition);
         needs("seconds", self.seconds.is_some() || !timed)?;
-        refuses("seconds", self.seconds.is_some() && !timed)?;
+        refuses("seconds", self.seconds.is_some() && !timed && c != CommandKind::Restart)?;
         refuses("center_m", self.center_m.is_some() && c != CommandKind::Jam)?;
         refuses("radius_m", self.radius_m.is_some() && c != CommandKind::Jam)?;
         needs("groups", self.groups.is_some() || c != CommandKind::Partition)?;

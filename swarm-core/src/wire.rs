@@ -276,6 +276,8 @@ pub struct ActuatorFrame {
 pub enum Fault {
     /// The buoy's node is down from the next tick (its process is then killed).
     Kill { id: u32 },
+    /// As `Kill`, and a new process of the buoy joins at `rejoin_tick` (the world waits for it).
+    Restart { id: u32, rejoin_tick: u64 },
     /// The buoy's GPS gives no fix for `seconds`.
     GpsOutage { id: u32, seconds: f64 },
     /// The radio is jammed within `radius_m` of `center_m` for `seconds`.
@@ -509,6 +511,7 @@ mod tests {
         same(actuators.clone());
         let faults = vec![
             Fault::Kill { id: 3 },
+            Fault::Restart { id: 2, rejoin_tick: 500 },
             Fault::GpsOutage { id: 1, seconds: 30.0 },
             Fault::Jam { seconds: 5.0, center_m: [1.0, 2.0], radius_m: f64::MAX },
             Fault::Partition { groups: vec![vec!["b0".into()], vec!["b1".into(), "gs".into()]], seconds: 20.0 },

@@ -203,3 +203,45 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
     let (ok, said) = ctl(&out, &["hold"]);
     assert!(!ok && said.contains("no run is listening"), "{said}");
 }
+
+#[test]
+fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
+    let dir = TestDir::new("restart");
+    let script = "[[operator]]\nat_s = 30.0\ncommand = \"restart\"\nbuoy = \"b2\"\n\n[radio]";
+    let file = dir.scenario_from("quickstart.toml", &[("[radio]", script)]);
+    let out = dir.path.join("run");
+    let s = testbed_e2e::run(&file, &out, &[]).unwrap();
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");
+    let b2 = &s["buoys"][2];
+    assert_eq!((b2["restarts"].as_u64(), b2["failed"].as_bool(), b2["mission_seq"].as_u64()), (Some(1), Some(false), Some(1)), "{b2}");
+    // A new process ran it: its own log, from its start.
+    let log = std::fs::read_to_string(out.join("logs/b2.restart-1.log")).unwrap();
+    assert!(log.contains("buoy up"), "{log}");
+
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let truth: Vec<(f64, bool)> = topics["/truth"]
+        .iter()
+        .map(|(t, j)| {
+            let frame: serde_json::Value = serde_json::from_slice(j).unwrap();
+            (*t as f64 * 1e-9, frame["buoys"][2]["alive"].as_bool().unwrap())
+        })
+        .collect();
+    // Down through its 10 s boot, from the tick after the restart; up again after.
+    let down: Vec<f64> = truth.iter().filter(|(_, alive)| !alive).map(|(t, _)| (t * 10.0).round() / 10.0).collect();
+    assert_eq!((down.first(), down.last(), down.len()), (Some(&30.1), Some(&40.0), 100), "b2 down at {down:?}");
+    // Its first telemetry after the restart knows nothing: no mission, no neighbours. Then the
+    // ground station's next rebroadcast (at 50 s: at 40 s it was still down) gives it the mission.
+    let telemetry: Vec<(f64, serde_json::Value)> =
+        topics["/b2/telemetry"].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).filter(|(t, _)| *t > 40.05).collect();
+    let (first_t, first) = &telemetry[0];
+    assert!(*first_t < 40.2 && first["mission_seq"].is_null() && first["neighbours"].as_u64() == Some(0), "{first_t}: {first}");
+    let rejoined = telemetry.iter().find(|(_, m)| !m["mission_seq"].is_null()).map(|(t, _)| *t).expect("it must get the mission again");
+    assert!((50.0..51.0).contains(&rejoined), "the mission again at {rejoined} s");
+    assert!(telemetry.iter().filter(|(t, _)| *t > 55.0).all(|(_, m)| m["neighbours"].as_u64().unwrap() >= 3), "it hears the swarm again");
+
+    // The same restart, replayed into the plain scenario, is the same run.
+    let plain = dir.scenario_from("quickstart.toml", &[]);
+    let again = testbed_e2e::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    assert_eq!(again["truth_digest"], s["truth_digest"]);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

@@ -265,6 +265,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let mut world = World::new(config);
     let mut carried_failures: Vec<(u32, String)>;
     let mut model_wall_ns = 0u64;
+    // Buoys restarted by the operator: the tick each rejoins at, and whether its new process has
+    // said it is ready.
+    let mut rejoining: std::collections::BTreeMap<usize, (u64, bool)> = std::collections::BTreeMap::new();
     info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
     match join(&ipc, &wake, &radio_frames, &control, &mut nodes, Duration::from_secs_f64(world.config.startup_s), 2 * grace)? {
         None => return Ok(Ending::Terminated),
@@ -285,6 +288,44 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             let now = Instant::now();
             if due > now {
                 std::thread::sleep(due - now);
+            }
+        }
+        // A restarted buoy rejoins at its tick exactly: the world waits for its new process.
+        let due: Vec<usize> = rejoining.iter().filter(|(_, (at, _))| *at <= tick).map(|(i, _)| *i).collect();
+        for i in due {
+            let (_, mut ready) = rejoining.remove(&i).expect("due");
+            let deadline = Instant::now() + Duration::from_secs_f64(world.config.startup_s);
+            while !ready {
+                while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
+                    ready |= frame.tick == READY_TICK;
+                }
+                if ready || Instant::now() >= deadline {
+                    break;
+                }
+                match wake.wait(&ipc, Duration::from_millis(100)) {
+                    Ok(ids) if ids.contains(&control_event(max_nodes)) => {
+                        while let Some(Control::NodeDied { id, reason }) = control.try_recv::<Control>()? {
+                            if id as usize == i {
+                                carried_failures.push((id, format!("died while restarting: {reason}")));
+                                break;
+                            }
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(LinkError::Terminated) => return Ok(Ending::Terminated),
+                    Err(e) => return Err(e.into()),
+                }
+                if carried_failures.iter().any(|(id, _)| *id as usize == i) {
+                    break;
+                }
+            }
+            if ready {
+                info!(node = nodes[i].name, "rejoined after a restart");
+                nodes[i].alive = true;
+            } else if !carried_failures.iter().any(|(id, _)| *id as usize == i) {
+                let reason = format!("did not come back within {:.0} s of its restart", world.config.startup_s);
+                warn!(node = nodes[i].name, "{reason}");
+                carried_failures.push((i as u32, reason));
             }
         }
         let mut sensors: Vec<Option<SensorFrame>> = vec![None; nodes.len()];
@@ -343,6 +384,10 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                         if frame.tick == tick && pending.remove(&i) {
                             nodes[i].radio_sent = frame.radio_sent.clone();
                             answers[i] = Some(frame);
+                        } else if frame.tick == READY_TICK
+                            && let Some((_, ready)) = rejoining.get_mut(&i)
+                        {
+                            *ready = true;
                         }
                     }
                 }
@@ -384,6 +429,11 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                     warn!(node = nodes[id as usize].name, "{reason}");
                     nodes[id as usize].alive = false;
                     carried_failures.push((id, reason));
+                }
+                Fault::Restart { id, rejoin_tick } if (id as usize) < n_buoys && nodes[id as usize].alive => {
+                    info!(node = nodes[id as usize].name, rejoin_tick, "restarted by the operator");
+                    nodes[id as usize].alive = false;
+                    rejoining.insert(id as usize, (rejoin_tick, false));
                 }
                 Fault::GpsOutage { id, seconds } if (id as usize) < n_buoys => world.gps_outage(id as usize, seconds),
                 _ => {}
