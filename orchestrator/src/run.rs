@@ -832,6 +832,9 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let stalled_after_ms = ((3.0 * grace_s + 2.0) * 1e3) as u64;
     let first_tick_by_ms = ((plan.world.startup_s + 3.0 * grace_s + 5.0) * 1e3) as u64;
     let mut memory = MemoryReport::new(children.procs.iter().map(|p| p.name.clone()).chain(["orchestrator".to_owned()]));
+    // The processes the run started with: an agent the operator restarts is a new process, not
+    // sampled (its memory starts afresh), and must not take the orchestrator's place in the list.
+    let first_procs = children.procs.len();
     let mut next_sample_ms = 0;
     let mut sampled_first_minute = false;
     let mut died_before_start: Vec<(u32, String)> = Vec::new();
@@ -845,7 +848,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         let past_first_minute = wire::secs(shared.sim_ns.load(Ordering::Relaxed)) >= 60.0;
         if now_ms >= next_sample_ms || (past_first_minute && !sampled_first_minute) {
             let first_minute = past_first_minute && !sampled_first_minute;
-            memory.sample(children.procs.iter().map(|p| p.exit.is_none().then(|| p.pid())), first_minute);
+            memory.sample(children.procs.iter().take(first_procs).map(|p| p.exit.is_none().then(|| p.pid())), first_minute);
             sampled_first_minute |= first_minute;
             next_sample_ms = now_ms + 1000;
         }
@@ -953,7 +956,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         bar.finish_and_clear();
     }
     // The end: every process still running, as the run leaves it.
-    memory.sample(children.procs.iter().map(|p| p.exit.is_none().then(|| p.pid())), false);
+    memory.sample(children.procs.iter().take(first_procs).map(|p| p.exit.is_none().then(|| p.pid())), false);
     memory.finish();
     children.stop_all(Duration::from_secs(5));
     shared.stop.store(true, Ordering::Relaxed);
