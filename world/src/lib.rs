@@ -294,7 +294,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
         let due: Vec<usize> = rejoining.iter().filter(|(_, (at, _))| *at <= tick).map(|(i, _)| *i).collect();
         for i in due {
             let (_, mut ready) = rejoining.remove(&i).expect("due");
-            let deadline = Instant::now() + Duration::from_secs_f64(world.config.startup_s);
+            // One grace period, as for any answer: the orchestrator takes a world silent for three
+            // as stopped, and would end the run under a misleading reason.
+            let deadline = Instant::now() + grace;
             while !ready {
                 while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                     ready |= frame.tick == READY_TICK;
@@ -323,7 +325,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 info!(node = nodes[i].name, "rejoined after a restart");
                 nodes[i].alive = true;
             } else if !carried_failures.iter().any(|(id, _)| *id as usize == i) {
-                let reason = format!("did not come back within {:.0} s of its restart", world.config.startup_s);
+                let reason = format!("did not come back within {:.1} s of its rejoin tick", grace.as_secs_f64());
                 warn!(node = nodes[i].name, "{reason}");
                 carried_failures.push((i as u32, reason));
             }
