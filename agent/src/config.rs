@@ -17,6 +17,15 @@ pub enum HardwareConfig {
         /// The buoy's name on the hardware link and the radio, `b<id>`.
         node: String,
     },
+    /// The field build: GPS and compass as NMEA 0183 on one serial line, the motor controller on
+    /// another (`docs/field-build.md`).
+    Serial {
+        nmea: crate::field::PortConfig,
+        motor: crate::field::PortConfig,
+        /// How long to wait at power-up for a device to appear, s.
+        #[serde(default = "crate::field::default_open_timeout_s")]
+        open_timeout_s: f64,
+    },
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -89,6 +98,22 @@ impl AgentConfig {
             }
         }
         config.hull.validate().map_err(|m| invalid("hull", m))?;
+        if let HardwareConfig::Serial { nmea, motor, open_timeout_s } = &mut config.hardware {
+            for (field, port) in [("hardware.nmea.baud", &*nmea), ("hardware.motor.baud", &*motor)] {
+                if crate::field::baud_rate(port.baud).is_none() {
+                    return Err(invalid(field, format!("{} is not one of {:?}", port.baud, swarm_core::serial::BAUD_RATES)));
+                }
+            }
+            if !(*open_timeout_s >= 0.0 && open_timeout_s.is_finite()) {
+                return Err(invalid("hardware.open_timeout_s", format!("must be a number of seconds, got {open_timeout_s}")));
+            }
+            let dir = path.parent().unwrap_or(Path::new("."));
+            for port in [nmea, motor] {
+                if port.path.is_relative() {
+                    port.path = dir.join(&port.path);
+                }
+            }
+        }
         config.security.keys().map_err(|(field, e)| invalid(field, e.to_string()))?;
         let age = config.security.mission_max_age_s;
         if !(age > 0.0 && age.is_finite()) {

@@ -3,12 +3,14 @@
 //!
 //! - [`control`], [`buoy`], [`thrust`]: the behaviour, re-exported from `buoy-behaviour`;
 //! - [`hal`]: the hardware trait and its emulated backend;
+//! - [`field`]: the field backend, NMEA 0183 and the motor controller over serial lines;
 //! - [`radio`]: the zenoh radio node;
 //! - [`run`]: the binary's main loop.
 
 pub use buoy_behaviour::{buoy, control, thrust};
 
 pub mod config;
+pub mod field;
 pub mod hal;
 pub mod radio;
 
@@ -19,6 +21,7 @@ use tracing::{debug, info, warn};
 
 use crate::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
+use crate::field::Serial;
 use crate::hal::{Emulated, Hardware};
 use crate::radio::Radio;
 
@@ -40,6 +43,9 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     }
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
+        HardwareConfig::Serial { nmea, motor, open_timeout_s } => {
+            Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s))?)
+        }
     };
     let mut buoy = Buoy::new(BuoyParams {
         id: config.id,

@@ -89,6 +89,10 @@ enum Command {
         /// Repeat an earlier run's operator commands (its operator.toml) at the same ticks.
         #[arg(long, value_name = "OPERATOR_TOML")]
         replay_operator: Option<PathBuf>,
+        /// The agents' hardware: the tick protocol over iceoryx2, or the field build's serial
+        /// lines (NMEA 0183 and the motor controller) on pseudo-terminals, with `--realtime 1`.
+        #[arg(long, value_enum, default_value = "iceoryx2")]
+        hardware: orchestrator::run::Hardware,
     },
     /// Commands a running run (RUN: its output directory), as the operator would on the day.
     Ctl {
@@ -310,7 +314,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);
             Ok(())
         }
-        Command::Run { file, out, seed, until, realtime, force, record, live, replay_operator } => {
+        Command::Run { file, out, seed, until, realtime, force, record, live, replay_operator, hardware } => {
             let mut loaded = scenario::load(&file)?;
             loaded.run_section()?;
             if let Some(replay) = &replay_operator {
@@ -334,6 +338,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 force,
                 record,
                 live,
+                hardware,
             };
             eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
             let s = orchestrator::run::run(&loaded, &opts)?;

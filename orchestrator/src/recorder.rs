@@ -125,8 +125,12 @@ struct CpuSpan {
 }
 
 impl CpuSpan {
-    /// At `tick`, the process had used `cpu_ns`.
+    /// At `tick`, the process had used `cpu_ns` (0: it did not say; the field build's agents
+    /// have no channel to).
     fn see(&mut self, tick: u64, cpu_ns: u64) {
+        if cpu_ns == 0 {
+            return;
+        }
         self.first.get_or_insert((tick, cpu_ns));
         self.last = (tick, cpu_ns);
     }
@@ -867,6 +871,8 @@ impl Recorder {
         let sum: f64 = agents.iter().sum();
         let (world, radio, orch) = (self.cpu_world.ms_per_tick(), self.cpu_radio.ms_per_tick(), self.cpu_orchestrator.ms_per_tick());
         let [world, radio_emulator, orchestrator] = [world, radio, orch].map(|v| v.unwrap_or(f64::NAN));
+        // The field build's agents do not report their CPU: unknown, not zero.
+        let sum = if agents.is_empty() && !self.cpu_agents.is_empty() { f64::NAN } else { sum };
         CpuPerTick {
             agents: sum,
             agent_mean: if agents.is_empty() { f64::NAN } else { sum / agents.len() as f64 },

@@ -42,6 +42,19 @@ pub struct RunOptions {
     pub record: Option<crate::recorder::RecordLevel>,
     /// Serve the run live over the Foxglove WebSocket protocol on this `host:port`.
     pub live: Option<String>,
+    pub hardware: Hardware,
+}
+
+/// What the agents run on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hardware {
+    /// The tick protocol over iceoryx2: lockstep, deterministic.
+    #[default]
+    Iceoryx2,
+    /// The field build: NMEA 0183 and the motor controller's protocol on pseudo-terminals, on the
+    /// wall clock (`docs/field-build.md`).
+    Serial,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -305,12 +318,24 @@ impl RunOptions {
         if let Some(f) = self.realtime {
             anyhow::ensure!(f > 0.0 && f.is_finite(), "--realtime must be a positive factor, got {f}");
         }
+        // The serial lines' baud rates, the motor controller's watchdog and the agent's own clock
+        // are the wall clock's: the field build runs at real time or not at all.
+        if self.hardware == Hardware::Serial {
+            anyhow::ensure!(
+                self.realtime == Some(1.0),
+                "--hardware serial runs the field build on the wall clock, as on the water: give --realtime 1{}",
+                self.realtime.map(|f| format!(" (not {f})")).unwrap_or_default()
+            );
+        }
         Ok(())
     }
 }
 
 pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     opts.check()?;
+    if opts.hardware == Hardware::Serial {
+        scenario.check_serial_line()?;
+    }
     // First, so that a refused fleet or directory leaves nothing behind.
     crate::launch::Capacity::of_this_host().check(scenario.fleet_size())?;
     let out_dir = crate::outdir::claim(&opts.out, opts.force)?;
@@ -337,9 +362,24 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let credentials = run_dir.join("config").join("zenoh-credentials.txt");
     write_private(&credentials, &secrets.passwords.iter().map(|(n, p)| format!("{n}:{p}\n")).collect::<String>())?;
     let missions = missions(scenario)?;
+    let devices = runtime_dir.sockets.join("dev");
+    let serial = (opts.hardware == Hardware::Serial).then(|| {
+        let c = &s.serial;
+        world::serial::SerialConfig {
+            dir: devices.clone(),
+            nmea_baud: c.nmea_baud,
+            motor_baud: c.motor_baud,
+            garbled: c.garbled,
+            dropped: c.dropped,
+            watchdog_s: c.watchdog_s,
+            status_hz: c.status_hz,
+            gps_rate_hz: s.world.gps.rate_hz,
+        }
+    });
     let world = world::WorldConfig {
         realtime_factor: opts.realtime,
         startup_s: run.startup_s(n),
+        serial: serial.clone(),
         ..world_config(scenario, ipc.clone(), seed, duration_s, buoys.clone())
     };
     let radio = radio_emu::RadioConfig {
@@ -362,6 +402,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: scenario.ground_station_m() }],
         wait_s: run.grace_s,
         startup_s: run.startup_s(n),
+        free_running_buoys: serial.is_some(),
     };
     let config_dir = run_dir.join("config");
     std::fs::write(config_dir.join("world.toml"), toml::to_string(&world)?)?;
@@ -371,7 +412,21 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
         write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s(n)))?;
         let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
-        write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &ipc, scenario, &secrets))?;
+        let hardware = match &serial {
+            None => format!("[hardware]\nbackend = \"iceoryx2\"\nnode = \"{}\"\n\n[hardware.ipc]\n{}", b.node, toml::to_string(&ipc)?),
+            Some(c) => {
+                let (nmea, motor) = world::serial::device_paths(&c.dir, &b.node);
+                format!(
+                    "[hardware]\nbackend = \"serial\"\nopen_timeout_s = {:?}\n\n[hardware.nmea]\npath = {:?}\nbaud = {}\n\n[hardware.motor]\npath = {:?}\nbaud = {}\n",
+                    run.startup_s(n),
+                    nmea.display().to_string(),
+                    c.nmea_baud,
+                    motor.display().to_string(),
+                    c.motor_baud
+                )
+            }
+        };
+        write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, &secrets))?;
         agents.push((agent_path, zenoh_path));
     }
     Ok(Plan {
@@ -413,6 +468,7 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
         current: s.world.current,
         startup_s: run.startup_s(buoys.len()),
         water: scenario.site.as_ref().map(|site| site.water.clone()),
+        serial: None,
         buoys,
     }
 }
@@ -487,7 +543,7 @@ fn grid(launch: [f64; 2], count: usize, spacing_m: f64) -> Vec<[f64; 2]> {
 }
 
 /// The buoy's own configuration file, as a field crew would write it for this buoy.
-fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, scenario: &Loaded, secrets: &Secrets) -> String {
+fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, hardware: &str, scenario: &Loaded, secrets: &Secrets) -> String {
     let a = &scenario.scenario.agent;
     let h = &b.params.hull;
     let file = zenoh.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
@@ -496,8 +552,7 @@ fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, 
          id = {id}\nclass = \"{class}\"\nmax_speed_mps = {v0:?}\ncontrol_hz = {control:?}\nbeacon_hz = {beacon:?}\n\
          neighbour_expiry_s = {expiry:?}\nzenoh_config = \"{file}\"\n\n\
          [hull]\neffective_mass_kg = {mass:?}\nmax_thrust_n = {thrust:?}\ndrag_linear_n_s_per_m = {lin:?}\ndrag_quadratic_n_s2_per_m2 = {quad:?}\nthrust_curve_exponent = {exp:?}\n\n\
-         [security]\nswarm_key = \"{swarm_key}\"\nmission_public_key = \"{mission_key}\"\n\n\
-         [hardware]\nbackend = \"iceoryx2\"\nnode = \"{node}\"\n\n[hardware.ipc]\n{ipc}",
+         [security]\nswarm_key = \"{swarm_key}\"\nmission_public_key = \"{mission_key}\"\n\n{hardware}",
         swarm_key = secrets.swarm_key.to_hex(),
         mission_key = secrets.mission_verifier.to_hex(),
         id = b.id,
@@ -510,8 +565,6 @@ fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, ipc: &IpcSettings, 
         lin = h.drag_linear_n_s_per_m,
         quad = h.drag_quadratic_n_s2_per_m2,
         exp = h.thrust_curve_exponent,
-        node = b.node,
-        ipc = toml::to_string(ipc).unwrap_or_default(),
     )
 }
 

@@ -58,6 +58,10 @@ pub struct RadioConfig {
     pub wait_s: f64,
     /// Wall-clock time the nodes have to subscribe.
     pub startup_s: f64,
+    /// The field build: the buoys' hardware knows nothing of their radios, so they declare
+    /// nothing, and a tick takes whatever has come from a buoy by the time it is accounted for.
+    #[serde(default)]
+    pub free_running_buoys: bool,
 }
 
 #[derive(Default)]
@@ -78,6 +82,12 @@ impl Heard {
             *wanted.entry(*d).or_default() += 1;
         }
         wanted.iter().all(|(d, n)| queue.map_or(0, |q| q.iter().filter(|(h, _, _)| h == d).count()) >= *n)
+    }
+
+    /// Takes everything that has come from `sender`, in arrival order: a node that declares
+    /// nothing (the field build).
+    fn take_all(&mut self, sender: usize) -> Vec<(u64, String, Vec<u8>)> {
+        self.queues.remove(&sender).map(Vec::from).unwrap_or_default()
     }
 
     /// Takes the messages `declared` from `sender`, in the declared order; whatever else came in
@@ -267,6 +277,15 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             let mut guard = lock.lock().expect("heard lock");
             let start = Instant::now();
             for (i, status) in frame.nodes.iter().enumerate() {
+                if config.free_running_buoys && i < frame.buoys.len() {
+                    for (digest, key, payload) in guard.take_all(i) {
+                        if status.alive {
+                            outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, digest, key: Arc::from(key), payload: Arc::new(payload) });
+                            consumed[i] += 1;
+                        }
+                    }
+                    continue;
+                }
                 let declared = &status.radio_sent;
                 while status.alive && !guard.has_all(i, declared) {
                     let left = wait.saturating_sub(start.elapsed());

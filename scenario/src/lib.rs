@@ -515,6 +515,58 @@ pub struct Scenario {
     /// What the operator does during the run (`operator`).
     #[serde(default)]
     pub operator: Vec<operator::OperatorEntry>,
+    /// The serial lines of the field build (`orchestrator run --hardware serial`).
+    #[serde(default)]
+    pub serial: SerialSection,
+}
+
+/// `[serial]`: the field build's lines, as the rehearsal serves them (`docs/field-build.md`).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SerialSection {
+    /// The GPS receiver's and compass's NMEA 0183 line.
+    #[serde(default = "default_nmea_baud")]
+    pub nmea_baud: u32,
+    /// The motor controller's line.
+    #[serde(default = "default_motor_baud")]
+    pub motor_baud: u32,
+    /// Fraction of the NMEA sentences garbled on the line (a flipped bit, or cut short), and
+    /// fraction lost.
+    #[serde(default)]
+    pub garbled: f64,
+    #[serde(default)]
+    pub dropped: f64,
+    /// The motor controller stops the thrusters when no valid command has come for this long.
+    #[serde(default = "default_watchdog_s")]
+    pub watchdog_s: f64,
+    /// How often the motor controller reports the battery.
+    #[serde(default = "default_status_hz")]
+    pub status_hz: f64,
+}
+
+impl Default for SerialSection {
+    fn default() -> Self {
+        Self { nmea_baud: default_nmea_baud(), motor_baud: default_motor_baud(), garbled: 0.0, dropped: 0.0, watchdog_s: default_watchdog_s(), status_hz: default_status_hz() }
+    }
+}
+
+fn default_nmea_baud() -> u32 {
+    38_400
+}
+fn default_motor_baud() -> u32 {
+    115_200
+}
+fn default_watchdog_s() -> f64 {
+    0.5
+}
+fn default_status_hz() -> f64 {
+    1.0
+}
+
+/// The NMEA line's load at its longest sentences: GGA and RMC at the GPS's rate, HDT at the
+/// compass's (every tick), bytes a second.
+pub fn nmea_bytes_per_s(gps_hz: f64, compass_hz: f64) -> f64 {
+    (swarm_core::serial::GGA_MAX_BYTES + swarm_core::serial::RMC_MAX_BYTES) as f64 * gps_hz + swarm_core::serial::HDT_MAX_BYTES as f64 * compass_hz
 }
 
 /// The most buoys one `[[fleet]]` entry may hold.
@@ -773,6 +825,7 @@ impl Loaded {
         positive("agent.neighbour_expiry_s", s.agent.neighbour_expiry_s)?;
         self.validate_fleet()?;
         self.validate_world()?;
+        self.validate_serial()?;
         self.validate_plan_and_expectations()?;
         self.validate_radio()?;
         self.validate_security()?;
@@ -873,6 +926,45 @@ impl Loaded {
     }
 
     /// `[world]`: GPS, compass, wind and current.
+    fn validate_serial(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario.serial;
+        for (field, baud) in [("serial.nmea_baud", s.nmea_baud), ("serial.motor_baud", s.motor_baud)] {
+            if !swarm_core::serial::BAUD_RATES.contains(&baud) {
+                return Err(self.error(field, format!("{baud} is not one of {:?}", swarm_core::serial::BAUD_RATES)));
+            }
+        }
+        for (field, f) in [("serial.garbled", s.garbled), ("serial.dropped", s.dropped)] {
+            if !(0.0..=1.0).contains(&f) {
+                return Err(self.error(field, format!("a fraction of the sentences, in [0, 1]; got {f}")));
+            }
+        }
+        if s.garbled + s.dropped > 1.0 {
+            return Err(self.error("serial.dropped", format!("garbled and dropped add up to more than every sentence: {} + {}", s.garbled, s.dropped)));
+        }
+        self.check_positive("serial.watchdog_s", s.watchdog_s)?;
+        self.check_positive("serial.status_hz", s.status_hz)?;
+        Ok(())
+    }
+
+    /// Whether the field build's NMEA line can carry the sentences at the scenario's rates
+    /// (checked only when a run uses it: the lockstep build has no line).
+    pub fn check_serial_line(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario.serial;
+        if let Some(run) = &self.scenario.run {
+            let needed = nmea_bytes_per_s(self.scenario.world.gps.rate_hz, run.tick_hz) * swarm_core::serial::BITS_PER_BYTE;
+            if needed > f64::from(s.nmea_baud) {
+                return Err(self.error(
+                    "serial.nmea_baud",
+                    format!(
+                        "{} baud cannot carry GGA and RMC at {} Hz and HDT at {} Hz ({needed:.0} bit/s at their longest): use a faster line or a lower rate",
+                        s.nmea_baud, self.scenario.world.gps.rate_hz, run.tick_hz
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn validate_world(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
         let positive = |field: &str, v: f64| self.check_positive(field, v);

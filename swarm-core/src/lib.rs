@@ -7,6 +7,7 @@
 pub mod area;
 pub mod auth;
 pub mod geodesy;
+pub mod serial;
 pub mod wire;
 
 pub use area::{AlphaLaw, Area, AreaError, Disk, Peanut, PolygonArea, SpeedRule, TargetSpec};

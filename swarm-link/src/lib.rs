@@ -29,6 +29,9 @@ pub enum LinkError {
     Wire(#[from] wire::WireError),
     #[error("termination requested")]
     Terminated,
+    /// The field build's serial devices (`agent::field`).
+    #[error("{0}")]
+    Device(String),
 }
 
 fn ipc_err(what: impl Into<String>, e: impl std::fmt::Debug) -> LinkError {

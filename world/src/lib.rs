@@ -7,6 +7,8 @@
 
 pub use world_model::{battery, class, current, hull, sensors, shore, wind};
 
+pub mod serial;
+
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
@@ -67,6 +69,9 @@ pub struct WorldConfig {
     /// The site's water (a site file's); none: open water everywhere.
     #[serde(default)]
     pub water: Option<shore::Water>,
+    /// The field build: the buoys' devices on serial lines, not the tick protocol.
+    #[serde(default)]
+    pub serial: Option<serial::SerialConfig>,
 }
 
 /// Ground truth and environment models, free of any transport.
@@ -262,6 +267,13 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let max_nodes = config.ipc.max_nodes;
     let grace = Duration::from_secs_f64(config.grace_s);
     let pace = config.realtime_factor;
+    // The field build: the buoys' devices are served on serial lines, and the buoys take no part
+    // in the barrier; their motor controllers hold what they were last told.
+    let field = config.serial.is_some();
+    let mut lines = match &config.serial {
+        Some(s) => Some(serial::Lines::open(s, &nodes[..n_buoys].iter().map(|n| n.name.clone()).collect::<Vec<_>>(), config.seed)?),
+        None => None,
+    };
     let mut world = World::new(config);
     let mut carried_failures: Vec<(u32, String)>;
     let mut model_wall_ns = 0u64;
@@ -269,7 +281,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     // said it is ready.
     let mut rejoining: std::collections::BTreeMap<usize, (u64, bool)> = std::collections::BTreeMap::new();
     info!(buoys = n_buoys, last_tick = world.last_tick(), "world up, waiting for the nodes");
-    match join(&ipc, &wake, &radio_frames, &control, &mut nodes, Duration::from_secs_f64(world.config.startup_s), 2 * grace)? {
+    match join(&ipc, &wake, &radio_frames, &control, &mut nodes, lines.as_ref(), Duration::from_secs_f64(world.config.startup_s), 2 * grace)? {
         None => return Ok(Ending::Terminated),
         Some(failed) => carried_failures = failed,
     }
@@ -301,6 +313,8 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                     ready |= frame.tick == READY_TICK;
                 }
+                // On a serial line, ready is the motor controller armed again.
+                ready |= lines.as_ref().is_some_and(|l| l.silent_for(i).is_some());
                 if ready || Instant::now() >= deadline {
                     break;
                 }
@@ -340,6 +354,12 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             } else {
                 SensorFrame { tick, t_ns: world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: Vec::new() }
             };
+            if let Some(lines) = lines.as_mut().filter(|_| i < n_buoys) {
+                lines.tick(i, world.now(), &frame, world.disturbance(i).battery_empty);
+                node.radio_delivered.clear();
+                sensors[i] = Some(frame);
+                continue;
+            }
             frame.radio_delivered = std::mem::take(&mut node.radio_delivered);
             node.sensors.send(&frame)?;
             node.wake.notify()?;
@@ -351,7 +371,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             node.radio_sent.clear();
         }
         let mut answers: Vec<Option<ActuatorFrame>> = vec![None; nodes.len()];
-        let mut pending: BTreeSet<usize> = (0..nodes.len()).filter(|i| nodes[*i].alive).collect();
+        let mut pending: BTreeSet<usize> = (0..nodes.len()).filter(|i| nodes[*i].alive && !(field && *i < n_buoys)).collect();
         let mut failures = std::mem::take(&mut carried_failures);
         let deadline = Instant::now() + grace;
         while !pending.is_empty() {
@@ -396,6 +416,30 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             }
         }
 
+        // After the stations (a few milliseconds for the agents to act on this tick's sentences),
+        // a buoy on serial lines answers with what its motor controller drives: the last command
+        // it took. One that has sent nothing valid for a grace period has failed.
+        if let Some(lines) = &lines {
+            for i in 0..n_buoys {
+                if !nodes[i].alive {
+                    continue;
+                }
+                if lines.silent_for(i).is_none_or(|s| s > grace) {
+                    let reason = format!("sent its motor controller no valid command for {:.1} s", grace.as_secs_f64());
+                    warn!(node = nodes[i].name, "{reason}");
+                    nodes[i].alive = false;
+                    failures.push((i as u32, reason));
+                    continue;
+                }
+                answers[i] = lines.command(i).map(|thrusters| ActuatorFrame {
+                    tick,
+                    thrusters,
+                    radio_sent: Vec::new(),
+                    telemetry: swarm_core::wire::Telemetry::default(),
+                    faults: Vec::new(),
+                });
+            }
+        }
         // The operator's faults come with the ground station's answer; a buoy's are ignored.
         let faults: Vec<Fault> = answers[n_buoys..].iter_mut().flatten().flat_map(|a| std::mem::take(&mut a.faults)).collect();
         let buoys = (0..n_buoys)
@@ -434,6 +478,9 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 }
                 Fault::Restart { id, rejoin_tick } if (id as usize) < n_buoys && nodes[id as usize].alive => {
                     info!(node = nodes[id as usize].name, rejoin_tick, "restarted by the operator");
+                    if let Some(lines) = &lines {
+                        lines.forget(id as usize);
+                    }
                     nodes[id as usize].alive = false;
                     rejoining.insert(id as usize, (rejoin_tick, false));
                 }
@@ -540,12 +587,14 @@ fn handle_control(control: &Rx, nodes: &mut [Participant], failures: &mut Vec<(u
 /// orchestrator reports dead meanwhile is failed at once, with its reason; nodes that have not
 /// come up by `timeout` are declared failed. The radio emulator waits as long for the nodes'
 /// radios, so it gets `timeout + radio_extra` before its absence is an error. `None`: terminated.
+#[allow(clippy::too_many_arguments)]
 fn join(
     ipc: &Ipc,
     wake: &WakeListener,
     radio_frames: &Rx,
     control: &Rx,
     nodes: &mut [Participant],
+    lines: Option<&serial::Lines>,
     timeout: Duration,
     radio_extra: Duration,
 ) -> anyhow::Result<Option<Vec<(u32, String)>>> {
@@ -570,6 +619,10 @@ fn join(
         }
         for i in handle_control(control, nodes, &mut failures)? {
             pending.remove(&i);
+        }
+        // A buoy on serial lines is ready once it has armed its motor controller.
+        if let Some(lines) = lines {
+            pending.retain(|i| *i >= lines.len() || lines.silent_for(*i).is_none());
         }
         // The nodes that woke the world, and once a second everyone: a node may have said ready
         // before this listener existed. Polling every pending node at every wake-up would cost
@@ -621,6 +674,7 @@ mod tests {
             current: CurrentConfig::default(),
             startup_s: 1.0,
             water: None,
+            serial: None,
         }
     }
 

@@ -1,0 +1,100 @@
+//! The field build of the agent (`--hardware serial --realtime 1`): its GPS and compass as NMEA
+//! 0183 sentences and its motor controller's protocol, on pseudo-terminals that the world serves
+//! at the lines' baud rates, so that the code path that goes on the water runs unchanged.
+
+use std::path::Path;
+use std::time::Duration;
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use testbed_e2e::*;
+
+/// The numbers of one of `log`'s lines that starts with `marker`, in order.
+fn numbers_after(log: &Path, marker: &str) -> Vec<u64> {
+    let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let line = text.lines().rev().find(|l| l.contains(marker)).unwrap_or_else(|| panic!("{}: no line with {marker:?}", log.display()));
+    let tail = &line[line.find(marker).unwrap() + marker.len()..];
+    tail.split(|c: char| !c.is_ascii_digit()).filter(|w| !w.is_empty()).map(|w| w.parse().unwrap()).collect()
+}
+
+/// The quickstart fleet, once over iceoryx2 in lockstep and once in the field build over a line
+/// that loses 5% of the NMEA sentences and garbles 5% more, with one agent paused for three
+/// seconds (its motor controller's watchdog must stop its thrusters meanwhile). The field build
+/// covers the area as the lockstep run does.
+#[test]
+fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
+    let dir = TestDir::new("serial");
+    let reference = run(&scenario("quickstart.toml"), &dir.path.join("iceoryx2"), &[]).unwrap();
+    assert_eq!(reference["outcome"], "completed", "{reference}");
+
+    // A grace period long enough that the pause below can never fail the buoy, however slow
+    // this machine is: the assertions are about the watchdog and the coverage, not the clock.
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).unwrap().replace("seed = 1\n", "seed = 1\ngrace_s = 60.0\n");
+    let file = dir.path.join("quickstart-serial.toml");
+    std::fs::write(&file, format!("{text}\n[serial]\ngarbled = 0.05\ndropped = 0.05\n")).unwrap();
+    let out = dir.path.join("serial");
+    let mut o = Orchestrator::start(&file, &out, &["--hardware", "serial", "--realtime", "1"]);
+    // From 10 s of simulated time on, b1's software stops for three seconds.
+    wait_for_tick(&out, 100, WATCHDOG);
+    let b1 = Pid::from_raw(o.agent("b1"));
+    kill(b1, Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    kill(b1, Signal::SIGCONT).unwrap();
+    assert!(o.wait(WATCHDOG).success(), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["agents_failed"], 0, "{s}");
+
+    // Coverage as in lockstep.
+    for metric in ["p_c_mean", "p_c_end"] {
+        let (field, lockstep) = (s[metric].as_f64().unwrap(), reference[metric].as_f64().unwrap());
+        assert!((field - lockstep).abs() <= 0.1, "{metric}: {field:.3} in the field build, {lockstep:.3} in lockstep");
+    }
+    assert!(s["p_c_end"].as_f64().unwrap() > 0.5, "the area is covered at the end: {s}");
+
+    // Every buoy's software read garbled lines and went without some fixes, and carried on.
+    for i in 0..6 {
+        let world = numbers_after(&out.join("logs/world.log"), &format!("serial lines closed node=\"b{i}\""));
+        let [sent, garbled, dropped, ..] = world[..] else { panic!("{world:?}") };
+        assert!(garbled > 0 && dropped > 0 && sent > 2000, "b{i}: the world sent {sent}, garbled {garbled}, dropped {dropped}");
+        let agent = numbers_after(&out.join(format!("logs/b{i}.log")), "serial lines closed; NMEA: ");
+        let [used, bad_checksum, malformed, overlong, ..] = agent[..] else { panic!("{agent:?}") };
+        assert!(bad_checksum + malformed + overlong > 0, "b{i} saw no garbled line: {agent:?}");
+        assert!(used > sent / 2, "b{i} used {used} of {sent} sentences");
+        let log = std::fs::read_to_string(out.join(format!("logs/b{i}.log"))).unwrap();
+        assert!(log.contains("new mission"), "b{i} never heard the mission");
+    }
+
+    // While b1 was stopped its motor controller held the thrusters at zero: no command recorded
+    // for most of the pause. The others kept theirs.
+    let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    let gap_s = |node: &str| {
+        let times: Vec<f64> = topics[&format!("/{node}/thrusters")].iter().map(|(t, _)| *t as f64 * 1e-9).collect();
+        times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max)
+    };
+    let b1_gap = gap_s("b1");
+    assert!(b1_gap >= 2.0, "b1 was stopped for 3 s, yet its thrusters went without a command for {b1_gap:.2} s at most");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+/// Bad input is named before anything starts: the field build needs the wall clock, and a line
+/// that cannot carry its sentences is refused with the field that says so.
+#[test]
+fn the_field_build_refuses_what_it_cannot_do() {
+    let dir = TestDir::new("serial-refused");
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--hardware", "serial", "--realtime", "4"]);
+    assert!(!o.wait(WATCHDOG).success());
+    let err = std::fs::read_to_string(out.with_extension("stderr")).unwrap();
+    assert!(err.contains("--realtime 1") && err.contains("not 4"), "{err}");
+
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).unwrap();
+    let file = dir.path.join("slow-line.toml");
+    std::fs::write(&file, format!("{text}\n[serial]\nnmea_baud = 9600\n")).unwrap();
+    let out = dir.path.join("slow");
+    let mut o = Orchestrator::start(&file, &out, &["--hardware", "serial", "--realtime", "1"]);
+    assert!(!o.wait(WATCHDOG).success());
+    let err = std::fs::read_to_string(out.with_extension("stderr")).unwrap();
+    assert!(err.contains("slow-line.toml") && err.contains("serial.nmea_baud") && err.contains("9600 baud cannot carry"), "{err}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
