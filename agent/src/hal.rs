@@ -1,9 +1,10 @@
 //! The buoy's hardware, behind one trait: its clock, its GPS receiver and compass, its battery
 //! gauge and its three thruster controllers.
 //!
-//! On the water a backend would read the receiver's NMEA stream and drive the ESCs from a timer;
-//! in the testbed, [`Emulated`] talks to the world process over iceoryx2, and the world's tick is
-//! the clock. The agent's code is the same either way.
+//! On the water, [`crate::field::Serial`] reads the receiver's NMEA stream and drives the motor
+//! controller over serial lines, and the GPS is the clock; in lockstep emulation, [`Emulated`]
+//! talks to the world process over iceoryx2, and the world's tick is the clock. The agent's code
+//! above this trait is the same either way.
 
 use std::time::Duration;
 

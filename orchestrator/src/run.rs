@@ -62,6 +62,8 @@ pub struct Summary {
     pub scenario: String,
     pub outcome: String,
     pub seed: u64,
+    /// What the agents ran on: `iceoryx2` (lockstep) or `serial` (the field build, not lockstep).
+    pub hardware: Hardware,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     /// Simulated over wall time, start-up and shut-down included.
@@ -1071,6 +1073,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         scenario: scenario.path.display().to_string(),
         outcome,
         seed: plan.seed,
+        hardware: opts.hardware,
         sim_time_s,
         wall_time_s,
         real_time_factor: sim_time_s / wall_time_s,

@@ -40,6 +40,19 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     kill(b1, Signal::SIGSTOP).unwrap();
     std::thread::sleep(Duration::from_secs(3));
     kill(b1, Signal::SIGCONT).unwrap();
+    // Someone with access to b3's motor controller line sends it noise: bytes, lines too long, bad
+    // checksums, commands out of range. The controller refuses them and b3 goes on.
+    let config = std::fs::read_to_string(out.join("config/agent-b3.toml")).unwrap();
+    let motor = config.lines().skip_while(|l| *l != "[hardware.motor]").find_map(|l| l.strip_prefix("path = ")).unwrap().trim_matches('"').to_owned();
+    let mode = std::os::unix::fs::PermissionsExt::mode(&std::fs::metadata(&motor).unwrap().permissions());
+    assert_eq!(mode & 0o077, 0, "{motor} is open to others: {mode:o}");
+    let mut device = std::fs::OpenOptions::new().write(true).open(&motor).unwrap();
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut noise: Vec<u8> = (0..3000).map(|_| { x ^= x << 13; x ^= x >> 7; x ^= x << 17; (x >> 24) as u8 }).collect();
+    noise.extend_from_slice(b"\n$PBSTT,1,0.5,0.5,0.5*00\r\n$PBSTT,2,9.0,0.0,0.0*00\r\n");
+    noise.extend_from_slice(swarm_core::serial::frame("PBSTT,3,2.0000,0.0000,0.0000").as_bytes());
+    std::io::Write::write_all(&mut device, &noise).unwrap();
+    drop(device);
     assert!(o.wait(WATCHDOG).success(), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
     let s = summary(&out).unwrap();
     assert_eq!(s["outcome"], "completed", "{s}");
@@ -72,6 +85,8 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
         let times: Vec<f64> = topics[&format!("/{node}/thrusters")].iter().map(|(t, _)| *t as f64 * 1e-9).collect();
         times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max)
     };
+    let b3 = numbers_after(&out.join("logs/world.log"), "serial lines closed node=\"b3\"");
+    assert!(b3[6] >= 3, "b3's controller refused {} of the noise's lines, of at least 3", b3[6]);
     let b1_gap = gap_s("b1");
     assert!(b1_gap >= 2.0, "b1 was stopped for 3 s, yet its thrusters went without a command for {b1_gap:.2} s at most");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());

@@ -152,6 +152,8 @@ pub struct Lines {
 fn pty() -> anyhow::Result<(File, File, PathBuf)> {
     use nix::sys::termios;
     let pair = nix::pty::openpty(None, None).context("opening a pseudo-terminal")?;
+    // The buoy's own devices: nobody else's to write to (a pty's slave is group-writable).
+    nix::sys::stat::fchmod(std::os::fd::AsRawFd::as_raw_fd(&pair.slave), nix::sys::stat::Mode::from_bits_truncate(0o600))?;
     let mut t = termios::tcgetattr(pair.slave.as_fd())?;
     termios::cfmakeraw(&mut t);
     termios::tcsetattr(pair.slave.as_fd(), termios::SetArg::TCSANOW, &t)?;
