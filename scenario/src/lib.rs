@@ -1453,6 +1453,21 @@ max_samples = 100
     }
 
     #[test]
+    fn the_serial_lines_are_checked_by_name() {
+        let base = format!("{GOOD}\n[serial]\nnmea_baud = 38400\ngarbled = 0.1\ndropped = 0.1\n");
+        parse(Path::new("s.toml"), base.clone()).unwrap();
+        for (from, to, field, says) in [
+            ("nmea_baud = 38400", "nmea_baud = 12345", "serial.nmea_baud", "not one of"),
+            ("garbled = 0.1", "garbled = 1.5", "serial.garbled", "[0, 1]"),
+            ("dropped = 0.1", "dropped = 0.95", "serial.dropped", "more than every sentence"),
+        ] {
+            let e = err(&base.replace(from, to));
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.line.is_some() && e.message.contains(says), "{e}");
+        }
+    }
+
+    #[test]
     fn good_scenario_parses() {
         let l = parse(Path::new("s.toml"), GOOD.to_owned()).unwrap();
         assert_eq!(l.sweep().unwrap().n, 20);
@@ -1797,6 +1812,14 @@ until_s = 90.0
 metric = "reconnect_s"
 op = "<="
 value = 10.0
+
+[serial]
+nmea_baud = 38400
+motor_baud = 115200
+garbled = 0.05
+dropped = 0.05
+watchdog_s = 0.5
+status_hz = 1.0
 "#;
 
     const EVERY_FIELD_SIMPLE: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\
