@@ -113,3 +113,45 @@ fn the_field_build_refuses_what_it_cannot_do() {
     assert!(err.contains("slow-line.toml") && err.contains("serial.nmea_baud") && err.contains("9600 baud cannot carry"), "{err}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
+
+/// A field-build run whose world is paused for two seconds, then killed. Through the pause the
+/// agents run on their own clocks and the world, once resumed, does not burst the missed
+/// seconds down the lines; when it dies the run fails saying so, its recording is readable, and
+/// nothing is left: no process, no shared memory, no device.
+#[test]
+fn a_field_build_run_rides_out_a_paused_world_and_fails_cleanly_when_it_dies() {
+    let dir = TestDir::new("serial-world");
+    let out = dir.path.join("out");
+    let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--hardware", "serial", "--realtime", "1"]);
+    wait_for_tick(&out, 30, WATCHDOG);
+    let children = o.children();
+    let world = Pid::from_raw(children.iter().find(|(_, n)| n == "world").expect("a world process").0);
+    let config = std::fs::read_to_string(out.join("config/agent-b0.toml")).unwrap();
+    let nmea = config.lines().skip_while(|l| *l != "[hardware.nmea]").find_map(|l| l.strip_prefix("path = ")).unwrap().trim_matches('"').to_owned();
+    let devices = Path::new(&nmea).parent().unwrap().to_owned();
+    assert!(std::fs::symlink_metadata(&nmea).is_ok(), "{nmea} is there while the run goes on");
+
+    kill(world, Signal::SIGSTOP).unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    kill(world, Signal::SIGCONT).unwrap();
+    let resumed = wait_for_tick(&out, 60, WATCHDOG);
+    kill(world, Signal::SIGKILL).unwrap();
+
+    let status = o.wait(WATCHDOG);
+    assert_eq!(status.code(), Some(1), "a run whose world died must fail");
+    let s = summary(&out).unwrap();
+    assert!(s["outcome"].as_str().unwrap().contains("world failed (signal: 9"), "{}", s["outcome"]);
+    let recorded = truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).unwrap());
+    assert!(recorded >= resumed, "{recorded} ticks recorded, {resumed} seen before");
+    let world_log = std::fs::read_to_string(out.join("logs/world.log")).unwrap();
+    assert!(world_log.contains("fell behind the wall clock; not catching up"), "the pause was not noticed");
+    // Through the pause each agent's control loop went on without fixes, on its own clock.
+    for i in 0..6 {
+        let without_fix = numbers_after(&out.join(format!("logs/b{i}.log")), "cycles_without_fix=")[0];
+        assert!(without_fix >= 5, "b{i} ran {without_fix} cycles without a fix through a 2 s pause of its GPS");
+    }
+    let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
+    assert!(left.is_empty(), "still running: {left:?}");
+    assert!(!devices.exists(), "{} outlived the run", devices.display());
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

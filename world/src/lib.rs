@@ -288,7 +288,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     info!(alive = nodes.iter().filter(|n| n.alive).count(), "all nodes ready");
     // Paced from the first tick, not from start-up: a slow start must not be caught up on by
     // running the first ticks faster than asked.
-    let wall_start = Instant::now();
+    let mut wall_start = Instant::now();
     let start_ns = world.now();
 
     loop {
@@ -300,6 +300,12 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             let now = Instant::now();
             if due > now {
                 std::thread::sleep(due - now);
+            } else if field && now - due > Duration::from_secs_f64(world.config.tick_s / factor) {
+                // Behind by more than a tick (the world was paused, or starved): in the field
+                // build it does not catch up, which would burst seconds of sentences at lines
+                // that carry one tick's worth a tick. Simulated time falls behind instead.
+                warn!(behind_s = (now - due).as_secs_f64(), "fell behind the wall clock; not catching up on the serial lines");
+                wall_start += now - due;
             }
         }
         // A restarted buoy rejoins at its tick exactly: the world waits for its new process.
