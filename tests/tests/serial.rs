@@ -114,16 +114,20 @@ fn the_field_build_refuses_what_it_cannot_do() {
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
-/// A field-build run whose world is paused for two seconds, then killed. Through the pause the
-/// agents run on their own clocks and the world, once resumed, does not burst the missed
-/// seconds down the lines; when it dies the run fails saying so, its recording is readable, and
-/// nothing is left: no process, no shared memory, no device.
+/// A field-build run in which the operator restarts b2 (its new process reopens its devices,
+/// arms its controller and hears the mission again), then whose world is paused for two seconds,
+/// then killed. Through the pause the agents run on their own clocks and the world, once resumed,
+/// does not burst the missed seconds down the lines; when it dies the run fails saying so, its
+/// recording is readable, and nothing is left: no process, no shared memory, no device.
 #[test]
-fn a_field_build_run_rides_out_a_paused_world_and_fails_cleanly_when_it_dies() {
+fn a_field_build_run_restarts_a_buoy_rides_out_a_paused_world_and_fails_cleanly_when_it_dies() {
     let dir = TestDir::new("serial-world");
+    let script = "[[operator]]\nat_s = 3.0\ncommand = \"restart\"\nbuoy = \"b2\"\n\n[radio]";
+    let file = dir.scenario_from("quickstart.toml", &[("[radio]", script)]);
     let out = dir.path.join("out");
-    let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--hardware", "serial", "--realtime", "1"]);
-    wait_for_tick(&out, 30, WATCHDOG);
+    let mut o = Orchestrator::start(&file, &out, &["--hardware", "serial", "--realtime", "1"]);
+    wait_for_text(&out.join("logs/b2.restart-1.log"), "new mission", WATCHDOG);
+    wait_for_text(&out.join("logs/world.log"), "rejoined after a restart node=\"b2\"", WATCHDOG);
     let children = o.children();
     let world = Pid::from_raw(children.iter().find(|(_, n)| n == "world").expect("a world process").0);
     let config = std::fs::read_to_string(out.join("config/agent-b0.toml")).unwrap();
@@ -134,21 +138,23 @@ fn a_field_build_run_rides_out_a_paused_world_and_fails_cleanly_when_it_dies() {
     kill(world, Signal::SIGSTOP).unwrap();
     std::thread::sleep(Duration::from_secs(2));
     kill(world, Signal::SIGCONT).unwrap();
-    let resumed = wait_for_tick(&out, 60, WATCHDOG);
+    let resumed = wait_for_tick(&out, recorded_tick(&out).unwrap_or(0) + 20, WATCHDOG);
     kill(world, Signal::SIGKILL).unwrap();
 
     let status = o.wait(WATCHDOG);
     assert_eq!(status.code(), Some(1), "a run whose world died must fail");
     let s = summary(&out).unwrap();
     assert!(s["outcome"].as_str().unwrap().contains("world failed (signal: 9"), "{}", s["outcome"]);
+    let b2 = &s["buoys"][2];
+    assert_eq!((b2["restarts"].as_u64(), b2["failed"].as_bool()), (Some(1), Some(false)), "{b2}");
     let recorded = truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).unwrap());
     assert!(recorded >= resumed, "{recorded} ticks recorded, {resumed} seen before");
     let world_log = std::fs::read_to_string(out.join("logs/world.log")).unwrap();
     assert!(world_log.contains("fell behind the wall clock; not catching up"), "the pause was not noticed");
     // Through the pause each agent's control loop went on without fixes, on its own clock.
-    for i in 0..6 {
-        let without_fix = numbers_after(&out.join(format!("logs/b{i}.log")), "cycles_without_fix=")[0];
-        assert!(without_fix >= 5, "b{i} ran {without_fix} cycles without a fix through a 2 s pause of its GPS");
+    for log in ["b0.log", "b1.log", "b2.restart-1.log", "b3.log", "b4.log", "b5.log"] {
+        let without_fix = numbers_after(&out.join("logs").join(log), "cycles_without_fix=")[0];
+        assert!(without_fix >= 5, "{log}: {without_fix} cycles without a fix through a 2 s pause of its GPS");
     }
     let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
     assert!(left.is_empty(), "still running: {left:?}");
