@@ -254,6 +254,26 @@ mod tests {
     }
 
     #[test]
+    fn a_checksum_is_two_upper_case_hex_digits_and_nothing_else() {
+        // Bodies whose checksums are 0x0A and 0x5D, written every wrong way.
+        let (low, lettered) = ("PBSTS,0.5000,W", "PBSTS,0.5000,");
+        assert_eq!((checksum(low), checksum(lettered)), (0x0A, 0x5D), "the test's premise");
+        assert_eq!(unframe(format!("${low}*0A").as_bytes()), Ok(low));
+        assert_eq!(unframe(format!("${lettered}*5D").as_bytes()), Ok(lettered));
+        for bad in [format!("${low}*A"), format!("${low}*00A"), format!("${low}*0a"), format!("${lettered}*5d"), format!("${low}*+A"), low.to_owned()] {
+            assert!(unframe(bad.as_bytes()).is_err(), "{bad} was accepted");
+        }
+    }
+
+    #[test]
+    fn a_line_takes_ten_bits_a_byte() {
+        // 96 bytes at 9600 baud: a tenth of a second; a longest sentence at 38400: 21 ms.
+        assert!((line_time_s(96, 9600) - 0.1).abs() < 1e-12);
+        assert!((line_time_s(MAX_SENTENCE_BYTES, 38_400) - 0.021_354_166_666).abs() < 1e-9);
+        assert_eq!(line_time_s(0, 115_200), 0.0);
+    }
+
+    #[test]
     fn gps_time_is_days_and_seconds_since_the_epoch() {
         assert_eq!(gps_time(0), (0, 0.0));
         assert_eq!(gps_time(86_400_000_000_000 + 1_500_000_000), (1, 1.5));
