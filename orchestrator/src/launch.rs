@@ -51,10 +51,15 @@ pub struct Children {
 impl Children {
     /// Starts `program args` with its output in `log`.
     pub fn spawn(&mut self, name: &str, program: &Path, args: &[&std::ffi::OsStr], log: &Path) -> anyhow::Result<usize> {
+        self.spawn_with_env(name, program, args, log, &[])
+    }
+
+    /// As [`Children::spawn`], with extra environment variables for the child.
+    pub fn spawn_with_env(&mut self, name: &str, program: &Path, args: &[&std::ffi::OsStr], log: &Path, env: &[(String, String)]) -> anyhow::Result<usize> {
         let out = File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(program);
-        cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
+        cmd.args(args).envs(env.iter().map(|(k, v)| (k, v))).stdin(Stdio::null()).stdout(out).stderr(err);
         // Safety: only async-signal-safe calls between fork and exec.
         unsafe {
             cmd.pre_exec(|| {

@@ -930,7 +930,12 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
                 // world waits for it. The old one, once reaped, is no longer this buoy's.
                 restarts += 1;
                 let log = logs.join(format!("{node}.restart-{restarts}.log"));
-                agent_idx[k] = children.spawn(&node, &agent_bin, &[plan.agents[k].0.as_os_str()], &log)?;
+                // The test suite's fault for a restarted process only (`BST_INJECT_RESTART_FAULT`,
+                // an agent fault such as `hang-before-join`): a new build that hangs at boot.
+                // Nothing else sets it.
+                let fault: Vec<(String, String)> =
+                    std::env::var("BST_INJECT_RESTART_FAULT").ok().map(|f| ("BST_INJECT_AGENT_FAULT".to_owned(), format!("{node}:{f}"))).into_iter().collect();
+                agent_idx[k] = children.spawn_with_env(&node, &agent_bin, &[plan.agents[k].0.as_os_str()], &log, &fault)?;
             }
         }
         for i in children.reap() {

@@ -245,3 +245,30 @@ fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
     assert_eq!(again["truth_digest"], s["truth_digest"]);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
+
+/// A restart whose new process hangs at boot (a bad build on the buoy): the world waits one grace
+/// period at the rejoin tick, then fails that buoy, not the run; the hung process is stopped with
+/// the rest at the end.
+#[test]
+fn a_restarted_buoy_that_never_comes_back_is_failed_and_the_run_goes_on() {
+    let dir = TestDir::new("restart-hangs");
+    let script = "[[operator]]\nat_s = 10.0\ncommand = \"restart\"\nbuoy = \"b2\"\n\n[radio]";
+    let file = dir.scenario_from("quickstart.toml", &[("[radio]", script)]);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_with_env(&file, &out, &["--until", "40"], &[("BST_INJECT_RESTART_FAULT", "hang-before-join")]);
+    wait_for_text(&out.join("logs/b2.restart-1.log"), "fault injected: hanging before joining", WATCHDOG);
+    let children = o.children();
+    assert!(o.wait(WATCHDOG).success(), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
+    let s = summary(&out).unwrap();
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(1)), "{s}");
+    let b2 = &s["buoys"][2];
+    assert_eq!((b2["restarts"].as_u64(), b2["failed"].as_bool()), (Some(1), Some(true)), "{b2}");
+    assert!(b2["failure"].as_str().unwrap_or_default().contains("did not come back"), "{b2}");
+    for b in s["buoys"].as_array().unwrap().iter().filter(|b| b["node"] != "b2") {
+        assert_eq!(b["failed"], false, "{b}");
+    }
+    assert_eq!(truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).unwrap()), 401);
+    let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
+    assert!(left.is_empty(), "still running: {left:?}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
