@@ -315,6 +315,12 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             // One grace period, as for any answer: the orchestrator takes a world silent for three
             // as stopped, and would end the run under a misleading reason.
             let deadline = Instant::now() + grace;
+            // On serial lines only a command from now on counts: the old process may have sent
+            // some before it was killed. The new one keeps its controller armed until it has the
+            // GPS's time, which the world sends it only once it is back.
+            if let Some(lines) = &lines {
+                lines.forget(i);
+            }
             while !ready {
                 while let Some(frame) = nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                     ready |= frame.tick == READY_TICK;
@@ -484,9 +490,6 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 }
                 Fault::Restart { id, rejoin_tick } if (id as usize) < n_buoys && nodes[id as usize].alive => {
                     info!(node = nodes[id as usize].name, rejoin_tick, "restarted by the operator");
-                    if let Some(lines) = &lines {
-                        lines.forget(id as usize);
-                    }
                     nodes[id as usize].alive = false;
                     rejoining.insert(id as usize, (rejoin_tick, false));
                 }

@@ -267,8 +267,8 @@ impl Lines {
         self.devices.is_empty()
     }
 
-    /// Forgets buoy `i`'s commands: its software is being restarted, and will arm the controller
-    /// again.
+    /// Forgets buoy `i`'s commands: its software has been restarted, and its new process must arm
+    /// the controller again.
     pub fn forget(&self, i: usize) {
         *self.devices[i].latest.lock().expect("latest command") = None;
     }
