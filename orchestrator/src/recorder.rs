@@ -32,8 +32,10 @@ pub struct BuoyStats {
     pub class: String,
     pub failed: bool,
     pub failure: Option<String>,
-    pub beacons_received: u64,
-    pub neighbours_heard: u32,
+    /// From the buoy's telemetry: null where it reported none (the field build has no channel
+    /// for it, and a buoy that never answered said nothing).
+    pub beacons_received: Option<u64>,
+    pub neighbours_heard: Option<u32>,
     pub mission_seq: Option<u64>,
     pub final_position_m: [f64; 2],
     pub inside_area_at_end: bool,
@@ -175,6 +177,8 @@ pub struct Recorder {
     drawn_area: Vec<Vec2>,
     /// The site's shorelines, drawn on the first `/scene` (then taken).
     shore: Option<world::shore::Water>,
+    /// The buoys report their telemetry (not in the field build).
+    telemetry: bool,
     /// The live view, which gets every message the recording does.
     live: Option<crate::live::Live>,
     sequence: u32,
@@ -272,6 +276,7 @@ impl Recorder {
             level,
             drawn_area: Vec::new(),
             shore: None,
+            telemetry: true,
             live: None,
             sequence: 0,
             last_flush: Instant::now(),
@@ -314,6 +319,13 @@ impl Recorder {
             cpu_agents: vec![CpuSpan::default(); n],
             rejected: MessagesRejected::default(),
         })
+    }
+
+    /// The buoys' answers carry no telemetry (the field build): their telemetry channels are not
+    /// written, and the summary's figures from it are null, not zero.
+    pub fn without_telemetry(mut self) -> Self {
+        self.telemetry = false;
+        self
     }
 
     /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
@@ -540,20 +552,24 @@ impl Recorder {
                     rejected: m.rejected.by_reason().filter(|(_, n)| *n > 0).map(|(why, count)| record::Count { reason: why.name().into(), count }).collect(),
                 };
                 self.write_buoy(id, BuoyTopic::Thrusters, t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
-                self.write_buoy(id, BuoyTopic::Telemetry, t, &telemetry)?;
+                if self.telemetry {
+                    self.write_buoy(id, BuoyTopic::Telemetry, t, &telemetry)?;
+                }
             }
             self.cpu_agents[b.id as usize].see(a.tick, a.telemetry.cpu_ns);
-            let now = a.telemetry.rejected;
-            let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
-            for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
-                self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
-                let event = Event { event: "rejected".into(), node: Some(node.clone()), reason: Some(why.name().into()), count: Some(n - m), ..Default::default() };
-                self.event(t, event)?;
+            if self.telemetry {
+                let now = a.telemetry.rejected;
+                let before = std::mem::replace(&mut self.rejected_by_buoy[b.id as usize], now);
+                for ((why, n), (_, m)) in now.by_reason().zip(before.by_reason()).filter(|((_, n), (_, m))| n > m) {
+                    self.rejected.add(|r| &mut r.by_buoy, &node, why.name(), n - m);
+                    let event = Event { event: "rejected".into(), node: Some(node.clone()), reason: Some(why.name().into()), count: Some(n - m), ..Default::default() };
+                    self.event(t, event)?;
+                }
+                let stats = &mut self.buoys[b.id as usize];
+                stats.beacons_received = Some(a.telemetry.beacons_received);
+                stats.neighbours_heard = Some(a.telemetry.neighbours_heard);
+                stats.mission_seq = a.telemetry.mission_seq;
             }
-            let stats = &mut self.buoys[b.id as usize];
-            stats.beacons_received = a.telemetry.beacons_received;
-            stats.neighbours_heard = a.telemetry.neighbours_heard;
-            stats.mission_seq = a.telemetry.mission_seq;
         }
         let d = &b.disturbance;
         if detailed {

@@ -795,6 +795,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         }
         None => None,
     });
+    let recorder = if opts.hardware == Hardware::Serial { recorder.without_telemetry() } else { recorder };
     let ipc = Ipc::new(&plan.ipc, "orchestrator")?;
     let control = ipc.publisher(names::CONTROL)?;
     let world_wake = ipc.notifier(names::WORLD_WAKE)?;

@@ -81,6 +81,12 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     // While b1 was stopped its motor controller held the thrusters at zero: no command recorded
     // for most of the pause. The others kept theirs.
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
+    // The field build reports no telemetry: none is recorded, and the summary says unknown, not 0.
+    assert!(topics.keys().all(|t| !t.ends_with("/telemetry")), "{:?}", topics.keys().collect::<Vec<_>>());
+    for b in s["buoys"].as_array().unwrap() {
+        assert!(b["beacons_received"].is_null() && b["neighbours_heard"].is_null(), "{b}");
+    }
+    assert!(reference["buoys"][0]["beacons_received"].as_u64().unwrap() > 0);
     let gap_s = |node: &str| {
         let times: Vec<f64> = topics[&format!("/{node}/thrusters")].iter().map(|(t, _)| *t as f64 * 1e-9).collect();
         times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max)
