@@ -442,6 +442,31 @@ mod tests {
     }
 
     #[test]
+    fn speed_and_course_become_east_and_north() {
+        // 4 knots towards the south-west: both components negative, of equal size.
+        let (e, _) = decode("GPRMC,000000.00,A,0120.400000,N,10355.800000,E,4.000,225.0,010126,,,A");
+        let Some(Event::Rmc { fix: Some((_, v)), .. }) = e else { panic!("{e:?}") };
+        let each = 4.0 * KNOT_MPS / std::f64::consts::SQRT_2;
+        assert!((v[0] + each).abs() < 1e-6 && (v[1] + each).abs() < 1e-6, "{v:?}");
+        // Due north at 1 knot.
+        let (e, _) = decode("GPRMC,000000.00,A,0120.400000,N,10355.800000,E,1.000,0.0,010126,,,A");
+        let Some(Event::Rmc { fix: Some((_, v)), .. }) = e else { panic!("{e:?}") };
+        assert!(v[0].abs() < 1e-9 && (v[1] - KNOT_MPS).abs() < 1e-9, "{v:?}");
+    }
+
+    #[test]
+    fn every_baud_rate_the_scenario_allows_is_set_and_no_other() {
+        let expected = [BaudRate::B4800, BaudRate::B9600, BaudRate::B19200, BaudRate::B38400, BaudRate::B57600, BaudRate::B115200, BaudRate::B230400];
+        for (baud, rate) in swarm_core::serial::BAUD_RATES.iter().zip(expected) {
+            assert_eq!(baud_rate(*baud), Some(rate), "{baud}");
+        }
+        for odd in [0, 300, 12345, 460800] {
+            assert_eq!(baud_rate(odd), None, "{odd}");
+        }
+        assert!(default_open_timeout_s() >= 10.0, "a USB adapter may take seconds to enumerate");
+    }
+
+    #[test]
     fn hdt_is_turned_into_the_buoys_heading_convention() {
         for (true_deg, rad) in [(0.0, std::f64::consts::FRAC_PI_2), (90.0, 0.0), (180.0, 1.5 * std::f64::consts::PI)] {
             let (e, _) = decode(&format!("HCHDT,{true_deg:.1},T"));
