@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod degrade;
 pub mod expect;
+pub mod hosts;
 pub mod launch;
 pub mod live;
 pub mod operator;

@@ -94,6 +94,23 @@ enum Command {
         #[arg(long, value_enum, default_value = "iceoryx2")]
         hardware: orchestrator::run::Hardware,
     },
+    /// Offers this machine to runs over several hosts: waits for the orchestrator at ENDPOINT
+    /// (its scenario's `[hosts] listen`, as this machine reaches it), then starts, supervises
+    /// and bridges the buoys it is given; a run that names this host by NAME uses it.
+    Host {
+        /// The orchestrator's endpoint, `tcp/ADDR:PORT`.
+        #[arg(long, value_name = "ENDPOINT")]
+        join: String,
+        /// This host's name in the scenario's `[hosts] remote` (default: the machine's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Where each run's configuration and logs go (default: runs/host-NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Serve one run, then exit.
+        #[arg(long)]
+        once: bool,
+    },
     /// Commands a running run (RUN: its output directory), as the operator would on the day.
     Ctl {
         run: PathBuf,
@@ -309,6 +326,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{:.2},{p_t:.4},{p_c:.4}", t / t0);
             }
             Ok(())
+        }
+        Command::Host { join, name, out, once } => {
+            swarm_link::process::init_logging(None);
+            let name = name.unwrap_or_else(orchestrator::hosts::machine_name);
+            let out = out.unwrap_or_else(|| orchestrator::hosts::default_out(&name));
+            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once })
         }
         Command::Ctl { run, command } => {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);

@@ -116,6 +116,9 @@ pub struct Summary {
     pub recording_bytes: u64,
     pub recording_bytes_per_buoy_second: f64,
     pub agent_pids: Vec<u32>,
+    /// The other hosts of the run (`[hosts]`), each with its buoys and how it ended.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<crate::hosts::HostSummary>,
     /// Speed trial: per leg of the plan, per buoy, seconds over the course (null: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub buoys: Vec<BuoyStats>,
@@ -197,6 +200,23 @@ pub struct Plan {
     pub agents: Vec<(PathBuf, PathBuf)>,
     /// This run's keys and the ground station's zenoh password (`docs/security.md`).
     pub secrets: Secrets,
+    /// Whether each buoy's agent runs on this host (else on one of `hosts`).
+    pub local: Vec<bool>,
+    /// The other hosts of the run and what each is to run.
+    pub hosts: Vec<PlannedHost>,
+    /// Where the orchestrator listens for its hosts (`[hosts] listen`), with any.
+    pub listen: Option<String>,
+}
+
+/// A remote host of the run, with its buoys and its assignment.
+pub struct PlannedHost {
+    pub remote: crate::hosts::RemoteHost,
+    pub assignment: wire::Assignment,
+}
+
+/// A buoy's `[hardware]` section for the tick protocol over iceoryx2 (`ipc`).
+pub(crate) fn iceoryx2_hardware(node: &str, ipc: &IpcSettings) -> anyhow::Result<String> {
+    Ok(format!("[hardware]\nbackend = \"iceoryx2\"\nnode = \"{node}\"\n\n[hardware.ipc]\n{}", toml::to_string(ipc)?))
 }
 
 /// A run's keys, made afresh for each run from the operating system's randomness: they decide no
@@ -237,7 +257,7 @@ impl Secrets {
 }
 
 /// Writes a file only its user can read.
-fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+pub(crate) fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
     use std::io::Write;
     use std::os::unix::fs::OpenOptionsExt;
     let mut file = std::fs::OpenOptions::new()
@@ -285,7 +305,7 @@ pub struct RuntimeDir {
 }
 
 impl RuntimeDir {
-    fn create() -> anyhow::Result<Self> {
+    pub(crate) fn create() -> anyhow::Result<Self> {
         remove_stale_runtime_dirs();
         let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.subsec_nanos();
         let name = format!("bst-{}-{nanos:x}", std::process::id());
@@ -338,8 +358,15 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     if opts.hardware == Hardware::Serial {
         scenario.check_serial_line()?;
     }
+    let placement = scenario.placement();
+    let remote_names: Vec<String> = placement.iter().skip(1).map(|(h, _)| h.clone()).collect();
+    anyhow::ensure!(
+        remote_names.is_empty() || opts.hardware == Hardware::Iceoryx2,
+        "--hardware serial runs on one host: its buoys' serial lines are this host's pseudo-terminals ([hosts] remote names {})",
+        remote_names.join(", ")
+    );
     // First, so that a refused fleet or directory leaves nothing behind.
-    crate::launch::Capacity::of_this_host().check(scenario.fleet_size())?;
+    crate::launch::Capacity::of_this_host().check(placement[0].1.len())?;
     let out_dir = crate::outdir::claim(&opts.out, opts.force)?;
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
@@ -358,6 +385,11 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         max_nodes: n + 1,
     };
     let endpoint = format!("unixsock-stream/{}", runtime_dir.sockets.join("radio.sock").display());
+    // Remote hosts' agents reach the radio over TCP, on the port after the orchestrator's own.
+    let listen = (!remote_names.is_empty()).then(|| s.hosts.listen.clone());
+    let (listen_addr, listen_port) = listen.as_deref().and_then(crate::scenario::tcp_endpoint).unwrap_or(("", 0));
+    let radio_port = listen_port.wrapping_add(1);
+    let tcp_endpoint = listen.as_ref().map(|_| format!("tcp/{listen_addr}:{radio_port}"));
 
     let (buoys, speeds) = fleet(scenario, seed);
     let secrets = Secrets::generate(&s.security, buoys.iter().map(|b| b.node.clone()).chain([GROUND.to_owned()]))?;
@@ -378,10 +410,19 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
             gps_rate_hz: s.world.gps.rate_hz,
         }
     });
+    let mut local = vec![true; n];
+    let mut remote_hosts = Vec::new();
+    for (name, range) in placement.iter().skip(1) {
+        for k in range.clone() {
+            local[k] = false;
+        }
+        remote_hosts.push(world::RemoteHost { name: name.clone(), nodes: range.clone().map(|k| k as u32).collect() });
+    }
     let world = world::WorldConfig {
         realtime_factor: opts.realtime,
         startup_s: run.startup_s(n),
         serial: serial.clone(),
+        remote_hosts,
         ..world_config(scenario, ipc.clone(), seed, duration_s, buoys.clone())
     };
     let radio = radio_emu::RadioConfig {
@@ -389,6 +430,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         seed,
         tick_s,
         endpoint: endpoint.clone(),
+        tcp_endpoint,
         credentials_file: std::path::absolute(&credentials)?.display().to_string(),
         link: radio_emu::link::LinkConfig {
             model: s.radio.model,
@@ -410,12 +452,32 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     std::fs::write(config_dir.join("world.toml"), toml::to_string(&world)?)?;
     std::fs::write(config_dir.join("radio.toml"), toml::to_string(&radio)?)?;
     let mut agents = Vec::with_capacity(n);
-    for (b, v0) in buoys.iter().zip(&speeds) {
+    let mut hosts: Vec<PlannedHost> = placement
+        .iter()
+        .skip(1)
+        .map(|(name, range)| PlannedHost {
+            remote: crate::hosts::RemoteHost { name: name.clone(), nodes: range.clone().map(|k| (k as u32, buoys[k].node.clone())).collect() },
+            assignment: crate::hosts::assignment(runtime_dir.name(), radio_port, n + 1, run.startup_s(n), run.grace_s, Vec::new()),
+        })
+        .collect();
+    for (k, (b, v0)) in buoys.iter().zip(&speeds).enumerate() {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
+        if !local[k] {
+            // Its host writes its files: its own hardware link and the radio over TCP.
+            let host = hosts.iter_mut().find(|h| h.remote.nodes.iter().any(|(i, _)| *i as usize == k)).expect("placed");
+            host.assignment.agents.push(wire::AgentAssignment {
+                id: b.id,
+                node: b.node.clone(),
+                config: agent_config(b, *v0, &zenoh_path, "", scenario, &secrets),
+                password: secrets.password(&b.node).to_owned(),
+            });
+            agents.push((config_dir.join(format!("agent-{}.toml", b.node)), zenoh_path));
+            continue;
+        }
         write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s(n)))?;
         let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
         let hardware = match &serial {
-            None => format!("[hardware]\nbackend = \"iceoryx2\"\nnode = \"{}\"\n\n[hardware.ipc]\n{}", b.node, toml::to_string(&ipc)?),
+            None => iceoryx2_hardware(&b.node, &ipc)?,
             Some(c) => {
                 let (nmea, motor) = world::serial::device_paths(&c.dir, &b.node);
                 format!(
@@ -447,6 +509,9 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         radio,
         agents,
         secrets,
+        local,
+        hosts,
+        listen,
     })
 }
 
@@ -471,6 +536,7 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
         startup_s: run.startup_s(buoys.len()),
         water: scenario.site.as_ref().map(|site| site.water.clone()),
         serial: None,
+        remote_hosts: Vec::new(),
         buoys,
     }
 }
@@ -771,6 +837,18 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         .iter()
         .map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() })
         .collect();
+    // The other hosts first: a run whose hosts do not all join is refused before anything starts.
+    let mut hosts = match &plan.listen {
+        Some(listen) => {
+            let hosts = crate::hosts::Hosts::listen(listen, plan.runtime_dir.name())?;
+            let names: Vec<String> = plan.hosts.iter().map(|h| h.remote.name.clone()).collect();
+            eprintln!("waiting for host{} {} to join at {listen}", if names.len() > 1 { "s" } else { "" }, names.join(", "));
+            hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
+            Some(hosts)
+        }
+        None => None,
+    };
+    let mut host_states: Vec<String> = vec!["completed".to_owned(); plan.hosts.len()];
     let record_level = opts.record.unwrap_or(scenario.run_section()?.record);
     let recorder = Recorder::create(
         &plan.run_dir.join("run.mcap"),
@@ -805,6 +883,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let config_dir = plan.run_dir.join("config");
     let radio_idx = children.spawn("radio-emu", &binary("radio-emu")?, &[config_dir.join("radio.toml").as_os_str()], &logs.join("radio-emu.log"))?;
     let world_idx = children.spawn("world", &binary("world")?, &[config_dir.join("world.toml").as_os_str()], &logs.join("world.log"))?;
+    if let Some(hosts) = hosts.as_mut() {
+        for h in &plan.hosts {
+            hosts.start(&plan.ipc, &h.remote, &h.assignment)?;
+        }
+    }
 
     let shared = Arc::new(Shared {
         stop: AtomicBool::new(false),
@@ -859,7 +942,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     });
     let report_every = if opts.progress || n < 100 { usize::MAX } else { n.div_ceil(10) };
     for (k, (b, (cfg, _))) in plan.buoys.iter().zip(&plan.agents).enumerate() {
-        agent_idx.push(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?);
+        if !plan.local[k] {
+            agent_idx.push(None);
+            continue;
+        }
+        agent_idx.push(Some(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?));
         if let Some(bar) = &starting {
             bar.inc(1);
         }
@@ -873,7 +960,8 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     if report_every != usize::MAX {
         eprintln!("waiting for {n} agents to join");
     }
-    let agent_pids: Vec<u32> = agent_idx.iter().map(|i| children.procs[*i].pid()).collect();
+    let agent_pids: Vec<u32> = agent_idx.iter().flatten().map(|i| children.procs[*i].pid()).collect();
+    let on_host_loss = s.hosts.on_loss;
 
     let bar = opts.progress.then(|| {
         let bar = indicatif::ProgressBar::new((plan.duration_s * 10.0).round() as u64);
@@ -923,8 +1011,19 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         };
         for (node, _, restart) in due {
             let Some(k) = plan.buoys.iter().position(|b| b.node == node) else { continue };
-            if children.procs[agent_idx[k]].exit.is_none() {
-                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[agent_idx[k]].pid() as i32), nix::sys::signal::Signal::SIGKILL);
+            let Some(idx) = agent_idx[k] else {
+                // A remote buoy: its host kills it, or starts it again.
+                if let (Some(hosts), Some(h)) = (hosts.as_ref(), plan.hosts.iter().find(|h| h.remote.nodes.iter().any(|(i, _)| *i as usize == k))) {
+                    let (run, id) = (plan.runtime_dir.name().to_owned(), k as u32);
+                    let order = if restart { wire::HostOrder::Restart { run, id } } else { wire::HostOrder::Kill { run, id } };
+                    if let Err(e) = hosts.order(&h.remote.name, &order) {
+                        eprintln!("warning: cannot reach host {} for {node}: {e:#}", h.remote.name);
+                    }
+                }
+                continue;
+            };
+            if children.procs[idx].exit.is_none() {
+                let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[idx].pid() as i32), nix::sys::signal::Signal::SIGKILL);
             }
             if restart {
                 // The same configuration, no memory: a new process that joins at the tick the
@@ -936,18 +1035,56 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
                 // Nothing else sets it.
                 let fault: Vec<(String, String)> =
                     std::env::var("BST_INJECT_RESTART_FAULT").ok().map(|f| ("BST_INJECT_AGENT_FAULT".to_owned(), format!("{node}:{f}"))).into_iter().collect();
-                agent_idx[k] = children.spawn_with_env(&node, &agent_bin, &[plan.agents[k].0.as_os_str()], &log, &fault)?;
+                agent_idx[k] = Some(children.spawn_with_env(&node, &agent_bin, &[plan.agents[k].0.as_os_str()], &log, &fault)?);
             }
         }
         for i in children.reap() {
             ipc.cleanup_dead_nodes();
-            if let Some(k) = agent_idx.iter().position(|a| *a == i) {
+            if let Some(k) = agent_idx.iter().position(|a| *a == Some(i)) {
                 let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
                 control.send(&Control::NodeDied { id: k as u32, reason: reason.clone() })?;
                 world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
                 ipc.cleanup_dead_nodes();
                 died_before_start.push((k as u32, reason));
             }
+        }
+        // What the other hosts report: a remote agent's death, as a local one's; a host lost (or
+        // refusing the run) fails its buoys, or the run if the scenario says so.
+        let mut host_failed = None;
+        for event in hosts.as_ref().map(|h| h.poll()).unwrap_or_default() {
+            let (host, failed): (String, Vec<(u32, String)>) = match event {
+                crate::hosts::Event::Died { host, id, reason } => {
+                    let ours = plan.hosts.iter().any(|h| h.remote.name == host && h.remote.nodes.iter().any(|(i, _)| *i == id));
+                    if !ours {
+                        continue;
+                    }
+                    let why = format!("{reason} (on host {host})");
+                    (host, vec![(id, why)])
+                }
+                crate::hosts::Event::Lost { host } | crate::hosts::Event::Refused { host, .. } if plan.hosts.iter().any(|h| h.remote.name == host) => {
+                    let h = plan.hosts.iter().position(|h| h.remote.name == host).expect("named");
+                    if host_states[h] != "completed" {
+                        continue;
+                    }
+                    host_states[h] = "lost".to_owned();
+                    eprintln!("warning: host {host} lost: its {} buoys have failed", plan.hosts[h].remote.nodes.len());
+                    let why = format!("host {host} lost");
+                    (host, plan.hosts[h].remote.nodes.iter().map(|(i, _)| (*i, why.clone())).collect())
+                }
+                _ => continue,
+            };
+            for (id, reason) in failed {
+                control.send(&Control::NodeDied { id, reason: reason.clone() })?;
+                died_before_start.push((id, reason));
+            }
+            world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
+            if on_host_loss == crate::scenario::OnHostLoss::FailRun && host_states.iter().any(|s| s == "lost") {
+                host_failed = Some(host);
+            }
+        }
+        if let Some(host) = host_failed {
+            outcome = format!("host {host} lost ([hosts] on_loss = \"fail_run\")");
+            break;
         }
         // An agent that died before the world subscribed to its control channel (a crash at
         // start-up): iceoryx2 dropped that message, so it is sent again until the first tick
@@ -1020,6 +1157,15 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     memory.sample(children.procs.iter().take(first_procs).map(|p| p.exit.is_none().then(|| p.pid())), false);
     memory.finish();
     children.stop_all(Duration::from_secs(5));
+    if let Some(hosts) = hosts.take() {
+        let names: Vec<String> = plan.hosts.iter().zip(&host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
+        for late in hosts.stop(&names, Duration::from_secs(10)) {
+            eprintln!("warning: host {late} did not say it had stopped its agents");
+            if let Some(h) = plan.hosts.iter().position(|h| h.remote.name == late) {
+                host_states[h] = "did not confirm the end of the run".to_owned();
+            }
+        }
+    }
     shared.stop.store(true, Ordering::Relaxed);
     if let Some((thread, path)) = control_socket {
         let _ = thread.join();
@@ -1115,6 +1261,12 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         recording_bytes,
         recording_bytes_per_buoy_second: recording_bytes as f64 / (n.max(1) as f64 * sim_time_s.max(1e-9)),
         agent_pids,
+        hosts: plan
+            .hosts
+            .iter()
+            .zip(host_states)
+            .map(|(h, state)| crate::hosts::HostSummary { name: h.remote.name.clone(), buoys: h.remote.nodes.len(), state })
+            .collect(),
         trial,
         buoys,
     };

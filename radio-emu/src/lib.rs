@@ -47,6 +47,9 @@ pub struct RadioConfig {
     pub tick_s: f64,
     /// zenoh endpoint the router listens on (`unixsock-stream/...`).
     pub endpoint: String,
+    /// A TCP endpoint it listens on too, for the agents of remote hosts (`tcp/ADDR:PORT`).
+    #[serde(default)]
+    pub tcp_endpoint: Option<String>,
     /// The radio nodes' zenoh log-ins, `name:password` a line (in the run's private directory).
     pub credentials_file: String,
     pub link: LinkConfig,
@@ -167,9 +170,10 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
 
     let allowed = allowed_keys(config.buoys.len(), config.stations.len());
     let acl: Vec<(String, String)> = names_by_index.iter().cloned().zip(allowed.iter().cloned()).collect();
-    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&config.endpoint, &config.credentials_file, &acl))
+    let endpoints: Vec<String> = std::iter::once(config.endpoint.clone()).chain(config.tcp_endpoint.clone()).collect();
+    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&endpoints, &config.credentials_file, &acl))
         .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
-    let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", config.endpoint))?;
+    let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", endpoints.join(" and ")))?;
     let heard: Arc<(Mutex<Heard>, Condvar)> = Arc::default();
     let sink = heard.clone();
     let index = index_of.clone();
@@ -477,7 +481,7 @@ mod tests {
     #[test]
     fn the_router_admits_every_node() {
         let nodes: Vec<(String, String)> = (0..1001).map(|i| (format!("b{i}"), BEACON_KEY.to_owned())).collect();
-        let text = swarm_link::zenoh_config::router("unixsock-stream//tmp/radio.sock", "/tmp/credentials.txt", &nodes);
+        let text = swarm_link::zenoh_config::router(&["unixsock-stream//tmp/radio.sock".to_owned()], "/tmp/credentials.txt", &nodes);
         let config = zenoh::Config::from_json5(&text).expect("a valid router configuration");
         let get = |key: &str| config.get_json(key).expect(key).parse::<usize>().expect(key);
         assert!(get("transport/unicast/max_sessions") > 1001);

@@ -8,6 +8,7 @@ pub mod operator;
 pub mod paths;
 pub mod site;
 
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -518,6 +519,70 @@ pub struct Scenario {
     /// The serial lines of the field build (`orchestrator run --hardware serial`).
     #[serde(default)]
     pub serial: SerialSection,
+    /// Other machines the run spreads over (`orchestrator host`).
+    #[serde(default)]
+    pub hosts: HostsSection,
+}
+
+/// `[hosts]`: one lockstep run over several machines (`docs/tick-protocol.md`, "Beyond one
+/// host"). Each remote host runs `orchestrator host --join ENDPOINT --name NAME`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HostsSection {
+    /// The hosts that must join, by the names their daemons give; none: the run is local.
+    #[serde(default)]
+    pub remote: Vec<String>,
+    /// Where the orchestrator listens for them (`tcp/ADDR:PORT`); the radio emulator listens for
+    /// their agents on the next port of the same address.
+    #[serde(default = "default_listen")]
+    pub listen: String,
+    /// Buoys per host, by name (`local`: the orchestrator's own machine); default: an even split,
+    /// in buoy order, the orchestrator's machine first.
+    #[serde(default)]
+    pub buoys: BTreeMap<String, usize>,
+    /// How long to wait for every remote host to join before the run is refused, s.
+    #[serde(default = "default_join_timeout_s")]
+    pub join_timeout_s: f64,
+    /// What a host lost during the run does: fail its buoys (the run goes on), or fail the run.
+    #[serde(default)]
+    pub on_loss: OnHostLoss,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnHostLoss {
+    #[default]
+    FailBuoys,
+    FailRun,
+}
+
+impl Default for HostsSection {
+    fn default() -> Self {
+        Self { remote: Vec::new(), listen: default_listen(), buoys: BTreeMap::new(), join_timeout_s: default_join_timeout_s(), on_loss: OnHostLoss::default() }
+    }
+}
+
+fn default_listen() -> String {
+    "tcp/0.0.0.0:7447".into()
+}
+fn default_join_timeout_s() -> f64 {
+    60.0
+}
+
+/// The name of the orchestrator's own machine in `[hosts] buoys`.
+pub const LOCAL_HOST: &str = "local";
+
+/// A host's name: what may appear in a zenoh key and a file name.
+pub fn valid_host_name(name: &str) -> bool {
+    !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// `tcp/ADDR:PORT` split into its address and port; the port must leave room for the radio's.
+pub fn tcp_endpoint(endpoint: &str) -> Option<(&str, u16)> {
+    let rest = endpoint.strip_prefix("tcp/")?;
+    let (addr, port) = rest.rsplit_once(':')?;
+    let port: u16 = port.parse().ok()?;
+    (!addr.is_empty() && port > 0 && port < u16::MAX).then_some((addr, port))
 }
 
 /// `[serial]`: the field build's lines, as the rehearsal serves them (`docs/field-build.md`).
@@ -946,6 +1011,65 @@ impl Loaded {
         Ok(())
     }
 
+    /// `[hosts]`: names, the endpoint, the split and the timeout.
+    fn validate_hosts(&self) -> Result<(), ScenarioError> {
+        let h = &self.scenario.hosts;
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, name) in h.remote.iter().enumerate() {
+            let field = format!("hosts.remote.{i}");
+            if !valid_host_name(name) || name == LOCAL_HOST {
+                return Err(self.error(&field, format!("{name:?} is not a host name: letters, digits, '-' and '_', at most 64, and not \"{LOCAL_HOST}\"")));
+            }
+            if !seen.insert(name) {
+                return Err(self.error(&field, format!("host {name:?} is named twice")));
+            }
+        }
+        if tcp_endpoint(&h.listen).is_none() {
+            return Err(self.error("hosts.listen", format!("{:?} is not tcp/ADDR:PORT (with a port below 65535: the radio takes the next)", h.listen)));
+        }
+        self.check_positive("hosts.join_timeout_s", h.join_timeout_s)?;
+        if !h.buoys.is_empty() {
+            for name in h.buoys.keys() {
+                if name != LOCAL_HOST && !h.remote.contains(name) {
+                    return Err(self.error(&format!("hosts.buoys.{name}"), format!("{name:?} is not in hosts.remote (nor \"{LOCAL_HOST}\")")));
+                }
+            }
+            for name in std::iter::once(LOCAL_HOST).chain(h.remote.iter().map(String::as_str)) {
+                if !h.buoys.contains_key(name) {
+                    return Err(self.error("hosts.buoys", format!("gives no count for {name:?}: give every host's, or none for an even split")));
+                }
+            }
+            let total: usize = h.buoys.values().sum();
+            if self.scenario.run.is_some() && total != self.fleet_size() {
+                return Err(self.error("hosts.buoys", format!("places {total} buoys; the fleet has {}", self.fleet_size())));
+            }
+        }
+        Ok(())
+    }
+
+    /// The hosts of a run and each one's buoys (by index into the fleet): the orchestrator's own
+    /// machine first, as `[hosts] buoys` says or in an even split in buoy order.
+    pub fn placement(&self) -> Vec<(String, std::ops::Range<usize>)> {
+        let h = &self.scenario.hosts;
+        let names: Vec<String> = std::iter::once(LOCAL_HOST.to_owned()).chain(h.remote.iter().cloned()).collect();
+        let n = self.fleet_size();
+        let counts: Vec<usize> = if h.buoys.is_empty() {
+            (0..names.len()).map(|k| n / names.len() + usize::from(k < n % names.len())).collect()
+        } else {
+            names.iter().map(|name| h.buoys[name]).collect()
+        };
+        let mut start = 0;
+        names
+            .into_iter()
+            .zip(counts)
+            .map(|(name, count)| {
+                let range = start..start + count;
+                start += count;
+                (name, range)
+            })
+            .collect()
+    }
+
     /// Whether the field build's NMEA line can carry the sentences at the scenario's rates
     /// (checked only when a run uses it: the lockstep build has no line).
     pub fn check_serial_line(&self) -> Result<(), ScenarioError> {
@@ -1167,6 +1291,7 @@ impl Loaded {
     /// Every check of a loaded scenario (again, after a program changed it: `degrade`).
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_run()?;
+        self.validate_hosts()?;
         let s = &self.scenario;
         let a = self.area()?;
         let positive = |field: &str, v: f64| self.check_positive(field, v);
@@ -1522,6 +1647,35 @@ max_samples = 100
     }
 
     #[test]
+    fn hosts_are_checked_by_name_and_the_buoys_split_over_them() {
+        let hosts = |body: &str| parse(Path::new("s.toml"), run_scenario(&format!("[hosts]\n{body}\n")));
+        let l = hosts("remote = [\"b\", \"c\"]").unwrap();
+        let split: Vec<(String, std::ops::Range<usize>)> = l.placement();
+        assert_eq!(split, vec![("local".to_owned(), 0..1), ("b".to_owned(), 1..2), ("c".to_owned(), 2..3)]);
+        let l = hosts("remote = [\"b\"]").unwrap();
+        assert_eq!(l.placement(), vec![("local".to_owned(), 0..2), ("b".to_owned(), 2..3)], "the remainder on the first hosts");
+        let l = hosts("remote = [\"b\"]\nbuoys = { local = 0, b = 3 }").unwrap();
+        assert_eq!(l.placement(), vec![("local".to_owned(), 0..0), ("b".to_owned(), 0..3)]);
+        let local = parse(Path::new("s.toml"), run_scenario("")).unwrap();
+        assert_eq!(local.placement(), vec![("local".to_owned(), 0..3)]);
+        for (body, field, says) in [
+            ("remote = [\"b\", \"b\"]", "hosts.remote.1", "named twice"),
+            ("remote = [\"local\"]", "hosts.remote.0", "not a host name"),
+            ("remote = [\"../x\"]", "hosts.remote.0", "not a host name"),
+            ("remote = [\"b\"]\nlisten = \"udp/1.2.3.4:7447\"", "hosts.listen", "tcp/ADDR:PORT"),
+            ("remote = [\"b\"]\nlisten = \"tcp/1.2.3.4:65535\"", "hosts.listen", "next"),
+            ("remote = [\"b\"]\nbuoys = { local = 1, b = 1 }", "hosts.buoys", "places 2 buoys; the fleet has 3"),
+            ("remote = [\"b\"]\nbuoys = { b = 3 }", "hosts.buoys", "no count for \"local\""),
+            ("remote = [\"b\"]\nbuoys = { local = 1, b = 1, c = 1 }", "hosts.buoys.c", "not in hosts.remote"),
+            ("remote = [\"b\"]\non_loss = \"shrug\"", "hosts.on_loss", "unknown variant"),
+        ] {
+            let e = hosts(body).unwrap_err();
+            assert!(e.field.starts_with(field) && e.to_string().contains(says), "{body}: {e}");
+            assert!(e.line.is_some(), "{e}");
+        }
+    }
+
+    #[test]
     fn operator_entries_are_checked_and_name_the_entry() {
         let entry = |body: &str| run_scenario(&format!("[[operator]]\nat_s = 1.0\ncommand = \"hold\"\n\n[[operator]]\n{body}\n"));
         let ok = parse(Path::new("s.toml"), entry("at_s = 5.0\ncommand = \"gps-outage\"\nbuoy = \"b2\"\nseconds = 3.0")).unwrap();
@@ -1820,6 +1974,11 @@ garbled = 0.05
 dropped = 0.05
 watchdog_s = 0.5
 status_hz = 1.0
+
+[hosts]
+remote = ["b"]
+listen = "tcp/127.0.0.1:7447"
+join_timeout_s = 30.0
 "#;
 
     const EVERY_FIELD_SIMPLE: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\

@@ -461,6 +461,109 @@ pub enum Control {
 }
 message!(Control, 30);
 
+// ---- Beyond one host: the bridge and the host daemons' control plane (zenoh) ----
+
+/// World to one remote host's bridge, once a tick: the sensor frames of that host's live buoys,
+/// by node index, in index order. One message per host per tick, however many buoys it runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostSensors {
+    pub tick: u64,
+    pub frames: Vec<(u32, SensorFrame)>,
+}
+message!(HostSensors, 40);
+
+/// A remote host's bridge to the world: its buoys' answers (and "ready"s), by node index, as many
+/// as were in when it sent them (normally every one of the tick's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostAnswers {
+    pub frames: Vec<(u32, ActuatorFrame)>,
+}
+message!(HostAnswers, 41);
+
+/// A host daemon (`orchestrator host`) to the orchestrator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum HostReport {
+    /// The host is free and offers itself to a run: its cores and how many agents it can run.
+    Offer { name: String, cpus: u32, max_buoys: u64 },
+    /// It has started the run's agents.
+    Started { run: String },
+    /// It cannot take the run (its capacity, a file it cannot write): the run fails its buoys.
+    Refused { run: String, reason: String },
+    /// One of its agents' processes exited.
+    Died { run: String, id: u32, reason: String },
+    /// It has stopped every agent of the run and removed its files.
+    Stopped { run: String },
+}
+message!(HostReport, 42);
+
+/// The orchestrator to one host daemon.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum HostOrder {
+    Assign(Assignment),
+    /// Kill the buoy's process (the operator's kill, once the world has moved on).
+    Kill { run: String, id: u32 },
+    /// Kill it and start a new process of it, with the same configuration.
+    Restart { run: String, id: u32 },
+    /// The run is over: stop its agents and clean up.
+    Stop { run: String },
+}
+impl Message for HostOrder {
+    const KIND: u8 = 43;
+    const NAME: &'static str = "HostOrder";
+    fn check(&self) -> Result<(), String> {
+        match self {
+            HostOrder::Assign(a) => a.check(),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// What a host runs for one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Assignment {
+    pub run: String,
+    /// The radio emulator's TCP port, on the address the host joined at.
+    pub radio_port: u16,
+    /// Radio nodes of the run: sizes the host's own iceoryx2 services as the world's.
+    pub max_nodes: u32,
+    /// How long the agents may take to come up, and how long a bridge holds a tick's answers
+    /// for one that is late, s.
+    pub startup_s: f64,
+    pub grace_s: f64,
+    pub agents: Vec<AgentAssignment>,
+}
+
+/// One buoy of an [`Assignment`]: its configuration file without the `[hardware]` section (the
+/// host's own) and its radio log-in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentAssignment {
+    pub id: u32,
+    pub node: String,
+    pub config: String,
+    pub password: String,
+}
+
+impl Message for Assignment {
+    const KIND: u8 = 44;
+    const NAME: &'static str = "Assignment";
+    fn check(&self) -> Result<(), String> {
+        finite("startup_s and grace_s", &[self.startup_s, self.grace_s])?;
+        if self.startup_s <= 0.0 || self.grace_s <= 0.0 {
+            return Err("startup_s and grace_s must be positive".into());
+        }
+        // Node names become file names on the host: nothing but the run's own shape.
+        for a in &self.agents {
+            if a.node != format!("b{}", a.id) || a.id >= self.max_nodes {
+                return Err(format!("agent {} named {:?}: not a buoy of this run", a.id, a.node));
+            }
+        }
+        if !self.run.chars().all(|c| c.is_ascii_alphanumeric() || c == '-') || self.run.is_empty() {
+            return Err(format!("run id {:?}", self.run));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -530,6 +633,30 @@ mod tests {
         let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
         same(RadioFrame { tick: 77, work_wall_ns: 5, cpu_ns: 6, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
         same(Control::NodeDied { id: 5, reason: "did not answer".into() });
+        same(HostSensors { tick: 77, frames: vec![(3, sensors.clone()), (9, sensors)] });
+        same(HostAnswers { frames: vec![(3, actuators.clone()), (9, ActuatorFrame { tick: READY_TICK, ..actuators })] });
+        same(HostReport::Offer { name: "b".into(), cpus: 2, max_buoys: 300 });
+        same(HostReport::Died { run: "bst-1-a".into(), id: 3, reason: "signal 9".into() });
+        let assignment = Assignment {
+            run: "bst-1-a".into(),
+            radio_port: 7448,
+            max_nodes: 11,
+            startup_s: 60.0,
+            grace_s: 10.0,
+            agents: vec![AgentAssignment { id: 3, node: "b3".into(), config: "id = 3".into(), password: "x".into() }],
+        };
+        same(assignment.clone());
+        same(HostOrder::Assign(assignment.clone()));
+        same(HostOrder::Restart { run: "bst-1-a".into(), id: 3 });
+        for bad in [
+            Assignment { run: "../x".into(), ..assignment.clone() },
+            Assignment { grace_s: f64::NAN, ..assignment.clone() },
+            Assignment { agents: vec![AgentAssignment { id: 3, node: "../b3".into(), config: String::new(), password: String::new() }], ..assignment.clone() },
+            Assignment { max_nodes: 3, ..assignment.clone() },
+        ] {
+            assert!(matches!(decode::<Assignment>(&encode(&bad)), Err(WireError::Malformed { .. })), "{bad:?}");
+            assert!(matches!(decode::<HostOrder>(&encode(&HostOrder::Assign(bad.clone()))), Err(WireError::Malformed { .. })), "{bad:?}");
+        }
     }
 
     #[test]
@@ -569,6 +696,11 @@ mod tests {
         let _ = decode::<WorldFrame>(bytes);
         let _ = decode::<RadioFrame>(bytes);
         let _ = decode::<Control>(bytes);
+        let _ = decode::<HostSensors>(bytes);
+        let _ = decode::<HostAnswers>(bytes);
+        let _ = decode::<HostReport>(bytes);
+        let _ = decode::<HostOrder>(bytes);
+        let _ = decode::<Assignment>(bytes);
         let _ = kind_of(bytes);
         let keys = crate::auth::Keys {
             swarm: crate::auth::SwarmKey::from_bytes([1; 32]),

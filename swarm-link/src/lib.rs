@@ -100,6 +100,56 @@ pub mod names {
     pub const RADIO_FRAMES: &str = "radio/frames";
     /// Orchestrator's `Control` messages to the world.
     pub const CONTROL: &str = "world/control";
+    /// What every service of one remote host's bridge begins with.
+    pub const HOST_PREFIX: &str = "host/";
+    /// World to a remote host's bridge: `HostSensors`, once a tick.
+    pub fn host_sensors(host: &str) -> String {
+        format!("{HOST_PREFIX}{host}/sensors")
+    }
+    /// World wakes a remote host's bridge.
+    pub fn host_wake(host: &str) -> String {
+        format!("{HOST_PREFIX}{host}/wake")
+    }
+}
+
+/// zenoh key expressions of the host daemons' control plane and the bridge (`orchestrator
+/// host`), on the orchestrator's own router: every key of a host begins with `bst/host/<name>/`.
+pub mod host_keys {
+    /// Host to orchestrator: `HostReport`s.
+    pub fn reports(host: &str) -> String {
+        format!("bst/host/{host}/report")
+    }
+    /// Every host's reports, for the orchestrator's subscription.
+    pub const ALL_REPORTS: &str = "bst/host/*/report";
+    /// Orchestrator to host: `HostOrder`s.
+    pub fn orders(host: &str) -> String {
+        format!("bst/host/{host}/order")
+    }
+    /// Orchestrator to host, once a tick: `HostSensors`.
+    pub fn sensors(host: &str) -> String {
+        format!("bst/host/{host}/sensors")
+    }
+    /// Host to orchestrator: `HostAnswers`.
+    pub fn answers(host: &str) -> String {
+        format!("bst/host/{host}/answers")
+    }
+    /// A host's liveliness token: it goes when the host's session does.
+    pub fn alive(host: &str) -> String {
+        format!("bst/host/{host}/alive")
+    }
+    pub const ALL_ALIVE: &str = "bst/host/*/alive";
+    /// The orchestrator's liveliness token while it runs `run`.
+    pub fn run_alive(run: &str) -> String {
+        format!("bst/run/{run}/alive")
+    }
+    /// The host's name in one of its keys.
+    pub fn host_of(key: &str) -> Option<&str> {
+        key.strip_prefix("bst/host/")?.split('/').next().filter(|h| !h.is_empty())
+    }
+    /// A host's name: what may appear in a key and a file name.
+    pub fn valid_name(name: &str) -> bool {
+        !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    }
 }
 
 /// Nodes (iceoryx2's, one per process) and notifiers a node's own service admits: the world, the
@@ -191,7 +241,7 @@ impl Ipc {
     /// (`node/...`) have the world, the node and a few observers; the shared ones every node. A
     /// thousand buoys' 3,000 own services sized for the fleet would be sized for N² in all.
     fn capacity(&self, name: &str) -> usize {
-        if name.starts_with(names::NODE_PREFIX) { NODE_SERVICE_CAPACITY } else { self.settings.max_nodes + 8 }
+        if name.starts_with(names::NODE_PREFIX) || name.starts_with(names::HOST_PREFIX) { NODE_SERVICE_CAPACITY } else { self.settings.max_nodes + 8 }
     }
 
     fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>, LinkError> {
@@ -263,14 +313,23 @@ impl Ipc {
 
 impl Tx {
     pub fn send<M: Message>(&self, msg: &M) -> Result<(), LinkError> {
-        let bytes = wire::encode(msg);
+        self.send_bytes(&wire::encode(msg))
+    }
+
+    /// Sends a frame already encoded.
+    pub fn send_bytes(&self, bytes: &[u8]) -> Result<(), LinkError> {
         let sample = self.publisher.loan_slice_uninit(bytes.len()).map_err(|e| ipc_err("loan", e))?;
-        sample.write_from_slice(&bytes).send().map_err(|e| ipc_err("send", e))?;
+        sample.write_from_slice(bytes).send().map_err(|e| ipc_err("send", e))?;
         Ok(())
     }
 }
 
 impl Rx {
+    /// The next frame's bytes, undecoded (a bridge forwards them as they are).
+    pub fn try_recv_bytes(&self) -> Result<Option<Vec<u8>>, LinkError> {
+        Ok(self.subscriber.receive().map_err(|e| ipc_err("receive", e))?.map(|sample| sample.payload().to_vec()))
+    }
+
     /// The next frame, if one is waiting.
     pub fn try_recv<M: Message>(&self) -> Result<Option<M>, LinkError> {
         match self.subscriber.receive().map_err(|e| ipc_err("receive", e))? {
@@ -342,7 +401,9 @@ pub mod zenoh_config {
     /// node's name nor hear another node's deliveries, and a second session with its log-in can
     /// reach its own node only on the key that node itself sends on (which the node never counts
     /// as a delivery). The emulator's own session is inside the router and not subject to the rules.
-    pub fn router(endpoint: &str, dictionary_file: &str, nodes: &[(String, String)]) -> String {
+    /// `endpoints`: every endpoint it listens on (its unix socket, and TCP for remote hosts'
+    /// agents, under the same rules).
+    pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)]) -> String {
         let rule = |id: String, message: &str, flow: &str, key: String| {
             serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] })
         };
@@ -362,7 +423,7 @@ pub mod zenoh_config {
             .collect();
         serde_json::json!({
             "mode": "router",
-            "listen": { "endpoints": [endpoint] },
+            "listen": { "endpoints": endpoints },
             "connect": { "endpoints": [] },
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
@@ -416,6 +477,33 @@ pub mod zenoh_config {
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "timestamping": { "enabled": false },
             "transport": { "auth": { "usrpwd": { "user": node, "password": password } } },
+        })
+        .to_string()
+    }
+}
+
+/// zenoh session configurations of the host daemons' control plane.
+pub mod host_config {
+    /// The orchestrator's router for its hosts: listens on `endpoint` (TCP), no scouting.
+    pub fn orchestrator(endpoint: &str) -> String {
+        serde_json::json!({
+            "mode": "router",
+            "listen": { "endpoints": [endpoint] },
+            "connect": { "endpoints": [] },
+            "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+            "timestamping": { "enabled": false },
+        })
+        .to_string()
+    }
+
+    /// A host daemon's session: a client of the orchestrator's router at `endpoint`, trying to
+    /// connect for ever (the host is started before the run) and to reconnect when it loses it.
+    pub fn host(endpoint: &str) -> String {
+        serde_json::json!({
+            "mode": "client",
+            "connect": { "endpoints": [endpoint], "timeout_ms": -1, "exit_on_failure": false, "retry": { "period_init_ms": 250, "period_max_ms": 1000 } },
+            "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+            "timestamping": { "enabled": false },
         })
         .to_string()
     }

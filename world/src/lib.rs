@@ -72,6 +72,18 @@ pub struct WorldConfig {
     /// The field build: the buoys' devices on serial lines, not the tick protocol.
     #[serde(default)]
     pub serial: Option<serial::SerialConfig>,
+    /// Buoys whose agents run on other hosts: their sensor frames go to that host's bridge, one
+    /// message per host per tick (`docs/tick-protocol.md`, "Beyond one host").
+    #[serde(default)]
+    pub remote_hosts: Vec<RemoteHost>,
+}
+
+/// A host of the run other than the world's, and the buoys (node indices) its agents are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RemoteHost {
+    pub name: String,
+    pub nodes: Vec<u32>,
 }
 
 /// Ground truth and environment models, free of any transport.
@@ -259,6 +271,16 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             radio_delivered: Vec::new(),
         });
     }
+    // Buoys on other hosts: each host's bridge gets one frame a tick with all of its buoys'.
+    let mut host_of: Vec<Option<usize>> = vec![None; nodes.len()];
+    let mut bridges: Vec<(Tx, Wake)> = Vec::new();
+    for (h, host) in config.remote_hosts.iter().enumerate() {
+        for &i in &host.nodes {
+            anyhow::ensure!((i as usize) < n_buoys, "host {} is given node {i}, not a buoy of this run", host.name);
+            host_of[i as usize] = Some(h);
+        }
+        bridges.push((ipc.publisher(&names::host_sensors(&host.name))?, ipc.notifier(&names::host_wake(&host.name))?));
+    }
     let wake: WakeListener = ipc.listener(names::WORLD_WAKE)?;
     let control: Rx = ipc.subscriber(names::CONTROL)?;
     let frames: Tx = ipc.publisher(names::WORLD_FRAMES)?;
@@ -357,6 +379,7 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             }
         }
         let mut sensors: Vec<Option<SensorFrame>> = vec![None; nodes.len()];
+        let mut batches: Vec<Vec<(u32, SensorFrame)>> = vec![Vec::new(); bridges.len()];
         for (i, node) in nodes.iter_mut().enumerate().filter(|(_, n)| n.alive) {
             let mut frame = if i < n_buoys {
                 let start = Instant::now();
@@ -373,9 +396,20 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
                 continue;
             }
             frame.radio_delivered = std::mem::take(&mut node.radio_delivered);
+            if let Some(h) = host_of[i] {
+                batches[h].push((i as u32, frame.clone()));
+                sensors[i] = Some(frame);
+                continue;
+            }
             node.sensors.send(&frame)?;
             node.wake.notify()?;
             sensors[i] = Some(frame);
+        }
+        for ((tx, wake), frames) in bridges.iter().zip(batches) {
+            if !frames.is_empty() {
+                tx.send(&swarm_core::wire::HostSensors { tick, frames })?;
+                wake.notify()?;
+            }
         }
 
         // Barrier: every live node answers this tick, or is declared failed.
@@ -684,6 +718,7 @@ mod tests {
             startup_s: 1.0,
             water: None,
             serial: None,
+            remote_hosts: Vec::new(),
         }
     }
 
