@@ -222,9 +222,10 @@ impl Hosts {
     }
 
     /// The end of the run: every host told to stop, and up to `patience` for each to say it has.
-    /// Returns the hosts that did not.
-    pub fn stop(mut self, hosts: &[String], patience: Duration) -> Vec<String> {
+    /// Returns those that did not, each with why: `lost` (its session went) or silent.
+    pub fn stop(mut self, hosts: &[String], patience: Duration) -> Vec<(String, &'static str)> {
         let mut waiting: BTreeSet<String> = BTreeSet::new();
+        let mut ended = Vec::new();
         for h in hosts {
             if self.order(h, &HostOrder::Stop { run: self.run.clone() }).is_ok() {
                 waiting.insert(h.clone());
@@ -237,18 +238,20 @@ impl Hosts {
                 break;
             }
             match self.events.recv_timeout(left) {
-                Ok(Event::Stopped { host }) | Ok(Event::Lost { host }) => {
+                Ok(Event::Stopped { host }) => {
                     waiting.remove(&host);
                 }
+                Ok(Event::Lost { host }) if waiting.remove(&host) => ended.push((host, "lost")),
                 Ok(_) => {}
                 Err(_) => break,
             }
         }
+        ended.extend(waiting.into_iter().map(|h| (h, "did not confirm the end of the run")));
         self.stop.store(true, Ordering::Relaxed);
         for b in std::mem::take(&mut self.bridges) {
             let _ = b.join();
         }
-        waiting.into_iter().collect()
+        ended
     }
 }
 
@@ -407,7 +410,6 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
                 let _ = report(HostReport::Refused { run: run.clone(), reason: format!("{e:#}") });
             }
         }
-        let _ = report(HostReport::Stopped { run });
         // A run's iceoryx2 node took the signals over while it lasted.
         catch_termination()?;
         offered = false;
@@ -565,6 +567,13 @@ fn run_assignment(
     ipc.cleanup_dead_nodes();
     drop(ipc);
     drop(runtime);
+    report(HostReport::Stopped { run: a.run.clone() })?;
+    // Until the orchestrator has heard it (it then closes the run), so that a host that exits
+    // next is not taken for one lost before it said so.
+    let until = Instant::now() + Duration::from_secs(10);
+    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !TERMINATED.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
     Ok(why)
 }
 

@@ -1159,10 +1159,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     children.stop_all(Duration::from_secs(5));
     if let Some(hosts) = hosts.take() {
         let names: Vec<String> = plan.hosts.iter().zip(&host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
-        for late in hosts.stop(&names, Duration::from_secs(10)) {
-            eprintln!("warning: host {late} did not say it had stopped its agents");
-            if let Some(h) = plan.hosts.iter().position(|h| h.remote.name == late) {
-                host_states[h] = "did not confirm the end of the run".to_owned();
+        for (host, state) in hosts.stop(&names, Duration::from_secs(10)) {
+            eprintln!("warning: host {host} {}", if state == "lost" { "was lost at the end of the run" } else { "did not say it had stopped its agents" });
+            if let Some(h) = plan.hosts.iter().position(|h| h.remote.name == host) {
+                host_states[h] = state.to_owned();
             }
         }
     }

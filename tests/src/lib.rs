@@ -116,7 +116,20 @@ impl Orchestrator {
 
     /// As [`Orchestrator::start`], with extra environment variables for the orchestrator.
     pub fn start_with_env(scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
-        let mut cmd = Command::new(binary("orchestrator"));
+        Self::start_under(&[], scenario, out, extra, env)
+    }
+
+    /// As [`Orchestrator::start`], run through `prefix` (`ip netns exec NS`: on an emulated host;
+    /// the command must exec the orchestrator, so that this is its process).
+    pub fn start_under(prefix: &[String], scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
+        let mut cmd = match prefix.split_first() {
+            Some((program, args)) => {
+                let mut cmd = Command::new(program);
+                cmd.args(args).arg(binary("orchestrator"));
+                cmd
+            }
+            None => Command::new(binary("orchestrator")),
+        };
         cmd.envs(env.iter().copied());
         // If this test process dies (a watchdog kills it), the orchestrator and, through it,
         // every testbed process go too.
@@ -367,4 +380,162 @@ pub fn events(topics: &Topics) -> Vec<(f64, serde_json::Value)> {
         .get("/events")
         .map(|e| e.iter().map(|(t, json)| (*t as f64 * 1e-9, serde_json::from_slice(json).expect("events are JSON"))).collect())
         .unwrap_or_default()
+}
+
+/// Emulated hosts on this machine: two network namespaces joined by a veth pair, created here
+/// and removed on drop (with whatever an earlier, killed test left). Host `k` is at `addr(k)`.
+pub struct NetHosts {
+    names: [String; 2],
+    subnet: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip").args(args).output().map_err(|e| format!("cannot run ip: {e}"))?;
+    if out.status.success() { Ok(()) } else { Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim())) }
+}
+
+impl NetHosts {
+    /// The namespaces, or why this machine cannot make them (not root, no `ip`): the caller
+    /// skips its test, saying so.
+    pub fn create() -> Result<Self, String> {
+        // Namespaces of test processes that are gone.
+        if let Ok(list) = Command::new("ip").args(["netns", "list"]).output() {
+            for line in String::from_utf8_lossy(&list.stdout).lines() {
+                let name = line.split_whitespace().next().unwrap_or("");
+                let pid = name.strip_prefix("bst").and_then(|r| r.strip_suffix(['a', 'b'])).and_then(|p| p.parse::<u32>().ok());
+                if let Some(pid) = pid
+                    && !Path::new(&format!("/proc/{pid}")).exists()
+                {
+                    let _ = ip(&["netns", "del", name]);
+                }
+            }
+        }
+        let pid = std::process::id();
+        let hosts = Self { names: [format!("bst{pid}a"), format!("bst{pid}b")], subnet: format!("10.231.{}", pid % 250) };
+        let [a, b] = &hosts.names;
+        let (va, vb) = (format!("bv{pid}a"), format!("bv{pid}b"));
+        ip(&["netns", "add", a])?;
+        ip(&["netns", "add", b])?;
+        ip(&["link", "add", &va, "netns", a, "type", "veth", "peer", "name", &vb, "netns", b])?;
+        for (ns, dev, k) in [(a, &va, 0), (b, &vb, 1)] {
+            ip(&["-n", ns, "addr", "add", &format!("{}/24", hosts.addr(k)), "dev", dev])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(hosts)
+    }
+
+    pub fn addr(&self, k: usize) -> String {
+        format!("{}.{}", self.subnet, k + 1)
+    }
+
+    /// The command prefix that runs a program on host `k`. With `own_shm`, in a mount namespace
+    /// of its own with a fresh tmpfs on /dev/shm: nothing it has can reach another host by
+    /// shared memory, as on two machines.
+    pub fn exec(&self, k: usize, own_shm: bool) -> Vec<String> {
+        let mut prefix: Vec<String> = ["ip", "netns", "exec", &self.names[k]].iter().map(|s| s.to_string()).collect();
+        if own_shm {
+            prefix.extend(["unshare", "--mount", "--propagation", "private", "sh", "-c", "mount -t tmpfs bst-shm /dev/shm && exec \"$0\" \"$@\""].map(String::from));
+        }
+        prefix
+    }
+}
+
+impl Drop for NetHosts {
+    fn drop(&mut self) {
+        for name in &self.names {
+            let _ = ip(&["netns", "del", name]);
+        }
+    }
+}
+
+/// A host daemon (`orchestrator host`), stopped with its agents when dropped.
+pub struct HostDaemon {
+    child: Child,
+    pub log: PathBuf,
+}
+
+impl HostDaemon {
+    /// `orchestrator host --join ENDPOINT --name NAME --out DIR/host-NAME --once`, through
+    /// `prefix`, with its own temp directory under `dir`.
+    pub fn start(prefix: &[String], join: &str, name: &str, dir: &Path) -> Self {
+        let tmp = dir.join(format!("host-{name}-tmp"));
+        std::fs::create_dir_all(&tmp).expect("host temp directory");
+        let log = dir.join(format!("host-{name}.log"));
+        let out = dir.join(format!("host-{name}"));
+        let mut cmd = match prefix.split_first() {
+            Some((program, args)) => {
+                let mut cmd = Command::new(program);
+                cmd.args(args).arg(binary("orchestrator"));
+                cmd
+            }
+            None => Command::new(binary("orchestrator")),
+        };
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
+            });
+        }
+        let file = std::fs::File::create(&log).expect("host log");
+        let child = cmd
+            .args(["host", "--join", join, "--name", name, "--once", "--out"])
+            .arg(&out)
+            .env("TMPDIR", &tmp)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone().expect("log"))
+            .stderr(file)
+            .spawn()
+            .expect("start the host daemon");
+        Self { child, log }
+    }
+
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    /// Its agents and anything else it started.
+    pub fn children(&self) -> Vec<(i32, String)> {
+        descendants_of(self.pid())
+    }
+
+    /// Waits for it to exit (it serves one run); kills it and panics after `watchdog`.
+    pub fn wait(&mut self, watchdog: Duration) -> ExitStatus {
+        let deadline = Instant::now() + watchdog;
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait for the host daemon") {
+                return status;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("the host daemon hung for {watchdog:?}; its log is {}", self.log.display());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn signal(&self, signal: Signal) {
+        let _ = kill(Pid::from_raw(self.pid()), signal);
+    }
+}
+
+impl Drop for HostDaemon {
+    fn drop(&mut self) {
+        let tree: Vec<i32> = std::iter::once(self.pid()).chain(self.children().into_iter().map(|(p, _)| p)).collect();
+        if matches!(self.child.try_wait(), Ok(Some(_))) && tree.len() == 1 {
+            return;
+        }
+        let _ = kill(Pid::from_raw(self.pid()), Signal::SIGTERM);
+        for pid in &tree {
+            let _ = kill(Pid::from_raw(*pid), Signal::SIGCONT);
+        }
+        let deadline = Instant::now() + Duration::from_secs(15);
+        while Instant::now() < deadline && tree.iter().any(|p| alive(*p)) {
+            let _ = self.child.try_wait();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        for pid in &tree {
+            let _ = kill(Pid::from_raw(*pid), Signal::SIGKILL);
+        }
+        let _ = self.child.wait();
+    }
 }

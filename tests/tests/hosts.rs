@@ -1,0 +1,128 @@
+//! One run over several hosts, emulated on this machine: each host a network namespace (joined
+//! to the other by a veth pair) and, for the remote one, a mount namespace with its own tmpfs on
+//! /dev/shm and its own temp directory, so that nothing can cross by shared memory. Where the
+//! namespaces cannot be made (not root), each test says so and is skipped.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use nix::sys::signal::Signal;
+use testbed_e2e::*;
+
+/// The quickstart's six buoys, b3 to b5 on host `b`, the orchestrator listening at `addr`.
+fn two_host_scenario(dir: &TestDir, addr: &str, remote: &[&str], join_timeout_s: f64) -> PathBuf {
+    let names: Vec<String> = remote.iter().map(|r| format!("{r:?}")).collect();
+    let hosts = format!(
+        "\n[hosts]\nremote = [{}]\nlisten = \"tcp/{addr}:7447\"\njoin_timeout_s = {join_timeout_s:?}\n",
+        names.join(", ")
+    );
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + &hosts;
+    let path = dir.path.join("two-hosts.toml");
+    std::fs::write(&path, text).expect("write scenario");
+    path
+}
+
+fn net_hosts(test: &str) -> Option<NetHosts> {
+    match NetHosts::create() {
+        Ok(h) => Some(h),
+        Err(why) => {
+            eprintln!("SKIPPED {test}: cannot emulate hosts with network namespaces here ({why}); run the suite as root");
+            None
+        }
+    }
+}
+
+/// What is left of a run's own files in a host's temp directory: nothing once it is over.
+fn runtime_dirs_in(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("bst-")).collect()
+}
+
+#[test]
+fn a_run_split_over_two_hosts_completes_and_matches_the_single_host_digest() {
+    let dir = TestDir::new("two-hosts");
+    let Some(net) = net_hosts("a_run_split_over_two_hosts") else { return };
+    let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let mut host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    let out = dir.path.join("split");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "20"], &[]);
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{status}: {stderr}");
+    let split = summary(&out).expect("summary");
+    assert_eq!(split["outcome"], "completed", "{stderr}");
+    assert_eq!(split["agents_failed"], 0, "{split:#}");
+    assert_eq!(split["hosts"][0]["name"], "b");
+    assert_eq!(split["hosts"][0]["buoys"], 3);
+    assert_eq!(split["hosts"][0]["state"], "completed");
+    // Only b0 to b2 ran here; b3 to b5 ran on the other host, with their radios over TCP.
+    assert_eq!(split["agent_pids"].as_array().map(Vec::len), Some(3), "{split:#}");
+    for b in split["buoys"].as_array().expect("buoys") {
+        assert!(b["beacons_received"].as_u64().unwrap_or(0) > 0, "{b:#}");
+    }
+    assert_eq!(split["truth_digest"], single["truth_digest"], "the same scenario and seed over two hosts must give the same truth");
+    assert_eq!(split["ticks_recorded"], single["ticks_recorded"]);
+
+    // The host served its one run and is gone, with its agents and every file of the run.
+    let status = host.wait(Duration::from_secs(60));
+    let log = std::fs::read_to_string(&host.log).unwrap_or_default();
+    assert!(status.success(), "{status}: {log}");
+    assert!(log.contains("over (the run is over)"), "{log}");
+    assert!(host.children().is_empty());
+    assert_eq!(runtime_dirs_in(&dir.path.join("host-b-tmp")), Vec::<String>::new());
+    assert!(dir.path.join("host-b").read_dir().expect("the host's run directory").next().is_some(), "the host keeps its agents' logs");
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
+
+#[test]
+fn killing_the_remote_host_daemon_fails_its_buoys_and_the_run_goes_on() {
+    let dir = TestDir::new("host-lost");
+    let Some(net) = net_hosts("killing_the_remote_host_daemon") else { return };
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "30", "--realtime", "2"], &[]);
+    wait_for_tick(&out, 50, WATCHDOG);
+    let agents: Vec<i32> = host.children().into_iter().filter(|(_, n)| n == "agent").map(|(p, _)| p).collect();
+    assert_eq!(agents.len(), 3, "the host runs b3 to b5");
+    host.signal(Signal::SIGKILL);
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{status}: {stderr}");
+    let s = summary(&out).expect("summary");
+    assert_eq!(s["outcome"], "completed", "a lost host fails its buoys, not the run: {stderr}");
+    assert_eq!(s["hosts"][0]["state"], "lost", "{s:#}");
+    let failed: Vec<&str> = s["buoys"].as_array().expect("buoys").iter().filter(|b| b["failed"] == true).map(|b| b["node"].as_str().unwrap_or("")).collect();
+    assert_eq!(failed, ["b3", "b4", "b5"], "{s:#}");
+    // Its agents went with it (each is told when its parent dies), and the run's own are gone.
+    for pid in agents {
+        assert!(!alive(pid), "agent {pid} of the killed host is still running");
+    }
+    assert!(o.children().is_empty());
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+    let ticks = truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).expect("a whole recording"));
+    assert_eq!(Some(ticks), s["ticks_recorded"].as_u64());
+}
+
+#[test]
+fn a_host_that_never_joins_is_reported_by_name_and_nothing_starts() {
+    let dir = TestDir::new("host-missing");
+    let Some(net) = net_hosts("a_host_that_never_joins") else { return };
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let _b = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let file = two_host_scenario(&dir, &net.addr(0), &["b", "c"], 5.0);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &[], &[]);
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(!status.success());
+    assert!(stderr.contains("host b joined"), "{stderr}");
+    assert!(stderr.contains("host c did not join within 5 s"), "{stderr}");
+    assert!(!stderr.contains("host b did not join"), "{stderr}");
+    assert!(o.children().is_empty());
+    assert!(!out.join("run.mcap").exists(), "nothing started");
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
