@@ -48,6 +48,19 @@ pub struct Dropped {
     pub not_its_own: AtomicU64,
 }
 
+/// [`Dropped`], as the summary reports it.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct DroppedCounts {
+    pub malformed: u64,
+    pub not_its_own: u64,
+}
+
+impl Dropped {
+    pub fn counts(&self) -> DroppedCounts {
+        DroppedCounts { malformed: self.malformed.load(Ordering::Relaxed), not_its_own: self.not_its_own.load(Ordering::Relaxed) }
+    }
+}
+
 /// One remote host of a run, as the summary reports it.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct HostSummary {

@@ -119,6 +119,10 @@ pub struct Summary {
     /// The other hosts of the run (`[hosts]`), each with its buoys and how it ended.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub hosts: Vec<crate::hosts::HostSummary>,
+    /// Messages on the hosts' control plane and bridges that were dropped: malformed, or not
+    /// the sender's to send (an answer for another host's buoy, a report for another run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub host_messages_dropped: Option<crate::hosts::DroppedCounts>,
     /// Speed trial: per leg of the plan, per buoy, seconds over the course (null: did not finish).
     pub trial: Option<Vec<Vec<Option<f64>>>>,
     pub buoys: Vec<BuoyStats>,
@@ -1157,6 +1161,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     memory.sample(children.procs.iter().take(first_procs).map(|p| p.exit.is_none().then(|| p.pid())), false);
     memory.finish();
     children.stop_all(Duration::from_secs(5));
+    let host_messages_dropped = hosts.as_ref().map(|h| h.dropped.counts());
     if let Some(hosts) = hosts.take() {
         let names: Vec<String> = plan.hosts.iter().zip(&host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
         for (host, state) in hosts.stop(&names, Duration::from_secs(10)) {
@@ -1267,6 +1272,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             .zip(host_states)
             .map(|(h, state)| crate::hosts::HostSummary { name: h.remote.name.clone(), buoys: h.remote.nodes.len(), state })
             .collect(),
+        host_messages_dropped,
         trial,
         buoys,
     };

@@ -126,3 +126,58 @@ fn a_host_that_never_joins_is_reported_by_name_and_nothing_starts() {
     assert!(!out.join("run.mcap").exists(), "nothing started");
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
+
+/// An intruder on the orchestrator's router for its hosts (here on loopback, which needs no
+/// namespaces): garbage and answers for buoys that are not the host's on the bridge, reports for
+/// another run, garbage orders and sensor frames to the host. Each is dropped and counted, and the
+/// run's truth is what it is without them.
+#[test]
+fn garbage_and_forgeries_on_the_hosts_control_plane_are_dropped_and_counted() {
+    use swarm_core::wire::{self, ActuatorFrame, HostAnswers, HostReport, Telemetry};
+    use zenoh::Wait;
+    let dir = TestDir::new("host-intruder");
+    let port = 20000 + (std::process::id() % 20000) as u16;
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
+        + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\n");
+    let file = dir.path.join("intruded.toml");
+    std::fs::write(&file, text).expect("write scenario");
+    let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+
+    let join = format!("tcp/127.0.0.1:{port}");
+    let mut host = HostDaemon::start(&[], &join, "b", &dir.path);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start(&file, &out, &["--until", "20", "--realtime", "2"]);
+    wait_for_tick(&out, 20, WATCHDOG);
+    let config = format!(
+        r#"{{ mode: "client", connect: {{ endpoints: ["{join}"] }}, scouting: {{ multicast: {{ enabled: false }} }}, timestamping: {{ enabled: false }} }}"#
+    );
+    let session = zenoh::open(zenoh::Config::from_json5(&config).expect("config")).wait().expect("the intruder connects");
+    let answer = ActuatorFrame { tick: 30, thrusters: [1.0; 3], radio_sent: vec![], telemetry: Telemetry::default(), faults: vec![] };
+    let puts: Vec<(&str, Vec<u8>)> = vec![
+        ("bst/host/b/answers", b"garbage".to_vec()),
+        // b0 runs on the orchestrator's own host, not on b.
+        ("bst/host/b/answers", wire::encode(&HostAnswers { frames: vec![(0, answer.clone())] })),
+        ("bst/host/b/report", b"\x00\x01garbage".to_vec()),
+        ("bst/host/b/report", wire::encode(&HostReport::Died { run: "bst-1-another-run".into(), id: 3, reason: "forged".into() })),
+        ("bst/host/b/order", b"garbage".to_vec()),
+        ("bst/host/b/sensors", b"garbage".to_vec()),
+    ];
+    for (key, bytes) in puts {
+        session.put(key, bytes).wait().expect("put");
+    }
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{status}: {stderr}");
+    let s = summary(&out).expect("summary");
+    assert_eq!(s["outcome"], "completed", "{stderr}");
+    assert_eq!(s["agents_failed"], 0, "{s:#}");
+    let dropped = &s["host_messages_dropped"];
+    assert_eq!(dropped["malformed"], 2, "{dropped}");
+    assert_eq!(dropped["not_its_own"], 2, "{dropped}");
+    assert_eq!(s["truth_digest"], single["truth_digest"], "nothing the intruder sent changed the run");
+    assert!(host.wait(Duration::from_secs(60)).success());
+    let log = std::fs::read_to_string(&host.log).unwrap_or_default();
+    assert!(log.contains("dropped an order") && log.contains("dropped a batch of sensor frames"), "{log}");
+    drop(session);
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
