@@ -274,6 +274,18 @@ enum BenchWhat {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
+    /// A run over several hosts (host daemons on this machine, over TCP on loopback): wall time
+    /// per tick against one host, and the bridge's zenoh round trip for a tick's batch.
+    Hosts {
+        #[arg(long, default_value_t = 100)]
+        buoys: usize,
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        hosts: Vec<usize>,
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Control-law and metric evaluations per second; with --sweep, the wall time of a whole sweep.
     Model {
         #[arg(long)]
@@ -506,6 +518,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!(
                     "| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |",
                     r.buoys, r.variant, r.wall_per_tick_ms, r.orchestrator_cpu_ms_per_tick, r.messages_per_s, r.bytes_per_s / 1e3
+                );
+            }
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Hosts { buoys, hosts, duration, repeats } } => {
+            println!("the bridge's round trip over zenoh (TCP on loopback), median of 1000");
+            println!("| buoys a host | batch bytes | round trip µs |");
+            println!("|---:|---:|---:|");
+            for n in [10, 100, 1000] {
+                let (bytes, us) = bench::host_round_trip(n, 1000)?;
+                println!("| {n} | {bytes} | {us:.0} |");
+            }
+            let rows = bench::hosts(buoys, &hosts, duration, repeats)?;
+            let one = rows.iter().find(|r| r.hosts == 1).map(|r| r.wall_per_tick_ms);
+            println!("\n{buoys} buoys split evenly over the hosts, {duration} s simulated, median of {repeats}");
+            println!("| hosts | ms a tick | vs one host | CPU ms a tick | world | radio emulator | orchestrator (bridges included) |");
+            println!("|---:|---:|---:|---:|---:|---:|---:|");
+            for r in &rows {
+                let ratio = one.map(|o| format!("{:.2}x", r.wall_per_tick_ms / o)).unwrap_or_else(|| "-".into());
+                println!(
+                    "| {} | {:.2} | {ratio} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                    r.hosts, r.wall_per_tick_ms, r.cpu_ms_per_tick, r.world_cpu_ms_per_tick, r.radio_cpu_ms_per_tick, r.orchestrator_cpu_ms_per_tick
                 );
             }
             Ok(())

@@ -939,23 +939,27 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let mut agent_idx = Vec::with_capacity(n);
     // A large fleet takes a while to start: say how far it has got, on a bar at a terminal and
     // every tenth of the fleet otherwise.
+    // Only this host's: the others start their own.
+    let here = plan.local.iter().filter(|l| **l).count();
     let starting = opts.progress.then(|| {
-        let bar = indicatif::ProgressBar::new(n as u64);
+        let bar = indicatif::ProgressBar::new(here as u64);
         bar.set_style(indicatif::ProgressStyle::with_template("starting agents [{bar:40}] {pos}/{len}").expect("valid template").progress_chars("=> "));
         bar
     });
-    let report_every = if opts.progress || n < 100 { usize::MAX } else { n.div_ceil(10) };
+    let report_every = if opts.progress || here < 100 { usize::MAX } else { here.div_ceil(10) };
+    let mut started = 0;
     for (k, (b, (cfg, _))) in plan.buoys.iter().zip(&plan.agents).enumerate() {
         if !plan.local[k] {
             agent_idx.push(None);
             continue;
         }
         agent_idx.push(Some(children.spawn(&b.node, &agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?));
+        started += 1;
         if let Some(bar) = &starting {
             bar.inc(1);
         }
-        if (k + 1) % report_every == 0 {
-            eprintln!("started {} of {n} agents", k + 1);
+        if started % report_every == 0 {
+            eprintln!("started {started} of {here} agents{}", if here < n { " on this host" } else { "" });
         }
     }
     if let Some(bar) = starting {
