@@ -181,3 +181,85 @@ fn garbage_and_forgeries_on_the_hosts_control_plane_are_dropped_and_counted() {
     drop(session);
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
+
+/// The operator's kill and restart of buoys on the remote host (orders to its daemon) act at the
+/// same ticks as on one host: the same truth.
+#[test]
+fn the_operators_kill_and_restart_of_remote_buoys_act_as_on_one_host() {
+    const SCRIPT: &str = "\n[[operator]]\nat_s = 5.0\ncommand = \"restart\"\nbuoy = \"b4\"\nseconds = 2.0\n\n[[operator]]\nat_s = 8.0\ncommand = \"kill\"\nbuoy = \"b5\"\n";
+    let dir = TestDir::new("host-operator");
+    let Some(net) = net_hosts("the_operators_kill_and_restart_of_remote_buoys") else { return };
+    let local = dir.path.join("local.toml");
+    std::fs::write(&local, std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + SCRIPT).expect("write");
+    let single = run(&local, &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let _host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    std::fs::write(&file, std::fs::read_to_string(&file).expect("read") + SCRIPT).expect("write");
+    let out = dir.path.join("split");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "20"], &[]);
+    let status = o.wait(WATCHDOG);
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(status.success(), "{status}: {stderr}");
+    let s = summary(&out).expect("summary");
+    let buoy = |node: &str| s["buoys"].as_array().expect("buoys").iter().find(|b| b["node"] == node).cloned().expect("buoy");
+    assert_eq!(buoy("b5")["failure"], "killed by the operator", "{s:#}");
+    assert_eq!((buoy("b4")["failed"].as_bool(), buoy("b4")["restarts"].as_u64()), (Some(false), Some(1)), "{s:#}");
+    assert_eq!(s["truth_digest"], single["truth_digest"]);
+    assert_eq!(single["buoys"][5]["failure"], "killed by the operator");
+    let log = std::fs::read_dir(dir.path.join("host-b")).expect("host runs").flatten().next().expect("a run").path().join("logs");
+    assert!(log.join("b4.restart-1.log").exists(), "the host started b4 again");
+}
+
+/// A host daemon paused (SIGSTOP) for less than the grace period changes nothing; an agent killed
+/// on the remote host is reported by its host at once, with the host's name.
+#[test]
+fn a_paused_host_changes_nothing_and_a_remote_agents_death_is_reported_by_its_host() {
+    let dir = TestDir::new("host-paused");
+    let Some(net) = net_hosts("a_paused_host_changes_nothing") else { return };
+    let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+
+    let host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let out = dir.path.join("paused");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "20", "--realtime", "2"], &[]);
+    wait_for_tick(&out, 50, WATCHDOG);
+    host.signal(Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(1));
+    host.signal(Signal::SIGCONT);
+    assert!(o.wait(WATCHDOG).success());
+    let s = summary(&out).expect("summary");
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s:#}");
+    assert_eq!(s["truth_digest"], single["truth_digest"], "a pause of the host shorter than the grace period must not change the run");
+    drop(host);
+
+    let host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let out = dir.path.join("killed");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "20", "--realtime", "2"], &[]);
+    wait_for_tick(&out, 50, WATCHDOG);
+    let b3 = host
+        .children()
+        .into_iter()
+        .find(|(pid, name)| name == "agent" && std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains("agent-b3.toml")))
+        .expect("b3 runs on host b")
+        .0;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(b3), Signal::SIGKILL).expect("kill b3");
+    assert!(o.wait(WATCHDOG).success());
+    let s = summary(&out).expect("summary");
+    assert_eq!(s["outcome"], "completed");
+    let failed: Vec<(&str, &str)> = s["buoys"]
+        .as_array()
+        .expect("buoys")
+        .iter()
+        .filter(|b| b["failed"] == true)
+        .map(|b| (b["node"].as_str().unwrap_or(""), b["failure"].as_str().unwrap_or("")))
+        .collect();
+    assert_eq!(failed.len(), 1, "{failed:?}");
+    assert_eq!(failed[0].0, "b3");
+    assert!(failed[0].1.contains("process exited") && failed[0].1.contains("(on host b)"), "{failed:?}");
+    assert_eq!(s["hosts"][0]["state"], "completed");
+    drop(host);
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
