@@ -457,9 +457,11 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
             std::fs::create_dir_all(&dir)?;
             let names: Vec<String> = (1..h).map(|i| format!("h{i}")).collect();
             let mut text = run_scenario_text(buoys, duration_s, 1.0, false, Some(range_for_neighbours(25.0)));
+            let key_file = dir.join("hosts.key");
+            crate::run::write_private(&key_file, "bench-key-0123456789\n")?;
             if h > 1 {
                 let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
-                text += &format!("\n[hosts]\nremote = [{}]\nlisten = \"tcp/127.0.0.1:{port}\"\n", quoted.join(", "));
+                text += &format!("\n[hosts]\nremote = [{}]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n", quoted.join(", "));
             }
             let path = dir.join("bench.toml");
             std::fs::write(&path, text)?;
@@ -468,8 +470,9 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
             for name in &names {
                 let join = format!("tcp/127.0.0.1:{port}");
                 let host_out = dir.join(format!("host-{name}"));
-                let words = ["host", "--join", &join, "--name", name, "--once", "--out"];
-                let args: Vec<&std::ffi::OsStr> = words.iter().map(std::ffi::OsStr::new).chain([host_out.as_os_str()]).collect();
+                let words = ["host", "--join", &join, "--name", name, "--once", "--key-file"];
+                let args: Vec<&std::ffi::OsStr> =
+                    words.iter().map(std::ffi::OsStr::new).chain([key_file.as_os_str(), std::ffi::OsStr::new("--out"), host_out.as_os_str()]).collect();
                 daemons.spawn(name, &orchestrator, &args, &dir.join(format!("host-{name}.log")))?;
             }
             let loaded = crate::scenario::load(&path)?;
@@ -507,24 +510,32 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
         let config = zenoh::Config::from_json5(&json).map_err(|e| anyhow::anyhow!("zenoh configuration: {e}"))?;
         zenoh::open(config).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))
     };
-    let router = open(swarm_link::host_config::orchestrator(&endpoint))?;
-    let client = open(swarm_link::host_config::host(&endpoint))?;
+    // The real configuration: the host logged in, under the router's access control.
+    let dir = std::env::temp_dir().join(format!("bst-bench-rtt-{}", std::process::id()));
+    let _removed = RemovedOnDrop(dir.clone());
+    std::fs::create_dir_all(&dir)?;
+    let credentials = dir.join("credentials.txt");
+    let key = "bench-key-0123456789";
+    crate::run::write_private(&credentials, &format!("h1:{key}\n"))?;
+    let router = open(swarm_link::host_config::orchestrator(&endpoint, &credentials.display().to_string(), &["h1".to_owned()]))?;
+    let client = open(swarm_link::host_config::host(&endpoint, "h1", key))?;
+    let (ping_key, pong_key) = (swarm_link::host_keys::sensors("h1"), swarm_link::host_keys::answers("h1"));
     let (ping_tx, ping_rx) = std::sync::mpsc::channel::<Vec<u8>>();
-    let _ping = client.declare_subscriber("bst/bench/ping").callback(move |s| {
+    let _ping = client.declare_subscriber(ping_key.clone()).callback(move |s| {
         let _ = ping_tx.send(s.payload().to_bytes().into_owned());
     }).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
     let echo = {
         let client = client.clone();
         std::thread::spawn(move || {
             while let Ok(bytes) = ping_rx.recv() {
-                if bytes.is_empty() || client.put("bst/bench/pong", bytes).express(true).wait().is_err() {
+                if bytes.is_empty() || client.put(pong_key.clone(), bytes).express(true).wait().is_err() {
                     break;
                 }
             }
         })
     };
     let (pong_tx, pong_rx) = std::sync::mpsc::channel::<Vec<u8>>();
-    let _pong = router.declare_subscriber("bst/bench/pong").callback(move |s| {
+    let _pong = router.declare_subscriber(swarm_link::host_keys::answers("h1")).callback(move |s| {
         let _ = pong_tx.send(s.payload().to_bytes().into_owned());
     }).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
     let frame = swarm_core::wire::SensorFrame {
@@ -541,7 +552,7 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
     let mut times = Vec::with_capacity(rounds);
     let deadline = Instant::now() + Duration::from_secs(10);
     while Instant::now() < deadline {
-        router.put("bst/bench/ping", batch.clone()).express(true).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        router.put(ping_key.clone(), batch.clone()).express(true).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         if pong_rx.recv_timeout(Duration::from_millis(100)).is_ok() {
             break;
         }
@@ -549,11 +560,11 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
     while pong_rx.try_recv().is_ok() {}
     for _ in 0..rounds {
         let start = Instant::now();
-        router.put("bst/bench/ping", batch.clone()).express(true).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        router.put(ping_key.clone(), batch.clone()).express(true).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         pong_rx.recv_timeout(Duration::from_secs(5)).map_err(|_| anyhow::anyhow!("no pong within 5 s"))?;
         times.push(start.elapsed().as_secs_f64() * 1e6);
     }
-    let _ = router.put("bst/bench/ping", Vec::<u8>::new()).wait();
+    let _ = router.put(ping_key, Vec::<u8>::new()).wait();
     drop(_ping);
     let _ = echo.join();
     times.sort_by(f64::total_cmp);

@@ -100,9 +100,11 @@ fn put(session: &zenoh::Session, key: &str, bytes: Vec<u8>) -> anyhow::Result<()
 }
 
 impl Hosts {
-    /// Opens the router on `endpoint` for run `run`.
-    pub fn listen(endpoint: &str, run: &str) -> anyhow::Result<Self> {
-        let config = zenoh::Config::from_json5(&swarm_link::host_config::orchestrator(endpoint)).map_err(|e| zerr("configuration", e))?;
+    /// Opens the router on `endpoint` for run `run`, for `hosts` logging in as their log-ins in
+    /// `credentials` say.
+    pub fn listen(endpoint: &str, run: &str, credentials: &Path, hosts: &[String]) -> anyhow::Result<Self> {
+        let json = swarm_link::host_config::orchestrator(endpoint, &credentials.display().to_string(), hosts);
+        let config = zenoh::Config::from_json5(&json).map_err(|e| zerr("configuration", e))?;
         let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("router on {endpoint} for the hosts"), e))?;
         let (tx, events) = channel();
         let dropped = Arc::new(Dropped::default());
@@ -344,6 +346,9 @@ pub struct HostOptions {
     pub out: PathBuf,
     /// Serve one run, then exit.
     pub once: bool,
+    /// The key it logs in with (the run's, printed when the run waits for its hosts, or the
+    /// scenario's `[hosts] key_file`).
+    pub key: String,
 }
 
 /// Set by SIGTERM or SIGINT while no iceoryx2 node of a run catches them.
@@ -375,9 +380,10 @@ pub fn machine_name() -> String {
 pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     anyhow::ensure!(host_keys::valid_name(&opts.name), "--name {:?}: letters, digits, '-' and '_', at most 64", opts.name);
     let (addr, _) = swarm_scenario::tcp_endpoint(&opts.join).with_context(|| format!("--join {:?} is not tcp/ADDR:PORT", opts.join))?;
+    anyhow::ensure!(swarm_scenario::valid_host_key(&opts.key), "the key must be 16 to 256 printable characters without spaces");
     catch_termination()?;
-    let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join)).map_err(|e| zerr("configuration", e))?;
-    eprintln!("host {}: joining {} (waiting for the orchestrator's router)", opts.name, opts.join);
+    let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
+    eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
     let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e))?;
     let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
     let (order_tx, orders) = channel::<HostOrder>();

@@ -110,6 +110,13 @@ enum Command {
         /// Serve one run, then exit.
         #[arg(long)]
         once: bool,
+        /// The key to log in with: the one the run prints while it waits for its hosts (or
+        /// BST_HOST_KEY).
+        #[arg(long, conflicts_with = "key_file")]
+        key: Option<String>,
+        /// A file holding the key (the scenario's `[hosts] key_file`).
+        #[arg(long)]
+        key_file: Option<PathBuf>,
     },
     /// Commands a running run (RUN: its output directory), as the operator would on the day.
     Ctl {
@@ -339,11 +346,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Host { join, name, out, once } => {
+        Command::Host { join, name, out, once, key, key_file } => {
+            let key = match (key, key_file) {
+                (Some(key), _) => key,
+                (None, Some(file)) => std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?.trim().to_owned(),
+                (None, None) => std::env::var("BST_HOST_KEY").map_err(|_| {
+                    anyhow::anyhow!("give the key the run prints while it waits for its hosts: --key KEY, --key-file FILE or BST_HOST_KEY")
+                })?,
+            };
             swarm_link::process::init_logging(None);
             let name = name.unwrap_or_else(orchestrator::hosts::machine_name);
             let out = out.unwrap_or_else(|| orchestrator::hosts::default_out(&name));
-            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once })
+            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once, key })
         }
         Command::Ctl { run, command } => {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);

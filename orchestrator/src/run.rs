@@ -210,6 +210,10 @@ pub struct Plan {
     pub hosts: Vec<PlannedHost>,
     /// Where the orchestrator listens for its hosts (`[hosts] listen`), with any.
     pub listen: Option<String>,
+    /// The key the hosts log in with, and whether it was made for this run (else the scenario's
+    /// `[hosts] key_file`); the log-ins' file for the orchestrator's router.
+    pub host_key: Option<(String, bool)>,
+    pub host_credentials: PathBuf,
 }
 
 /// A remote host of the run, with its buoys and its assignment.
@@ -400,6 +404,21 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let credentials = run_dir.join("config").join("zenoh-credentials.txt");
     write_private(&credentials, &secrets.passwords.iter().map(|(n, p)| format!("{n}:{p}\n")).collect::<String>())?;
     let missions = missions(scenario)?;
+    // The hosts' log-ins: the scenario's key, or one made for this run.
+    let host_key = match (remote_names.is_empty(), scenario.host_key()?) {
+        (true, _) => None,
+        (false, Some(key)) => Some((key, false)),
+        (false, None) => {
+            use rand::RngCore;
+            let mut b = [0u8; 16];
+            rand::rng().fill_bytes(&mut b);
+            Some((swarm_core::auth::to_hex(&b), true))
+        }
+    };
+    let host_credentials = run_dir.join("config").join("host-credentials.txt");
+    if let Some((key, _)) = &host_key {
+        write_private(&host_credentials, &remote_names.iter().map(|n| format!("{n}:{key}\n")).collect::<String>())?;
+    }
     let devices = runtime_dir.sockets.join("dev");
     let serial = (opts.hardware == Hardware::Serial).then(|| {
         let c = &s.serial;
@@ -516,6 +535,8 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         local,
         hosts,
         listen,
+        host_key,
+        host_credentials: std::path::absolute(&host_credentials)?,
     })
 }
 
@@ -844,9 +865,17 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     // The other hosts first: a run whose hosts do not all join is refused before anything starts.
     let mut hosts = match &plan.listen {
         Some(listen) => {
-            let hosts = crate::hosts::Hosts::listen(listen, plan.runtime_dir.name())?;
             let names: Vec<String> = plan.hosts.iter().map(|h| h.remote.name.clone()).collect();
+            let hosts = crate::hosts::Hosts::listen(listen, plan.runtime_dir.name(), &plan.host_credentials, &names)?;
             eprintln!("waiting for host{} {} to join at {listen}", if names.len() > 1 { "s" } else { "" }, names.join(", "));
+            let port = crate::scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
+            let key = match &plan.host_key {
+                Some((key, true)) => format!("--key {key}"),
+                _ => format!("--key-file <{}>", s.hosts.key_file.as_ref().map(|f| f.display().to_string()).unwrap_or_default()),
+            };
+            for name in &names {
+                eprintln!("  on {name}: orchestrator host --join tcp/<this machine's address>:{port} --name {name} {key}");
+            }
             hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
             Some(hosts)
         }

@@ -546,6 +546,10 @@ pub struct HostsSection {
     /// What a host lost during the run does: fail its buoys (the run goes on), or fail the run.
     #[serde(default)]
     pub on_loss: OnHostLoss,
+    /// A file holding the key the hosts log in with (`orchestrator host --key-file`), relative to
+    /// this file; none: a fresh key for each run, printed with the command that joins it.
+    #[serde(default)]
+    pub key_file: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
@@ -558,7 +562,7 @@ pub enum OnHostLoss {
 
 impl Default for HostsSection {
     fn default() -> Self {
-        Self { remote: Vec::new(), listen: default_listen(), buoys: BTreeMap::new(), join_timeout_s: default_join_timeout_s(), on_loss: OnHostLoss::default() }
+        Self { remote: Vec::new(), listen: default_listen(), buoys: BTreeMap::new(), join_timeout_s: default_join_timeout_s(), on_loss: OnHostLoss::default(), key_file: None }
     }
 }
 
@@ -575,6 +579,12 @@ pub const LOCAL_HOST: &str = "local";
 /// A host's name: what may appear in a zenoh key and a file name.
 pub fn valid_host_name(name: &str) -> bool {
     !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+/// Whether `key` can be a hosts' key: 16 to 256 printable characters, none of them a space (it is a
+/// zenoh password, one line of its dictionary file).
+pub fn valid_host_key(key: &str) -> bool {
+    (16..=256).contains(&key.len()) && key.chars().all(|c| c.is_ascii_graphic())
 }
 
 /// `tcp/ADDR:PORT` split into its address and port; the port must leave room for the radio's.
@@ -1028,6 +1038,9 @@ impl Loaded {
             return Err(self.error("hosts.listen", format!("{:?} is not tcp/ADDR:PORT (with a port below 65535: the radio takes the next)", h.listen)));
         }
         self.check_positive("hosts.join_timeout_s", h.join_timeout_s)?;
+        if h.key_file.is_some() && h.remote.is_empty() {
+            return Err(self.error("hosts.key_file", "a key for hosts, but hosts.remote names none"));
+        }
         if !h.buoys.is_empty() {
             for name in h.buoys.keys() {
                 if name != LOCAL_HOST && !h.remote.contains(name) {
@@ -1045,6 +1058,19 @@ impl Loaded {
             }
         }
         Ok(())
+    }
+
+    /// The hosts' key from `[hosts] key_file`, if it names one: read and checked, the error
+    /// naming the file.
+    pub fn host_key(&self) -> Result<Option<String>, ScenarioError> {
+        let Some(file) = &self.scenario.hosts.key_file else { return Ok(None) };
+        let path = self.path.parent().unwrap_or(Path::new("")).join(file);
+        let text = std::fs::read_to_string(&path).map_err(|e| self.error("hosts.key_file", format!("cannot read {}: {e}", path.display())))?;
+        let key = text.trim();
+        if !valid_host_key(key) {
+            return Err(self.error("hosts.key_file", format!("{} does not hold a key: 16 to 256 printable characters without spaces", path.display())));
+        }
+        Ok(Some(key.to_owned()))
     }
 
     /// The hosts of a run and each one's buoys (by index into the fleet): the orchestrator's own
@@ -1658,6 +1684,24 @@ max_samples = 100
         assert_eq!(l.placement(), vec![("local".to_owned(), 0..0), ("b".to_owned(), 0..3)]);
         let local = parse(Path::new("s.toml"), run_scenario("")).unwrap();
         assert_eq!(local.placement(), vec![("local".to_owned(), 0..3)]);
+        assert_eq!(local.host_key().unwrap(), None);
+        // The key file, relative to the scenario; missing, or not a key, is an error naming it.
+        let dir = std::env::temp_dir().join(format!("bst-scenario-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let keyed = |key: Option<&str>| {
+            let _ = std::fs::remove_file(dir.join("hosts.key"));
+            if let Some(k) = key {
+                std::fs::write(dir.join("hosts.key"), k).unwrap();
+            }
+            parse(&dir.join("s.toml"), run_scenario("[hosts]\nremote = [\"b\"]\nkey_file = \"hosts.key\"\n")).unwrap().host_key()
+        };
+        assert_eq!(keyed(Some("a-key-of-twenty-chars\n")).unwrap().as_deref(), Some("a-key-of-twenty-chars"));
+        for bad in [None, Some("short"), Some("has a space in it, sixteen+")] {
+            let e = keyed(bad).unwrap_err();
+            assert_eq!(e.field, "hosts.key_file", "{e}");
+            assert!(e.to_string().contains("hosts.key"), "{e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
         for (body, field, says) in [
             ("remote = [\"b\", \"b\"]", "hosts.remote.1", "named twice"),
             ("remote = [\"local\"]", "hosts.remote.0", "not a host name"),
@@ -1668,6 +1712,7 @@ max_samples = 100
             ("remote = [\"b\"]\nbuoys = { b = 3 }", "hosts.buoys", "no count for \"local\""),
             ("remote = [\"b\"]\nbuoys = { local = 1, b = 1, c = 1 }", "hosts.buoys.c", "not in hosts.remote"),
             ("remote = [\"b\"]\non_loss = \"shrug\"", "hosts.on_loss", "unknown variant"),
+            ("key_file = \"hosts.key\"", "hosts.key_file", "names none"),
         ] {
             let e = hosts(body).unwrap_err();
             assert!(e.field.starts_with(field) && e.to_string().contains(says), "{body}: {e}");

@@ -456,9 +456,18 @@ pub struct HostDaemon {
 }
 
 impl HostDaemon {
-    /// `orchestrator host --join ENDPOINT --name NAME --out DIR/host-NAME --once`, through
-    /// `prefix`, with its own temp directory under `dir`.
+    /// The hosts' key the tests' scenarios name (`[hosts] key_file = "hosts.key"`), written into
+    /// `dir`: its path.
+    pub fn key_file(dir: &Path) -> PathBuf {
+        let path = dir.join("hosts.key");
+        std::fs::write(&path, "test-hosts-key-0123456789\n").expect("write the hosts' key");
+        path
+    }
+
+    /// `orchestrator host --join ENDPOINT --name NAME --key-file DIR/hosts.key --out
+    /// DIR/host-NAME --once`, through `prefix`, with its own temp directory under `dir`.
     pub fn start(prefix: &[String], join: &str, name: &str, dir: &Path) -> Self {
+        let key = Self::key_file(dir);
         let tmp = dir.join(format!("host-{name}-tmp"));
         std::fs::create_dir_all(&tmp).expect("host temp directory");
         let log = dir.join(format!("host-{name}.log"));
@@ -478,7 +487,9 @@ impl HostDaemon {
         }
         let file = std::fs::File::create(&log).expect("host log");
         let child = cmd
-            .args(["host", "--join", join, "--name", name, "--once", "--out"])
+            .args(["host", "--join", join, "--name", name, "--once", "--key-file"])
+            .arg(&key)
+            .arg("--out")
             .arg(&out)
             .env("TMPDIR", &tmp)
             .stdin(Stdio::null())

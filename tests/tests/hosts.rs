@@ -13,12 +13,13 @@ use testbed_e2e::*;
 fn two_host_scenario(dir: &TestDir, addr: &str, remote: &[&str], join_timeout_s: f64) -> PathBuf {
     let names: Vec<String> = remote.iter().map(|r| format!("{r:?}")).collect();
     let hosts = format!(
-        "\n[hosts]\nremote = [{}]\nlisten = \"tcp/{addr}:7447\"\njoin_timeout_s = {join_timeout_s:?}\n",
+        "\n[hosts]\nremote = [{}]\nlisten = \"tcp/{addr}:7447\"\njoin_timeout_s = {join_timeout_s:?}\nkey_file = \"hosts.key\"\n",
         names.join(", ")
     );
     let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + &hosts;
     let path = dir.path.join("two-hosts.toml");
     std::fs::write(&path, text).expect("write scenario");
+    HostDaemon::key_file(&dir.path);
     path
 }
 
@@ -128,17 +129,19 @@ fn a_host_that_never_joins_is_reported_by_name_and_nothing_starts() {
 }
 
 /// An intruder on the orchestrator's router for its hosts (here on loopback, which needs no
-/// namespaces): garbage and answers for buoys that are not the host's on the bridge, reports for
-/// another run, garbage orders and sensor frames to the host. Each is dropped and counted, and the
-/// run's truth is what it is without them.
+/// namespaces). Without the hosts' key it gets no session at all. With a stolen log-in of host
+/// `b`: garbage and answers for a buoy that is not b's are dropped and counted, a report for
+/// another run is ignored, and what only the orchestrator may send to b (an order to kill b3,
+/// sensor frames) is refused by the router's access control before it reaches b. The run's
+/// truth is what it is without the intruder.
 #[test]
-fn garbage_and_forgeries_on_the_hosts_control_plane_are_dropped_and_counted() {
-    use swarm_core::wire::{self, ActuatorFrame, HostAnswers, HostReport, Telemetry};
+fn an_intruder_on_the_hosts_control_plane_changes_nothing() {
+    use swarm_core::wire::{self, ActuatorFrame, HostAnswers, HostOrder, HostReport, Telemetry};
     use zenoh::Wait;
     let dir = TestDir::new("host-intruder");
     let port = 20000 + (std::process::id() % 20000) as u16;
     let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
-        + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\n");
+        + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
     let file = dir.path.join("intruded.toml");
     std::fs::write(&file, text).expect("write scenario");
     let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
@@ -148,10 +151,18 @@ fn garbage_and_forgeries_on_the_hosts_control_plane_are_dropped_and_counted() {
     let out = dir.path.join("run");
     let mut o = Orchestrator::start(&file, &out, &["--until", "20", "--realtime", "2"]);
     wait_for_tick(&out, 20, WATCHDOG);
-    let config = format!(
-        r#"{{ mode: "client", connect: {{ endpoints: ["{join}"] }}, scouting: {{ multicast: {{ enabled: false }} }}, timestamping: {{ enabled: false }} }}"#
-    );
-    let session = zenoh::open(zenoh::Config::from_json5(&config).expect("config")).wait().expect("the intruder connects");
+    let session = |login: Option<(&str, &str)>| {
+        let auth = login.map(|(user, password)| format!(r#", transport: {{ auth: {{ usrpwd: {{ user: "{user}", password: "{password}" }} }} }}"#)).unwrap_or_default();
+        let config = format!(
+            r#"{{ mode: "client", connect: {{ endpoints: ["{join}"], timeout_ms: 2000, exit_on_failure: true }}, scouting: {{ multicast: {{ enabled: false }} }}, timestamping: {{ enabled: false }}{auth} }}"#
+        );
+        zenoh::open(zenoh::Config::from_json5(&config).expect("config")).wait()
+    };
+    assert!(session(None).is_err(), "no session without a log-in");
+    assert!(session(Some(("b", "not-the-key-0123456789"))).is_err(), "no session with a wrong key");
+    assert!(session(Some(("mallory", "test-hosts-key-0123456789"))).is_err(), "no session as a host the run does not name");
+    let stolen = session(Some(("b", "test-hosts-key-0123456789"))).expect("a session with b's stolen log-in");
+    let run_id = std::fs::read_dir(dir.path.join("host-b")).expect("host runs").flatten().next().expect("a run").file_name().to_string_lossy().into_owned();
     let answer = ActuatorFrame { tick: 30, thrusters: [1.0; 3], radio_sent: vec![], telemetry: Telemetry::default(), faults: vec![] };
     let puts: Vec<(&str, Vec<u8>)> = vec![
         ("bst/host/b/answers", b"garbage".to_vec()),
@@ -159,26 +170,27 @@ fn garbage_and_forgeries_on_the_hosts_control_plane_are_dropped_and_counted() {
         ("bst/host/b/answers", wire::encode(&HostAnswers { frames: vec![(0, answer.clone())] })),
         ("bst/host/b/report", b"\x00\x01garbage".to_vec()),
         ("bst/host/b/report", wire::encode(&HostReport::Died { run: "bst-1-another-run".into(), id: 3, reason: "forged".into() })),
-        ("bst/host/b/order", b"garbage".to_vec()),
+        // Only the orchestrator may give b orders or sensor frames.
+        ("bst/host/b/order", wire::encode(&HostOrder::Kill { run: run_id, id: 3 })),
         ("bst/host/b/sensors", b"garbage".to_vec()),
     ];
     for (key, bytes) in puts {
-        session.put(key, bytes).wait().expect("put");
+        stolen.put(key, bytes).wait().expect("put");
     }
     let status = o.wait(WATCHDOG);
     let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
     assert!(status.success(), "{status}: {stderr}");
     let s = summary(&out).expect("summary");
     assert_eq!(s["outcome"], "completed", "{stderr}");
-    assert_eq!(s["agents_failed"], 0, "{s:#}");
+    assert_eq!(s["agents_failed"], 0, "the forged order to kill b3 must not reach b: {s:#}");
     let dropped = &s["host_messages_dropped"];
     assert_eq!(dropped["malformed"], 2, "{dropped}");
     assert_eq!(dropped["not_its_own"], 2, "{dropped}");
     assert_eq!(s["truth_digest"], single["truth_digest"], "nothing the intruder sent changed the run");
     assert!(host.wait(Duration::from_secs(60)).success());
     let log = std::fs::read_to_string(&host.log).unwrap_or_default();
-    assert!(log.contains("dropped an order") && log.contains("dropped a batch of sensor frames"), "{log}");
-    drop(session);
+    assert!(!log.contains("dropped a batch of sensor frames"), "the router let the intruder's sensor frames through: {log}");
+    drop(stolen);
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
 
