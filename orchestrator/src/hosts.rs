@@ -189,6 +189,14 @@ impl Hosts {
                         eprintln!("warning: host {host} offered itself; the scenario's [hosts] remote does not name it");
                     }
                 }
+                // Joined, then gone before the run began: wait for it again.
+                Ok(Event::Lost { host }) => {
+                    if let Some(name) = names.iter().find(|n| **n == host)
+                        && missing.insert(name)
+                    {
+                        eprintln!("warning: host {host} left before the run began; waiting for it again");
+                    }
+                }
                 Ok(_) | Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => anyhow::bail!("the hosts' control plane closed"),
             }

@@ -882,6 +882,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         None => None,
     };
     let mut host_states: Vec<String> = vec!["completed".to_owned(); plan.hosts.len()];
+    let mut host_started = vec![false; plan.hosts.len()];
     let record_level = opts.record.unwrap_or(scenario.run_section()?.record);
     let recorder = Recorder::create(
         &plan.run_dir.join("run.mcap"),
@@ -1089,6 +1090,10 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         // refusing the run) fails its buoys, or the run if the scenario says so.
         let mut host_failed = None;
         for event in hosts.as_ref().map(|h| h.poll()).unwrap_or_default() {
+            let event_reason = match &event {
+                crate::hosts::Event::Refused { reason, .. } => Some(reason.clone()),
+                _ => None,
+            };
             let (host, failed): (String, Vec<(u32, String)>) = match event {
                 crate::hosts::Event::Died { host, id, reason } => {
                     let ours = plan.hosts.iter().any(|h| h.remote.name == host && h.remote.nodes.iter().any(|(i, _)| *i == id));
@@ -1098,14 +1103,23 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
                     let why = format!("{reason} (on host {host})");
                     (host, vec![(id, why)])
                 }
+                crate::hosts::Event::Started { host } => {
+                    if let Some(h) = plan.hosts.iter().position(|h| h.remote.name == host) {
+                        host_started[h] = true;
+                    }
+                    continue;
+                }
                 crate::hosts::Event::Lost { host } | crate::hosts::Event::Refused { host, .. } if plan.hosts.iter().any(|h| h.remote.name == host) => {
                     let h = plan.hosts.iter().position(|h| h.remote.name == host).expect("named");
                     if host_states[h] != "completed" {
                         continue;
                     }
-                    host_states[h] = "lost".to_owned();
-                    eprintln!("warning: host {host} lost: its {} buoys have failed", plan.hosts[h].remote.nodes.len());
-                    let why = format!("host {host} lost");
+                    let (state, why) = match &event_reason {
+                        Some(reason) => (format!("refused: {reason}"), format!("host {host} refused the run: {reason}")),
+                        None => ("lost".to_owned(), format!("host {host} lost")),
+                    };
+                    host_states[h] = state;
+                    eprintln!("warning: {why}: its {} buoys have failed", plan.hosts[h].remote.nodes.len());
                     (host, plan.hosts[h].remote.nodes.iter().map(|(i, _)| (*i, why.clone())).collect())
                 }
                 _ => continue,
@@ -1115,7 +1129,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
                 died_before_start.push((id, reason));
             }
             world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
-            if on_host_loss == crate::scenario::OnHostLoss::FailRun && host_states.iter().any(|s| s == "lost") {
+            if on_host_loss == crate::scenario::OnHostLoss::FailRun && host_states.iter().any(|s| s != "completed") {
                 host_failed = Some(host);
             }
         }
@@ -1195,6 +1209,11 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     memory.finish();
     children.stop_all(Duration::from_secs(5));
     let host_messages_dropped = hosts.as_ref().map(|h| h.dropped.counts());
+    for (state, started) in host_states.iter_mut().zip(&host_started) {
+        if !started && state == "completed" {
+            *state = "did not start its agents".to_owned();
+        }
+    }
     if let Some(hosts) = hosts.take() {
         let names: Vec<String> = plan.hosts.iter().zip(&host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
         for (host, state) in hosts.stop(&names, Duration::from_secs(10)) {

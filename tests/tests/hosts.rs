@@ -275,3 +275,33 @@ fn a_paused_host_changes_nothing_and_a_remote_agents_death_is_reported_by_its_ho
     drop(host);
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
+
+/// The orchestrator killed outright (SIGKILL) in the middle of a run over two hosts: its own
+/// processes go with it, and the remote host, seeing the run's liveliness go, stops its agents,
+/// removes the run's files and exits.
+#[test]
+fn killing_the_orchestrator_stops_the_remote_hosts_agents_too() {
+    let dir = TestDir::new("host-orphaned");
+    let Some(net) = net_hosts("killing_the_orchestrator_stops_the_remote_hosts_agents") else { return };
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let mut host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "60", "--realtime", "2"], &[]);
+    wait_for_tick(&out, 30, WATCHDOG);
+    let agents: Vec<i32> = host.children().into_iter().filter(|(_, n)| n == "agent").map(|(p, _)| p).collect();
+    assert_eq!(agents.len(), 3);
+    o.signal(Signal::SIGKILL);
+    o.wait(WATCHDOG);
+    let status = host.wait(WATCHDOG);
+    let log = std::fs::read_to_string(&host.log).unwrap_or_default();
+    assert!(status.success(), "{status}: {log}");
+    assert!(log.contains("over (the orchestrator is gone)"), "{log}");
+    for pid in agents {
+        assert!(!alive(pid), "agent {pid} outlived the run");
+    }
+    assert_eq!(runtime_dirs_in(&dir.path.join("host-b-tmp")), Vec::<String>::new());
+    // The recording is readable up to where it was cut.
+    let topics = mcap_messages_so_far(&out.join("run.mcap")).expect("a readable recording");
+    assert!(truth_ticks_without_gap(&topics) >= 30);
+}
