@@ -389,6 +389,8 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     anyhow::ensure!(host_keys::valid_name(&opts.name), "--name {:?}: letters, digits, '-' and '_', at most 64", opts.name);
     let (addr, _) = swarm_scenario::tcp_endpoint(&opts.join).with_context(|| format!("--join {:?} is not tcp/ADDR:PORT", opts.join))?;
     anyhow::ensure!(swarm_scenario::valid_host_key(&opts.key), "the key must be 16 to 256 printable characters without spaces");
+    // What an earlier daemon on this machine, killed outright, left behind.
+    crate::run::remove_stale_runtime_dirs();
     catch_termination()?;
     let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
     eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);

@@ -286,9 +286,11 @@ fn ipc_parent_dir() -> PathBuf {
     if shm.is_dir() { shm.to_owned() } else { std::env::temp_dir() }
 }
 
-/// Removes the runtime directories of orchestrators that died without cleaning up (killed with
-/// SIGKILL: their children clean up their own files, but nobody is left to remove the directory).
-fn remove_stale_runtime_dirs() {
+/// Removes the runtime directories of orchestrators and host daemons that died without cleaning
+/// up (killed with SIGKILL: their children clean up their own files, but nobody is left to remove
+/// the directory, nor, for a host daemon, its own iceoryx2 nodes). Before a directory goes, the
+/// iceoryx2 resources of the dead nodes it describes are removed through iceoryx2 itself.
+pub(crate) fn remove_stale_runtime_dirs() {
     for parent in [std::env::temp_dir(), ipc_parent_dir()] {
         let Ok(entries) = std::fs::read_dir(parent) else { continue };
         for entry in entries.flatten() {
@@ -297,6 +299,13 @@ fn remove_stale_runtime_dirs() {
                 continue;
             };
             if !Path::new(&format!("/proc/{pid}")).exists() {
+                let root = entry.path().join("iceoryx2");
+                if root.join("nodes").is_dir() {
+                    let settings = IpcSettings { prefix: IPC_PREFIX.into(), run_id: name.clone(), root_dir: root, max_nodes: 1 };
+                    if let Ok(janitor) = Ipc::new_cleaning_up(&settings, "janitor") {
+                        janitor.cleanup_dead_nodes();
+                    }
+                }
                 let _ = std::fs::remove_dir_all(entry.path());
             }
         }

@@ -305,3 +305,58 @@ fn killing_the_orchestrator_stops_the_remote_hosts_agents_too() {
     let topics = mcap_messages_so_far(&out.join("run.mcap")).expect("a readable recording");
     assert!(truth_ticks_without_gap(&topics) >= 30);
 }
+
+/// Three hosts on loopback (each its own iceoryx2 directory and run id): the same truth as one.
+#[test]
+fn a_run_over_three_hosts_matches_the_single_host_digest() {
+    let dir = TestDir::new("three-hosts");
+    let port = 21000 + (std::process::id() % 20000) as u16;
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
+        + &format!("\n[hosts]\nremote = [\"b\", \"c\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
+    let file = dir.path.join("three.toml");
+    std::fs::write(&file, text).expect("write scenario");
+    let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+    let join = format!("tcp/127.0.0.1:{port}");
+    let _b = HostDaemon::start(&[], &join, "b", &dir.path);
+    let _c = HostDaemon::start(&[], &join, "c", &dir.path);
+    let s = run(&file, &dir.path.join("three"), &["--until", "20"]).expect("the run over three hosts");
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s:#}");
+    let hosts: Vec<(&str, u64)> = s["hosts"].as_array().expect("hosts").iter().map(|h| (h["name"].as_str().unwrap_or(""), h["buoys"].as_u64().unwrap_or(0))).collect();
+    assert_eq!(hosts, [("b", 2), ("c", 2)]);
+    assert_eq!(s["agent_pids"].as_array().map(Vec::len), Some(2), "b0 and b1 here");
+    assert_eq!(s["truth_digest"], single["truth_digest"]);
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
+
+/// With `[hosts] on_loss = "fail_run"`, a lost host ends the run, which says so, exits non-zero
+/// and leaves its recording and nothing else.
+#[test]
+fn a_lost_host_fails_the_run_when_the_scenario_says_so() {
+    let dir = TestDir::new("host-fail-run");
+    let port = 22000 + (std::process::id() % 20000) as u16;
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
+        + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\non_loss = \"fail_run\"\n");
+    let file = dir.path.join("fail-run.toml");
+    std::fs::write(&file, text).expect("write scenario");
+    let join = format!("tcp/127.0.0.1:{port}");
+    let host = HostDaemon::start(&[], &join, "b", &dir.path);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start(&file, &out, &["--realtime", "2"]);
+    wait_for_tick(&out, 30, WATCHDOG);
+    host.signal(Signal::SIGKILL);
+    let status = o.wait(WATCHDOG);
+    assert!(!status.success());
+    let s = summary(&out).expect("summary");
+    assert_eq!(s["outcome"], "host b lost ([hosts] on_loss = \"fail_run\")", "{s:#}");
+    assert_eq!(s["hosts"][0]["state"], "lost");
+    let ticks = truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).expect("a whole recording"));
+    assert_eq!(Some(ticks), s["ticks_recorded"].as_u64());
+    assert!(o.children().is_empty());
+    // The killed daemon could not remove its own iceoryx2 nodes; the next one on this machine
+    // does, as it starts.
+    drop(host);
+    let next = HostDaemon::start(&[], &join, "b", &dir.path);
+    wait_for_text(&next.log, "joining", WATCHDOG);
+    drop(next);
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
