@@ -360,3 +360,19 @@ fn a_lost_host_fails_the_run_when_the_scenario_says_so() {
     drop(next);
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
+
+/// The field build's serial lines are one machine's pseudo-terminals: a run over several hosts
+/// with `--hardware serial` is refused before anything starts, and says why.
+#[test]
+fn the_field_build_over_several_hosts_is_refused_before_anything_starts() {
+    let dir = TestDir::new("host-serial");
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + "\n[hosts]\nremote = [\"b\"]\n";
+    let file = dir.path.join("serial.toml");
+    std::fs::write(&file, text).expect("write scenario");
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start(&file, &out, &["--hardware", "serial", "--realtime", "1"]);
+    assert!(!o.wait(WATCHDOG).success());
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+    assert!(stderr.contains("--hardware serial runs on one host") && stderr.contains("names b"), "{stderr}");
+    assert!(!out.join("run.mcap").exists());
+}
