@@ -164,9 +164,10 @@ impl Hosts {
     }
 
     /// Waits until every host of `names` has offered itself, for up to `timeout`; the error names
-    /// those that did not.
-    pub fn wait_for_offers(&self, names: &[String], timeout: Duration) -> anyhow::Result<()> {
+    /// those that did not. Returns how many agents each said it can run.
+    pub fn wait_for_offers(&self, names: &[String], timeout: Duration) -> anyhow::Result<BTreeMap<String, u64>> {
         let mut missing: BTreeSet<&String> = names.iter().collect();
+        let mut room = BTreeMap::new();
         let deadline = Instant::now() + timeout;
         while !missing.is_empty() {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -185,6 +186,7 @@ impl Hosts {
                 Ok(Event::Offer { host, cpus, max_buoys }) => {
                     if missing.remove(&host) {
                         eprintln!("host {host} joined ({cpus} cores, room for {max_buoys} agents)");
+                        room.insert(host, max_buoys);
                     } else if !names.contains(&host) {
                         eprintln!("warning: host {host} offered itself; the scenario's [hosts] remote does not name it");
                     }
@@ -201,7 +203,7 @@ impl Hosts {
                 Err(RecvTimeoutError::Disconnected) => anyhow::bail!("the hosts' control plane closed"),
             }
         }
-        Ok(())
+        Ok(room)
     }
 
     /// Sends `host` its assignment and starts its bridge on the world's iceoryx2 (`ipc`).
@@ -357,6 +359,16 @@ pub struct HostOptions {
     /// The key it logs in with (the run's, printed when the run waits for its hosts, or the
     /// scenario's `[hosts] key_file`).
     pub key: String,
+    /// The most agents it offers to run (a machine shared with other work), below what it can.
+    pub max_buoys: Option<u64>,
+}
+
+impl HostOptions {
+    /// What it offers: what the machine can run, or less if told.
+    fn room(&self) -> u64 {
+        let can = crate::launch::Capacity::of_this_host().buoys();
+        self.max_buoys.map_or(can, |m| m.min(can))
+    }
 }
 
 /// Set by SIGTERM or SIGINT while no iceoryx2 node of a run catches them.
@@ -416,7 +428,7 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
             if TERMINATED.load(Ordering::Relaxed) {
                 return Ok(());
             }
-            let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: crate::launch::Capacity::of_this_host().buoys() };
+            let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: opts.room() };
             put(&session, &host_keys::reports(&opts.name), wire::encode(&offer))?;
             if !offered {
                 eprintln!("host {}: offered to the orchestrator at {}", opts.name, opts.join);
@@ -468,6 +480,7 @@ fn run_assignment(
     report: &dyn Fn(HostReport) -> anyhow::Result<()>,
 ) -> anyhow::Result<String> {
     crate::launch::Capacity::of_this_host().check(a.agents.len())?;
+    anyhow::ensure!(a.agents.len() as u64 <= opts.room(), "{} agents are more than this host offers ({})", a.agents.len(), opts.room());
     let runtime = crate::run::RuntimeDir::create()?;
     let dir = opts.out.join(&a.run);
     let config_dir = dir.join("config");

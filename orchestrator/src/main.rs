@@ -117,6 +117,9 @@ enum Command {
         /// A file holding the key (the scenario's `[hosts] key_file`).
         #[arg(long)]
         key_file: Option<PathBuf>,
+        /// Offer to run at most this many agents (default: what the machine can).
+        #[arg(long)]
+        max_buoys: Option<u64>,
     },
     /// Commands a running run (RUN: its output directory), as the operator would on the day.
     Ctl {
@@ -346,7 +349,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Host { join, name, out, once, key, key_file } => {
+        Command::Host { join, name, out, once, key, key_file, max_buoys } => {
             let key = match (key, key_file) {
                 (Some(key), _) => key,
                 (None, Some(file)) => std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?.trim().to_owned(),
@@ -357,7 +360,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             swarm_link::process::init_logging(None);
             let name = name.unwrap_or_else(orchestrator::hosts::machine_name);
             let out = out.unwrap_or_else(|| orchestrator::hosts::default_out(&name));
-            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once, key })
+            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once, key, max_buoys })
         }
         Command::Ctl { run, command } => {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);

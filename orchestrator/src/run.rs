@@ -885,7 +885,16 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             for name in &names {
                 eprintln!("  on {name}: orchestrator host --join tcp/<this machine's address>:{port} --name {name} {key}");
             }
-            hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
+            let room = hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
+            // A host given more than it can run is refused here, before anything starts.
+            for h in &plan.hosts {
+                let (share, can) = (h.remote.nodes.len() as u64, room.get(&h.remote.name).copied().unwrap_or(0));
+                anyhow::ensure!(
+                    share <= can,
+                    "host {} can run {can} agents (its memory, processes and file descriptors); the run gives it {share}: give it fewer with [hosts] buoys",
+                    h.remote.name
+                );
+            }
             Some(hosts)
         }
         None => None,

@@ -467,6 +467,11 @@ impl HostDaemon {
     /// `orchestrator host --join ENDPOINT --name NAME --key-file DIR/hosts.key --out
     /// DIR/host-NAME --once`, through `prefix`, with its own temp directory under `dir`.
     pub fn start(prefix: &[String], join: &str, name: &str, dir: &Path) -> Self {
+        Self::start_with(prefix, join, name, dir, &[])
+    }
+
+    /// As [`HostDaemon::start`], with more of `orchestrator host`'s options.
+    pub fn start_with(prefix: &[String], join: &str, name: &str, dir: &Path, extra: &[&str]) -> Self {
         let key = Self::key_file(dir);
         let tmp = dir.join(format!("host-{name}-tmp"));
         std::fs::create_dir_all(&tmp).expect("host temp directory");
@@ -491,6 +496,7 @@ impl HostDaemon {
             .arg(&key)
             .arg("--out")
             .arg(&out)
+            .args(extra)
             .env("TMPDIR", &tmp)
             .stdin(Stdio::null())
             .stdout(file.try_clone().expect("log"))

@@ -109,10 +109,22 @@ fn killing_the_remote_host_daemon_fails_its_buoys_and_the_run_goes_on() {
 }
 
 #[test]
-fn a_host_that_never_joins_is_reported_by_name_and_nothing_starts() {
+fn a_host_that_never_joins_or_cannot_take_its_share_is_named_and_nothing_starts() {
     let dir = TestDir::new("host-missing");
     let Some(net) = net_hosts("a_host_that_never_joins") else { return };
     let join = format!("tcp/{}:7447", net.addr(0));
+    // A host that offers less than its share (here two agents, for three) is refused by name too.
+    {
+        let few = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+        let mut small = HostDaemon::start_with(&net.exec(1, true), &join, "b", &dir.path, &["--max-buoys", "2"]);
+        let out = dir.path.join("too-small");
+        let mut o = Orchestrator::start_under(&net.exec(0, false), &few, &out, &[], &[]);
+        assert!(!o.wait(WATCHDOG).success());
+        let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
+        assert!(stderr.contains("host b can run 2 agents") && stderr.contains("the run gives it 3"), "{stderr}");
+        small.signal(Signal::SIGTERM);
+        assert!(small.wait(WATCHDOG).success(), "a host stops when told, while it waits for a run");
+    }
     let _b = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
     let file = two_host_scenario(&dir, &net.addr(0), &["b", "c"], 5.0);
     let out = dir.path.join("run");
