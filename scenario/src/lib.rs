@@ -1680,6 +1680,7 @@ max_samples = 100
         assert_eq!(split, vec![("local".to_owned(), 0..1), ("b".to_owned(), 1..2), ("c".to_owned(), 2..3)]);
         let l = hosts("remote = [\"b\"]").unwrap();
         assert_eq!(l.placement(), vec![("local".to_owned(), 0..2), ("b".to_owned(), 2..3)], "the remainder on the first hosts");
+        assert!(hosts("remote = [\"boat-2_b\"]").is_ok(), "letters, digits, '-' and '_'");
         let l = hosts("remote = [\"b\"]\nbuoys = { local = 0, b = 3 }").unwrap();
         assert_eq!(l.placement(), vec![("local".to_owned(), 0..0), ("b".to_owned(), 0..3)]);
         let local = parse(Path::new("s.toml"), run_scenario("")).unwrap();
@@ -1708,6 +1709,7 @@ max_samples = 100
             ("remote = [\"../x\"]", "hosts.remote.0", "not a host name"),
             ("remote = [\"b\"]\nlisten = \"udp/1.2.3.4:7447\"", "hosts.listen", "tcp/ADDR:PORT"),
             ("remote = [\"b\"]\nlisten = \"tcp/1.2.3.4:65535\"", "hosts.listen", "next"),
+            ("remote = [\"b\"]\nlisten = \"tcp/1.2.3.4:0\"", "hosts.listen", "tcp/ADDR:PORT"),
             ("remote = [\"b\"]\nbuoys = { local = 1, b = 1 }", "hosts.buoys", "places 2 buoys; the fleet has 3"),
             ("remote = [\"b\"]\nbuoys = { b = 3 }", "hosts.buoys", "no count for \"local\""),
             ("remote = [\"b\"]\nbuoys = { local = 1, b = 1, c = 1 }", "hosts.buoys.c", "not in hosts.remote"),
