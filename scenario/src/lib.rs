@@ -1687,7 +1687,14 @@ max_samples = 100
         assert_eq!(local.placement(), vec![("local".to_owned(), 0..3)]);
         assert_eq!(local.host_key().unwrap(), None);
         // The key file, relative to the scenario; missing, or not a key, is an error naming it.
+        struct Removed(PathBuf);
+        impl Drop for Removed {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
         let dir = std::env::temp_dir().join(format!("bst-scenario-key-{}", std::process::id()));
+        let _removed = Removed(dir.clone());
         std::fs::create_dir_all(&dir).unwrap();
         let keyed = |key: Option<&str>| {
             let _ = std::fs::remove_file(dir.join("hosts.key"));
@@ -1702,7 +1709,6 @@ max_samples = 100
             assert_eq!(e.field, "hosts.key_file", "{e}");
             assert!(e.to_string().contains("hosts.key"), "{e}");
         }
-        let _ = std::fs::remove_dir_all(&dir);
         for (body, field, says) in [
             ("remote = [\"b\", \"b\"]", "hosts.remote.1", "named twice"),
             ("remote = [\"local\"]", "hosts.remote.0", "not a host name"),
