@@ -15,7 +15,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -40,12 +40,14 @@ pub enum Event {
     Lost { host: String },
 }
 
-/// Messages the bridges and the control plane dropped as malformed, or as not the sender's to
-/// send (an answer for another host's buoy): counted, never acted on.
+/// Messages the bridges and the control plane dropped as malformed, as not the sender's to
+/// send (an answer for another host's buoy), or because their queue was full (a flood): counted,
+/// never acted on.
 #[derive(Debug, Default)]
 pub struct Dropped {
     pub malformed: AtomicU64,
     pub not_its_own: AtomicU64,
+    pub overflow: Arc<AtomicU64>,
 }
 
 /// [`Dropped`], as the summary reports it.
@@ -53,13 +55,62 @@ pub struct Dropped {
 pub struct DroppedCounts {
     pub malformed: u64,
     pub not_its_own: u64,
+    /// Dropped because the queue between zenoh and the bridge or the control plane was full:
+    /// more than a flood's worth behind (`Handoff`).
+    pub overflow: u64,
 }
 
 impl Dropped {
     pub fn counts(&self) -> DroppedCounts {
-        DroppedCounts { malformed: self.malformed.load(Ordering::Relaxed), not_its_own: self.not_its_own.load(Ordering::Relaxed) }
+        DroppedCounts {
+            malformed: self.malformed.load(Ordering::Relaxed),
+            not_its_own: self.not_its_own.load(Ordering::Relaxed),
+            overflow: self.overflow.load(Ordering::Relaxed),
+        }
     }
 }
+
+/// A zenoh callback's hand-off to the thread that acts on what it heard: bounded, so that a
+/// session that puts as fast as it can (a stolen log-in, or a host gone wrong) costs at most
+/// `capacity` messages of memory. What does not fit is dropped and counted, never waited for:
+/// blocking would stall zenoh's own runtime.
+struct Handoff<T> {
+    tx: SyncSender<T>,
+    overflow: Arc<AtomicU64>,
+}
+
+impl<T> Handoff<T> {
+    fn new(capacity: usize, overflow: Arc<AtomicU64>) -> (Self, Receiver<T>) {
+        let (tx, rx) = sync_channel(capacity);
+        (Self { tx, overflow }, rx)
+    }
+
+    /// False if it was dropped (full; or nobody listens any more, which is not counted).
+    fn give(&self, item: T) -> bool {
+        match self.tx.try_send(item) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                self.overflow.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        }
+    }
+}
+
+impl<T> Clone for Handoff<T> {
+    fn clone(&self) -> Self {
+        Self { tx: self.tx.clone(), overflow: self.overflow.clone() }
+    }
+}
+
+/// The control plane's events waiting for the orchestrator's loop: far more than any run's
+/// reports (every agent of every host dying at once), far less memory than a flood could take.
+const EVENT_QUEUE: usize = 1 << 16;
+/// Orders waiting for a host daemon (only the orchestrator's session may put them).
+const ORDER_QUEUE: usize = 1024;
+/// Sensor batches waiting for a host's bridge: lockstep sends the next only after the answers.
+const SENSOR_QUEUE: usize = 64;
 
 /// One remote host of a run, as the summary reports it.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -106,8 +157,8 @@ impl Hosts {
         let json = swarm_link::host_config::orchestrator(endpoint, &credentials.display().to_string(), hosts);
         let config = zenoh::Config::from_json5(&json).map_err(|e| zerr("configuration", e))?;
         let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("router on {endpoint} for the hosts"), e))?;
-        let (tx, events) = channel();
         let dropped = Arc::new(Dropped::default());
+        let (tx, events) = Handoff::new(EVENT_QUEUE, dropped.overflow.clone());
         let (sink, counted) = (tx.clone(), dropped.clone());
         let run_id = run.to_owned();
         let reports = session
@@ -131,7 +182,7 @@ impl Hosts {
                         return;
                     }
                 };
-                let _ = sink.send(event);
+                sink.give(event);
             })
             .wait()
             .map_err(|e| zerr("subscriber", e))?;
@@ -143,7 +194,7 @@ impl Hosts {
                 if sample.kind() == SampleKind::Delete
                     && let Some(host) = host_keys::host_of(sample.key_expr().as_str())
                 {
-                    let _ = sink.send(Event::Lost { host: host.to_owned() });
+                    sink.give(Event::Lost { host: host.to_owned() });
                 }
             })
             .wait()
@@ -208,12 +259,13 @@ impl Hosts {
 
     /// Sends `host` its assignment and starts its bridge on the world's iceoryx2 (`ipc`).
     pub fn start(&mut self, ipc: &IpcSettings, host: &RemoteHost, assignment: &Assignment) -> anyhow::Result<()> {
-        let (to_world, from_host) = channel::<Vec<u8>>();
+        // A tick's answers come as one batch, and the late ones each alone after it.
+        let (to_world, from_host) = Handoff::<Vec<u8>>::new(2 * host.nodes.len() + 64, self.dropped.overflow.clone());
         let subscriber = self
             .session
             .declare_subscriber(host_keys::answers(&host.name))
             .callback(move |sample| {
-                let _ = to_world.send(sample.payload().to_bytes().into_owned());
+                to_world.give(sample.payload().to_bytes().into_owned());
             })
             .wait()
             .map_err(|e| zerr("subscriber", e))?;
@@ -408,13 +460,15 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
     let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e))?;
     let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
-    let (order_tx, orders) = channel::<HostOrder>();
+    let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
     let name = opts.name.clone();
     let _orders = session
         .declare_subscriber(host_keys::orders(&opts.name))
         .callback(move |sample| match wire::decode::<HostOrder>(&sample.payload().to_bytes()) {
             Ok(order) => {
-                let _ = order_tx.send(order);
+                if !order_tx.give(order) {
+                    warn!(host = name, "dropped an order: {ORDER_QUEUE} are waiting already");
+                }
             }
             Err(e) => warn!(host = name, "dropped an order: {e}"),
         })
@@ -518,11 +572,13 @@ fn run_assignment(
         .wait()
         .map_err(|e| zerr("liveliness subscriber", e))?;
     // The bridge: sensors in, answers out.
-    let (sensor_tx, sensor_rx) = channel::<Vec<u8>>();
+    let (sensor_tx, sensor_rx) = Handoff::<Vec<u8>>::new(SENSOR_QUEUE, Arc::default());
     let _sensors = session
         .declare_subscriber(host_keys::sensors(&opts.name))
         .callback(move |sample| {
-            let _ = sensor_tx.send(sample.payload().to_bytes().into_owned());
+            if !sensor_tx.give(sample.payload().to_bytes().into_owned()) {
+                warn!("dropped a sensor batch: {SENSOR_QUEUE} are waiting already");
+            }
         })
         .wait()
         .map_err(|e| zerr("subscriber", e))?;
@@ -723,4 +779,37 @@ pub fn default_out(name: &str) -> PathBuf {
 /// The assignment of `host`'s buoys in a run.
 pub fn assignment(run: &str, radio_port: u16, max_nodes: usize, startup_s: f64, grace_s: f64, agents: Vec<AgentAssignment>) -> Assignment {
     Assignment { run: run.to_owned(), radio_port, max_nodes: max_nodes as u32, startup_s, grace_s, agents }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_handoff_drops_and_counts_rather_than_growing_or_blocking() {
+        let overflow = Arc::new(AtomicU64::new(0));
+        let (tx, rx) = Handoff::new(3, overflow.clone());
+        let given: Vec<bool> = (0..5).map(|i| tx.give(i)).collect();
+        assert_eq!(given, [true, true, true, false, false]);
+        assert_eq!(overflow.load(Ordering::Relaxed), 2);
+        assert_eq!(rx.try_iter().collect::<Vec<_>>(), [0, 1, 2], "the first three kept, in order");
+        // Room again once the queue is read.
+        assert!(tx.clone().give(5));
+        assert_eq!(rx.recv().unwrap(), 5);
+        // Nobody listening: dropped, but not a flood.
+        drop(rx);
+        assert!(!tx.give(6));
+        assert_eq!(overflow.load(Ordering::Relaxed), 2);
+    }
+
+    #[test]
+    fn the_summary_counts_overflow_beside_the_other_drops() {
+        let dropped = Dropped::default();
+        dropped.malformed.fetch_add(1, Ordering::Relaxed);
+        let (tx, _rx) = Handoff::new(1, dropped.overflow.clone());
+        tx.give(());
+        tx.give(());
+        let c = dropped.counts();
+        assert_eq!((c.malformed, c.not_its_own, c.overflow), (1, 0, 1));
+    }
 }

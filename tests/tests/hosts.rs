@@ -198,6 +198,7 @@ fn an_intruder_on_the_hosts_control_plane_changes_nothing() {
     let dropped = &s["host_messages_dropped"];
     assert_eq!(dropped["malformed"], 2, "{dropped}");
     assert_eq!(dropped["not_its_own"], 2, "{dropped}");
+    assert_eq!(dropped["overflow"], 0, "no queue overflowed: {dropped}");
     assert_eq!(s["truth_digest"], single["truth_digest"], "nothing the intruder sent changed the run");
     assert!(host.wait(Duration::from_secs(60)).success());
     let log = std::fs::read_to_string(&host.log).unwrap_or_default();
