@@ -36,7 +36,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             std::thread::sleep(Duration::from_secs(3600));
         }
     }
-    let mut radio = Radio::open(&config.zenoh_config, "swarm/**")?;
+    let mut radio = Radio::open(&config.zenoh_config, &[BEACON_KEY, MISSION_KEY])?;
     if fault == Some(Fault::ExitWhileJoining) {
         warn!("fault injected: exiting while joining, its radio up and its hardware not");
         std::process::exit(3);

@@ -44,45 +44,48 @@ pub struct Heard {
 
 pub struct Radio {
     session: zenoh::Session,
-    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     inbox: Arc<(Mutex<Inbox>, Condvar)>,
     /// What was sent since the last [`Radio::take_sent`], by `wire::digest`.
     sent: Vec<u64>,
 }
 
 impl Radio {
-    /// Opens the session from its JSON5 configuration file and listens on `listen` (a key
-    /// expression such as `swarm/**`).
-    pub fn open(config_path: &Path, listen: &str) -> Result<Self, RadioError> {
+    /// Opens the session from its JSON5 configuration file and listens on each key of `listen`.
+    pub fn open(config_path: &Path, listen: &[&str]) -> Result<Self, RadioError> {
         let text = std::fs::read_to_string(config_path)
             .map_err(|e| RadioError::Config { path: config_path.display().to_string(), detail: e.to_string() })?;
         Self::open_with(&text, &config_path.display().to_string(), listen)
     }
 
-    pub fn open_with(config_json5: &str, name: &str, listen: &str) -> Result<Self, RadioError> {
+    pub fn open_with(config_json5: &str, name: &str, listen: &[&str]) -> Result<Self, RadioError> {
         let config = zenoh::Config::from_json5(config_json5)
             .map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
         let session = zenoh::open(config).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
         let inbox: Arc<(Mutex<Inbox>, Condvar)> = Arc::default();
-        let sink = inbox.clone();
-        let subscriber = session
-            .declare_subscriber(listen)
-            // Only what arrives over the air: never the node's own puts.
-            .allowed_origin(Locality::Remote)
-            .callback(move |sample| {
-                let key = sample.key_expr().as_str().to_owned();
-                let payload = sample.payload().to_bytes().into_owned();
-                let digest = swarm_core::wire::digest(&key, &payload);
-                let (lock, cond) = &*sink;
-                let mut inbox = lock.lock().expect("inbox lock");
-                inbox.messages.push((digest, key, payload));
-                if inbox.messages.len() >= inbox.wanted {
-                    cond.notify_all();
-                }
-            })
-            .wait()
-            .map_err(|e| RadioError::Zenoh(e.to_string()))?;
-        Ok(Self { session, _subscriber: subscriber, inbox, sent: Vec::new() })
+        let mut subscribers = Vec::with_capacity(listen.len());
+        for key in listen {
+            let sink = inbox.clone();
+            let subscriber = session
+                .declare_subscriber(*key)
+                // Only what arrives over the air: never the node's own puts.
+                .allowed_origin(Locality::Remote)
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str().to_owned();
+                    let payload = sample.payload().to_bytes().into_owned();
+                    let digest = swarm_core::wire::digest(&key, &payload);
+                    let (lock, cond) = &*sink;
+                    let mut inbox = lock.lock().expect("inbox lock");
+                    inbox.messages.push((digest, key, payload));
+                    if inbox.messages.len() >= inbox.wanted {
+                        cond.notify_all();
+                    }
+                })
+                .wait()
+                .map_err(|e| RadioError::Zenoh(e.to_string()))?;
+            subscribers.push(subscriber);
+        }
+        Ok(Self { session, _subscribers: subscribers, inbox, sent: Vec::new() })
     }
 
     /// Sends `payload` on `key`. Blocks rather than drop when the link is congested: the

@@ -369,11 +369,13 @@ fn take<'a>(b: &'a [u8], at: &mut usize, n: usize) -> Option<&'a [u8]> {
 /// Every message of a recording, per topic: `(log time, message as JSON)`, each decoded by its
 /// channel's own schema. With `whole`, the file must be complete (its footer there, every record
 /// readable); without, it is read as far as it is intact (a recording still being written, or a
-/// killed run's).
+/// killed run's). Either way each channel's messages must be numbered 1, 2, 3, ... (the recorder
+/// numbers them per channel): a gap is an error that names the channel and the missing number.
 pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, Vec<(u64, Value)>>> {
     let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
     let mut decoder = Decoder::default();
     let mut known = std::collections::BTreeSet::new();
+    let mut next_sequence: BTreeMap<u16, u32> = BTreeMap::new();
     let stream = if whole {
         anyhow::ensure!(mcap::read::footer(bytes).is_ok(), "the recording has no footer: it was not closed");
         mcap::MessageStream::new(bytes)?
@@ -392,6 +394,17 @@ pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, V
             decoder.add_schema(&schema.name, &schema.data)?;
         }
         let value = decoder.decode(&schema.name, &m.data).map_err(|e| anyhow::anyhow!("{} at {} ns: {e}", m.channel.topic, m.log_time))?;
+        // Each channel numbers its messages 1, 2, 3, ...: a gap is a message lost.
+        let next = next_sequence.entry(m.channel.id).or_insert(1);
+        anyhow::ensure!(
+            m.sequence == *next,
+            "{}: message {} is missing (the one at {} ns is number {})",
+            m.channel.topic,
+            *next,
+            m.log_time,
+            m.sequence
+        );
+        *next += 1;
         out.entry(m.channel.topic.clone()).or_default().push((m.log_time, value));
     }
     Ok(out)
@@ -468,5 +481,28 @@ mod tests {
             assert!(d.decode(&name, bytes).is_err(), "{bytes:?}");
         }
         assert!(d.decode("no.Such", b"").is_err());
+    }
+
+    /// A recording of `/truth` whose messages are numbered `numbers`, closed.
+    fn numbered(numbers: &[u32]) -> Vec<u8> {
+        let mut w = mcap::WriteOptions::new().create(std::io::Cursor::new(Vec::new())).unwrap();
+        let (name, encoding, data) = schema_of::<Truth>();
+        let schema = w.add_schema(&name, &encoding, &data).unwrap();
+        let channel = w.add_channel(schema, "/truth", "protobuf", &BTreeMap::new()).unwrap();
+        for (tick, n) in numbers.iter().enumerate() {
+            let header = mcap::records::MessageHeader { channel_id: channel, sequence: *n, log_time: tick as u64, publish_time: tick as u64 };
+            w.write_to_known_channel(&header, &encode(&Truth { tick: tick as u64, t_s: 0.0, buoys: vec![] })).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    #[test]
+    fn a_message_missing_from_a_channel_is_an_error_that_names_it() {
+        assert_eq!(read_json(&numbered(&[1, 2, 3]), true).unwrap()["/truth"].len(), 3);
+        let e = read_json(&numbered(&[1, 2, 4]), true).unwrap_err().to_string();
+        assert!(e.contains("/truth: message 3 is missing"), "{e}");
+        assert!(read_json(&numbered(&[2, 3]), false).is_err(), "the first one lost");
+        assert!(read_json(&numbered(&[1, 1]), true).is_err(), "a number twice");
     }
 }

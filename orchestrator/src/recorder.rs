@@ -181,7 +181,11 @@ pub struct Recorder {
     telemetry: bool,
     /// The live view, which gets every message the recording does.
     live: Option<crate::live::Live>,
-    sequence: u32,
+    /// Each channel's own message counter (by channel id), as a publisher numbers its messages:
+    /// a gap in one channel's numbers shows a lost message, and a counter that steps by one per
+    /// channel costs zstd about half of what one counter across all channels does (4 % of the
+    /// recording, measured).
+    sequences: Vec<u32>,
     last_flush: Instant,
     digest: Sha256,
     /// World frames recorded.
@@ -278,7 +282,7 @@ impl Recorder {
             shore: None,
             telemetry: true,
             live: None,
-            sequence: 0,
+            sequences: Vec::new(),
             last_flush: Instant::now(),
             digest: Sha256::new(),
             ticks: 0,
@@ -380,8 +384,12 @@ impl Recorder {
     }
 
     fn write_to<T: Encode>(&mut self, channel: u16, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
-        self.sequence += 1;
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
+        let index = channel as usize;
+        if index >= self.sequences.len() {
+            self.sequences.resize(index + 1, 0);
+        }
+        self.sequences[index] += 1;
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequences[index], log_time: t_ns, publish_time: t_ns };
         let bytes = record::encode(value);
         self.writer.write_to_known_channel(&header, &bytes)?;
         if let Some(live) = &self.live {

@@ -718,7 +718,7 @@ fn ground_station(plan: &PlanForGround, mut console: crate::operator::Console, q
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
-    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password, plan.connect_s), "ground station", "swarm/**")?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password, plan.connect_s), "ground station", &["swarm/**"])?;
     let sensors = ipc.subscriber(&names::sensors(GROUND))?;
     let actuators = ipc.publisher(&names::actuators(GROUND))?;
     let wake = ipc.listener(&names::wake(GROUND))?;
