@@ -90,6 +90,10 @@ pub struct RunBench {
     /// Median over the agent processes of their peak resident and proportional set sizes, MiB.
     pub agent_rss_mib: f64,
     pub agent_pss_mib: f64,
+    /// What the whole run took from the machine at its peak (the fall of the kernel's
+    /// `MemAvailable` from just before the run), divided by the buoys, MiB: the world's, the radio
+    /// emulator's and the orchestrator's share included, the agents' shared code counted once.
+    pub host_mib_per_buoy: f64,
     /// The run's wall time outside its tick loop: start-up (every agent up and joined) and
     /// shut-down, s.
     pub startup_and_shutdown_s: f64,
@@ -136,6 +140,13 @@ pub fn run_scenario_text(n: usize, duration_s: f64, beacon_hz: f64, physical: bo
     )
 }
 
+/// The kernel's estimate of the memory available for new work (`MemAvailable`), MiB.
+fn mem_available_mib() -> f64 {
+    let text = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
+    let kib = text.lines().find_map(|l| l.strip_prefix("MemAvailable:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok());
+    kib.map_or(f64::NAN, |k| k / 1024.0)
+}
+
 /// Peak resident and proportional set sizes (RSS, PSS) of every live `agent` process that is a
 /// child of this one, by pid, MiB. PSS shares each page among the processes that map it: what an
 /// agent costs the host, where RSS counts the binary's code once for every agent.
@@ -174,10 +185,12 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let loaded = crate::scenario::load(&path)?;
             let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
             let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let available_before = mem_available_mib();
             let sampler = {
                 let done = done.clone();
                 std::thread::spawn(move || {
                     let mut peaks = std::collections::BTreeMap::new();
+                    let mut least_available = f64::INFINITY;
                     // Ten times a second for the first two seconds (a small fleet's whole run),
                     // then once a second (a thousand agents' /proc is not free to read).
                     for k in 0u32.. {
@@ -185,14 +198,15 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                             break;
                         }
                         sample_agent_rss(&mut peaks);
+                        least_available = least_available.min(mem_available_mib());
                         std::thread::sleep(Duration::from_millis(if k < 20 { 100 } else { 1000 }));
                     }
-                    peaks
+                    (peaks, least_available)
                 })
             };
             let summary = crate::run::run(&loaded, &opts);
             done.store(true, std::sync::atomic::Ordering::Relaxed);
-            let peaks = sampler.join().expect("sampler");
+            let (peaks, least_available) = sampler.join().expect("sampler");
             let summary = summary?;
             anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
             anyhow::ensure!(summary.agents_failed == 0, "bench run with {n} buoys: {} agents failed", summary.agents_failed);
@@ -209,6 +223,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
                 agent_rss_mib: median(|p| p.0),
                 agent_pss_mib: median(|p| p.1),
+                host_mib_per_buoy: (available_before - least_available).max(0.0) / n as f64,
                 startup_and_shutdown_s: summary.wall_time_s - summary.tick_loop_wall_s,
                 floor_ms_per_tick: f64::NAN,
                 world_model_us: summary.world_model_us_per_tick,

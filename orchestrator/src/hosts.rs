@@ -413,6 +413,8 @@ pub struct HostOptions {
     pub key: String,
     /// The most agents it offers to run (a machine shared with other work), below what it can.
     pub max_buoys: Option<u64>,
+    /// While it is not yet in the orchestrator's router, it says so this often.
+    pub remind: Duration,
 }
 
 impl HostOptions {
@@ -458,7 +460,34 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     catch_termination()?;
     let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
     eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
-    let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e))?;
+    // zenoh retries a refused log-in as it retries a router that is not there yet, silently,
+    // and does not return until it is in: say so while it waits, and stop on SIGTERM or SIGINT
+    // meanwhile (there is nothing of a run to clean up yet).
+    let joined = Arc::new(AtomicBool::new(false));
+    {
+        let (joined, name, join, every) = (joined.clone(), opts.name.clone(), opts.join.clone(), opts.remind);
+        std::thread::Builder::new().name("joining".into()).spawn(move || {
+            let start = Instant::now();
+            let mut next = every;
+            while !joined.load(Ordering::Relaxed) {
+                if TERMINATED.load(Ordering::Relaxed) {
+                    eprintln!("host {name}: stopped before it got in");
+                    std::process::exit(0);
+                }
+                if start.elapsed() >= next {
+                    eprintln!(
+                        "host {name}: still not in after {:.0} s: is a run listening on {join}, does it name this host, and is the key the one its joining command gives?",
+                        next.as_secs_f64()
+                    );
+                    next += every;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })?;
+    }
+    let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e));
+    joined.store(true, Ordering::Relaxed);
+    let session = session?;
     let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
     let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
     let name = opts.name.clone();

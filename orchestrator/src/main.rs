@@ -120,6 +120,10 @@ enum Command {
         /// Offer to run at most this many agents (default: what the machine can).
         #[arg(long)]
         max_buoys: Option<u64>,
+        /// While not yet in the orchestrator's router (not running yet, or a wrong key), say so
+        /// every this many seconds.
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        remind_s: f64,
     },
     /// Commands a running run (RUN: its output directory), as the operator would on the day.
     Ctl {
@@ -349,7 +353,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Host { join, name, out, once, key, key_file, max_buoys } => {
+        Command::Host { join, name, out, once, key, key_file, max_buoys, remind_s } => {
             let key = match (key, key_file) {
                 (Some(key), _) => key,
                 (None, Some(file)) => std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?.trim().to_owned(),
@@ -360,7 +364,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             swarm_link::process::init_logging(None);
             let name = name.unwrap_or_else(orchestrator::hosts::machine_name);
             let out = out.unwrap_or_else(|| orchestrator::hosts::default_out(&name));
-            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once, key, max_buoys })
+            orchestrator::hosts::serve(&orchestrator::hosts::HostOptions { join, name, out, once, key, max_buoys, remind: std::time::Duration::from_secs_f64(remind_s.max(0.1)) })
         }
         Command::Ctl { run, command } => {
             println!("{}", orchestrator::operator::send(&run, &command.entry()?)?);
@@ -452,13 +456,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio ({range}), every world model on (median of {repeats} runs of {duration} s)");
             let runs = bench::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)?;
             println!(
-                "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS / PSS, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
+                "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS / PSS, MiB | host memory a buoy, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
             );
-            println!("|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|");
+            println!("|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|");
             for b in &runs {
                 let c = &b.cpu;
                 println!(
-                    "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1} | {:.0} | {:.1} |",
+                    "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1} | {:.1} | {:.0} | {:.1} |",
                     b.buoys,
                     b.real_time_factor,
                     b.wall_per_tick_ms,
@@ -472,6 +476,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     b.deliveries_per_tick,
                     b.agent_rss_mib,
                     b.agent_pss_mib,
+                    b.host_mib_per_buoy,
                     b.recording_bytes_per_buoy_s,
                     b.startup_and_shutdown_s,
                 );

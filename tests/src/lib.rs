@@ -103,6 +103,41 @@ impl Drop for TestDir {
     }
 }
 
+/// The orchestrator's command, run through `prefix` (`ip netns exec NS`: on an emulated host;
+/// the prefix must exec it, so that the child is the orchestrator itself). If this test process
+/// dies (a watchdog kills it), the orchestrator and, through it, every testbed process go too.
+fn orchestrator_under(prefix: &[String]) -> Command {
+    let mut cmd = match prefix.split_first() {
+        Some((program, args)) => {
+            let mut cmd = Command::new(program);
+            cmd.args(args).arg(binary("orchestrator"));
+            cmd
+        }
+        None => Command::new(binary("orchestrator")),
+    };
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
+        });
+    }
+    cmd
+}
+
+/// Waits for `child` to exit; kills it and panics, naming `what`, after `watchdog`.
+fn wait_or_kill(child: &mut Child, watchdog: Duration, what: &str) -> ExitStatus {
+    let deadline = Instant::now() + watchdog;
+    loop {
+        if let Some(status) = child.try_wait().unwrap_or_else(|e| panic!("wait for {what}: {e}")) {
+            return status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("{what} hung for {watchdog:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// A running orchestrator.
 pub struct Orchestrator {
     child: Child,
@@ -122,22 +157,8 @@ impl Orchestrator {
     /// As [`Orchestrator::start`], run through `prefix` (`ip netns exec NS`: on an emulated host;
     /// the command must exec the orchestrator, so that this is its process).
     pub fn start_under(prefix: &[String], scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
-        let mut cmd = match prefix.split_first() {
-            Some((program, args)) => {
-                let mut cmd = Command::new(program);
-                cmd.args(args).arg(binary("orchestrator"));
-                cmd
-            }
-            None => Command::new(binary("orchestrator")),
-        };
+        let mut cmd = orchestrator_under(prefix);
         cmd.envs(env.iter().copied());
-        // If this test process dies (a watchdog kills it), the orchestrator and, through it,
-        // every testbed process go too.
-        unsafe {
-            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
-                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
-            });
-        }
         let child = cmd
             .arg("run")
             .arg(scenario)
@@ -162,17 +183,7 @@ impl Orchestrator {
 
     /// Waits for the orchestrator to exit; kills it and panics after `watchdog`.
     pub fn wait(&mut self, watchdog: Duration) -> ExitStatus {
-        let deadline = Instant::now() + watchdog;
-        loop {
-            if let Some(status) = self.child.try_wait().expect("wait for the orchestrator") {
-                return status;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                panic!("the orchestrator hung for {watchdog:?}; output in {}", self.out.display());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        wait_or_kill(&mut self.child, watchdog, &format!("the orchestrator (output in {})", self.out.display()))
     }
 
     /// The testbed processes it has started, as (pid, name), from /proc.
@@ -477,19 +488,7 @@ impl HostDaemon {
         std::fs::create_dir_all(&tmp).expect("host temp directory");
         let log = dir.join(format!("host-{name}.log"));
         let out = dir.join(format!("host-{name}"));
-        let mut cmd = match prefix.split_first() {
-            Some((program, args)) => {
-                let mut cmd = Command::new(program);
-                cmd.args(args).arg(binary("orchestrator"));
-                cmd
-            }
-            None => Command::new(binary("orchestrator")),
-        };
-        unsafe {
-            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
-                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
-            });
-        }
+        let mut cmd = orchestrator_under(prefix);
         let file = std::fs::File::create(&log).expect("host log");
         let child = cmd
             .args(["host", "--join", join, "--name", name, "--once", "--key-file"])
@@ -517,17 +516,7 @@ impl HostDaemon {
 
     /// Waits for it to exit (it serves one run); kills it and panics after `watchdog`.
     pub fn wait(&mut self, watchdog: Duration) -> ExitStatus {
-        let deadline = Instant::now() + watchdog;
-        loop {
-            if let Some(status) = self.child.try_wait().expect("wait for the host daemon") {
-                return status;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                panic!("the host daemon hung for {watchdog:?}; its log is {}", self.log.display());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        wait_or_kill(&mut self.child, watchdog, &format!("the host daemon (its log: {})", self.log.display()))
     }
 
     pub fn signal(&self, signal: Signal) {

@@ -49,7 +49,7 @@ fn bench_run_prints_its_figures() {
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
     let row = stdout.lines().find(|l| l.starts_with("| 4 |")).unwrap_or_else(|| panic!("no row for 4 buoys:\n{stdout}"));
     let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
-    assert_eq!(cells.len(), 10, "{row}");
+    assert_eq!(cells.len(), 11, "{row}");
     let number = |cell: &str| cell.trim_end_matches('x').parse::<f64>().unwrap_or_else(|_| panic!("{cell:?} in {row}"));
     let (factor, ms, floor) = (number(cells[1]), number(cells[2]), number(cells[3]));
     assert!(factor > 0.0 && ms > 0.0, "{row}");
@@ -59,7 +59,10 @@ fn bench_run_prints_its_figures() {
     assert!((cpu[0] - cpu[1..].iter().sum::<f64>()).abs() < 0.02, "the total is the sum of the parts: {row}");
     let (rss, pss) = cells[7].split_once('/').map(|(a, b)| (number(a.trim()), number(b.trim()))).expect("RSS / PSS");
     assert!(pss > 0.0 && pss <= rss, "{row}");
-    assert!(number(cells[8]) > 0.0, "recording bytes: {row}");
+    // What the run took from the machine: a figure, at least zero (another process may free
+    // memory meanwhile), not asserted against the agents' own.
+    assert!(number(cells[8]) >= 0.0, "host memory a buoy: {row}");
+    assert!(number(cells[9]) > 0.0, "recording bytes: {row}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 

@@ -140,6 +140,21 @@ fn a_host_that_never_joins_or_cannot_take_its_share_is_named_and_nothing_starts(
     assert_eq!(dir.shm_left(), Vec::<String>::new());
 }
 
+/// A host daemon that cannot get in (nothing listens where it joins; a wrong key looks the same
+/// to it, zenoh retrying either way) says so while it waits, and stops when told.
+#[test]
+fn a_host_that_cannot_get_in_says_so_and_stops_when_told() {
+    let dir = TestDir::new("host-cannot-join");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
+    let mut host = HostDaemon::start_with(&[], &format!("tcp/127.0.0.1:{port}"), "b", &dir.path, &["--remind-s", "1"]);
+    wait_for_text(&host.log, "host b: still not in after 1 s", WATCHDOG);
+    host.signal(Signal::SIGTERM);
+    assert!(host.wait(WATCHDOG).success(), "{}", std::fs::read_to_string(&host.log).unwrap_or_default());
+    let log = std::fs::read_to_string(&host.log).unwrap_or_default();
+    assert!(log.contains("stopped before it got in"), "{log}");
+    assert!(host.children().is_empty());
+}
+
 /// An intruder on the orchestrator's router for its hosts (here on loopback, which needs no
 /// namespaces). Without the hosts' key it gets no session at all. With a stolen log-in of host
 /// `b`: garbage and answers for a buoy that is not b's are dropped and counted, a report for
