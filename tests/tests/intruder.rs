@@ -109,7 +109,8 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     let credentials = std::fs::read_to_string(out.join("config/zenoh-credentials.txt")).expect("the run's credentials");
     let gs_password = credentials.lines().find_map(|l| l.strip_prefix("gs:")).expect("the ground station's log-in").to_owned();
     let station = client(&endpoint, serde_json::json!({ "user": "gs", "password": gs_password })).expect("the station's credentials");
-    station.put("emu/gs/swarm/mission", mission.clone()).wait().expect("a put is sent");
+    // Blocking, not droppable: the count below expects it to arrive, on a loaded machine too.
+    station.put("emu/gs/swarm/mission", mission.clone()).congestion_control(zenoh::qos::CongestionControl::Block).wait().expect("a put is sent");
     let status = o.wait(WATCHDOG);
     drop(station);
     drop(session);
