@@ -498,6 +498,21 @@ mod tests {
     }
 
     #[test]
+    fn a_cut_recording_reads_as_far_as_it_is_whole_and_a_corrupt_one_is_an_error() {
+        let bytes = numbered(&[1, 2, 3]);
+        let chunk_at = bytes.windows(4).position(|w| w == b"zstd").expect("a zstd chunk") + 20;
+        // Cut inside its only chunk: no footer, nothing readable, and that is not an error
+        // unless the file must be whole.
+        let cut = &bytes[..chunk_at];
+        assert!(read_json(cut, false).unwrap().is_empty());
+        assert!(read_json(cut, true).is_err());
+        // A byte changed inside the chunk (its footer intact): the chunk's check fails.
+        let mut corrupt = bytes.clone();
+        corrupt[chunk_at] ^= 0xff;
+        assert!(read_json(&corrupt, true).is_err(), "a whole recording with a corrupt chunk");
+    }
+
+    #[test]
     fn a_message_missing_from_a_channel_is_an_error_that_names_it() {
         assert_eq!(read_json(&numbered(&[1, 2, 3]), true).unwrap()["/truth"].len(), 3);
         let e = read_json(&numbered(&[1, 2, 4]), true).unwrap_err().to_string();
