@@ -77,7 +77,9 @@ impl Radio {
                     let (lock, cond) = &*sink;
                     let mut inbox = lock.lock().expect("inbox lock");
                     inbox.messages.push((digest, key, payload));
-                    if inbox.messages.len() >= inbox.wanted {
+                    // Only a taker that is waiting (it set `wanted`) is woken: a notify costs
+                    // a system call even when nobody waits.
+                    if inbox.wanted > 0 && inbox.messages.len() >= inbox.wanted {
                         cond.notify_all();
                     }
                 })
