@@ -223,7 +223,11 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
                 agent_rss_mib: median(|p| p.0),
                 agent_pss_mib: median(|p| p.1),
-                host_mib_per_buoy: (available_before - least_available).max(0.0) / n as f64,
+                // NaN when /proc/meminfo could not be read (`f64::max` would hide it as 0).
+                host_mib_per_buoy: {
+                    let fall_mib = available_before - least_available;
+                    if fall_mib.is_nan() { f64::NAN } else { fall_mib.max(0.0) / n as f64 }
+                },
                 startup_and_shutdown_s: summary.wall_time_s - summary.tick_loop_wall_s,
                 floor_ms_per_tick: f64::NAN,
                 world_model_us: summary.world_model_us_per_tick,

@@ -361,6 +361,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     anyhow::anyhow!("give the key the run prints while it waits for its hosts: --key KEY, --key-file FILE or BST_HOST_KEY")
                 })?,
             };
+            anyhow::ensure!(remind_s.is_finite() && remind_s > 0.0, "--remind-s {remind_s}: a positive number of seconds");
             swarm_link::process::init_logging(None);
             let name = name.unwrap_or_else(orchestrator::hosts::machine_name);
             let out = out.unwrap_or_else(|| orchestrator::hosts::default_out(&name));

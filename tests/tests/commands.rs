@@ -59,9 +59,11 @@ fn bench_run_prints_its_figures() {
     assert!((cpu[0] - cpu[1..].iter().sum::<f64>()).abs() < 0.02, "the total is the sum of the parts: {row}");
     let (rss, pss) = cells[7].split_once('/').map(|(a, b)| (number(a.trim()), number(b.trim()))).expect("RSS / PSS");
     assert!(pss > 0.0 && pss <= rss, "{row}");
-    // What the run took from the machine: a figure, at least zero (another process may free
-    // memory meanwhile), not asserted against the agents' own.
-    assert!(number(cells[8]) >= 0.0, "host memory a buoy: {row}");
+    // What the run took from the machine: a figure (NaN if the kernel's count could not be
+    // read), at least zero (another process may free memory meanwhile), not asserted against
+    // the agents' own.
+    let host = number(cells[8]);
+    assert!(host.is_finite() && host >= 0.0, "host memory a buoy: {row}");
     assert!(number(cells[9]) > 0.0, "recording bytes: {row}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
