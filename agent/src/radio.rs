@@ -59,6 +59,11 @@ impl Radio {
     }
 
     pub fn open_with(config_json5: &str, name: &str, listen: &[&str]) -> Result<Self, RadioError> {
+        // zenoh's threads start here: the tick protocol's signals must find the caller instead.
+        swarm_link::process::with_signals_for_this_thread(|| Self::start(config_json5, name, listen))
+    }
+
+    fn start(config_json5: &str, name: &str, listen: &[&str]) -> Result<Self, RadioError> {
         let config = zenoh::Config::from_json5(config_json5)
             .map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
         let session = zenoh::open(config).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
@@ -78,8 +83,11 @@ impl Radio {
                     let mut inbox = lock.lock().expect("inbox lock");
                     inbox.messages.push((digest, key, payload));
                     // Only a taker that is waiting (it set `wanted`) is woken: a notify costs
-                    // a system call even when nobody waits.
-                    if inbox.wanted > 0 && inbox.messages.len() >= inbox.wanted {
+                    // a system call even when nobody waits. And only once the lock is released:
+                    // woken under it, the taker would block again at once on the lock.
+                    let wake = inbox.wanted > 0 && inbox.messages.len() >= inbox.wanted;
+                    drop(inbox);
+                    if wake {
                         cond.notify_all();
                     }
                 })

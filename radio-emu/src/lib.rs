@@ -74,6 +74,9 @@ struct Heard {
     queues: BTreeMap<usize, VecDeque<(u64, String, Vec<u8>)>>,
     /// What came where it should not, since the last tick was accounted for.
     refused: Vec<Refused>,
+    /// Whether the tick's accounting waits for a message: only then does an arrival wake it (a
+    /// notify is a system call even when nobody waits).
+    waiting: bool,
 }
 
 impl Heard {
@@ -173,7 +176,9 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let endpoints: Vec<String> = std::iter::once(config.endpoint.clone()).chain(config.tcp_endpoint.clone()).collect();
     let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&endpoints, &config.credentials_file, &acl))
         .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
-    let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", endpoints.join(" and ")))?;
+    // zenoh's threads start here: the tick protocol's signals must find this thread instead.
+    let session = swarm_link::process::with_signals_for_this_thread(|| zenoh::open(zconfig).wait())
+        .map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", endpoints.join(" and ")))?;
     let heard: Arc<(Mutex<Heard>, Condvar)> = Arc::default();
     let sink = heard.clone();
     let index = index_of.clone();
@@ -184,7 +189,12 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             let (lock, cond) = &*sink;
             let mut heard = lock.lock().expect("heard lock");
             admit(sample.key_expr().as_str(), &sample.payload().to_bytes(), &index, &allowed, &mut heard);
-            cond.notify_all();
+            let wake = heard.waiting;
+            // Woken under the lock, the waiter would block again at once on it.
+            drop(heard);
+            if wake {
+                cond.notify_all();
+            }
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("zenoh subscriber: {e}"))?;
@@ -297,7 +307,9 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                         warn!(node = status.name, declared = declared.len(), "gave up waiting for messages the node sent");
                         break;
                     }
+                    guard.waiting = true;
                     guard = cond.wait_timeout(guard, left).expect("heard lock").0;
+                    guard.waiting = false;
                 }
                 for (digest, key, payload) in guard.take_declared(i, declared, status.alive) {
                     outgoing.push(Outgoing { sender: i, origin: i, number: consumed[i], hops: 0, digest, key: Arc::from(key), payload: Arc::new(payload) });

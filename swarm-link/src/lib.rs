@@ -224,8 +224,9 @@ impl Ipc {
         if TERMINATED.load(std::sync::atomic::Ordering::Relaxed) {
             return true;
         }
-        // `Interrupt` is any other signal (SIGCONT after a pause, SIGCHLD): not a request to stop.
-        let now = matches!(self.node.wait(Duration::ZERO), Err(iceoryx2::node::NodeWaitFailure::TerminationRequest));
+        // What iceoryx2's handler caught (SIGTERM or SIGINT; the node installed it), read as
+        // `Node::wait` reads it but without its `nanosleep`, a system call at every wait.
+        let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
         if now {
             TERMINATED.store(true, std::sync::atomic::Ordering::Relaxed);
         }
@@ -356,26 +357,44 @@ impl WakeListener {
     /// `SIGSTOP`, a child's SIGCHLD) is simply resumed.
     pub fn wait(&self, ipc: &Ipc, timeout: Duration) -> Result<Vec<EventId>, LinkError> {
         let deadline = Instant::now() + timeout;
-        let mut ids = Vec::new();
         loop {
             if ipc.terminated() {
                 return Err(LinkError::Terminated);
             }
             let now = Instant::now();
             if now >= deadline {
-                return Ok(ids);
+                return Ok(Vec::new());
             }
             // A signal interrupts the wait, so a termination request is seen at once; the slice
             // only bounds the wait for one that came just before it began. A second, not less: a
             // thousand idle processes waking ten times a second would cost a core.
             let slice = (deadline - now).min(Duration::from_secs(1));
-            match self.listener.timed_wait(|e| ids.push(e.id), slice) {
-                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                Err(e) => return Err(ipc_err("wait", e)),
+            // `poll` on the listener's socket, then a non-blocking drain: iceoryx2's own timed
+            // wait switches the socket to blocking, sets its timeout and switches it back at every
+            // wait (five system calls more a wake-up). A notifier sends a datagram whenever it
+            // finds the listener idle, so a pending notification is always a readable socket.
+            if self.readable(slice)? {
+                let ids = self.drain()?;
+                if !ids.is_empty() {
+                    return Ok(ids);
+                }
             }
-            if !ids.is_empty() {
-                return Ok(ids);
-            }
+        }
+    }
+
+    /// Whether the listener's socket is readable within `timeout`; false when a signal
+    /// interrupted the wait.
+    fn readable(&self, timeout: Duration) -> Result<bool, LinkError> {
+        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+        use std::os::fd::BorrowedFd;
+        // SAFETY: the descriptor is the listener's own, open for as long as `self` is.
+        let fd = unsafe { BorrowedFd::borrow_raw(self.listener.file_descriptor().native_handle()) };
+        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
+        let ms = PollTimeout::try_from(timeout.as_millis().max(1).min(i32::MAX as u128) as i32).unwrap_or(PollTimeout::MAX);
+        match poll(&mut fds, ms) {
+            Ok(n) => Ok(n > 0),
+            Err(nix::errno::Errno::EINTR) => Ok(false),
+            Err(e) => Err(ipc_err("poll", e)),
         }
     }
 
@@ -566,6 +585,29 @@ pub mod process {
                 let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
             }
         }
+    }
+
+    /// Runs `start` (which starts threads: a zenoh session's runtime) with SIGTERM, SIGINT and
+    /// SIGCONT blocked, so that the threads it starts inherit the mask and those signals always
+    /// go to the calling thread. The process-wide signals of the tick protocol (a request to stop,
+    /// the SIGCONT that ends a pause) must interrupt the thread that waits in
+    /// [`super::WakeListener::wait`]; the kernel gives a process's signal to whichever thread
+    /// does not block it, and a zenoh thread that took it would leave the wait to run out its
+    /// slice (a second a shut-down).
+    pub fn with_signals_for_this_thread<T>(start: impl FnOnce() -> T) -> T {
+        use nix::sys::signal::{SigSet, SigmaskHow, Signal, pthread_sigmask};
+        let mut set = SigSet::empty();
+        for signal in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGCONT] {
+            set.add(signal);
+        }
+        let mut old = SigSet::empty();
+        let blocked = pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), Some(&mut old)).is_ok();
+        let result = start();
+        if blocked {
+            // Restores the caller's own mask: a signal that came meanwhile is delivered now.
+            let _ = pthread_sigmask(SigmaskHow::SIG_SETMASK, Some(&old), None);
+        }
+        result
     }
 
     /// CPU time this process has used so far, all threads, ns: what the run's figures of where

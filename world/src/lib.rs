@@ -532,6 +532,16 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             }
         }
 
+        // The world moves on to the next tick while the radio emulator works (nothing of the
+        // world's motion depends on the radio's frame), except after the last.
+        if tick < world.last_tick() {
+            let commands: Vec<Option<[f64; 3]>> =
+                (0..n_buoys).map(|i| answers[i].as_ref().filter(|_| nodes[i].alive).map(|a| a.thrusters)).collect();
+            let start = Instant::now();
+            world.advance(&commands);
+            model_wall_ns += start.elapsed().as_nanos() as u64;
+        }
+
         // The radio emulator accounts for this tick's traffic and delivers what is due next. It
         // may itself wait up to one grace period for messages still in zenoh's transport; a radio
         // emulator silent for longer than twice that is hung, and the run cannot go on.
@@ -603,11 +613,6 @@ pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
             info!("run complete");
             return Ok(Ending::Completed);
         }
-        let commands: Vec<Option<[f64; 3]>> =
-            (0..n_buoys).map(|i| answers[i].as_ref().filter(|_| nodes[i].alive).map(|a| a.thrusters)).collect();
-        let start = Instant::now();
-        world.advance(&commands);
-        model_wall_ns += start.elapsed().as_nanos() as u64;
     }
 }
 
