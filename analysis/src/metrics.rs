@@ -196,6 +196,15 @@ mod tests {
     use std::f64::consts::PI;
     use swarm_core::{Disk, Peanut, PolygonArea};
 
+    /// Reproducible numbers uniform in [0, 1).
+    fn uniform_from(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     fn square(side: f64) -> Area {
         Area::Polygon(
             PolygonArea::new(vec![Vec2::zeros(), Vec2::new(side, 0.0), Vec2::new(side, side), Vec2::new(0.0, side)])
@@ -308,13 +317,8 @@ mod tests {
             }
             shoelace(&poly).abs()
         }
-        let area = Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap());
-        let m = MetricArea::new(&area);
-        let mut state = 12345u64;
-        let mut uniform = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let m = MetricArea::new(&Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap()));
+        let mut uniform = uniform_from(12345);
         let positions: Vec<Vec2> = (0..150).map(|_| Vec2::new(uniform() * 120.0 - 60.0, uniform() * 80.0 - 40.0)).collect();
         let tree = tree_of(&positions);
         for i in 0..positions.len() {
@@ -374,13 +378,8 @@ mod tests {
                 .collect();
             geo::unary_union(&disks).intersection(&ring(m.boundary.iter().copied())).unsigned_area() / m.surface_m2
         }
-        let area = Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap());
-        let m = MetricArea::new(&area);
-        let mut state = 99u64;
-        let mut uniform = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let m = MetricArea::new(&Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap()));
+        let mut uniform = uniform_from(99);
         for (count, rs) in [(5, 12.0), (40, 6.0), (120, 4.0), (120, 1.0)] {
             let mut positions: Vec<Vec2> = (0..count).map(|_| Vec2::new(uniform() * 120.0 - 60.0, uniform() * 80.0 - 40.0)).collect();
             // Two agents at one point, and one far outside the area.
