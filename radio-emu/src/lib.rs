@@ -237,6 +237,8 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     // Whether each node was alive in the previous frame: one that comes back (a restart) gets no
     // delivery until its new session's subscription has reached the router.
     let mut was_alive: Vec<bool> = vec![true; names_by_index.len()];
+    // The puts of a tick come after its frame: their time goes into the next frame's work.
+    let mut puts_wall_ns: u64 = 0;
 
     loop {
         let frame = loop {
@@ -407,13 +409,14 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         }
         out.send(&RadioFrame {
             tick,
-            work_wall_ns: work_start.elapsed().as_nanos() as u64,
+            work_wall_ns: work_start.elapsed().as_nanos() as u64 + std::mem::take(&mut puts_wall_ns),
             cpu_ns: swarm_link::process::cpu_ns(),
             delivered,
             transmissions,
             rejected: refused,
         })?;
         world.notify_id(radio_event(config.ipc.max_nodes))?;
+        let puts_start = Instant::now();
         for d in due {
             // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
             // undeclared key is routed from scratch each time.
@@ -434,6 +437,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
         }
+        puts_wall_ns = puts_start.elapsed().as_nanos() as u64;
     }
 }
 
