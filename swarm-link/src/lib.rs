@@ -644,3 +644,57 @@ pub mod process {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wait_returns_what_was_notified_and_nothing_once_its_time_is_up() {
+        let root = std::env::temp_dir().join(format!("bst-link-test-{}", std::process::id()));
+        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-test-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        {
+            let ipc = Ipc::new(&settings, "waiter").expect("node");
+            let listener = ipc.listener(names::WORLD_WAKE).expect("listener");
+            let notifier = ipc.notifier(names::WORLD_WAKE).expect("notifier");
+            assert_eq!(listener.wait(&ipc, Duration::from_millis(20)).expect("wait"), Vec::<EventId>::new());
+            notifier.notify_id(EventId::new(3)).expect("notify");
+            assert_eq!(listener.wait(&ipc, Duration::from_secs(60)).expect("wait"), vec![EventId::new(3)]);
+            // Several notifications before the wait: every id, at once; then none is left over.
+            notifier.notify_id(EventId::new(1)).expect("notify");
+            notifier.notify_id(EventId::new(2)).expect("notify");
+            let mut ids = listener.wait(&ipc, Duration::from_secs(60)).expect("wait");
+            ids.sort_by_key(|id| id.as_value());
+            assert_eq!(ids, vec![EventId::new(1), EventId::new(2)]);
+            assert_eq!(listener.drain().expect("drain"), Vec::<EventId>::new());
+            // From another process's node (here a thread's), while the wait blocks.
+            let late = std::thread::scope(|s| {
+                s.spawn(|| {
+                    let other = Ipc::new(&settings, "notifier").expect("node");
+                    let notifier = other.notifier(names::WORLD_WAKE).expect("notifier");
+                    std::thread::sleep(Duration::from_millis(50));
+                    notifier.notify_id(EventId::new(2)).expect("notify");
+                });
+                listener.wait(&ipc, Duration::from_secs(60)).expect("wait")
+            });
+            assert_eq!(late, vec![EventId::new(2)]);
+        }
+        let _ = std::fs::remove_dir_all(root);
+    }
+
+    #[test]
+    fn threads_started_for_zenoh_leave_the_protocols_signals_to_the_caller() {
+        use nix::sys::signal::{SigSet, SigmaskHow, Signal, pthread_sigmask};
+        fn blocked() -> SigSet {
+            let mut mask = SigSet::empty();
+            pthread_sigmask(SigmaskHow::SIG_BLOCK, None, Some(&mut mask)).expect("mask");
+            mask
+        }
+        let started = process::with_signals_for_this_thread(|| std::thread::spawn(blocked).join().expect("thread"));
+        let after = blocked();
+        for signal in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGCONT] {
+            assert!(started.contains(signal), "{signal:?} not blocked in a thread started inside");
+            assert!(!after.contains(signal), "{signal:?} still blocked in the caller");
+        }
+    }
+}
