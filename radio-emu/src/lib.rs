@@ -237,8 +237,6 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     // Whether each node was alive in the previous frame: one that comes back (a restart) gets no
     // delivery until its new session's subscription has reached the router.
     let mut was_alive: Vec<bool> = vec![true; names_by_index.len()];
-    // The puts of a tick come after its frame: their time goes into the next frame's work.
-    let mut puts_wall_ns: u64 = 0;
 
     loop {
         let frame = loop {
@@ -396,28 +394,14 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
             }
         }
 
-        // Deliver what is due at the next tick, in (receiver, sender, send order). The world
-        // hears what was delivered first, and wakes the nodes for the next tick while the
-        // messages are on their way: a node waits for its own deliveries (the sensor frame names
-        // them), not for everyone's.
+        // Deliver what is due at the next tick, in (receiver, sender, send order).
         let mut due = pending.remove(&(tick + 1)).unwrap_or_default();
-        due.retain(|d| nodes[d.receiver].alive);
-        due.sort_by_key(|d| (d.receiver, d.sender, d.order));
         let mut delivered: Vec<Vec<u64>> = vec![Vec::new(); names_by_index.len()];
-        for d in &due {
-            delivered[d.receiver].push(d.digest);
-        }
-        out.send(&RadioFrame {
-            tick,
-            work_wall_ns: work_start.elapsed().as_nanos() as u64 + std::mem::take(&mut puts_wall_ns),
-            cpu_ns: swarm_link::process::cpu_ns(),
-            delivered,
-            transmissions,
-            rejected: refused,
-        })?;
-        world.notify_id(radio_event(config.ipc.max_nodes))?;
-        let puts_start = Instant::now();
+        due.sort_by_key(|d| (d.receiver, d.sender, d.order));
         for d in due {
+            if !nodes[d.receiver].alive {
+                continue;
+            }
             // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
             // undeclared key is routed from scratch each time.
             let key_id = match keys.get(&d.key) {
@@ -436,8 +420,17 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
                 .put(d.payload.as_slice())
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put {}: {e}", publisher.key_expr()))?;
+            delivered[d.receiver].push(d.digest);
         }
-        puts_wall_ns = puts_start.elapsed().as_nanos() as u64;
+        out.send(&RadioFrame {
+            tick,
+            work_wall_ns: work_start.elapsed().as_nanos() as u64,
+            cpu_ns: swarm_link::process::cpu_ns(),
+            delivered,
+            transmissions,
+            rejected: refused,
+        })?;
+        world.notify_id(radio_event(config.ipc.max_nodes))?;
     }
 }
 

@@ -424,13 +424,12 @@ pub struct Transmission {
 }
 
 /// Radio emulator to world and recorder, once it has accounted for tick `tick`'s traffic and
-/// decided what is due at `tick + 1` (which it puts right after).
+/// delivered what is due at `tick + 1`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RadioFrame {
     pub tick: u64,
-    /// Wall-clock time the emulator spent on this tick's link model and on the previous tick's
-    /// deliveries (it puts a tick's deliveries after sending its frame), for the benchmark; not
-    /// part of the truth.
+    /// Wall-clock time the emulator spent on this tick (link model and deliveries), for the
+    /// benchmark; not part of the truth.
     pub work_wall_ns: u64,
     /// CPU time the emulator process has used so far (every thread, zenoh's included), ns.
     pub cpu_ns: u64,
