@@ -587,27 +587,30 @@ pub mod process {
         }
     }
 
-    /// Runs `start` (which starts threads: a zenoh session's runtime) with SIGTERM, SIGINT and
-    /// SIGCONT blocked, so that the threads it starts inherit the mask and those signals always
-    /// go to the calling thread. The process-wide signals of the tick protocol (a request to stop,
-    /// the SIGCONT that ends a pause) must interrupt the thread that waits in
-    /// [`super::WakeListener::wait`]; the kernel gives a process's signal to whichever thread
-    /// does not block it, and a zenoh thread that took it would leave the wait to run out its
-    /// slice (a second a shut-down).
-    pub fn with_signals_for_this_thread<T>(start: impl FnOnce() -> T) -> T {
+    /// Runs `start` (which starts threads: a zenoh session's runtime) on a short-lived thread that
+    /// blocks SIGTERM, SIGINT and SIGCONT, so that every thread it starts inherits the mask and
+    /// those signals always go to the caller, and waits for it. The process-wide signals of the
+    /// tick protocol (a request to stop, the SIGCONT that ends a pause) must interrupt the thread
+    /// that waits in [`super::WakeListener::wait`]; the kernel gives a process's signal to
+    /// whichever thread does not block it, and a zenoh thread that took it would leave the wait to
+    /// run out its slice (a second a shut-down). The caller itself blocks nothing meanwhile: a
+    /// stop request while zenoh connects (which can take the run's whole start-up time) is taken
+    /// at once.
+    pub fn with_signals_for_this_thread<T: Send>(start: impl FnOnce() -> T + Send) -> T {
         use nix::sys::signal::{SigSet, SigmaskHow, Signal, pthread_sigmask};
-        let mut set = SigSet::empty();
-        for signal in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGCONT] {
-            set.add(signal);
-        }
-        let mut old = SigSet::empty();
-        let blocked = pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), Some(&mut old)).is_ok();
-        let result = start();
-        if blocked {
-            // Restores the caller's own mask: a signal that came meanwhile is delivered now.
-            let _ = pthread_sigmask(SigmaskHow::SIG_SETMASK, Some(&old), None);
-        }
-        result
+        std::thread::scope(|scope| {
+            let starter = scope.spawn(|| {
+                let mut set = SigSet::empty();
+                for signal in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGCONT] {
+                    set.add(signal);
+                }
+                // Fails only for an invalid argument; the threads would then merely take
+                // signals as before.
+                let _ = pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), None);
+                start()
+            });
+            starter.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
     }
 
     /// CPU time this process has used so far, all threads, ns: what the run's figures of where
@@ -651,7 +654,15 @@ mod tests {
 
     #[test]
     fn a_wait_returns_what_was_notified_and_nothing_once_its_time_is_up() {
+        /// Removes the test's iceoryx2 directory, even when an assertion fails.
+        struct Removed(std::path::PathBuf);
+        impl Drop for Removed {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
         let root = std::env::temp_dir().join(format!("bst-link-test-{}", std::process::id()));
+        let _removed = Removed(root.clone());
         let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-test-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
         {
             let ipc = Ipc::new(&settings, "waiter").expect("node");
@@ -679,7 +690,6 @@ mod tests {
             });
             assert_eq!(late, vec![EventId::new(2)]);
         }
-        let _ = std::fs::remove_dir_all(root);
     }
 
     #[test]
@@ -690,11 +700,16 @@ mod tests {
             pthread_sigmask(SigmaskHow::SIG_BLOCK, None, Some(&mut mask)).expect("mask");
             mask
         }
-        let started = process::with_signals_for_this_thread(|| std::thread::spawn(blocked).join().expect("thread"));
+        let caller = std::thread::current().id();
+        let (started, on_the_caller) = process::with_signals_for_this_thread(|| {
+            (std::thread::spawn(blocked).join().expect("thread"), std::thread::current().id() == caller)
+        });
         let after = blocked();
+        // Not on the caller's thread: the caller can take a stop request while zenoh connects.
+        assert!(!on_the_caller, "started on the caller's thread");
         for signal in [Signal::SIGTERM, Signal::SIGINT, Signal::SIGCONT] {
             assert!(started.contains(signal), "{signal:?} not blocked in a thread started inside");
-            assert!(!after.contains(signal), "{signal:?} still blocked in the caller");
+            assert!(!after.contains(signal), "{signal:?} blocked in the caller");
         }
     }
 }
