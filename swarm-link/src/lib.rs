@@ -357,44 +357,30 @@ impl WakeListener {
     /// `SIGSTOP`, a child's SIGCHLD) is simply resumed.
     pub fn wait(&self, ipc: &Ipc, timeout: Duration) -> Result<Vec<EventId>, LinkError> {
         let deadline = Instant::now() + timeout;
+        let mut ids = Vec::new();
         loop {
             if ipc.terminated() {
                 return Err(LinkError::Terminated);
             }
             let now = Instant::now();
             if now >= deadline {
-                return Ok(Vec::new());
+                return Ok(ids);
             }
             // A signal interrupts the wait, so a termination request is seen at once; the slice
             // only bounds the wait for one that came just before it began. A second, not less: a
             // thousand idle processes waking ten times a second would cost a core.
+            // (iceoryx2's own timed wait, not a `poll` on its socket: a notifier that races a
+            // drain can leave the listener marked notified with its socket empty, and only
+            // iceoryx2's wait looks at that mark before it blocks. A `poll` first lost such
+            // wake-ups: a world waited out its grace period for an answer already given.)
             let slice = (deadline - now).min(Duration::from_secs(1));
-            // `poll` on the listener's socket, then a non-blocking drain: iceoryx2's own timed
-            // wait switches the socket to blocking, sets its timeout and switches it back at every
-            // wait (five system calls more a wake-up). A notifier sends a datagram whenever it
-            // finds the listener idle, so a pending notification is always a readable socket.
-            if self.readable(slice)? {
-                let ids = self.drain()?;
-                if !ids.is_empty() {
-                    return Ok(ids);
-                }
+            match self.listener.timed_wait(|e| ids.push(e.id), slice) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(ipc_err("wait", e)),
             }
-        }
-    }
-
-    /// Whether the listener's socket is readable within `timeout`; false when a signal
-    /// interrupted the wait.
-    fn readable(&self, timeout: Duration) -> Result<bool, LinkError> {
-        use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-        use std::os::fd::BorrowedFd;
-        // SAFETY: the descriptor is the listener's own, open for as long as `self` is.
-        let fd = unsafe { BorrowedFd::borrow_raw(self.listener.file_descriptor().native_handle()) };
-        let mut fds = [PollFd::new(fd, PollFlags::POLLIN)];
-        let ms = PollTimeout::try_from(timeout.as_millis().max(1).min(i32::MAX as u128) as i32).unwrap_or(PollTimeout::MAX);
-        match poll(&mut fds, ms) {
-            Ok(n) => Ok(n > 0),
-            Err(nix::errno::Errno::EINTR) => Ok(false),
-            Err(e) => Err(ipc_err("poll", e)),
+            if !ids.is_empty() {
+                return Ok(ids);
+            }
         }
     }
 
