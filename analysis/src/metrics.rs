@@ -60,8 +60,7 @@ impl MetricArea {
         if positions.is_empty() {
             return Performance { p_t: 0.0, p_c: 0.0 };
         }
-        let tree = tree_of(positions);
-        let cells: Vec<Vec<Vec2>> = (0..positions.len()).map(|i| self.clipped_cell(positions, &tree, i)).collect();
+        let (tree, cells) = self.cells(positions);
         Performance { p_t: self.p_t(&cells), p_c: self.p_c(positions, &tree, &cells, sensing_radius_m) }
     }
 
@@ -70,9 +69,7 @@ impl MetricArea {
         if positions.is_empty() {
             return 0.0;
         }
-        let tree = tree_of(positions);
-        let cells: Vec<Vec<Vec2>> = (0..positions.len()).map(|i| self.clipped_cell(positions, &tree, i)).collect();
-        self.p_t(&cells)
+        self.p_t(&self.cells(positions).1)
     }
 
     /// `P_C` for sensing radius `sensing_radius_m`.
@@ -80,9 +77,15 @@ impl MetricArea {
         if positions.is_empty() {
             return 0.0;
         }
-        let tree = tree_of(positions);
-        let cells: Vec<Vec<Vec2>> = (0..positions.len()).map(|i| self.clipped_cell(positions, &tree, i)).collect();
+        let (tree, cells) = self.cells(positions);
         self.p_c(positions, &tree, &cells, sensing_radius_m)
+    }
+
+    /// Every agent's clipped cell, and the tree of the agents it was found with.
+    fn cells(&self, positions: &[Vec2]) -> (Tree, Vec<Vec<Vec2>>) {
+        let tree = tree_of(positions);
+        let cells = (0..positions.len()).map(|i| self.clipped_cell(positions, &tree, i)).collect();
+        (tree, cells)
     }
 
     fn p_t(&self, cells: &[Vec<Vec2>]) -> f64 {
