@@ -58,6 +58,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         hull: config.hull,
     });
     info!(class = config.class.name(), "buoy up");
+    let mut started = false;
     while let Some(cycle) = hardware.next_cycle()? {
         let span = tracing::debug_span!("cycle", tick = cycle.tick);
         let _guard = span.enter();
@@ -86,6 +87,13 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         }
         let telemetry = swarm_core::wire::Telemetry { cpu_ns: swarm_link::process::cpu_ns(), ..out.telemetry };
         hardware.command(out.thrusters, radio.take_sent(), &telemetry)?;
+        if !started {
+            // Start-up is over (the radio and the hardware up, a whole cycle run): what this
+            // process goes on mapping of its code is what the steady state runs.
+            started = true;
+            let released = swarm_link::process::release_start_up_pages();
+            debug!(released_kib = released / 1024, "start-up code released");
+        }
     }
     info!("shutting down");
     Ok(())

@@ -87,7 +87,11 @@ pub struct RunBench {
     /// Of the tick loop alone.
     pub real_time_factor: f64,
     pub wall_per_tick_ms: f64,
-    /// Median over the agent processes of their peak resident and proportional set sizes, MiB.
+    /// Median over the agent processes of their resident set as the tick loop ends (the run's own
+    /// sample, `summary.json`'s `memory`), MiB: what a running buoy holds.
+    pub agent_rss_running_mib: f64,
+    /// Median over the agent processes of their peak resident and proportional set sizes, MiB
+    /// (the peak comes in start-up, before an agent gives back its start-up code).
     pub agent_rss_mib: f64,
     pub agent_pss_mib: f64,
     /// What the whole run took from the machine at its peak (the fall of the kernel's
@@ -221,6 +225,17 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 wall_s: summary.wall_time_s,
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
+                agent_rss_running_mib: {
+                    let mut kib: Vec<u64> = summary
+                        .memory
+                        .processes
+                        .iter()
+                        .filter(|p| !matches!(p.name.as_str(), "world" | "radio-emu" | "orchestrator"))
+                        .filter_map(|p| p.end_kib)
+                        .collect();
+                    kib.sort_unstable();
+                    kib.get(kib.len() / 2).map_or(f64::NAN, |k| *k as f64 / 1024.0)
+                },
                 agent_rss_mib: median(|p| p.0),
                 agent_pss_mib: median(|p| p.1),
                 // NaN when /proc/meminfo could not be read (`f64::max` would hide it as 0).

@@ -457,13 +457,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio ({range}), every world model on (median of {repeats} runs of {duration} s)");
             let runs = bench::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)?;
             println!(
-                "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS / PSS, MiB | host memory a buoy, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
+                "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS running / peak, PSS, MiB | host memory a buoy, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
             );
             println!("|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|");
             for b in &runs {
                 let c = &b.cpu;
                 println!(
-                    "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1} | {:.1} | {:.0} | {:.1} |",
+                    "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1}, {:.1} | {:.1} | {:.0} | {:.1} |",
                     b.buoys,
                     b.real_time_factor,
                     b.wall_per_tick_ms,
@@ -475,6 +475,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     c.orchestrator,
                     b.radio_cpu_us_per_delivery,
                     b.deliveries_per_tick,
+                    b.agent_rss_running_mib,
                     b.agent_rss_mib,
                     b.agent_pss_mib,
                     b.host_mib_per_buoy,

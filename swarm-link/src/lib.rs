@@ -27,6 +27,8 @@ pub enum LinkError {
     Ipc { what: String, detail: String },
     #[error(transparent)]
     Wire(#[from] wire::WireError),
+    #[error("a frame of {bytes} bytes on {service}: the service takes at most {max_bytes}")]
+    FrameTooLarge { service: String, bytes: usize, max_bytes: usize },
     #[error("termination requested")]
     Terminated,
     /// The field build's serial devices (`agent::field`).
@@ -70,6 +72,11 @@ impl IpcSettings {
         // (`Ipc::cleanup_dead_nodes`), and every run has a directory of its own.
         config.global.node.cleanup_dead_nodes_on_creation = false;
         config.global.node.cleanup_dead_nodes_on_destruction = false;
+        // A subscriber keeps room for this many connections of publishers that went away while
+        // it still held their samples, beside its live ones; each takes 3.6 KiB. iceoryx2's 128
+        // made every subscriber 483 KiB (the world holds one a buoy). This testbed copies each
+        // frame out at once: it never holds more than one sample.
+        config.defaults.publish_subscribe.subscriber_expired_connection_buffer = 4;
         Ok(config)
     }
 }
@@ -173,7 +180,16 @@ pub struct Ipc {
 /// A publisher of wire frames.
 pub struct Tx {
     publisher: Publisher<ipc::Service, [u8], ()>,
+    name: String,
+    /// The largest frame it takes, where its segment does not grow.
+    max_bytes: Option<usize>,
 }
+
+/// The largest frame of a node's own services, bytes: a buoy's sensor frame carries the digests
+/// of the tick's deliveries to it, 8 bytes each (8,000 deliveries to one buoy in one tick), and a
+/// ground station's actuator frame the operator's faults. A larger one is refused by name
+/// ([`LinkError::FrameTooLarge`]), never cut.
+pub const NODE_FRAME_MAX_BYTES: usize = 64 * 1024;
 
 /// A subscriber of wire frames.
 pub struct Rx {
@@ -275,16 +291,26 @@ impl Ipc {
             .map_err(|e| ipc_err(format!("event {name}"), e))
     }
 
+    /// A publisher of frames on `name`. A node's own services (one buoy's sensor and actuator
+    /// frames) take frames of at most [`NODE_FRAME_MAX_BYTES`], in one segment of shared memory
+    /// made once; the others (a tick's radio frame, a host's frames) grow theirs as needed.
+    /// (A growing segment's publisher, and each subscriber's view of it, keep a table of the
+    /// 255 segments it may grow to: 288 KiB, in every agent and once a buoy in the world.)
     pub fn publisher(&self, name: &str) -> Result<Tx, LinkError> {
+        let (strategy, initial, max_bytes) = if name.starts_with(names::NODE_PREFIX) {
+            (AllocationStrategy::Static, NODE_FRAME_MAX_BYTES, Some(NODE_FRAME_MAX_BYTES))
+        } else {
+            (AllocationStrategy::PowerOfTwo, 4096, None)
+        };
         let publisher = self
             .pubsub(name)?
             .publisher_builder()
-            .initial_max_slice_len(4096)
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .initial_max_slice_len(initial)
+            .allocation_strategy(strategy)
             .max_loaned_samples(2)
             .create()
             .map_err(|e| ipc_err(format!("publisher {name}"), e))?;
-        Ok(Tx { publisher })
+        Ok(Tx { publisher, name: name.to_owned(), max_bytes })
     }
 
     pub fn subscriber(&self, name: &str) -> Result<Rx, LinkError> {
@@ -319,6 +345,9 @@ impl Tx {
 
     /// Sends a frame already encoded.
     pub fn send_bytes(&self, bytes: &[u8]) -> Result<(), LinkError> {
+        if let Some(max_bytes) = self.max_bytes.filter(|max| bytes.len() > *max) {
+            return Err(LinkError::FrameTooLarge { service: self.name.clone(), bytes: bytes.len(), max_bytes });
+        }
         let sample = self.publisher.loan_slice_uninit(bytes.len()).map_err(|e| ipc_err("loan", e))?;
         sample.write_from_slice(bytes).send().map_err(|e| ipc_err("send", e))?;
         Ok(())
@@ -599,6 +628,117 @@ pub mod process {
         })
     }
 
+    /// A mapping of this process whose pages are the file's own (never written: code, read-only
+    /// data), from `/proc/self/smaps`.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct FilePages {
+        pub start: usize,
+        pub end: usize,
+        pub resident_bytes: u64,
+    }
+
+    /// The mappings of `smaps` (the text of `/proc/<pid>/smaps`) that may be dropped from the
+    /// process and faulted in again from the file with the same bytes: private, not writable,
+    /// backed by a file, and none of their pages copied (`Anonymous: 0 kB`; a read-only segment
+    /// that the loader relocated, such as `.data.rel.ro`, has copies and is left alone).
+    pub fn pristine_file_mappings(smaps: &str) -> Vec<FilePages> {
+        let mut found = Vec::new();
+        let mut current: Option<(FilePages, bool)> = None;
+        let finish = |m: Option<(FilePages, bool)>, found: &mut Vec<FilePages>| {
+            if let Some((pages, true)) = m {
+                found.push(pages);
+            }
+        };
+        for line in smaps.lines() {
+            let mut fields = line.split_whitespace();
+            let Some(first) = fields.next() else { continue };
+            if let Some((start, end)) = first.split_once('-').filter(|_| !first.ends_with(':')) {
+                finish(current.take(), &mut found);
+                let (Ok(start), Ok(end)) = (usize::from_str_radix(start, 16), usize::from_str_radix(end, 16)) else { continue };
+                let perms = fields.next().unwrap_or("");
+                let inode = fields.nth(2).unwrap_or("0");
+                let path = fields.next().unwrap_or("");
+                let candidate = perms.len() == 4
+                    && perms.as_bytes()[0] == b'r'
+                    && perms.as_bytes()[1] == b'-'
+                    && perms.as_bytes()[3] == b'p'
+                    && inode != "0"
+                    && path.starts_with('/')
+                    && fields.next().is_none();
+                current = Some((FilePages { start, end, resident_bytes: 0 }, candidate));
+                continue;
+            }
+            let Some((pages, candidate)) = current.as_mut() else { continue };
+            let kib = fields.next().and_then(|v| v.parse::<u64>().ok());
+            match (first, kib) {
+                ("Rss:", Some(kib)) => pages.resident_bytes = kib * 1024,
+                ("Anonymous:", Some(kib)) if kib > 0 => *candidate = false,
+                ("Anonymous:", None) => *candidate = false,
+                _ => {}
+            }
+        }
+        finish(current.take(), &mut found);
+        found
+    }
+
+    /// Gives back what start-up left this process holding and the steady state does not use,
+    /// returning the resident bytes given back: the code and read-only data touched so far
+    /// (dropped from its page tables: the next touch maps a page again from the page cache, a
+    /// minor fault, so that what stays mapped is what the process goes on running; parsing a
+    /// zenoh configuration alone is over a megabyte of code), the free memory inside `malloc`'s
+    /// heaps, and the calling thread's stack below where it now is (to be called from the main
+    /// thread, at the top of its loop). The code's memory is the page cache's, shared by every
+    /// process of the binary: what changes there is what each one maps, its resident set.
+    pub fn release_start_up_pages() -> u64 {
+        let Ok(smaps) = std::fs::read_to_string("/proc/self/smaps") else { return 0 };
+        let rss_before = resident_bytes();
+        for m in pristine_file_mappings(&smaps) {
+            // SAFETY: the range is one whole private, read-only file mapping of this process
+            // with no page of its own (checked above): dropping its pages loses nothing, the
+            // next access reads the same bytes from the file. Nothing unmaps it meanwhile: the
+            // loader's mappings stay for the process's life.
+            let _ = unsafe { dont_need(m.start, m.end) };
+        }
+        // SAFETY: glibc's own call; it only returns free memory to the kernel.
+        unsafe { libc::malloc_trim(0) };
+        let here = 0u8;
+        let sp = std::ptr::addr_of!(here) as usize;
+        if let Some((start, _)) = stack_of(&smaps, sp) {
+            // Nothing of this thread's lives below its stack pointer (x86-64 and AArch64 keep at
+            // most a 128-byte red zone there, and a signal's handler runs after the call, not
+            // during it); 64 KiB are kept for the calls to come.
+            let cut = (sp.saturating_sub(64 * 1024)) & !0xfff;
+            if cut > start {
+                // SAFETY: anonymous stack pages below the live part of this thread's stack:
+                // they read as zeros when next touched, and nothing there is live.
+                let _ = unsafe { dont_need(start, cut) };
+            }
+        }
+        rss_before.saturating_sub(resident_bytes())
+    }
+
+    /// `madvise(MADV_DONTNEED)` over `[start, end)`.
+    unsafe fn dont_need(start: usize, end: usize) -> nix::Result<()> {
+        let Some(addr) = std::ptr::NonNull::new(start as *mut std::ffi::c_void) else { return Ok(()) };
+        // SAFETY: the caller's.
+        unsafe { nix::sys::mman::madvise(addr, end - start, nix::sys::mman::MmapAdvise::MADV_DONTNEED) }
+    }
+
+    /// The `[stack]` mapping of `smaps` if it holds `sp`: `(start, end)`.
+    fn stack_of(smaps: &str, sp: usize) -> Option<(usize, usize)> {
+        smaps.lines().filter(|l| l.ends_with("[stack]")).find_map(|l| {
+            let (start, end) = l.split_whitespace().next()?.split_once('-')?;
+            let (start, end) = (usize::from_str_radix(start, 16).ok()?, usize::from_str_radix(end, 16).ok()?);
+            (start..end).contains(&sp).then_some((start, end))
+        })
+    }
+
+    /// This process's resident set, bytes (`VmRSS`), 0 if unknown.
+    pub fn resident_bytes() -> u64 {
+        let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+        status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()).map_or(0, |k| k * 1024)
+    }
+
     /// CPU time this process has used so far, all threads, ns: what the run's figures of where
     /// a tick's time goes are made of (wall time on a busy machine includes waiting for a core).
     pub fn cpu_ns() -> u64 {
@@ -697,5 +837,113 @@ mod tests {
             assert!(started.contains(signal), "{signal:?} not blocked in a thread started inside");
             assert!(!after.contains(signal), "{signal:?} blocked in the caller");
         }
+    }
+
+    /// Removes a test's iceoryx2 directory, even when an assertion fails.
+    struct RemovedDir(std::path::PathBuf);
+    impl Drop for RemovedDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn a_node_frame_up_to_its_limit_arrives_whole_and_a_larger_one_is_refused_by_name() {
+        let run = format!("bst-link-frame-{}", std::process::id());
+        let root = std::env::temp_dir().join(&run);
+        let _removed = RemovedDir(root.clone());
+        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: run, root_dir: root, max_nodes: 4 };
+        let ipc = Ipc::new(&settings, "framer").expect("node");
+        let service = names::sensors("b7");
+        let tx = ipc.publisher(&service).expect("publisher");
+        let rx = ipc.subscriber(&service).expect("subscriber");
+        for len in [0, 1, 4096, 4097, NODE_FRAME_MAX_BYTES] {
+            let frame: Vec<u8> = (0..len).map(|i| (i * 7 + len) as u8).collect();
+            tx.send_bytes(&frame).expect("send");
+            assert_eq!(rx.try_recv_bytes().expect("receive").as_deref(), Some(&frame[..]), "a frame of {len} bytes");
+        }
+        match tx.send_bytes(&vec![0; NODE_FRAME_MAX_BYTES + 1]) {
+            Err(LinkError::FrameTooLarge { service: named, bytes, max_bytes }) => {
+                assert_eq!((named.as_str(), bytes, max_bytes), (service.as_str(), NODE_FRAME_MAX_BYTES + 1, NODE_FRAME_MAX_BYTES));
+            }
+            other => panic!("a frame over the limit: {other:?}"),
+        }
+        assert_eq!(rx.try_recv_bytes().expect("receive"), None, "nothing of the refused frame arrives");
+        // A shared service's frames (a tick's whole radio frame) grow as they must.
+        let shared = ipc.publisher(names::RADIO_FRAMES).expect("publisher");
+        let shared_rx = ipc.subscriber(names::RADIO_FRAMES).expect("subscriber");
+        let big = vec![5u8; 3 * NODE_FRAME_MAX_BYTES];
+        shared.send_bytes(&big).expect("send");
+        assert_eq!(shared_rx.try_recv_bytes().expect("receive"), Some(big));
+    }
+
+    const SMAPS: &str = "\
+00400000-00452000 r-xp 00000000 08:02 173521      /usr/bin/agent
+Size:                328 kB
+Rss:                 300 kB
+Anonymous:             0 kB
+VmFlags: rd ex mr mw me dw
+00652000-00653000 r--p 00052000 08:02 173521      /usr/bin/agent
+Size:                  4 kB
+Rss:                   4 kB
+Anonymous:             4 kB
+00653000-00654000 rw-p 00053000 08:02 173521      /usr/bin/agent
+Rss:                   4 kB
+Anonymous:             0 kB
+00e03000-00e24000 rw-p 00000000 00:00 0           [heap]
+Rss:                 132 kB
+Anonymous:           132 kB
+7f1c00000000-7f1c00021000 r--p 00000000 08:02 5001 /usr/lib/locale/locale-archive
+Rss:                  64 kB
+Anonymous:             0 kB
+7f1c10000000-7f1c10001000 r--s 00000000 00:1a 77  /dev/shm/iox2_segment
+Rss:                   4 kB
+Anonymous:             0 kB
+7f1c20000000-7f1c20008000 r-xp 00000000 08:02 9001 /opt/old/lib.so (deleted)
+Rss:                  32 kB
+Anonymous:             0 kB
+7f1c30000000-7f1c30002000 r-xp 00000000 00:00 0
+Rss:                   8 kB
+Anonymous:             0 kB
+7ffd4a2b0000-7ffd4a2d1000 rw-p 00000000 00:00 0   [stack]
+Rss:                  24 kB
+Anonymous:            24 kB
+";
+
+    #[test]
+    fn only_read_only_private_file_mappings_with_no_copied_page_may_be_dropped() {
+        let found = process::pristine_file_mappings(SMAPS);
+        assert_eq!(
+            found,
+            vec![
+                process::FilePages { start: 0x400000, end: 0x452000, resident_bytes: 300 * 1024 },
+                process::FilePages { start: 0x7f1c00000000, end: 0x7f1c00021000, resident_bytes: 64 * 1024 },
+            ],
+            "code and a read-only file; not the relocated read-only data, the writable data, the heap, \
+             a shared mapping, a deleted file, anonymous code or the stack"
+        );
+        // A block without its `Anonymous:` line cannot be shown pristine.
+        assert_eq!(process::pristine_file_mappings("00400000-00452000 r-xp 00000000 08:02 1 /bin/x\nRss: 8 kB\nAnonymous: x kB\n"), vec![]);
+        for garbage in ["", "\n\n", "zz-yy r-xp 0 0 1 /x\nAnonymous: 0 kB", "Rss: 4 kB\nAnonymous: 0 kB\n", "00400000-00452000\n"] {
+            assert_eq!(process::pristine_file_mappings(garbage), vec![], "{garbage:?}");
+        }
+    }
+
+    #[test]
+    fn what_start_up_held_is_given_back_and_the_code_runs_on() {
+        // The code this test binary has run so far, now dropped from its page tables, must come
+        // back as it was: the same results from the same functions, computed again after.
+        let digest = |n: u64| (0..n).fold(0xcbf2_9ce4_8422_2325u64, |h, i| (h ^ i).wrapping_mul(0x100_0000_01b3));
+        let before = (digest(10_000), format!("{:?}", std::collections::BTreeMap::from([(1, "one"), (2, "two")])));
+        let resident = process::resident_bytes();
+        assert!(resident > 0, "VmRSS read");
+        let released = process::release_start_up_pages();
+        assert!(released > 0, "nothing given back of {resident} resident bytes");
+        assert!(process::resident_bytes() < resident, "the resident set did not fall");
+        let after = (digest(10_000), format!("{:?}", std::collections::BTreeMap::from([(1, "one"), (2, "two")])));
+        assert_eq!(before, after);
+        // A second call finds (nearly) nothing more to give, and breaks nothing either.
+        process::release_start_up_pages();
+        assert_eq!(digest(10_000), before.0);
     }
 }

@@ -57,8 +57,11 @@ fn bench_run_prints_its_figures() {
     let cpu: Vec<f64> = cells[4].split([':', ',']).map(|c| number(c.trim())).collect();
     assert_eq!(cpu.len(), 5, "{row}");
     assert!((cpu[0] - cpu[1..].iter().sum::<f64>()).abs() < 0.02, "the total is the sum of the parts: {row}");
-    let (rss, pss) = cells[7].split_once('/').map(|(a, b)| (number(a.trim()), number(b.trim()))).expect("RSS / PSS");
-    assert!(pss > 0.0 && pss <= rss, "{row}");
+    let (running, rest) = cells[7].split_once('/').expect("RSS running / peak, PSS");
+    let (peak, pss) = rest.split_once(',').expect("RSS running / peak, PSS");
+    let (running, peak, pss) = (number(running.trim()), number(peak.trim()), number(pss.trim()));
+    assert!(running > 0.0 && running <= peak, "an agent's resident set as it runs is within its peak: {row}");
+    assert!(pss > 0.0 && pss <= peak, "{row}");
     // What the run took from the machine: a figure (NaN if the kernel's count could not be
     // read), at least zero (another process may free memory meanwhile), not asserted against
     // the agents' own.
