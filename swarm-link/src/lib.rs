@@ -703,18 +703,24 @@ pub mod process {
         unsafe { libc::malloc_trim(0) };
         let here = 0u8;
         let sp = std::ptr::addr_of!(here) as usize;
-        if let Some((start, _)) = stack_of(&smaps, sp) {
-            // Nothing of this thread's lives below its stack pointer (x86-64 and AArch64 keep at
-            // most a 128-byte red zone there, and a signal's handler runs after the call, not
-            // during it); 64 KiB are kept for the calls to come.
-            let cut = (sp.saturating_sub(64 * 1024)) & !0xfff;
-            if cut > start {
-                // SAFETY: anonymous stack pages below the live part of this thread's stack:
-                // they read as zeros when next touched, and nothing there is live.
-                let _ = unsafe { dont_need(start, cut) };
-            }
+        if let Some((start, cut)) = stack_of(&smaps, sp).and_then(|(start, _)| stack_below(start, sp, STACK_KEPT_BYTES)) {
+            // SAFETY: anonymous stack pages below the live part of this thread's stack (nothing
+            // of a thread lives below its stack pointer: x86-64 and AArch64 keep at most a
+            // 128-byte red zone there, and a signal's handler runs after the call, not during
+            // it): they read as zeros when next touched.
+            let _ = unsafe { dont_need(start, cut) };
         }
         rss_before.saturating_sub(resident_bytes())
+    }
+
+    /// What is kept of the stack below where [`release_start_up_pages`] runs, for the calls to come.
+    const STACK_KEPT_BYTES: usize = 64 * 1024;
+
+    /// The pages of a stack that starts (its lowest address) at `start` that lie more than `keep`
+    /// bytes below `sp`, whole pages: `[start, cut)`, if any.
+    pub(crate) fn stack_below(start: usize, sp: usize, keep: usize) -> Option<(usize, usize)> {
+        let cut = sp.saturating_sub(keep) & !0xfff;
+        (cut > start).then_some((start, cut))
     }
 
     /// `madvise(MADV_DONTNEED)` over `[start, end)`.
@@ -725,7 +731,7 @@ pub mod process {
     }
 
     /// The `[stack]` mapping of `smaps` if it holds `sp`: `(start, end)`.
-    fn stack_of(smaps: &str, sp: usize) -> Option<(usize, usize)> {
+    pub(crate) fn stack_of(smaps: &str, sp: usize) -> Option<(usize, usize)> {
         smaps.lines().filter(|l| l.ends_with("[stack]")).find_map(|l| {
             let (start, end) = l.split_whitespace().next()?.split_once('-')?;
             let (start, end) = (usize::from_str_radix(start, 16).ok()?, usize::from_str_radix(end, 16).ok()?);
@@ -927,6 +933,30 @@ Anonymous:            24 kB
         for garbage in ["", "\n\n", "zz-yy r-xp 0 0 1 /x\nAnonymous: 0 kB", "Rss: 4 kB\nAnonymous: 0 kB\n", "00400000-00452000\n"] {
             assert_eq!(process::pristine_file_mappings(garbage), vec![], "{garbage:?}");
         }
+    }
+
+    #[test]
+    fn only_the_stack_well_below_where_it_runs_is_given_back() {
+        assert_eq!(process::stack_of(SMAPS, 0x7ffd4a2c0010), Some((0x7ffd4a2b0000, 0x7ffd4a2d1000)));
+        assert_eq!(process::stack_of(SMAPS, 0x7ffd4a2d1000), None, "past its end");
+        assert_eq!(process::stack_of(SMAPS, 0x7ffd4a2affff), None, "below its start");
+        assert_eq!(process::stack_of(SMAPS, 0x00e03000), None, "the heap is not the stack");
+        // Whole pages, `keep` bytes and the rest of the current page below `sp` kept.
+        assert_eq!(process::stack_below(0x10000, 0x40123, 0x1000), Some((0x10000, 0x3f000)));
+        assert_eq!(process::stack_below(0x10000, 0x41000, 0x1000), Some((0x10000, 0x40000)));
+        assert_eq!(process::stack_below(0x10000, 0x11fff, 0x1000), None, "less than a page to give");
+        assert_eq!(process::stack_below(0x10000, 0x12000, 0x1000), Some((0x10000, 0x11000)));
+        assert_eq!(process::stack_below(0x10000, 0x10800, 0x10000), None, "sp within what is kept");
+        assert_eq!(process::stack_below(0, 0x800, 0x10000), None, "no underflow");
+    }
+
+    #[test]
+    fn the_resident_set_is_read_in_bytes() {
+        let rollup = std::fs::read_to_string("/proc/self/smaps_rollup").expect("smaps_rollup");
+        let kib: u64 = rollup.lines().find_map(|l| l.strip_prefix("Rss:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok()).expect("Rss");
+        let bytes = process::resident_bytes();
+        // Read moments apart: the same within a quarter.
+        assert!(bytes * 4 > kib * 1024 * 3 && bytes * 3 < kib * 1024 * 4, "VmRSS {bytes} B, smaps_rollup {kib} KiB");
     }
 
     #[test]
