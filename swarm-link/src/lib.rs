@@ -699,11 +699,18 @@ pub mod process {
             // loader's mappings stay for the process's life.
             let _ = unsafe { dont_need(m.start, m.end) };
         }
-        // SAFETY: glibc's own call; it only returns free memory to the kernel.
-        unsafe { libc::malloc_trim(0) };
+        // SAFETY: glibc's own call (other C libraries have none); it only returns free memory
+        // to the kernel.
+        #[cfg(target_env = "gnu")]
+        unsafe {
+            libc::malloc_trim(0)
+        };
         let here = 0u8;
         let sp = std::ptr::addr_of!(here) as usize;
-        if let Some((start, cut)) = stack_of(&smaps, sp).and_then(|(start, _)| stack_below(start, sp, STACK_KEPT_BYTES)) {
+        // 4 KiB on x86-64; 16 or 64 KiB on some ARM boards.
+        // SAFETY: a query of a constant of the system.
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).ok().filter(|p| p.is_power_of_two()).unwrap_or(4096);
+        if let Some((start, cut)) = stack_of(&smaps, sp).and_then(|(start, _)| stack_below(start, sp, STACK_KEPT_BYTES, page)) {
             // SAFETY: anonymous stack pages below the live part of this thread's stack (nothing
             // of a thread lives below its stack pointer: x86-64 and AArch64 keep at most a
             // 128-byte red zone there, and a signal's handler runs after the call, not during
@@ -717,9 +724,9 @@ pub mod process {
     const STACK_KEPT_BYTES: usize = 64 * 1024;
 
     /// The pages of a stack that starts (its lowest address) at `start` that lie more than `keep`
-    /// bytes below `sp`, whole pages: `[start, cut)`, if any.
-    pub(crate) fn stack_below(start: usize, sp: usize, keep: usize) -> Option<(usize, usize)> {
-        let cut = sp.saturating_sub(keep) & !0xfff;
+    /// bytes below `sp`, whole pages of `page` bytes (a power of two): `[start, cut)`, if any.
+    pub(crate) fn stack_below(start: usize, sp: usize, keep: usize, page: usize) -> Option<(usize, usize)> {
+        let cut = sp.saturating_sub(keep) & !(page - 1);
         (cut > start).then_some((start, cut))
     }
 
@@ -942,12 +949,15 @@ Anonymous:            24 kB
         assert_eq!(process::stack_of(SMAPS, 0x7ffd4a2affff), None, "below its start");
         assert_eq!(process::stack_of(SMAPS, 0x00e03000), None, "the heap is not the stack");
         // Whole pages, `keep` bytes and the rest of the current page below `sp` kept.
-        assert_eq!(process::stack_below(0x10000, 0x40123, 0x1000), Some((0x10000, 0x3f000)));
-        assert_eq!(process::stack_below(0x10000, 0x41000, 0x1000), Some((0x10000, 0x40000)));
-        assert_eq!(process::stack_below(0x10000, 0x11fff, 0x1000), None, "less than a page to give");
-        assert_eq!(process::stack_below(0x10000, 0x12000, 0x1000), Some((0x10000, 0x11000)));
-        assert_eq!(process::stack_below(0x10000, 0x10800, 0x10000), None, "sp within what is kept");
-        assert_eq!(process::stack_below(0, 0x800, 0x10000), None, "no underflow");
+        let page = 0x1000;
+        assert_eq!(process::stack_below(0x10000, 0x40123, 0x1000, page), Some((0x10000, 0x3f000)));
+        assert_eq!(process::stack_below(0x10000, 0x41000, 0x1000, page), Some((0x10000, 0x40000)));
+        assert_eq!(process::stack_below(0x10000, 0x11fff, 0x1000, page), None, "less than a page to give");
+        assert_eq!(process::stack_below(0x10000, 0x12000, 0x1000, page), Some((0x10000, 0x11000)));
+        assert_eq!(process::stack_below(0x10000, 0x10800, 0x10000, page), None, "sp within what is kept");
+        assert_eq!(process::stack_below(0, 0x800, 0x10000, page), None, "no underflow");
+        // With 16 KiB pages (some ARM boards): the cut falls to a whole page.
+        assert_eq!(process::stack_below(0x10000, 0x47fff, 0x1000, 0x4000), Some((0x10000, 0x44000)));
     }
 
     #[test]
