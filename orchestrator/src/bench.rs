@@ -226,13 +226,8 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
                 agent_rss_running_mib: {
-                    let mut kib: Vec<u64> = summary
-                        .memory
-                        .processes
-                        .iter()
-                        .filter(|p| !matches!(p.name.as_str(), "world" | "radio-emu" | "orchestrator"))
-                        .filter_map(|p| p.end_kib)
-                        .collect();
+                    let is_buoy = |name: &str| summary.buoys.iter().any(|b| b.node == name);
+                    let mut kib: Vec<u64> = summary.memory.processes.iter().filter(|p| is_buoy(&p.name)).filter_map(|p| p.end_kib).collect();
                     kib.sort_unstable();
                     kib.get(kib.len() / 2).map_or(f64::NAN, |k| *k as f64 / 1024.0)
                 },

@@ -148,12 +148,6 @@ pub struct ProcessMemory {
     pub end_kib: Option<u64>,
 }
 
-/// A process's resident set size, KiB.
-fn rss_kib(pid: u32) -> Option<u64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-}
-
 impl MemoryReport {
     fn new(names: impl Iterator<Item = String>) -> Self {
         Self { processes: names.map(|name| ProcessMemory { name, ..Default::default() }).collect(), ..Default::default() }
@@ -164,7 +158,7 @@ impl MemoryReport {
     fn sample(&mut self, pids: impl Iterator<Item = Option<u32>>, first_minute: bool) {
         let own = std::process::id();
         for (p, pid) in self.processes.iter_mut().zip(pids.chain([Some(own)])) {
-            if let Some(kib) = pid.and_then(rss_kib) {
+            if let Some(kib) = pid.and_then(swarm_link::process::resident_kib) {
                 p.end_kib = Some(kib);
                 if first_minute {
                     p.first_minute_kib = Some(kib);

@@ -746,10 +746,15 @@ pub mod process {
         })
     }
 
-    /// This process's resident set, bytes (`VmRSS`), 0 if unknown.
+    /// The resident set of process `pid` (`VmRSS`), KiB, if it could be read.
+    pub fn resident_kib(pid: u32) -> Option<u64> {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+    }
+
+    /// This process's resident set, bytes, 0 if unknown.
     pub fn resident_bytes() -> u64 {
-        let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-        status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()).map_or(0, |k| k * 1024)
+        resident_kib(std::process::id()).map_or(0, |k| k * 1024)
     }
 
     /// CPU time this process has used so far, all threads, ns: what the run's figures of where
