@@ -752,6 +752,47 @@ pub mod process {
         status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
     }
 
+    /// Whether process `pid` has finished exiting: each of its threads gone or a zombie (a
+    /// thread releases its files, and with the last of them the process's file locks, before it
+    /// becomes one). True for a process that does not exist.
+    pub fn has_exited(pid: u32) -> bool {
+        let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return true };
+        tasks.flatten().all(|task| std::fs::read_to_string(task.path().join("stat")).map_or(true, |stat| matches!(state_of(&stat), Some('Z' | 'X'))))
+    }
+
+    /// The state letter of a `/proc/.../stat` line (after the command's name, which may hold
+    /// spaces and parentheses).
+    pub(crate) fn state_of(stat: &str) -> Option<char> {
+        stat.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next())
+    }
+
+    /// Whether process `pid` is dying or gone: its main thread has ended (a zombie, kept as the
+    /// process's leader until its last thread ends) or the process no longer exists.
+    pub fn is_exiting(pid: u32) -> bool {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).map_or(true, |stat| matches!(state_of(&stat), Some('Z' | 'X')))
+    }
+
+    /// For a process whose parent (`parent`, read at its start) may die before it: if the parent
+    /// is dying, waits up to `timeout` until it has finished exiting; returns whether it has (or
+    /// was not dying). A parent killed outright sends its children their death signal
+    /// (`PR_SET_PDEATHSIG`) as its main thread ends, while its other threads may still hold its
+    /// files and the locks that tell iceoryx2 its nodes are alive: what a child then cleans up of
+    /// the dead must wait for them, or the parent's nodes are left behind as alive. (The parent's
+    /// pid does not tell: the kernel first hands the child to another of the parent's threads.)
+    pub fn wait_for_dead_parent(parent: u32, timeout: std::time::Duration) -> bool {
+        if !is_exiting(parent) {
+            return true;
+        }
+        let deadline = std::time::Instant::now() + timeout;
+        while !has_exited(parent) {
+            if std::time::Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        true
+    }
+
     /// This process's resident set, bytes, 0 if unknown.
     pub fn resident_bytes() -> u64 {
         resident_kib(std::process::id()).map_or(0, |k| k * 1024)
@@ -972,6 +1013,44 @@ Anonymous:            24 kB
         let bytes = process::resident_bytes();
         // Read moments apart: the same within a quarter.
         assert!(bytes * 4 > kib * 1024 * 3 && bytes * 3 < kib * 1024 * 4, "VmRSS {bytes} B, smaps_rollup {kib} KiB");
+    }
+
+    #[test]
+    fn a_process_has_exited_once_it_is_a_zombie_or_gone_not_while_it_runs() {
+        assert_eq!(process::state_of("42 (sleep) S 1 42 42 0"), Some('S'));
+        // A command's name may hold spaces and parentheses: the state follows the last one.
+        assert_eq!(process::state_of("42 (a) b (c)) Z 1 42"), Some('Z'));
+        assert_eq!(process::state_of("no state"), None);
+        let mut child = std::process::Command::new("/bin/sleep").arg("30").spawn().expect("sleep");
+        /// Kills and reaps the child, even when an assertion fails.
+        struct Reaped<'a>(&'a mut std::process::Child);
+        impl Drop for Reaped<'_> {
+            fn drop(&mut self) {
+                let _ = self.0.kill();
+                let _ = self.0.wait();
+            }
+        }
+        let pid = child.id();
+        let guard = Reaped(&mut child);
+        assert!(!process::has_exited(pid), "a sleeping process");
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).expect("kill");
+        // Not reaped yet: a zombie, which holds no file any more.
+        let zombie = |pid: u32| std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| process::state_of(&s)) == Some('Z');
+        while !zombie(pid) {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert!(process::has_exited(pid), "a zombie");
+        assert!(process::is_exiting(pid), "a zombie");
+        assert!(process::wait_for_dead_parent(pid, std::time::Duration::ZERO), "a zombie has finished exiting");
+        drop(guard);
+        assert!(process::has_exited(pid) && process::is_exiting(pid), "a process reaped");
+        // A process whose main thread runs is neither, even with other threads running: nothing
+        // to wait for.
+        let me = std::process::id();
+        let other = std::thread::spawn(|| std::thread::sleep(std::time::Duration::from_millis(200)));
+        assert!(!process::is_exiting(me) && !process::has_exited(me));
+        assert!(process::wait_for_dead_parent(me, std::time::Duration::ZERO));
+        other.join().expect("thread");
     }
 
     #[test]

@@ -254,10 +254,24 @@ struct Participant {
     radio_delivered: Vec<u64>,
 }
 
+/// Waits, as the world goes, for an orchestrator that died before it to have finished exiting,
+/// so that the world's clean-up finds the orchestrator's iceoryx2 nodes dead and removes them.
+struct ParentGone(u32);
+
+impl Drop for ParentGone {
+    fn drop(&mut self) {
+        if !swarm_link::process::wait_for_dead_parent(self.0, Duration::from_secs(10)) {
+            tracing::warn!(pid = self.0, "the orchestrator has not finished exiting: its iceoryx2 files may be left behind");
+        }
+    }
+}
+
 /// The lockstep loop: one tick at a time, each closed only when every live node has answered and
 /// the radio emulator has accounted for the tick's traffic.
 pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
     let ipc = Ipc::new_cleaning_up(&config.ipc, "world")?;
+    // Dropped before `ipc`, whose going removes what the run's dead processes left.
+    let _parent = ParentGone(nix::unistd::getppid().as_raw() as u32);
     let n_buoys = config.buoys.len();
     let mut nodes = Vec::new();
     for name in config.buoys.iter().map(|b| b.node.clone()).chain(config.stations.iter().cloned()) {
