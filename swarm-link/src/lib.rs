@@ -1036,7 +1036,9 @@ Anonymous:            24 kB
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).expect("kill");
         // Not reaped yet: a zombie, which holds no file any more.
         let zombie = |pid: u32| std::fs::read_to_string(format!("/proc/{pid}/stat")).ok().and_then(|s| process::state_of(&s)) == Some('Z');
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
         while !zombie(pid) {
+            assert!(std::time::Instant::now() < deadline, "the child never became a zombie");
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
         assert!(process::has_exited(pid), "a zombie");
@@ -1051,6 +1053,42 @@ Anonymous:            24 kB
         assert!(!process::is_exiting(me) && !process::has_exited(me));
         assert!(process::wait_for_dead_parent(me, std::time::Duration::ZERO));
         other.join().expect("thread");
+    }
+
+    #[test]
+    fn a_process_whose_main_thread_has_ended_is_waited_for_until_its_last_thread_ends() {
+        use nix::unistd::{ForkResult, fork};
+        // A child whose main thread ends while another runs on: what a parent killed outright
+        // looks like to its children for a moment.
+        // SAFETY: the child only starts a thread and ends threads; it never returns here.
+        let child = match unsafe { fork() }.expect("fork") {
+            ForkResult::Child => {
+                std::thread::spawn(|| std::thread::sleep(std::time::Duration::from_millis(500)));
+                // SAFETY: ends this thread only; the process ends with its last thread.
+                unsafe { libc::syscall(libc::SYS_exit, 0) };
+                unreachable!("the thread has ended");
+            }
+            ForkResult::Parent { child } => child,
+        };
+        /// Reaps the child, even when an assertion fails.
+        struct Reaped(nix::unistd::Pid);
+        impl Drop for Reaped {
+            fn drop(&mut self) {
+                let _ = nix::sys::signal::kill(self.0, nix::sys::signal::Signal::SIGKILL);
+                let _ = nix::sys::wait::waitpid(self.0, None);
+            }
+        }
+        let _reaped = Reaped(child);
+        let pid = child.as_raw() as u32;
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while !process::is_exiting(pid) {
+            assert!(std::time::Instant::now() < deadline, "the child's main thread never ended");
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert!(!process::has_exited(pid), "its other thread runs on");
+        assert!(!process::wait_for_dead_parent(pid, std::time::Duration::from_millis(50)), "not finished within 50 ms");
+        assert!(process::wait_for_dead_parent(pid, std::time::Duration::from_secs(60)), "finished once its last thread ended");
+        assert!(process::has_exited(pid));
     }
 
     #[test]
