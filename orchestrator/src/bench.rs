@@ -9,6 +9,12 @@ use swarm_core::{Area, Peanut, Vec2};
 use crate::ideal::uniform_start;
 use crate::metrics::{MetricArea, equal_area_radius};
 
+/// The median of `values` (the upper of the two middle ones), NaN if there are none.
+fn middle(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
 /// Runs `f` (which does `work` units) repeatedly for about `budget`, and returns the median rate
 /// in units per second over `repeats` timed batches.
 pub fn median_rate(repeats: usize, budget: Duration, work: u64, mut f: impl FnMut()) -> f64 {
@@ -27,7 +33,7 @@ pub fn median_rate(repeats: usize, budget: Duration, work: u64, mut f: impl FnMu
         }
         batch *= 2;
     }
-    let mut rates: Vec<f64> = (0..repeats)
+    let rates: Vec<f64> = (0..repeats)
         .map(|_| {
             let t = Instant::now();
             for _ in 0..batch {
@@ -36,8 +42,7 @@ pub fn median_rate(repeats: usize, budget: Duration, work: u64, mut f: impl FnMu
             (batch * work) as f64 / t.elapsed().as_secs_f64()
         })
         .collect();
-    rates.sort_by(f64::total_cmp);
-    rates[rates.len() / 2]
+    middle(rates)
 }
 
 pub struct ModelBench {
@@ -214,23 +219,17 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let summary = summary?;
             anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
             anyhow::ensure!(summary.agents_failed == 0, "bench run with {n} buoys: {} agents failed", summary.agents_failed);
-            let median = |pick: fn(&(f64, f64)) -> f64| {
-                let mut v: Vec<f64> = peaks.values().map(pick).collect();
-                v.sort_by(f64::total_cmp);
-                v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-            };
+            let median = |pick: fn(&(f64, f64)) -> f64| middle(peaks.values().map(pick).collect());
+            let buoys: std::collections::BTreeSet<&str> = summary.buoys.iter().map(|b| b.node.as_str()).collect();
             runs.push(RunBench {
                 buoys: n,
                 ticks: summary.ticks_recorded,
                 wall_s: summary.wall_time_s,
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
-                agent_rss_running_mib: {
-                    let is_buoy = |name: &str| summary.buoys.iter().any(|b| b.node == name);
-                    let mut kib: Vec<u64> = summary.memory.processes.iter().filter(|p| is_buoy(&p.name)).filter_map(|p| p.end_kib).collect();
-                    kib.sort_unstable();
-                    kib.get(kib.len() / 2).map_or(f64::NAN, |k| *k as f64 / 1024.0)
-                },
+                agent_rss_running_mib: middle(
+                    summary.memory.processes.iter().filter(|p| buoys.contains(p.name.as_str())).filter_map(|p| p.end_kib).map(|k| k as f64 / 1024.0).collect(),
+                ),
                 agent_rss_mib: median(|p| p.0),
                 agent_pss_mib: median(|p| p.1),
                 // NaN when /proc/meminfo could not be read (`f64::max` would hide it as 0).
@@ -437,8 +436,7 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
             per_tick_ms.push(start.elapsed().as_secs_f64() * 1e3 / ticks as f64);
         }
         children.stop_all(Duration::from_secs(10));
-        per_tick_ms.sort_by(f64::total_cmp);
-        Ok(per_tick_ms[per_tick_ms.len() / 2])
+        Ok(middle(per_tick_ms))
     })();
     std::fs::remove_dir_all(&dir).ok();
     result
@@ -596,6 +594,5 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
     let _ = router.put(ping_key, Vec::<u8>::new()).wait();
     drop(_ping);
     let _ = echo.join();
-    times.sort_by(f64::total_cmp);
-    Ok((batch.len(), times[times.len() / 2]))
+    Ok((batch.len(), middle(times)))
 }

@@ -757,7 +757,12 @@ pub mod process {
     /// becomes one). True for a process that does not exist.
     pub fn has_exited(pid: u32) -> bool {
         let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return true };
-        tasks.flatten().all(|task| std::fs::read_to_string(task.path().join("stat")).map_or(true, |stat| matches!(state_of(&stat), Some('Z' | 'X'))))
+        tasks.flatten().all(|task| ended(&task.path().join("stat")))
+    }
+
+    /// Whether the task of a `/proc/.../stat` file has ended: a zombie, dead, or gone.
+    fn ended(stat: &Path) -> bool {
+        std::fs::read_to_string(stat).map_or(true, |stat| matches!(state_of(&stat), Some('Z' | 'X')))
     }
 
     /// The state letter of a `/proc/.../stat` line (after the command's name, which may hold
@@ -769,7 +774,7 @@ pub mod process {
     /// Whether process `pid` is dying or gone: its main thread has ended (a zombie, kept as the
     /// process's leader until its last thread ends) or the process no longer exists.
     pub fn is_exiting(pid: u32) -> bool {
-        std::fs::read_to_string(format!("/proc/{pid}/stat")).map_or(true, |stat| matches!(state_of(&stat), Some('Z' | 'X')))
+        ended(Path::new(&format!("/proc/{pid}/stat")))
     }
 
     /// For a process whose parent (`parent`, read at its start) may die before it: if the parent
