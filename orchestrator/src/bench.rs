@@ -442,6 +442,61 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
     result
 }
 
+/// One wake-up answered by another between two nodes, on `S`'s event: µs a round trip, the
+/// median of `repeats` batches of `rounds`. The nodes are two threads, each with its own node
+/// and its own mapping of the events' shared memory, as two processes have.
+pub fn wake_round_trip<S: iceoryx2::service::Service>(label: &str, rounds: usize, repeats: usize) -> anyhow::Result<f64> {
+    use iceoryx2::prelude::*;
+    let dir = std::env::temp_dir().join(format!("bst-wake-{}-{label}", std::process::id()));
+    let settings = swarm_link::IpcSettings {
+        prefix: crate::run::IPC_PREFIX.into(),
+        run_id: format!("bst-wake-{}-{label}", std::process::id()),
+        root_dir: dir.clone(),
+        max_nodes: 2,
+    };
+    let result = (|| -> anyhow::Result<f64> {
+        let config = settings.config()?;
+        let ipc = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
+        let event = |node: &Node<S>, name: &str| -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
+            let name = ServiceName::new(&format!("{}/{name}", settings.run_id)).map_err(|e| ipc(&e))?;
+            node.service_builder(&name).event().open_or_create().map_err(|e| ipc(&e))
+        };
+        let node = NodeBuilder::new().config(&config).create::<S>().map_err(|e| ipc(&e))?;
+        let to_a = event(&node, "a")?.listener_builder().create().map_err(|e| ipc(&e))?;
+        let bound = Duration::from_secs(20);
+        std::thread::scope(|s| {
+            let (ready, b_is_ready) = std::sync::mpsc::channel();
+            let (config, event) = (&config, &event);
+            let b_side = s.spawn(move || -> anyhow::Result<()> {
+                let node = NodeBuilder::new().config(config).create::<S>().map_err(|e| ipc(&e))?;
+                let to_b = event(&node, "b")?.listener_builder().create().map_err(|e| ipc(&e))?;
+                let b_to_a = event(&node, "a")?.notifier_builder().create().map_err(|e| ipc(&e))?;
+                ready.send(()).ok();
+                for _ in 0..rounds * repeats {
+                    anyhow::ensure!(to_b.timed_wait(|_| {}, bound).map_err(|e| ipc(&e))? > 0, "wake bench: a wake-up was lost");
+                    b_to_a.notify().map_err(|e| ipc(&e))?;
+                }
+                Ok(())
+            });
+            b_is_ready.recv().map_err(|_| anyhow::anyhow!("wake bench: the other side failed"))?;
+            let a_to_b = event(&node, "b")?.notifier_builder().create().map_err(|e| ipc(&e))?;
+            let mut us = Vec::with_capacity(repeats);
+            for _ in 0..repeats {
+                let start = Instant::now();
+                for _ in 0..rounds {
+                    a_to_b.notify().map_err(|e| ipc(&e))?;
+                    anyhow::ensure!(to_a.timed_wait(|_| {}, bound).map_err(|e| ipc(&e))? > 0, "wake bench: a wake-up was lost");
+                }
+                us.push(start.elapsed().as_secs_f64() * 1e6 / rounds as f64);
+            }
+            b_side.join().map_err(|_| anyhow::anyhow!("wake bench: the other side panicked"))??;
+            Ok(middle(us))
+        })
+    })();
+    std::fs::remove_dir_all(&dir).ok();
+    result
+}
+
 /// The other end of [`wake_floor`]: a buoy's hardware link answering every cycle at once.
 pub fn echo(settings_path: &std::path::Path, index: usize) -> anyhow::Result<()> {
     use agent::hal::Hardware;

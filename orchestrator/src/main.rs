@@ -276,6 +276,15 @@ impl CtlCommand {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// What a wake-up costs: µs for one answered by another between two nodes, on iceoryx2's
+    /// own inter-process event (a unix datagram socket) and on the testbed's (a futex in the
+    /// event's shared memory).
+    Wake {
+        #[arg(long, default_value_t = 5_000)]
+        rounds: usize,
+        #[arg(long, default_value_t = 9)]
+        repeats: usize,
+    },
     /// What authenticating the radio's messages costs: µs to seal and open, bytes on the air.
     Auth,
     /// What the live view (--live) costs a tick: off, served without a viewer, and watched by one
@@ -565,6 +574,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "| {} | {:.2} | {ratio} | {:.2} | {:.2} | {:.2} | {:.2} |",
                     r.hosts, r.wall_per_tick_ms, r.cpu_ms_per_tick, r.world_cpu_ms_per_tick, r.radio_cpu_ms_per_tick, r.orchestrator_cpu_ms_per_tick
                 );
+            }
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Wake { rounds, repeats } } => {
+            anyhow::ensure!(rounds > 0 && repeats > 0, "--rounds and --repeats must be at least 1");
+            println!("wake-up benchmark: a wake-up answered by another, two nodes (median of {repeats} batches of {rounds})");
+            let mut figures = Vec::new();
+            // In turns, so that a machine that changes speed meets both alike.
+            for _ in 0..3 {
+                let socket = bench::wake_round_trip::<iceoryx2::service::ipc::Service>("socket", rounds, repeats)?;
+                let futex = bench::wake_round_trip::<swarm_link::futex::Service>("futex", rounds, repeats)?;
+                figures.push((socket, futex));
+            }
+            for (socket, futex) in &figures {
+                println!("  iceoryx2's event (unix datagram socket) {socket:>7.1} µs   testbed's (futex) {futex:>7.1} µs   ratio {:.2}", socket / futex);
             }
             Ok(())
         }

@@ -8,6 +8,8 @@
 //!
 //! Every payload is a `swarm_core::wire` frame; no call site names the codec.
 
+pub mod futex;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -173,13 +175,13 @@ pub fn control_event(max_nodes: usize) -> EventId {
 
 /// One process's iceoryx2 node, and the factory of its ports.
 pub struct Ipc {
-    node: Node<ipc::Service>,
+    node: Node<futex::Service>,
     settings: IpcSettings,
 }
 
 /// A publisher of wire frames.
 pub struct Tx {
-    publisher: Publisher<ipc::Service, [u8], ()>,
+    publisher: Publisher<futex::Service, [u8], ()>,
     name: String,
     /// The largest frame it takes, where its segment does not grow.
     max_bytes: Option<usize>,
@@ -193,15 +195,15 @@ pub const NODE_FRAME_MAX_BYTES: usize = 64 * 1024;
 
 /// A subscriber of wire frames.
 pub struct Rx {
-    subscriber: Subscriber<ipc::Service, [u8], ()>,
+    subscriber: Subscriber<futex::Service, [u8], ()>,
 }
 
 pub struct Wake {
-    notifier: Notifier<ipc::Service>,
+    notifier: Notifier<futex::Service>,
 }
 
 pub struct WakeListener {
-    listener: Listener<ipc::Service>,
+    listener: Listener<futex::Service>,
 }
 
 impl Ipc {
@@ -224,7 +226,7 @@ impl Ipc {
             .name(&node_name)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-            .create::<ipc::Service>()
+            .create::<futex::Service>()
             .map_err(|e| ipc_err("node", e))?;
         Ok(Self { node, settings: settings.clone() })
     }
@@ -261,7 +263,7 @@ impl Ipc {
         if name.starts_with(names::NODE_PREFIX) || name.starts_with(names::HOST_PREFIX) { NODE_SERVICE_CAPACITY } else { self.settings.max_nodes + 8 }
     }
 
-    fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>, LinkError> {
+    fn pubsub(&self, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<futex::Service, [u8], ()>, LinkError> {
         let n = self.capacity(name);
         self.node
             .service_builder(&self.service_name(name)?)
@@ -278,7 +280,7 @@ impl Ipc {
             .map_err(|e| ipc_err(format!("service {name}"), e))
     }
 
-    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, LinkError> {
+    fn event(&self, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<futex::Service>, LinkError> {
         let n = self.capacity(name);
         self.node
             .service_builder(&self.service_name(name)?)
@@ -398,10 +400,11 @@ impl WakeListener {
             // A signal interrupts the wait, so a termination request is seen at once; the slice
             // only bounds the wait for one that came just before it began. A second, not less: a
             // thousand idle processes waking ten times a second would cost a core.
-            // (iceoryx2's own timed wait, not a `poll` on its socket: a notifier that races a
-            // drain can leave the listener marked notified with its socket empty, and only
-            // iceoryx2's wait looks at that mark before it blocks. A `poll` first lost such
-            // wake-ups: a world waited out its grace period for an answer already given.)
+            // (iceoryx2's own timed wait, on the futex trigger of `futex`, not a `poll`: a
+            // notifier that races a drain can leave the listener marked notified with nothing
+            // to read, and only iceoryx2's wait looks at that mark before it blocks. A `poll` on
+            // iceoryx2's socket lost such wake-ups: a world waited out its grace period for an
+            // answer already given.)
             let slice = (deadline - now).min(Duration::from_secs(1));
             match self.listener.timed_wait(|e| ids.push(e.id), slice) {
                 Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
@@ -880,6 +883,49 @@ mod tests {
             });
             assert_eq!(late, vec![EventId::new(2)]);
         }
+    }
+
+    /// The futex trigger (`futex`) under the protocol's own pattern, a wake-up answered by a
+    /// wake-up, thousands of times between two nodes (each its own mapping of the events' shared
+    /// memory, as two processes have): a wake-up lost anywhere leaves one side waiting, and its
+    /// wait comes back empty (the bound only keeps a failure from hanging the suite).
+    #[test]
+    fn no_wake_up_is_lost_in_thousands_of_wake_ups_answered_by_wake_ups() {
+        let root = std::env::temp_dir().join(format!("bst-link-pingpong-{}", std::process::id()));
+        let _removed = RemovedDir(root.clone());
+        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-pingpong-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        const ROUNDS: usize = 5_000;
+        let bound = Duration::from_secs(20);
+        let a = Ipc::new(&settings, "a").expect("node");
+        let to_a = a.listener("ping/a").expect("listener");
+        let answered = std::thread::scope(|s| {
+            let (ready, b_is_ready) = std::sync::mpsc::channel();
+            let settings = &settings;
+            let b_side = s.spawn(move || {
+                let b = Ipc::new(settings, "b").expect("node");
+                let to_b = b.listener("ping/b").expect("listener");
+                let b_to_a = b.notifier("ping/a").expect("notifier");
+                ready.send(()).expect("ready");
+                for round in 0..ROUNDS {
+                    let ids = to_b.wait(&b, bound).expect("wait");
+                    assert_eq!(ids, vec![EventId::new(round % 3)], "round {round}: b's wake-up");
+                    b_to_a.notify_id(EventId::new((round + 1) % 3)).expect("notify");
+                }
+            });
+            b_is_ready.recv().expect("b ready");
+            let a_to_b = a.notifier("ping/b").expect("notifier");
+            let mut answered = 0;
+            for round in 0..ROUNDS {
+                a_to_b.notify_id(EventId::new(round % 3)).expect("notify");
+                if to_a.wait(&a, bound).expect("wait") != vec![EventId::new((round + 1) % 3)] {
+                    break;
+                }
+                answered += 1;
+            }
+            b_side.join().expect("b");
+            answered
+        });
+        assert_eq!(answered, ROUNDS, "a wake-up was lost after {answered} rounds");
     }
 
     #[test]
