@@ -154,7 +154,9 @@ impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> WaiterInterface<E, F
     }
 
     fn try_wait(&self) -> Result<(), ListenerWaitError> {
-        self.empty_buffer()
+        // Nothing to wait for: iceoryx2 empties the buffer (`empty_buffer`) and reads the event
+        // ids right after any wait.
+        Ok(())
     }
 
     fn timed_wait(&self, timeout: Duration) -> Result<(), ListenerWaitError> {

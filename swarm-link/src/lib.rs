@@ -928,6 +928,45 @@ mod tests {
         assert_eq!(answered, ROUNDS, "a wake-up was lost after {answered} rounds");
     }
 
+    /// "Blocking, never polling": a wait that nothing wakes sleeps, so its thread takes next to
+    /// no CPU for it however long it lasts (a trigger that looked again and again would take a
+    /// good part of the wait's time in CPU, even on a machine loaded enough to give it a tenth).
+    /// And iceoryx2's untimed wait on the same trigger returns what a later notify sent.
+    #[test]
+    fn a_wait_that_nothing_wakes_sleeps_and_an_untimed_wait_is_woken() {
+        fn thread_cpu() -> Duration {
+            let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+            // SAFETY: a valid timespec for the call.
+            assert_eq!(unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) }, 0);
+            Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+        }
+        let root = std::env::temp_dir().join(format!("bst-link-sleep-{}", std::process::id()));
+        let _removed = RemovedDir(root.clone());
+        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-sleep-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        let ipc = Ipc::new(&settings, "sleeper").expect("node");
+        let listener = ipc.listener(names::WORLD_WAKE).expect("listener");
+        let notifier = ipc.notifier(names::WORLD_WAKE).expect("notifier");
+        // Woken once and drained, so that the trigger has a past to compare with.
+        notifier.notify_id(EventId::new(1)).expect("notify");
+        assert_eq!(listener.wait(&ipc, Duration::from_secs(60)).expect("wait"), vec![EventId::new(1)]);
+        let before = thread_cpu();
+        assert_eq!(listener.wait(&ipc, Duration::from_millis(500)).expect("wait"), Vec::<EventId>::new());
+        let spent = thread_cpu() - before;
+        assert!(spent < Duration::from_millis(25), "a 500 ms wait with nothing to wake it took {spent:?} of CPU");
+        let woken = std::thread::scope(|s| {
+            s.spawn(|| {
+                let other = Ipc::new(&settings, "waker").expect("node");
+                let notifier = other.notifier(names::WORLD_WAKE).expect("notifier");
+                std::thread::sleep(Duration::from_millis(50));
+                notifier.notify_id(EventId::new(2)).expect("notify");
+            });
+            let mut ids = Vec::new();
+            listener.listener.blocking_wait(|e| ids.push(e.id)).expect("blocking wait");
+            ids
+        });
+        assert_eq!(woken, vec![EventId::new(2)]);
+    }
+
     #[test]
     fn threads_started_for_zenoh_leave_the_protocols_signals_to_the_caller() {
         use nix::sys::signal::{SigSet, SigmaskHow, Signal, pthread_sigmask};
