@@ -845,18 +845,25 @@ pub mod process {
 mod tests {
     use super::*;
 
+    /// Removes a test's iceoryx2 directory, even when an assertion fails.
+    struct RemovedDir(std::path::PathBuf);
+    impl Drop for RemovedDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    /// A test's own iceoryx2 run, `tag` naming it among the tests, in a directory of its own
+    /// that goes with the guard.
+    fn test_ipc(tag: &str) -> (IpcSettings, RemovedDir) {
+        let run = format!("bst-link-{tag}-{}", std::process::id());
+        let root = std::env::temp_dir().join(&run);
+        (IpcSettings { prefix: "iox2_bst_".into(), run_id: run, root_dir: root.clone(), max_nodes: 4 }, RemovedDir(root))
+    }
+
     #[test]
     fn a_wait_returns_what_was_notified_and_nothing_once_its_time_is_up() {
-        /// Removes the test's iceoryx2 directory, even when an assertion fails.
-        struct Removed(std::path::PathBuf);
-        impl Drop for Removed {
-            fn drop(&mut self) {
-                let _ = std::fs::remove_dir_all(&self.0);
-            }
-        }
-        let root = std::env::temp_dir().join(format!("bst-link-test-{}", std::process::id()));
-        let _removed = Removed(root.clone());
-        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-test-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        let (settings, _removed) = test_ipc("test");
         {
             let ipc = Ipc::new(&settings, "waiter").expect("node");
             let listener = ipc.listener(names::WORLD_WAKE).expect("listener");
@@ -891,9 +898,7 @@ mod tests {
     /// wait comes back empty (the bound only keeps a failure from hanging the suite).
     #[test]
     fn no_wake_up_is_lost_in_thousands_of_wake_ups_answered_by_wake_ups() {
-        let root = std::env::temp_dir().join(format!("bst-link-pingpong-{}", std::process::id()));
-        let _removed = RemovedDir(root.clone());
-        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-pingpong-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        let (settings, _removed) = test_ipc("pingpong");
         const ROUNDS: usize = 5_000;
         let bound = Duration::from_secs(20);
         let a = Ipc::new(&settings, "a").expect("node");
@@ -940,9 +945,7 @@ mod tests {
             assert_eq!(unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) }, 0);
             Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
         }
-        let root = std::env::temp_dir().join(format!("bst-link-sleep-{}", std::process::id()));
-        let _removed = RemovedDir(root.clone());
-        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: format!("bst-link-sleep-{}", std::process::id()), root_dir: root.clone(), max_nodes: 4 };
+        let (settings, _removed) = test_ipc("sleep");
         let ipc = Ipc::new(&settings, "sleeper").expect("node");
         let listener = ipc.listener(names::WORLD_WAKE).expect("listener");
         let notifier = ipc.notifier(names::WORLD_WAKE).expect("notifier");
@@ -988,20 +991,10 @@ mod tests {
         }
     }
 
-    /// Removes a test's iceoryx2 directory, even when an assertion fails.
-    struct RemovedDir(std::path::PathBuf);
-    impl Drop for RemovedDir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
 
     #[test]
     fn a_node_frame_up_to_its_limit_arrives_whole_and_a_larger_one_is_refused_by_name() {
-        let run = format!("bst-link-frame-{}", std::process::id());
-        let root = std::env::temp_dir().join(&run);
-        let _removed = RemovedDir(root.clone());
-        let settings = IpcSettings { prefix: "iox2_bst_".into(), run_id: run, root_dir: root, max_nodes: 4 };
+        let (settings, _removed) = test_ipc("frame");
         let ipc = Ipc::new(&settings, "framer").expect("node");
         let service = names::sensors("b7");
         let tx = ipc.publisher(&service).expect("publisher");
