@@ -216,9 +216,16 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let summary = crate::run::run(&loaded, &opts);
             done.store(true, std::sync::atomic::Ordering::Relaxed);
             let (peaks, least_available) = sampler.join().expect("sampler");
-            let summary = summary?;
-            anyhow::ensure!(summary.outcome == "completed", "bench run with {n} buoys: {}", summary.outcome);
-            anyhow::ensure!(summary.agents_failed == 0, "bench run with {n} buoys: {} agents failed", summary.agents_failed);
+            let summary = match summary {
+                Ok(s) if s.outcome == "completed" && s.agents_failed == 0 => s,
+                Ok(s) => anyhow::bail!(
+                    "bench run with {n} buoys: {}, {} agents failed (its recording, summary and logs are kept in {})",
+                    s.outcome,
+                    s.agents_failed,
+                    _removed.keep().join("out").display()
+                ),
+                Err(e) => anyhow::bail!("bench run with {n} buoys: {e:#} (what it wrote is kept in {})", _removed.keep().join("out").display()),
+            };
             let median = |pick: fn(&(f64, f64)) -> f64| middle(peaks.values().map(pick).collect());
             let buoys: std::collections::BTreeSet<&str> = summary.buoys.iter().map(|b| b.node.as_str()).collect();
             runs.push(RunBench {
@@ -366,8 +373,17 @@ pub fn auth() -> AuthBench {
     AuthBench { us_per_op, bytes }
 }
 
-/// Removes a directory when dropped, on every way out.
+/// Removes a directory when dropped, on every way out, unless it is to be kept.
 struct RemovedOnDrop(std::path::PathBuf);
+
+impl RemovedOnDrop {
+    /// Keeps the directory (a failed run's recording and logs, for the user to read).
+    fn keep(self) -> std::path::PathBuf {
+        let kept = self.0.clone();
+        std::mem::forget(self);
+        kept
+    }
+}
 
 impl Drop for RemovedOnDrop {
     fn drop(&mut self) {
