@@ -69,6 +69,12 @@ impl Children {
                     return Err(std::io::Error::other("parent gone"));
                 }
                 nix::unistd::setpgid(Pid::from_raw(0), Pid::from_raw(0)).map_err(std::io::Error::from)?;
+                // Its own process group is orphaned when the orchestrator dies; if the child is
+                // stopped then (SIGSTOP), the kernel sends it SIGHUP and SIGCONT, and SIGHUP's
+                // default would kill it on the spot, leaving its shared memory behind. Ignored
+                // (which survives the exec), the child resumes and takes the SIGTERM its
+                // parent's death left pending, and shuts down as from any stop request.
+                nix::sys::signal::signal(Signal::SIGHUP, nix::sys::signal::SigHandler::SigIgn).map_err(std::io::Error::from)?;
                 Ok(())
             });
         }

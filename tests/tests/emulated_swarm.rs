@@ -167,14 +167,9 @@ fn a_killed_agent_is_declared_failed_and_the_run_goes_on() {
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
-#[test]
-fn killing_the_orchestrator_leaves_nothing_behind() {
-    let dir = TestDir::new("kill-orchestrator");
-    let out = dir.path.join("out");
-    let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
-    wait_for_tick(&out, 30, Duration::from_secs(120));
-    let children = o.children();
-    assert!(children.iter().filter(|(_, n)| n == "agent").count() == 6, "{children:?}");
+/// Kills the orchestrator outright; every one of its `children` must then go (waited for, at
+/// most 30 s) and leave nothing in `/dev/shm`.
+fn kill_and_expect_nothing_left(o: &Orchestrator, children: &[(i32, String)], dir: &TestDir) {
     o.signal(Signal::SIGKILL);
     let deadline = std::time::Instant::now() + Duration::from_secs(30);
     while children.iter().any(|(pid, _)| alive(*pid)) && std::time::Instant::now() < deadline {
@@ -183,9 +178,35 @@ fn killing_the_orchestrator_leaves_nothing_behind() {
     let left: Vec<_> = children.iter().filter(|(pid, _)| alive(*pid)).collect();
     assert!(left.is_empty(), "still running after the orchestrator's death: {left:?}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn killing_the_orchestrator_leaves_nothing_behind() {
+    let dir = TestDir::new("kill-orchestrator");
+    let out = dir.path.join("out");
+    let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
+    wait_for_tick(&out, 30, Duration::from_secs(120));
+    let children = o.children();
+    assert!(children.iter().filter(|(_, n)| n == "agent").count() == 6, "{children:?}");
+    kill_and_expect_nothing_left(&o, &children, &dir);
     // What was recorded up to the kill is readable, in order, at least to the tick seen before.
     let topics = mcap_messages_so_far(&out.join("run.mcap")).unwrap();
     assert!(truth_ticks_without_gap(&topics) >= 31, "the recording lost what it had");
+}
+
+/// The same with the world paused (SIGSTOP) as the orchestrator dies: the kernel wakes a stopped
+/// process whose parent is gone with SIGHUP and SIGCONT, and SIGHUP's default would kill the
+/// world before it could clean up (60 iceoryx2 files left in /dev/shm, seen).
+#[test]
+fn killing_the_orchestrator_while_the_world_is_paused_leaves_nothing_behind() {
+    let dir = TestDir::new("kill-orchestrator-paused-world");
+    let out = dir.path.join("out");
+    let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
+    wait_for_tick(&out, 30, Duration::from_secs(120));
+    let children = o.children();
+    let world = children.iter().find(|(_, n)| n == "world").expect("a world").0;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(world), Signal::SIGSTOP).unwrap();
+    kill_and_expect_nothing_left(&o, &children, &dir);
 }
 
 #[test]
