@@ -861,6 +861,17 @@ mod tests {
         (IpcSettings { prefix: "iox2_bst_".into(), run_id: run, root_dir: root.clone(), max_nodes: 4 }, RemovedDir(root))
     }
 
+    /// Notifies `id` on the world's wake-up event from another node (another process's, here a
+    /// thread's), 50 ms after the call: while the caller's wait blocks, whatever it waits with.
+    fn notify_from_another_node<'scope>(s: &'scope std::thread::Scope<'scope, '_>, settings: &'scope IpcSettings, id: EventId) {
+        s.spawn(move || {
+            let other = Ipc::new(settings, "notifier").expect("node");
+            let notifier = other.notifier(names::WORLD_WAKE).expect("notifier");
+            std::thread::sleep(Duration::from_millis(50));
+            notifier.notify_id(id).expect("notify");
+        });
+    }
+
     #[test]
     fn a_wait_returns_what_was_notified_and_nothing_once_its_time_is_up() {
         let (settings, _removed) = test_ipc("test");
@@ -880,12 +891,7 @@ mod tests {
             assert_eq!(listener.drain().expect("drain"), Vec::<EventId>::new());
             // From another process's node (here a thread's), while the wait blocks.
             let late = std::thread::scope(|s| {
-                s.spawn(|| {
-                    let other = Ipc::new(&settings, "notifier").expect("node");
-                    let notifier = other.notifier(names::WORLD_WAKE).expect("notifier");
-                    std::thread::sleep(Duration::from_millis(50));
-                    notifier.notify_id(EventId::new(2)).expect("notify");
-                });
+                notify_from_another_node(s, &settings, EventId::new(2));
                 listener.wait(&ipc, Duration::from_secs(60)).expect("wait")
             });
             assert_eq!(late, vec![EventId::new(2)]);
@@ -957,12 +963,7 @@ mod tests {
         let spent = thread_cpu() - before;
         assert!(spent < Duration::from_millis(25), "a 500 ms wait with nothing to wake it took {spent:?} of CPU");
         let woken = std::thread::scope(|s| {
-            s.spawn(|| {
-                let other = Ipc::new(&settings, "waker").expect("node");
-                let notifier = other.notifier(names::WORLD_WAKE).expect("notifier");
-                std::thread::sleep(Duration::from_millis(50));
-                notifier.notify_id(EventId::new(2)).expect("notify");
-            });
+            notify_from_another_node(s, &settings, EventId::new(2));
             let mut ids = Vec::new();
             listener.listener.blocking_wait(|e| ids.push(e.id)).expect("blocking wait");
             ids
