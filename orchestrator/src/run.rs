@@ -689,6 +689,9 @@ enum Frame {
 /// Frames the recorder may fall behind by (world and radio frames, two a tick) before the ground
 /// station stops answering ticks, and so holds the barrier, until it catches up.
 const RECORDER_QUEUE: usize = 64;
+/// The recorder thread's nice value: below the tick's processes, so that one woken on its core
+/// takes the core at once; its queue takes up the difference.
+const RECORDER_NICE: libc::c_int = 10;
 
 /// What the ground station saw of the run.
 #[derive(Debug, Clone, Copy, Default)]
@@ -819,6 +822,8 @@ struct PlanForGround {
 /// The recorder's thread: writes every frame the ground station hands it, in order. `delay` slows
 /// it on purpose (`BST_RECORDER_DELAY_MS`), to test that a slow recorder loses nothing.
 fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick_s: f64, shared: &Shared, delay: Duration) -> anyhow::Result<Recorder> {
+    // SAFETY: plain system calls on this thread's own id.
+    unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, RECORDER_NICE) };
     for frame in frames {
         if !delay.is_zero() {
             std::thread::sleep(delay);
