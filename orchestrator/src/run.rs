@@ -822,6 +822,8 @@ struct PlanForGround {
 /// The recorder's thread: writes every frame the ground station hands it, in order. `delay` slows
 /// it on purpose (`BST_RECORDER_DELAY_MS`), to test that a slow recorder loses nothing.
 fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick_s: f64, shared: &Shared, delay: Duration) -> anyhow::Result<Recorder> {
+    // Linux keeps a nice value for each thread: this lowers the recorder's (and that of any
+    // thread it starts), not the ground station's. A failure leaves it at the default.
     // SAFETY: plain system calls on this thread's own id.
     unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, RECORDER_NICE) };
     for frame in frames {
