@@ -187,7 +187,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
         let mut runs = Vec::new();
         for k in 0..repeats {
             let dir = std::env::temp_dir().join(format!("bst-bench-{}-{n}-{k}", std::process::id()));
-            let _removed = RemovedOnDrop(dir.clone());
+            let run_dir = RemovedOnDrop(dir.clone());
             let path = dir.join("bench.toml");
             std::fs::create_dir_all(&dir)?;
             std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical, range_m))?;
@@ -222,9 +222,9 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                     "bench run with {n} buoys: {}, {} agents failed (its recording, summary and logs are kept in {})",
                     s.outcome,
                     s.agents_failed,
-                    _removed.keep().join("out").display()
+                    run_dir.keep().join("out").display()
                 ),
-                Err(e) => anyhow::bail!("bench run with {n} buoys: {e:#} (what it wrote is kept in {})", _removed.keep().join("out").display()),
+                Err(e) => anyhow::bail!("bench run with {n} buoys: {e:#} (what it wrote is kept in {})", run_dir.keep().join("out").display()),
             };
             let median = |pick: fn(&(f64, f64)) -> f64| middle(peaks.values().map(pick).collect());
             let buoys: std::collections::BTreeSet<&str> = summary.buoys.iter().map(|b| b.node.as_str()).collect();

@@ -992,7 +992,6 @@ mod tests {
         }
     }
 
-
     #[test]
     fn a_node_frame_up_to_its_limit_arrives_whole_and_a_larger_one_is_refused_by_name() {
         let (settings, _removed) = test_ipc("frame");

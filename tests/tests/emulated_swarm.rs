@@ -180,17 +180,24 @@ fn kill_and_expect_nothing_left(o: &Orchestrator, children: &[(i32, String)], di
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
-#[test]
-fn killing_the_orchestrator_leaves_nothing_behind() {
-    let dir = TestDir::new("kill-orchestrator");
+/// The quickstart started in `dir` (recording in `out/`) at half real time, once its tick 30 is
+/// recorded, with the orchestrator's children then.
+fn quickstart_under_way(dir: &TestDir) -> (Orchestrator, Vec<(i32, String)>) {
     let out = dir.path.join("out");
     let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
     wait_for_tick(&out, 30, Duration::from_secs(120));
     let children = o.children();
+    (o, children)
+}
+
+#[test]
+fn killing_the_orchestrator_leaves_nothing_behind() {
+    let dir = TestDir::new("kill-orchestrator");
+    let (o, children) = quickstart_under_way(&dir);
     assert!(children.iter().filter(|(_, n)| n == "agent").count() == 6, "{children:?}");
     kill_and_expect_nothing_left(&o, &children, &dir);
     // What was recorded up to the kill is readable, in order, at least to the tick seen before.
-    let topics = mcap_messages_so_far(&out.join("run.mcap")).unwrap();
+    let topics = mcap_messages_so_far(&o.out.join("run.mcap")).unwrap();
     assert!(truth_ticks_without_gap(&topics) >= 31, "the recording lost what it had");
 }
 
@@ -200,10 +207,7 @@ fn killing_the_orchestrator_leaves_nothing_behind() {
 #[test]
 fn killing_the_orchestrator_while_the_world_is_paused_leaves_nothing_behind() {
     let dir = TestDir::new("kill-orchestrator-paused-world");
-    let out = dir.path.join("out");
-    let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
-    wait_for_tick(&out, 30, Duration::from_secs(120));
-    let children = o.children();
+    let (o, children) = quickstart_under_way(&dir);
     let world = children.iter().find(|(_, n)| n == "world").expect("a world").0;
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(world), Signal::SIGSTOP).unwrap();
     kill_and_expect_nothing_left(&o, &children, &dir);
