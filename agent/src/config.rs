@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use swarm_core::wire::BuoyClass;
 
-use crate::thrust::HullCalibration;
+use buoy_behaviour::thrust::HullCalibration;
 
 /// Which hardware the buoy talks to.
 #[derive(Debug, Clone, Deserialize, PartialEq)]

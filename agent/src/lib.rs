@@ -1,13 +1,10 @@
 //! The buoy's software: its behaviour (from `buoy-behaviour`, transport-free, so that the
 //! analysis's ideal model runs the very same control law) on its hardware and radio.
 //!
-//! - [`control`], [`buoy`], [`thrust`]: the behaviour, re-exported from `buoy-behaviour`;
 //! - [`hal`]: the hardware trait and its emulated backend;
 //! - [`field`]: the field backend, NMEA 0183 and the motor controller over serial lines;
 //! - [`radio`]: the zenoh radio node;
 //! - [`run`]: the binary's main loop.
-
-pub use buoy_behaviour::{buoy, control, thrust};
 
 pub mod config;
 pub mod field;
@@ -19,7 +16,7 @@ use std::time::Duration;
 use swarm_core::auth::{self, Rejection};
 use tracing::{debug, info, warn};
 
-use crate::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
+use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
 use crate::field::Serial;
 use crate::hal::{Emulated, Hardware};

@@ -3,11 +3,12 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use agent::control::{ControlParams, SpeedRule, control};
+use buoy_behaviour::control::{ControlParams, control};
+use swarm_core::SpeedRule;
 use swarm_core::{Area, Peanut, Vec2};
 
-use crate::ideal::uniform_start;
-use crate::metrics::{MetricArea, equal_area_radius};
+use swarm_analysis::ideal::uniform_start;
+use swarm_analysis::metrics::{MetricArea, equal_area_radius};
 
 /// The median of `values` (the upper of the two middle ones), NaN if there are none.
 fn middle(mut values: Vec<f64>) -> f64 {
@@ -191,7 +192,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let path = dir.join("bench.toml");
             std::fs::create_dir_all(&dir)?;
             std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical, range_m))?;
-            let loaded = crate::scenario::load(&path)?;
+            let loaded = swarm_scenario::load(&path)?;
             let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
             let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let available_before = mem_available_mib();
@@ -289,7 +290,7 @@ pub fn live(sizes: &[usize], duration_s: f64, repeats: usize) -> anyhow::Result<
                 std::fs::create_dir_all(&dir)?;
                 let path = dir.join("bench.toml");
                 std::fs::write(&path, run_scenario_text(n, duration_s, 1.0, false, None))?;
-                let loaded = crate::scenario::load(&path)?;
+                let loaded = swarm_scenario::load(&path)?;
                 let run_dir = dir.join("out");
                 let live = (variant != "off").then(|| "127.0.0.1:0".to_owned());
                 let opts = crate::run::RunOptions { out: run_dir.clone(), live, ..Default::default() };
@@ -573,7 +574,7 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
                     words.iter().map(std::ffi::OsStr::new).chain([key_file.as_os_str(), std::ffi::OsStr::new("--out"), host_out.as_os_str()]).collect();
                 daemons.spawn(name, &orchestrator, &args, &dir.join(format!("host-{name}.log")))?;
             }
-            let loaded = crate::scenario::load(&path)?;
+            let loaded = swarm_scenario::load(&path)?;
             let opts = crate::run::RunOptions { out: dir.join("out"), ..Default::default() };
             let summary = crate::run::run(&loaded, &opts)?;
             daemons.stop_all(Duration::from_secs(15));

@@ -8,7 +8,7 @@ use anyhow::Context;
 use plotters::prelude::*;
 
 use crate::run::{RunOptions, Summary};
-use crate::scenario::Loaded;
+use swarm_scenario::Loaded;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Param {
@@ -52,11 +52,11 @@ impl Param {
             }
             Param::Latency => radio.latency_s = value,
             Param::Range => {
-                anyhow::ensure!(radio.model == radio_emu::link::ModelKind::Simple, "--param range needs [radio] model = \"simple\"");
+                anyhow::ensure!(radio.model == radio_model::ModelKind::Simple, "--param range needs [radio] model = \"simple\"");
                 radio.range_m = Some(value);
             }
             Param::TxPower => {
-                anyhow::ensure!(radio.model == radio_emu::link::ModelKind::Physical, "--param tx-power needs [radio] model = \"physical\"");
+                anyhow::ensure!(radio.model == radio_model::ModelKind::Physical, "--param tx-power needs [radio] model = \"physical\"");
                 radio.physical.tx_power_dbm = value;
             }
             Param::BeaconHz => {

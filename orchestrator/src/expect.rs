@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-pub use swarm_scenario::expect::{Expectation, Metric, Op, windows};
+use swarm_scenario::expect::{Expectation, Metric};
 
 use crate::recorder::Recorder;
 
@@ -44,32 +44,11 @@ pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> 
 mod tests {
     use super::*;
     use crate::recorder::BuoyStats;
+    use swarm_scenario::expect::{Op, windows};
     use swarm_core::wire::{ActuatorFrame, BuoyTick, Disturbance, Fate, RadioFrame, Reception, Telemetry, Transmission, TruthState, WorldFrame, nanos};
 
     fn expect(metric: Metric, op: Op, value: f64, window: Option<(f64, f64)>) -> Expectation {
         Expectation { metric, op, value, from_s: window.map(|w| w.0), until_s: window.map(|w| w.1) }
-    }
-
-    #[test]
-    fn operators_and_the_tolerance_of_equality() {
-        assert!(Op::Ge.holds(1.0, 1.0) && !Op::Gt.holds(1.0, 1.0) && Op::Gt.holds(1.0 + 1e-12, 1.0));
-        assert!(Op::Le.holds(1.0, 1.0) && !Op::Lt.holds(1.0, 1.0) && Op::Lt.holds(1.0 - 1e-12, 1.0));
-        assert!(!Op::Ge.holds(0.999, 1.0) && !Op::Le.holds(1.001, 1.0));
-        // `==` is equal to 1e-9 of the value (absolute 1e-9 below 1): floating sums that should be
-        // exact pass, anything a person would call different does not.
-        assert!(Op::Eq.holds(0.1 + 0.2, 0.3));
-        assert!(Op::Eq.holds(1000.0 + 5e-7, 1000.0) && !Op::Eq.holds(1000.0 + 2e-6, 1000.0));
-        assert!(Op::Eq.holds(0.0, 5e-10) && !Op::Eq.holds(0.0, 2e-9));
-        assert!(!Op::Eq.holds(f64::NAN, f64::NAN), "a NaN measurement never passes");
-    }
-
-    #[test]
-    fn descriptions_name_the_window() {
-        assert_eq!(expect(Metric::PCMean, Op::Ge, 0.5, None).describe(), "p_c_mean >= 0.5");
-        assert_eq!(expect(Metric::ReconnectS, Op::Le, 10.0, Some((180.0, 300.0))).describe(), "reconnect_s <= 10 over [180, 300) s");
-        let open = Expectation { from_s: Some(60.0), ..expect(Metric::DeliveryRatio, Op::Gt, 0.9, None) };
-        assert_eq!(open.describe(), "delivery_ratio > 0.9 over [60, end) s");
-        assert_eq!(open.window(), (60.0, f64::INFINITY));
     }
 
     const TICK_S: f64 = 0.1;

@@ -17,8 +17,3 @@ pub mod record;
 pub mod recorder;
 pub mod replay;
 pub mod run;
-
-/// The scenario format, from `swarm-scenario`.
-pub use swarm_scenario as scenario;
-/// The ideal model, the metrics and the sweep analysis, from `swarm-analysis`.
-pub use swarm_analysis::{fit, ideal, metrics, response, sweep};

@@ -44,7 +44,7 @@ fn timestamp(t_ns: SimNanos) -> Option<Timestamp> {
 
 impl Live {
     /// Serves on `addr` (`host:port`; port 0: any free one).
-    pub fn start(addr: &str, scenario: &crate::scenario::Loaded, nodes: &[(String, String)]) -> anyhow::Result<Self> {
+    pub fn start(addr: &str, scenario: &swarm_scenario::Loaded, nodes: &[(String, String)]) -> anyhow::Result<Self> {
         let (host, port) = addr.rsplit_once(':').ok_or_else(|| anyhow::anyhow!("--live {addr:?}: give HOST:PORT, such as 127.0.0.1:8765"))?;
         let port: u16 = port.parse().map_err(|_| anyhow::anyhow!("--live {addr:?}: {port:?} is not a port"))?;
         let ctx = Context::new();

@@ -1,12 +1,13 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use agent::control::SpeedRule;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use orchestrator::sweep::{RunPoint, SweepSetup};
-use orchestrator::{bench, response, scenario, sweep};
+use orchestrator::bench;
+use swarm_analysis::sweep::{RunPoint, SweepSetup};
+use swarm_analysis::{response, sweep};
+use swarm_core::SpeedRule;
 
 #[derive(Parser)]
 #[command(version, about = "Runs buoy-swarm scenarios end to end")]
@@ -82,7 +83,7 @@ enum Command {
         /// What the recording keeps: everything, or truth (truth, events and metrics only);
         /// default: the scenario's `[run] record`, else everything.
         #[arg(long, value_name = "LEVEL")]
-        record: Option<orchestrator::recorder::RecordLevel>,
+        record: Option<swarm_scenario::RecordLevel>,
         /// Serve the run live to Foxglove (WebSocket) on HOST:PORT while it goes on.
         #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
         live: Option<String>,
@@ -223,14 +224,14 @@ enum ShapeArg {
 }
 
 impl CtlCommand {
-    fn entry(self) -> anyhow::Result<orchestrator::operator::OperatorEntry> {
-        use orchestrator::operator::{CommandKind, OperatorEntry};
+    fn entry(self) -> anyhow::Result<swarm_scenario::operator::OperatorEntry> {
+        use swarm_scenario::operator::{CommandKind, OperatorEntry};
         let pair = |v: Option<Vec<f64>>| v.map(|v| [v[0], v[1]]);
         Ok(match self {
             CtlCommand::Area { file: Some(file), .. } => {
                 #[derive(serde::Deserialize)]
                 struct WithArea {
-                    area: scenario::AreaSection,
+                    area: swarm_scenario::AreaSection,
                 }
                 let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
                 let table: toml::Table = text.parse().with_context(|| format!("{}: not TOML", file.display()))?;
@@ -240,10 +241,10 @@ impl CtlCommand {
             }
             CtlCommand::Area { file: None, shape, radius_m, r0_m, center_m, axis_deg, omega_rad_per_s } => {
                 let shape = shape.ok_or_else(|| anyhow::anyhow!("give --file or --shape"))?;
-                let area = scenario::AreaSection {
+                let area = swarm_scenario::AreaSection {
                     shape: match shape {
-                        ShapeArg::Peanut => scenario::Shape::Peanut,
-                        ShapeArg::Disk => scenario::Shape::Disk,
+                        ShapeArg::Peanut => swarm_scenario::Shape::Peanut,
+                        ShapeArg::Disk => swarm_scenario::Shape::Disk,
                     },
                     r0_m,
                     axis_deg: axis_deg.unwrap_or(0.0),
@@ -354,7 +355,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sweep { file, out, jobs, speed_rule } => run_sweep(&file, &out, jobs, speed_rule.map(Into::into)),
         Command::Trace { file, omega_bar, rho_f, seed, duration, every, speed_rule } => {
-            let setup = SweepSetup::from_scenario(scenario::load(&file)?, speed_rule.map(Into::into))?;
+            let setup = SweepSetup::from_scenario(swarm_scenario::load(&file)?, speed_rule.map(Into::into))?;
             let t0 = setup.r0_m / setup.v0_mps;
             println!("t_norm,p_t,p_c");
             for (t, p_t, p_c) in sweep::trace(&setup, RunPoint { omega_bar, rho_f, seed }, duration * t0, every * t0) {
@@ -381,10 +382,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Run { file, out, seed, until, realtime, force, record, live, replay_operator, hardware } => {
-            let mut loaded = scenario::load(&file)?;
+            let mut loaded = swarm_scenario::load(&file)?;
             loaded.run_section()?;
             if let Some(replay) = &replay_operator {
-                loaded.add_operator(scenario::operator::load_file(replay)?, replay)?;
+                loaded.add_operator(swarm_scenario::operator::load_file(replay)?, replay)?;
             }
             for w in &loaded.warnings {
                 eprintln!("warning: {w}");
@@ -498,7 +499,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Degrade { file, param, values, seeds, out, until } => {
-            let loaded = scenario::load(&file)?;
+            let loaded = swarm_scenario::load(&file)?;
             loaded.run_section()?;
             for w in &loaded.warnings {
                 eprintln!("warning: {w}");
@@ -518,7 +519,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Check { files } => {
             for f in &files {
-                let loaded = scenario::load(f)?;
+                let loaded = swarm_scenario::load(f)?;
                 for w in &loaded.warnings {
                     eprintln!("warning: {w}");
                 }
@@ -527,7 +528,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Preflight { file, out } => {
-            let loaded = scenario::load(&file)?;
+            let loaded = swarm_scenario::load(&file)?;
             for w in &loaded.warnings {
                 eprintln!("warning: {w}");
             }
@@ -624,7 +625,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Option<SpeedRule>) -> anyhow::Result<()> {
-    let loaded = scenario::load(file)?;
+    let loaded = swarm_scenario::load(file)?;
     let name = loaded.scenario.scenario.name.clone();
     let setup = SweepSetup::from_scenario(loaded, speed_rule)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

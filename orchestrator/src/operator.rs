@@ -18,8 +18,8 @@ use std::time::Duration;
 use swarm_core::TargetSpec;
 use swarm_core::wire::{Fault, Mission, MissionMode, SimNanos};
 
-pub use crate::scenario::operator::{CommandKind, OperatorEntry};
-use crate::scenario::Loaded;
+use swarm_scenario::operator::{CommandKind, OperatorEntry};
+use swarm_scenario::Loaded;
 
 /// The control socket's name in the run directory.
 pub const SOCKET: &str = "ctl.sock";
@@ -67,7 +67,7 @@ impl Console {
         let log = match log {
             Some(path) => {
                 let mut f = std::fs::File::create(path)?;
-                f.write_all(crate::scenario::operator::file_header(&scenario.path).as_bytes())?;
+                f.write_all(swarm_scenario::operator::file_header(&scenario.path).as_bytes())?;
                 Some(f)
             }
             None => None,
@@ -136,7 +136,7 @@ impl Console {
                 CommandKind::Stop => self.current.mode = MissionMode::Stop,
                 CommandKind::Kill => orders.faults.push(Fault::Kill { id: self.buoy_id(&entry)? }),
                 CommandKind::Restart => {
-                    let boot_s = entry.seconds.unwrap_or(crate::scenario::operator::RESTART_BOOT_S);
+                    let boot_s = entry.seconds.unwrap_or(swarm_scenario::operator::RESTART_BOOT_S);
                     orders.faults.push(Fault::Restart { id: self.buoy_id(&entry)?, rejoin_tick: tick + 1 + (boot_s / self.tick_s).ceil() as u64 });
                 }
                 CommandKind::GpsOutage => orders.faults.push(Fault::GpsOutage { id: self.buoy_id(&entry)?, seconds: entry.seconds.unwrap_or(0.0) }),
@@ -149,7 +149,7 @@ impl Console {
             }
             changed |= entry.command.is_mission();
             if let Some(log) = &mut self.log {
-                log.write_all(format!("\n{}\n", crate::scenario::operator::to_toml(&entry).trim_end()).as_bytes())?;
+                log.write_all(format!("\n{}\n", swarm_scenario::operator::to_toml(&entry).trim_end()).as_bytes())?;
                 log.flush()?;
             }
             if let Some(reply) = reply {
@@ -265,7 +265,7 @@ mod tests {
         [[operator]]\nat_s = 60.0\ncommand = \"resume\"\n";
 
     fn console() -> (Console, mpsc::Sender<Live>) {
-        let loaded = crate::scenario::parse(Path::new("s.toml"), SCENARIO.into()).unwrap();
+        let loaded = swarm_scenario::parse(Path::new("s.toml"), SCENARIO.into()).unwrap();
         let legs = crate::run::missions(&loaded).unwrap();
         let (tx, rx) = mpsc::channel();
         (Console::new(&loaded, legs, 0.1, Some(rx), None).unwrap(), tx)

@@ -21,7 +21,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 use swarm_core::{Area, Vec2};
 
-use crate::scenario::Loaded;
+use swarm_scenario::Loaded;
 
 /// The delivery ratio the ground station's link must reach.
 pub const LINK_DELIVERY: f64 = 0.9;
@@ -120,7 +120,7 @@ struct Duty {
 }
 
 /// The fleet in one process, as it will work: the world's models (GPS, compass, wind, current,
-/// hull, battery, shore) and each buoy's own behaviour (`agent::buoy::Buoy`: the control law and
+/// hull, battery, shore) and each buoy's own behaviour (`buoy_behaviour::buoy::Buoy`: the control law and
 /// the speed controller), every beacon heard within `beacon_range_m` at once, each leg of the
 /// mission delivered as it starts. Measures each buoy's energy from the battery model over the
 /// first `window_s` of the mission.
@@ -131,11 +131,11 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
     let ipc = swarm_link::IpcSettings { prefix: "unused_".into(), run_id: "preflight".into(), root_dir: "/nonexistent".into(), max_nodes: 1 };
     let start_s = s.mission.start_s;
     let mut world = world::World::new(crate::run::world_config(scenario, ipc, run.seed, start_s + window_s, buoys.clone()));
-    let mut agents: Vec<agent::buoy::Buoy> = buoys
+    let mut agents: Vec<buoy_behaviour::buoy::Buoy> = buoys
         .iter()
         .zip(&speeds)
         .map(|(b, v0)| {
-            agent::buoy::Buoy::new(agent::buoy::BuoyParams {
+            buoy_behaviour::buoy::Buoy::new(buoy_behaviour::buoy::BuoyParams {
                 id: b.id,
                 class: b.class,
                 max_speed_mps: *v0,
@@ -169,15 +169,15 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
         let mut commands = Vec::with_capacity(agents.len());
         for (i, a) in agents.iter_mut().enumerate() {
             let sensors = world.sense(i);
-            let mut inbox: Vec<agent::buoy::Incoming> = leg.iter().cloned().map(agent::buoy::Incoming::Mission).collect();
+            let mut inbox: Vec<buoy_behaviour::buoy::Incoming> = leg.iter().cloned().map(buoy_behaviour::buoy::Incoming::Mission).collect();
             inbox.extend(
                 beacons
                     .iter()
                     .filter(|b| b.id as usize != i && beacon_range_m.is_none_or(|r| (positions[b.id as usize] - positions[i]).norm() <= r))
                     .cloned()
-                    .map(agent::buoy::Incoming::Beacon),
+                    .map(buoy_behaviour::buoy::Incoming::Beacon),
             );
-            let out = a.cycle(agent::buoy::CycleInput { t_ns: now, gps: sensors.gps, heading_rad: sensors.heading_rad }, inbox);
+            let out = a.cycle(buoy_behaviour::buoy::CycleInput { t_ns: now, gps: sensors.gps, heading_rad: sensors.heading_rad }, inbox);
             sent.extend(out.beacon);
             commands.push(Some(out.thrusters));
             let used_wh = (1.0 - sensors.battery_fraction) * full_wh[i];
@@ -383,8 +383,8 @@ pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
 fn buoy_link_range_m(scenario: &Loaded) -> Option<f64> {
     let r = &scenario.scenario.radio;
     match r.model {
-        radio_emu::link::ModelKind::Simple => r.range_m,
-        radio_emu::link::ModelKind::Physical => {
+        radio_model::ModelKind::Simple => r.range_m,
+        radio_model::ModelKind::Physical => {
             let h = r.physical.buoy_antenna_m;
             delivery_range_m(scenario, 60, h, h)
         }
@@ -396,11 +396,11 @@ fn buoy_link_range_m(scenario: &Loaded) -> Option<f64> {
 pub fn link_range_m(scenario: &Loaded, bytes: usize) -> Option<f64> {
     let r = &scenario.scenario.radio;
     match r.model {
-        radio_emu::link::ModelKind::Simple => {
+        radio_model::ModelKind::Simple => {
             let range = r.station_range_m.or(r.range_m);
             if 1.0 - r.loss < LINK_DELIVERY { Some(0.0) } else { range }
         }
-        radio_emu::link::ModelKind::Physical => {
+        radio_model::ModelKind::Physical => {
             delivery_range_m(scenario, bytes, r.physical.buoy_antenna_m, r.physical.station_antenna_m)
         }
     }
@@ -410,7 +410,7 @@ pub fn link_range_m(scenario: &Loaded, bytes: usize) -> Option<f64> {
 /// delivers [`LINK_DELIVERY`] of `bytes`-byte packets; none if everywhere.
 fn delivery_range_m(scenario: &Loaded, bytes: usize, ha: f64, hb: f64) -> Option<f64> {
     let r = &scenario.scenario.radio;
-    let config = radio_emu::link::LinkConfig {
+    let config = radio_model::LinkConfig {
         model: r.model,
         range_m: None,
         station_range_m: None,
@@ -420,7 +420,7 @@ fn delivery_range_m(scenario: &Loaded, bytes: usize, ha: f64, hb: f64) -> Option
         relay_hops: 0,
         events: Vec::new(),
     };
-    let links = radio_emu::link::Links::new(config, vec!["b0".into(), "gs".into()], 0.1);
+    let links = radio_model::Links::new(config, vec!["b0".into(), "gs".into()], 0.1);
     let delivers = |d: f64| links.expected_delivery_between(d, bytes, ha, hb) >= LINK_DELIVERY;
     if !delivers(0.5) {
         return Some(0.0);

@@ -20,9 +20,9 @@ use sha2::{Digest, Sha256};
 use swarm_core::wire::{Fate, RadioFrame, SimNanos, WorldFrame, secs};
 use swarm_core::{Area, TargetSpec, Vec2};
 
-use crate::metrics::MetricArea;
+use swarm_analysis::metrics::MetricArea;
 use crate::record::{self, Event};
-pub use swarm_scenario::RecordLevel;
+use swarm_scenario::RecordLevel;
 
 /// Per-buoy figures for the summary.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -176,7 +176,7 @@ pub struct Recorder {
     /// The boundary last drawn on `/scene`, to redraw it only when it moves.
     drawn_area: Vec<Vec2>,
     /// The site's shorelines, drawn on the first `/scene` (then taken).
-    shore: Option<world::shore::Water>,
+    shore: Option<world_model::shore::Water>,
     /// The buoys report their telemetry (not in the field build).
     telemetry: bool,
     /// The live view, which gets every message the recording does.
@@ -333,7 +333,7 @@ impl Recorder {
     }
 
     /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
-    pub fn with_shore(mut self, water: Option<world::shore::Water>) -> Self {
+    pub fn with_shore(mut self, water: Option<world_model::shore::Water>) -> Self {
         self.shore = water;
         self
     }
@@ -421,7 +421,7 @@ impl Recorder {
 
     /// An operator's command, taken by the ground station at `t_ns`: on `/events`, and a new area
     /// in force for the metrics and the scene.
-    pub fn operator(&mut self, t_ns: SimNanos, entry: &crate::operator::OperatorEntry, area: Option<(SimNanos, TargetSpec)>) -> anyhow::Result<()> {
+    pub fn operator(&mut self, t_ns: SimNanos, entry: &swarm_scenario::operator::OperatorEntry, area: Option<(SimNanos, TargetSpec)>) -> anyhow::Result<()> {
         if let Some((start, target)) = area {
             let at = self.in_force.iter().rposition(|(s, _)| *s <= start).map_or(0, |k| k + 1);
             self.in_force.insert(at, (start, target));

@@ -4,13 +4,13 @@
 //! With GPS noise off, unlimited range and no loss, an emulated run should follow this closely;
 //! what is left is the hulls' dynamics (see `docs/tick-protocol.md`, "Differential test").
 
-use agent::buoy::beacon_phase_s;
-use agent::control::{ControlParams, control};
+use buoy_behaviour::buoy::beacon_phase_s;
+use buoy_behaviour::control::{ControlParams, control};
 use swarm_core::Vec2;
 use swarm_core::wire::{nanos, secs};
 
 use crate::run::{fleet, missions};
-use crate::scenario::Loaded;
+use swarm_scenario::Loaded;
 
 /// Positions of every buoy at every tick, `[tick][buoy]`, from tick 0 to the scenario's end (or
 /// `until_s`).

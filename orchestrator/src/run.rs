@@ -16,12 +16,12 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use swarm_core::wire::{self, ActuatorFrame, Control, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, control_event, names};
-use world::class::ClassParams;
+use world_model::class::ClassParams;
 
 use crate::launch::{Children, binary};
-use crate::metrics::equal_area_radius;
+use swarm_analysis::metrics::equal_area_radius;
 use crate::recorder::{BuoyStats, RadioStats, Recorder};
-use crate::scenario::Loaded;
+use swarm_scenario::Loaded;
 
 pub const GROUND: &str = "gs";
 
@@ -39,7 +39,7 @@ pub struct RunOptions {
     /// Write into a non-empty output directory that no run made.
     pub force: bool,
     /// The recording level, over the scenario's `[run] record`.
-    pub record: Option<crate::recorder::RecordLevel>,
+    pub record: Option<swarm_scenario::RecordLevel>,
     /// Serve the run live over the Foxglove WebSocket protocol on this `host:port`.
     pub live: Option<String>,
     pub hardware: Hardware,
@@ -112,7 +112,7 @@ pub struct Summary {
     pub messages_rejected: crate::recorder::MessagesRejected,
     pub truth_digest: String,
     /// The recording: its level, its size, and its size per buoy and simulated second.
-    pub record: crate::recorder::RecordLevel,
+    pub record: swarm_scenario::RecordLevel,
     pub recording_bytes: u64,
     pub recording_bytes_per_buoy_second: f64,
     pub agent_pids: Vec<u32>,
@@ -234,7 +234,7 @@ pub struct Secrets {
 
 impl Secrets {
     /// The scenario's keys where it gives them (validated when it was loaded), fresh ones otherwise.
-    fn generate(given: &crate::scenario::SecuritySection, nodes: impl Iterator<Item = String>) -> anyhow::Result<Self> {
+    fn generate(given: &swarm_scenario::SecuritySection, nodes: impl Iterator<Item = String>) -> anyhow::Result<Self> {
         use rand::RngCore;
         use swarm_core::auth::{MissionSigner, MissionVerifier, SwarmKey};
         let bytes = || {
@@ -398,7 +398,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let endpoint = format!("unixsock-stream/{}", runtime_dir.sockets.join("radio.sock").display());
     // Remote hosts' agents reach the radio over TCP, on the port after the orchestrator's own.
     let listen = (!remote_names.is_empty()).then(|| s.hosts.listen.clone());
-    let (listen_addr, listen_port) = listen.as_deref().and_then(crate::scenario::tcp_endpoint).unwrap_or(("", 0));
+    let (listen_addr, listen_port) = listen.as_deref().and_then(swarm_scenario::tcp_endpoint).unwrap_or(("", 0));
     let radio_port = listen_port.wrapping_add(1);
     let tcp_endpoint = listen.as_ref().map(|_| format!("tcp/{listen_addr}:{radio_port}"));
 
@@ -458,7 +458,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         endpoint: endpoint.clone(),
         tcp_endpoint,
         credentials_file: std::path::absolute(&credentials)?.display().to_string(),
-        link: radio_emu::link::LinkConfig {
+        link: radio_model::LinkConfig {
             model: s.radio.model,
             range_m: s.radio.range_m,
             station_range_m: s.radio.station_range_m,
@@ -558,7 +558,7 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
         origin: scenario.origin(),
         stations: vec![GROUND.into()],
         gps: s.world.gps.config(),
-        compass: world::sensors::CompassConfig { bias_rad: s.world.compass.bias_deg.to_radians(), noise_rad: s.world.compass.noise_deg.to_radians() },
+        compass: world_model::sensors::CompassConfig { bias_rad: s.world.compass.bias_deg.to_radians(), noise_rad: s.world.compass.noise_deg.to_radians() },
         wind: s.world.wind.config(),
         current: s.world.current,
         startup_s: run.startup_s(buoys.len()),
@@ -570,8 +570,8 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
 }
 
 /// The agent's knowledge of its own hull, from calibration: the world's hull as it is.
-pub fn hull_calibration(h: &world::hull::HullParams) -> agent::thrust::HullCalibration {
-    agent::thrust::HullCalibration {
+pub fn hull_calibration(h: &world_model::hull::HullParams) -> buoy_behaviour::thrust::HullCalibration {
+    buoy_behaviour::thrust::HullCalibration {
         effective_mass_kg: h.mass_kg + h.added_mass_kg,
         max_thrust_n: h.max_thrust_n,
         drag_linear_n_s_per_m: h.drag_linear_n_s_per_m,
@@ -683,7 +683,7 @@ enum Frame {
     World(WorldFrame),
     Radio(RadioFrame),
     /// An operator's command the ground station took, and the area it put in force.
-    Operator(wire::SimNanos, crate::operator::OperatorEntry, Option<(wire::SimNanos, swarm_core::TargetSpec)>),
+    Operator(wire::SimNanos, swarm_scenario::operator::OperatorEntry, Option<(wire::SimNanos, swarm_core::TargetSpec)>),
 }
 
 /// Frames the recorder may fall behind by (world and radio frames, two a tick) before the ground
@@ -781,8 +781,8 @@ fn ground_station(plan: &PlanForGround, mut console: crate::operator::Console, q
             // goes out at once, the same one again every rebroadcast period.
             let orders = console.tick(frame.tick, frame.t_ns)?;
             for (entry, area) in orders.applied {
-                let restart = entry.command == crate::operator::CommandKind::Restart;
-                if (entry.command == crate::operator::CommandKind::Kill || restart)
+                let restart = entry.command == swarm_scenario::operator::CommandKind::Restart;
+                if (entry.command == swarm_scenario::operator::CommandKind::Kill || restart)
                     && let Some(b) = &entry.buoy
                 {
                     shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick, restart));
@@ -878,7 +878,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
             let names: Vec<String> = plan.hosts.iter().map(|h| h.remote.name.clone()).collect();
             let hosts = crate::hosts::Hosts::listen(listen, plan.runtime_dir.name(), &plan.host_credentials, &names)?;
             eprintln!("waiting for host{} {} to join at {listen}", if names.len() > 1 { "s" } else { "" }, names.join(", "));
-            let port = crate::scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
+            let port = swarm_scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
             let key = match &plan.host_key {
                 Some((key, true)) => format!("--key {key}"),
                 _ => format!("--key-file <{}>", s.hosts.key_file.as_ref().map(|f| f.display().to_string()).unwrap_or_default()),
@@ -911,7 +911,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
         scenario.run_section()?.metrics_hz,
         sensing_radius_m,
         stats,
-        &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], crate::expect::windows(&s.expect)].concat(),
+        &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], swarm_scenario::expect::windows(&s.expect)].concat(),
         scenario.last_heal_s(),
         record_level,
     )?
@@ -1148,7 +1148,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
                 died_before_start.push((id, reason));
             }
             world_wake.notify_id(control_event(plan.ipc.max_nodes))?;
-            if on_host_loss == crate::scenario::OnHostLoss::FailRun && host_states.iter().any(|s| s != "completed") {
+            if on_host_loss == swarm_scenario::OnHostLoss::FailRun && host_states.iter().any(|s| s != "completed") {
                 host_failed = Some(host);
             }
         }

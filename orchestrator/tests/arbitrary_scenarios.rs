@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
-use orchestrator::scenario::parse;
-use orchestrator::scenario::paths::{leaves, set};
+use swarm_scenario::parse;
+use swarm_scenario::paths::{leaves, set};
 
 /// Leaf values of every kind TOML has, for the property test below.
 fn any_value() -> impl proptest::strategy::Strategy<Value = toml::Value> {

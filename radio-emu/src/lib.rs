@@ -2,15 +2,12 @@
 //!
 //! Every node's session is a client of this process's zenoh router, inside its own namespace
 //! `emu/<node>`. The emulator hears everything a node puts as `emu/<node>/swarm/...`, decides each
-//! other node's fate with the [`link`] model at the true positions of the tick, and republishes a
+//! other node's fate with the link model (`radio-model`) at the true positions of the tick, and republishes a
 //! delivered message as `emu/<receiver>/swarm/...` when it is due. No node hears another any
 //! other way: scouting and gossip are off.
 //!
 //! In lockstep it accounts for every message of a tick before the world may advance: the world's
 //! frame says how many messages each node has sent, and the emulator waits for exactly those.
-
-/// The link model, from `radio-model`.
-pub use radio_model as link;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Condvar, Mutex};
@@ -28,7 +25,7 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::Locality;
 
-use crate::link::{LinkConfig, Links, Node, Offer};
+use radio_model::{LinkConfig, Links, Node, Offer};
 
 /// A radio node with no hardware: the ground station, on shore.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -329,10 +326,10 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
         for fault in &frame.faults {
             match fault {
                 Fault::Jam { seconds, center_m, radius_m } => {
-                    links.config.events.push(link::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
+                    links.config.events.push(radio_model::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
                 }
                 Fault::Partition { groups, seconds } => {
-                    links.config.events.push(link::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
+                    links.config.events.push(radio_model::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
                 }
                 Fault::Kill { .. } | Fault::Restart { .. } | Fault::GpsOutage { .. } => {}
             }

@@ -309,7 +309,7 @@ impl AlphaLaw {
     }
 }
 
-/// How the control law's coverage target `T` becomes a speed (see `agent::control`).
+/// How the control law's coverage target `T` becomes a speed (see `buoy_behaviour::control`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SpeedRule {

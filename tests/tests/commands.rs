@@ -3,7 +3,7 @@
 
 use std::process::Command;
 
-use testbed_e2e::*;
+use tests::*;
 
 fn orchestrator() -> Command {
     Command::new(binary("orchestrator"))

@@ -11,7 +11,7 @@
 //! tolerances below are set from that measurement, so that a controller that stops working fails.
 
 
-use testbed_e2e::*;
+use tests::*;
 
 /// Per class (v1, v2), m: half as much again as the run measures (0.304 m and 0.321 m; lockstep
 /// runs are deterministic, so the margin is for legitimate changes, not noise). Without the speed
@@ -37,7 +37,7 @@ fn emulated_run_follows_the_ideal_model() {
     let mut o = Orchestrator::start(&path, &out, &["--until", "60"]);
     assert!(o.wait(WATCHDOG).success());
 
-    let loaded = orchestrator::scenario::load(&path).unwrap();
+    let loaded = swarm_scenario::load(&path).unwrap();
     let ideal = orchestrator::replay::ideal_trajectories(&loaded, 1, Some(60.0)).unwrap();
     let truth = mcap_messages(&out.join("run.mcap")).unwrap().remove("/truth").unwrap();
     assert_eq!(truth.len(), ideal.len());

@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
-use testbed_e2e::*;
+use tests::*;
 
 fn buoys(summary: &serde_json::Value) -> &Vec<serde_json::Value> {
     summary["buoys"].as_array().expect("buoys")

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
-use testbed_e2e::*;
+use tests::*;
 
 /// Keeps both cores busy until dropped.
 struct Load {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use nix::sys::signal::Signal;
-use testbed_e2e::*;
+use tests::*;
 
 /// The quickstart's six buoys, b3 to b5 on host `b`, the orchestrator listening at `addr`.
 fn two_host_scenario(dir: &TestDir, addr: &str, remote: &[&str], join_timeout_s: f64) -> PathBuf {

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use testbed_e2e::*;
+use tests::*;
 use zenoh::Wait;
 
 fn client(endpoint: &str, auth: serde_json::Value) -> zenoh::Result<zenoh::Session> {

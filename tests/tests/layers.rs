@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use testbed_e2e::repo_root;
+use tests::repo_root;
 
 fn read_toml(path: &std::path::Path) -> toml::Table {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).parse().unwrap()
@@ -51,7 +51,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         "orchestrator",
         &["swarm-core", "swarm-link", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis", "agent", "world", "radio-emu"],
     ),
-    ("testbed-e2e", &["orchestrator", "swarm-core"]),
+    ("tests", &["orchestrator", "swarm-core", "swarm-scenario"]),
 ];
 
 /// The crates that must build without any transport: the core, the behaviour and models, the

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use prost::Message as _;
-use testbed_e2e::*;
+use tests::*;
 use tungstenite::Message;
 use tungstenite::client::IntoClientRequest;
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use swarm_core::Vec2;
-use testbed_e2e::*;
+use tests::*;
 
 fn ctl(run: &Path, args: &[&str]) -> (bool, String) {
     let o = std::process::Command::new(binary("orchestrator")).arg("ctl").arg(run).args(args).output().unwrap();
@@ -60,10 +60,10 @@ fn a_recall_sent_with_ctl_brings_every_buoy_home_and_its_replay_is_the_same_run(
     let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
     assert!(operator.contains("command = \"recall\"") && operator.contains(&format!("at_s = {}", recalls[0])), "{operator}");
     let replay = dir.path.join("replay");
-    let again = testbed_e2e::run(&file, &replay, &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    let again = tests::run(&file, &replay, &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
     assert_eq!(again["truth_digest"], s["truth_digest"], "the replay must reproduce the rehearsal");
     // Without the operator, another run.
-    let plain = testbed_e2e::run(&file, &dir.path.join("plain"), &[]).unwrap();
+    let plain = tests::run(&file, &dir.path.join("plain"), &[]).unwrap();
     assert_ne!(plain["truth_digest"], s["truth_digest"]);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
@@ -105,7 +105,7 @@ fn a_scripted_operator_holds_jams_partitions_kills_and_resumes() {
     let dir = TestDir::new("scripted-operator");
     let file = dir.scenario_from("quickstart.toml", &[("[radio]", &format!("{SCRIPT}\n[radio]"))]);
     let out = dir.path.join("run");
-    let s = testbed_e2e::run(&file, &out, &[]).unwrap();
+    let s = tests::run(&file, &out, &[]).unwrap();
     assert_eq!(s["outcome"], "completed", "{s}");
 
     // The kill: b3 is down from 40 s, its process gone, the reason on record.
@@ -146,7 +146,7 @@ fn a_scripted_operator_holds_jams_partitions_kills_and_resumes() {
 
     // The same entries, replayed into the plain scenario, are the same run.
     let plain = dir.scenario_from("quickstart.toml", &[]);
-    let again = testbed_e2e::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    let again = tests::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
     assert_eq!(again["truth_digest"], s["truth_digest"]);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
@@ -210,7 +210,7 @@ fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
     let script = "[[operator]]\nat_s = 30.0\ncommand = \"restart\"\nbuoy = \"b2\"\n\n[radio]";
     let file = dir.scenario_from("quickstart.toml", &[("[radio]", script)]);
     let out = dir.path.join("run");
-    let s = testbed_e2e::run(&file, &out, &[]).unwrap();
+    let s = tests::run(&file, &out, &[]).unwrap();
     assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");
     let b2 = &s["buoys"][2];
     assert_eq!((b2["restarts"].as_u64(), b2["failed"].as_bool(), b2["mission_seq"].as_u64()), (Some(1), Some(false), Some(1)), "{b2}");
@@ -241,7 +241,7 @@ fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
 
     // The same restart, replayed into the plain scenario, is the same run.
     let plain = dir.scenario_from("quickstart.toml", &[]);
-    let again = testbed_e2e::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    let again = tests::run(&plain, &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
     assert_eq!(again["truth_digest"], s["truth_digest"]);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }

@@ -2,7 +2,7 @@
 //! of `scenarios/`, in accelerated time (the long soak in a shortened form).
 
 
-use testbed_e2e::*;
+use tests::*;
 
 fn expectations_pass(s: &serde_json::Value) {
     let checked = s["expectations"].as_array().expect("expectations");

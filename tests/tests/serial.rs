@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
-use testbed_e2e::*;
+use tests::*;
 
 /// The numbers of one of `log`'s lines that starts with `marker`, in order.
 fn numbers_after(log: &Path, marker: &str) -> Vec<u64> {

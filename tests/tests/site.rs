@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use swarm_core::Vec2;
-use testbed_e2e::*;
+use tests::*;
 
 /// The practice reservoir with its target area moved from the open water onto the ground
 /// station, on the south bank: about two thirds of the area is then on land.
@@ -49,7 +49,7 @@ fn buoys_sent_onto_the_bank_run_aground_and_stay() {
     let out = dir.path.join("run");
     let s = run(&file, &out, &["--until", "150"]).unwrap();
     assert_eq!(s["outcome"], "completed", "{s}");
-    let water = orchestrator::scenario::load(&file).unwrap().site.unwrap().water;
+    let water = swarm_scenario::load(&file).unwrap().site.unwrap().water;
 
     let grounded: Vec<(usize, f64)> =
         s["buoys"].as_array().unwrap().iter().enumerate().filter_map(|(i, b)| b["grounded_s"].as_f64().map(|t| (i, t))).collect();
@@ -86,7 +86,7 @@ fn the_rehearsal_site_runs_clear_of_the_shore() {
     let s = run(&scenario("rehearsal-site.toml"), &out, &["--until", "60"]).unwrap();
     assert_eq!((s["outcome"].as_str(), s["groundings"].as_u64(), s["agents_failed"].as_u64()), (Some("completed"), Some(0), Some(0)), "{s}");
     // The fleet starts at the site's launch points: the jetty (8 v1) and the east slip (4 v2).
-    let loaded = orchestrator::scenario::load(&scenario("rehearsal-site.toml")).unwrap();
+    let loaded = swarm_scenario::load(&scenario("rehearsal-site.toml")).unwrap();
     let site = loaded.site.as_ref().unwrap();
     let start: Vec<Vec2> = (0..12).map(|i| truth_of(&out, i)[0].1).collect();
     for (i, p) in start.iter().enumerate() {

@@ -1,7 +1,7 @@
 //! The world's models seen through whole runs of the real binaries: the speed trial of the two
 //! designs in wind, and a GPS outage.
 
-use testbed_e2e::*;
+use tests::*;
 
 fn trial(s: &serde_json::Value) -> Vec<Vec<Option<f64>>> {
     s["trial"].as_array().unwrap().iter().map(|leg| leg.as_array().unwrap().iter().map(|t| t.as_f64()).collect()).collect()

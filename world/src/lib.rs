@@ -1,11 +1,9 @@
 //! The world process: ground truth for every buoy, and the clock.
 //!
-//! The models come from `world-model` (re-exported here): [`hull`], [`wind`], [`current`],
-//! [`sensors`], [`battery`], [`class`]. [`World`] puts them together for one tick; [`run`] is the
+//! The models come from `world-model` (hulls, wind, current, sensors, battery, the two designs,
+//! the shore). [`World`] puts them together for one tick; [`run`] is the
 //! lockstep loop of the tick protocol over iceoryx2 (`docs/tick-protocol.md`). Sources:
 //! `docs/world-models.md`.
-
-pub use world_model::{battery, class, current, hull, sensors, shore, wind};
 
 pub mod serial;
 
@@ -22,12 +20,13 @@ use swarm_core::{LatLon, LocalFrame, Vec2};
 use swarm_link::{Ipc, IpcSettings, LinkError, Rx, Tx, Wake, WakeListener, control_event, names};
 use tracing::{info, warn};
 
-use crate::battery::Battery;
-use crate::class::ClassParams;
-use crate::current::CurrentConfig;
-use crate::hull::{Environment, Hull};
-use crate::sensors::{Compass, CompassConfig, Gps, GpsConfig};
-use crate::wind::{Wind, WindConfig};
+use world_model::battery::Battery;
+use world_model::class::ClassParams;
+use world_model::current::CurrentConfig;
+use world_model::hull::{Environment, Hull};
+use world_model::sensors::{Compass, CompassConfig, Gps, GpsConfig};
+use world_model::{shore, wind};
+use world_model::wind::{Wind, WindConfig};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -101,3 +101,34 @@ impl Expectation {
 pub fn windows(expectations: &[Expectation]) -> Vec<(f64, f64)> {
     expectations.iter().map(Expectation::window).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn expect(metric: Metric, op: Op, value: f64, window: Option<(f64, f64)>) -> Expectation {
+        Expectation { metric, op, value, from_s: window.map(|w| w.0), until_s: window.map(|w| w.1) }
+    }
+
+    #[test]
+    fn operators_and_the_tolerance_of_equality() {
+        assert!(Op::Ge.holds(1.0, 1.0) && !Op::Gt.holds(1.0, 1.0) && Op::Gt.holds(1.0 + 1e-12, 1.0));
+        assert!(Op::Le.holds(1.0, 1.0) && !Op::Lt.holds(1.0, 1.0) && Op::Lt.holds(1.0 - 1e-12, 1.0));
+        assert!(!Op::Ge.holds(0.999, 1.0) && !Op::Le.holds(1.001, 1.0));
+        // `==` is equal to 1e-9 of the value (absolute 1e-9 below 1): floating sums that should be
+        // exact pass, anything a person would call different does not.
+        assert!(Op::Eq.holds(0.1 + 0.2, 0.3));
+        assert!(Op::Eq.holds(1000.0 + 5e-7, 1000.0) && !Op::Eq.holds(1000.0 + 2e-6, 1000.0));
+        assert!(Op::Eq.holds(0.0, 5e-10) && !Op::Eq.holds(0.0, 2e-9));
+        assert!(!Op::Eq.holds(f64::NAN, f64::NAN), "a NaN measurement never passes");
+    }
+
+    #[test]
+    fn descriptions_name_the_window() {
+        assert_eq!(expect(Metric::PCMean, Op::Ge, 0.5, None).describe(), "p_c_mean >= 0.5");
+        assert_eq!(expect(Metric::ReconnectS, Op::Le, 10.0, Some((180.0, 300.0))).describe(), "reconnect_s <= 10 over [180, 300) s");
+        let open = Expectation { from_s: Some(60.0), ..expect(Metric::DeliveryRatio, Op::Gt, 0.9, None) };
+        assert_eq!(open.describe(), "delivery_ratio > 0.9 over [60, end) s");
+        assert_eq!(open.window(), (60.0, f64::INFINITY));
+    }
+}

@@ -9,7 +9,8 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::Path;
 
-use buoy_behaviour::control::{ControlParams, SpeedRule};
+use buoy_behaviour::control::ControlParams;
+use swarm_core::SpeedRule;
 use anyhow::Context;
 use rayon::prelude::*;
 use swarm_core::{TargetSpec, Vec2};

@@ -70,7 +70,7 @@ pub fn uniform_start(area: &Area, n: usize, seed: u64) -> Vec<Vec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use buoy_behaviour::control::SpeedRule;
+    use swarm_core::SpeedRule;
     use swarm_core::AlphaLaw;
 
     #[test]

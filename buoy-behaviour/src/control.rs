@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use swarm_core::{Area, Vec2};
 
-pub use swarm_core::SpeedRule;
+use swarm_core::SpeedRule;
 
 /// The law's free parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
