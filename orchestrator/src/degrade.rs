@@ -7,7 +7,8 @@ use std::path::Path;
 use anyhow::Context;
 use plotters::prelude::*;
 
-use crate::run::{RunOptions, Summary};
+use crate::plan::options::RunOptions;
+use crate::run::summary::Summary;
 use swarm_scenario::Loaded;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

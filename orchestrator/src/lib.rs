@@ -1,19 +1,29 @@
-//! The orchestrator: the emulated run (`run`: configuration, keys, process supervision, the
-//! ground station and the recording), the checks of its expectations, degradation reports and
-//! benchmarks. The scenario format and the analysis are crates of their own, re-exported here as
-//! [`scenario`] and [`ideal`], [`metrics`], [`sweep`], [`fit`], [`response`]. `main.rs` only
-//! parses arguments and calls in here.
+//! The orchestrator: emulated runs end to end, and the commands around them. `main.rs` only
+//! calls [`commands`].
+//!
+//! Its modules stand on floors, each using only those below it (`tests/tests/house.rs` checks):
+//!
+//! | floor | modules | what they are |
+//! |---|---|---|
+//! | 0 | [`runtime`] | a run's directories, private files, output directory and processes, knowing nothing of scenarios |
+//! | 1 | [`plan`], [`record`], [`live`] | the plan of a run (fleet, missions, every process's configuration); the recording's format and reader; the live view |
+//! | 2 | [`recorder`], [`operator`], [`replay`], [`preflight`], [`hosts`] | the recording's writer and running sums; the operator's console and socket; the ideal replay; the pre-flight check; runs over several hosts |
+//! | 3 | [`expect`] | the scenario's expectations, checked against the recorder |
+//! | 4 | [`run`] | one emulated run, as its phases |
+//! | 5 | [`degrade`], [`bench`] | what is made of many runs |
+//! | 6 | [`commands`] | the command line |
 
 pub mod bench;
+pub mod commands;
 pub mod degrade;
 pub mod expect;
 pub mod hosts;
-pub mod launch;
 pub mod live;
 pub mod operator;
-pub mod outdir;
+pub mod plan;
 pub mod preflight;
 pub mod record;
 pub mod recorder;
 pub mod replay;
 pub mod run;
+pub mod runtime;

@@ -81,7 +81,7 @@ impl Console {
             live,
             log,
             tick_s,
-            node_names: crate::run::fleet(scenario, 0).0.into_iter().map(|b| b.node).collect(),
+            node_names: crate::plan::fleet::fleet(scenario, 0).0.into_iter().map(|b| b.node).collect(),
         })
     }
 
@@ -266,7 +266,7 @@ mod tests {
 
     fn console() -> (Console, mpsc::Sender<Live>) {
         let loaded = swarm_scenario::parse(Path::new("s.toml"), SCENARIO.into()).unwrap();
-        let legs = crate::run::missions(&loaded).unwrap();
+        let legs = crate::plan::fleet::missions(&loaded).unwrap();
         let (tx, rx) = mpsc::channel();
         (Console::new(&loaded, legs, 0.1, Some(rx), None).unwrap(), tx)
     }

@@ -127,10 +127,10 @@ struct Duty {
 fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> anyhow::Result<Vec<Duty>> {
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
-    let (buoys, speeds) = crate::run::fleet(scenario, run.seed);
+    let (buoys, speeds) = crate::plan::fleet::fleet(scenario, run.seed);
     let ipc = swarm_link::IpcSettings { prefix: "unused_".into(), run_id: "preflight".into(), root_dir: "/nonexistent".into(), max_nodes: 1 };
     let start_s = s.mission.start_s;
-    let mut world = world::World::new(crate::run::world_config(scenario, ipc, run.seed, start_s + window_s, buoys.clone()));
+    let mut world = world::World::new(crate::plan::configs::world_config(scenario, ipc, run.seed, start_s + window_s, buoys.clone()));
     let mut agents: Vec<buoy_behaviour::buoy::Buoy> = buoys
         .iter()
         .zip(&speeds)
@@ -143,11 +143,11 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
                 beacon_period_s: 1.0 / s.agent.beacon_hz,
                 neighbour_expiry_s: s.agent.neighbour_expiry_s,
                 mission_max_age_s: f64::INFINITY,
-                hull: crate::run::hull_calibration(&b.params.hull),
+                hull: crate::plan::fleet::hull_calibration(&b.params.hull),
             })
         })
         .collect();
-    let missions = crate::run::missions(scenario)?;
+    let missions = crate::plan::fleet::missions(scenario)?;
     let mut next_leg = 0;
     let mut duty = vec![Duty::default(); buoys.len()];
     let full_wh: Vec<f64> = buoys.iter().map(|b| b.params.battery.capacity_wh).collect();
@@ -207,7 +207,7 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
 pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
-    let (buoys, speeds) = crate::run::fleet(scenario, run.seed);
+    let (buoys, speeds) = crate::plan::fleet::fleet(scenario, run.seed);
     let legs = scenario.legs()?;
     let mission_s = run.duration_s - s.mission.start_s.min(run.duration_s);
     let water = scenario.site.as_ref().map(|site| &site.water);
@@ -348,7 +348,7 @@ pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
             }
         }
     }
-    let missions = crate::run::missions(scenario)?;
+    let missions = crate::plan::fleet::missions(scenario)?;
     let signer = swarm_core::auth::MissionSigner::from_seed([7; 32]);
     let mission_bytes = missions.iter().map(|m| swarm_core::auth::seal_mission(m, &signer).len()).max().unwrap_or(0);
     let link_range_m = link_range_m(scenario, mission_bytes);
@@ -457,7 +457,7 @@ impl Report {
 pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Result<()> {
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
-    let (buoys, _) = crate::run::fleet(scenario, run.seed);
+    let (buoys, _) = crate::plan::fleet::fleet(scenario, run.seed);
     let legs = scenario.legs()?;
     let station = Vec2::from(scenario.ground_station_m());
     let mut lo = station;

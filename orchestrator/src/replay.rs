@@ -9,7 +9,7 @@ use buoy_behaviour::control::{ControlParams, control};
 use swarm_core::Vec2;
 use swarm_core::wire::{nanos, secs};
 
-use crate::run::{fleet, missions};
+use crate::plan::fleet::{fleet, missions};
 use swarm_scenario::Loaded;
 
 /// Positions of every buoy at every tick, `[tick][buoy]`, from tick 0 to the scenario's end (or

@@ -62,8 +62,8 @@ proptest::proptest! {
             let _ = l.legs();
             let _ = l.r0_m();
             if l.scenario.run.is_some() {
-                let _ = orchestrator::run::fleet(&l, 1);
-                let _ = orchestrator::run::missions(&l);
+                let _ = orchestrator::plan::fleet::fleet(&l, 1);
+                let _ = orchestrator::plan::fleet::missions(&l);
             }
         }
     }

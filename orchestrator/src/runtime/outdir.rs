@@ -10,7 +10,6 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 
 /// The marker and lock file of a run's output directory.
 pub const MARKER: &str = ".bst-run";
@@ -81,14 +80,6 @@ pub fn claim(path: &Path, force: bool) -> Result<OutDir, ClaimError> {
         }
     }
     Ok(OutDir { path: path.to_owned(), _lock: lock })
-}
-
-/// Creates `dir` (and its parents) readable by the user alone: it holds the run's keys and
-/// credentials, or its sockets.
-pub fn private_dir(dir: &Path) -> anyhow::Result<()> {
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).with_context(|| format!("cannot restrict {}", dir.display()))
 }
 
 #[cfg(test)]

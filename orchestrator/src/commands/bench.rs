@@ -1,0 +1,211 @@
+//! `orchestrator bench ...`: the benchmarks, and the tables they print.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::Subcommand;
+
+use crate::bench;
+
+#[derive(Subcommand)]
+pub(super) enum BenchWhat {
+    /// What a wake-up costs: µs for one answered by another between two nodes, on iceoryx2's
+    /// own inter-process event (a unix datagram socket) and on the testbed's (a futex in the
+    /// event's shared memory).
+    Wake {
+        #[arg(long, default_value_t = 5_000)]
+        rounds: usize,
+        #[arg(long, default_value_t = 9)]
+        repeats: usize,
+    },
+    /// What authenticating the radio's messages costs: µs to seal and open, bytes on the air.
+    Auth,
+    /// What the live view (--live) costs a tick: off, served without a viewer, and watched by one
+    /// viewer subscribed to every channel.
+    Live {
+        #[arg(long, value_delimiter = ',', default_value = "22,100")]
+        buoys: Vec<usize>,
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+    /// A run over several hosts (host daemons on this machine, over TCP on loopback): wall time
+    /// per tick against one host, and the bridge's zenoh round trip for a tick's batch.
+    Hosts {
+        #[arg(long, default_value_t = 100)]
+        buoys: usize,
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        hosts: Vec<usize>,
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+    /// Control-law and metric evaluations per second; with --sweep, the wall time of a whole sweep.
+    Model {
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+    },
+    /// The answering end of the wake-up floor's measurement (run by `bench run`).
+    #[command(hide = true)]
+    Echo { settings: PathBuf, index: usize },
+    /// The emulated swarm in lockstep: real-time factor, wall time per tick, agent memory.
+    Run {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_value = "22,100")]
+        buoys: Vec<usize>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 60.0)]
+        duration: f64,
+        #[arg(long, default_value_t = 1.0)]
+        beacon_hz: f64,
+        /// The physical radio model instead of the simple one.
+        #[arg(long)]
+        physical: bool,
+        /// The simple radio's range, m (0: unlimited). The default gives each buoy about 25
+        /// others in range.
+        #[arg(long)]
+        range_m: Option<f64>,
+        /// Runs per size; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+}
+
+pub(super) fn bench(what: BenchWhat) -> anyhow::Result<()> {
+    match what {
+        BenchWhat::Run { buoys, duration, beacon_hz, physical, range_m, repeats } => run(&buoys, duration, beacon_hz, physical, range_m, repeats),
+        BenchWhat::Echo { settings, index } => bench::wake::echo(&settings, index),
+        BenchWhat::Live { buoys, duration, repeats } => live(&buoys, duration, repeats),
+        BenchWhat::Hosts { buoys, hosts, duration, repeats } => over_hosts(buoys, &hosts, duration, repeats),
+        BenchWhat::Wake { rounds, repeats } => wake(rounds, repeats),
+        BenchWhat::Auth => auth(),
+        BenchWhat::Model { sweep } => model(sweep),
+    }
+}
+
+fn run(buoys: &[usize], duration: f64, beacon_hz: f64, physical: bool, range_m: Option<f64>, repeats: usize) -> anyhow::Result<()> {
+    let range_m = match range_m {
+        Some(r) if r <= 0.0 => None,
+        Some(r) => Some(r),
+        None => Some(bench::run::range_for_neighbours(25.0)),
+    };
+    let model = if physical { "physical" } else { "simple" };
+    let range = range_m.map_or_else(|| "unlimited range".to_owned(), |r| format!("range {r:.1} m"));
+    println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio ({range}), every world model on (median of {repeats} runs of {duration} s)");
+    let runs = bench::run::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)?;
+    println!(
+        "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS running / peak, PSS, MiB | host memory a buoy, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
+    );
+    println!("|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|");
+    for b in &runs {
+        let c = &b.cpu;
+        println!(
+            "| {} | {:.1}x | {:.2} | {:.2} | {:.2}: {:.2}, {:.2}, {:.2}, {:.2} | {:.1} | {:.0} | {:.1} / {:.1}, {:.1} | {:.1} | {:.0} | {:.1} |",
+            b.buoys,
+            b.real_time_factor,
+            b.wall_per_tick_ms,
+            b.floor_ms_per_tick,
+            c.total,
+            c.agents,
+            c.world,
+            c.radio_emulator,
+            c.orchestrator,
+            b.radio_cpu_us_per_delivery,
+            b.deliveries_per_tick,
+            b.agent_rss_running_mib,
+            b.agent_rss_mib,
+            b.agent_pss_mib,
+            b.host_mib_per_buoy,
+            b.recording_bytes_per_buoy_s,
+            b.startup_and_shutdown_s,
+        );
+    }
+    println!("(agent CPU per tick, each: {}; the radio emulator's wall time per delivery: {})",
+        runs.iter().map(|b| format!("{:.0} us at {}", b.cpu.agent_mean * 1e3, b.buoys)).collect::<Vec<_>>().join(", "),
+        runs.iter().map(|b| format!("{:.1} us at {}", b.radio_us_per_delivery, b.buoys)).collect::<Vec<_>>().join(", "));
+    Ok(())
+}
+
+fn live(buoys: &[usize], duration: f64, repeats: usize) -> anyhow::Result<()> {
+    let rows = bench::live::live(&buoys, duration, repeats)?;
+    println!("| buoys | live view | ms a tick | orchestrator CPU ms a tick | viewer messages/s | viewer kB/s |");
+    println!("|---:|---|---:|---:|---:|---:|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |",
+            r.buoys, r.variant, r.wall_per_tick_ms, r.orchestrator_cpu_ms_per_tick, r.messages_per_s, r.bytes_per_s / 1e3
+        );
+    }
+    Ok(())
+}
+
+fn over_hosts(buoys: usize, hosts: &[usize], duration: f64, repeats: usize) -> anyhow::Result<()> {
+    println!("the bridge's round trip over zenoh (TCP on loopback), median of 1000");
+    println!("| buoys a host | batch bytes | round trip µs |");
+    println!("|---:|---:|---:|");
+    for n in [10, 100, 1000] {
+        let (bytes, us) = bench::hosts::host_round_trip(n, 1000)?;
+        println!("| {n} | {bytes} | {us:.0} |");
+    }
+    let rows = bench::hosts::hosts(buoys, &hosts, duration, repeats)?;
+    let one = rows.iter().find(|r| r.hosts == 1).map(|r| r.wall_per_tick_ms);
+    println!("\n{buoys} buoys split evenly over the hosts, {duration} s simulated, median of {repeats}");
+    println!("| hosts | ms a tick | vs one host | CPU ms a tick | world | radio emulator | orchestrator (bridges included) |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        let ratio = one.map(|o| format!("{:.2}x", r.wall_per_tick_ms / o)).unwrap_or_else(|| "-".into());
+        println!(
+            "| {} | {:.2} | {ratio} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            r.hosts, r.wall_per_tick_ms, r.cpu_ms_per_tick, r.world_cpu_ms_per_tick, r.radio_cpu_ms_per_tick, r.orchestrator_cpu_ms_per_tick
+        );
+    }
+    Ok(())
+}
+
+fn wake(rounds: usize, repeats: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(rounds > 0 && repeats > 0, "--rounds and --repeats must be at least 1");
+    println!("wake-up benchmark: a wake-up answered by another, two nodes (median of {repeats} batches of {rounds})");
+    let mut figures = Vec::new();
+    // In turns, so that a machine that changes speed meets both alike.
+    for _ in 0..3 {
+        let socket = bench::wake::wake_round_trip::<iceoryx2::service::ipc::Service>("socket", rounds, repeats)?;
+        let futex = bench::wake::wake_round_trip::<swarm_link::futex::Service>("futex", rounds, repeats)?;
+        figures.push((socket, futex));
+    }
+    for (socket, futex) in &figures {
+        println!("  iceoryx2's event (unix datagram socket) {socket:>7.1} µs   testbed's (futex) {futex:>7.1} µs   ratio {:.2}", socket / futex);
+    }
+    Ok(())
+}
+
+fn auth() -> anyhow::Result<()> {
+    let b = bench::auth::auth();
+    println!("authentication benchmark (median of 9 batches)");
+    for (what, us) in &b.us_per_op {
+        println!("  {what:<44} {us:>8.2} µs");
+    }
+    for (what, plain, sealed) in &b.bytes {
+        println!("  {what:<44} {plain:>4} bytes, {sealed:>4} sealed (+{})", sealed - plain);
+    }
+    Ok(())
+}
+
+fn model(sweep: Option<PathBuf>) -> anyhow::Result<()> {
+    let b = bench::model::model(&[20, 200]);
+    println!("model benchmark (median of 9 batches)");
+    for (n, rate) in &b.control_evals_per_s {
+        println!("  control law, N = {n:>3}: {:>12.0} agent evaluations/s ({:.0} swarm steps/s)", rate, rate / *n as f64);
+    }
+    println!("  P_T, N = 20:           {:>12.0} evaluations/s", b.p_t_evals_per_s);
+    println!("  P_C, N = 20:           {:>12.0} evaluations/s", b.p_c_evals_per_s);
+    if let Some(file) = sweep {
+        let t = Instant::now();
+        let out = std::env::temp_dir().join(format!("bench-sweep-{}", std::process::id()));
+        super::analysis::run_sweep(&file, &out, None, None)?;
+        println!("  full sweep of {}: {:.1} s wall on {} threads", file.display(), t.elapsed().as_secs_f64(), rayon::current_num_threads());
+        std::fs::remove_dir_all(&out).ok();
+    }
+    Ok(())
+}

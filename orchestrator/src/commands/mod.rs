@@ -1,0 +1,91 @@
+//! The command line: `orchestrator <command>`, each command's arguments and what it prints, in a
+//! file of its own. `main.rs` calls [`main`].
+
+mod analysis;
+mod bench;
+mod ctl;
+mod host;
+mod preflight;
+mod run;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(version, about = "Runs buoy-swarm scenarios end to end")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Ideal-model frequency sweep: writes sweep.csv, fit.json and response.svg to DIR.
+    Sweep(analysis::SweepArgs),
+    /// P_T and P_C of one ideal run over time, from its start: how long a configuration settles.
+    Trace(analysis::TraceArgs),
+    /// One emulated experiment: world, radio emulator and one agent process per buoy.
+    Run(run::RunArgs),
+    /// Offers this machine to runs over several hosts: waits for the orchestrator at ENDPOINT
+    /// (its scenario's `[hosts] listen`, as this machine reaches it), then starts, supervises
+    /// and bridges the buoys it is given; a run that names this host by NAME uses it.
+    Host(host::HostArgs),
+    /// Commands a running run (RUN: its output directory), as the operator would on the day.
+    Ctl(ctl::CtlArgs),
+    /// Degradation report: one scenario over a range of a radio parameter; writes degrade.csv and
+    /// degrade.svg (P_T, P_C and beacon delivery ratio against the parameter).
+    Degrade(analysis::DegradeArgs),
+    /// Parses and validates scenario files.
+    Check { files: Vec<PathBuf> },
+    /// Before the trial: whether the fleet will work on its site (water, endurance, transit,
+    /// radio); writes preflight.svg and preflight.json to DIR and exits non-zero if not.
+    Preflight(preflight::PreflightArgs),
+    /// Benchmarks that print figures.
+    Bench {
+        #[command(subcommand)]
+        what: bench::BenchWhat,
+    },
+}
+
+/// Parses the command line and carries the command out; an error ends the process with 1.
+pub fn main() {
+    // Before any thread: what the host can run is judged on the raised limits, which every
+    // process of the run inherits.
+    swarm_link::process::raise_fd_limit();
+    if let Err(e) = dispatch(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Sweep(args) => analysis::sweep(args),
+        Command::Trace(args) => analysis::trace(args),
+        Command::Run(args) => run::run(args),
+        Command::Host(args) => host::host(args),
+        Command::Ctl(args) => ctl::ctl(args),
+        Command::Degrade(args) => analysis::degrade(args),
+        Command::Check { files } => check(&files),
+        Command::Preflight(args) => preflight::preflight(args),
+        Command::Bench { what } => bench::bench(what),
+    }
+}
+
+/// Loads a scenario, saying its warnings.
+fn load(file: &std::path::Path) -> anyhow::Result<swarm_scenario::Loaded> {
+    let loaded = swarm_scenario::load(file)?;
+    for w in &loaded.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(loaded)
+}
+
+fn check(files: &[PathBuf]) -> anyhow::Result<()> {
+    for f in files {
+        load(f)?;
+        println!("{}: ok", f.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,427 @@
+//! The host daemon, `orchestrator host --join ENDPOINT`: offers this machine to runs, takes an
+//! assignment, starts and supervises its agents on its own iceoryx2, and bridges them to the
+//! orchestrator's router.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use swarm_core::wire::{self, ActuatorFrame, Assignment, HostAnswers, HostOrder, HostReport, HostSensors, READY_TICK};
+use swarm_link::{Ipc, IpcSettings, LinkError, host_keys, names};
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use crate::hosts::{Handoff, ORDER_QUEUE, SENSOR_QUEUE, put, zerr};
+
+/// `orchestrator host`'s options.
+#[derive(Debug, Clone)]
+pub struct HostOptions {
+    /// The orchestrator's endpoint, `tcp/ADDR:PORT` (its `[hosts] listen`, as this host reaches it).
+    pub join: String,
+    pub name: String,
+    /// Where each run's configuration and logs go (`DIR/<run id>/`).
+    pub out: PathBuf,
+    /// Serve one run, then exit.
+    pub once: bool,
+    /// The key it logs in with (the run's, printed when the run waits for its hosts, or the
+    /// scenario's `[hosts] key_file`).
+    pub key: String,
+    /// The most agents it offers to run (a machine shared with other work), below what it can.
+    pub max_buoys: Option<u64>,
+    /// While it is not yet in the orchestrator's router, it says so this often.
+    pub remind: Duration,
+}
+
+impl HostOptions {
+    /// What it offers: what the machine can run, or less if told.
+    fn room(&self) -> u64 {
+        let can = crate::runtime::launch::Capacity::of_this_host().buoys();
+        self.max_buoys.map_or(can, |m| m.min(can))
+    }
+}
+
+/// Set by SIGTERM or SIGINT while no iceoryx2 node of a run catches them.
+static TERMINATED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_termination(_: nix::libc::c_int) {
+    TERMINATED.store(true, Ordering::Relaxed);
+}
+
+fn catch_termination() -> anyhow::Result<()> {
+    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
+    let action = SigAction::new(SigHandler::Handler(on_termination), SaFlags::empty(), SigSet::empty());
+    for signal in [Signal::SIGTERM, Signal::SIGINT] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe { sigaction(signal, &action) }.with_context(|| format!("installing a {signal} handler"))?;
+    }
+    Ok(())
+}
+
+/// A host's machine name, for `--name`'s default.
+pub fn machine_name() -> String {
+    let raw = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    let name: String = raw.trim().split('.').next().unwrap_or("").chars().filter(|c| c.is_ascii_alphanumeric() || *c == '-' || *c == '_').take(64).collect();
+    if name.is_empty() { "host".into() } else { name }
+}
+
+/// Offers this host to runs at `opts.join` and serves each one it is given, until SIGTERM or
+/// SIGINT (or, with `once`, after one run).
+pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
+    anyhow::ensure!(host_keys::valid_name(&opts.name), "--name {:?}: letters, digits, '-' and '_', at most 64", opts.name);
+    let (addr, _) = swarm_scenario::tcp_endpoint(&opts.join).with_context(|| format!("--join {:?} is not tcp/ADDR:PORT", opts.join))?;
+    anyhow::ensure!(swarm_scenario::valid_host_key(&opts.key), "the key must be 16 to 256 printable characters without spaces");
+    // What an earlier daemon on this machine, killed outright, left behind.
+    crate::runtime::dir::remove_stale_runtime_dirs();
+    catch_termination()?;
+    let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
+    eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
+    // zenoh retries a refused log-in as it retries a router that is not there yet, silently,
+    // and does not return until it is in: say so while it waits, and stop on SIGTERM or SIGINT
+    // meanwhile (there is nothing of a run to clean up yet).
+    let joined = Arc::new(AtomicBool::new(false));
+    {
+        let (joined, name, join, every) = (joined.clone(), opts.name.clone(), opts.join.clone(), opts.remind);
+        std::thread::Builder::new().name("joining".into()).spawn(move || {
+            let start = Instant::now();
+            let mut next = every;
+            while !joined.load(Ordering::Relaxed) {
+                if TERMINATED.load(Ordering::Relaxed) {
+                    eprintln!("host {name}: stopped before it got in");
+                    std::process::exit(0);
+                }
+                if start.elapsed() >= next {
+                    eprintln!(
+                        "host {name}: still not in after {:.0} s: is a run listening on {join}, does it name this host, and is the key the one its joining command gives?",
+                        next.as_secs_f64()
+                    );
+                    next += every;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })?;
+    }
+    let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e));
+    joined.store(true, Ordering::Relaxed);
+    let session = session?;
+    let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
+    let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
+    let name = opts.name.clone();
+    let _orders = session
+        .declare_subscriber(host_keys::orders(&opts.name))
+        .callback(move |sample| match wire::decode::<HostOrder>(&sample.payload().to_bytes()) {
+            Ok(order) => {
+                if !order_tx.give(order) {
+                    warn!(host = name, "dropped an order: {ORDER_QUEUE} are waiting already");
+                }
+            }
+            Err(e) => warn!(host = name, "dropped an order: {e}"),
+        })
+        .wait()
+        .map_err(|e| zerr("subscriber", e))?;
+    let cpus = std::thread::available_parallelism().map(|n| n.get() as u32).unwrap_or(1);
+    let mut offered = false;
+    loop {
+        // Offer, once a second, until assigned.
+        let assignment = loop {
+            if TERMINATED.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: opts.room() };
+            put(&session, &host_keys::reports(&opts.name), wire::encode(&offer))?;
+            if !offered {
+                eprintln!("host {}: offered to the orchestrator at {}", opts.name, opts.join);
+                offered = true;
+            }
+            match orders.recv_timeout(Duration::from_secs(1)) {
+                Ok(HostOrder::Assign(a)) => break a,
+                // A stale order of a run that is over.
+                Ok(_) | Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => anyhow::bail!("the control plane closed"),
+            }
+        };
+        let run = assignment.run.clone();
+        eprintln!("host {}: run {run}: {} agents", opts.name, assignment.agents.len());
+        let report = |r: HostReport| put(&session, &host_keys::reports(&opts.name), wire::encode(&r));
+        match run_assignment(opts, addr, &session, &assignment, &orders, &report) {
+            Ok(why) => eprintln!("host {}: run {run} over ({why})", opts.name),
+            Err(e) => {
+                eprintln!("host {}: run {run} failed: {e:#}", opts.name);
+                let _ = report(HostReport::Refused { run: run.clone(), reason: format!("{e:#}") });
+            }
+        }
+        // A run's iceoryx2 node took the signals over while it lasted.
+        catch_termination()?;
+        offered = false;
+        if opts.once || TERMINATED.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+    }
+}
+
+/// What a host's bridge expects of the current tick.
+#[derive(Debug, Default)]
+struct Expected {
+    tick: Option<u64>,
+    /// Buoys sent this tick's sensors that have not answered.
+    waiting: BTreeSet<u32>,
+    /// Buoys whose process is gone: nobody waits for them.
+    dead: BTreeSet<u32>,
+}
+
+/// Runs one assignment to its end; returns why it ended.
+fn run_assignment(
+    opts: &HostOptions,
+    addr: &str,
+    session: &zenoh::Session,
+    a: &Assignment,
+    orders: &Receiver<HostOrder>,
+    report: &dyn Fn(HostReport) -> anyhow::Result<()>,
+) -> anyhow::Result<String> {
+    crate::runtime::launch::Capacity::of_this_host().check(a.agents.len())?;
+    anyhow::ensure!(a.agents.len() as u64 <= opts.room(), "{} agents are more than this host offers ({})", a.agents.len(), opts.room());
+    let runtime = crate::runtime::dir::RuntimeDir::create()?;
+    let dir = opts.out.join(&a.run);
+    let config_dir = dir.join("config");
+    crate::runtime::files::private_dir(&config_dir)?;
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let ipc_settings = IpcSettings {
+        prefix: crate::runtime::dir::IPC_PREFIX.into(),
+        run_id: runtime.name().to_owned(),
+        root_dir: runtime.ipc_root.clone(),
+        max_nodes: a.max_nodes as usize,
+    };
+    let radio = format!("tcp/{addr}:{}", a.radio_port);
+    let mut configs: BTreeMap<u32, PathBuf> = BTreeMap::new();
+    for agent in &a.agents {
+        let zenoh = config_dir.join(format!("zenoh-{}.json5", agent.node));
+        crate::runtime::files::write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s))?;
+        let path = config_dir.join(format!("agent-{}.toml", agent.node));
+        crate::runtime::files::write_private(&path, &format!("{}{}", agent.config, crate::plan::configs::iceoryx2_hardware(&agent.node, &ipc_settings)?))?;
+        configs.insert(agent.id, path);
+    }
+    let ipc = Ipc::new(&ipc_settings, "host")?;
+    // The orchestrator of this run: gone, and the run is over here too.
+    let gone = Arc::new(AtomicBool::new(false));
+    let seen = Arc::new(AtomicBool::new(false));
+    let (g, s) = (gone.clone(), seen.clone());
+    let _orchestrator = session
+        .liveliness()
+        .declare_subscriber(host_keys::run_alive(&a.run))
+        .history(true)
+        .callback(move |sample| match sample.kind() {
+            SampleKind::Put => s.store(true, Ordering::Relaxed),
+            SampleKind::Delete => g.store(true, Ordering::Relaxed),
+        })
+        .wait()
+        .map_err(|e| zerr("liveliness subscriber", e))?;
+    // The bridge: sensors in, answers out.
+    let (sensor_tx, sensor_rx) = Handoff::<Vec<u8>>::new(SENSOR_QUEUE, Arc::default());
+    let _sensors = session
+        .declare_subscriber(host_keys::sensors(&opts.name))
+        .callback(move |sample| {
+            if !sensor_tx.give(sample.payload().to_bytes().into_owned()) {
+                warn!("dropped a sensor batch: {SENSOR_QUEUE} are waiting already");
+            }
+        })
+        .wait()
+        .map_err(|e| zerr("subscriber", e))?;
+    let expected: Arc<Mutex<Expected>> = Arc::default();
+    let stop = Arc::new(AtomicBool::new(false));
+    let agents: Vec<(u32, String)> = a.agents.iter().map(|g| (g.id, g.node.clone())).collect();
+    // A tick's answers wait this long for one that is late, then go without it (it follows on
+    // its own): well inside the grace period after which the world fails a silent buoy.
+    let hold = Duration::from_secs_f64((a.grace_s / 4.0).min(1.0));
+    let down = {
+        let (settings, agents, expected, stop) = (ipc_settings.clone(), agents.clone(), expected.clone(), stop.clone());
+        std::thread::Builder::new().name("bridge-down".into()).spawn(move || host_down(&settings, &agents, sensor_rx, &expected, &stop))?
+    };
+    let up = {
+        let (settings, agents, expected, stop, session) = (ipc_settings.clone(), agents.clone(), expected.clone(), stop.clone(), session.clone());
+        let key = host_keys::answers(&opts.name);
+        std::thread::Builder::new().name("bridge-up".into()).spawn(move || host_up(&settings, &agents, &session, &key, &expected, &stop, hold))?
+    };
+    let agent_bin = crate::runtime::launch::binary("agent")?;
+    let mut children = crate::runtime::launch::Children::default();
+    let mut proc_of: BTreeMap<u32, usize> = BTreeMap::new();
+    for (id, node) in &agents {
+        proc_of.insert(*id, children.spawn(node, &agent_bin, &[configs[id].as_os_str()], &logs.join(format!("{node}.log")))?);
+    }
+    report(HostReport::Started { run: a.run.clone() })?;
+    info!(run = a.run, agents = agents.len(), "agents started");
+    let mut restarts = 0;
+    let started = Instant::now();
+    let why = loop {
+        if TERMINATED.load(Ordering::Relaxed) || ipc.terminated() {
+            break "interrupted".to_owned();
+        }
+        if gone.load(Ordering::Relaxed) {
+            break "the orchestrator is gone".to_owned();
+        }
+        if !seen.load(Ordering::Relaxed) && started.elapsed().as_secs_f64() > a.startup_s {
+            break format!("the orchestrator's run was not seen within {:.0} s", a.startup_s);
+        }
+        for i in children.reap() {
+            ipc.cleanup_dead_nodes();
+            let Some((&id, _)) = proc_of.iter().find(|(_, p)| **p == i) else { continue };
+            let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
+            {
+                let mut e = expected.lock().expect("expected lock");
+                e.dead.insert(id);
+                e.waiting.remove(&id);
+            }
+            report(HostReport::Died { run: a.run.clone(), id, reason })?;
+        }
+        let mut stopping = None;
+        for order in orders.try_iter() {
+            match order.clone() {
+                HostOrder::Stop { run } if run == a.run => stopping = Some("the run is over".to_owned()),
+                HostOrder::Kill { run, id } | HostOrder::Restart { run, id } if run == a.run && proc_of.contains_key(&id) => {
+                    let p = proc_of[&id];
+                    if children.procs[p].exit.is_none() {
+                        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[p].pid() as i32), nix::sys::signal::Signal::SIGKILL);
+                    }
+                    if matches!(order, HostOrder::Restart { .. }) {
+                        restarts += 1;
+                        let node = &a.agents.iter().find(|g| g.id == id).expect("assigned").node;
+                        let log = logs.join(format!("{node}.restart-{restarts}.log"));
+                        // The old process's death is its own: the new one is this buoy.
+                        children.reap();
+                        proc_of.insert(id, children.spawn(node, &agent_bin, &[configs[&id].as_os_str()], &log)?);
+                        expected.lock().expect("expected lock").dead.remove(&id);
+                    }
+                }
+                HostOrder::Assign(other) => {
+                    let _ = report(HostReport::Refused { run: other.run, reason: format!("busy with run {}", a.run) });
+                }
+                _ => {}
+            }
+        }
+        if let Some(why) = stopping {
+            break why;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    children.stop_all(Duration::from_secs(5));
+    stop.store(true, Ordering::Relaxed);
+    let _ = down.join();
+    let _ = up.join();
+    ipc.cleanup_dead_nodes();
+    drop(ipc);
+    drop(runtime);
+    report(HostReport::Stopped { run: a.run.clone() })?;
+    // Until the orchestrator has heard it (it then closes the run), so that a host that exits
+    // next is not taken for one lost before it said so.
+    let until = Instant::now() + Duration::from_secs(10);
+    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !TERMINATED.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(why)
+}
+
+/// The host's half of the bridge, inwards: each tick's batch of sensor frames to the local
+/// agents, each on its own service, woken one by one, as the world does on its own host.
+fn host_down(settings: &IpcSettings, agents: &[(u32, String)], from_orchestrator: Receiver<Vec<u8>>, expected: &Mutex<Expected>, stop: &AtomicBool) -> anyhow::Result<()> {
+    let ipc = Ipc::new(settings, "bridge-down")?;
+    let mut ports = BTreeMap::new();
+    for (id, node) in agents {
+        ports.insert(*id, (ipc.publisher(&names::sensors(node))?, ipc.notifier(&names::wake(node))?));
+    }
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        let bytes = match from_orchestrator.recv_timeout(Duration::from_millis(200)) {
+            Ok(bytes) => bytes,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => return Ok(()),
+        };
+        let batch = match wire::decode::<HostSensors>(&bytes) {
+            Ok(batch) => batch,
+            Err(e) => {
+                warn!("dropped a batch of sensor frames: {e}");
+                continue;
+            }
+        };
+        {
+            let mut e = expected.lock().expect("expected lock");
+            e.tick = Some(batch.tick);
+            e.waiting = batch.frames.iter().map(|(i, _)| *i).filter(|i| ports.contains_key(i) && !e.dead.contains(i)).collect();
+        }
+        for (i, frame) in &batch.frames {
+            match ports.get(i) {
+                Some((tx, wake)) => {
+                    tx.send(frame)?;
+                    wake.notify()?;
+                }
+                None => warn!(node = i, "dropped a sensor frame for a buoy this host does not run"),
+            }
+        }
+    }
+}
+
+/// The host's half of the bridge, outwards: the local agents' answers, batched: sent once every
+/// agent given the tick's sensors has answered (one message a tick), or `hold` after the first
+/// if one is late; "ready"s before the first tick go out within 20 ms.
+fn host_up(settings: &IpcSettings, agents: &[(u32, String)], session: &zenoh::Session, key: &str, expected: &Mutex<Expected>, stop: &AtomicBool, hold: Duration) -> anyhow::Result<()> {
+    let ipc = Ipc::new(settings, "bridge-up")?;
+    let mut subscribers = BTreeMap::new();
+    for (id, node) in agents {
+        subscribers.insert(*id, ipc.subscriber(&names::actuators(node))?);
+    }
+    let wake = ipc.listener(names::WORLD_WAKE)?;
+    let publisher = session.declare_publisher(key.to_owned()).congestion_control(CongestionControl::Block).express(true).wait().map_err(|e| zerr("publisher", e))?;
+    let mut pending: Vec<(u32, ActuatorFrame)> = Vec::new();
+    let mut since: Option<Instant> = None;
+    let mut current = false;
+    while !stop.load(Ordering::Relaxed) {
+        let limit = if current { hold } else { Duration::from_millis(20) };
+        let timeout = since.map_or(Duration::from_millis(200), |t| (t + limit).saturating_duration_since(Instant::now()).max(Duration::from_millis(1)));
+        let ids = match wake.wait(&ipc, timeout) {
+            Ok(ids) => ids,
+            Err(LinkError::Terminated) => return Ok(()),
+            Err(e) => return Err(e.into()),
+        };
+        for id in ids {
+            if let Some(rx) = subscribers.get(&(id.as_value() as u32)) {
+                while let Some(frame) = rx.try_recv::<ActuatorFrame>()? {
+                    pending.push((id.as_value() as u32, frame));
+                    since.get_or_insert_with(Instant::now);
+                }
+            }
+        }
+        if pending.is_empty() {
+            continue;
+        }
+        let complete = {
+            let mut e = expected.lock().expect("expected lock");
+            let tick = e.tick;
+            current = pending.iter().any(|(_, f)| Some(f.tick) == tick && f.tick != READY_TICK);
+            for (i, f) in &pending {
+                if Some(f.tick) == tick {
+                    e.waiting.remove(i);
+                }
+            }
+            e.waiting.is_empty()
+        };
+        let limit = if current { hold } else { Duration::from_millis(20) };
+        if (complete && current) || since.is_some_and(|t| t.elapsed() >= limit) {
+            let batch = HostAnswers { frames: std::mem::take(&mut pending) };
+            publisher.put(wire::encode(&batch)).wait().map_err(|e| zerr(&format!("put on {key}"), e))?;
+            since = None;
+            current = false;
+        }
+    }
+    Ok(())
+}
+
+/// Where a host daemon keeps its runs by default.
+pub fn default_out(name: &str) -> PathBuf {
+    Path::new("runs").join(format!("host-{name}"))
+}

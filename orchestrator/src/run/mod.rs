@@ -1,0 +1,109 @@
+//! `orchestrator run`: one emulated experiment, end to end.
+//!
+//! [`run`] plans the run ([`crate::plan`]), then [`execute`] goes through its phases: the other
+//! hosts join, the recording opens, the processes and the run's own participants start (the
+//! ground station and the recorder, [`ground`]), the supervisor watches them until the world
+//! ends or something fails ([`supervise`]), everything stops, and the summary is written
+//! ([`summary`]).
+
+mod ground;
+pub mod summary;
+mod supervise;
+
+use std::time::{Duration, Instant};
+
+use swarm_analysis::metrics::equal_area_radius;
+use swarm_scenario::Loaded;
+
+use crate::hosts::bridge::Hosts;
+use crate::plan::options::{Hardware, RunOptions};
+use crate::plan::{Plan, plan};
+use crate::recorder::{BuoyStats, Recorder};
+use crate::run::summary::{Summary, metrics_from_s};
+use crate::run::supervise::Supervisor;
+
+/// Runs the scenario; the summary says how it ended. An error means the run could not be done.
+pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
+    let plan = plan(scenario, opts)?;
+    execute(scenario, opts, &plan)
+}
+
+/// The run's phases, from a plan to its summary.
+fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Summary> {
+    let wall_start = Instant::now();
+    // The other hosts first: a run whose hosts do not all join is refused before anything starts.
+    let hosts = join_hosts(scenario, plan)?;
+    let recorder = open_recorder(scenario, opts, plan)?;
+    let mut supervisor = Supervisor::start(scenario, plan, hosts, recorder, opts.progress)?;
+    let outcome = supervisor.supervise(wall_start)?;
+    let stopped = supervisor.stop(wall_start)?;
+    let summary = summary::summarise(scenario, opts, plan, outcome, stopped)?;
+    std::fs::write(plan.run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
+    Ok(summary)
+}
+
+/// Opens the orchestrator's router for the run's other hosts and waits for each to offer itself;
+/// a host that does not join, or cannot run its share, refuses the run. None without hosts.
+fn join_hosts(scenario: &Loaded, plan: &Plan) -> anyhow::Result<Option<Hosts>> {
+    let Some(listen) = &plan.listen else { return Ok(None) };
+    let s = &scenario.scenario;
+    let names: Vec<String> = plan.hosts.iter().map(|h| h.remote.name.clone()).collect();
+    let hosts = Hosts::listen(listen, plan.runtime_dir.name(), &plan.host_credentials, &names)?;
+    eprintln!("waiting for host{} {} to join at {listen}", if names.len() > 1 { "s" } else { "" }, names.join(", "));
+    let port = swarm_scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
+    let key = match &plan.host_key {
+        Some((key, true)) => format!("--key {key}"),
+        _ => format!("--key-file <{}>", s.hosts.key_file.as_ref().map(|f| f.display().to_string()).unwrap_or_default()),
+    };
+    for name in &names {
+        eprintln!("  on {name}: orchestrator host --join tcp/<this machine's address>:{port} --name {name} {key}");
+    }
+    let room = hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
+    // A host given more than it can run is refused here, before anything starts.
+    for h in &plan.hosts {
+        let (share, can) = (h.remote.nodes.len() as u64, room.get(&h.remote.name).copied().unwrap_or(0));
+        anyhow::ensure!(
+            share <= can,
+            "host {} can run {can} agents (its memory, processes and file descriptors); the run gives it {share}: give it fewer with [hosts] buoys",
+            h.remote.name
+        );
+    }
+    Ok(Some(hosts))
+}
+
+/// The run's recording, `run.mcap`, with the live view when `--live` asks for one.
+fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Recorder> {
+    let s = &scenario.scenario;
+    let n = plan.buoys.len();
+    let sensing_radius_m = s.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(plan.missions[0].target.surface_m2(), n));
+    let stats: Vec<BuoyStats> = plan
+        .buoys
+        .iter()
+        .map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() })
+        .collect();
+    let record_level = opts.record.unwrap_or(scenario.run_section()?.record);
+    let recorder = Recorder::create(
+        &plan.run_dir.join("run.mcap"),
+        &scenario.text,
+        plan.missions.iter().map(|m| (m.start_ns, m.target.clone())).collect(),
+        s.trial.as_ref().map(|t| t.course_m),
+        scenario.run_section()?.metrics_hz,
+        sensing_radius_m,
+        stats,
+        &[vec![(0.0, f64::INFINITY), (metrics_from_s(scenario, plan)?, f64::INFINITY)], swarm_scenario::expect::windows(&s.expect)].concat(),
+        scenario.last_heal_s(),
+        record_level,
+    )?
+    .with_shore(plan.world.water.clone())
+    .with_live(match &opts.live {
+        Some(addr) => {
+            let nodes: Vec<(String, String)> = plan.buoys.iter().map(|b| (b.node.clone(), b.class.name().to_owned())).collect();
+            let live = crate::live::Live::start(addr, scenario, &nodes)?;
+            eprintln!("live view: {} (Foxglove: open a connection, Foxglove WebSocket; layout foxglove/rehearsal-layout.json)", live.url);
+            std::fs::write(plan.run_dir.join("live.url"), format!("{}\n", live.url))?;
+            Some(live)
+        }
+        None => None,
+    });
+    Ok(if opts.hardware == Hardware::Serial { recorder.without_telemetry() } else { recorder })
+}
