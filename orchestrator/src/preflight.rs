@@ -204,6 +204,8 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
     Ok(duty)
 }
 
+/// Checks the scenario's plan against its site, its fleet's batteries and its radio: each
+/// check's verdict and what it found.
 pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
@@ -211,136 +213,167 @@ pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
     let legs = scenario.legs()?;
     let mission_s = run.duration_s - s.mission.start_s.min(run.duration_s);
     let water = scenario.site.as_ref().map(|site| &site.water);
-    let station = Vec2::from(scenario.ground_station_m());
-    let mut checks = Vec::new();
-    let mut push = |name: &str, verdict: Verdict, detail: String| checks.push(Check { name: name.into(), verdict, detail });
-
     // The area over the mission: every leg, sampled in time.
     let leg_at = |t: f64| legs.iter().rev().find(|(start, _)| *start <= t).unwrap_or(&legs[0]);
     let times: Vec<f64> = (0..=AREA_TIMES).map(|k| s.mission.start_s + mission_s * k as f64 / AREA_TIMES as f64).collect();
     let areas: Vec<(f64, Area)> = times.iter().map(|&t| (t, leg_at(t).1.at(t - leg_at(t).0))).collect();
 
-    // On water.
-    match water {
-        None => push("on water", Verdict::Ok, "no site file: open water everywhere".into()),
-        Some(water) => {
-            let aground: Vec<String> = buoys.iter().filter(|b| !water.contains(Vec2::from(b.start_m))).map(|b| b.node.clone()).collect();
-            let nearest_start = buoys.iter().map(|b| water.distance_to_shore_m(Vec2::from(b.start_m))).fold(f64::INFINITY, f64::min);
-            if aground.is_empty() {
-                push("launch on water", Verdict::Ok, format!("all {} buoys start on the water, the nearest {nearest_start:.1} m from the shore", buoys.len()));
-            } else {
-                push("launch on water", Verdict::Fail, format!("{} of {} buoys start on land: {}", aground.len(), buoys.len(), aground.join(", ")));
-            }
-            let mut dry: Option<(f64, Vec2)> = None;
-            let mut island_inside: Option<f64> = None;
-            let mut nearest = f64::INFINITY;
-            for (t, area) in &areas {
-                for p in dense_boundary(area) {
-                    if !water.contains(p) {
-                        dry.get_or_insert((*t, p));
-                    } else {
-                        nearest = nearest.min(water.distance_to_shore_m(p));
-                    }
-                }
-                let encloses_island = water.bodies().iter().flat_map(|b| &b.islands_m).any(|i| i.iter().any(|v| area.contains(Vec2::from(*v))));
-                if encloses_island {
-                    island_inside.get_or_insert(*t);
-                }
-            }
-            match (dry, island_inside) {
-                (Some((t, p)), _) => push("area on water", Verdict::Fail, format!("the area reaches land at [{:.1}, {:.1}] m at t = {t:.0} s", p.x, p.y)),
-                (None, Some(t)) => push("area on water", Verdict::Fail, format!("the area holds an island at t = {t:.0} s")),
-                (None, None) => push("area on water", Verdict::Ok, format!("over the whole mission, its boundary is at least {nearest:.1} m from the shore")),
-            }
-        }
-    }
-
+    let mut checks = match water {
+        None => vec![Check { name: "on water".into(), verdict: Verdict::Ok, detail: "no site file: open water everywhere".into() }],
+        Some(water) => water_checks(water, &buoys, &areas),
+    };
     // Transit and endurance, per fleet entry, from the duty rehearsal.
-    let (_, start_area) = &areas[0];
+    let window_s = mission_s.min(REHEARSAL_MAX_S).min(REHEARSAL_BUOY_TICKS / (buoys.len() as f64 * run.tick_hz)).max(1.0);
+    let duty = rehearse(scenario, window_s, buoy_link_range_m(scenario))?;
     let centre = {
-        let ring = start_area.boundary(BOUNDARY_POINTS);
+        let ring = areas[0].1.boundary(BOUNDARY_POINTS);
         ring.iter().sum::<Vec2>() / ring.len() as f64
     };
-    let window_s = mission_s.min(REHEARSAL_MAX_S).min(REHEARSAL_BUOY_TICKS / (buoys.len() as f64 * run.tick_hz)).max(1.0);
-    let beacon_range_m = buoy_link_range_m(scenario);
-    let duty = rehearse(scenario, window_s, beacon_range_m)?;
     let mut endurance = Vec::new();
     let mut first = 0;
     for (i, entry) in s.fleet.iter().enumerate() {
         let members = first..first + entry.count;
-        let v0 = speeds[first];
         first += entry.count;
-        let params = buoys[members.start].params;
-        let battery_wh = params.battery.capacity_wh;
-        let worst = members.clone().max_by(|a, b| duty[*a].energy_wh.total_cmp(&duty[*b].energy_wh)).expect("an entry has buoys");
-        let d = duty[worst];
-        let late_power_w = d.second_half_wh * 3600.0 / (window_s / 2.0);
-        let energy_wh = d.energy_wh + late_power_w * (mission_s - window_s) / 3600.0;
-        let transit_m = buoys[members.clone()].iter().map(|b| (Vec2::from(b.start_m) - centre).norm()).fold(0.0, f64::max);
-        let arrivals: Vec<Option<f64>> = members.clone().map(|k| duty[k].arrived_s).collect();
-        let e = Endurance {
-            fleet_entry: i,
-            class: entry.class.name().into(),
-            buoys: entry.count,
-            battery_wh,
-            window_s,
-            energy_window_wh: d.energy_wh,
-            station_power_w: late_power_w,
-            mission_s,
-            energy_wh,
-            endurance_on_station_s: if late_power_w > 0.0 { battery_wh * 3600.0 / late_power_w } else { f64::INFINITY },
-            transit_m,
-            arrived_s: arrivals.iter().copied().try_fold(0.0f64, |m, a| a.map(|a| m.max(a))),
-            battery_empty_s: members.clone().filter_map(|k| duty[k].emptied_s).reduce(f64::min),
-        };
-        let extrapolated = if window_s < mission_s { format!(" (the first {window_s:.0} s simulated, the rest at its second half's {late_power_w:.1} W)") } else { String::new() };
-        let detail = format!(
-            "fleet.{i} ({} {}, {battery_wh:.0} Wh): the hungriest needs {energy_wh:.1} Wh over the {mission_s:.0} s mission{extrapolated}; a full battery lasts {:.1} h at {late_power_w:.1} W",
-            entry.count,
-            entry.class.name(),
-            e.endurance_on_station_s / 3600.0
-        );
-        let detail = match e.battery_empty_s {
-            Some(t) => format!("fleet.{i} ({} {}, {battery_wh:.0} Wh): a battery runs out {t:.0} s into the {mission_s:.0} s mission", entry.count, entry.class.name()),
-            None => detail,
-        };
-        let verdict = if energy_wh > battery_wh || e.battery_empty_s.is_some() {
-            Verdict::Fail
-        } else if energy_wh > (1.0 - ENERGY_MARGIN) * battery_wh {
-            Verdict::Warning
-        } else {
-            Verdict::Ok
-        };
-        push("endurance", verdict, detail);
-        let late = arrivals.iter().filter(|a| a.is_none()).count();
-        let (verdict, detail) = match e.arrived_s {
-            Some(t) => (Verdict::Ok, format!("fleet.{i}: every buoy inside the area {t:.0} s after the mission starts ({transit_m:.0} m from launch to its centre at {v0:.2} m/s)")),
-            None => (
-                if window_s < mission_s { Verdict::Warning } else { Verdict::Fail },
-                format!("fleet.{i}: {late} of {} buoys not inside the area within {window_s:.0} s ({transit_m:.0} m from launch to its centre at {v0:.2} m/s)", entry.count),
-            ),
-        };
-        push("transit", verdict, detail);
+        let (e, found) = fleet_entry_checks(i, entry, &buoys[members.clone()], &duty[members.clone()], speeds[members.start], centre, window_s, mission_s);
+        checks.extend(found);
         endurance.push(e);
     }
     let aground: Vec<String> = buoys.iter().zip(&duty).filter(|(_, d)| d.grounded).map(|(b, _)| b.node.clone()).collect();
     if water.is_some() {
-        if aground.is_empty() {
-            push("shore", Verdict::Ok, format!("no buoy ran aground in the first {window_s:.0} s"));
+        checks.push(if aground.is_empty() {
+            Check { name: "shore".into(), verdict: Verdict::Ok, detail: format!("no buoy ran aground in the first {window_s:.0} s") }
         } else {
-            push("shore", Verdict::Fail, format!("{} ran aground in the first {window_s:.0} s: {}", aground.len(), aground.join(", ")));
+            Check { name: "shore".into(), verdict: Verdict::Fail, detail: format!("{} ran aground in the first {window_s:.0} s: {}", aground.len(), aground.join(", ")) }
+        });
+    }
+    let (radio, worst, link_range_m, mission_bytes) = radio_check(scenario, &buoys, &areas)?;
+    checks.push(radio);
+    let passed = checks.iter().all(|c| c.verdict != Verdict::Fail);
+    Ok(Report {
+        scenario: scenario.path.display().to_string(),
+        site: scenario.site.as_ref().map(|site| format!("{} ({})", site.name, site.file.display())),
+        checks,
+        endurance,
+        worst_link_m: worst.0,
+        worst_link_at: worst.1,
+        link_range_m,
+        mission_bytes,
+        passed,
+    })
+}
+
+/// Whether every buoy starts on the water, and the area stays on it over the whole mission.
+fn water_checks(water: &world_model::shore::Water, buoys: &[world::BuoySetup], areas: &[(f64, Area)]) -> Vec<Check> {
+    let mut checks = Vec::new();
+    let mut push = |name: &str, verdict: Verdict, detail: String| checks.push(Check { name: name.into(), verdict, detail });
+    let aground: Vec<String> = buoys.iter().filter(|b| !water.contains(Vec2::from(b.start_m))).map(|b| b.node.clone()).collect();
+    let nearest_start = buoys.iter().map(|b| water.distance_to_shore_m(Vec2::from(b.start_m))).fold(f64::INFINITY, f64::min);
+    if aground.is_empty() {
+        push("launch on water", Verdict::Ok, format!("all {} buoys start on the water, the nearest {nearest_start:.1} m from the shore", buoys.len()));
+    } else {
+        push("launch on water", Verdict::Fail, format!("{} of {} buoys start on land: {}", aground.len(), buoys.len(), aground.join(", ")));
+    }
+    let mut dry: Option<(f64, Vec2)> = None;
+    let mut island_inside: Option<f64> = None;
+    let mut nearest = f64::INFINITY;
+    for (t, area) in areas {
+        for p in dense_boundary(area) {
+            if !water.contains(p) {
+                dry.get_or_insert((*t, p));
+            } else {
+                nearest = nearest.min(water.distance_to_shore_m(p));
+            }
+        }
+        let encloses_island = water.bodies().iter().flat_map(|b| &b.islands_m).any(|i| i.iter().any(|v| area.contains(Vec2::from(*v))));
+        if encloses_island {
+            island_inside.get_or_insert(*t);
         }
     }
+    match (dry, island_inside) {
+        (Some((t, p)), _) => push("area on water", Verdict::Fail, format!("the area reaches land at [{:.1}, {:.1}] m at t = {t:.0} s", p.x, p.y)),
+        (None, Some(t)) => push("area on water", Verdict::Fail, format!("the area holds an island at t = {t:.0} s")),
+        (None, None) => push("area on water", Verdict::Ok, format!("over the whole mission, its boundary is at least {nearest:.1} m from the shore")),
+    }
+    checks
+}
 
-    // The radio: the farthest a buoy will be from the ground station.
+/// One `[[fleet]]` entry's endurance and transit, from its buoys' duty in the rehearsal (the
+/// hungriest and the last to arrive decide).
+#[allow(clippy::too_many_arguments)]
+fn fleet_entry_checks(
+    i: usize,
+    entry: &swarm_scenario::FleetEntry,
+    buoys: &[world::BuoySetup],
+    duty: &[Duty],
+    v0: f64,
+    centre: Vec2,
+    window_s: f64,
+    mission_s: f64,
+) -> (Endurance, Vec<Check>) {
+    let battery_wh = buoys[0].params.battery.capacity_wh;
+    let d = *duty.iter().max_by(|a, b| a.energy_wh.total_cmp(&b.energy_wh)).expect("an entry has buoys");
+    let late_power_w = d.second_half_wh * 3600.0 / (window_s / 2.0);
+    let energy_wh = d.energy_wh + late_power_w * (mission_s - window_s) / 3600.0;
+    let transit_m = buoys.iter().map(|b| (Vec2::from(b.start_m) - centre).norm()).fold(0.0, f64::max);
+    let arrivals: Vec<Option<f64>> = duty.iter().map(|d| d.arrived_s).collect();
+    let e = Endurance {
+        fleet_entry: i,
+        class: entry.class.name().into(),
+        buoys: entry.count,
+        battery_wh,
+        window_s,
+        energy_window_wh: d.energy_wh,
+        station_power_w: late_power_w,
+        mission_s,
+        energy_wh,
+        endurance_on_station_s: if late_power_w > 0.0 { battery_wh * 3600.0 / late_power_w } else { f64::INFINITY },
+        transit_m,
+        arrived_s: arrivals.iter().copied().try_fold(0.0f64, |m, a| a.map(|a| m.max(a))),
+        battery_empty_s: duty.iter().filter_map(|d| d.emptied_s).reduce(f64::min),
+    };
+    let extrapolated = if window_s < mission_s { format!(" (the first {window_s:.0} s simulated, the rest at its second half's {late_power_w:.1} W)") } else { String::new() };
+    let detail = match e.battery_empty_s {
+        Some(t) => format!("fleet.{i} ({} {}, {battery_wh:.0} Wh): a battery runs out {t:.0} s into the {mission_s:.0} s mission", entry.count, entry.class.name()),
+        None => format!(
+            "fleet.{i} ({} {}, {battery_wh:.0} Wh): the hungriest needs {energy_wh:.1} Wh over the {mission_s:.0} s mission{extrapolated}; a full battery lasts {:.1} h at {late_power_w:.1} W",
+            entry.count,
+            entry.class.name(),
+            e.endurance_on_station_s / 3600.0
+        ),
+    };
+    let verdict = if energy_wh > battery_wh || e.battery_empty_s.is_some() {
+        Verdict::Fail
+    } else if energy_wh > (1.0 - ENERGY_MARGIN) * battery_wh {
+        Verdict::Warning
+    } else {
+        Verdict::Ok
+    };
+    let endurance = Check { name: "endurance".into(), verdict, detail };
+    let late = arrivals.iter().filter(|a| a.is_none()).count();
+    let (verdict, detail) = match e.arrived_s {
+        Some(t) => (Verdict::Ok, format!("fleet.{i}: every buoy inside the area {t:.0} s after the mission starts ({transit_m:.0} m from launch to its centre at {v0:.2} m/s)")),
+        None => (
+            if window_s < mission_s { Verdict::Warning } else { Verdict::Fail },
+            format!("fleet.{i}: {late} of {} buoys not inside the area within {window_s:.0} s ({transit_m:.0} m from launch to its centre at {v0:.2} m/s)", entry.count),
+        ),
+    };
+    (e, vec![endurance, Check { name: "transit".into(), verdict, detail }])
+}
+
+/// The radio: the farthest a buoy will be from the ground station, against the range at which
+/// the mission arrives. Returns the check, the worst link (m, where), the range and the
+/// mission's size on the air.
+fn radio_check(scenario: &Loaded, buoys: &[world::BuoySetup], areas: &[(f64, Area)]) -> anyhow::Result<(Check, (f64, String), Option<f64>, usize)> {
+    let s = &scenario.scenario;
+    let station = Vec2::from(scenario.ground_station_m());
     let mut worst = (0.0, String::new());
-    for b in &buoys {
+    for b in buoys {
         let d = (Vec2::from(b.start_m) - station).norm();
         if d > worst.0 {
             worst = (d, format!("{}'s launch", b.node));
         }
     }
-    for (t, area) in &areas {
+    for (t, area) in areas {
         for p in area.boundary(BOUNDARY_POINTS) {
             let d = (p - station).norm();
             if d > worst.0 {
@@ -358,24 +391,9 @@ pub fn check(scenario: &Loaded) -> anyhow::Result<Report> {
         Some(r) if s.radio.relay_hops > 0 => (format!("beyond the {r:.0} m of {}% delivery; the mesh relays up to {} hops", LINK_DELIVERY * 100.0, s.radio.relay_hops), Verdict::Warning),
         Some(r) => (format!("beyond the {r:.0} m at which {}% of missions arrive, and the mesh does not relay (relay_hops = 0)", LINK_DELIVERY * 100.0), Verdict::Fail),
     };
-    push(
-        "radio",
-        verdict,
-        format!("the worst link to the ground station is {:.0} m ({}), {range_text} ({} model, {mission_bytes}-byte mission)", worst.0, worst.1, format!("{:?}", s.radio.model).to_lowercase()),
-    );
-
-    let passed = checks.iter().all(|c| c.verdict != Verdict::Fail);
-    Ok(Report {
-        scenario: scenario.path.display().to_string(),
-        site: scenario.site.as_ref().map(|site| format!("{} ({})", site.name, site.file.display())),
-        checks,
-        endurance,
-        worst_link_m: worst.0,
-        worst_link_at: worst.1,
-        link_range_m,
-        mission_bytes,
-        passed,
-    })
+    let detail =
+        format!("the worst link to the ground station is {:.0} m ({}), {range_text} ({} model, {mission_bytes}-byte mission)", worst.0, worst.1, format!("{:?}", s.radio.model).to_lowercase());
+    Ok((Check { name: "radio".into(), verdict, detail }, worst, link_range_m, mission_bytes))
 }
 
 /// The distance at which the radio model delivers [`LINK_DELIVERY`] of beacons between two

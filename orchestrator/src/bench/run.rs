@@ -40,7 +40,7 @@ pub struct RunBench {
     /// The recording's size per buoy and simulated second, bytes.
     pub recording_bytes_per_buoy_s: f64,
     /// CPU time per tick by process, ms; the radio emulator's per delivered message, µs.
-    pub cpu: crate::recorder::CpuPerTick,
+    pub cpu: crate::recorder::stats::CpuPerTick,
     pub radio_cpu_us_per_delivery: f64,
 }
 

@@ -18,6 +18,9 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::hosts::{Handoff, ORDER_QUEUE, SENSOR_QUEUE, put, zerr};
+use crate::plan::configs::iceoryx2_hardware;
+use crate::runtime::files::write_private;
+use crate::runtime::launch::Children;
 
 /// `orchestrator host`'s options.
 #[derive(Debug, Clone)]
@@ -197,15 +200,7 @@ fn run_assignment(
         root_dir: runtime.ipc_root.clone(),
         max_nodes: a.max_nodes as usize,
     };
-    let radio = format!("tcp/{addr}:{}", a.radio_port);
-    let mut configs: BTreeMap<u32, PathBuf> = BTreeMap::new();
-    for agent in &a.agents {
-        let zenoh = config_dir.join(format!("zenoh-{}.json5", agent.node));
-        crate::runtime::files::write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s))?;
-        let path = config_dir.join(format!("agent-{}.toml", agent.node));
-        crate::runtime::files::write_private(&path, &format!("{}{}", agent.config, crate::plan::configs::iceoryx2_hardware(&agent.node, &ipc_settings)?))?;
-        configs.insert(agent.id, path);
-    }
+    let configs = write_configs(a, &config_dir, addr, &ipc_settings)?;
     let ipc = Ipc::new(&ipc_settings, "host")?;
     // The orchestrator of this run: gone, and the run is over here too.
     let gone = Arc::new(AtomicBool::new(false));
@@ -247,15 +242,13 @@ fn run_assignment(
         let key = host_keys::answers(&opts.name);
         std::thread::Builder::new().name("bridge-up".into()).spawn(move || host_up(&settings, &agents, &session, &key, &expected, &stop, hold))?
     };
-    let agent_bin = crate::runtime::launch::binary("agent")?;
-    let mut children = crate::runtime::launch::Children::default();
-    let mut proc_of: BTreeMap<u32, usize> = BTreeMap::new();
+    let mut local = LocalAgents { bin: crate::runtime::launch::binary("agent")?, children: Children::default(), proc_of: BTreeMap::new(), configs, logs, restarts: 0 };
     for (id, node) in &agents {
-        proc_of.insert(*id, children.spawn(node, &agent_bin, &[configs[id].as_os_str()], &logs.join(format!("{node}.log")))?);
+        let log = local.logs.join(format!("{node}.log"));
+        local.start(*id, node, &log)?;
     }
     report(HostReport::Started { run: a.run.clone() })?;
     info!(run = a.run, agents = agents.len(), "agents started");
-    let mut restarts = 0;
     let started = Instant::now();
     let why = loop {
         if TERMINATED.load(Ordering::Relaxed) || ipc.terminated() {
@@ -267,35 +260,15 @@ fn run_assignment(
         if !seen.load(Ordering::Relaxed) && started.elapsed().as_secs_f64() > a.startup_s {
             break format!("the orchestrator's run was not seen within {:.0} s", a.startup_s);
         }
-        for i in children.reap() {
-            ipc.cleanup_dead_nodes();
-            let Some((&id, _)) = proc_of.iter().find(|(_, p)| **p == i) else { continue };
-            let reason = format!("process exited: {}", children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
-            {
-                let mut e = expected.lock().expect("expected lock");
-                e.dead.insert(id);
-                e.waiting.remove(&id);
-            }
-            report(HostReport::Died { run: a.run.clone(), id, reason })?;
-        }
+        local.reap(&ipc, &expected, a, report)?;
         let mut stopping = None;
         for order in orders.try_iter() {
-            match order.clone() {
+            match order {
                 HostOrder::Stop { run } if run == a.run => stopping = Some("the run is over".to_owned()),
-                HostOrder::Kill { run, id } | HostOrder::Restart { run, id } if run == a.run && proc_of.contains_key(&id) => {
-                    let p = proc_of[&id];
-                    if children.procs[p].exit.is_none() {
-                        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(children.procs[p].pid() as i32), nix::sys::signal::Signal::SIGKILL);
-                    }
-                    if matches!(order, HostOrder::Restart { .. }) {
-                        restarts += 1;
-                        let node = &a.agents.iter().find(|g| g.id == id).expect("assigned").node;
-                        let log = logs.join(format!("{node}.restart-{restarts}.log"));
-                        // The old process's death is its own: the new one is this buoy.
-                        children.reap();
-                        proc_of.insert(id, children.spawn(node, &agent_bin, &[configs[&id].as_os_str()], &log)?);
-                        expected.lock().expect("expected lock").dead.remove(&id);
-                    }
+                HostOrder::Kill { run, id } if run == a.run && local.proc_of.contains_key(&id) => local.kill(id),
+                HostOrder::Restart { run, id } if run == a.run && local.proc_of.contains_key(&id) => {
+                    local.kill(id);
+                    local.restart(id, a, &expected)?;
                 }
                 HostOrder::Assign(other) => {
                     let _ = report(HostReport::Refused { run: other.run, reason: format!("busy with run {}", a.run) });
@@ -308,7 +281,7 @@ fn run_assignment(
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    children.stop_all(Duration::from_secs(5));
+    local.children.stop_all(Duration::from_secs(5));
     stop.store(true, Ordering::Relaxed);
     let _ = down.join();
     let _ = up.join();
@@ -323,6 +296,75 @@ fn run_assignment(
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(why)
+}
+
+/// Each assigned agent's configuration, written for this host: its own hardware link on this
+/// host's iceoryx2 and its radio over TCP to the orchestrator's machine at `addr`.
+fn write_configs(a: &Assignment, config_dir: &Path, addr: &str, ipc_settings: &IpcSettings) -> anyhow::Result<BTreeMap<u32, PathBuf>> {
+    let radio = format!("tcp/{addr}:{}", a.radio_port);
+    let mut configs: BTreeMap<u32, PathBuf> = BTreeMap::new();
+    for agent in &a.agents {
+        let zenoh = config_dir.join(format!("zenoh-{}.json5", agent.node));
+        write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s))?;
+        let path = config_dir.join(format!("agent-{}.toml", agent.node));
+        write_private(&path, &format!("{}{}", agent.config, iceoryx2_hardware(&agent.node, ipc_settings)?))?;
+        configs.insert(agent.id, path);
+    }
+    Ok(configs)
+}
+
+/// This host's agents of a run: their processes by buoy, and how to start one again.
+struct LocalAgents {
+    bin: PathBuf,
+    children: Children,
+    proc_of: BTreeMap<u32, usize>,
+    configs: BTreeMap<u32, PathBuf>,
+    logs: PathBuf,
+    restarts: usize,
+}
+
+impl LocalAgents {
+    fn start(&mut self, id: u32, node: &str, log: &Path) -> anyhow::Result<()> {
+        let p = self.children.spawn(node, &self.bin, &[self.configs[&id].as_os_str()], log)?;
+        self.proc_of.insert(id, p);
+        Ok(())
+    }
+
+    /// Reaps the agents that have exited; each death is reported, and nobody waits for it.
+    fn reap(&mut self, ipc: &Ipc, expected: &Mutex<Expected>, a: &Assignment, report: &dyn Fn(HostReport) -> anyhow::Result<()>) -> anyhow::Result<()> {
+        for i in self.children.reap() {
+            ipc.cleanup_dead_nodes();
+            let Some((&id, _)) = self.proc_of.iter().find(|(_, p)| **p == i) else { continue };
+            let reason = format!("process exited: {}", self.children.procs[i].exit.map(|e| e.to_string()).unwrap_or_default());
+            {
+                let mut e = expected.lock().expect("expected lock");
+                e.dead.insert(id);
+                e.waiting.remove(&id);
+            }
+            report(HostReport::Died { run: a.run.clone(), id, reason })?;
+        }
+        Ok(())
+    }
+
+    /// The operator's kill, carried out here.
+    fn kill(&self, id: u32) {
+        let p = self.proc_of[&id];
+        if self.children.procs[p].exit.is_none() {
+            let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.children.procs[p].pid() as i32), nix::sys::signal::Signal::SIGKILL);
+        }
+    }
+
+    /// The operator's restart: a new process for the buoy, with the same configuration.
+    fn restart(&mut self, id: u32, a: &Assignment, expected: &Mutex<Expected>) -> anyhow::Result<()> {
+        self.restarts += 1;
+        let node = &a.agents.iter().find(|g| g.id == id).expect("assigned").node;
+        let log = self.logs.join(format!("{node}.restart-{}.log", self.restarts));
+        // The old process's death is its own: the new one is this buoy.
+        self.children.reap();
+        self.start(id, node, &log)?;
+        expected.lock().expect("expected lock").dead.remove(&id);
+        Ok(())
+    }
 }
 
 /// The host's half of the bridge, inwards: each tick's batch of sensor frames to the local

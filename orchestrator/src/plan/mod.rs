@@ -136,29 +136,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
             assignment: assignment(runtime_dir.name(), radio_port, n + 1, run.startup_s(n), run.grace_s, Vec::new()),
         })
         .collect();
-    let mut agents = Vec::with_capacity(n);
-    for (k, (b, v0)) in buoys.iter().zip(&speeds).enumerate() {
-        let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
-        let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
-        if !local[k] {
-            // Its host writes its files: its own hardware link and the radio over TCP.
-            let host = hosts.iter_mut().find(|h| h.remote.nodes.iter().any(|(i, _)| *i as usize == k)).expect("placed");
-            host.assignment.agents.push(wire::AgentAssignment {
-                id: b.id,
-                node: b.node.clone(),
-                config: agent_config(b, *v0, &zenoh_path, "", scenario, &secrets),
-                password: secrets.password(&b.node).to_owned(),
-            });
-        } else {
-            write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(&endpoint, &b.node, secrets.password(&b.node), run.startup_s(n)))?;
-            let hardware = match &serial {
-                None => iceoryx2_hardware(&b.node, &ipc)?,
-                Some(c) => serial_hardware(c, &b.node, run.startup_s(n)),
-            };
-            write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, &secrets))?;
-        }
-        agents.push((agent_path, zenoh_path));
-    }
+    let agents = agent_files(scenario, &config_dir, &buoys, &speeds, &local, &mut hosts, &secrets, &endpoint, &ipc, serial.as_ref())?;
     Ok(Plan {
         out_dir,
         run_dir,
@@ -181,4 +159,47 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         host_key,
         host_credentials: std::path::absolute(&host_credentials)?,
     })
+}
+
+/// Each buoy's configuration files (its own and its zenoh session's), written here for a buoy
+/// of this host; for one of another host, its configuration goes into that host's assignment
+/// and its host writes the files. Returns every buoy's two paths, in order.
+#[allow(clippy::too_many_arguments)]
+fn agent_files(
+    scenario: &Loaded,
+    config_dir: &std::path::Path,
+    buoys: &[world::BuoySetup],
+    speeds: &[f64],
+    local: &[bool],
+    hosts: &mut [PlannedHost],
+    secrets: &Secrets,
+    endpoint: &str,
+    ipc: &IpcSettings,
+    serial: Option<&world::serial::SerialConfig>,
+) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+    let startup_s = scenario.run_section()?.startup_s(buoys.len());
+    let mut agents = Vec::with_capacity(buoys.len());
+    for (k, (b, v0)) in buoys.iter().zip(speeds).enumerate() {
+        let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
+        let agent_path = config_dir.join(format!("agent-{}.toml", b.node));
+        if !local[k] {
+            // Its host writes its files: its own hardware link and the radio over TCP.
+            let host = hosts.iter_mut().find(|h| h.remote.nodes.iter().any(|(i, _)| *i as usize == k)).expect("placed");
+            host.assignment.agents.push(wire::AgentAssignment {
+                id: b.id,
+                node: b.node.clone(),
+                config: agent_config(b, *v0, &zenoh_path, "", scenario, secrets),
+                password: secrets.password(&b.node).to_owned(),
+            });
+        } else {
+            write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(endpoint, &b.node, secrets.password(&b.node), startup_s))?;
+            let hardware = match serial {
+                None => iceoryx2_hardware(&b.node, ipc)?,
+                Some(c) => serial_hardware(c, &b.node, startup_s),
+            };
+            write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, secrets))?;
+        }
+        agents.push((agent_path, zenoh_path));
+    }
+    Ok(agents)
 }

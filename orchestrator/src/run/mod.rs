@@ -18,7 +18,8 @@ use swarm_scenario::Loaded;
 use crate::hosts::bridge::Hosts;
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::{Plan, plan};
-use crate::recorder::{BuoyStats, Recorder};
+use crate::recorder::Recorder;
+use crate::recorder::stats::BuoyStats;
 use crate::run::summary::{Summary, metrics_from_s};
 use crate::run::supervise::Supervisor;
 

@@ -9,7 +9,8 @@ use crate::hosts::{DroppedCounts, HostSummary};
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
-use crate::recorder::{BuoyStats, CpuPerTick, MessagesRejected, RadioStats, Recorder, Recording};
+use crate::recorder::stats::{BuoyStats, CpuPerTick, MessagesRejected, RadioStats};
+use crate::recorder::{Recorder, Recording};
 use crate::run::ground::GroundReport;
 
 #[derive(Debug, Clone, Serialize)]

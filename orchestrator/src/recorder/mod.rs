@@ -1,0 +1,486 @@
+//! The run's recording, `run.mcap`, and the figures of its summary.
+//!
+//! Protobuf messages, each channel with its real schema ([`crate::record`]), in zstd-compressed
+//! chunks; `/scene` uses Foxglove's own `foxglove.SceneUpdate` so the 3D panel shows the buoys
+//! and the target area (redrawn only when it has moved). Log times are simulated time. The file
+//! is flushed (chunk closed) about once a second of wall time, so a run that is killed still
+//! leaves a file readable up to the last flush. At the `truth` level only `/truth`, `/events`
+//! and `/metrics` are written; the summary's figures are the same at every level.
+
+mod buoy;
+mod radio;
+pub mod stats;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use foxglove::Encode;
+use sha2::{Digest, Sha256};
+use swarm_analysis::metrics::MetricArea;
+use swarm_core::wire::{SimNanos, WorldFrame, secs};
+use swarm_core::{Area, TargetSpec, Vec2};
+use swarm_scenario::RecordLevel;
+
+use crate::record::{self, Event};
+use crate::recorder::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
+
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<String, u16>,
+    schemas: BTreeMap<String, u16>,
+    /// Each buoy's channel ids, by [`BuoyTopic`], once written: no topic string is made per message.
+    buoy_channels: Vec<[Option<u16>; BuoyTopic::ALL.len()]>,
+    level: RecordLevel,
+    /// The boundary last drawn on `/scene`, to redraw it only when it moves.
+    drawn_area: Vec<Vec2>,
+    /// The site's shorelines, drawn on the first `/scene` (then taken).
+    shore: Option<world_model::shore::Water>,
+    /// The buoys report their telemetry (not in the field build).
+    telemetry: bool,
+    /// The live view, which gets every message the recording does.
+    live: Option<crate::live::Live>,
+    /// Each channel's own message counter (by channel id), as a publisher numbers its messages:
+    /// a gap in one channel's numbers shows a lost message, and a counter that steps by one per
+    /// channel costs zstd about half of what one counter across all channels does (4 % of the
+    /// recording, measured).
+    sequences: Vec<u32>,
+    last_flush: Instant,
+    digest: Sha256,
+    /// World frames recorded.
+    pub ticks: u64,
+    /// Ticks missing from the recording, as `[from, to)` ranges: never, unless something upstream
+    /// lost frames; the run then says so.
+    pub gaps: Vec<(u64, u64)>,
+    next_tick: u64,
+    pub last_t_ns: SimNanos,
+    /// Wall-clock time the world spent in its models, summed over the ticks.
+    pub world_model_wall_ns: u64,
+    /// Wall-clock time of the first and the latest tick recorded.
+    pub first_tick_at: Option<Instant>,
+    pub last_tick_at: Option<Instant>,
+    /// The mission plan: (start, area) of each leg.
+    legs: Vec<(SimNanos, TargetSpec)>,
+    /// The areas in force over the run, by start: the plan's legs and the operator's areas.
+    in_force: Vec<(SimNanos, TargetSpec)>,
+    /// Speed trial: the course length, and per leg and buoy the start position and finish time.
+    course_m: Option<f64>,
+    trial: Vec<Vec<(Vec2, Option<f64>)>>,
+    battery_empty: Vec<bool>,
+    metrics_every_ns: SimNanos,
+    next_metrics_ns: SimNanos,
+    sensing_radius_m: f64,
+    /// Running sums over every window of simulated time the run will be asked about (the
+    /// expectations', the summary's), so that a day-long soak keeps no series in memory.
+    windows: Vec<Window>,
+    /// The first and the latest `(t_s, P_T, P_C)` sample.
+    pub first_metrics: Option<(f64, f64, f64)>,
+    pub last_metrics: Option<(f64, f64, f64)>,
+    pub buoys: Vec<BuoyStats>,
+    pub radio: RadioStats,
+    beacon_senders: Vec<BTreeSet<String>>,
+    links: BTreeMap<(u32, u32), LinkWindow>,
+    /// Receptions since the last `/metrics` sample, for its delivery ratio.
+    radio_since_metrics: RadioSecond,
+    /// Radio node names by index: the buoys, then the ground station.
+    node_names: Vec<String>,
+    next_links_ns: SimNanos,
+    /// Wall-clock time the radio emulator spent on its ticks, summed.
+    pub radio_work_ns: u64,
+    /// The end of the last partition, and the first tick from then on at which every live buoy
+    /// knew every other live buoy.
+    heal_s: Option<f64>,
+    reconnected_s: Option<f64>,
+    cpu_world: CpuSpan,
+    cpu_radio: CpuSpan,
+    cpu_orchestrator: CpuSpan,
+    cpu_agents: Vec<CpuSpan>,
+    /// What each buoy said it had dropped, as of its latest telemetry.
+    rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
+    pub rejected: MessagesRejected,
+}
+
+impl Recorder {
+    pub fn create(
+        path: &Path,
+        scenario_text: &str,
+        legs: Vec<(SimNanos, TargetSpec)>,
+        course_m: Option<f64>,
+        metrics_hz: f64,
+        sensing_radius_m: f64,
+        buoys: Vec<BuoyStats>,
+        windows: &[(f64, f64)],
+        heal_s: Option<f64>,
+        level: RecordLevel,
+    ) -> anyhow::Result<Self> {
+        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            // Large chunks, without per-chunk message indexes (optional in MCAP: a reader finds a
+            // message in a chunk by reading it): the writer keeps every chunk's index entry until
+            // the end, for the file's summary, and with a message-index offset per channel in
+            // each, a six-hour soak grew the orchestrator by a tenth. A flush still closes the
+            // chunk every second of wall time.
+            .chunk_size(Some(4 << 20))
+            .emit_message_indexes(false)
+            .profile("")
+            .create(BufWriter::new(file))?;
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "scenario".into(),
+            metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]),
+        })?;
+        let n = buoys.len();
+        let node_names = buoys.iter().map(|b| b.node.clone()).chain(["gs".to_owned()]).collect();
+        Ok(Self {
+            writer,
+            channels: BTreeMap::new(),
+            schemas: BTreeMap::new(),
+            buoy_channels: vec![[None; BuoyTopic::ALL.len()]; n],
+            level,
+            drawn_area: Vec::new(),
+            shore: None,
+            telemetry: true,
+            live: None,
+            sequences: Vec::new(),
+            last_flush: Instant::now(),
+            digest: Sha256::new(),
+            ticks: 0,
+            gaps: Vec::new(),
+            next_tick: 0,
+            last_t_ns: 0,
+            world_model_wall_ns: 0,
+            first_tick_at: None,
+            last_tick_at: None,
+            trial: Vec::new(),
+            battery_empty: vec![false; n],
+            in_force: legs.clone(),
+            legs,
+            course_m,
+            metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
+            next_metrics_ns: 0,
+            sensing_radius_m,
+            windows: windows
+                .iter()
+                .map(|&(from_s, until_s)| Window { from_s, until_s, p_t_sum: 0.0, p_c_sum: 0.0, samples: 0, radio: RadioSecond::default() })
+                .collect(),
+            first_metrics: None,
+            last_metrics: None,
+            buoys,
+            radio: RadioStats::default(),
+            beacon_senders: vec![BTreeSet::new(); n],
+            links: BTreeMap::new(),
+            radio_since_metrics: RadioSecond::default(),
+            node_names,
+            next_links_ns: 0,
+            radio_work_ns: 0,
+            heal_s,
+            reconnected_s: None,
+            rejected_by_buoy: vec![Default::default(); n],
+            cpu_world: CpuSpan::default(),
+            cpu_radio: CpuSpan::default(),
+            cpu_orchestrator: CpuSpan::default(),
+            cpu_agents: vec![CpuSpan::default(); n],
+            rejected: MessagesRejected::default(),
+        })
+    }
+
+    /// The buoys' answers carry no telemetry (the field build): their telemetry channels are not
+    /// written, and the summary's figures from it are null, not zero.
+    pub fn without_telemetry(mut self) -> Self {
+        self.telemetry = false;
+        self
+    }
+
+    /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
+    pub fn with_shore(mut self, water: Option<world_model::shore::Water>) -> Self {
+        self.shore = water;
+        self
+    }
+
+    /// Mirrors the recording to a live view (`--live`).
+    pub fn with_live(mut self, live: Option<crate::live::Live>) -> Self {
+        self.live = live;
+        self
+    }
+
+    fn write<T: Encode>(&mut self, topic: &str, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
+        let channel = match self.channels.get(topic) {
+            Some(c) => *c,
+            None => self.add_channel::<T>(topic)?,
+        };
+        self.write_to(channel, t_ns, value)
+    }
+
+    /// Writes on one of a buoy's own channels, `/bN/<topic>`.
+    fn write_buoy<T: Encode>(&mut self, id: usize, topic: BuoyTopic, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
+        let channel = match self.buoy_channels[id][topic as usize] {
+            Some(c) => c,
+            None => {
+                let c = self.add_channel::<T>(&format!("/{}/{}", self.buoys[id].node, topic.name()))?;
+                self.buoy_channels[id][topic as usize] = Some(c);
+                c
+            }
+        };
+        self.write_to(channel, t_ns, value)
+    }
+
+    fn add_channel<T: Encode>(&mut self, topic: &str) -> anyhow::Result<u16> {
+        let (name, encoding, data) = record::schema_of::<T>();
+        let schema_id = match self.schemas.get(&name) {
+            Some(s) => *s,
+            None => {
+                let id = self.writer.add_schema(&name, &encoding, &data)?;
+                self.schemas.insert(name.clone(), id);
+                id
+            }
+        };
+        let id = self.writer.add_channel(schema_id, topic, "protobuf", &BTreeMap::new())?;
+        self.channels.insert(topic.to_owned(), id);
+        if let Some(live) = &mut self.live {
+            live.add_channel(id, topic, &name, &encoding, &data)?;
+        }
+        Ok(id)
+    }
+
+    fn write_to<T: Encode>(&mut self, channel: u16, t_ns: SimNanos, value: &T) -> anyhow::Result<()> {
+        let index = channel as usize;
+        if index >= self.sequences.len() {
+            self.sequences.resize(index + 1, 0);
+        }
+        self.sequences[index] += 1;
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequences[index], log_time: t_ns, publish_time: t_ns };
+        let bytes = record::encode(value);
+        self.writer.write_to_known_channel(&header, &bytes)?;
+        if let Some(live) = &self.live {
+            live.log(channel, t_ns, &bytes);
+        }
+        Ok(())
+    }
+
+    fn event(&mut self, t_ns: SimNanos, event: Event) -> anyhow::Result<()> {
+        self.write("/events", t_ns, &event)
+    }
+
+    /// Whether the per-buoy, scene and radio channels are written.
+    fn detailed(&self) -> bool {
+        self.level == RecordLevel::Everything
+    }
+
+    /// The leg of the plan in force at `t_ns`.
+    fn leg_at(&self, t_ns: SimNanos) -> usize {
+        self.legs.iter().rposition(|(start, _)| *start <= t_ns).unwrap_or(0)
+    }
+
+    /// The area at simulated time `t_ns`, in its leg's mission time.
+    fn area_at(&self, t_ns: SimNanos) -> Area {
+        let k = self.in_force.iter().rposition(|(start, _)| *start <= t_ns).unwrap_or(0);
+        let (start, target) = &self.in_force[k];
+        target.at(secs(t_ns.saturating_sub(*start)))
+    }
+
+    /// An operator's command, taken by the ground station at `t_ns`: on `/events`, and a new area
+    /// in force for the metrics and the scene.
+    pub fn operator(&mut self, t_ns: SimNanos, entry: &swarm_scenario::operator::OperatorEntry, area: Option<(SimNanos, TargetSpec)>) -> anyhow::Result<()> {
+        if let Some((start, target)) = area {
+            let at = self.in_force.iter().rposition(|(s, _)| *s <= start).map_or(0, |k| k + 1);
+            self.in_force.insert(at, (start, target));
+        }
+        self.event(t_ns, Event { event: "operator".into(), node: entry.buoy.clone(), reason: Some(entry.describe()), ..Default::default() })
+    }
+
+    /// Speed trial: each leg is a course towards its area's centre; a buoy finishes when it has
+    /// covered `course_m` in that direction from where the leg found it.
+    fn trial(&mut self, frame: &WorldFrame) {
+        let Some(course) = self.course_m else { return };
+        let t = frame.t_ns;
+        let leg = self.leg_at(t);
+        if t < self.legs[leg].0 {
+            return;
+        }
+        while self.trial.len() <= leg {
+            let starts = frame.buoys.iter().map(|b| (Vec2::from(b.truth.position_m), None)).collect();
+            self.trial.push(starts);
+        }
+        let (start_ns, target) = &self.legs[leg];
+        let centre = target.at(0.0).boundary(64).iter().fold(Vec2::zeros(), |a, p| a + p) / 64.0;
+        for (b, (from, done)) in frame.buoys.iter().zip(self.trial[leg].iter_mut()) {
+            let along = (centre - *from).try_normalize(1e-9).unwrap_or_else(Vec2::zeros);
+            if done.is_none() && (Vec2::from(b.truth.position_m) - *from).dot(&along) >= course {
+                *done = Some(secs(t - start_ns));
+            }
+        }
+    }
+
+    /// Per leg, per buoy: seconds over the course, `None` for did not finish.
+    pub fn trial_times(&self) -> Vec<Vec<Option<f64>>> {
+        self.trial.iter().map(|leg| leg.iter().map(|(_, t)| *t).collect()).collect()
+    }
+
+    pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
+        if self.ticks == 0 {
+            // The event log opens with the run: a live view's event panel has its channel at once.
+            self.event(t, Event { event: "started".into(), count: Some(frame.buoys.len() as u64), ..Default::default() })?;
+        }
+        if frame.tick != self.next_tick {
+            self.gaps.push((self.next_tick, frame.tick));
+            let missing = Event { event: "recording_gap".into(), from_tick: Some(self.next_tick), to_tick: Some(frame.tick), ..Default::default() };
+            self.event(t, missing)?;
+        }
+        self.next_tick = frame.tick + 1;
+        self.ticks += 1;
+        self.last_t_ns = t;
+        if let Some(live) = &mut self.live {
+            live.world(frame);
+        }
+        for fault in &frame.faults {
+            if let swarm_core::wire::Fault::Restart { id, .. } = fault
+                && let Some(b) = self.buoys.get_mut(*id as usize)
+            {
+                b.restarts += 1;
+            }
+        }
+        self.world_model_wall_ns += frame.model_wall_ns;
+        self.cpu_world.see(frame.tick, frame.cpu_ns);
+        self.cpu_orchestrator.see(frame.tick, swarm_link::process::cpu_ns());
+        let now = Instant::now();
+        self.first_tick_at.get_or_insert(now);
+        self.last_tick_at = Some(now);
+        self.digest.update(frame.tick.to_le_bytes());
+        for b in &frame.buoys {
+            self.digest.update(b.id.to_le_bytes());
+            for v in [b.truth.position_m[0], b.truth.position_m[1], b.truth.velocity_mps[0], b.truth.velocity_mps[1], b.truth.heading_rad, b.truth.yaw_rate_rad_s] {
+                self.digest.update(v.to_le_bytes());
+            }
+        }
+        let buoys = frame
+            .buoys
+            .iter()
+            .map(|b| record::BuoyTruth {
+                id: b.id,
+                alive: b.alive,
+                x: b.truth.position_m[0],
+                y: b.truth.position_m[1],
+                vx: b.truth.velocity_mps[0],
+                vy: b.truth.velocity_mps[1],
+                heading_rad: b.truth.heading_rad,
+            })
+            .collect();
+        self.write("/truth", t, &record::Truth { tick: frame.tick, t_s: secs(t), buoys })?;
+        for b in &frame.buoys {
+            self.buoy(b, t)?;
+        }
+        self.trial(frame);
+        self.track_reconnection(frame);
+        for (index, reason) in &frame.failures {
+            let node = match self.buoys.get_mut(*index as usize) {
+                Some(stats) => {
+                    stats.failed = true;
+                    stats.failure = Some(reason.clone());
+                    stats.node.clone()
+                }
+                None => format!("node{index}"),
+            };
+            self.event(t, Event { event: "failed".into(), node: Some(node), reason: Some(reason.clone()), ..Default::default() })?;
+        }
+        if self.detailed() {
+            self.scene(frame)?;
+        }
+        if t >= self.next_metrics_ns {
+            self.sample_metrics(frame)?;
+        }
+        if self.last_flush.elapsed() > Duration::from_secs(1) {
+            self.writer.flush()?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// After the last partition heals: the first tick at which every live buoy knows every other.
+    fn track_reconnection(&mut self, frame: &WorldFrame) {
+        let t = frame.t_ns;
+        let alive = frame.buoys.iter().filter(|b| b.alive).count() as u32;
+        let knows_all = frame
+            .buoys
+            .iter()
+            .filter(|b| b.alive)
+            .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
+        if let Some(heal) = self.heal_s
+            && self.reconnected_s.is_none()
+            && knows_all
+            && secs(t) >= heal
+        {
+            self.reconnected_s = Some(secs(t));
+        }
+    }
+
+    /// `P_T` and `P_C` of the live buoys now: on `/metrics`, and into every window that covers it.
+    fn sample_metrics(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
+        self.next_metrics_ns = t + self.metrics_every_ns;
+        let positions: Vec<Vec2> = frame.buoys.iter().filter(|b| b.alive).map(|b| Vec2::from(b.truth.position_m)).collect();
+        let perf = MetricArea::new(&self.area_at(t)).performance(&positions, self.sensing_radius_m);
+        let sample = (secs(t), perf.p_t, perf.p_c);
+        self.first_metrics.get_or_insert(sample);
+        self.last_metrics = Some(sample);
+        for w in self.windows.iter_mut().filter(|w| w.covers(sample.0)) {
+            w.p_t_sum += perf.p_t;
+            w.p_c_sum += perf.p_c;
+            w.samples += 1;
+        }
+        let radio = std::mem::take(&mut self.radio_since_metrics);
+        let delivery_ratio = (radio.considered > 0).then(|| radio.delivered as f64 / radio.considered as f64);
+        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32, delivery_ratio })?;
+        Ok(())
+    }
+
+    /// Closes the file (summary and footer) and returns what the summary needs.
+    pub fn finish(mut self) -> anyhow::Result<Recording> {
+        self.writer.finish()?;
+        let area = self.area_at(self.last_t_ns);
+        for ((stats, senders), rejected) in self.buoys.iter_mut().zip(&self.beacon_senders).zip(&self.rejected_by_buoy) {
+            stats.messages_rejected = rejected.by_reason().filter(|(_, n)| *n > 0).map(|(r, n)| (r.name().to_owned(), n)).collect();
+            stats.beacon_senders_delivered = senders.len();
+            stats.inside_area_at_end = area.contains(Vec2::from(stats.final_position_m));
+        }
+        let trial = self.course_m.is_some().then(|| self.trial_times());
+        let truth_digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, trial, rejected: self.rejected })
+    }
+}
+
+/// What a finished recording tells the summary.
+pub struct Recording {
+    /// SHA-256 of every recorded truth state, hex.
+    pub truth_digest: String,
+    pub buoys: Vec<BuoyStats>,
+    pub radio: RadioStats,
+    /// Speed trial: per leg, per buoy, seconds over the course (`None`: did not finish).
+    pub trial: Option<Vec<Vec<Option<f64>>>>,
+    pub rejected: MessagesRejected,
+}
+
+/// The channels each buoy has of its own, `/bN/<name>`.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum BuoyTopic {
+    Sensors,
+    Thrusters,
+    Telemetry,
+    Disturbance,
+}
+
+impl BuoyTopic {
+    const ALL: [BuoyTopic; 4] = [BuoyTopic::Sensors, BuoyTopic::Thrusters, BuoyTopic::Telemetry, BuoyTopic::Disturbance];
+
+    fn name(self) -> &'static str {
+        match self {
+            BuoyTopic::Sensors => "sensors",
+            BuoyTopic::Thrusters => "thrusters",
+            BuoyTopic::Telemetry => "telemetry",
+            BuoyTopic::Disturbance => "disturbance",
+        }
+    }
+}
