@@ -13,7 +13,8 @@ pub mod radio;
 
 use std::time::Duration;
 
-use swarm_core::auth::{self, Rejection};
+use swarm_core::auth;
+use swarm_core::rejection::Rejection;
 use tracing::{debug, info, warn};
 
 use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};

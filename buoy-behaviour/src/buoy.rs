@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use swarm_core::auth::{Rejection, Rejections};
+use swarm_core::rejection::{Rejection, Rejections};
 use swarm_core::wire::{Beacon, BuoyClass, GpsFix, Mission, MissionMode, SimNanos, Telemetry, secs};
 use swarm_core::{LatLon, LocalFrame, Vec2};
 

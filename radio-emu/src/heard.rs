@@ -4,7 +4,8 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use swarm_core::auth::{MAX_MESSAGE_BYTES, Rejection};
+use swarm_core::auth::MAX_MESSAGE_BYTES;
+use swarm_core::rejection::Rejection;
 use swarm_core::wire::Refused;
 
 #[derive(Default)]

@@ -15,8 +15,8 @@
 
 use ed25519_dalek::{Signer, SigningKey, VerifyingKey};
 use hmac::{KeyInit, Mac};
-use serde::{Deserialize, Serialize};
 
+use crate::rejection::Rejection;
 use crate::wire::{self, Beacon, Message, Mission, WireError};
 
 /// Length of a beacon's tag.
@@ -28,73 +28,6 @@ pub const SIGNATURE_BYTES: usize = 64;
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024;
 
 type HmacSha256 = hmac::Hmac<sha2::Sha256>;
-
-/// Why a received message was dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Rejection {
-    /// Not a message of this protocol, of another version, cut short, or with values out of range.
-    Malformed,
-    /// A well-formed message without an authenticator.
-    Unsigned,
-    /// An authenticator that does not verify.
-    BadSignature,
-    /// A message already seen, or older than one already accepted.
-    Replayed,
-    /// Older than the receiver's freshness limit.
-    Stale,
-    TooLarge,
-    /// Arrived where it should not (emulator): under another node's name, a key the sender may not
-    /// use, or a message the node's own software never declared sending.
-    NotAuthorised,
-}
-
-impl Rejection {
-    pub const ALL: [Rejection; 7] = [
-        Rejection::Malformed,
-        Rejection::Unsigned,
-        Rejection::BadSignature,
-        Rejection::Replayed,
-        Rejection::Stale,
-        Rejection::TooLarge,
-        Rejection::NotAuthorised,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Rejection::Malformed => "malformed",
-            Rejection::Unsigned => "unsigned",
-            Rejection::BadSignature => "bad_signature",
-            Rejection::Replayed => "replayed",
-            Rejection::Stale => "stale",
-            Rejection::TooLarge => "too_large",
-            Rejection::NotAuthorised => "not_authorised",
-        }
-    }
-}
-
-/// Messages a node dropped, by reason (`Rejection`'s order), since it started.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Rejections(pub [u64; 7]);
-
-impl Rejections {
-    pub fn count(&mut self, why: Rejection) {
-        self.0[why as usize] += 1;
-    }
-
-    pub fn get(&self, why: Rejection) -> u64 {
-        self.0[why as usize]
-    }
-
-    pub fn total(&self) -> u64 {
-        self.0.iter().sum()
-    }
-
-    /// `(reason, count)` for every reason.
-    pub fn by_reason(&self) -> impl Iterator<Item = (Rejection, u64)> + '_ {
-        Rejection::ALL.into_iter().map(|r| (r, self.get(r)))
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum KeyError {

@@ -7,6 +7,7 @@
 pub mod area;
 pub mod auth;
 pub mod geodesy;
+pub mod rejection;
 pub mod serial;
 pub mod wire;
 

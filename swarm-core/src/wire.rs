@@ -250,7 +250,7 @@ pub struct Telemetry {
     pub beacons_received: u64,
     pub mission_seq: Option<u64>,
     /// Radio messages dropped since start, by reason.
-    pub rejected: crate::auth::Rejections,
+    pub rejected: crate::rejection::Rejections,
     /// CPU time the buoy's software has used since it started, ns (its load).
     #[serde(default)]
     pub cpu_ns: u64,
@@ -450,7 +450,7 @@ pub struct Refused {
     /// The key it was put on, as the emulator heard it.
     pub key: String,
     pub bytes: u32,
-    pub why: crate::auth::Rejection,
+    pub why: crate::rejection::Rejection,
 }
 
 /// Orchestrator to world.
@@ -607,8 +607,8 @@ mod tests {
         let sensors = SensorFrame { tick: 77, t_ns: 7_700_000_000, gps: Some(fix), heading_rad: Some(6.2), battery_fraction: 0.42, radio_delivered: vec![12, 13] };
         same(sensors.clone());
         same(SensorFrame { gps: None, heading_rad: None, ..sensors.clone() });
-        let mut rejected = crate::auth::Rejections::default();
-        rejected.count(crate::auth::Rejection::Replayed);
+        let mut rejected = crate::rejection::Rejections::default();
+        rejected.count(crate::rejection::Rejection::Replayed);
         let telemetry = Telemetry { cpu_ns: 12_345, estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
         let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry, faults: vec![] };
         same(actuators.clone());
@@ -630,8 +630,8 @@ mod tests {
         let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
         let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
         let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions, out_of_range: 4 };
-        let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::auth::Rejection::NotAuthorised };
-        same(RadioFrame { tick: 77, work_wall_ns: 5, cpu_ns: 6, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::auth::Rejection::TooLarge }] });
+        let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::rejection::Rejection::NotAuthorised };
+        same(RadioFrame { tick: 77, work_wall_ns: 5, cpu_ns: 6, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::rejection::Rejection::TooLarge }] });
         same(Control::NodeDied { id: 5, reason: "did not answer".into() });
         same(HostSensors { tick: 77, frames: vec![(3, sensors.clone()), (9, sensors)] });
         same(HostAnswers { frames: vec![(3, actuators.clone()), (9, ActuatorFrame { tick: READY_TICK, ..actuators })] });

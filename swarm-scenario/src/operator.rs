@@ -194,8 +194,8 @@ pub fn load_file(path: &Path) -> Result<Vec<OperatorEntry>, ScenarioError> {
         let span = e.span();
         ScenarioError {
             file: path.to_owned(),
-            line: span.as_ref().map(|s| crate::line_of(&text, s.start)),
-            field: span.map(|s| crate::field_at(&text, s.start)).unwrap_or_default(),
+            line: span.as_ref().map(|s| crate::locate::line_of(&text, s.start)),
+            field: span.map(|s| crate::locate::field_at(&text, s.start)).unwrap_or_default(),
             message: e.message().trim().to_owned(),
         }
     })?;

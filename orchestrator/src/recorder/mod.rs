@@ -99,7 +99,7 @@ pub struct Recorder {
     cpu_orchestrator: CpuSpan,
     cpu_agents: Vec<CpuSpan>,
     /// What each buoy said it had dropped, as of its latest telemetry.
-    rejected_by_buoy: Vec<swarm_core::auth::Rejections>,
+    rejected_by_buoy: Vec<swarm_core::rejection::Rejections>,
     pub rejected: MessagesRejected,
 }
 

@@ -190,7 +190,7 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
     let cpu_ms_per_tick = recorder.cpu_per_tick();
     let Recording { truth_digest, buoys, radio, trial, mut rejected } = recorder.finish()?;
     if report.undelivered > 0 {
-        rejected.add(|r| &mut r.by_buoy, GROUND, swarm_core::auth::Rejection::NotAuthorised.name(), report.undelivered);
+        rejected.add(|r| &mut r.by_buoy, GROUND, swarm_core::rejection::Rejection::NotAuthorised.name(), report.undelivered);
     }
     let delivered = radio.messages_delivered.max(1) as f64;
     let recording_bytes = std::fs::metadata(plan.run_dir.join("run.mcap")).map(|m| m.len()).unwrap_or(0);

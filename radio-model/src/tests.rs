@@ -1,0 +1,262 @@
+use rand::{Rng, SeedableRng};
+use swarm_core::Vec2;
+use swarm_core::wire::{Fate, nanos};
+
+use super::*;
+use crate::links::Within;
+
+fn physical(events: Vec<Event>) -> LinkConfig {
+    LinkConfig {
+        model: ModelKind::Physical,
+        range_m: None,
+        station_range_m: None,
+        loss: 0.0,
+        latency_s: 0.0,
+        physical: PhysicalConfig::default(),
+        relay_hops: 0,
+        events,
+    }
+}
+
+fn rng() -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(5)
+}
+
+fn buoy(x: f64) -> Node {
+    Node { position: Vec2::new(x, 0.0), antenna_m: 0.3, alive: true }
+}
+
+#[test]
+fn per_curve_matches_the_sensitivity() {
+    // 1% errors for 20 bytes at the sensitivity, by construction of the noise floor.
+    assert!((per(SINR_AT_SENSITIVITY_DB, 20.0) - 0.01).abs() < 0.001, "{}", per(SINR_AT_SENSITIVITY_DB, 20.0));
+    assert!(per(-3.0, 20.0) > 0.9 && per(3.0, 20.0) < 1e-4);
+    assert!(per(0.0, 100.0) > per(0.0, 20.0), "longer packets fail more");
+}
+
+#[test]
+fn path_loss_is_free_space_then_steeper() {
+    let links = Links::new(physical(vec![]), vec![], 0.1);
+    // Free space at 2.44 GHz: 40.2 dB at 1 m, +6 dB per doubling.
+    assert!((links.path_loss_db(1.0, 0.3, 0.3) - 40.2).abs() < 0.1);
+    let (a, b) = (links.path_loss_db(100.0, 0.3, 0.3), links.path_loss_db(200.0, 0.3, 0.3));
+    assert!((b - a - 12.04).abs() < 0.01, "beyond the breakpoint, 12 dB per doubling");
+    // A higher antenna (the shore station) moves the breakpoint out.
+    assert!(links.path_loss_db(100.0, 0.3, 2.0) < a);
+}
+
+/// Delivery ratio of one link over many single-packet ticks.
+fn measured_delivery(d: f64, config: LinkConfig, packets: usize) -> (f64, Vec<usize>, Vec<f64>) {
+    let mut links = Links::new(config, vec!["a".into(), "b".into()], 0.1);
+    let nodes = [buoy(0.0), buoy(d)];
+    let mut r = rng();
+    let (mut ok, mut run, mut bursts, mut latencies) = (0usize, 0usize, Vec::new(), Vec::new());
+    for k in 0..packets {
+        let t0 = k as f64 * 0.1;
+        let sent = links.tick(t0, &[Offer { sender: 0, bytes: 60 }], &nodes, &mut r);
+        match sent[0].receptions[0].2 {
+            Fate::Delivered(at) => {
+                ok += 1;
+                latencies.push(swarm_core::wire::secs(at) - t0);
+                if run > 0 {
+                    bursts.push(run);
+                }
+                run = 0;
+            }
+            Fate::Burst => run += 1,
+            _ => {}
+        }
+    }
+    (ok as f64 / packets as f64, bursts, latencies)
+}
+
+#[test]
+fn delivery_ratio_against_distance_matches_the_model() {
+    // Close in, the link budget has tens of dB to spare and only the burst chain loses
+    // packets: the share of time in the good state, burst_exit / (burst_enter + burst_exit)
+    // = 0.25 / 0.26 = 0.9615, worked by hand and not by the model's code. 40,000 packets
+    // hold about 385 bursts of mean length 4 (variance 12): the ratio is good to 0.0026
+    // (1 sigma); the tolerance is 3 sigma. Without bursts it would be 1.
+    let (close, _, _) = measured_delivery(20.0, physical(vec![]), 40_000);
+    assert!((close - 0.9615).abs() < 0.008, "at 20 m: measured {close:.4}");
+    let mut no_bursts = physical(vec![]);
+    no_bursts.physical.burst_enter = 0.0;
+    let (clean, _, _) = measured_delivery(20.0, no_bursts, 40_000);
+    assert_eq!(clean, 1.0, "at 20 m without bursts nothing is lost");
+    for d in [120.0, 180.0, 230.0, 300.0] {
+        let config = physical(vec![]);
+        let expected = Links::new(config.clone(), vec![], 0.1).expected_delivery(d, 60);
+        let (got, _, _) = measured_delivery(d, config, 40_000);
+        // The fade is correlated over 10 s (100 packets): 40,000 packets are about 400
+        // independent fades, so the ratio is good to sqrt(p (1 - p) / 400) (1 sigma) at
+        // most; the tolerance is 3 sigma of that, and never under 0.01.
+        let tolerance = (3.0 * (expected * (1.0 - expected) / 400.0).sqrt()).max(0.01);
+        assert!((got - expected).abs() < tolerance, "at {d} m: measured {got:.3}, model {expected:.3} (tolerance {tolerance:.3})");
+    }
+    let model = Links::new(physical(vec![]), vec![], 0.1);
+    let curve: Vec<f64> = [20.0, 100.0, 150.0, 200.0, 250.0, 300.0, 400.0].iter().map(|d| model.expected_delivery(*d, 60)).collect();
+    println!("expected delivery at 20, 100, 150, 200, 250, 300, 400 m: {curve:.3?}");
+    assert!(curve.windows(2).all(|w| w[1] <= w[0]), "delivery must fall with distance: {curve:?}");
+    assert!(curve[0] > 0.95 && curve[6] < 0.02, "{curve:?}");
+}
+
+#[test]
+fn bursts_have_the_chains_mean_length() {
+    let (_, bursts, _) = measured_delivery(20.0, physical(vec![]), 200_000);
+    let mean = bursts.iter().sum::<usize>() as f64 / bursts.len() as f64;
+    // Geometric with mean 1 / burst_exit = 4; about 1,900 bursts: standard error 0.08.
+    assert!((mean - 4.0).abs() < 0.3, "mean burst length {mean} over {} bursts", bursts.len());
+}
+
+#[test]
+fn latency_is_backoff_airtime_processing_and_jitter() {
+    let (_, _, lat) = measured_delivery(20.0, physical(vec![]), 20_000);
+    let p = PhysicalConfig::default();
+    let airtime = (60.0 + p.overhead_bytes) * 8.0 / p.data_rate_bps;
+    // The send wish is uniform in the tick (mean 50 ms); the first backoff averages 3.5
+    // slots; then turnaround, airtime, processing and half the jitter.
+    let expected = 0.05 + 3.5 * p.backoff_unit_s + p.turnaround_s + airtime + p.processing_s + p.jitter_s / 2.0;
+    let mean = lat.iter().sum::<f64>() / lat.len() as f64;
+    assert!((mean - expected).abs() < 0.002, "mean latency {mean} vs {expected}");
+    let min = lat.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(min >= p.turnaround_s + airtime + p.processing_s - 1e-12);
+    let max = lat.iter().copied().fold(0.0, f64::max);
+    assert!(max <= 0.1 + 7.0 * p.backoff_unit_s + p.turnaround_s + airtime + p.processing_s + p.jitter_s + 1e-12);
+}
+
+/// Delivery ratio when `n` buoys within a few metres of each other each send one packet a tick.
+fn crowded(n: usize, ticks: usize) -> f64 {
+    let mut config = physical(vec![]);
+    config.physical.burst_enter = 0.0;
+    config.physical.shadowing_db = 0.0;
+    let names: Vec<String> = (0..n).map(|i| format!("b{i}")).collect();
+    let mut links = Links::new(config, names, 0.1);
+    let nodes: Vec<Node> = (0..n).map(|i| buoy(i as f64 * 2.0)).collect();
+    let offers: Vec<Offer> = (0..n).map(|i| Offer { sender: i, bytes: 60 }).collect();
+    let mut r = rng();
+    let (mut ok, mut all) = (0usize, 0usize);
+    for k in 0..ticks {
+        for s in links.tick(k as f64 * 0.1, &offers, &nodes, &mut r) {
+            for (_, _, o) in s.receptions {
+                all += 1;
+                ok += matches!(o, Fate::Delivered(_)) as usize;
+            }
+        }
+    }
+    ok as f64 / all as f64
+}
+
+#[test]
+fn contention_lowers_delivery_as_the_channel_model_predicts() {
+    // Everyone hears everyone, so CSMA defers every send but those that start within one
+    // turnaround `tau` of another (both then go on air, and collide at every receiver). With
+    // k sends a tick of length T, a send is clean when no other starts within +-tau of it:
+    // - if starts were uniform over the tick: (1 - 2 tau / T)^(k - 1), an upper bound;
+    // - if all were squeezed into the idle part of the tick (busy fraction rho = k airtime /
+    //   T, deferred sends retrying into it): (1 - 2 tau / (T (1 - rho)))^(k - 1), a lower one.
+    let p = PhysicalConfig::default();
+    let airtime = (60.0 + p.overhead_bytes) * 8.0 / p.data_rate_bps;
+    let upper = |k: usize| (1.0 - 2.0 * p.turnaround_s / 0.1f64).powi(k as i32 - 1);
+    let lower = |k: usize| (1.0 - 2.0 * p.turnaround_s / (0.1 * (1.0 - k as f64 * airtime / 0.1))).powi(k as i32 - 1);
+    let (r10, r20) = (crowded(10, 3000), crowded(20, 3000));
+    println!("10 senders: {r10:.4} in [{:.4}, {:.4}]; 20 senders: {r20:.4} in [{:.4}, {:.4}]", lower(10), upper(10), lower(20), upper(20));
+    assert!(r20 < r10, "doubling the buoys must lower delivery: {r10} -> {r20}");
+    // Capture (a near sender heard through a far one's collision) lets a few collided packets
+    // through, which neither bound counts; 3000 ticks give 27,000 (k = 10) and 57,000
+    // (k = 20) packets, a standard error under 0.002. The tolerance is 0.01.
+    for (k, got) in [(10, r10), (20, r20)] {
+        assert!(got > lower(k) - 0.01 && got < upper(k) + 0.01, "{k} senders: {got:.4} outside [{:.4}, {:.4}]", lower(k), upper(k));
+    }
+}
+
+/// The range query returns exactly the nodes within reach, and counts the live ones beyond.
+#[test]
+fn receivers_within_reach_are_exactly_those_a_brute_force_finds() {
+    let mut r = rng();
+    let nodes: Vec<Node> = (0..300)
+        .map(|i| Node { position: Vec2::new(r.random::<f64>() * 200.0, r.random::<f64>() * 200.0), antenna_m: 0.3, alive: i % 7 != 0 })
+        .collect();
+    let within = Within::new(&nodes, |_, _| Some(30.0));
+    for sender in [0, 1, 150, 299] {
+        let (got, beyond) = within.receivers(sender, &nodes);
+        let near = |j: usize| (nodes[j].position - nodes[sender].position).norm() <= 30.0;
+        let want: Vec<usize> = (0..nodes.len()).filter(|j| *j != sender && near(*j)).collect();
+        assert_eq!(got, want);
+        let far = (0..nodes.len()).filter(|j| *j != sender && !near(*j) && nodes[*j].alive).count();
+        assert_eq!(beyond as usize, far);
+    }
+    let (all, beyond) = Within::new(&nodes, |_, _| None).receivers(5, &nodes);
+    assert_eq!((all.len(), beyond), (299, 0));
+    // A taller antenna (a station's) reaches further, both ways.
+    let mut nodes = nodes;
+    nodes[7].antenna_m = 2.0;
+    let within = Within::new(&nodes, |a, b| Some(if a.max(b) > 1.0 { 1000.0 } else { 30.0 }));
+    assert_eq!(within.receivers(7, &nodes).0.len(), 299, "the station hears everyone");
+    assert!(within.receivers(0, &nodes).0.contains(&7), "everyone hears the station");
+}
+
+/// The physical model's reach: nothing is ever delivered beyond it, something well inside it.
+#[test]
+fn the_physical_reach_is_where_delivery_has_become_hopeless() {
+    let links = Links::new(physical(vec![]), vec![], 0.1);
+    let p = PhysicalConfig::default();
+    let reach = links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 0.0).expect("a finite reach");
+    assert!(links.expected_delivery(reach, 0) < 1e-7, "{}", links.expected_delivery(reach, 0));
+    // Buoy to buoy (lower antennas than the station's, for which the reach is reckoned), half
+    // of all packets get through well inside it.
+    let half = (1..2000).map(|d| d as f64).find(|d| links.expected_delivery(*d, 0) < 0.5).expect("a distance of 50 % delivery");
+    println!("reach {reach:.0} m; buoy to buoy 50 % delivery at {half:.0} m");
+    assert!(half < reach / 2.0, "{half} {reach}");
+    let weaker = links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 12.0).expect("a finite reach");
+    let station = links.reach_m(p.buoy_antenna_m, p.station_antenna_m, 0.0).expect("a finite reach");
+    assert!(station > reach, "{station} {reach}");
+    assert!((weaker / reach - 0.5).abs() < 0.02, "12 dB halves the reach at exponent 4: {reach} -> {weaker}");
+}
+
+/// The simple model's station range: a buoy 60 m from the station hears it and is heard by it
+/// with `station_range_m = 80`, while buoys 25 m apart do not hear each other with 15.
+#[test]
+fn the_simple_station_range_is_for_links_with_the_station_only() {
+    let p = PhysicalConfig::default();
+    let config = LinkConfig { model: ModelKind::Simple, range_m: Some(15.0), station_range_m: Some(80.0), loss: 0.0, latency_s: 0.0, physical: p, relay_hops: 0, events: vec![] };
+    let mut links = Links::new(config.clone(), vec!["b0".into(), "b1".into(), "gs".into()], 0.1);
+    let station = Node { position: Vec2::new(-60.0, 0.0), antenna_m: p.station_antenna_m, alive: true };
+    let nodes = [buoy(0.0), buoy(25.0), station];
+    let sent = links.tick(0.0, &[Offer { sender: 2, bytes: 10 }, Offer { sender: 0, bytes: 10 }], &nodes, &mut rng());
+    let heard = |k: usize| sent[k].receptions.iter().filter(|r| matches!(r.2, Fate::Delivered(_))).map(|r| r.0).collect::<Vec<_>>();
+    assert_eq!(heard(0), vec![0], "the station reaches b0 at 60 m, not b1 at 85");
+    assert_eq!(heard(1), vec![2], "b0 reaches the station, not b1 at 25 m");
+    assert_eq!(links.reach_m(p.buoy_antenna_m, p.buoy_antenna_m, 0.0), Some(15.0));
+    assert_eq!(links.reach_m(p.station_antenna_m, p.buoy_antenna_m, 0.0), Some(80.0));
+    let without = Links::new(LinkConfig { station_range_m: None, ..config }, vec![], 0.1);
+    assert_eq!(without.reach_m(p.station_antenna_m, p.buoy_antenna_m, 0.0), Some(15.0), "default: the buoys' range");
+}
+
+#[test]
+fn scripted_events() {
+    let nodes = [buoy(0.0), buoy(10.0), buoy(20.0)];
+    let names = vec!["b0".to_string(), "b1".to_string(), "b2".to_string()];
+    let simple = |events| LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), station_range_m: None, loss: 0.0, latency_s: 0.1, physical: PhysicalConfig::default(), relay_hops: 0, events };
+    let fates = |config: LinkConfig, t: f64| {
+        let mut l = Links::new(config, names.clone(), 0.1);
+        l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng())[0].receptions.iter().map(|r| r.2).collect::<Vec<_>>()
+    };
+    let part = simple(vec![Event::Partition { from_s: 5.0, until_s: 10.0, groups: vec![vec!["b0".into()], vec!["b1".into(), "b2".into()]] }]);
+    assert!(fates(part.clone(), 6.0).iter().all(|o| *o == Fate::Partition));
+    assert!(fates(part, 10.0).iter().all(|o| matches!(o, Fate::Delivered(_))), "healed at until_s");
+    let jam = simple(vec![Event::Jam { from_s: 0.0, until_s: 1.0, center_m: [20.0, 0.0], radius_m: 1.0 }]);
+    let f = fates(jam, 0.5);
+    assert!(matches!(f[0], Fate::Delivered(_)) && f[1] == Fate::Jammed);
+    let late = simple(vec![Event::Latency { from_s: 0.0, until_s: 10.0, value: 0.0, to: Some(1.0) }]);
+    assert!(matches!(fates(late, 5.0)[0], Fate::Delivered(at) if at == nanos(5.6)));
+    let shrink = simple(vec![Event::Attenuation { from_s: 0.0, until_s: 10.0, value: 44.0, to: None }]);
+    assert!(fates(shrink, 1.0).iter().all(|o| *o == Fate::OutOfRange), "under a tenth of the range");
+    let mut lossy = simple(vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.0, to: Some(1.0) }]);
+    lossy.range_m = None;
+    let mut l = Links::new(lossy, names.clone(), 0.1);
+    let mut r = rng();
+    let lost_at = |l: &mut Links, r: &mut rand_chacha::ChaCha8Rng, t: f64| {
+        (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Fate::Lost).count() as f64 / 4000.0
+    };
+    assert!((lost_at(&mut l, &mut r, 25.0) - 0.25).abs() < 0.03 && (lost_at(&mut l, &mut r, 75.0) - 0.75).abs() < 0.03);
+}
