@@ -1,6 +1,6 @@
 //! zenoh session configurations of the host daemons' control plane.
 
-use super::host_keys;
+use crate::host_keys;
 
 /// The orchestrator's router for its hosts: listens on `endpoint` (TCP), no scouting. Every
 /// session logs in as one of `hosts` with the run's key (`dictionary_file`: `name:key` lines),

@@ -8,6 +8,7 @@
 //! and `/metrics` are written; the summary's figures are the same at every level.
 
 mod buoy;
+mod questions;
 mod radio;
 pub mod stats;
 
