@@ -23,6 +23,7 @@ use swarm_core::LatLon;
 use swarm_core::serial::{EPOCH_DATE, FrameError, LineReader, MotorCommand, MotorStatus};
 use swarm_core::wire::{FixQuality, GpsFix, SimNanos, Telemetry};
 use swarm_link::LinkError;
+use swarm_link::process::{catch_termination, termination_requested};
 use tracing::{info, warn};
 
 use crate::hal::{Cycle, Hardware};
@@ -157,23 +158,6 @@ fn since_epoch(utc: chrono::NaiveDateTime) -> Option<SimNanos> {
     u64::try_from((utc - epoch).num_nanoseconds()?).ok()
 }
 
-/// Set by SIGTERM or SIGINT: the field build has no iceoryx2 node to catch them.
-static TERMINATED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_termination(_: nix::libc::c_int) {
-    TERMINATED.store(true, Ordering::Relaxed);
-}
-
-fn catch_termination() -> Result<(), LinkError> {
-    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
-    let action = SigAction::new(SigHandler::Handler(on_termination), SaFlags::empty(), SigSet::empty());
-    for signal in [Signal::SIGTERM, Signal::SIGINT] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe { sigaction(signal, &action) }.map_err(|e| LinkError::Device(format!("installing a {signal} handler: {e}")))?;
-    }
-    Ok(())
-}
-
 /// Opens a serial device raw at `baud`, non-blocking (a write that would block is a full line,
 /// dropped, never a stalled control loop), and throws away whatever it had buffered. Waits up to
 /// `timeout` for the device to appear.
@@ -211,7 +195,7 @@ fn read_lines(file: &File, stop: &AtomicBool, counts: &LineCounts, mut each: imp
     use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
     let mut reader = LineReader::default();
     let mut buf = [0u8; 512];
-    while !stop.load(Ordering::Relaxed) && !TERMINATED.load(Ordering::Relaxed) {
+    while !stop.load(Ordering::Relaxed) && !termination_requested() {
         let mut fds = [PollFd::new(file.as_fd(), PollFlags::POLLIN)];
         match poll(&mut fds, PollTimeout::from(100u16)) {
             Ok(0) | Err(nix::errno::Errno::EINTR) => continue,
@@ -263,7 +247,7 @@ impl Serial {
     /// Opens both lines (waiting up to `open_timeout` for each device) and arms the motor
     /// controller with a neutral command, which is how it knows the buoy's software is up.
     pub fn open(nmea: &PortConfig, motor: &PortConfig, control_hz: f64, open_timeout: Duration) -> Result<Self, LinkError> {
-        catch_termination()?;
+        catch_termination().map_err(|e| LinkError::Device(format!("installing the termination handler: {e}")))?;
         let nmea_file = open_port(nmea, open_timeout)?;
         let motor_file = Arc::new(open_port(motor, open_timeout)?);
         let (tx, events) = mpsc::channel();
@@ -356,7 +340,7 @@ impl Hardware for Serial {
     fn next_cycle(&mut self) -> Result<Option<Cycle>, LinkError> {
         let slice = Duration::from_millis(100);
         loop {
-            if TERMINATED.load(Ordering::Relaxed) {
+            if termination_requested() {
                 return Ok(None);
             }
             let now = Instant::now();

@@ -77,7 +77,7 @@ backend = "iceoryx2"
 node = "b0"
 
 [hardware.ipc]
-prefix = "iox2_bst_"
+prefix = "iox2_agent-cli-stop-{pid}_"
 run_id = "agent-cli-stop-{pid}"
 root_dir = "{root}"
 max_nodes = 1

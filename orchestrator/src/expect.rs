@@ -143,7 +143,7 @@ mod tests {
         assert_eq!(measured[5], None);
         // The window's mean P_C is the mean of the samples the recording holds for it.
         let mean = r.mean_metrics(10.0, 20.0).unwrap();
-        r.finish().unwrap();
+        r.finish().1.unwrap();
         let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
         let samples: Vec<f64> = crate::record::read_json(&bytes, true).unwrap()["/metrics"]
             .iter()
@@ -167,6 +167,6 @@ mod tests {
         assert_eq!((checked[0].measured, checked[0].passed), (None, false));
         assert_eq!(r.gaps, vec![(50, 51)]);
         assert_eq!(r.ticks, 78);
-        r.finish().unwrap();
+        r.finish().1.unwrap();
     }
 }

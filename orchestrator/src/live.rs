@@ -209,3 +209,10 @@ pub fn watch(url: &str, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<
     }
     Ok((messages, bytes))
 }
+
+/// Whether the live view's `host:port` is this machine's alone (a loopback address, or
+/// `localhost`).
+pub fn is_loopback(addr: &str) -> bool {
+    let host = addr.rsplit_once(':').map_or(addr, |(host, _)| host).trim_start_matches('[').trim_end_matches(']');
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+}

@@ -25,8 +25,10 @@ use swarm_scenario::Loaded;
 pub const SOCKET: &str = "ctl.sock";
 /// The longest line the control socket reads.
 pub const MAX_LINE: usize = 16 * 1024;
-/// How long a connection may take to send its line.
+/// How long a connection may take to send its whole line.
 const READ_TIMEOUT: Duration = Duration::from_secs(2);
+/// Connections served at once; more are refused until one ends.
+pub const MAX_CONNECTIONS: usize = 64;
 /// How long the socket waits for the ground station to take a command before it answers.
 const APPLY_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -171,37 +173,83 @@ impl Console {
     }
 }
 
-/// The control socket: accepts one connection at a time until `stop`, each one line of JSON (an
+/// The control socket: until `stop`, each connection on a thread of its own (at most
+/// [`MAX_CONNECTIONS`] at once; one more is told so and closed), each one line of JSON (an
 /// [`OperatorEntry`] without `at_s`), checked as a scenario's entry would be, handed to the
-/// ground station, and answered with what it made of it. Garbage, a line too long or a
-/// connection that says nothing in time gets an error, and the run goes on.
+/// ground station, and answered with what it made of it. Garbage, a line too long, or a
+/// connection that has not sent its whole line within [`READ_TIMEOUT`] (however it trickles)
+/// gets an error, and the run goes on: no connection holds up another.
 pub fn serve(listener: UnixListener, scenario: Loaded, to_ground: mpsc::Sender<Live>, stop: &AtomicBool) {
     let _ = listener.set_nonblocking(true);
     let buoys = scenario.fleet_size();
     let duration_s = scenario.run_section().map_or(f64::INFINITY, |r| r.duration_s);
-    while !stop.load(Ordering::Relaxed) {
-        match listener.accept() {
-            Ok((stream, _)) => {
-                let answer = answer(&stream, &scenario, buoys, duration_s, &to_ground);
-                let mut stream = stream;
-                let _ = stream.write_all(format!("{answer}\n").as_bytes());
+    let open = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        while !stop.load(Ordering::Relaxed) {
+            match listener.accept() {
+                Ok((mut stream, _)) => {
+                    if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
+                        let _ = stream.write_all(format!("error: {MAX_CONNECTIONS} connections are open already; try again\n").as_bytes());
+                        continue;
+                    }
+                    open.fetch_add(1, Ordering::Relaxed);
+                    let (scenario, to_ground, open) = (&scenario, to_ground.clone(), &open);
+                    let spawned = std::thread::Builder::new().name("ctl-connection".into()).spawn_scoped(scope, move || {
+                        let answer = answer(&stream, scenario, buoys, duration_s, &to_ground);
+                        let _ = stream.write_all(format!("{answer}\n").as_bytes());
+                        open.fetch_sub(1, Ordering::Relaxed);
+                    });
+                    if spawned.is_err() {
+                        open.fetch_sub(1, Ordering::Relaxed);
+                    }
+                }
+                Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(20)),
-            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    });
+}
+
+/// One line from `stream`, all of it within `deadline`: however slowly the bytes come, the
+/// connection has that long in all.
+fn read_line_by(stream: &UnixStream, deadline: std::time::Instant) -> Result<String, String> {
+    let _ = stream.set_nonblocking(false);
+    let mut line = Vec::new();
+    let mut byte = [0u8; 512];
+    let mut reader = stream;
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return Err(format!("error: no whole command within {} s", READ_TIMEOUT.as_secs()));
+        }
+        let _ = stream.set_read_timeout(Some(left));
+        match reader.read(&mut byte) {
+            Ok(0) if line.is_empty() => return Err("error: no command".into()),
+            Ok(0) => break,
+            Ok(n) => {
+                line.extend_from_slice(&byte[..n]);
+                if line.len() > MAX_LINE {
+                    return Err(format!("error: a command is one line of at most {MAX_LINE} bytes"));
+                }
+                if let Some(end) = line.iter().position(|b| *b == b'\n') {
+                    line.truncate(end);
+                    break;
+                }
+            }
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+                return Err(format!("error: no whole command within {} s", READ_TIMEOUT.as_secs()));
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(format!("error: reading the command: {e}")),
         }
     }
+    String::from_utf8(line).map_err(|_| "error: not a command: not UTF-8".to_owned())
 }
 
 fn answer(stream: &UnixStream, scenario: &Loaded, buoys: usize, duration_s: f64, to_ground: &mpsc::Sender<Live>) -> String {
-    let _ = stream.set_nonblocking(false);
-    let _ = stream.set_read_timeout(Some(READ_TIMEOUT));
-    let mut line = String::new();
-    match BufReader::new(stream.take(MAX_LINE as u64 + 1)).read_line(&mut line) {
-        Ok(_) if line.len() > MAX_LINE => return format!("error: a command is one line of at most {MAX_LINE} bytes"),
-        Ok(0) => return "error: no command".into(),
-        Ok(_) => {}
-        Err(e) => return format!("error: reading the command: {e}"),
-    }
+    let line = match read_line_by(stream, std::time::Instant::now() + READ_TIMEOUT) {
+        Ok(line) => line,
+        Err(e) => return e,
+    };
     let mut entry: OperatorEntry = match serde_json::from_str(line.trim()) {
         Ok(e) => e,
         Err(e) => return format!("error: not a command: {e}"),
@@ -244,7 +292,12 @@ pub fn send(run_dir: &Path, entry: &OperatorEntry) -> anyhow::Result<String> {
     }
     stream.write_all(format!("{json}\n").as_bytes())?;
     let mut answer = String::new();
-    BufReader::new(stream).read_line(&mut answer)?;
+    if let Err(e) = BufReader::new(stream).read_line(&mut answer) {
+        anyhow::bail!(
+            "no answer from the run ({e}): the command may still be carried out; {} says what was",
+            run_dir.join("operator.toml").display()
+        );
+    }
     let answer = answer.trim().to_owned();
     anyhow::ensure!(!answer.is_empty(), "the run closed the connection without an answer");
     if let Some(why) = answer.strip_prefix("error: ") {

@@ -286,7 +286,9 @@ pub fn shoelace(vertices: &[Vec2]) -> f64 {
         / 2.0
 }
 
-fn segments_cross(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> bool {
+/// Whether segments `ab` and `cd` cross at a point inside both (touching at an end, or lying
+/// along one another, is not crossing).
+pub fn segments_cross(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> bool {
     let orient = |p: Vec2, q: Vec2, r: Vec2| (q - p).perp(&(r - p));
     let (d1, d2) = (orient(c, d, a), orient(c, d, b));
     let (d3, d4) = (orient(a, b, c), orient(a, b, d));

@@ -1,6 +1,17 @@
 //! zenoh session configurations of the host daemons' control plane.
 
+use std::time::Duration;
+
 use crate::host_keys;
+
+/// How long the router and a host keep a silent session: zenoh's own default, written here
+/// because the host-loss detection rests on it (a host paused or cut off longer is lost).
+pub const LEASE: Duration = Duration::from_secs(10);
+
+/// zenoh's `transport.link.tx` settings for [`LEASE`].
+fn link() -> serde_json::Value {
+    serde_json::json!({ "tx": { "lease": LEASE.as_millis() as u64, "keep_alive": 4 } })
+}
 
 /// The orchestrator's router for its hosts: listens on `endpoint` (TCP), no scouting. Every
 /// session logs in as one of `hosts` with the run's key (`dictionary_file`: `name:key` lines),
@@ -25,8 +36,12 @@ pub fn orchestrator(endpoint: &str, dictionary_file: &str, hosts: &[String]) -> 
         rules.push(rule(ids[7].clone(), "declare_liveliness_subscriber", "egress", vec![host_keys::ALL_ALIVE.to_owned()]));
         rules.push(rule(format!("ask-{h}"), "liveliness_query", "ingress", vec![host_keys::run_alive("*")]));
         rules.push(rule(format!("answer-{h}"), "reply", "egress", vec![host_keys::run_alive("*")]));
+        // Whether another daemon holds its name already, asked before it declares its own token.
+        rules.push(rule(format!("ask-self-{h}"), "liveliness_query", "ingress", vec![host_keys::alive(h)]));
+        rules.push(rule(format!("answer-self-{h}"), "reply", "egress", vec![host_keys::alive(h)]));
+        rules.push(rule(format!("see-self-{h}"), "liveliness_token", "egress", vec![host_keys::alive(h)]));
         let mut all = ids;
-        all.extend([format!("ask-{h}"), format!("answer-{h}")]);
+        all.extend([format!("ask-{h}"), format!("answer-{h}"), format!("ask-self-{h}"), format!("answer-self-{h}"), format!("see-self-{h}")]);
         policies.push(serde_json::json!({ "rules": all, "subjects": [h] }));
     }
     let subjects: Vec<serde_json::Value> = hosts.iter().map(|h| serde_json::json!({ "id": h, "usernames": [h] })).collect();
@@ -36,7 +51,7 @@ pub fn orchestrator(endpoint: &str, dictionary_file: &str, hosts: &[String]) -> 
         "connect": { "endpoints": [] },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } } },
+        "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } }, "link": link() },
         "access_control": {
             "enabled": true,
             "default_permission": "deny",
@@ -57,7 +72,7 @@ pub fn host(endpoint: &str, name: &str, key: &str) -> String {
         "connect": { "endpoints": [endpoint], "timeout_ms": -1, "exit_on_failure": false, "retry": { "period_init_ms": 250, "period_max_ms": 1000 } },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "user": name, "password": key } } },
+        "transport": { "auth": { "usrpwd": { "user": name, "password": key } }, "link": link() },
     })
     .to_string()
 }

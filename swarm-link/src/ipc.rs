@@ -21,8 +21,8 @@ use crate::{LinkError, futex, ipc_err, names};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IpcSettings {
-    /// Prefix of every file the testbed creates (in /dev/shm and under `root_dir`). The same for
-    /// every run: iceoryx2 keeps one small node counter per prefix for good (`*.global_mgmt`).
+    /// Prefix of every file the run's iceoryx2 creates (in /dev/shm and under `root_dir`):
+    /// [`run_prefix`] of its id.
     pub prefix: String,
     /// Prefix of every service name of the run, so that runs never share a service.
     pub run_id: String,
@@ -32,7 +32,37 @@ pub struct IpcSettings {
     pub max_nodes: usize,
 }
 
+/// The prefix of every file iceoryx2 makes for run `run_id`: its shared memory at the top of
+/// `/dev/shm`, its descriptions under the run's root directory, and the node counter iceoryx2
+/// keeps for each prefix (`*.global_mgmt`, which it never removes: [`IpcSettings::remove_run_files`]
+/// does). Named for the run, so that two runs on one machine, or a suite beside a run, each see
+/// and clean only their own.
+pub fn run_prefix(run_id: &str) -> String {
+    format!("iox2_{run_id}_")
+}
+
+/// Where iceoryx2 puts shared memory on this system.
+const SHM_DIR: &str = "/dev/shm";
+
 impl IpcSettings {
+    /// A run's settings: its id, its root directory of descriptions, its fleet's size; its
+    /// files' prefix from its id ([`run_prefix`]).
+    pub fn for_run(run_id: &str, root_dir: PathBuf, max_nodes: usize) -> Self {
+        Self { prefix: run_prefix(run_id), run_id: run_id.to_owned(), root_dir, max_nodes }
+    }
+
+    /// This run's files at the top of `/dev/shm`.
+    pub fn run_files(&self) -> Vec<PathBuf> {
+        run_files(&self.prefix)
+    }
+
+    /// Removes this run's files at the top of `/dev/shm`, once no process of the run has a node
+    /// left (what is left then is iceoryx2's node counter, and whatever a killed process left):
+    /// how many it removed.
+    pub fn remove_run_files(&self) -> usize {
+        self.run_files().iter().filter(|p| std::fs::remove_file(p).is_ok()).count()
+    }
+
     pub fn config(&self) -> Result<Config, LinkError> {
         let mut config = Config::default();
         config.global.prefix =
@@ -124,6 +154,8 @@ impl Ipc {
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<futex::Service>()
             .map_err(|e| ipc_err("node", e))?;
+        // In front of the handler the node installed: a stop request that sticks.
+        crate::process::catch_termination().map_err(|e| ipc_err("termination handler", e))?;
         Ok(Self { node, settings: settings.clone() })
     }
 
@@ -131,15 +163,16 @@ impl Ipc {
         &self.settings
     }
 
-    /// True once SIGTERM or SIGINT has been received, in every thread from then on. (iceoryx2
-    /// reports a signal once, to whichever thread asks first; this makes it stick.)
+    /// True once SIGTERM or SIGINT has been received, in every thread from then on, whatever
+    /// signal came after it (`process::termination_requested`; iceoryx2's own record, which
+    /// keeps only the last signal, is read too, for one that came before the node's handler
+    /// was put behind ours).
     pub fn terminated(&self) -> bool {
         static TERMINATED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-        if TERMINATED.load(std::sync::atomic::Ordering::Relaxed) {
+        if TERMINATED.load(std::sync::atomic::Ordering::Relaxed) || crate::process::termination_requested() {
             return true;
         }
-        // What iceoryx2's handler caught (SIGTERM or SIGINT; the node installed it), read as
-        // `Node::wait` reads it but without its `nanosleep`, a system call at every wait.
+        // Read as `Node::wait` reads it but without its `nanosleep`, a system call at every wait.
         let now = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
         if now {
             TERMINATED.store(true, std::sync::atomic::Ordering::Relaxed);
@@ -323,4 +356,17 @@ impl WakeListener {
             }
         }
     }
+}
+
+/// The files at the top of `/dev/shm` whose names begin with `prefix`.
+pub fn run_files(prefix: &str) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(SHM_DIR)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .map(|e| e.path())
+        .collect();
+    out.sort();
+    out
 }

@@ -21,7 +21,7 @@ pub mod names;
 pub mod process;
 pub mod zenoh_config;
 
-pub use ipc::{EventId, Ipc, IpcSettings, NODE_FRAME_MAX_BYTES, Rx, Tx, Wake, WakeListener, control_event, radio_event};
+pub use ipc::{EventId, Ipc, IpcSettings, NODE_FRAME_MAX_BYTES, Rx, Tx, Wake, WakeListener, control_event, radio_event, run_files, run_prefix};
 
 use swarm_core::wire;
 

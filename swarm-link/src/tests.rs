@@ -2,11 +2,13 @@ use std::time::Duration;
 
 use super::*;
 
-/// Removes a test's iceoryx2 directory, even when an assertion fails.
-struct RemovedDir(std::path::PathBuf);
+/// Removes a test's iceoryx2 directory and its run's files in /dev/shm, even when an assertion
+/// fails.
+struct RemovedDir(std::path::PathBuf, IpcSettings);
 impl Drop for RemovedDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
+        self.1.remove_run_files();
     }
 }
 
@@ -15,7 +17,8 @@ impl Drop for RemovedDir {
 fn test_ipc(tag: &str) -> (IpcSettings, RemovedDir) {
     let run = format!("bst-link-{tag}-{}", std::process::id());
     let root = std::env::temp_dir().join(&run);
-    (IpcSettings { prefix: "iox2_bst_".into(), run_id: run, root_dir: root.clone(), max_nodes: 4 }, RemovedDir(root))
+    let settings = IpcSettings::for_run(&run, root.clone(), 4);
+    (settings.clone(), RemovedDir(root, settings))
 }
 
 /// Notifies `id` on the world's wake-up event from another node (another process's, here a

@@ -9,7 +9,7 @@
 /// as a delivery). The emulator's own session is inside the router and not subject to the rules.
 /// `endpoints`: every endpoint it listens on (its unix socket, and TCP for remote hosts'
 /// agents, under the same rules).
-pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)]) -> String {
+pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)], grace_s: f64) -> String {
     let rule = |id: String, message: &str, flow: &str, key: String| {
         serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] })
     };
@@ -42,6 +42,7 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
         "transport": {
             "unicast": { "max_sessions": nodes.len() + 16 },
             "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
+            "link": link(grace_s),
         },
         "access_control": {
             "enabled": true,
@@ -75,14 +76,28 @@ pub fn use_small_runtime() {
 /// other node and the router knows who is speaking.
 /// It keeps trying to connect for `connect_s` (the run's start-up time: a thousand agents
 /// starting at once queue at the router for tens of seconds on two cores).
-pub fn emulated_node(endpoint: &str, node: &str, password: &str, connect_s: f64) -> String {
+pub fn emulated_node(endpoint: &str, node: &str, password: &str, connect_s: f64, grace_s: f64) -> String {
     serde_json::json!({
         "mode": "client",
         "namespace": format!("emu/{node}"),
         "connect": { "endpoints": [endpoint], "timeout_ms": (connect_s * 1e3).round() as u64, "exit_on_failure": true },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "user": node, "password": password } } },
+        "transport": { "auth": { "usrpwd": { "user": node, "password": password } }, "link": link(grace_s) },
     })
     .to_string()
+}
+
+/// How long the emulator's router and a radio node keep a silent session, for a run whose grace
+/// period is `grace_s`: well beyond it, so that a process paused for less than the grace period
+/// (which the run rides out) does not lose its session, and with it the messages in flight.
+/// zenoh's default, 10 s, is the default grace itself: a radio emulator paused for 9 s lost the
+/// ground station's session in one try of three.
+pub fn lease(grace_s: f64) -> std::time::Duration {
+    std::time::Duration::from_secs_f64((3.0 * grace_s + 10.0).max(30.0))
+}
+
+/// zenoh's `transport.link.tx` settings for [`lease`].
+fn link(grace_s: f64) -> serde_json::Value {
+    serde_json::json!({ "tx": { "lease": lease(grace_s).as_millis() as u64, "keep_alive": 4 } })
 }

@@ -16,6 +16,7 @@ mod loaded;
 mod locate;
 pub mod operator;
 pub mod paths;
+mod read;
 mod schema;
 pub mod site;
 mod validate;

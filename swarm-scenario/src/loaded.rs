@@ -227,12 +227,7 @@ impl Loaded {
 
 /// Reads, parses and validates a scenario file.
 pub fn load(path: &Path) -> Result<Loaded, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-        file: path.to_owned(),
-        line: None,
-        field: String::new(),
-        message: format!("cannot read: {e}"),
-    })?;
+    let text = crate::read::read_text(path, "scenario", crate::read::MAX_SCENARIO_BYTES)?;
     parse(path, text)
 }
 

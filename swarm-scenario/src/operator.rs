@@ -130,11 +130,10 @@ impl OperatorEntry {
         out
     }
 
-    /// What is wrong with it for a fleet of `buoys` and a run of `duration_s`, as (field, message).
-    pub fn check(&self, buoys: usize, duration_s: f64) -> Result<(), (&'static str, String)> {
-        if !(self.at_s >= 0.0 && self.at_s <= duration_s) {
-            return Err(("at_s", format!("must be within the run, [0, {duration_s}] s, got {}", self.at_s)));
-        }
+    /// What is wrong with its form, whatever the run, as (field, message): the fields its
+    /// command needs and no others, every number finite and positive, a partition's groups
+    /// non-empty and apart. (`orchestrator ctl` checks this before it sends: JSON has no NaN.)
+    pub fn check_form(&self) -> Result<(), (&'static str, String)> {
         let needs = |field: &'static str, present: bool| if present { Ok(()) } else { Err((field, format!("{} needs {field}", self.command.name()))) };
         let refuses = |field: &'static str, present: bool| if present { Err((field, format!("does not apply to {}", self.command.name()))) } else { Ok(()) };
         let c = self.command;
@@ -153,12 +152,44 @@ impl OperatorEntry {
         if let Some(s) = self.seconds
             && !(s > 0.0 && s.is_finite())
         {
-            return Err(("seconds", format!("must be positive, got {s}")));
+            return Err(("seconds", format!("must be a positive number of seconds, got {s}")));
         }
         if let Some(r) = self.radius_m
             && !(r > 0.0 && r.is_finite())
         {
             return Err(("radius_m", format!("must be positive, got {r}")));
+        }
+        if let Some(c) = self.center_m
+            && !c.iter().all(|v| v.is_finite())
+        {
+            return Err(("center_m", format!("must be a finite point, got [{}, {}]", c[0], c[1])));
+        }
+        if let Some(groups) = &self.groups {
+            if groups.len() < 2 {
+                return Err(("groups", "a partition needs at least two groups".into()));
+            }
+            if let Some(k) = groups.iter().position(Vec::is_empty) {
+                return Err(("groups", format!("group {} is empty: each group names at least one radio node", k + 1)));
+            }
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(n) = groups.iter().flatten().find(|n| !seen.insert(n.as_str())) {
+                return Err(("groups", format!("{n} is in two groups: a node is on one side of a partition")));
+            }
+        }
+        Ok(())
+    }
+
+    /// What is wrong with it for a fleet of `buoys` and a run of `duration_s`, as (field,
+    /// message): its form, then when it acts, for how long, and on whom.
+    pub fn check(&self, buoys: usize, duration_s: f64) -> Result<(), (&'static str, String)> {
+        if !(self.at_s >= 0.0 && self.at_s <= duration_s) {
+            return Err(("at_s", format!("must be within the run, [0, {duration_s}] s, got {}", self.at_s)));
+        }
+        self.check_form()?;
+        if let Some(s) = self.seconds
+            && s > duration_s
+        {
+            return Err(("seconds", format!("must be at most the run's {duration_s} s, got {s}")));
         }
         let node_ok = |n: &str| n == "gs" || n.strip_prefix('b').and_then(|k| k.parse::<usize>().ok()).is_some_and(|k| k < buoys && n == format!("b{k}"));
         if let Some(b) = &self.buoy
@@ -166,13 +197,8 @@ impl OperatorEntry {
         {
             return Err(("buoy", format!("no buoy {b:?}: the fleet is b0 to b{}", buoys.saturating_sub(1))));
         }
-        if let Some(groups) = &self.groups {
-            if groups.len() < 2 {
-                return Err(("groups", "a partition needs at least two groups".into()));
-            }
-            if let Some(n) = groups.iter().flatten().find(|n| !node_ok(n)) {
-                return Err(("groups", format!("no radio node {n:?}: buoys are b0 to b{}, the ground station gs", buoys.saturating_sub(1))));
-            }
+        if let Some(n) = self.groups.iter().flatten().flatten().find(|n| !node_ok(n)) {
+            return Err(("groups", format!("no radio node {n:?}: buoys are b0 to b{}, the ground station gs", buoys.saturating_sub(1))));
         }
         Ok(())
     }
@@ -188,8 +214,7 @@ pub struct OperatorFile {
 
 /// Reads an `operator.toml`; errors name the file, the line and the field.
 pub fn load_file(path: &Path) -> Result<Vec<OperatorEntry>, ScenarioError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ScenarioError { file: path.to_owned(), line: None, field: String::new(), message: format!("cannot read: {e}") })?;
+    let text = crate::read::read_text(path, "operator file", crate::read::MAX_SCENARIO_BYTES)?;
     let file: OperatorFile = toml::from_str(&text).map_err(|e| {
         let span = e.span();
         ScenarioError {

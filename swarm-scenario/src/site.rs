@@ -56,7 +56,7 @@ fn error(file: &Path, field: impl Into<String>, message: impl Into<String>) -> S
 
 /// Reads and checks a site file.
 pub fn load(file: &Path) -> Result<Site, ScenarioError> {
-    let text = std::fs::read_to_string(file).map_err(|e| error(file, "", format!("cannot read the site file: {e}")))?;
+    let text = crate::read::read_text(file, "site file", crate::read::MAX_SITE_BYTES)?;
     parse(file, &text)
 }
 
@@ -118,10 +118,24 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
     };
     let polygon = |field: &str, rings: &[Vec<Position>]| -> Result<WaterBody, ScenarioError> {
         let (outline, islands) = rings.split_first().ok_or_else(|| error(file, field, "a polygon needs an outline"))?;
-        Ok(WaterBody {
+        let positions: usize = rings.iter().map(Vec::len).sum();
+        if positions > MAX_SITE_POSITIONS {
+            return Err(error(file, field, format!("{positions} positions: a water polygon has at most {MAX_SITE_POSITIONS}")));
+        }
+        let body = WaterBody {
             outline_m: ring(&format!("{field}.0"), outline)?,
             islands_m: islands.iter().enumerate().map(|(k, r)| ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()?,
-        })
+        };
+        let rings: Vec<&[[f64; 2]]> = std::iter::once(body.outline_m.as_slice()).chain(body.islands_m.iter().map(Vec::as_slice)).collect();
+        if let Some(((ra, ea), (rb, eb), p)) = first_crossing(&rings) {
+            let edge = |r: usize, e: usize| format!("{field}.{r}, between positions {e} and {}", e + 1);
+            return Err(error(
+                file,
+                field,
+                format!("the water's outline crosses itself near [{:.1}, {:.1}] m ({} and {}): a polygon's rings may not cross", p[0], p[1], edge(ra, ea), edge(rb, eb)),
+            ));
+        }
+        Ok(body)
     };
 
     let mut bodies = Vec::new();
@@ -180,6 +194,44 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
         launches,
         ground_station_m,
     })
+}
+
+/// The most positions a water polygon may have (its outline and islands together): the check
+/// that its rings do not cross is quick far beyond, and a surveyed shore needs far fewer.
+pub const MAX_SITE_POSITIONS: usize = 100_000;
+
+/// The first two edges of `rings` (closed: each ring's last position is its first) that cross,
+/// as (ring, edge) twice and a point near the crossing: a sweep along x, each edge against the
+/// edges whose x-extents overlap its own.
+fn first_crossing(rings: &[&[[f64; 2]]]) -> Option<((usize, usize), (usize, usize), [f64; 2])> {
+    let v = |p: [f64; 2]| swarm_core::Vec2::new(p[0], p[1]);
+    let mut edges: Vec<(f64, f64, usize, usize)> = Vec::new();
+    for (r, ring) in rings.iter().enumerate() {
+        for e in 0..ring.len().saturating_sub(1) {
+            let (a, b) = (ring[e], ring[e + 1]);
+            edges.push((a[0].min(b[0]), a[0].max(b[0]), r, e));
+        }
+    }
+    edges.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let segment = |r: usize, e: usize| (rings[r][e], rings[r][e + 1]);
+    for (i, &(_, x_max, ra, ea)) in edges.iter().enumerate() {
+        for &(x_min, _, rb, eb) in &edges[i + 1..] {
+            if x_min > x_max {
+                break;
+            }
+            // Neighbours in one ring share a position: they may meet there.
+            let last = rings[ra].len().saturating_sub(2);
+            if ra == rb && (ea.abs_diff(eb) == 1 || (ea.min(eb) == 0 && ea.max(eb) == last)) {
+                continue;
+            }
+            let ((a, b), (c, d)) = (segment(ra, ea), segment(rb, eb));
+            if swarm_core::area::segments_cross(v(a), v(b), v(c), v(d)) {
+                let near = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+                return Some(((ra, ea), (rb, eb), near));
+            }
+        }
+    }
+    None
 }
 
 fn role_of(f: &Feature) -> Option<&str> {
@@ -299,5 +351,49 @@ mod tests {
             b[k] = b'9';
             let _ = parse_text(&String::from_utf8_lossy(&b));
         }
+    }
+
+    #[test]
+    fn water_whose_rings_cross_is_refused_with_where() {
+        // A bow tie: the outline's second and fourth edges cross at the lake's middle.
+        let bowtie = LAKE.replacen(
+            "[[103.9300, 1.3400], [103.9318, 1.3400], [103.9318, 1.3418], [103.9300, 1.3418], [103.9300, 1.3400]],",
+            "[[103.9300, 1.3400], [103.9318, 1.3400], [103.9300, 1.3418], [103.9318, 1.3418], [103.9300, 1.3400]],",
+            1,
+        );
+        let e = parse_text(&bowtie).unwrap_err();
+        assert_eq!(e.field, "features.0.geometry.coordinates");
+        assert!(e.message.contains("crosses itself") && e.message.contains("features.0.geometry.coordinates.0, between positions 1 and 2"), "{e}");
+        // An island that reaches across the shore.
+        let island_across = LAKE.replacen("[103.9308, 1.3408], [103.9310, 1.3408]", "[103.9308, 1.3408], [103.9330, 1.3408]", 1);
+        let e = parse_text(&island_across).unwrap_err();
+        assert!(e.message.contains("coordinates.0") && e.message.contains("coordinates.1"), "{e}");
+        // The lake itself, with its island inside, is fine.
+        assert!(parse_text(LAKE).is_ok());
+    }
+
+    #[test]
+    fn a_site_file_is_read_only_if_it_is_a_regular_file_of_sensible_size() {
+        for (path, says) in [("/dev/zero", "a character device"), ("/", "a directory")] {
+            let e = load(Path::new(path)).unwrap_err();
+            assert!(e.message.contains(says) && e.file == Path::new(path), "{e}");
+        }
+        let dir = std::env::temp_dir().join(format!("bst-site-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fifo = dir.join("pipe.geojson");
+        nix_mkfifo(&fifo);
+        // Opening a named pipe for reading would block until a writer came: it is refused first.
+        let e = load(&fifo).unwrap_err();
+        assert!(e.message.contains("a named pipe"), "{e}");
+        let big = dir.join("big.geojson");
+        std::fs::File::create(&big).unwrap().set_len(crate::read::MAX_SITE_BYTES + 1).unwrap();
+        let e = load(&big).unwrap_err();
+        assert!(e.message.contains("bytes: at most"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    fn nix_mkfifo(path: &Path) {
+        let status = std::process::Command::new("mkfifo").arg(path).status().expect("mkfifo");
+        assert!(status.success());
     }
 }

@@ -4,9 +4,10 @@
 //!
 //! Every process a test starts is stopped when the test ends, pass or fail: [`Orchestrator`]
 //! stops its whole process tree on drop (SIGCONT first, for stopped ones), and the orchestrator's
-//! children die with it (they get SIGTERM on their parent's death). Shared memory is checked
-//! against a snapshot each [`TestDir`] takes when it is made, so that what an earlier failed test
-//! left cannot fail this one.
+//! children die with it (they get SIGTERM on their parent's death). Shared memory is checked for
+//! the files of this test's own runs (each run's files are named for it), new since a snapshot
+//! each [`TestDir`] takes when it is made: what another run on the machine holds, or an earlier
+//! failed test left, cannot fail this one.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -53,10 +54,13 @@ impl TestDir {
         Self { path, shm_before: shm_files() }
     }
 
-    /// iceoryx2 files in /dev/shm that were not there when the test began (other than its
-    /// persistent per-prefix node counter): what this test's runs left behind.
+    /// The files this test's own runs left in /dev/shm: every file named for a run of an
+    /// orchestrator or host daemon this test process started ([`started`]) that was not there
+    /// when the test began. Another run or suite on the machine has files of its own names,
+    /// which are none of this test's business.
     pub fn shm_left(&self) -> Vec<String> {
-        shm_files().difference(&self.shm_before).cloned().collect()
+        let ours = started_pids();
+        shm_files().difference(&self.shm_before).filter(|f| run_pid(f).is_some_and(|pid| ours.contains(&pid))).cloned().collect()
     }
 
     /// Writes a scenario derived from `base` with `edits` (text replacements) applied.
@@ -170,6 +174,7 @@ impl Orchestrator {
             .stderr(std::fs::File::create(out.with_extension("stderr")).expect("stderr file"))
             .spawn()
             .expect("start the orchestrator");
+        started(child.id());
         Self { child, out: out.to_owned() }
     }
 
@@ -298,15 +303,50 @@ fn shm_files() -> std::collections::BTreeSet<String> {
     let mut found = std::collections::BTreeSet::new();
     for e in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        // iceoryx2's shared memory, and the files in a run's directory of iceoryx2 files (its
-        // empty directories, when the orchestrator was killed outright, the next run removes).
-        if name.starts_with("iox2_bst_") && !name.ends_with(".global_mgmt") {
-            found.insert(name);
+        // A run's shared memory (`iox2_bst-<pid>-<id>_...`, its node counter among it), and the
+        // files in its directory of iceoryx2 descriptions (`bst-<pid>-<id>/`).
+        if name.starts_with("iox2_bst-") {
+            found.insert(e.path().display().to_string());
         } else if name.starts_with("bst-") {
             files_under(&e.path(), &mut found);
         }
     }
     found
+}
+
+/// The pid of the process whose run a file of [`shm_files`] belongs to (`bst-<pid>-<id>` in its
+/// name).
+fn run_pid(path: &str) -> Option<u32> {
+    let name = path.strip_prefix("/dev/shm/")?;
+    let rest = name.strip_prefix("iox2_bst-").or_else(|| name.strip_prefix("bst-"))?;
+    rest.split('-').next()?.parse().ok()
+}
+
+/// The processes this test process has started that may hold runs: orchestrators and host
+/// daemons (their runs' files are named for them).
+static STARTED: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+/// Notes that `pid` (an orchestrator or host daemon) was started by this test.
+pub fn started(pid: u32) {
+    STARTED.lock().expect("started lock").push(pid);
+}
+
+fn started_pids() -> Vec<u32> {
+    STARTED.lock().expect("started lock").clone()
+}
+
+/// `Command::output`, noting the child's pid for [`TestDir::shm_left`]: for a command that may
+/// start runs (`orchestrator degrade`, `bench run`).
+pub trait NotedOutput {
+    fn output_noted(&mut self) -> std::io::Result<std::process::Output>;
+}
+
+impl NotedOutput for Command {
+    fn output_noted(&mut self) -> std::io::Result<std::process::Output> {
+        let child = self.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn()?;
+        started(child.id());
+        child.wait_with_output()
+    }
 }
 
 /// Waits until `path` contains `needle` (for synchronising with a running test's logs); panics
@@ -502,6 +542,7 @@ impl HostDaemon {
             .stderr(file)
             .spawn()
             .expect("start the host daemon");
+        started(child.id());
         Self { child, log }
     }
 

@@ -18,7 +18,7 @@ fn degrade_runs_each_value_and_draws_what_it_measured() {
         .arg(scenario("quickstart.toml"))
         .args(["--param", "loss", "--values", "0,0.6", "--until", "15", "--out"])
         .arg(&out)
-        .output()
+        .output_noted()
         .unwrap();
     let stderr = String::from_utf8_lossy(&done.stderr);
     assert!(done.status.success(), "{stderr}");
@@ -44,7 +44,7 @@ fn degrade_runs_each_value_and_draws_what_it_measured() {
 #[test]
 fn bench_run_prints_its_figures() {
     let dir = TestDir::new("bench-run");
-    let done = orchestrator().args(["bench", "run", "--buoys", "4", "--duration", "5", "--repeats", "1"]).output().unwrap();
+    let done = orchestrator().args(["bench", "run", "--buoys", "4", "--duration", "5", "--repeats", "1"]).output_noted().unwrap();
     let stdout = String::from_utf8_lossy(&done.stdout);
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
     let row = stdout.lines().find(|l| l.starts_with("| 4 |")).unwrap_or_else(|| panic!("no row for 4 buoys:\n{stdout}"));

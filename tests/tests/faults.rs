@@ -1,6 +1,5 @@
 //! Faults the testbed must survive without lying: a recorder that falls behind on a loaded
-//! machine, any process paused for less than the grace period (a debugger, a VM pause, a loaded
-//! CI host), a world or radio emulator that hangs or dies, an agent that never comes up or dies
+//! machine (pauses shorter than the grace period are in `nothing_lost.rs`), a world or radio emulator that hangs or dies, an agent that never comes up or dies
 //! while joining, a ground station that fails, and two runs given the same output directory.
 //! Each test synchronises on what a process logged, never on a wall-clock guess, and asserts on
 //! what the run wrote.
@@ -77,36 +76,6 @@ fn a_slow_recorder_on_a_loaded_machine_loses_no_frame() {
     assert!(error_lines(&out).is_empty(), "{:?}", error_lines(&out));
 }
 
-/// `SIGSTOP`, a second, `SIGCONT`, once the run is under way.
-fn pause(pid: i32) {
-    kill(Pid::from_raw(pid), Signal::SIGSTOP).unwrap();
-    std::thread::sleep(Duration::from_secs(1));
-    kill(Pid::from_raw(pid), Signal::SIGCONT).unwrap();
-}
-
-#[test]
-fn pausing_any_process_for_a_second_changes_nothing() {
-    let dir = TestDir::new("pause");
-    // Paced, so that a pause lands in the middle of the run: 30 simulated seconds in 6 of wall time.
-    let args = ["--until", "30", "--realtime", "5"];
-    let baseline = run(&scenario("quickstart.toml"), &dir.path.join("baseline"), &args).unwrap();
-    for victim in ["agent", "world", "radio-emu", "orchestrator"] {
-        let out = dir.path.join(victim);
-        let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &args);
-        wait_for_tick(&out, 50, Duration::from_secs(120));
-        pause(if victim == "orchestrator" { o.pid() } else { pid_of(&o, victim) });
-        let status = o.wait(WATCHDOG);
-        let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
-        assert!(status.success(), "pausing the {victim}: {stderr}");
-        let s = summary(&out).unwrap();
-        assert_eq!(s["outcome"], "completed", "pausing the {victim}");
-        assert_eq!(s["agents_failed"], 0, "pausing the {victim}: {s}");
-        assert_eq!(s["truth_digest"], baseline["truth_digest"], "pausing the {victim} changed the run");
-        assert!(error_lines(&out).is_empty(), "pausing the {victim}: {:?}", error_lines(&out));
-    }
-    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
-}
-
 /// Stops `victim` for good once the run is under way; the run must end as failed, promptly, with
 /// a readable recording and nothing left running.
 fn hang(victim: &str, expected: &str) {
@@ -154,7 +123,7 @@ fn a_second_run_into_the_same_directory_is_refused_at_once() {
     wait_until_running(&out);
     let second = std::process::Command::new(binary("orchestrator"))
         .args(["run", scenario("quickstart.toml").to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .output()
+        .output_noted()
         .unwrap();
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert_eq!(second.status.code(), Some(1), "{stderr}");
@@ -176,7 +145,7 @@ fn a_second_run_into_the_same_directory_is_refused_at_once() {
         if force {
             cmd.arg("--force");
         }
-        let refused = cmd.output().unwrap();
+        let refused = cmd.output_noted().unwrap();
         let stderr = String::from_utf8_lossy(&refused.stderr);
         assert_eq!(refused.status.code(), Some(1), "{stderr}");
         assert!(stderr.contains(needle), "{stderr}");

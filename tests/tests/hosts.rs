@@ -404,3 +404,52 @@ fn the_field_build_over_several_hosts_is_refused_before_anything_starts() {
     assert!(stderr.contains("--hardware serial runs on one host") && stderr.contains("names b"), "{stderr}");
     assert!(!out.join("run.mcap").exists());
 }
+
+/// A second host daemon under a name another already holds is told so and stops; the first
+/// serves the run.
+#[test]
+fn a_second_host_daemon_under_a_taken_name_is_told_and_stops() {
+    let dir = TestDir::new("host-name-taken");
+    let Some(net) = net_hosts("a_second_host_daemon_under_a_taken_name") else { return };
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "10", "--realtime", "2"], &[]);
+    let mut first = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    wait_for_text(&first.log, "offered to the orchestrator", WATCHDOG);
+    let second_dir = dir.path.join("second");
+    std::fs::create_dir_all(&second_dir).unwrap();
+    let mut second = HostDaemon::start(&net.exec(1, true), &join, "b", &second_dir);
+    let status = second.wait(WATCHDOG);
+    let log = std::fs::read_to_string(&second.log).unwrap_or_default();
+    assert!(!status.success() && log.contains("another host daemon named b is connected"), "{status}: {log}");
+    assert!(o.wait(WATCHDOG).success());
+    let s = summary(&out).expect("summary");
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s:#}");
+    assert!(first.wait(WATCHDOG).success());
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
+
+/// A host daemon paused past its session's lease (15 s) loses the run, which fails its buoys and
+/// goes on; the daemon, resumed, says what happened to it, not that the orchestrator is gone.
+#[test]
+fn a_host_paused_past_its_lease_says_what_happened_to_it() {
+    let dir = TestDir::new("host-stood-still");
+    let Some(net) = net_hosts("a_host_paused_past_its_lease") else { return };
+    let join = format!("tcp/{}:7447", net.addr(0));
+    let file = two_host_scenario(&dir, &net.addr(0), &["b"], 60.0);
+    let mut host = HostDaemon::start(&net.exec(1, true), &join, "b", &dir.path);
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_under(&net.exec(0, false), &file, &out, &["--until", "60", "--realtime", "2"], &[]);
+    wait_for_tick(&out, 30, WATCHDOG);
+    host.signal(Signal::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(15));
+    host.signal(Signal::SIGCONT);
+    assert!(o.wait(WATCHDOG).success());
+    let s = summary(&out).expect("summary");
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(3)), "{s:#}");
+    host.wait(WATCHDOG);
+    let log = std::fs::read_to_string(&host.log).unwrap_or_default();
+    assert!(log.contains("this host stood still for 1") && !log.contains("the orchestrator is gone"), "{log}");
+    assert_eq!(dir.shm_left(), Vec::<String>::new());
+}

@@ -80,7 +80,7 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
         }
     }
     // The run was still going while they came, at the site (the default origin, Bedok), in order.
-    assert!(!out.join("summary.json").exists(), "the fixes must come while the run goes on");
+    assert_eq!(summary(&out).unwrap()["outcome"], "running", "the fixes must come while the run goes on");
     for (i, f) in fixes.iter().enumerate() {
         assert!(f.windows(2).all(|w| w[0].0 < w[1].0), "b{i}'s fixes in simulated-time order");
         assert!(f.iter().all(|(_, lat, lon)| (lat - 1.3404).abs() < 0.001 && (lon - 103.9306).abs() < 0.001), "b{i}: {:?}", f[0]);

@@ -183,6 +183,10 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
         (b"{\"command\": \"hold\", \"buoy\": \"b1\"}\n".to_vec(), "does not apply"),
         (b"{\"command\": \"area\", \"area\": {\"shape\": \"disk\", \"radius_m\": 0.0}}\n".to_vec(), "positive"),
         (b"{\"command\": \"partition\", \"groups\": [[\"b0\"], [\"mallory\"]], \"seconds\": 3}\n".to_vec(), "no radio node"),
+        (b"{\"command\": \"partition\", \"groups\": [[\"b0\"], []], \"seconds\": 3}\n".to_vec(), "group 2 is empty"),
+        (b"{\"command\": \"partition\", \"groups\": [[\"b0\"], [\"b1\", \"b0\"]], \"seconds\": 3}\n".to_vec(), "b0 is in two groups"),
+        (b"{\"command\": \"gps-outage\", \"buoy\": \"b0\", \"seconds\": 1e308}\n".to_vec(), "at most the run's 60 s"),
+        (b"{\"command\": \"restart\", \"buoy\": \"b1\", \"seconds\": 1e308}\n".to_vec(), "at most the run's 60 s"),
     ];
     for (bytes, expected) in &cases {
         let answer = raw(&socket, bytes);
@@ -271,4 +275,25 @@ fn a_restarted_buoy_that_never_comes_back_is_failed_and_the_run_goes_on() {
     let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
     assert!(left.is_empty(), "still running: {left:?}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+/// What `orchestrator ctl` refuses before it sends anything, by the command's own check (not the
+/// argument parser's, and not turned into something else on the way: JSON has no NaN).
+#[test]
+fn malformed_commands_are_refused_by_their_own_check() {
+    let nowhere = Path::new("/nonexistent/run");
+    for (args, expected) in [
+        (&["jam", "nan"][..], "jam: seconds: must be a positive number of seconds, got NaN"),
+        (&["jam", "-5"], "jam: seconds: must be a positive number of seconds, got -5"),
+        (&["jam", "inf"], "got inf"),
+        (&["gps-outage", "b0", "0"], "gps-outage: seconds: must be a positive number of seconds, got 0"),
+        (&["restart", "b1", "--boot-s", "-1"], "restart: seconds: must be a positive number of seconds, got -1"),
+        (&["partition", "/", "5"], "group 1 is empty"),
+        (&["partition", "b0/b0", "5"], "b0 is in two groups"),
+        (&["partition", "b0", "5"], "at least two groups"),
+    ] {
+        let (ok, said) = ctl(nowhere, args);
+        assert!(!ok && said.contains(expected), "{args:?}: {said}");
+        assert!(!said.contains("no run is listening"), "{args:?} was refused only for want of a run: {said}");
+    }
 }

@@ -14,12 +14,7 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
     use swarm_link::{Ipc, IpcSettings, names};
     let dir = std::env::temp_dir().join(format!("bst-floor-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let settings = IpcSettings {
-        prefix: crate::runtime::dir::IPC_PREFIX.into(),
-        run_id: format!("bst-floor-{}-{n}", std::process::id()),
-        root_dir: dir.join("iceoryx2"),
-        max_nodes: n + 1,
-    };
+    let settings = IpcSettings::for_run(&format!("bst-floor-{}-{n}", std::process::id()), dir.join("iceoryx2"), n + 1);
     let settings_path = dir.join("ipc.toml");
     std::fs::write(&settings_path, toml::to_string(&settings)?)?;
     let result = (|| -> anyhow::Result<f64> {
@@ -68,6 +63,7 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
         Ok(middle(per_tick_ms))
     })();
     std::fs::remove_dir_all(&dir).ok();
+    settings.remove_run_files();
     result
 }
 
@@ -77,12 +73,7 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
 pub fn wake_round_trip<S: iceoryx2::service::Service>(label: &str, rounds: usize, repeats: usize) -> anyhow::Result<f64> {
     use iceoryx2::prelude::*;
     let dir = std::env::temp_dir().join(format!("bst-wake-{}-{label}", std::process::id()));
-    let settings = swarm_link::IpcSettings {
-        prefix: crate::runtime::dir::IPC_PREFIX.into(),
-        run_id: format!("bst-wake-{}-{label}", std::process::id()),
-        root_dir: dir.clone(),
-        max_nodes: 2,
-    };
+    let settings = swarm_link::IpcSettings::for_run(&format!("bst-wake-{}-{label}", std::process::id()), dir.clone(), 2);
     let result = (|| -> anyhow::Result<f64> {
         let config = settings.config()?;
         let ipc = |e: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2: {e:?}");
@@ -123,6 +114,7 @@ pub fn wake_round_trip<S: iceoryx2::service::Service>(label: &str, rounds: usize
         })
     })();
     std::fs::remove_dir_all(&dir).ok();
+    settings.remove_run_files();
     result
 }
 

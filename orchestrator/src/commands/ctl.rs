@@ -15,7 +15,13 @@ pub(super) struct CtlArgs {
 }
 
 pub(super) fn ctl(args: CtlArgs) -> anyhow::Result<()> {
-    println!("{}", crate::operator::send(&args.run, &args.command.entry()?)?);
+    let entry = args.command.entry()?;
+    // Before it goes: JSON carries no NaN, and a command is refused here for its form, by the
+    // same check the run makes (the run checks it again, against its fleet and its length).
+    if let Err((field, message)) = entry.check_form() {
+        anyhow::bail!("{}: {field}: {message}", entry.command.name());
+    }
+    println!("{}", crate::operator::send(&args.run, &entry)?);
     Ok(())
 }
 
@@ -54,21 +60,30 @@ pub(super) enum CtlCommand {
     /// --boot-s simulated seconds later (default 10) and must find the mission again.
     Restart {
         buoy: String,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         boot_s: Option<f64>,
     },
     /// A buoy's GPS gives no fix for SECONDS.
-    GpsOutage { buoy: String, seconds: f64 },
+    GpsOutage {
+        buoy: String,
+        #[arg(allow_negative_numbers = true)]
+        seconds: f64,
+    },
     /// Jam the radio for SECONDS (everywhere, or within --radius-m of --center-m).
     Jam {
+        #[arg(allow_negative_numbers = true)]
         seconds: f64,
-        #[arg(long, value_delimiter = ',', num_args = 2)]
+        #[arg(long, value_delimiter = ',', num_args = 2, allow_negative_numbers = true)]
         center_m: Option<Vec<f64>>,
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         radius_m: Option<f64>,
     },
     /// Split the radio into GROUPS for SECONDS: `b0,b1,gs/b2,b3`.
-    Partition { groups: String, seconds: f64 },
+    Partition {
+        groups: String,
+        #[arg(allow_negative_numbers = true)]
+        seconds: f64,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use swarm_core::wire::{self, ActuatorFrame, Assignment, HostAnswers, HostOrder, HostReport, HostSensors, READY_TICK};
+use swarm_link::process::{catch_termination, termination_requested};
 use swarm_link::{Ipc, IpcSettings, LinkError, host_keys, names};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -49,29 +50,15 @@ impl HostOptions {
     }
 }
 
-/// Set by SIGTERM or SIGINT while no iceoryx2 node of a run catches them.
-static TERMINATED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_termination(_: nix::libc::c_int) {
-    TERMINATED.store(true, Ordering::Relaxed);
-}
-
-fn catch_termination() -> anyhow::Result<()> {
-    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
-    let action = SigAction::new(SigHandler::Handler(on_termination), SaFlags::empty(), SigSet::empty());
-    for signal in [Signal::SIGTERM, Signal::SIGINT] {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe { sigaction(signal, &action) }.with_context(|| format!("installing a {signal} handler"))?;
-    }
-    Ok(())
-}
-
 /// A host's machine name, for `--name`'s default.
 pub fn machine_name() -> String {
     let raw = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
     let name: String = raw.trim().split('.').next().unwrap_or("").chars().filter(|c| c.is_ascii_alphanumeric() || *c == '-' || *c == '_').take(64).collect();
     if name.is_empty() { "host".into() } else { name }
 }
+
+/// A gap between two turns of a run's loop (20 ms apart) that means this process stood still.
+const STALL: Duration = Duration::from_secs(2);
 
 /// Offers this host to runs at `opts.join` and serves each one it is given, until SIGTERM or
 /// SIGINT (or, with `once`, after one run).
@@ -81,7 +68,7 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     anyhow::ensure!(swarm_scenario::valid_host_key(&opts.key), "the key must be 16 to 256 printable characters without spaces");
     // What an earlier daemon on this machine, killed outright, left behind.
     crate::runtime::dir::remove_stale_runtime_dirs();
-    catch_termination()?;
+    catch_termination().context("installing the termination handler")?;
     let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
     eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
     // zenoh retries a refused log-in as it retries a router that is not there yet, silently,
@@ -94,7 +81,7 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
             let start = Instant::now();
             let mut next = every;
             while !joined.load(Ordering::Relaxed) {
-                if TERMINATED.load(Ordering::Relaxed) {
+                if termination_requested() {
                     eprintln!("host {name}: stopped before it got in");
                     std::process::exit(0);
                 }
@@ -112,6 +99,16 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     let session = zenoh::open(config).wait().map_err(|e| zerr(&format!("session to {}", opts.join), e));
     joined.store(true, Ordering::Relaxed);
     let session = session?;
+    // One daemon a name: a second would offer in the first one's name and never be answered.
+    let others = session.liveliness().get(host_keys::alive(&opts.name)).timeout(Duration::from_secs(2)).wait().map_err(|e| zerr("liveliness query", e))?;
+    if others.recv().is_ok() {
+        anyhow::bail!(
+            "another host daemon named {} is connected to {} already: give this one another --name (a daemon killed just now holds its name until its session lapses, {:.0} s)",
+            opts.name,
+            opts.join,
+            swarm_link::host_config::LEASE.as_secs_f64()
+        );
+    }
     let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
     let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
     let name = opts.name.clone();
@@ -132,7 +129,7 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     loop {
         // Offer, once a second, until assigned.
         let assignment = loop {
-            if TERMINATED.load(Ordering::Relaxed) {
+            if termination_requested() {
                 return Ok(());
             }
             let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: opts.room() };
@@ -158,10 +155,8 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
                 let _ = report(HostReport::Refused { run: run.clone(), reason: format!("{e:#}") });
             }
         }
-        // A run's iceoryx2 node took the signals over while it lasted.
-        catch_termination()?;
         offered = false;
-        if opts.once || TERMINATED.load(Ordering::Relaxed) {
+        if opts.once || termination_requested() {
             return Ok(());
         }
     }
@@ -194,12 +189,7 @@ fn run_assignment(
     crate::runtime::files::private_dir(&config_dir)?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-    let ipc_settings = IpcSettings {
-        prefix: crate::runtime::dir::IPC_PREFIX.into(),
-        run_id: runtime.name().to_owned(),
-        root_dir: runtime.ipc_root.clone(),
-        max_nodes: a.max_nodes as usize,
-    };
+    let ipc_settings = runtime.ipc_settings(a.max_nodes as usize);
     let configs = write_configs(a, &config_dir, addr, &ipc_settings)?;
     let ipc = Ipc::new(&ipc_settings, "host")?;
     // The orchestrator of this run: gone, and the run is over here too.
@@ -250,12 +240,28 @@ fn run_assignment(
     report(HostReport::Started { run: a.run.clone() })?;
     info!(run = a.run, agents = agents.len(), "agents started");
     let started = Instant::now();
+    // The longest this loop went without a turn, and when it ended: a host paused (or starved)
+    // past its session's lease loses the run, which then fails its buoys; that is not the
+    // orchestrator going away.
+    let mut last_turn = Instant::now();
+    let mut stalled: Option<(Instant, Duration)> = None;
     let why = loop {
-        if TERMINATED.load(Ordering::Relaxed) || ipc.terminated() {
+        let now = Instant::now();
+        if now - last_turn > STALL {
+            stalled = Some((now, now - last_turn));
+        }
+        last_turn = now;
+        if termination_requested() || ipc.terminated() {
             break "interrupted".to_owned();
         }
         if gone.load(Ordering::Relaxed) {
-            break "the orchestrator is gone".to_owned();
+            break match stalled.filter(|(at, _)| at.elapsed() < 2 * swarm_link::host_config::LEASE) {
+                Some((_, gap)) => format!(
+                    "this host stood still for {:.1} s (paused, or starved of CPU), its session to the orchestrator lapsed and the run went on without it: its buoys were failed",
+                    gap.as_secs_f64()
+                ),
+                None => "the orchestrator is gone".to_owned(),
+            };
         }
         if !seen.load(Ordering::Relaxed) && started.elapsed().as_secs_f64() > a.startup_s {
             break format!("the orchestrator's run was not seen within {:.0} s", a.startup_s);
@@ -292,7 +298,7 @@ fn run_assignment(
     // Until the orchestrator has heard it (it then closes the run), so that a host that exits
     // next is not taken for one lost before it said so.
     let until = Instant::now() + Duration::from_secs(10);
-    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !TERMINATED.load(Ordering::Relaxed) {
+    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !termination_requested() {
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(why)
@@ -305,7 +311,7 @@ fn write_configs(a: &Assignment, config_dir: &Path, addr: &str, ipc_settings: &I
     let mut configs: BTreeMap<u32, PathBuf> = BTreeMap::new();
     for agent in &a.agents {
         let zenoh = config_dir.join(format!("zenoh-{}.json5", agent.node));
-        write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s))?;
+        write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s, a.grace_s))?;
         let path = config_dir.join(format!("agent-{}.toml", agent.node));
         write_private(&path, &format!("{}{}", agent.config, iceoryx2_hardware(&agent.node, ipc_settings)?))?;
         configs.insert(agent.id, path);

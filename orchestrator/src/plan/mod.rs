@@ -20,7 +20,7 @@ use crate::plan::fleet::{GROUND, fleet, missions};
 use crate::plan::hosts::{PlannedHost, RemoteHost, assignment};
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::secrets::Secrets;
-use crate::runtime::dir::{IPC_PREFIX, RuntimeDir};
+use crate::runtime::dir::RuntimeDir;
 use crate::runtime::files::{private_dir, write_private};
 use crate::runtime::launch::Capacity;
 use crate::runtime::outdir::{self, OutDir};
@@ -86,12 +86,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     let config_dir = run_dir.join("config");
     private_dir(&config_dir)?;
     std::fs::create_dir_all(run_dir.join("logs"))?;
-    let ipc = IpcSettings {
-        prefix: IPC_PREFIX.into(),
-        run_id: runtime_dir.name().to_owned(),
-        root_dir: runtime_dir.ipc_root.clone(),
-        max_nodes: n + 1,
-    };
+    let ipc = runtime_dir.ipc_settings(n + 1);
     let endpoint = format!("unixsock-stream/{}", runtime_dir.sockets.join("radio.sock").display());
     // Remote hosts' agents reach the radio over TCP, on the port after the orchestrator's own.
     let listen = (!remote_names.is_empty()).then(|| s.hosts.listen.clone());
@@ -178,6 +173,7 @@ fn agent_files(
     serial: Option<&world::serial::SerialConfig>,
 ) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
     let startup_s = scenario.run_section()?.startup_s(buoys.len());
+    let grace_s = scenario.run_section()?.grace_s;
     let mut agents = Vec::with_capacity(buoys.len());
     for (k, (b, v0)) in buoys.iter().zip(speeds).enumerate() {
         let zenoh_path = config_dir.join(format!("zenoh-{}.json5", b.node));
@@ -192,7 +188,7 @@ fn agent_files(
                 password: secrets.password(&b.node).to_owned(),
             });
         } else {
-            write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(endpoint, &b.node, secrets.password(&b.node), startup_s))?;
+            write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(endpoint, &b.node, secrets.password(&b.node), startup_s, grace_s))?;
             let hardware = match serial {
                 None => iceoryx2_hardware(&b.node, ipc)?,
                 Some(c) => serial_hardware(c, &b.node, startup_s),

@@ -30,6 +30,7 @@ use crate::record::{self, Event};
 use crate::recorder::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
 
 pub struct Recorder {
+    path: std::path::PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     channels: BTreeMap<String, u16>,
     schemas: BTreeMap<String, u16>,
@@ -53,6 +54,9 @@ pub struct Recorder {
     digest: Sha256,
     /// World frames recorded.
     pub ticks: u64,
+    /// World frames in the file for certain: as of the last flush that succeeded (a chunk still
+    /// in memory is lost if the file cannot take it).
+    pub durable_ticks: u64,
     /// Ticks missing from the recording, as `[from, to)` ranges: never, unless something upstream
     /// lost frames; the run then says so.
     pub gaps: Vec<(u64, u64)>,
@@ -136,6 +140,7 @@ impl Recorder {
         let n = buoys.len();
         let node_names = buoys.iter().map(|b| b.node.clone()).chain(["gs".to_owned()]).collect();
         Ok(Self {
+            path: path.to_owned(),
             writer,
             channels: BTreeMap::new(),
             schemas: BTreeMap::new(),
@@ -149,6 +154,7 @@ impl Recorder {
             last_flush: Instant::now(),
             digest: Sha256::new(),
             ticks: 0,
+            durable_ticks: 0,
             gaps: Vec::new(),
             next_tick: 0,
             last_t_ns: 0,
@@ -332,7 +338,6 @@ impl Recorder {
             self.event(t, missing)?;
         }
         self.next_tick = frame.tick + 1;
-        self.ticks += 1;
         self.last_t_ns = t;
         if let Some(live) = &mut self.live {
             live.world(frame);
@@ -393,9 +398,11 @@ impl Recorder {
         if t >= self.next_metrics_ns {
             self.sample_metrics(frame)?;
         }
+        self.ticks += 1;
         if self.last_flush.elapsed() > Duration::from_secs(1) {
             self.writer.flush()?;
             self.last_flush = Instant::now();
+            self.durable_ticks = self.ticks;
         }
         Ok(())
     }
@@ -438,9 +445,15 @@ impl Recorder {
         Ok(())
     }
 
-    /// Closes the file (summary and footer) and returns what the summary needs.
-    pub fn finish(mut self) -> anyhow::Result<Recording> {
-        self.writer.finish()?;
+    /// The recording's file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Closes the file (summary and footer) and returns what the summary needs, with the error
+    /// of closing it, if any (naming the file): the figures stand either way.
+    pub fn finish(mut self) -> (Recording, anyhow::Result<()>) {
+        let closed = self.writer.finish().map(|_| ()).with_context(|| format!("cannot finish {}", self.path.display()));
         let area = self.area_at(self.last_t_ns);
         for ((stats, senders), rejected) in self.buoys.iter_mut().zip(&self.beacon_senders).zip(&self.rejected_by_buoy) {
             stats.messages_rejected = rejected.by_reason().filter(|(_, n)| *n > 0).map(|(r, n)| (r.name().to_owned(), n)).collect();
@@ -449,7 +462,7 @@ impl Recorder {
         }
         let trial = self.course_m.is_some().then(|| self.trial_times());
         let truth_digest = self.digest.finalize().iter().map(|b| format!("{b:02x}")).collect();
-        Ok(Recording { truth_digest, buoys: self.buoys, radio: self.radio, trial, rejected: self.rejected })
+        (Recording { truth_digest, buoys: self.buoys, radio: self.radio, trial, rejected: self.rejected }, closed)
     }
 }
 

@@ -23,6 +23,9 @@ pub(super) struct Shared {
     pub(super) last_tick_ms: AtomicU64,
     /// World frames the recorder has written.
     pub(super) recorded: AtomicU64,
+    /// Ticks the world closed, as the ground station saw them (its report's, kept here too for
+    /// a ground station that ends in an error).
+    pub(super) ticks_run: AtomicU64,
     /// Buoys the operator killed or restarted, the tick, and whether to start them again: their
     /// processes are killed once the world has closed it.
     pub(super) kills: std::sync::Mutex<Vec<(String, u64, bool)>>,
@@ -65,7 +68,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
     let ipc = Ipc::new(&plan.ipc, "ground")?;
     let world_frames = ipc.subscriber(names::WORLD_FRAMES)?;
     let radio_frames = ipc.subscriber(names::RADIO_FRAMES)?;
-    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password, plan.connect_s), "ground station", &["swarm/**"])?;
+    let mut radio = Radio::open_with(&swarm_link::zenoh_config::emulated_node(&plan.endpoint, GROUND, &plan.password, plan.connect_s, plan.grace_s), "ground station", &["swarm/**"])?;
     let sensors = ipc.subscriber(&names::sensors(GROUND))?;
     let actuators = ipc.publisher(&names::actuators(GROUND))?;
     let wake = ipc.listener(&names::wake(GROUND))?;
@@ -122,7 +125,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
             if fail_at_tick == Some(frame.tick) {
                 anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
             }
-            let heard = radio.take(Some(&frame.radio_delivered), Duration::from_secs(60))?;
+            let Some(heard) = take_delivered(&radio, &frame.radio_delivered, shared)? else { break };
             report.undelivered += heard.undelivered;
             if heard.undelivered > 0 {
                 eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);
@@ -149,6 +152,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
             actuators.send(&ActuatorFrame { tick: frame.tick, thrusters: [0.0; 3], radio_sent: radio.take_sent(), telemetry: Telemetry::default(), faults: orders.faults })?;
             world.notify_id(index)?;
             report.ticks_run = report.ticks_run.max(frame.tick);
+            shared.ticks_run.fetch_max(frame.tick, Ordering::Relaxed);
             report.max_lag_ticks = report.max_lag_ticks.max(frame.tick.saturating_sub(shared.recorded.load(Ordering::Relaxed)));
             shared.sim_ns.store(frame.t_ns, Ordering::Relaxed);
             shared.last_tick_ms.store(run_start.elapsed().as_millis() as u64 + 1, Ordering::Relaxed);
@@ -156,6 +160,28 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
     }
     forward(&mut report)?;
     Ok(report)
+}
+
+/// How long the ground station waits for the messages the emulator says it delivered: far beyond
+/// any pause the run rides out; the world gives up on the station first, and the run ends.
+const DELIVERY_WAIT: Duration = Duration::from_secs(60);
+
+/// The messages the emulator delivered to the ground station for this tick, waited for in short
+/// turns so that the run's end (the world gave up on it, or the run was stopped) is seen at
+/// once rather than after the whole wait: None then.
+fn take_delivered(radio: &Radio, delivered: &[u64], shared: &Shared) -> anyhow::Result<Option<agent::radio::Heard>> {
+    let start = Instant::now();
+    loop {
+        match radio.take(Some(delivered), Duration::from_millis(100)) {
+            Ok(heard) => return Ok(Some(heard)),
+            Err(agent::radio::RadioError::Missing { .. }) if shared.stop.load(Ordering::Relaxed) => return Ok(None),
+            Err(agent::radio::RadioError::Missing { missing, .. }) if start.elapsed() >= DELIVERY_WAIT => {
+                anyhow::bail!("waited {:.0} s for {missing} radio message(s) the emulator says were delivered", DELIVERY_WAIT.as_secs_f64())
+            }
+            Err(agent::radio::RadioError::Missing { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
 }
 
 pub(super) struct PlanForGround {
@@ -167,11 +193,22 @@ pub(super) struct PlanForGround {
     pub(super) index: usize,
     /// How long its radio keeps trying to connect to the emulator, s.
     pub(super) connect_s: f64,
+    /// The run's grace period, s: how long its radio session outlasts a silent router.
+    pub(super) grace_s: f64,
+}
+
+/// How the recorder's thread ended: the recorder (its figures, for the summary, whatever became
+/// of the file), and the error that stopped it early, naming the file and the tick.
+pub(super) struct RecordingEnd {
+    pub(super) recorder: Recorder,
+    pub(super) error: Option<anyhow::Error>,
 }
 
 /// The recorder's thread: writes every frame the ground station hands it, in order. `delay` slows
-/// it on purpose (`BST_RECORDER_DELAY_MS`), to test that a slow recorder loses nothing.
-pub(super) fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick_s: f64, shared: &Shared, delay: Duration) -> anyhow::Result<Recorder> {
+/// it on purpose (`BST_RECORDER_DELAY_MS`), to test that a slow recorder loses nothing. A write
+/// that fails (a full disk) ends it: the ground station then stops, and with it the run, which
+/// says why.
+pub(super) fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Recorder, tick_s: f64, shared: &Shared, delay: Duration) -> RecordingEnd {
     // Linux keeps a nice value for each thread: this lowers the recorder's (and that of any
     // thread it starts), not the ground station's. A failure leaves it at the default.
     // SAFETY: plain system calls on this thread's own id.
@@ -180,15 +217,19 @@ pub(super) fn record(frames: std::sync::mpsc::Receiver<Frame>, mut recorder: Rec
         if !delay.is_zero() {
             std::thread::sleep(delay);
         }
-        match frame {
+        let (written, tick) = match frame {
             Frame::World(f) => {
-                recorder.world(&f)?;
+                let written = recorder.world(&f);
                 shared.recorded.store(recorder.ticks, Ordering::Relaxed);
+                (written, f.tick)
             }
-            Frame::Radio(f) => recorder.radio(&f, tick_s)?,
-            Frame::Operator(t_ns, entry, area) => recorder.operator(t_ns, &entry, area)?,
+            Frame::Radio(f) => (recorder.radio(&f, tick_s), f.tick),
+            Frame::Operator(t_ns, entry, area) => (recorder.operator(t_ns, &entry, area), recorder.ticks),
+        };
+        if let Err(e) = written {
+            let error = e.context(format!("cannot write {} at tick {tick}", recorder.path().display()));
+            return RecordingEnd { recorder, error: Some(error) };
         }
     }
-    Ok(recorder)
+    RecordingEnd { recorder, error: None }
 }
-

@@ -29,8 +29,24 @@ pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
     execute(scenario, opts, &plan)
 }
 
-/// The run's phases, from a plan to its summary.
+/// The run's phases, from a plan to its summary. `summary.json` is there from the start, saying
+/// the run is under way, and at the end says how it ended, even when the run could not be done.
 fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Summary> {
+    let summary_path = plan.run_dir.join("summary.json");
+    summary::reserve(&summary_path, plan.buoys.len())?;
+    match phases(scenario, opts, plan) {
+        Ok(summary) => {
+            summary::write(&summary_path, &summary)?;
+            Ok(summary)
+        }
+        Err(e) => {
+            summary::write_failure(&summary_path, &e);
+            Err(e)
+        }
+    }
+}
+
+fn phases(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<Summary> {
     let wall_start = Instant::now();
     // The other hosts first: a run whose hosts do not all join is refused before anything starts.
     let hosts = join_hosts(scenario, plan)?;
@@ -38,9 +54,7 @@ fn execute(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::Result<
     let mut supervisor = Supervisor::start(scenario, plan, hosts, recorder, opts.progress)?;
     let outcome = supervisor.supervise(wall_start)?;
     let stopped = supervisor.stop(wall_start)?;
-    let summary = summary::summarise(scenario, opts, plan, outcome, stopped)?;
-    std::fs::write(plan.run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
-    Ok(summary)
+    summary::summarise(scenario, opts, plan, outcome, stopped)
 }
 
 /// Opens the orchestrator's router for the run's other hosts and waits for each to offer itself;
@@ -101,6 +115,11 @@ fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::R
             let nodes: Vec<(String, String)> = plan.buoys.iter().map(|b| (b.node.clone(), b.class.name().to_owned())).collect();
             let live = crate::live::Live::start(addr, scenario, &nodes)?;
             eprintln!("live view: {} (Foxglove: open a connection, Foxglove WebSocket; layout foxglove/rehearsal-layout.json)", live.url);
+            if !crate::live::is_loopback(addr) {
+                eprintln!(
+                    "warning: the live view at {addr} is served beyond this machine without authentication or encryption: anyone who can reach it can watch the run (--live 127.0.0.1:PORT keeps it here)"
+                );
+            }
             std::fs::write(plan.run_dir.join("live.url"), format!("{}\n", live.url))?;
             Some(live)
         }

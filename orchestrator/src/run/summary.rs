@@ -1,5 +1,9 @@
 //! What a run leaves in `summary.json`: how it ended, what it measured, what it cost.
 
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::Context;
 use serde::Serialize;
 use swarm_core::wire;
 use swarm_scenario::{Loaded, RecordLevel};
@@ -139,6 +143,10 @@ impl MemoryReport {
 pub(super) struct Stopped {
     pub(super) ground: anyhow::Result<GroundReport>,
     pub(super) recorder: Recorder,
+    /// Ticks the world closed, as the ground station saw them.
+    pub(super) ticks_run: u64,
+    /// What stopped the recorder early (a full disk), naming the file and the tick.
+    pub(super) recording_error: Option<anyhow::Error>,
     pub(super) memory: MemoryReport,
     pub(super) host_states: Vec<String>,
     pub(super) host_messages_dropped: Option<DroppedCounts>,
@@ -154,16 +162,20 @@ pub(super) fn metrics_from_s(scenario: &Loaded, plan: &Plan) -> anyhow::Result<f
 /// The summary of a run that has stopped: its outcome, checked against the recording (every tick
 /// the world closed is in it, in order, or the run says it is not), and what it measured.
 pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outcome: String, stopped: Stopped) -> anyhow::Result<Summary> {
-    let Stopped { ground, recorder, memory, host_states, host_messages_dropped, agent_pids, wall_time_s } = stopped;
+    let Stopped { ground, recorder, ticks_run: ticks_seen, recording_error, memory, host_states, host_messages_dropped, agent_pids, wall_time_s } = stopped;
     let s = &scenario.scenario;
     let n = plan.buoys.len();
-    let (outcome, report) = match ground {
-        Ok(report) => (outcome, report),
-        Err(e) if outcome == "ground station stopped" => (format!("ground station failed: {e:#}"), GroundReport::default()),
-        Err(e) => (format!("{outcome}; ground station failed: {e:#}"), GroundReport::default()),
+    let recording_failed = recording_error.is_some();
+    let (outcome, report) = match (ground, recording_error) {
+        // The recorder stopped the run (the ground station then found it gone): say why.
+        (ground, Some(e)) => (format!("recorder failed: {e:#}"), ground.unwrap_or_default()),
+        (Ok(report), None) => (outcome, report),
+        (Err(e), None) if outcome == "ground station stopped" => (format!("ground station failed: {e:#}"), GroundReport::default()),
+        (Err(e), None) => (format!("{outcome}; ground station failed: {e:#}"), GroundReport::default()),
     };
-    let ticks_recorded = recorder.ticks;
-    let ticks_run = report.ticks_run.max(if outcome == "completed" { 0 } else { ticks_recorded });
+    // A recorder that could not write has in its file only what its last flush put there.
+    let ticks_recorded = if recording_failed { recorder.durable_ticks } else { recorder.ticks };
+    let ticks_run = report.ticks_run.max(ticks_seen).max(if outcome == "completed" { 0 } else { ticks_recorded });
     let outcome = if recorder.gaps.is_empty() && ticks_recorded >= ticks_run {
         outcome
     } else if outcome == "completed" {
@@ -188,7 +200,12 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
     let first = recorder.first_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
     let last = recorder.last_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
     let cpu_ms_per_tick = recorder.cpu_per_tick();
-    let Recording { truth_digest, buoys, radio, trial, mut rejected } = recorder.finish()?;
+    let (Recording { truth_digest, buoys, radio, trial, mut rejected }, closed) = recorder.finish();
+    let outcome = match closed {
+        Err(e) if outcome == "completed" => format!("recording failed: {e:#}"),
+        Err(e) if !outcome.starts_with("recorder failed") => format!("{outcome}; recording failed: {e:#}"),
+        _ => outcome,
+    };
     if report.undelivered > 0 {
         rejected.add(|r| &mut r.by_buoy, GROUND, swarm_core::rejection::Rejection::NotAuthorised.name(), report.undelivered);
     }
@@ -244,4 +261,32 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
         trial,
         buoys,
     })
+}
+
+/// Room kept for `summary.json` from the start of a run, bytes: a disk that fills during the run
+/// still takes the summary, which says so (a buoy's figures are under a kilobyte).
+fn reserved_bytes(buoys: usize) -> usize {
+    64 * 1024 + 4096 * buoys
+}
+
+/// Writes the run's `summary.json` as a placeholder (`"outcome": "running"`) padded with
+/// whitespace to the room the summary will take, before the run starts.
+pub(super) fn reserve(path: &Path, buoys: usize) -> anyhow::Result<()> {
+    let mut text = b"{\"outcome\": \"running\"}\n".to_vec();
+    text.resize(reserved_bytes(buoys), b' ');
+    std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes `summary` over the placeholder [`reserve`] left, in the room it kept (then cut to its
+/// length), so that a full disk does not stop it.
+pub(super) fn write(path: &Path, summary: &Summary) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(summary)? + "\n";
+    let mut file = std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).with_context(|| format!("cannot write {}", path.display()))?;
+    file.write_all(text.as_bytes()).and_then(|()| file.set_len(text.len() as u64)).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// What a run that could not be done leaves in `summary.json`: its outcome, the error.
+pub(super) fn write_failure(path: &Path, error: &anyhow::Error) {
+    let text = serde_json::json!({ "outcome": format!("failed: {error:#}") }).to_string() + "\n";
+    let _ = std::fs::OpenOptions::new().write(true).open(path).and_then(|mut f| f.write_all(text.as_bytes()).and_then(|()| f.set_len(text.len() as u64)));
 }

@@ -10,7 +10,6 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use indicatif::ProgressBar;
 use swarm_core::wire::{self, Control};
 use swarm_link::{Ipc, Tx, Wake, control_event, names};
@@ -22,7 +21,7 @@ use crate::operator::Console;
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
 use crate::recorder::Recorder;
-use crate::run::ground::{Frame, GroundReport, PlanForGround, RECORDER_QUEUE, Shared, ground_station, record};
+use crate::run::ground::{Frame, GroundReport, PlanForGround, RECORDER_QUEUE, RecordingEnd, Shared, ground_station, record};
 use crate::run::summary::{MemoryReport, Stopped};
 use crate::runtime::launch::{Children, binary};
 
@@ -47,7 +46,7 @@ pub(super) struct Supervisor<'a> {
     world_wake: Wake,
     shared: Arc<Shared>,
     ground: JoinHandle<anyhow::Result<GroundReport>>,
-    recording: JoinHandle<anyhow::Result<Recorder>>,
+    recording: JoinHandle<RecordingEnd>,
     control_socket: Option<(JoinHandle<()>, PathBuf)>,
     memory: MemoryReport,
     /// The processes the run started with: an agent the operator restarts is a new process, not
@@ -98,6 +97,7 @@ impl<'a> Supervisor<'a> {
             sim_ns: AtomicU64::new(0),
             last_tick_ms: AtomicU64::new(0),
             recorded: AtomicU64::new(0),
+            ticks_run: AtomicU64::new(0),
             kills: std::sync::Mutex::new(Vec::new()),
         });
         let (ground, recording, control_socket) = start_stations(scenario, plan, recorder, &shared)?;
@@ -403,17 +403,21 @@ impl<'a> Supervisor<'a> {
             let _ = thread.join();
             let _ = std::fs::remove_file(path);
         }
-        let ground = self.ground.join().map_err(|_| anyhow::anyhow!("the ground station's thread panicked"))?;
-        // The ground station's end drops the queue's sender: the recorder writes what is left and ends.
-        let recorder = self.recording.join().map_err(|_| anyhow::anyhow!("the recorder's thread panicked"))?.context("recorder")?;
+        let ground = self.ground.join().unwrap_or_else(|_| Err(anyhow::anyhow!("the ground station's thread panicked")));
+        // The ground station's end drops the queue's sender: the recorder writes what is left and
+        // ends. Its figures are kept however it ended; only a panic leaves none.
+        let recording = self.recording.join();
         let wall_time_s = wall_start.elapsed().as_secs_f64();
         self.ipc.cleanup_dead_nodes();
         drop(self.control);
         drop(self.world_wake);
         drop(self.ipc);
+        let RecordingEnd { recorder, error: recording_error } = recording.map_err(|_| anyhow::anyhow!("the recorder's thread panicked"))?;
         Ok(Stopped {
+            ticks_run: self.shared.ticks_run.load(Ordering::Relaxed),
             ground,
             recorder,
+            recording_error,
             memory: self.memory,
             host_states: self.host_states,
             host_messages_dropped,
@@ -423,7 +427,7 @@ impl<'a> Supervisor<'a> {
     }
 }
 
-type Stations = (JoinHandle<anyhow::Result<GroundReport>>, JoinHandle<anyhow::Result<Recorder>>, Option<(JoinHandle<()>, PathBuf)>);
+type Stations = (JoinHandle<anyhow::Result<GroundReport>>, JoinHandle<RecordingEnd>, Option<(JoinHandle<()>, PathBuf)>);
 
 /// The ground station's and the recorder's threads, with the queue between them, and the run's
 /// control socket for the operator (`orchestrator ctl`).
@@ -436,6 +440,7 @@ fn start_stations(scenario: &Loaded, plan: &Plan, recorder: Recorder, shared: &A
         rebroadcast_s: plan.rebroadcast_s,
         index: plan.buoys.len(),
         connect_s: plan.world.startup_s,
+        grace_s: plan.world.grace_s,
     };
     let (queue, frames) = std::sync::mpsc::sync_channel::<Frame>(RECORDER_QUEUE);
     let delay = Duration::from_millis(std::env::var("BST_RECORDER_DELAY_MS").ok().and_then(|v| v.parse().ok()).unwrap_or(0));

@@ -8,9 +8,6 @@ use swarm_link::{Ipc, IpcSettings};
 
 use crate::runtime::files::private_dir;
 
-/// The iceoryx2 file prefix of every run.
-pub const IPC_PREFIX: &str = "iox2_bst_";
-
 /// Where iceoryx2 keeps a run's service descriptions: tmpfs. iceoryx2 syncs each description to
 /// its file system as it creates it; on a disk that is a flush per service, three per buoy, and
 /// a thousand buoys' world spent 47 s creating them.
@@ -19,10 +16,10 @@ fn ipc_parent_dir() -> PathBuf {
     if shm.is_dir() { shm.to_owned() } else { std::env::temp_dir() }
 }
 
-/// Removes the runtime directories of orchestrators and host daemons that died without cleaning
-/// up (killed with SIGKILL: their children clean up their own files, but nobody is left to remove
-/// the directory, nor, for a host daemon, its own iceoryx2 nodes). Before a directory goes, the
-/// iceoryx2 resources of the dead nodes it describes are removed through iceoryx2 itself.
+/// Removes what orchestrators and host daemons that died without cleaning up (killed with
+/// SIGKILL) left: their runtime directories, and their runs' shared memory, found by the run's
+/// name. Before a directory goes, the iceoryx2 resources of the dead nodes it describes are
+/// removed through iceoryx2 itself; then whatever of the run is left in `/dev/shm`.
 pub fn remove_stale_runtime_dirs() {
     for parent in [std::env::temp_dir(), ipc_parent_dir()] {
         let Ok(entries) = std::fs::read_dir(parent) else { continue };
@@ -32,14 +29,14 @@ pub fn remove_stale_runtime_dirs() {
                 continue;
             };
             if !Path::new(&format!("/proc/{pid}")).exists() {
-                let root = entry.path().join("iceoryx2");
-                if root.join("nodes").is_dir() {
-                    let settings = IpcSettings { prefix: IPC_PREFIX.into(), run_id: name.clone(), root_dir: root, max_nodes: 1 };
-                    if let Ok(janitor) = Ipc::new_cleaning_up(&settings, "janitor") {
-                        janitor.cleanup_dead_nodes();
-                    }
+                let settings = IpcSettings::for_run(&name, entry.path().join("iceoryx2"), 1);
+                if settings.root_dir.join("nodes").is_dir()
+                    && let Ok(janitor) = Ipc::new_cleaning_up(&settings, "janitor")
+                {
+                    janitor.cleanup_dead_nodes();
                 }
                 let _ = std::fs::remove_dir_all(entry.path());
+                settings.remove_run_files();
             }
         }
     }
@@ -66,17 +63,25 @@ impl RuntimeDir {
         Ok(dir)
     }
 
-    /// The run's name: the directories' own.
+    /// The run's name: the directories' own, and its iceoryx2 files' ([`swarm_link::run_prefix`]).
     pub fn name(&self) -> &str {
         self.sockets.file_name().and_then(|f| f.to_str()).unwrap_or("bst-run")
+    }
+
+    /// The run's iceoryx2 settings, for a run of `max_nodes` radio nodes.
+    pub fn ipc_settings(&self, max_nodes: usize) -> IpcSettings {
+        IpcSettings::for_run(self.name(), self.ipc_root.clone(), max_nodes)
     }
 }
 
 impl Drop for RuntimeDir {
+    /// After the run's last process: its directories, and what is left of its shared memory
+    /// (iceoryx2's node counter for its prefix, and anything a killed process left).
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.sockets);
         if let Some(parent) = self.ipc_root.parent() {
             let _ = std::fs::remove_dir_all(parent);
         }
+        self.ipc_settings(1).remove_run_files();
     }
 }

@@ -33,7 +33,8 @@ pub enum ClaimError {
     InUse { path: PathBuf, pid: String },
     #[error("{0} is not empty and was not made by `orchestrator run`; give an empty or new directory, or --force to write into it anyway")]
     Foreign(PathBuf),
-    #[error("{path}: {source}")]
+    /// The OS's reason follows, as the error's source (`{:#}` prints it once).
+    #[error("cannot use {path} for the run")]
     Io { path: PathBuf, source: std::io::Error },
 }
 
