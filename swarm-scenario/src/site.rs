@@ -79,14 +79,7 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
             _ => Err(error(file, format!("features.{i}.geometry"), format!("a {} is a Point", role_of(f).unwrap_or("feature")))),
         }
     };
-    let mut roles = Vec::with_capacity(collection.features.len());
-    for (i, f) in collection.features.iter().enumerate() {
-        let role = role_of(f).ok_or_else(|| error(file, format!("features.{i}.properties.role"), "every feature needs a role: water, area, launch, ground_station or datum"))?;
-        if !["water", "area", "launch", "ground_station", "datum"].contains(&role) {
-            return Err(error(file, format!("features.{i}.properties.role"), format!("unknown role {role:?}: water, area, launch, ground_station or datum")));
-        }
-        roles.push(role);
-    }
+    let roles = roles(file, &collection.features)?;
     let only_one = |role: &str| -> Result<Option<usize>, ScenarioError> {
         let mut found = roles.iter().enumerate().filter(|(_, r)| **r == role).map(|(i, _)| i);
         let first = found.next();
@@ -126,16 +119,7 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
             outline_m: ring(&format!("{field}.0"), outline)?,
             islands_m: islands.iter().enumerate().map(|(k, r)| ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()?,
         };
-        let rings: Vec<&[[f64; 2]]> = std::iter::once(body.outline_m.as_slice()).chain(body.islands_m.iter().map(Vec::as_slice)).collect();
-        if let Some(((ra, ea), (rb, eb), p)) = first_crossing(&rings) {
-            let edge = |r: usize, e: usize| format!("{field}.{r}, between positions {e} and {}", e + 1);
-            return Err(error(
-                file,
-                field,
-                format!("the water's outline crosses itself near [{:.1}, {:.1}] m ({} and {}): a polygon's rings may not cross", p[0], p[1], edge(ra, ea), edge(rb, eb)),
-            ));
-        }
-        Ok(body)
+        uncrossed(file, field, body)
     };
 
     let mut bodies = Vec::new();
@@ -196,6 +180,15 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
     })
 }
 
+/// `body` if its rings (outline and islands) cross nowhere; else where they do, as an error.
+fn uncrossed(file: &Path, field: &str, body: WaterBody) -> Result<WaterBody, ScenarioError> {
+    let rings: Vec<&[[f64; 2]]> = std::iter::once(body.outline_m.as_slice()).chain(body.islands_m.iter().map(Vec::as_slice)).collect();
+    let Some(((ra, ea), (rb, eb), p)) = first_crossing(&rings) else { return Ok(body) };
+    let edge = |r: usize, e: usize| format!("{field}.{r}, between positions {e} and {}", e + 1);
+    let message = format!("the water's outline crosses itself near [{:.1}, {:.1}] m ({} and {}): a polygon's rings may not cross", p[0], p[1], edge(ra, ea), edge(rb, eb));
+    Err(error(file, field, message))
+}
+
 /// The most positions a water polygon may have (its outline and islands together): the check
 /// that its rings do not cross is quick far beyond, and a surveyed shore needs far fewer.
 pub const MAX_SITE_POSITIONS: usize = 100_000;
@@ -232,6 +225,21 @@ fn first_crossing(rings: &[&[[f64; 2]]]) -> Option<((usize, usize), (usize, usiz
         }
     }
     None
+}
+
+/// Each feature's role, which every feature must have, and of the five a site knows.
+fn roles<'a>(file: &Path, features: &'a [Feature]) -> Result<Vec<&'a str>, ScenarioError> {
+    features
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let role = role_of(f).ok_or_else(|| error(file, format!("features.{i}.properties.role"), "every feature needs a role: water, area, launch, ground_station or datum"))?;
+            if !["water", "area", "launch", "ground_station", "datum"].contains(&role) {
+                return Err(error(file, format!("features.{i}.properties.role"), format!("unknown role {role:?}: water, area, launch, ground_station or datum")));
+            }
+            Ok(role)
+        })
+        .collect()
 }
 
 fn role_of(f: &Feature) -> Option<&str> {

@@ -3,7 +3,8 @@
 //! workspace's `Cargo.toml`, so a new crate that is not in the table fails the test, and the
 //! transport-free crates (the core, the behaviour and models, the scenario format, the analysis)
 //! are checked on the resolved dependency graph (`Cargo.lock`), so that no crate brings zenoh,
-//! iceoryx2 or tokio into them by the back door.
+//! iceoryx2 or tokio into them by the back door; and the binaries and the tests resolve one tree
+//! of features, so that the README's two commands build once.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -124,4 +125,41 @@ fn the_core_the_models_the_scenario_format_and_the_analysis_know_no_transport() 
     for t in ["zenoh", "iceoryx2", "tokio", "swarm-link"] {
         assert!(agent.contains(t), "the agent's closure lacks {t}: the walk is broken");
     }
+}
+
+/// Each package's feature sets in the workspace's resolved tree (`cargo tree`), following
+/// `edges` (a package built for the host and for the target appears twice).
+fn feature_sets(edges: &str) -> BTreeMap<String, BTreeSet<String>> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args(["tree", "--workspace", "--offline", "--locked", "--prefix", "none", "--format", "{p}|{f}", "-e", edges])
+        .current_dir(repo_root())
+        .output()
+        .expect("cargo tree");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut sets: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let line = line.trim_end().trim_end_matches("(*)").trim_end();
+        if let Some((package, features)) = line.split_once('|') {
+            sets.entry(package.to_owned()).or_default().insert(features.trim().to_owned());
+        }
+    }
+    sets
+}
+
+/// The README's two commands build one tree: no dev-dependency turns on a feature of a package
+/// the binaries are built with. (One did: proptest's `std` turned on regex-syntax's Unicode
+/// tables, and the test command built zenoh and most of the workspace a second time, about eight
+/// minutes on 2 cores.)
+#[test]
+fn the_binaries_and_the_tests_build_one_tree() {
+    let binaries = feature_sets("normal,build");
+    let tests = feature_sets("normal,build,dev");
+    assert!(binaries.len() > 100, "cargo tree listed {} packages: the check would be empty", binaries.len());
+    let differ: Vec<String> = binaries
+        .iter()
+        .filter(|(p, f)| tests.get(*p).is_some_and(|g| g != *f))
+        .map(|(p, f)| format!("{p}: {f:?} for the binaries, {:?} for the tests", tests[p]))
+        .collect();
+    assert!(differ.is_empty(), "{differ:#?}");
 }

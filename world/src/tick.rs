@@ -46,15 +46,26 @@ impl Drop for ParentGone {
 
 /// The lockstep loop: join, then one tick at a time until the last, or until asked to stop.
 pub fn run(config: WorldConfig) -> anyhow::Result<Ending> {
-    let ipc = Ipc::new_cleaning_up(&config.ipc, "world")?;
-    // Dropped before `ipc`, whose going removes what the run's dead processes left.
-    let _parent = ParentGone(nix::unistd::getppid().as_raw() as u32);
-    let mut lockstep = Lockstep::open(&ipc, config)?;
-    // A termination request ends every wait with `LinkError::Terminated`: the run ends there.
-    match lockstep.run() {
-        Err(e) if matches!(e.downcast_ref::<LinkError>(), Some(LinkError::Terminated)) => Ok(Ending::Terminated),
-        other => other,
+    let parent = nix::unistd::getppid().as_raw() as u32;
+    let settings = config.ipc.clone();
+    let ending = {
+        let ipc = Ipc::new_cleaning_up(&config.ipc, "world")?;
+        // Dropped before `ipc`, whose going removes what the run's dead processes left.
+        let _parent = ParentGone(parent);
+        let mut lockstep = Lockstep::open(&ipc, config)?;
+        // A termination request ends every wait with `LinkError::Terminated`: the run ends there.
+        match lockstep.run() {
+            Err(e) if matches!(e.downcast_ref::<LinkError>(), Some(LinkError::Terminated)) => Ok(Ending::Terminated),
+            other => other,
+        }
+    };
+    // An orchestrator that died (killed outright) removes nothing of its run: what is left of the
+    // run's files once the world's own node is gone (iceoryx2's node counter for the run's
+    // prefix, a dead process's segments) goes with the world.
+    if swarm_link::process::has_exited(parent) {
+        settings.remove_run_files();
     }
+    ending
 }
 
 /// The world and its end of every service of the tick protocol.

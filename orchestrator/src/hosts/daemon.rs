@@ -239,6 +239,37 @@ fn run_assignment(
     }
     report(HostReport::Started { run: a.run.clone() })?;
     info!(run = a.run, agents = agents.len(), "agents started");
+    let why = supervise(&mut local, &ipc, &expected, a, orders, report, &gone, &seen)?;
+    local.children.stop_all(Duration::from_secs(5));
+    stop.store(true, Ordering::Relaxed);
+    let _ = down.join();
+    let _ = up.join();
+    ipc.cleanup_dead_nodes();
+    drop(ipc);
+    drop(runtime);
+    report(HostReport::Stopped { run: a.run.clone() })?;
+    // Until the orchestrator has heard it (it then closes the run), so that a host that exits
+    // next is not taken for one lost before it said so.
+    let until = Instant::now() + Duration::from_secs(10);
+    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !termination_requested() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(why)
+}
+
+/// Watches the run's agents here until the run ends, carrying out the orchestrator's orders;
+/// returns why it ended.
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    local: &mut LocalAgents,
+    ipc: &Ipc,
+    expected: &Mutex<Expected>,
+    a: &Assignment,
+    orders: &Receiver<HostOrder>,
+    report: &dyn Fn(HostReport) -> anyhow::Result<()>,
+    gone: &AtomicBool,
+    seen: &AtomicBool,
+) -> anyhow::Result<String> {
     let started = Instant::now();
     // The longest this loop went without a turn, and when it ended: a host paused (or starved)
     // past its session's lease loses the run, which then fails its buoys; that is not the
@@ -266,7 +297,7 @@ fn run_assignment(
         if !seen.load(Ordering::Relaxed) && started.elapsed().as_secs_f64() > a.startup_s {
             break format!("the orchestrator's run was not seen within {:.0} s", a.startup_s);
         }
-        local.reap(&ipc, &expected, a, report)?;
+        local.reap(ipc, expected, a, report)?;
         let mut stopping = None;
         for order in orders.try_iter() {
             match order {
@@ -274,7 +305,7 @@ fn run_assignment(
                 HostOrder::Kill { run, id } if run == a.run && local.proc_of.contains_key(&id) => local.kill(id),
                 HostOrder::Restart { run, id } if run == a.run && local.proc_of.contains_key(&id) => {
                     local.kill(id);
-                    local.restart(id, a, &expected)?;
+                    local.restart(id, a, expected)?;
                 }
                 HostOrder::Assign(other) => {
                     let _ = report(HostReport::Refused { run: other.run, reason: format!("busy with run {}", a.run) });
@@ -287,20 +318,6 @@ fn run_assignment(
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    local.children.stop_all(Duration::from_secs(5));
-    stop.store(true, Ordering::Relaxed);
-    let _ = down.join();
-    let _ = up.join();
-    ipc.cleanup_dead_nodes();
-    drop(ipc);
-    drop(runtime);
-    report(HostReport::Stopped { run: a.run.clone() })?;
-    // Until the orchestrator has heard it (it then closes the run), so that a host that exits
-    // next is not taken for one lost before it said so.
-    let until = Instant::now() + Duration::from_secs(10);
-    while !gone.load(Ordering::Relaxed) && Instant::now() < until && !termination_requested() {
-        std::thread::sleep(Duration::from_millis(20));
-    }
     Ok(why)
 }
 
