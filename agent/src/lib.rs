@@ -21,7 +21,7 @@ use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
 use crate::field::Serial;
 use crate::hal::{Emulated, Hardware};
-use crate::radio::{Heard, Radio, RadioError};
+use crate::radio::Radio;
 
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
@@ -60,7 +60,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     while let Some(cycle) = hardware.next_cycle()? {
         let span = tracing::debug_span!("cycle", tick = cycle.tick);
         let _guard = span.enter();
-        let Some(heard) = take_delivered(&radio, cycle.radio_delivered.as_deref())? else { break };
+        let Some(heard) = radio.take_unless(cycle.radio_delivered.as_deref(), DELIVERY_WAIT, swarm_link::process::termination_requested)? else { break };
         // Heard in its name, but never delivered by the radio: another session with its log-in.
         for _ in 0..heard.undelivered {
             buoy.reject(Rejection::NotAuthorised);
@@ -100,22 +100,6 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
 /// How long a cycle waits for the messages the emulator says it delivered: far beyond any pause
 /// the run rides out (the world gives up on a silent buoy after its grace period).
 const DELIVERY_WAIT: Duration = Duration::from_secs(60);
-
-/// What the radio delivered for this cycle (everything heard, on the water), waited for in
-/// short turns so that a request to stop is taken at once (None) rather than waited out.
-fn take_delivered(radio: &Radio, delivered: Option<&[u64]>) -> Result<Option<Heard>, RadioError> {
-    let start = std::time::Instant::now();
-    loop {
-        match radio.take(delivered, Duration::from_millis(100)) {
-            Err(RadioError::Missing { .. }) if swarm_link::process::termination_requested() => return Ok(None),
-            Err(RadioError::Missing { missing, .. }) if start.elapsed() >= DELIVERY_WAIT => {
-                return Err(RadioError::Missing { missing, waited_s: start.elapsed().as_secs_f64() });
-            }
-            Err(RadioError::Missing { .. }) => {}
-            other => return other.map(Some),
-        }
-    }
-}
 
 /// Faults the test suite injects into one buoy's start, named in `BST_INJECT_AGENT_FAULT` as
 /// `b<id>:<fault>`: what a broken build or a buoy that browns out at power-on does. Nothing else

@@ -158,6 +158,25 @@ impl Radio {
     }
 }
 
+impl Radio {
+    /// [`Radio::take`], waiting up to `timeout` in all, in turns of 100 ms between which
+    /// `stopped` is asked: None once it says the process or the run is ending, so that a wait
+    /// for a delivery stuck behind a paused or dead peer never holds up a stop.
+    pub fn take_unless(&self, delivered: Option<&[u64]>, timeout: Duration, stopped: impl Fn() -> bool) -> Result<Option<Heard>, RadioError> {
+        let start = Instant::now();
+        loop {
+            match self.take(delivered, Duration::from_millis(100)) {
+                Err(RadioError::Missing { .. }) if stopped() => return Ok(None),
+                Err(RadioError::Missing { missing, .. }) if start.elapsed() >= timeout => {
+                    return Err(RadioError::Missing { missing, waited_s: start.elapsed().as_secs_f64() });
+                }
+                Err(RadioError::Missing { .. }) => {}
+                other => return other.map(Some),
+            }
+        }
+    }
+}
+
 /// How many of `delivered` (digests, with repeats) are not among `heard`.
 fn missing(heard: &[(u64, String, Vec<u8>)], delivered: &[u64]) -> usize {
     let mut have: Vec<u64> = heard.iter().map(|(d, _, _)| *d).collect();

@@ -8,10 +8,6 @@ use crate::host_keys;
 /// because the host-loss detection rests on it (a host paused or cut off longer is lost).
 pub const LEASE: Duration = Duration::from_secs(10);
 
-/// zenoh's `transport.link.tx` settings for [`LEASE`].
-fn link() -> serde_json::Value {
-    serde_json::json!({ "tx": { "lease": LEASE.as_millis() as u64, "keep_alive": 4 } })
-}
 
 /// The orchestrator's router for its hosts: listens on `endpoint` (TCP), no scouting. Every
 /// session logs in as one of `hosts` with the run's key (`dictionary_file`: `name:key` lines),
@@ -51,7 +47,7 @@ pub fn orchestrator(endpoint: &str, dictionary_file: &str, hosts: &[String]) -> 
         "connect": { "endpoints": [] },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } }, "link": link() },
+        "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } }, "link": crate::zenoh_config::link_for(LEASE) },
         "access_control": {
             "enabled": true,
             "default_permission": "deny",
@@ -72,7 +68,7 @@ pub fn host(endpoint: &str, name: &str, key: &str) -> String {
         "connect": { "endpoints": [endpoint], "timeout_ms": -1, "exit_on_failure": false, "retry": { "period_init_ms": 250, "period_max_ms": 1000 } },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "user": name, "password": key } }, "link": link() },
+        "transport": { "auth": { "usrpwd": { "user": name, "password": key } }, "link": crate::zenoh_config::link_for(LEASE) },
     })
     .to_string()
 }

@@ -42,7 +42,7 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
         "transport": {
             "unicast": { "max_sessions": nodes.len() + 16 },
             "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
-            "link": link(grace_s),
+            "link": link_for(lease(grace_s)),
         },
         "access_control": {
             "enabled": true,
@@ -83,7 +83,7 @@ pub fn emulated_node(endpoint: &str, node: &str, password: &str, connect_s: f64,
         "connect": { "endpoints": [endpoint], "timeout_ms": (connect_s * 1e3).round() as u64, "exit_on_failure": true },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "user": node, "password": password } }, "link": link(grace_s) },
+        "transport": { "auth": { "usrpwd": { "user": node, "password": password } }, "link": link_for(lease(grace_s)) },
     })
     .to_string()
 }
@@ -97,7 +97,7 @@ pub fn lease(grace_s: f64) -> std::time::Duration {
     std::time::Duration::from_secs_f64((3.0 * grace_s + 10.0).max(30.0))
 }
 
-/// zenoh's `transport.link.tx` settings for [`lease`].
-fn link(grace_s: f64) -> serde_json::Value {
-    serde_json::json!({ "tx": { "lease": lease(grace_s).as_millis() as u64, "keep_alive": 4 } })
+/// zenoh's `transport.link` settings for a session that keeps a silent peer for `lease`.
+pub(crate) fn link_for(lease: std::time::Duration) -> serde_json::Value {
+    serde_json::json!({ "tx": { "lease": lease.as_millis() as u64, "keep_alive": 4 } })
 }

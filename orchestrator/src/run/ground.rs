@@ -125,7 +125,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
             if fail_at_tick == Some(frame.tick) {
                 anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
             }
-            let Some(heard) = take_delivered(&radio, &frame.radio_delivered, shared)? else { break };
+            let Some(heard) = radio.take_unless(Some(&frame.radio_delivered), DELIVERY_WAIT, || shared.stop.load(Ordering::Relaxed))? else { break };
             report.undelivered += heard.undelivered;
             if heard.undelivered > 0 {
                 eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);
@@ -165,24 +165,6 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
 /// How long the ground station waits for the messages the emulator says it delivered: far beyond
 /// any pause the run rides out; the world gives up on the station first, and the run ends.
 const DELIVERY_WAIT: Duration = Duration::from_secs(60);
-
-/// The messages the emulator delivered to the ground station for this tick, waited for in short
-/// turns so that the run's end (the world gave up on it, or the run was stopped) is seen at
-/// once rather than after the whole wait: None then.
-fn take_delivered(radio: &Radio, delivered: &[u64], shared: &Shared) -> anyhow::Result<Option<agent::radio::Heard>> {
-    let start = Instant::now();
-    loop {
-        match radio.take(Some(delivered), Duration::from_millis(100)) {
-            Ok(heard) => return Ok(Some(heard)),
-            Err(agent::radio::RadioError::Missing { .. }) if shared.stop.load(Ordering::Relaxed) => return Ok(None),
-            Err(agent::radio::RadioError::Missing { missing, .. }) if start.elapsed() >= DELIVERY_WAIT => {
-                anyhow::bail!("waited {:.0} s for {missing} radio message(s) the emulator says were delivered", DELIVERY_WAIT.as_secs_f64())
-            }
-            Err(agent::radio::RadioError::Missing { .. }) => {}
-            Err(e) => return Err(e.into()),
-        }
-    }
-}
 
 pub(super) struct PlanForGround {
     pub(super) ipc: IpcSettings,
