@@ -92,11 +92,8 @@ pub(super) fn trace(args: TraceArgs) -> anyhow::Result<()> {
 
 pub(super) fn degrade(args: DegradeArgs) -> anyhow::Result<()> {
     let DegradeArgs { file, param, values, seeds, out, until } = args;
-    let loaded = swarm_scenario::load(&file)?;
+    let loaded = super::load(&file)?;
     loaded.run_section()?;
-    for w in &loaded.warnings {
-        eprintln!("warning: {w}");
-    }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let points = crate::degrade::run(&loaded, param, &values, &seeds, &out, until)?;
     crate::degrade::write_csv(&out.join("degrade.csv"), &points)?;
