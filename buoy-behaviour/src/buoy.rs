@@ -604,4 +604,60 @@ mod tests {
         let stop = Mission { seq: 5, mode: MissionMode::Stop, issued_ns: swarm_core::wire::nanos(7.0), ..mission() };
         assert_eq!(b.cycle(input(7.0, Vec2::new(25.0, 1.0)), vec![Incoming::Mission(stop)]).thrusters, [0.0; 3]);
     }
+
+    #[test]
+    fn beacon_phases_follow_the_golden_ratio() {
+        // fract(id * 0.61803398875) of the period.
+        assert_eq!(beacon_phase_s(0, 2.0), 0.0);
+        assert!((beacon_phase_s(1, 2.0) - 1.236_067_977_5).abs() < 1e-9);
+        assert!((beacon_phase_s(2, 2.0) - 0.472_135_955).abs() < 1e-9);
+        assert!((beacon_phase_s(3, 1.0) - 0.854_101_966_25).abs() < 1e-9);
+    }
+
+    #[test]
+    fn beacons_are_numbered_and_counted_and_rejections_reported() {
+        let mut b = Buoy::new(params(0));
+        let seqs: Vec<u64> = (0..30).filter_map(|k| b.cycle(input(k as f64 * 0.1, Vec2::zeros()), vec![]).beacon).map(|b| b.seq).collect();
+        assert_eq!(seqs, vec![0, 1, 2]);
+        let beacon = |id| {
+            Incoming::Beacon(Beacon { id, class: BuoyClass::V1, seq: 0, t_ns: swarm_core::wire::nanos(3.0), position: ORIGIN, velocity_mps: [0.0; 2] })
+        };
+        let out = b.cycle(input(3.0, Vec2::zeros()), vec![beacon(4), beacon(5)]);
+        assert_eq!(out.telemetry.beacons_received, 2);
+        b.reject(Rejection::BadSignature);
+        assert_eq!(rejected(&b), vec![("bad_signature", 1)]);
+    }
+
+    #[test]
+    fn a_mission_or_beacon_as_old_as_its_limit_is_taken_and_older_is_stale() {
+        // Missions: 60 s; beacons: 3 s.
+        let mut b = Buoy::new(params(0));
+        b.cycle(input(60.0, Vec2::zeros()), vec![Incoming::Mission(mission())]);
+        assert_eq!(b.mission().map(|m| m.seq), Some(1));
+        let mut b = Buoy::new(params(0));
+        b.cycle(input(60.1, Vec2::zeros()), vec![Incoming::Mission(mission())]);
+        assert_eq!((b.mission(), rejected(&b)), (None, vec![("stale", 1)]));
+        let beacon = Beacon { id: 4, class: BuoyClass::V1, seq: 0, t_ns: 0, position: ORIGIN, velocity_mps: [0.0; 2] };
+        let mut b = Buoy::new(params(0));
+        assert_eq!(b.cycle(input(3.0, Vec2::zeros()), vec![Incoming::Beacon(beacon.clone())]).telemetry.neighbours, 1);
+        let mut b = Buoy::new(params(0));
+        assert_eq!(b.cycle(input(3.1, Vec2::zeros()), vec![Incoming::Beacon(beacon)]).telemetry.neighbours, 0);
+    }
+
+    #[test]
+    fn a_changing_area_is_taken_at_mission_time() {
+        // A peanut with alpha = 1 - cos(pi t / 100 s): a disk of 10 m at mission time 0, pinched
+        // (alpha 2) at 100 s, when it reaches 30 / sqrt(3.375) = 16.3 m along its axis. Started at
+        // 50 s and judged then, a buoy at (12, 0) is outside the disk; at 100 s of absolute time it
+        // would be inside the peanut.
+        let target = TargetSpec::Peanut { r0_m: 10.0, axis_rad: 0.0, center_m: [0.0, 0.0], law: swarm_core::AlphaLaw::Oscillating { omega_rad_per_s: std::f64::consts::PI / 100.0 } };
+        let started = Mission { target: target.clone(), start_ns: swarm_core::wire::nanos(50.0), issued_ns: swarm_core::wire::nanos(50.0), ..mission() };
+        let mut b = Buoy::new(params(0));
+        let own = Vec2::new(12.0, 0.0);
+        let v = Vec2::from(b.cycle(input(50.0, own), vec![Incoming::Mission(started)]).telemetry.desired_velocity_mps);
+        let params = ControlParams::paper(target.surface_m2(), 4, SpeedRule::Capped);
+        let at = |t_s: f64| control(&target.at(t_s), own, std::iter::empty(), 0.5, &params);
+        assert!((v - at(0.0)).norm() < 1e-9, "{v} against {}", at(0.0));
+        assert!((at(0.0) - at(100.0)).norm() > 1e-3, "the two areas must differ for the test to mean anything");
+    }
 }

@@ -210,6 +210,10 @@ mod tests {
         for rule in [SpeedRule::Capped, SpeedRule::Constant] {
             assert!((velocity(t, 0.5, rule) - Vec2::new(-0.5, 0.0)).norm() < 1e-12, "{rule:?}");
         }
+        // No target: no velocity under either rule (not 0/0).
+        for rule in [SpeedRule::Capped, SpeedRule::Constant] {
+            assert_eq!(velocity(Vec2::zeros(), 0.5, rule), Vec2::zeros(), "{rule:?}");
+        }
         // On the boundary with a neighbour at a_R/2 straight inward: T = (64 - 0.5, 0),
         // the repulsion outward, the attraction inward.
         let area = disk();

@@ -197,4 +197,92 @@ mod tests {
         let enu = Vec2::new(co * body.x - s * body.y, s * body.x + co * body.y);
         assert!((enu.normalize() - v.normalize()).norm() < 1e-9);
     }
+
+    #[test]
+    fn the_calibration_refuses_what_gives_no_finite_speed_and_takes_the_edges() {
+        let with = |f: fn(&mut HullCalibration)| {
+            let mut h = hull();
+            f(&mut h);
+            h.validate()
+        };
+        assert_eq!(hull().validate(), Ok(()));
+        assert!(with(|h| h.effective_mass_kg = 0.0).is_err());
+        assert!(with(|h| h.effective_mass_kg = f64::NAN).is_err());
+        assert!(with(|h| h.effective_mass_kg = -1.0).is_err());
+        assert!(with(|h| h.max_thrust_n = 0.0).is_err());
+        assert!(with(|h| h.max_thrust_n = f64::NAN).is_err());
+        assert!(with(|h| h.drag_linear_n_s_per_m = -0.1).is_err());
+        assert!(with(|h| h.drag_quadratic_n_s2_per_m2 = -0.1).is_err());
+        // Either drag alone is enough; none is not.
+        assert_eq!(with(|h| h.drag_linear_n_s_per_m = 0.0), Ok(()));
+        assert_eq!(with(|h| h.drag_quadratic_n_s2_per_m2 = 0.0), Ok(()));
+        assert_eq!(
+            with(|h| {
+                h.drag_linear_n_s_per_m = 1.0;
+                h.drag_quadratic_n_s2_per_m2 = 1.0
+            }),
+            Ok(())
+        );
+        assert_eq!(
+            with(|h| {
+                h.drag_linear_n_s_per_m = 0.0;
+                h.drag_quadratic_n_s2_per_m2 = 0.0
+            }),
+            Err("some drag is needed for a finite speed".into())
+        );
+        // A linear thruster is the least curved allowed.
+        assert_eq!(with(|h| h.thrust_curve_exponent = 1.0), Ok(()));
+        assert_eq!(with(|h| h.thrust_curve_exponent = 2.5), Ok(()));
+        assert!(with(|h| h.thrust_curve_exponent = 0.99).is_err());
+        assert!(with(|h| h.thrust_curve_exponent = f64::NAN).is_err());
+    }
+
+    #[test]
+    fn drag_and_the_thrust_curve_by_hand() {
+        let h = HullCalibration { drag_linear_n_s_per_m: 3.0, drag_quadratic_n_s2_per_m2: 5.0, ..hull() };
+        // 3 * 2 + 5 * 2 * 2 N.
+        assert_eq!(h.drag_n(2.0), 26.0);
+        assert_eq!(h.drag_n(0.0), 0.0);
+        // Thrust 4 c^2 N: a quarter of full thrust is command 0.5, either way.
+        let curved = HullCalibration { thrust_curve_exponent: 2.0, ..hull() };
+        assert!((curved.command_for(1.0) - 0.5).abs() < 1e-12);
+        assert!((curved.command_for(-1.0) + 0.5).abs() < 1e-12);
+        assert_eq!(hull().command_for(1.0), 0.25);
+        // Unset in a calibration file, the curve is linear.
+        let decoded: HullCalibration = toml::from_str("effective_mass_kg = 10.0\nmax_thrust_n = 4.0\ndrag_linear_n_s_per_m = 1.0\ndrag_quadratic_n_s2_per_m2 = 10.0\n").unwrap();
+        assert_eq!(decoded, hull());
+    }
+
+    #[test]
+    fn a_thruster_at_exactly_full_thrust_is_not_saturated() {
+        // 6 N forward at heading 0: thruster 0 takes 2/3 of it, 4 N, its maximum; the others -2 N.
+        let (c, saturated) = commands_for_force(Vec2::new(6.0, 0.0), 0.0, &hull());
+        assert!(!saturated);
+        assert_eq!(c[0], 1.0);
+        assert!((c[1] + 0.5).abs() < 1e-12 && (c[2] + 0.5).abs() < 1e-12, "{c:?}");
+        let (_, saturated) = commands_for_force(Vec2::new(6.000_001, 0.0), 0.0, &hull());
+        assert!(saturated);
+    }
+
+    #[test]
+    fn standing_still_asks_for_nothing() {
+        // No desired speed, no measurement: no force (not 0/0).
+        assert_eq!(SpeedController::default().commands(Vec2::zeros(), None, 0.0, &hull(), 0.1), [0.0; 3]);
+    }
+
+    #[test]
+    fn the_integral_grows_at_kp_over_4_s_and_a_reset_clears_it() {
+        // m = 10 kg: Kp = 10 N s/m, Ki = 2.5 N/m. Short of 0.2 m/s by 0.1 m/s for 1 s: 0.25 N
+        // (the force, 0.6 N of drag and 1 N of error, leaves the thrusters unsaturated).
+        let h = hull();
+        let mut ctl = SpeedController::default();
+        ctl.commands(Vec2::new(0.2, 0.0), Some(Vec2::new(0.1, 0.0)), 0.0, &h, 1.0);
+        assert!((ctl.integral_n - Vec2::new(0.25, 0.0)).norm() < 1e-12, "{:?}", ctl.integral_n);
+        // At speed, the force is the feed-forward (drag at 0.2 m/s: 0.2 + 0.4 N) plus the 0.25 N.
+        let c = ctl.commands(Vec2::new(0.2, 0.0), Some(Vec2::new(0.2, 0.0)), 0.0, &h, 1.0);
+        let (force, _) = wrench(c.map(|ci| ci * h.max_thrust_n));
+        assert!((force - Vec2::new(0.85, 0.0)).norm() < 1e-9, "{force:?}");
+        ctl.reset();
+        assert_eq!(ctl, SpeedController::default());
+    }
 }

@@ -5,11 +5,13 @@
 //! other node's fate with the link model (`radio-model`) at the true positions of the tick, and
 //! republishes a delivered message as `emu/<receiver>/swarm/...` when it is due. No node hears
 //! another any other way: scouting and gossip are off. What the router hears is sorted in
-//! `heard`; the tick's loop is `relay`.
+//! `heard`; the tick's loop is `relay`; what becomes of each transmission, and when a delivery is
+//! due, is `channel`, apart from zenoh.
 //!
 //! In lockstep it accounts for every message of a tick before the world may advance: the world's
 //! frame says how many messages each node has sent, and the emulator waits for exactly those.
 
+mod channel;
 mod heard;
 mod relay;
 

@@ -1,17 +1,15 @@
 //! The relay's loop: a tick at a time, the messages each node declared sending are taken from
 //! what its session put, put on the channel of the link model at the tick's true positions,
 //! relayed through the mesh, and delivered to each receiver's session when due. [`run`] reads as
-//! the tick's phases; each is a method of [`Relay`].
+//! the tick's phases; each is a method of [`Relay`], or of its [`Channel`] for the radio's rules.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use radio_model::{Links, Node, Offer};
+use radio_model::{Links, Node};
 use swarm_core::Vec2;
-use swarm_core::wire::{Control, Fate, Fault, READY_TICK, RadioFrame, Reception, Refused, Transmission, WorldFrame};
+use swarm_core::wire::{Control, READY_TICK, RadioFrame, Refused, WorldFrame};
 use swarm_link::{Ipc, LinkError, Rx, Tx, Wake, WakeListener, names, radio_event};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -19,31 +17,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Locality;
 
 use crate::RadioConfig;
+use crate::channel::{Channel, Outgoing};
 use crate::heard::{BEACON_KEY, Heard, MISSION_KEY, admit, allowed_keys};
-
-/// A message due at a receiver at a later tick.
-struct Delivery {
-    receiver: usize,
-    sender: usize,
-    order: u64,
-    digest: u64,
-    key: Arc<str>,
-    payload: Arc<Vec<u8>>,
-}
-
-/// A transmission to put on the channel this tick: a node's own message, or a relay of one.
-#[derive(Clone)]
-struct Outgoing {
-    sender: usize,
-    origin: usize,
-    /// The origin's message number, for duplicate suppression and delivery order.
-    number: u64,
-    hops: u32,
-    /// `wire::digest` of key and payload: how the receiver's radio knows a delivery.
-    digest: u64,
-    key: Arc<str>,
-    payload: Arc<Vec<u8>>,
-}
 
 /// The emulator's publishers, by receiver and by (interned) key.
 type Publishers = Vec<HashMap<usize, zenoh::pubsub::Publisher<'static>>>;
@@ -95,19 +70,14 @@ struct Relay<'a> {
     wake: WakeListener,
     out: Tx,
     world: Wake,
-    links: Links,
+    /// The radio's rules: the link model, the deliveries pending, the relays and what each node
+    /// has heard.
+    channel: Channel,
     /// Each node's antenna height, m.
     antennas: Vec<f64>,
     stations: Vec<Vec2>,
-    rng: ChaCha8Rng,
     /// Each node's messages taken so far: the number of its next.
     consumed: Vec<u64>,
-    /// Deliveries by the tick they are due at.
-    pending: BTreeMap<u64, Vec<Delivery>>,
-    /// Relays to send at the next tick, and which messages each node has (for duplicate
-    /// suppression): (origin, origin's message number) -> the tick it was first heard.
-    relays: Vec<Outgoing>,
-    seen: Vec<BTreeMap<(usize, u64), u64>>,
     wait: Duration,
     /// Publishers by receiver and by (interned) key: every receiver's, for every key a node may
     /// send on, declared before the first tick, so that their cost is start-up's, not that of the
@@ -143,7 +113,7 @@ impl<'a> Relay<'a> {
         Ok(Self {
             ipc,
             session,
-            rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x7261_6469_6f00),
+            channel: Channel::new(links, config.seed, config.tick_s, n),
             stations: config.stations.iter().map(|s| Vec2::from(s.position_m)).collect(),
             wait: Duration::from_secs_f64(config.wait_s),
             config,
@@ -153,12 +123,8 @@ impl<'a> Relay<'a> {
             wake,
             out,
             world,
-            links,
             antennas,
             consumed: vec![0; n],
-            pending: BTreeMap::new(),
-            relays: Vec::new(),
-            seen: vec![BTreeMap::new(); n],
             key_names,
             keys,
             publishers,
@@ -193,8 +159,8 @@ impl<'a> Relay<'a> {
                 tracing::debug!(node = ?r.node, key = r.key, bytes = r.bytes, reason = r.why.name(), "refused a message");
             }
             let work_start = Instant::now();
-            outgoing.append(&mut self.relays);
-            let transmissions = self.transmit(&frame, &outgoing, &nodes);
+            outgoing.append(&mut self.channel.take_relays());
+            let transmissions = self.channel.transmit(tick, frame.t_ns, &frame.faults, &outgoing, &nodes);
             let delivered = self.deliver_due(tick, &nodes)?;
             self.out.send(&RadioFrame {
                 tick,
@@ -290,95 +256,11 @@ impl<'a> Relay<'a> {
         (outgoing, std::mem::take(&mut guard.refused))
     }
 
-    /// The tick's transmissions on the channel: the operator's jams and partitions from this tick
-    /// on, the link model's fate for each receiver, mesh relays for the next tick, and the
-    /// deliveries due, never before the next tick (the protocol's lookahead).
-    fn transmit(&mut self, frame: &WorldFrame, outgoing: &[Outgoing], nodes: &[Node]) -> Vec<Transmission> {
-        let tick = frame.tick;
-        let tick_s = self.config.tick_s;
-        let relay_hops = self.config.link.relay_hops;
-        let offers: Vec<Offer> = outgoing.iter().map(|o| Offer { sender: o.sender, bytes: o.payload.len() }).collect();
-        let t0_s = tick as f64 * tick_s;
-        // The operator's jams and partitions, from this tick on (`orchestrator ctl`).
-        for fault in &frame.faults {
-            match fault {
-                Fault::Jam { seconds, center_m, radius_m } => {
-                    self.links.config.events.push(radio_model::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
-                }
-                Fault::Partition { groups, seconds } => {
-                    self.links.config.events.push(radio_model::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
-                }
-                Fault::Kill { .. } | Fault::Restart { .. } | Fault::GpsOutage { .. } => {}
-            }
-        }
-        let sent = self.links.tick(t0_s, &offers, nodes, &mut self.rng);
-        let mut transmissions = Vec::with_capacity(outgoing.len());
-        for (o, s) in outgoing.iter().zip(sent) {
-            let mut receptions = Vec::with_capacity(s.receptions.len());
-            for (receiver, distance_m, outcome) in s.receptions {
-                let fate = match outcome {
-                    Fate::Delivered(at_ns) => {
-                        let id = (o.origin, o.number);
-                        if receiver == o.origin || self.seen[receiver].contains_key(&id) {
-                            Fate::Duplicate
-                        } else {
-                            if relay_hops > 0 {
-                                self.seen[receiver].insert(id, tick);
-                                if o.hops < relay_hops {
-                                    self.relays.push(Outgoing { sender: receiver, hops: o.hops + 1, ..o.clone() });
-                                }
-                            }
-                            // Never before the next tick: the protocol's lookahead.
-                            let at_s = swarm_core::wire::secs(at_ns);
-                            let due = ((at_s / tick_s - 1e-9).ceil() as u64).max(tick + 1);
-                            self.pending.entry(due).or_default().push(Delivery {
-                                receiver,
-                                sender: o.origin,
-                                order: o.number,
-                                digest: o.digest,
-                                key: o.key.clone(),
-                                payload: o.payload.clone(),
-                            });
-                            outcome
-                        }
-                    }
-                    other => other,
-                };
-                receptions.push(Reception { receiver: receiver as u32, distance_m, fate });
-            }
-            transmissions.push(Transmission {
-                sender: o.sender as u32,
-                key: o.key.to_string(),
-                bytes: o.payload.len() as u32,
-                sent_ns: frame.t_ns,
-                start_ns: swarm_core::wire::nanos(s.start_s),
-                end_ns: swarm_core::wire::nanos(s.end_s),
-                relay_of: (o.hops > 0).then_some(o.origin as u32),
-                hops: o.hops,
-                receptions,
-                out_of_range: s.out_of_range,
-            });
-        }
-        if relay_hops > 0 {
-            // A duplicate can only arrive within the hop limit's ticks of the original.
-            let horizon = tick.saturating_sub(relay_hops as u64 + 2);
-            for s in &mut self.seen {
-                s.retain(|_, at| *at >= horizon);
-            }
-        }
-        transmissions
-    }
-
     /// Delivers what is due at the next tick, in (receiver, sender, send order), to the live
     /// receivers; returns each receiver's deliveries, by digest.
     fn deliver_due(&mut self, tick: u64, nodes: &[Node]) -> anyhow::Result<Vec<Vec<u64>>> {
-        let mut due = self.pending.remove(&(tick + 1)).unwrap_or_default();
         let mut delivered: Vec<Vec<u64>> = vec![Vec::new(); self.names_by_index.len()];
-        due.sort_by_key(|d| (d.receiver, d.sender, d.order));
-        for d in due {
-            if !nodes[d.receiver].alive {
-                continue;
-            }
+        for d in self.channel.due(tick, nodes) {
             // A declared publisher per (receiver, key) keeps zenoh's route for it: a put on an
             // undeclared key is routed from scratch each time.
             let key_id = match self.keys.get(&d.key) {
