@@ -260,3 +260,51 @@ fn scripted_events() {
     };
     assert!((lost_at(&mut l, &mut r, 25.0) - 0.25).abs() < 0.03 && (lost_at(&mut l, &mut r, 75.0) - 0.75).abs() < 0.03);
 }
+
+#[test]
+fn the_physical_check_names_the_first_field_out_of_range_and_takes_the_edges() {
+    let with = |f: &dyn Fn(&mut PhysicalConfig)| {
+        let mut p = PhysicalConfig::default();
+        f(&mut p);
+        p.check().map_err(|(field, _)| field)
+    };
+    assert_eq!(with(&|_| {}), Ok(()));
+    // Finite dB figures.
+    assert_eq!(with(&|p| p.tx_power_dbm = f64::NAN), Err("tx_power_dbm"));
+    assert_eq!(with(&|p| p.sensitivity_dbm = f64::NEG_INFINITY), Err("sensitivity_dbm"));
+    assert_eq!(with(&|p| p.cca_threshold_dbm = f64::INFINITY), Err("cca_threshold_dbm"));
+    assert_eq!(with(&|p| p.tx_power_dbm = -20.0), Ok(()));
+    // Positive and finite.
+    for bad in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        assert_eq!(with(&|p| p.data_rate_bps = bad), Err("data_rate_bps"), "{bad}");
+        assert_eq!(with(&|p| p.buoy_antenna_m = bad), Err("buoy_antenna_m"), "{bad}");
+    }
+    assert_eq!(with(&|p| p.backoff_unit_s = 1e-9), Ok(()));
+    // Not negative, and finite: zero is allowed.
+    assert_eq!(with(&|p| p.shadowing_db = 0.0), Ok(()));
+    assert_eq!(with(&|p| p.jitter_s = 0.0), Ok(()));
+    for bad in [-1e-9, f64::INFINITY, f64::NAN] {
+        assert_eq!(with(&|p| p.shadowing_db = bad), Err("shadowing_db"), "{bad}");
+        assert_eq!(with(&|p| p.turnaround_s = bad), Err("turnaround_s"), "{bad}");
+    }
+    // The far exponent in [2, 8], both ends included.
+    assert_eq!(with(&|p| p.far_exponent = 2.0), Ok(()));
+    assert_eq!(with(&|p| p.far_exponent = 8.0), Ok(()));
+    for bad in [1.99, 8.01, f64::NAN] {
+        assert_eq!(with(&|p| p.far_exponent = bad), Err("far_exponent"), "{bad}");
+    }
+    // Burst probabilities: enter in [0, 1], exit in (0, 1].
+    assert_eq!(with(&|p| p.burst_enter = 0.0), Ok(()));
+    assert_eq!(with(&|p| p.burst_enter = 1.0), Ok(()));
+    assert_eq!(with(&|p| p.burst_enter = 1.01), Err("burst_enter"));
+    assert_eq!(with(&|p| p.burst_enter = -0.01), Err("burst_enter"));
+    assert_eq!(with(&|p| p.burst_exit = 1.0), Ok(()));
+    assert_eq!(with(&|p| p.burst_exit = 1e-6), Ok(()));
+    assert_eq!(with(&|p| p.burst_exit = 0.0), Err("burst_exit"));
+    assert_eq!(with(&|p| p.burst_exit = 1.01), Err("burst_exit"));
+    // Backoff exponents: at most 10, min not above max.
+    assert_eq!(with(&|p| p.max_backoff_exponent = 10), Ok(()));
+    assert_eq!(with(&|p| p.max_backoff_exponent = 11), Err("max_backoff_exponent"));
+    assert_eq!(with(&|p| p.min_backoff_exponent = 5), Ok(()));
+    assert_eq!(with(&|p| p.min_backoff_exponent = 6), Err("min_backoff_exponent"));
+}
