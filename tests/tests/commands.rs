@@ -86,3 +86,18 @@ fn realtime_pacing_holds_the_requested_factor() {
     assert!(factor <= 4.0 * 1.03, "ran faster than asked: {factor}x");
     assert!(factor > 2.0, "far slower than asked: {factor}x");
 }
+
+/// A run that ends before the window of its means opens says so, rather than printing NaN.
+#[test]
+fn a_run_shorter_than_its_metrics_window_says_the_means_are_undefined() {
+    let dir = TestDir::new("short-window");
+    let scen = dir.scenario_from("quickstart.toml", &[("seed = 1", "seed = 1\nmetrics_from_s = 60.0")]);
+    let out = dir.path.join("out");
+    let done = orchestrator().args(["run", scen.to_str().unwrap(), "--out", out.to_str().unwrap(), "--until", "5"]).output_noted().unwrap();
+    let said = String::from_utf8_lossy(&done.stdout);
+    assert!(done.status.success(), "{said}");
+    assert!(said.contains("P_T and P_C means: none, the run ended at 5.0 s, before their window opens at 60.0 s"), "{said}");
+    assert!(!said.contains("NaN"), "{said}");
+    let s = summary(&out).unwrap();
+    assert!(s["p_t_mean"].is_null() && s["metrics_from_s"] == 60.0, "{s}");
+}

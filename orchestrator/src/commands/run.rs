@@ -90,10 +90,17 @@ fn print_summary(s: &Summary, course_m: f64) {
         "{}: {:.1} s simulated in {:.1} s ({:.1}x real time), {} agents, {} failed",
         s.outcome, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.agents_started, s.agents_failed
     );
-    println!(
-        "P_T mean {:.3} (start {:.3}, end {:.3}); P_C mean {:.3} (start {:.3}, end {:.3})",
-        s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end
-    );
+    if s.p_t_mean.is_nan() {
+        println!(
+            "P_T and P_C means: none, the run ended at {:.1} s, before their window opens at {:.1} s ([run] metrics_from_s, or the mission's start); P_T start {:.3}, end {:.3}; P_C start {:.3}, end {:.3}",
+            s.sim_time_s, s.metrics_from_s, s.p_t_start, s.p_t_end, s.p_c_start, s.p_c_end
+        );
+    } else {
+        println!(
+            "P_T mean {:.3} (start {:.3}, end {:.3}); P_C mean {:.3} (start {:.3}, end {:.3})",
+            s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end
+        );
+    }
     println!(
         "radio: {} sent ({} relays), {} delivered (mean latency {:.3} s), {} dropped: {}",
         s.radio.messages_sent,

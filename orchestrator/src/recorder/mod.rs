@@ -124,13 +124,13 @@ impl Recorder {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            // Large chunks, without per-chunk message indexes (optional in MCAP: a reader finds a
-            // message in a chunk by reading it): the writer keeps every chunk's index entry until
-            // the end, for the file's summary, and with a message-index offset per channel in
-            // each, a six-hour soak grew the orchestrator by a tenth. A flush still closes the
-            // chunk every second of wall time.
+            // Large chunks, each followed by its message indexes: optional in MCAP, but the
+            // indexed readers the viewers use (`@mcap/core`'s, Foxglove's, Lichtblick's) read no
+            // message through a chunk index without them. The writer keeps every chunk's index
+            // entry, with an offset per channel, until the end, for the file's summary: one
+            // chunk a second of wall time (a flush closes it), a few kilobytes each.
             .chunk_size(Some(4 << 20))
-            .emit_message_indexes(false)
+            .emit_message_indexes(true)
             .profile("")
             .create(BufWriter::new(file))?;
         writer.write_metadata(&mcap::records::Metadata {

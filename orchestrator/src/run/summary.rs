@@ -58,8 +58,12 @@ pub struct Summary {
     pub agents_failed: usize,
     /// Buoys that ran aground on the site's shore (each buoy's `grounded_s` says when).
     pub groundings: usize,
+    /// Means over `[metrics_from_s, end]`; `null` (NaN) when the run ended before that window
+    /// opened.
     pub p_t_mean: f64,
     pub p_c_mean: f64,
+    /// Where the means' window starts, s: `[run] metrics_from_s`, or the mission's start.
+    pub metrics_from_s: f64,
     pub p_t_start: f64,
     pub p_c_start: f64,
     pub p_t_end: f64,
@@ -238,6 +242,7 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
         agents_failed: buoys.iter().filter(|b| b.failed).count(),
         groundings: buoys.iter().filter(|b| b.grounded_s.is_some()).count(),
         p_t_mean,
+        metrics_from_s: from_s,
         p_c_mean,
         p_t_start: first.1,
         p_c_start: first.2,

@@ -1,0 +1,92 @@
+//! Recordings read with the readers Foxglove and Lichtblick themselves use, in Node
+//! (`tests/node/read-mcap.mjs`): `@mcap/core`'s indexed reader, which reads every message through
+//! the chunk and message indexes, protobufjs 7 decoding each from the file's own schemas, and a
+//! viewer's backfill at seek times; a file cut by a killed orchestrator through `@mcap/core`'s
+//! stream reader, as a viewer opens a file without an index. `.ci/run` installs them (`npm ci`).
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use nix::sys::signal::Signal;
+use tests::*;
+
+/// What `read-mcap.mjs` says of `file`.
+fn foxglove_read(args: &[&str]) -> serde_json::Value {
+    let node = repo_root().join("tests/node");
+    assert!(
+        node.join("node_modules/@mcap/core").is_dir(),
+        "the Node readers are not installed: npm ci --prefix tests/node (the README's test command, .ci/run, does)"
+    );
+    let done = Command::new("node").arg(node.join("read-mcap.mjs")).args(args).output().expect("node is on the PATH");
+    let said = String::from_utf8_lossy(&done.stdout);
+    serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
+}
+
+/// Reads `out/run.mcap` through the index: no error, every message of our own reader's count
+/// on every topic, in time order, and at each seek the latest message of every topic that has
+/// one by then.
+fn reads_like_a_viewer(out: &Path) -> serde_json::Value {
+    let file = out.join("run.mcap");
+    let ours = mcap_messages(&file).unwrap();
+    let end_s = ours["/truth"].last().unwrap().0 as f64 * 1e-9;
+    let seeks = [0.0, end_s / 2.0, end_s];
+    let seek_args: Vec<String> = seeks.iter().map(|s| format!("{s}")).collect();
+    let mut args = vec![file.to_str().unwrap()];
+    args.extend(seek_args.iter().map(String::as_str));
+    let read = foxglove_read(&args);
+    assert_eq!(read["errors"], serde_json::json!([]), "{read}");
+    assert_eq!(read["out_of_order"], 0, "{read}");
+    let total: usize = ours.values().map(Vec::len).sum();
+    assert_eq!(read["messages"], total, "{read}");
+    assert_eq!(read["statistics_messages"], total);
+    for (topic, messages) in &ours {
+        assert_eq!(read["topics"][topic]["messages"], messages.len(), "{topic}");
+    }
+    for (k, at_s) in seeks.iter().enumerate() {
+        let at_ns = (at_s * 1e9).round() as u64;
+        let found = &read["seeks"][k]["topics"];
+        for (topic, messages) in &ours {
+            let latest = messages.iter().rev().find(|(t, _)| *t <= at_ns).map(|(t, _)| t.to_string());
+            assert_eq!(found[topic].as_str().map(str::to_owned), latest, "seek to {at_s} s, {topic}");
+        }
+    }
+    read
+}
+
+#[test]
+fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
+    let dir = TestDir::new("foxglove-readers");
+    // Lockstep, everything recorded; paced, truth only; the field build (serial links).
+    for (name, extra) in [
+        ("lockstep", vec!["--until", "20"]),
+        ("paced-truth", vec!["--until", "10", "--realtime", "10", "--record", "truth"]),
+        ("field-build", vec!["--until", "8", "--realtime", "1", "--hardware", "serial"]),
+    ] {
+        let out = dir.path.join(name);
+        run(&scenario("quickstart.toml"), &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let read = reads_like_a_viewer(&out);
+        println!("{name}: {} messages on {} topics, {} chunk indexes", read["messages"], read["topics"].as_object().unwrap().len(), read["chunk_indexes"]);
+    }
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn a_killed_orchestrators_cut_recording_streams_to_its_last_chunk() {
+    let dir = TestDir::new("foxglove-cut");
+    let out = dir.path.join("out");
+    let o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2"]);
+    wait_for_tick(&out, 30, Duration::from_secs(120));
+    o.signal(Signal::SIGKILL);
+    drop(o);
+    let file = out.join("run.mcap");
+    let ours = mcap_messages_so_far(&file).unwrap();
+    // No summary, no footer: the indexed reader refuses it, the stream reader reads what is whole.
+    let read = foxglove_read(&["--stream", file.to_str().unwrap()]);
+    assert_eq!(read["errors"], serde_json::json!([]), "{read}");
+    assert_eq!(read["complete"], false);
+    let total: usize = ours.values().map(Vec::len).sum();
+    assert!(ours["/truth"].len() >= 30, "{} ticks", ours["/truth"].len());
+    assert_eq!(read["messages"], total, "{read}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
