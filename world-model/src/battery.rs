@@ -51,7 +51,9 @@ mod tests {
     fn drains_at_base_load_and_thrust_power() {
         let params = BatteryParams { capacity_wh: 1.0, base_load_w: 3.6, thruster_w_per_n15: 2.0 };
         let mut b = Battery::full(params);
+        assert!(!b.empty() && b.fraction() == 1.0);
         b.drain([0.0; 3], 500.0);
+        assert!(!b.empty());
         assert!((b.fraction() - 0.5).abs() < 1e-12);
         // Three thrusters at 4 N: 3 * 2 * 8 = 48 W on top of 3.6 W.
         assert!((b.power_w([4.0, -4.0, 4.0]) - 51.6).abs() < 1e-12);

@@ -56,5 +56,13 @@ mod tests {
         assert!(c.at(Vec2::new(10.0, 0.0)).norm() == 0.0);
         assert!(c.at(Vec2::new(25.0, 0.0)).norm() < 0.2 && c.at(Vec2::new(40.0, 0.0)).norm() < 0.2);
         assert!(c.at(Vec2::new(200.0, 0.0)).norm() < 1e-6, "far away the gyre is gone");
+        // North of the centre, at the fastest ring: westward (counter-clockwise), with the drift.
+        let c = CurrentConfig { drift_mps: [0.05, 0.0], ..c };
+        assert!((c.at(Vec2::new(10.0, 20.0)) - Vec2::new(-0.15, 0.0)).norm() < 1e-12, "{:?}", c.at(Vec2::new(10.0, 20.0)));
+        // No gyre without both a radius and a speed: the drift alone.
+        let no_radius = CurrentConfig { gyre_radius_m: 0.0, ..c };
+        assert_eq!(no_radius.at(Vec2::new(30.0, 0.0)), Vec2::new(0.05, 0.0));
+        let no_speed = CurrentConfig { gyre_speed_mps: 0.0, ..c };
+        assert_eq!(no_speed.at(Vec2::new(30.0, 0.0)), Vec2::new(0.05, 0.0));
     }
 }

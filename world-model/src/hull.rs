@@ -264,4 +264,58 @@ mod tests {
         }
         assert!((hull.velocity - Vec2::new(0.2, 0.0)).norm() < 1e-6);
     }
+
+    /// Round numbers for working the integration by hand: mass 2 + 2 kg, yaw inertia 0.5 + 0.5
+    /// kg m², drag 1 N s/m and 2 N s²/m², yaw drag 0.1 and 0.2, thrust 4 c² N on an arm of 0.25 m.
+    fn round() -> HullParams {
+        HullParams {
+            mass_kg: 2.0,
+            added_mass_kg: 2.0,
+            yaw_inertia_kg_m2: 0.5,
+            added_yaw_inertia_kg_m2: 0.5,
+            drag_linear_n_s_per_m: 1.0,
+            drag_quadratic_n_s2_per_m2: 2.0,
+            yaw_drag_linear_n_m_s: 0.1,
+            yaw_drag_quadratic_n_m_s2: 0.2,
+            max_thrust_n: 4.0,
+            thrust_curve_exponent: 2.0,
+            thruster_arm_m: 0.25,
+        }
+    }
+
+    #[test]
+    fn two_substeps_worked_by_hand() {
+        // 8 N east from rest, 0.02 s in two steps of 0.01 s, semi-implicit (velocity first):
+        // v1 = 0.01 / 4 x 8 = 0.02, x1 = 0.0002; v2 = v1 + 0.0025 (8 - (1 + 2 x 0.02) 0.02)
+        // = 0.039948, x2 = x1 + 0.01 v2 = 0.00059948.
+        let mut hull = Hull::new(round(), Vec2::zeros(), 0.0);
+        hull.step([0.0; 3], &Environment { current_mps: Vec2::zeros(), force_n: Vec2::new(8.0, 0.0) }, 0.02, 2);
+        assert!((hull.velocity - Vec2::new(0.039948, 0.0)).norm() < 1e-12, "{:?}", hull.velocity);
+        assert!((hull.position - Vec2::new(0.000_599_48, 0.0)).norm() < 1e-12, "{:?}", hull.position);
+        // Equal commands 0.5: 1 N each, no net force, a moment of 0.25 x 3 = 0.75 N m on 1 kg m²:
+        // r1 = 0.0075, a1 = 0.000075; r2 = r1 + 0.01 (0.75 - (0.1 + 0.2 x 0.0075) 0.0075)
+        // = 0.0149923875, a2 = a1 + 0.01 r2 = 0.000224923875.
+        let mut hull = Hull::new(round(), Vec2::zeros(), 0.0);
+        hull.step([0.5; 3], &Environment::default(), 0.02, 2);
+        assert!((hull.yaw_rate_rad_s - 0.014_992_387_5).abs() < 1e-12, "{}", hull.yaw_rate_rad_s);
+        assert!((hull.heading_rad - 0.000_224_923_875).abs() < 1e-12, "{}", hull.heading_rad);
+        assert!(hull.velocity.norm() < 1e-12);
+    }
+
+    #[test]
+    fn drag_thrust_and_terminal_speed_by_hand() {
+        let p = HullParams { drag_linear_n_s_per_m: 3.0, drag_quadratic_n_s2_per_m2: 5.0, ..round() };
+        // 3 x 2 + 5 x 2 x 2 N.
+        assert_eq!(p.drag_n(2.0), 26.0);
+        assert_eq!(p.drag_n(0.0), 0.0);
+        // Its inverse: 26 N holds 2 m/s.
+        assert!((p.terminal_speed_mps(26.0) - 2.0).abs() < 1e-12);
+        // Linear drag only: F / d_lin.
+        let linear = HullParams { drag_quadratic_n_s2_per_m2: 0.0, ..p };
+        assert_eq!(linear.terminal_speed_mps(4.5), 1.5);
+        // 4 c² N, sign kept.
+        assert_eq!(p.thrust_n(0.5), 1.0);
+        assert_eq!(p.thrust_n(-0.5), -1.0);
+        assert_eq!(p.thrust_n(2.0), 4.0, "commands are clamped to [-1, 1]");
+    }
 }
