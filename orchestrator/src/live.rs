@@ -8,6 +8,11 @@
 //! outlines and the target area as `foxglove.GeoJSON` (`/map/site`, `/map/area`), sent again
 //! every two seconds for viewers that join late. Nothing is kept for a viewer that is not
 //! subscribed, so a run without viewers pays little more than the server's thread.
+//!
+//! Viewers connect through [`door`], which serves the protocol under both its names
+//! (`foxglove.websocket.v1`, `foxglove.sdk.v1`).
+
+mod door;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -24,6 +29,7 @@ const MAP_EVERY: Duration = Duration::from_secs(2);
 pub struct Live {
     ctx: Arc<Context>,
     server: Option<WebSocketServerHandle>,
+    door: Option<door::Door>,
     /// The recording's channels, by the recording's channel id.
     mirrored: BTreeMap<u16, Arc<RawChannel>>,
     truth: Vec<Channel<LocationFix>>,
@@ -48,13 +54,17 @@ impl Live {
         let (host, port) = addr.rsplit_once(':').ok_or_else(|| anyhow::anyhow!("--live {addr:?}: give HOST:PORT, such as 127.0.0.1:8765"))?;
         let port: u16 = port.parse().map_err(|_| anyhow::anyhow!("--live {addr:?}: {port:?} is not a port"))?;
         let ctx = Context::new();
+        // The crate's server on a loopback port of its own, behind the door viewers use
+        // (`door`: it serves both names of the protocol).
         let server = WebSocketServer::new()
             .name(format!("buoy-swarm testbed: {}", scenario.scenario.scenario.name))
-            .bind(host, port)
+            .bind("127.0.0.1", 0)
             .context(&ctx)
             .start_blocking()
             .map_err(|e| anyhow::anyhow!("--live {addr}: cannot serve: {e}"))?;
-        let url = format!("ws://{}:{}", host, server.port());
+        let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let door = door::Door::open(host, port, inner).map_err(|e| anyhow::anyhow!("--live {addr}: cannot serve: {e}"))?;
+        let url = format!("ws://{}:{}", host, door.addr.port());
         let fix = |topic: String| ChannelBuilder::new(topic).context(&ctx).build::<LocationFix>();
         let truth = nodes.iter().map(|(n, _)| fix(format!("/{n}/location"))).collect();
         let believed = nodes.iter().map(|(n, _)| fix(format!("/{n}/location_believed"))).collect();
@@ -67,6 +77,7 @@ impl Live {
             area_channel: ChannelBuilder::new("/map/area").context(&ctx).build::<GeoJson>(),
             ctx,
             server: Some(server),
+            door: Some(door),
             mirrored: BTreeMap::new(),
             truth,
             believed,
@@ -163,6 +174,8 @@ impl Live {
 
 impl Drop for Live {
     fn drop(&mut self) {
+        // The door first: no new viewer comes in while the server stops.
+        drop(self.door.take());
         if let Some(server) = self.server.take() {
             let _ = server.stop();
         }

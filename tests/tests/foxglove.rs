@@ -2,7 +2,8 @@
 //! (`tests/node/read-mcap.mjs`): `@mcap/core`'s indexed reader, which reads every message through
 //! the chunk and message indexes, protobufjs 7 decoding each from the file's own schemas, and a
 //! viewer's backfill at seek times; a file cut by a killed orchestrator through `@mcap/core`'s
-//! stream reader, as a viewer opens a file without an index. `.ci/run` installs them (`npm ci`).
+//! stream reader, as a viewer opens a file without an index; and the live view through
+//! `@foxglove/ws-protocol`'s own client. `.ci/run` installs them (`npm ci`).
 
 use std::path::Path;
 use std::process::Command;
@@ -89,4 +90,38 @@ fn a_killed_orchestrators_cut_recording_streams_to_its_last_chunk() {
     assert!(ours["/truth"].len() >= 30, "{} ticks", ours["/truth"].len());
     assert_eq!(read["messages"], total, "{read}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn foxglove_s_own_client_connects_to_the_live_view_under_either_name_of_the_protocol() {
+    let dir = TestDir::new("foxglove-live");
+    let out = dir.path.join("out");
+    let mut run = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2", "--until", "60", "--live", "127.0.0.1:0"]);
+    wait_for_tick(&out, 10, WATCHDOG);
+    let url = std::fs::read_to_string(out.join("live.url")).unwrap().trim().to_owned();
+    // `foxglove.websocket.v1` is @foxglove/ws-protocol's own (and Lichtblick's to 1.21);
+    // `foxglove.sdk.v1` is the Foxglove SDK's.
+    for subprotocol in ["foxglove.websocket.v1", "foxglove.sdk.v1"] {
+        let seen = foxglove_read_live(&url, subprotocol);
+        assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
+        assert_eq!(seen["subprotocol"], subprotocol, "{seen}");
+        for i in 0..6 {
+            for topic in [format!("/b{i}/location"), format!("/b{i}/location_believed")] {
+                assert!(seen["topics"][&topic].as_u64().unwrap_or(0) > 0, "{subprotocol}: nothing on {topic}: {seen}");
+            }
+        }
+        assert!(seen["topics"]["/truth"].as_u64().unwrap_or(0) > 0, "{seen}");
+    }
+    run.signal(Signal::SIGTERM);
+    run.wait(WATCHDOG);
+    assert_eq!(summary(&out).unwrap()["outcome"], "interrupted");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+/// What `watch-live.mjs` (@foxglove/ws-protocol's client) sees of `url` in three seconds.
+fn foxglove_read_live(url: &str, subprotocol: &str) -> serde_json::Value {
+    let node = repo_root().join("tests/node");
+    let done = Command::new("node").arg(node.join("watch-live.mjs")).args([url, "3", subprotocol]).output().expect("node is on the PATH");
+    let said = String::from_utf8_lossy(&done.stdout);
+    serde_json::from_str(&said).unwrap_or_else(|e| panic!("watch-live.mjs {url} {subprotocol}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
 }

@@ -131,6 +131,12 @@ impl Recorder {
             // chunk a second of wall time (a flush closes it), a few kilobytes each.
             .chunk_size(Some(4 << 20))
             .emit_message_indexes(true)
+            // Each chunk built in memory and written whole: seeking, the crate wrote a chunk's
+            // header first with a placeholder length (2^64 - 1) to patch when the chunk closed,
+            // and a file cut by a killed orchestrator ended in it, which @mcap/core's stream
+            // reader refuses ("Record content length ... is too large") instead of stopping at
+            // the last whole record.
+            .disable_seeking(true)
             .profile("")
             .create(BufWriter::new(file))?;
         writer.write_metadata(&mcap::records::Metadata {
