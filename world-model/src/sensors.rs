@@ -270,6 +270,30 @@ mod tests {
     }
 
     #[test]
+    fn the_fix_is_off_by_the_error_it_reports_and_its_velocity_by_the_set_noise() {
+        let mut gps = Gps::new(GpsConfig { noise_m: 2.0, bias_m: 1.0, bias_time_s: 30.0, velocity_noise_mps: 0.1, ..GpsConfig::perfect(1.0) }, 3);
+        let (truth, velocity) = (Vec2::new(10.0, 20.0), Vec2::new(0.3, -0.2));
+        let mut v_errors = Vec::new();
+        for k in 0..10_000u64 {
+            let m = gps.sample(nanos(k as f64), truth, velocity, &frame()).expect("a fix every second");
+            let off = frame().to_local(m.fix.position) - truth;
+            assert!((off - m.error_m).norm() < 1e-6, "fix {off} against the error it reports {}", m.error_m);
+            v_errors.push(Vec2::from(m.fix.velocity_mps) - velocity);
+        }
+        // 10,000 normals: the rms within 3% of 0.1 m/s with probability > 0.999.
+        let rms = (v_errors.iter().map(|e| e.x * e.x).sum::<f64>() / v_errors.len() as f64).sqrt();
+        assert!((rms / 0.1 - 1.0).abs() < 0.03, "velocity noise {rms}");
+    }
+
+    #[test]
+    fn an_outage_added_on_the_way_holds_from_its_start_to_its_end() {
+        let mut gps = Gps::new(GpsConfig::perfect(1.0), 1);
+        gps.add_outage(5.0, 8.0);
+        let times: Vec<u64> = (0..12u64).filter(|k| gps.sample(nanos(*k as f64), Vec2::zeros(), Vec2::zeros(), &frame()).is_some()).collect();
+        assert_eq!(times, vec![0, 1, 2, 3, 4, 8, 9, 10, 11]);
+    }
+
+    #[test]
     fn zero_noise_is_exact() {
         let e = errors(GpsConfig::perfect(10.0), 1, 0.1);
         assert!(e.iter().all(|(_, e)| e.norm() < 1e-6));

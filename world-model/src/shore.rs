@@ -122,6 +122,11 @@ mod tests {
         assert!((p.x - 100.0).abs() <= SHORELINE_RESOLUTION_M && p.x < 100.0 && p.y == 50.0, "{p}");
         let q = w.shoreline_on(Vec2::new(30.0, 50.0), Vec2::new(45.0, 50.0));
         assert!((q.x - 40.0).abs() <= SHORELINE_RESOLUTION_M && w.contains(q), "onto the island: {q}");
+        // Out through the corner at the origin, on a path whose ends are opposite about it.
+        let r = w.shoreline_on(Vec2::new(2.0, 50.0), Vec2::new(-2.0, -50.0));
+        assert!(r.norm() <= 2.0 * SHORELINE_RESOLUTION_M && w.contains(r), "through the corner: {r}");
+        assert_eq!(w.bodies().len(), 1);
+        assert_eq!(w.bodies()[0].islands_m.len(), 1);
     }
 
     #[test]

@@ -120,5 +120,9 @@ mod tests {
         let f = windage_force(Vec2::new(10.0, 0.0), Vec2::zeros(), 0.04, 0.5);
         assert!((f.x - 0.5 * AIR_DENSITY_KG_M3 * 0.5 * 0.04 * 100.0).abs() < 1e-12 && f.y == 0.0);
         assert_eq!(windage_force(Vec2::new(1.0, 1.0), Vec2::new(1.0, 1.0), 0.04, 0.5), Vec2::zeros());
+        // The surface drift: 3% of a steady 5 m/s wind towards the north.
+        let steady = WindConfig { speed_mps: 5.0, towards_deg: 90.0, gust_mps: 0.0, gust_time_s: 8.0, surface_drift: 0.03 };
+        let wind = Wind::new(steady, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        assert!((wind.surface_drift() - Vec2::new(0.0, 0.15)).norm() < 1e-12, "{}", wind.surface_drift());
     }
 }
