@@ -300,11 +300,18 @@ fn declare(session: &zenoh::Session, receiver: &str, key: &str) -> anyhow::Resul
 /// knows); a node that has died or never subscribes is given up on (the world fails it).
 fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], keys: &[Arc<str>], control: &Rx, timeout: Duration) -> anyhow::Result<Publishers> {
     let deadline = Instant::now() + timeout;
+    // Past the deadline, a publisher declared just now still gets a moment to see a subscription
+    // the router already has: without it, at 1,000 buoys on a loaded machine, every node the
+    // loop reached after the deadline whose publisher's matching status had not yet been
+    // computed (the first check comes microseconds after the declaration) was given up on.
+    const SETTLE: Duration = Duration::from_secs(1);
+    let settle_ends = deadline + Duration::from_secs(30);
     let mut dead = std::collections::BTreeSet::new();
     let mut publishers = Vec::with_capacity(nodes.len());
     for (index, node) in nodes.iter().enumerate() {
         let declared: HashMap<usize, zenoh::pubsub::Publisher<'static>> =
             keys.iter().enumerate().map(|(id, key)| Ok((id, declare(session, node, key)?))).collect::<anyhow::Result<_>>()?;
+        let give_up = deadline.max((Instant::now() + SETTLE).min(settle_ends));
         tracing::debug!(node, "waiting for its subscription");
         loop {
             while let Some(Control::NodeDied { id, .. }) = control.try_recv::<Control>()? {
@@ -318,8 +325,8 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], keys: &[Arc<
             if matching {
                 break;
             }
-            if Instant::now() >= deadline {
-                warn!(node, "never subscribed");
+            if Instant::now() >= give_up {
+                warn!(node, waited_s = timeout.as_secs_f64(), "never subscribed: its subscription did not reach the router in the start-up time; it will fail at the first tick that delivers to it");
                 break;
             }
             std::thread::sleep(Duration::from_millis(5));

@@ -281,4 +281,38 @@ mod tests {
         assert_eq!(SwarmKey::from_hex("abc"), Err(KeyError::Length { expected: 64, got: 3 }));
         assert!(matches!(SwarmKey::from_hex(&"zz".repeat(32)), Err(KeyError::Digit('z'))));
     }
+
+    #[test]
+    fn the_size_limit_and_the_shortest_authenticated_frame() {
+        let (keys, _) = keys();
+        let header = wire::encode(&beacon())[..4].to_vec();
+        // 16 KiB is within the limit (and refused for its tag), a byte more is too large.
+        assert_eq!(MAX_MESSAGE_BYTES, 16 * 1024);
+        let mut at_limit = header.clone();
+        at_limit.resize(MAX_MESSAGE_BYTES, 0);
+        assert_eq!(open(&at_limit, &keys), Err(Rejection::BadSignature));
+        // A header and a tag, nothing between: long enough to check the tag, which fails.
+        let mut shortest = header.clone();
+        shortest.resize(4 + MIC_BYTES, 0);
+        assert_eq!(open(&shortest, &keys), Err(Rejection::BadSignature));
+        shortest.pop();
+        assert_eq!(open(&shortest, &keys), Err(Rejection::Malformed));
+    }
+
+    #[test]
+    fn the_claimed_sender_is_read_without_the_key() {
+        let (keys, signer) = keys();
+        assert_eq!(claimed_beacon_sender(&seal_beacon(&beacon(), &keys.swarm)), Some(4));
+        // Whoever sealed it: the emulator checks names, not tags.
+        assert_eq!(claimed_beacon_sender(&seal_beacon(&Beacon { id: 9, ..beacon() }, &SwarmKey::from_bytes([4; 32]))), Some(9));
+        assert_eq!(claimed_beacon_sender(&seal_mission(&mission(), &signer)), None);
+        assert_eq!(claimed_beacon_sender(&wire::encode(&beacon())[..4]), None);
+        assert_eq!(claimed_beacon_sender(&[0xAB; 100]), None);
+        assert_eq!(claimed_beacon_sender(b""), None);
+    }
+
+    #[test]
+    fn a_key_is_never_printed() {
+        assert_eq!(format!("{:?}", SwarmKey::from_bytes([3; 32])), "SwarmKey(..)");
+    }
 }
