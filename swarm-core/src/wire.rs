@@ -570,6 +570,25 @@ mod tests {
     use crate::area::{AlphaLaw, TargetSpec};
 
     #[test]
+    fn a_header_alone_is_a_malformed_message_and_less_is_none() {
+        let bytes = encode(&Beacon { id: 1, class: BuoyClass::V1, seq: 0, t_ns: 0, position: LatLon { lat_deg: 0.0, lon_deg: 0.0 }, velocity_mps: [0.0; 2] });
+        assert!(matches!(decode::<Beacon>(&bytes[..4]), Err(WireError::Malformed { .. })));
+        assert_eq!(decode::<Beacon>(&bytes[..3]), Err(WireError::NotAMessage));
+    }
+
+    #[test]
+    fn the_digest_time_and_class_names_by_hand() {
+        // SHA-256 over "swarm/beacon", a NUL and the bytes 1 2 3; its first 8 bytes, little-endian
+        // (Python's hashlib gives 14484955737791413091).
+        assert_eq!(digest("swarm/beacon", &[1, 2, 3]), 14_484_955_737_791_413_091);
+        assert_ne!(digest("swarm/beacon", &[1, 2, 4]), digest("swarm/beacon", &[1, 2, 3]));
+        assert_eq!(secs(1_500_000_000), 1.5);
+        assert_eq!(nanos(2.25), 2_250_000_000);
+        assert_eq!((nanos(0.4e-9), nanos(0.6e-9)), (0, 1), "to the nearest nanosecond");
+        assert_eq!((BuoyClass::V1.name(), BuoyClass::V2.name()), ("v1", "v2"));
+    }
+
+    #[test]
     fn round_trip() {
         let m = Mission {
             seq: 3,
