@@ -589,6 +589,37 @@ mod tests {
     }
 
     #[test]
+    fn a_mission_off_the_earth_for_no_swarm_or_with_a_bad_area_is_malformed() {
+        let good = Mission {
+            seq: 1,
+            origin: LatLon { lat_deg: 1.33, lon_deg: 103.93 },
+            target: TargetSpec::Disk(crate::area::Disk::new(10.0, [0.0, 0.0]).unwrap()),
+            swarm_size: 4,
+            speed_rule: SpeedRule::Capped,
+            start_ns: 0,
+            mode: MissionMode::Cover,
+            issued_ns: 0,
+        };
+        assert_eq!(decode::<Mission>(&encode(&good)), Ok(good.clone()));
+        let bad_area = TargetSpec::Peanut { r0_m: -1.0, axis_rad: 0.0, center_m: [0.0, 0.0], law: AlphaLaw::Fixed { alpha: 1.0 } };
+        for bad in [
+            Mission { swarm_size: 0, ..good.clone() },
+            Mission { origin: LatLon { lat_deg: 91.0, lon_deg: 0.0 }, ..good.clone() },
+            Mission { target: bad_area, ..good.clone() },
+        ] {
+            assert!(matches!(decode::<Mission>(&encode(&bad)), Err(WireError::Malformed { .. })), "{bad:?}");
+        }
+    }
+
+    /// The names `summary.json` counts drops by (`radio.dropped_by_reason`).
+    #[test]
+    fn every_fate_has_its_own_name() {
+        let fates = [Fate::Delivered(0), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
+        let names: Vec<&str> = fates.iter().map(Fate::name).collect();
+        assert_eq!(names, ["delivered", "out_of_range", "shadowed", "burst", "collision", "channel_busy", "jammed", "partition", "lost", "receiver_down", "duplicate"]);
+    }
+
+    #[test]
     fn round_trip() {
         let m = Mission {
             seq: 3,
