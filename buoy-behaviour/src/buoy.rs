@@ -596,6 +596,10 @@ mod tests {
         assert!(v.norm() < 1e-9, "{v}");
         let v = desired(b.cycle(input(5.0, Vec2::new(20.0, 1.0)), vec![]));
         assert!((v - Vec2::new(0.0, -0.5)).norm() < 1e-6, "4 m north of the hold: back south at v0, {v}");
+        // A fresh copy of the same hold (same seq, issued later) keeps the point held.
+        let copy = Mission { seq: 3, mode: MissionMode::Hold, issued_ns: swarm_core::wire::nanos(5.5), ..mission() };
+        let v = desired(b.cycle(input(5.5, Vec2::new(20.0, 1.0)), vec![Incoming::Mission(copy)]));
+        assert!((v - Vec2::new(0.0, -0.5)).norm() < 1e-6, "a refreshed hold is the same hold: {v}");
         // A second hold, elsewhere, is held where it finds the buoy.
         let again = Mission { seq: 4, mode: MissionMode::Hold, issued_ns: swarm_core::wire::nanos(6.0), ..mission() };
         let v = desired(b.cycle(input(6.0, Vec2::new(20.0, 1.0)), vec![Incoming::Mission(again)]));
