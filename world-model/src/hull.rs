@@ -265,13 +265,14 @@ mod tests {
         assert!((hull.velocity - Vec2::new(0.2, 0.0)).norm() < 1e-6);
     }
 
-    /// Round numbers for working the integration by hand: mass 2 + 2 kg, yaw inertia 0.5 + 0.5
+    /// Round numbers for working the integration by hand: mass 3 + 1 kg, yaw inertia 1.5 + 0.5
     /// kg m², drag 1 N s/m and 2 N s²/m², yaw drag 0.1 and 0.2, thrust 4 c² N on an arm of 0.25 m.
+    /// (Sums that are not also products, and a ratio that is not also a remainder.)
     fn round() -> HullParams {
         HullParams {
-            mass_kg: 2.0,
-            added_mass_kg: 2.0,
-            yaw_inertia_kg_m2: 0.5,
+            mass_kg: 3.0,
+            added_mass_kg: 1.0,
+            yaw_inertia_kg_m2: 1.5,
             added_yaw_inertia_kg_m2: 0.5,
             drag_linear_n_s_per_m: 1.0,
             drag_quadratic_n_s2_per_m2: 2.0,
@@ -292,14 +293,22 @@ mod tests {
         hull.step([0.0; 3], &Environment { current_mps: Vec2::zeros(), force_n: Vec2::new(8.0, 0.0) }, 0.02, 2);
         assert!((hull.velocity - Vec2::new(0.039948, 0.0)).norm() < 1e-12, "{:?}", hull.velocity);
         assert!((hull.position - Vec2::new(0.000_599_48, 0.0)).norm() < 1e-12, "{:?}", hull.position);
-        // Equal commands 0.5: 1 N each, no net force, a moment of 0.25 x 3 = 0.75 N m on 1 kg m²:
-        // r1 = 0.0075, a1 = 0.000075; r2 = r1 + 0.01 (0.75 - (0.1 + 0.2 x 0.0075) 0.0075)
-        // = 0.0149923875, a2 = a1 + 0.01 r2 = 0.000224923875.
+        // Equal commands 0.5: 1 N each, no net force, a moment of 0.25 x 3 = 0.75 N m on 2 kg m²:
+        // r1 = 0.005 x 0.75 = 0.00375, a1 = 0.0000375; r2 = r1 + 0.005 (0.75 - (0.1 + 0.2 x
+        // 0.00375) 0.00375) = 0.0074981109375, a2 = a1 + 0.01 r2 = 0.000112481109375.
         let mut hull = Hull::new(round(), Vec2::zeros(), 0.0);
         hull.step([0.5; 3], &Environment::default(), 0.02, 2);
-        assert!((hull.yaw_rate_rad_s - 0.014_992_387_5).abs() < 1e-12, "{}", hull.yaw_rate_rad_s);
-        assert!((hull.heading_rad - 0.000_224_923_875).abs() < 1e-12, "{}", hull.heading_rad);
+        assert!((hull.yaw_rate_rad_s - 0.007_498_110_937_5).abs() < 1e-12, "{}", hull.yaw_rate_rad_s);
+        assert!((hull.heading_rad - 0.000_112_481_109_375).abs() < 1e-12, "{}", hull.heading_rad);
         assert!(hull.velocity.norm() < 1e-12);
+        // Commands (0, 0.5, -0.5): +1 N at 120 degrees and -1 N at 240, sqrt(3) N along body y and
+        // no moment. At heading 45 degrees body y points north-west: one step of 0.01 s from rest
+        // gives 0.01 / 4 x sqrt(1.5) = 0.00306186 m/s west and as much north.
+        let mut hull = Hull::new(round(), Vec2::zeros(), std::f64::consts::FRAC_PI_4);
+        hull.step([0.0, 0.5, -0.5], &Environment::default(), 0.01, 1);
+        let v = 0.003_061_862_178_478_972;
+        assert!((hull.velocity - Vec2::new(-v, v)).norm() < 1e-12, "{:?}", hull.velocity);
+        assert!(hull.yaw_rate_rad_s.abs() < 1e-12);
     }
 
     #[test]
@@ -312,7 +321,7 @@ mod tests {
         assert!((p.terminal_speed_mps(26.0) - 2.0).abs() < 1e-12);
         // Linear drag only: F / d_lin.
         let linear = HullParams { drag_quadratic_n_s2_per_m2: 0.0, ..p };
-        assert_eq!(linear.terminal_speed_mps(4.5), 1.5);
+        assert_eq!(linear.terminal_speed_mps(6.0), 2.0);
         // 4 c² N, sign kept.
         assert_eq!(p.thrust_n(0.5), 1.0);
         assert_eq!(p.thrust_n(-0.5), -1.0);

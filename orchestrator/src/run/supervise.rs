@@ -469,14 +469,6 @@ fn start_stations(scenario: &Loaded, plan: &Plan, recorder: Recorder, shared: &A
     Ok((ground, recording, control_socket))
 }
 
-/// Agents started at once; beyond, one every [`SPAWN_SPACING`]. zenoh's router takes 100
-/// handshakes at a time (`accept_pending`) and stops accepting beyond: a thousand agents started
-/// together overflowed its socket's backlog, and the agents that connected after many retries
-/// were the ones whose subscriptions never reached the router (issue 29: 111 of 1,000 on a loaded
-/// machine, their median 9 retries against 2 for the others).
-const SPAWN_BURST: usize = 100;
-const SPAWN_SPACING: Duration = Duration::from_millis(20);
-
 /// This host's agents, one process each; a large fleet says how far it has got, on a bar at a
 /// terminal and every tenth of the fleet otherwise. Returns each buoy's process, None for a
 /// buoy on another host.
@@ -495,9 +487,6 @@ fn start_agents(plan: &Plan, children: &mut Children, agent_bin: &Path, logs: &P
         if !plan.local[k] {
             agent_idx.push(None);
             continue;
-        }
-        if started >= SPAWN_BURST {
-            std::thread::sleep(SPAWN_SPACING);
         }
         agent_idx.push(Some(children.spawn(&b.node, agent_bin, &[cfg.as_os_str()], &logs.join(format!("{}.log", b.node)))?));
         started += 1;
