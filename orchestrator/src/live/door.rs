@@ -44,7 +44,11 @@ impl Door {
                 if stopping.load(Ordering::Relaxed) {
                     return;
                 }
-                let Ok(client) = client else { continue };
+                let Ok(client) = client else {
+                    // Out of file descriptors, say: not a reason to spin.
+                    std::thread::sleep(Duration::from_millis(50));
+                    continue;
+                };
                 if open.fetch_add(1, Ordering::AcqRel) >= MAX_CONNECTIONS {
                     open.fetch_sub(1, Ordering::AcqRel);
                     continue;
