@@ -25,6 +25,10 @@ pub enum HardwareConfig {
         /// How long to wait at power-up for a device to appear, s.
         #[serde(default = "crate::field::default_open_timeout_s")]
         open_timeout_s: f64,
+        /// The mission's time 0 in UTC, ns since the Unix epoch: the swarm's clock is the GPS's
+        /// UTC less this (default 2026-01-01T00:00:00Z).
+        #[serde(default = "crate::field::default_start_unix_ns")]
+        start_unix_ns: u64,
     },
 }
 
@@ -98,7 +102,7 @@ impl AgentConfig {
             }
         }
         config.hull.validate().map_err(|m| invalid("hull", m))?;
-        if let HardwareConfig::Serial { nmea, motor, open_timeout_s } = &mut config.hardware {
+        if let HardwareConfig::Serial { nmea, motor, open_timeout_s, .. } = &mut config.hardware {
             for (field, port) in [("hardware.nmea.baud", &*nmea), ("hardware.motor.baud", &*motor)] {
                 if crate::field::baud_rate(port.baud).is_none() {
                     return Err(invalid(field, format!("{} is not one of {:?}", port.baud, swarm_core::serial::BAUD_RATES)));

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use nix::sys::termios::{self, BaudRate, ControlFlags, FlushArg, SetArg};
 use serde::Deserialize;
 use swarm_core::LatLon;
-use swarm_core::serial::{EPOCH_DATE, FrameError, LineReader, MotorCommand, MotorStatus};
+use swarm_core::serial::{FrameError, LineReader, MotorCommand, MotorStatus};
 use swarm_core::wire::{FixQuality, GpsFix, SimNanos, Telemetry};
 use swarm_link::LinkError;
 use swarm_link::process::{catch_termination, termination_requested};
@@ -39,6 +39,10 @@ pub struct PortConfig {
 /// How long to wait for a device to appear at power-up (a USB adapter enumerating), by default.
 pub fn default_open_timeout_s() -> f64 {
     30.0
+}
+
+pub fn default_start_unix_ns() -> u64 {
+    swarm_core::serial::DEFAULT_START_UNIX_NS
 }
 
 /// The termios speed of a baud rate.
@@ -100,8 +104,9 @@ pub enum Event {
 }
 
 /// One NMEA line, as the buoy reads it: an event, nothing (a sentence it does not use), or why it
-/// was dropped. Arbitrary bytes never panic.
-pub fn decode_nmea(line: &[u8], read_at: Instant, counts: &LineCounts) -> Option<Event> {
+/// was dropped. The swarm's clock is the receiver's UTC less `start_unix_ns` (the mission's time
+/// 0); a time before it is no time. Arbitrary bytes never panic.
+pub fn decode_nmea(line: &[u8], read_at: Instant, start_unix_ns: u64, counts: &LineCounts) -> Option<Event> {
     let parsed = match nmea::parse_bytes(line) {
         Ok(p) => p,
         Err(nmea::Error::ChecksumMismatch { .. }) => {
@@ -117,7 +122,7 @@ pub fn decode_nmea(line: &[u8], read_at: Instant, counts: &LineCounts) -> Option
         nmea::ParseResult::RMC(rmc) => {
             counts.add(&counts.sentences);
             let time_ns = match (rmc.fix_date, rmc.fix_time) {
-                (Some(date), Some(time)) => since_epoch(date.and_time(time)),
+                (Some(date), Some(time)) => since_start(date.and_time(time), start_unix_ns),
                 _ => None,
             };
             let valid = !matches!(rmc.status_of_fix, nmea::sentences::rmc::RmcStatusOfFix::Invalid);
@@ -152,10 +157,8 @@ pub fn decode_nmea(line: &[u8], read_at: Instant, counts: &LineCounts) -> Option
 /// Metres per second in a knot.
 pub const KNOT_MPS: f64 = 1852.0 / 3600.0;
 
-fn since_epoch(utc: chrono::NaiveDateTime) -> Option<SimNanos> {
-    let (y, m, d) = EPOCH_DATE;
-    let epoch = chrono::NaiveDate::from_ymd_opt(y, m, d)?.and_hms_opt(0, 0, 0)?;
-    u64::try_from((utc - epoch).num_nanoseconds()?).ok()
+fn since_start(utc: chrono::NaiveDateTime, start_unix_ns: u64) -> Option<SimNanos> {
+    u64::try_from(utc.and_utc().timestamp_nanos_opt()?).ok()?.checked_sub(start_unix_ns)
 }
 
 /// Opens a serial device raw at `baud`, non-blocking (a write that would block is a full line,
@@ -246,7 +249,7 @@ pub struct Serial {
 impl Serial {
     /// Opens both lines (waiting up to `open_timeout` for each device) and arms the motor
     /// controller with a neutral command, which is how it knows the buoy's software is up.
-    pub fn open(nmea: &PortConfig, motor: &PortConfig, control_hz: f64, open_timeout: Duration) -> Result<Self, LinkError> {
+    pub fn open(nmea: &PortConfig, motor: &PortConfig, control_hz: f64, open_timeout: Duration, start_unix_ns: u64) -> Result<Self, LinkError> {
         catch_termination().map_err(|e| LinkError::Device(format!("installing the termination handler: {e}")))?;
         let nmea_file = open_port(nmea, open_timeout)?;
         let motor_file = Arc::new(open_port(motor, open_timeout)?);
@@ -260,7 +263,7 @@ impl Serial {
                 .name("nmea".into())
                 .spawn(move || {
                     let result = read_lines(&nmea_file, &stop, &counts, |line, at| {
-                        if let Some(e) = decode_nmea(line, at, &counts) {
+                        if let Some(e) = decode_nmea(line, at, start_unix_ns, &counts) {
                             let _ = tx.send(e);
                         }
                     });
@@ -356,6 +359,9 @@ impl Hardware for Serial {
             match self.events.recv_timeout(due.saturating_duration_since(now).min(slice)) {
                 Ok(Event::Rmc { time_ns, fix, read_at }) => {
                     let Some(t) = time_ns else { continue };
+                    if self.clock.is_none() {
+                        info!(mission_ms = t / 1_000_000, "the GPS gave the time");
+                    }
                     self.clock = Some((t, read_at));
                     if self.last_epoch_ns.is_some_and(|last| t <= last) {
                         continue;
@@ -401,12 +407,12 @@ impl Drop for Serial {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_core::serial::frame;
+    use swarm_core::serial::{DEFAULT_START_UNIX_NS, frame};
 
     fn decode(body: &str) -> (Option<Event>, LineCounts) {
         let counts = LineCounts::default();
         let line = frame(body);
-        let e = decode_nmea(line.trim_end().as_bytes(), Instant::now(), &counts);
+        let e = decode_nmea(line.trim_end().as_bytes(), Instant::now(), DEFAULT_START_UNIX_NS, &counts);
         (e, counts)
     }
 
@@ -423,6 +429,13 @@ mod tests {
         // A void RMC still tells the time, but has no fix.
         let (e, _) = decode("GPRMC,000013.30,V,,,,,,,020126,,,N");
         assert!(matches!(e, Some(Event::Rmc { time_ns: Some(_), fix: None, .. })), "{e:?}");
+        // A mission that starts at 2018-06-20T09:30:00Z (1,529,487,000 s after the Unix epoch):
+        // ten seconds into it, and a time before it, which is no time.
+        let line = frame("GPRMC,093010.00,A,0120.400000,N,10355.800000,E,0.000,0.0,200618,,,A");
+        let e = decode_nmea(line.trim_end().as_bytes(), Instant::now(), 1_529_487_000_000_000_000, &LineCounts::default());
+        assert!(matches!(e, Some(Event::Rmc { time_ns: Some(10_000_000_000), .. })), "{e:?}");
+        let e = decode_nmea(line.trim_end().as_bytes(), Instant::now(), 1_529_487_011_000_000_000, &LineCounts::default());
+        assert!(matches!(e, Some(Event::Rmc { time_ns: None, .. })), "{e:?}");
     }
 
     #[test]
@@ -464,9 +477,9 @@ mod tests {
         let counts = LineCounts::default();
         let mut line = frame("HCHDT,12.5,T").trim_end().as_bytes().to_vec();
         line[8] ^= 0x04;
-        assert_eq!(decode_nmea(&line, Instant::now(), &counts), None);
-        assert_eq!(decode_nmea(b"$GPRMC,garbage", Instant::now(), &counts), None);
-        assert_eq!(decode_nmea(b"\xff\xfe", Instant::now(), &counts), None);
+        assert_eq!(decode_nmea(&line, Instant::now(), DEFAULT_START_UNIX_NS, &counts), None);
+        assert_eq!(decode_nmea(b"$GPRMC,garbage", Instant::now(), DEFAULT_START_UNIX_NS, &counts), None);
+        assert_eq!(decode_nmea(b"\xff\xfe", Instant::now(), DEFAULT_START_UNIX_NS, &counts), None);
         assert_eq!(counts.bad_checksum.load(Ordering::Relaxed), 1);
         assert_eq!(counts.malformed.load(Ordering::Relaxed), 2);
         assert_eq!(counts.sentences.load(Ordering::Relaxed), 0);
@@ -476,10 +489,10 @@ mod tests {
         /// Whatever the GPS line carries, decoding returns.
         #[test]
         fn arbitrary_bytes_on_the_gps_line_never_panic(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..120)) {
-            let _ = decode_nmea(&bytes, Instant::now(), &LineCounts::default());
+            let _ = decode_nmea(&bytes, Instant::now(), DEFAULT_START_UNIX_NS, &LineCounts::default());
             let mut with_start = b"$GP".to_vec();
             with_start.extend_from_slice(&bytes);
-            let _ = decode_nmea(&with_start, Instant::now(), &LineCounts::default());
+            let _ = decode_nmea(&with_start, Instant::now(), DEFAULT_START_UNIX_NS, &LineCounts::default());
         }
 
         /// A sentence with a correct checksum and arbitrary fields, as a faulty receiver would
@@ -487,7 +500,7 @@ mod tests {
         #[test]
         fn checksummed_nonsense_never_panics(kind in proptest::sample::select(vec!["GPRMC", "GPGGA", "HCHDT"]), fields in "[0-9A-Z.,-]{0,60}") {
             let line = frame(&format!("{kind},{fields}"));
-            let _ = decode_nmea(line.trim_end().as_bytes(), Instant::now(), &LineCounts::default());
+            let _ = decode_nmea(line.trim_end().as_bytes(), Instant::now(), DEFAULT_START_UNIX_NS, &LineCounts::default());
         }
     }
 }

@@ -41,8 +41,8 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     }
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
-        HardwareConfig::Serial { nmea, motor, open_timeout_s } => {
-            Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s))?)
+        HardwareConfig::Serial { nmea, motor, open_timeout_s, start_unix_ns } => {
+            Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s), *start_unix_ns)?)
         }
     };
     let mut buoy = Buoy::new(BuoyParams {

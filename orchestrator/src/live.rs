@@ -2,29 +2,31 @@
 //! WebSocket protocol while it goes on, for Foxglove's Map, 3D, Plot and Log panels
 //! (`foxglove/rehearsal-layout.json` opens them).
 //!
-//! Every message the recording gets goes out on the same topic with the same schema, and a map
-//! gets what it needs besides: each buoy's `foxglove.LocationFix`, true (`/bN/location`) and as
-//! the buoy believes it (`/bN/location_believed`, from its telemetry's estimate), and the site's
-//! outlines and the target area as `foxglove.GeoJSON` (`/map/site`, `/map/area`), sent again
-//! every two seconds for viewers that join late. Nothing is kept for a viewer that is not
-//! subscribed, so a run without viewers pays little more than the server's thread.
+//! The live view is the recording, mirrored: every message the recording gets goes out on the
+//! same topic with the same schema and log time, the map's among them (`recorder::view`), so
+//! what a viewer sees live is what it sees playing the file back. A viewer that joins late gets,
+//! as it subscribes, what a seek in the file would give it: the latest message of the topics
+//! drawn once or seldom (the shore, the site, the area) and every event so far (up to
+//! [`EVENTS_KEPT`]). Nothing else is kept for a viewer, so a run without viewers pays little more
+//! than the server's thread.
 //!
 //! Viewers connect through [`door`], which serves the protocol under both its names
 //! (`foxglove.websocket.v1`, `foxglove.sdk.v1`).
 
 mod door;
 
-use std::collections::BTreeMap;
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
-use foxglove::messages::{Color, GeoJson, LocationFix, Timestamp};
-use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
-use swarm_core::wire::{SimNanos, WorldFrame};
-use swarm_core::{LocalFrame, Vec2};
+use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 
-/// How often the map's outlines go out again, wall time.
-const MAP_EVERY: Duration = Duration::from_secs(2);
+/// The topics whose latest message a late viewer gets as it subscribes.
+const LATCHED: [&str; 4] = ["/scene/shore", "/scene/area", "/map/site", "/map/area"];
+
+/// The events a late viewer gets as it subscribes to `/events`: the latest this many.
+pub const EVENTS_KEPT: usize = 10_000;
 
 pub struct Live {
     ctx: Arc<Context>,
@@ -32,62 +34,56 @@ pub struct Live {
     door: Option<door::Door>,
     /// The recording's channels, by the recording's channel id.
     mirrored: BTreeMap<u16, Arc<RawChannel>>,
-    truth: Vec<Channel<LocationFix>>,
-    believed: Vec<Channel<LocationFix>>,
-    classes: Vec<String>,
-    site_channel: Channel<GeoJson>,
-    site: Option<String>,
-    area_channel: Channel<GeoJson>,
-    area: Option<String>,
-    map_sent: Option<Instant>,
-    frame: LocalFrame,
+    kept: Arc<Mutex<BTreeMap<String, Kept>>>,
+    /// The recording's ids of the channels in `kept`.
+    kept_ids: BTreeSet<u16>,
     pub url: String,
 }
 
-fn timestamp(t_ns: SimNanos) -> Option<Timestamp> {
-    Some(Timestamp::new((t_ns / 1_000_000_000) as u32, (t_ns % 1_000_000_000) as u32))
+/// What a topic keeps for the viewers that join late: its channel, and its messages as
+/// `(log time, bytes)`, the latest `keep` of them.
+struct Kept {
+    channel: Arc<RawChannel>,
+    keep: usize,
+    messages: VecDeque<(u64, Vec<u8>)>,
+}
+
+/// Gives a viewer, as it subscribes, what the topic has kept.
+struct Replay(Arc<Mutex<BTreeMap<String, Kept>>>);
+
+impl ServerListener for Replay {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        // The lock is the one `Live::log` holds while it keeps and sends a message: each message
+        // reaches the viewer live or here, once, never neither.
+        let kept = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(k) = kept.get(channel.topic()) {
+            for (t, bytes) in &k.messages {
+                k.channel.log_with_meta_to_sink(bytes, PartialMetadata { log_time: Some(*t) }, client.sink_id());
+            }
+        }
+    }
 }
 
 impl Live {
-    /// Serves on `addr` (`host:port`; port 0: any free one).
-    pub fn start(addr: &str, scenario: &swarm_scenario::Loaded, nodes: &[(String, String)]) -> anyhow::Result<Self> {
+    /// Serves on `addr` (`host:port`; port 0: any free one), as the scenario `name`.
+    pub fn start(addr: &str, name: &str) -> anyhow::Result<Self> {
         let (host, port) = addr.rsplit_once(':').ok_or_else(|| anyhow::anyhow!("--live {addr:?}: give HOST:PORT, such as 127.0.0.1:8765"))?;
         let port: u16 = port.parse().map_err(|_| anyhow::anyhow!("--live {addr:?}: {port:?} is not a port"))?;
         let ctx = Context::new();
+        let kept = Arc::new(Mutex::new(BTreeMap::new()));
         // The crate's server on a loopback port of its own, behind the door viewers use
         // (`door`: it serves both names of the protocol).
         let server = WebSocketServer::new()
-            .name(format!("buoy-swarm testbed: {}", scenario.scenario.scenario.name))
+            .name(format!("buoy-swarm testbed: {name}"))
             .bind("127.0.0.1", 0)
             .context(&ctx)
+            .listener(Arc::new(Replay(kept.clone())))
             .start_blocking()
             .map_err(|e| anyhow::anyhow!("--live {addr}: cannot serve: {e}"))?;
         let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
         let door = door::Door::open(host, port, inner).map_err(|e| anyhow::anyhow!("--live {addr}: cannot serve: {e}"))?;
         let url = format!("ws://{}:{}", host, door.addr.port());
-        let fix = |topic: String| ChannelBuilder::new(topic).context(&ctx).build::<LocationFix>();
-        let truth = nodes.iter().map(|(n, _)| fix(format!("/{n}/location"))).collect();
-        let believed = nodes.iter().map(|(n, _)| fix(format!("/{n}/location_believed"))).collect();
-        let site = match &scenario.site {
-            Some(s) => Some(std::fs::read_to_string(&s.file)?),
-            None => None,
-        };
-        Ok(Self {
-            site_channel: ChannelBuilder::new("/map/site").context(&ctx).build::<GeoJson>(),
-            area_channel: ChannelBuilder::new("/map/area").context(&ctx).build::<GeoJson>(),
-            ctx,
-            server: Some(server),
-            door: Some(door),
-            mirrored: BTreeMap::new(),
-            truth,
-            believed,
-            classes: nodes.iter().map(|(_, c)| c.clone()).collect(),
-            site,
-            area: None,
-            map_sent: None,
-            frame: LocalFrame::new(scenario.origin()),
-            url,
-        })
+        Ok(Self { ctx, server: Some(server), door: Some(door), mirrored: BTreeMap::new(), kept, kept_ids: BTreeSet::new(), url })
     }
 
     /// A channel of the recording, mirrored.
@@ -97,77 +93,35 @@ impl Live {
             .schema(Schema::new(schema_name, schema_encoding, schema.to_vec()))
             .context(&self.ctx)
             .build_raw()?;
+        let keep = if topic == "/events" { EVENTS_KEPT } else if LATCHED.contains(&topic) { 1 } else { 0 };
+        if keep > 0 {
+            let kept = Kept { channel: channel.clone(), keep, messages: VecDeque::new() };
+            self.kept.lock().unwrap_or_else(|e| e.into_inner()).insert(topic.to_owned(), kept);
+            self.kept_ids.insert(id);
+        }
         self.mirrored.insert(id, channel);
         Ok(())
     }
 
-    /// A message of the recording.
-    pub fn log(&self, id: u16, t_ns: SimNanos, bytes: &[u8]) {
-        if let Some(c) = self.mirrored.get(&id)
-            && c.has_sinks()
-        {
-            c.log_with_meta(bytes, PartialMetadata { log_time: Some(t_ns) });
+    /// A message of the recording, at log time `t_ns`.
+    pub fn log(&self, id: u16, t_ns: u64, bytes: &[u8]) {
+        let Some(c) = self.mirrored.get(&id) else { return };
+        let meta = PartialMetadata { log_time: Some(t_ns) };
+        if !self.kept_ids.contains(&id) {
+            if c.has_sinks() {
+                c.log_with_meta(bytes, meta);
+            }
+            return;
         }
-    }
-
-    /// The target area's boundary, when the recording redraws it.
-    pub fn area(&mut self, ring: &[Vec2]) {
-        let coordinates: Vec<[f64; 2]> = ring
-            .iter()
-            .chain(ring.first())
-            .map(|p| {
-                let g = self.frame.to_geodetic(*p);
-                [g.lon_deg, g.lat_deg]
-            })
-            .collect();
-        let feature = serde_json::json!({
-            "type": "FeatureCollection",
-            "features": [{"type": "Feature", "properties": {"role": "area"}, "geometry": {"type": "Polygon", "coordinates": [coordinates]}}]
-        });
-        self.area = Some(feature.to_string());
-        self.map_sent = None;
-    }
-
-    /// Each buoy's location fixes, and the map's outlines when due.
-    pub fn world(&mut self, frame: &WorldFrame) {
-        let t = frame.t_ns;
-        let colour = |r, g, b| Some(Color { r, g, b, a: 1.0 });
-        for b in &frame.buoys {
-            let i = b.id as usize;
-            let (Some(truth), Some(believed)) = (self.truth.get(i), self.believed.get(i)) else { continue };
-            if truth.has_sinks() {
-                let g = self.frame.to_geodetic(Vec2::from(b.truth.position_m));
-                let class_colour = if !b.alive { colour(0.5, 0.5, 0.5) } else if self.classes[i] == "v2" { colour(0.85, 0.15, 0.15) } else { colour(0.1, 0.1, 0.1) };
-                truth.log_with_meta(
-                    &LocationFix {
-                        timestamp: timestamp(t),
-                        frame_id: "map".into(),
-                        latitude: g.lat_deg,
-                        longitude: g.lon_deg,
-                        heading: Some(b.truth.heading_rad),
-                        color: class_colour,
-                        ..Default::default()
-                    },
-                    PartialMetadata { log_time: Some(t) },
-                );
+        let mut kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(k) = kept.get_mut(c.topic()) {
+            if k.messages.len() == k.keep {
+                k.messages.pop_front();
             }
-            if believed.has_sinks()
-                && let Some(estimate) = b.actuators.as_ref().and_then(|a| a.telemetry.estimate_m)
-            {
-                let g = self.frame.to_geodetic(Vec2::from(estimate));
-                believed.log_with_meta(
-                    &LocationFix { timestamp: timestamp(t), frame_id: "map".into(), latitude: g.lat_deg, longitude: g.lon_deg, color: colour(0.1, 0.5, 0.95), ..Default::default() },
-                    PartialMetadata { log_time: Some(t) },
-                );
-            }
+            k.messages.push_back((t_ns, bytes.to_vec()));
         }
-        if self.map_sent.is_none_or(|at| at.elapsed() >= MAP_EVERY) {
-            for (channel, text) in [(&self.site_channel, &self.site), (&self.area_channel, &self.area)] {
-                if let Some(text) = text {
-                    channel.log_with_meta(&GeoJson { geojson: text.clone() }, PartialMetadata { log_time: Some(t) });
-                }
-            }
-            self.map_sent = Some(Instant::now());
+        if c.has_sinks() {
+            c.log_with_meta(bytes, meta);
         }
     }
 }

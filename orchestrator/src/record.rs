@@ -366,12 +366,36 @@ fn take<'a>(b: &'a [u8], at: &mut usize, n: usize) -> Option<&'a [u8]> {
     Some(out)
 }
 
-/// Every message of a recording, per topic: `(log time, message as JSON)`, each decoded by its
+/// The metadata record that says when simulated time 0 was, in UTC (`start_unix_ns`,
+/// `start_utc`): written before any message, so a reader finds it in the first records.
+pub const CLOCK_METADATA: &str = "clock";
+
+/// Simulated time 0 of a recording, ns since the Unix epoch, from its `clock` metadata; 0 for a
+/// file that has none (its log times are simulated time), or one cut before it.
+pub fn start_unix_ns(bytes: &[u8]) -> anyhow::Result<u64> {
+    let Ok(reader) = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()) else { return Ok(0) };
+    for record in reader {
+        match record {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == CLOCK_METADATA => {
+                let text = m.metadata.get("start_unix_ns").ok_or_else(|| anyhow::anyhow!("the recording's clock metadata has no start_unix_ns"))?;
+                return text.parse().map_err(|_| anyhow::anyhow!("the recording's clock metadata: start_unix_ns {text:?} is not a count of nanoseconds"));
+            }
+            Ok(mcap::records::Record::Chunk { .. } | mcap::records::Record::Message { .. } | mcap::records::Record::DataEnd(_)) | Err(_) => break,
+            Ok(_) => {}
+        }
+    }
+    Ok(0)
+}
+
+/// Every message of a recording, per topic: `(simulated time, message as JSON)`, each decoded by its
 /// channel's own schema. With `whole`, the file must be complete (its footer there, every record
 /// readable); without, it is read as far as it is intact (a recording still being written, or a
 /// killed run's). Either way each channel's messages must be numbered 1, 2, 3, ... (the recorder
 /// numbers them per channel): a gap is an error that names the channel and the missing number.
+/// Simulated time is the log time less the file's start ([`start_unix_ns`]); a message logged
+/// before the start is an error.
 pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, Vec<(u64, Value)>>> {
+    let start = start_unix_ns(bytes)?;
     let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
     let mut decoder = Decoder::default();
     let mut known = std::collections::BTreeSet::new();
@@ -405,7 +429,8 @@ pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, V
             m.sequence
         );
         *next += 1;
-        out.entry(m.channel.topic.clone()).or_default().push((m.log_time, value));
+        let t = m.log_time.checked_sub(start).ok_or_else(|| anyhow::anyhow!("{}: message {} at {} ns, before the recording's start ({start} ns)", m.channel.topic, m.sequence, m.log_time))?;
+        out.entry(m.channel.topic.clone()).or_default().push((t, value));
     }
     Ok(out)
 }
@@ -510,6 +535,30 @@ mod tests {
         let mut corrupt = bytes.clone();
         corrupt[chunk_at] ^= 0xff;
         assert!(read_json(&corrupt, true).is_err(), "a whole recording with a corrupt chunk");
+    }
+
+    #[test]
+    fn simulated_time_is_the_log_time_less_the_files_start() {
+        let start = 1_767_225_600_000_000_000u64;
+        let mut w = mcap::WriteOptions::new().create(std::io::Cursor::new(Vec::new())).unwrap();
+        let clock = BTreeMap::from([("start_unix_ns".to_owned(), start.to_string())]);
+        w.write_metadata(&mcap::records::Metadata { name: CLOCK_METADATA.into(), metadata: clock }).unwrap();
+        let (name, encoding, data) = schema_of::<Truth>();
+        let schema = w.add_schema(&name, &encoding, &data).unwrap();
+        let channel = w.add_channel(schema, "/truth", "protobuf", &BTreeMap::new()).unwrap();
+        for (n, t) in [(1, start), (2, start + 100_000_000), (3, start - 1)] {
+            let header = mcap::records::MessageHeader { channel_id: channel, sequence: n, log_time: t, publish_time: t };
+            w.write_to_known_channel(&header, &encode(&Truth { tick: 0, t_s: 0.0, buoys: vec![] })).unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = w.into_inner().into_inner();
+        assert_eq!(start_unix_ns(&bytes).unwrap(), start);
+        let e = read_json(&bytes, true).unwrap_err().to_string();
+        assert!(e.contains("/truth: message 3") && e.contains("before the recording's start"), "{e}");
+        // Without the clock (an older file): the log time is simulated time.
+        assert_eq!(start_unix_ns(&numbered(&[1])).unwrap(), 0);
+        assert_eq!(read_json(&numbered(&[1, 2]), true).unwrap()["/truth"][1].0, 1);
+        assert_eq!(start_unix_ns(b"garbage").unwrap(), 0);
     }
 
     #[test]

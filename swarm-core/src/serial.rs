@@ -5,14 +5,13 @@
 //! and compass sentences are formatted by the world by hand and parsed by the agent with the
 //! `nmea` crate, so that each side checks the other.
 
-use crate::wire::SimNanos;
-
 /// The longest sentence NMEA 0183 allows, `$` to `\n` included.
 pub const MAX_SENTENCE_BYTES: usize = 82;
 
-/// The swarm's clock on the GPS: simulated time 0 is this UTC date, midnight (the world's NMEA
-/// sentences carry it, and the agent reads its clock from them as it would on the water).
-pub const EPOCH_DATE: (i32, u32, u32) = (2026, 1, 1);
+/// The swarm's clock on the GPS, unless the scenario says otherwise (`run.start_utc`):
+/// simulated time 0 is 2026-01-01T00:00:00Z, ns since the Unix epoch. The world's NMEA
+/// sentences carry the time, and the agent reads its clock from them as it would on the water.
+pub const DEFAULT_START_UNIX_NS: u64 = 1_767_225_600_000_000_000;
 
 /// The longest GPS and compass sentences the world writes (`$` to `\n`): what a line's load is
 /// reckoned with.
@@ -169,13 +168,6 @@ impl MotorStatus {
     }
 }
 
-/// The UTC date and time of day the GPS shows at simulated time `t`: days since [`EPOCH_DATE`],
-/// and seconds into the day.
-pub fn gps_time(t: SimNanos) -> (u64, f64) {
-    const DAY_NS: u64 = 86_400_000_000_000;
-    (t / DAY_NS, (t % DAY_NS) as f64 * 1e-9)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -271,12 +263,6 @@ mod tests {
         assert!((line_time_s(96, 9600) - 0.1).abs() < 1e-12);
         assert!((line_time_s(MAX_SENTENCE_BYTES, 38_400) - 0.021_354_166_666).abs() < 1e-9);
         assert_eq!(line_time_s(0, 115_200), 0.0);
-    }
-
-    #[test]
-    fn gps_time_is_days_and_seconds_since_the_epoch() {
-        assert_eq!(gps_time(0), (0, 0.0));
-        assert_eq!(gps_time(86_400_000_000_000 + 1_500_000_000), (1, 1.5));
     }
 
     proptest! {

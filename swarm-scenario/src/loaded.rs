@@ -122,6 +122,17 @@ impl Loaded {
         })
     }
 
+    /// Simulated time 0 in UTC, as the scenario says (`run.start_utc`) or by default.
+    pub fn start_utc(&self) -> Result<String, ScenarioError> {
+        Ok(self.run_section()?.start_utc.clone().unwrap_or_else(|| crate::schema::DEFAULT_START_UTC.to_owned()))
+    }
+
+    /// Simulated time 0, ns since the Unix epoch (UTC).
+    pub fn start_unix_ns(&self) -> Result<u64, ScenarioError> {
+        let text = self.start_utc()?;
+        crate::schema::parse_start_utc(&text).map_err(|message| ScenarioError { file: self.path.clone(), line: None, field: "run.start_utc".into(), message })
+    }
+
     /// The end of the last partition in the radio's events, if any.
     pub fn last_heal_s(&self) -> Option<f64> {
         self.scenario

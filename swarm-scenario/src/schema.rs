@@ -120,6 +120,43 @@ pub struct RunSection {
     /// and `/metrics` only, for long soaks). The summary is the same either way.
     #[serde(default)]
     pub record: RecordLevel,
+    /// Simulated time 0 in UTC, RFC 3339 (`2018-06-20T09:30:00Z`; default [`DEFAULT_START_UTC`]):
+    /// the recording's times and the field build's GPS clock are real times from it, so that a
+    /// viewer shows the day of the trial. Nothing the swarm does depends on it.
+    pub start_utc: Option<String>,
+    /// How often the recording draws each buoy, per second of simulated time: its own channels
+    /// (thrusters, telemetry, disturbance; sensors at every GPS fix besides), `/scene` and the
+    /// map's locations (at most [`MAP_HZ`]). Default [`DEFAULT_DETAIL_HZ`], or `tick_hz` if
+    /// slower; `tick_hz` records every tick. `/truth`, `/events`, `/metrics` and the radio's
+    /// channels keep their own rates.
+    pub detail_hz: Option<f64>,
+}
+
+/// How often the recording draws each buoy by default, Hz of simulated time.
+pub const DEFAULT_DETAIL_HZ: f64 = 5.0;
+
+/// How often the recording writes the map's locations at most, Hz of simulated time: a map at
+/// zoom 17 shows a metre a pixel, and a buoy moves about a metre a second.
+pub const MAP_HZ: f64 = 2.0;
+
+impl RunSection {
+    /// `detail_hz`, or its default.
+    pub fn detail_hz(&self) -> f64 {
+        self.detail_hz.unwrap_or(DEFAULT_DETAIL_HZ.min(self.tick_hz))
+    }
+}
+
+/// Simulated time 0 of a scenario that gives no `run.start_utc`: fixed, so that every run of a
+/// scenario is the same file.
+pub const DEFAULT_START_UTC: &str = "2026-01-01T00:00:00Z";
+
+/// `start_utc` as ns since the Unix epoch, or why it is not a time this testbed can run from:
+/// RFC 3339, in 1970 to 2099 (Foxglove's timestamps count seconds in 32 bits, to 2106).
+pub fn parse_start_utc(text: &str) -> Result<u64, String> {
+    /// 2100-01-01T00:00:00Z.
+    const END_NS: u64 = 4_102_444_800_000_000_000;
+    let t = chrono::DateTime::parse_from_rfc3339(text).map_err(|e| format!("{text:?} is not an RFC 3339 time such as \"{DEFAULT_START_UTC}\": {e}"))?;
+    t.timestamp_nanos_opt().and_then(|ns| u64::try_from(ns).ok()).filter(|ns| *ns < END_NS).ok_or_else(|| format!("{text:?} is outside 1970 to 2099"))
 }
 
 /// How much of a run the recording keeps.

@@ -104,6 +104,31 @@ fn run_scenario(extra: &str) -> String {
 }
 
 #[test]
+fn the_start_in_utc_and_the_detail_rate_are_checked_by_name() {
+    let with = |line: &str| parse(Path::new("s.toml"), run_scenario("").replace("duration_s = 10.0\n", &format!("duration_s = 10.0\n{line}\n")));
+    let l = with("").unwrap();
+    // 2026-01-01T00:00:00Z, the default: 20,454 days after the Unix epoch.
+    assert_eq!((l.start_utc().unwrap().as_str(), l.start_unix_ns().unwrap()), (DEFAULT_START_UTC, 20_454 * 86_400 * 1_000_000_000));
+    assert_eq!(l.run_section().unwrap().detail_hz(), DEFAULT_DETAIL_HZ);
+    // Offsets are UTC after all: 11:30 at +02:00 is 09:30Z, 2018-06-20 (17,702 days).
+    let l = with("start_utc = \"2018-06-20T11:30:00+02:00\"\ndetail_hz = 10.0").unwrap();
+    assert_eq!(l.start_unix_ns().unwrap(), (17_702 * 86_400 + 9 * 3600 + 1800) * 1_000_000_000);
+    assert_eq!(l.run_section().unwrap().detail_hz(), 10.0);
+    for (line, field, says) in [
+        ("start_utc = \"2018-06-20 09:30\"", "run.start_utc", "not an RFC 3339 time"),
+        ("start_utc = \"1969-12-31T23:59:59Z\"", "run.start_utc", "outside 1970 to 2099"),
+        ("start_utc = \"2100-01-01T00:00:00Z\"", "run.start_utc", "outside 1970 to 2099"),
+        ("start_utc = \"9999-12-31T23:59:59Z\"", "run.start_utc", "outside 1970 to 2099"),
+        ("detail_hz = 0.0", "run.detail_hz", "positive"),
+        ("detail_hz = 20.0", "run.detail_hz", "must not exceed run.tick_hz"),
+    ] {
+        let e = with(line).expect_err(line);
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.line == Some(7) && e.message.contains(says), "{line}: {e}");
+    }
+}
+
+#[test]
 fn hosts_are_checked_by_name_and_the_buoys_split_over_them() {
     let hosts = |body: &str| parse(Path::new("s.toml"), run_scenario(&format!("[hosts]\n{body}\n")));
     let l = hosts("remote = [\"b\", \"c\"]").unwrap();

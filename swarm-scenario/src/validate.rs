@@ -89,6 +89,15 @@ impl Loaded {
                 positive("run.startup_s", s)?;
             }
             positive("run.metrics_hz", r.metrics_hz)?;
+            if let Some(hz) = r.detail_hz {
+                positive("run.detail_hz", hz)?;
+                if hz > r.tick_hz {
+                    return Err(self.error("run.detail_hz", format!("must not exceed run.tick_hz ({} Hz): the recording draws a buoy at most once a tick, got {hz}", r.tick_hz)));
+                }
+            }
+            if let Some(text) = &r.start_utc {
+                crate::schema::parse_start_utc(text).map_err(|e| self.error("run.start_utc", e))?;
+            }
             if let Some(from) = r.metrics_from_s {
                 non_negative("run.metrics_from_s", from)?;
                 if from >= r.duration_s {

@@ -115,8 +115,10 @@ fn the_papers_22_buoy_field_test_runs() {
         let frame: serde_json::Value = serde_json::from_slice(json).unwrap();
         assert_eq!(frame["buoys"].as_array().unwrap().len(), 22);
     }
+    // The last buoy's own channels at every detail tick (5 Hz: 601 in 120 s, less the first
+    // before it has answered), its sensors at every GPS fix besides.
     for topic in ["/b21/sensors", "/b21/telemetry", "/b21/thrusters"] {
-        assert!(topics.get(topic).is_some_and(|m| m.len() > 1000), "{topic}");
+        assert!(topics.get(topic).is_some_and(|m| m.len() >= 600), "{topic}: {:?}", topics.get(topic).map(Vec::len));
     }
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }

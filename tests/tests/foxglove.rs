@@ -24,10 +24,15 @@ fn foxglove_read(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
 }
 
+/// Simulated time 0 of a scenario that names none (`run.start_utc`): 2026-01-01T00:00:00Z, ns
+/// since the Unix epoch (20,454 days of 86,400 s).
+const DEFAULT_START_NS: u64 = 20_454 * 86_400 * 1_000_000_000;
+
 /// Reads `out/run.mcap` through the index: no error, every message of our own reader's count
 /// on every topic, in time order, and at each seek the latest message of every topic that has
-/// one by then.
-fn reads_like_a_viewer(out: &Path) -> serde_json::Value {
+/// one by then, what a viewer draws among them (`drawn`: each buoy's topics end `/bN/...`).
+/// Times are UTC from `start_ns`.
+fn reads_like_a_viewer(out: &Path, start_ns: u64, drawn: &[&str]) -> serde_json::Value {
     let file = out.join("run.mcap");
     let ours = mcap_messages(&file).unwrap();
     let end_s = ours["/truth"].last().unwrap().0 as f64 * 1e-9;
@@ -44,6 +49,8 @@ fn reads_like_a_viewer(out: &Path) -> serde_json::Value {
     for (topic, messages) in &ours {
         assert_eq!(read["topics"][topic]["messages"], messages.len(), "{topic}");
     }
+    assert_eq!(read["start_ns"], start_ns.to_string(), "the first message is at the scenario's start, in UTC");
+    let buoys = summary(out).unwrap()["buoys"].as_array().unwrap().len();
     for (k, at_s) in seeks.iter().enumerate() {
         let at_ns = (at_s * 1e9).round() as u64;
         let found = &read["seeks"][k]["topics"];
@@ -51,22 +58,49 @@ fn reads_like_a_viewer(out: &Path) -> serde_json::Value {
             let latest = messages.iter().rev().find(|(t, _)| *t <= at_ns).map(|(t, _)| t.to_string());
             assert_eq!(found[topic].as_str().map(str::to_owned), latest, "seek to {at_s} s, {topic}");
         }
+        // What a viewer draws is there after any seek: the shore and the site drawn once at the
+        // start among it.
+        for topic in drawn {
+            let each: Vec<String> = match topic.strip_prefix("/bN") {
+                Some(rest) => (0..buoys).map(|i| format!("/b{i}{rest}")).collect(),
+                None => vec![topic.to_string()],
+            };
+            for t in each {
+                // A buoy's belief is drawn once it has one (from its first GPS fix, which a
+                // dropout can delay): once its telemetry a detail tick before says so.
+                if let Some(node) = t.strip_suffix("/location_believed") {
+                    let before = at_ns.saturating_sub(250_000_000);
+                    let telemetry = ours.get(&format!("{node}/telemetry")).and_then(|m| m.iter().rev().find(|(t, _)| *t <= before));
+                    let believes = telemetry.is_some_and(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["estimate_m"].as_array().is_some_and(|e| !e.is_empty()));
+                    if !believes {
+                        continue;
+                    }
+                }
+                assert!(found[&t].is_string(), "seek to {at_s} s: nothing on {t} for the viewer: {}", found);
+            }
+        }
     }
     read
 }
 
+/// What a viewer draws of an emulated run: the 3D panel's and the map's topics.
+const DRAWN: [&str; 5] = ["/scene", "/scene/area", "/map/area", "/bN/location", "/bN/location_believed"];
+
 #[test]
 fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     let dir = TestDir::new("foxglove-readers");
-    // Lockstep, everything recorded; paced, truth only; the field build (serial links).
-    for (name, extra) in [
-        ("lockstep", vec!["--until", "20"]),
-        ("paced-truth", vec!["--until", "10", "--realtime", "10", "--record", "truth"]),
-        ("field-build", vec!["--until", "8", "--realtime", "1", "--hardware", "serial"]),
+    // Lockstep, everything recorded; paced, truth only; the field build (serial links, no
+    // telemetry: no believed location); a site, with its shore.
+    let with_site = [&DRAWN[..], &["/scene/shore", "/map/site"]].concat();
+    for (name, file, extra, drawn) in [
+        ("lockstep", "quickstart.toml", vec!["--until", "20"], &DRAWN[..]),
+        ("paced-truth", "quickstart.toml", vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),
+        ("field-build", "quickstart.toml", vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..4]),
+        ("site", "rehearsal-site.toml", vec!["--until", "10"], &with_site[..]),
     ] {
         let out = dir.path.join(name);
-        run(&scenario("quickstart.toml"), &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
-        let read = reads_like_a_viewer(&out);
+        run(&scenario(file), &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let read = reads_like_a_viewer(&out, DEFAULT_START_NS, drawn);
         println!("{name}: {} messages on {} topics, {} chunk indexes", read["messages"], read["topics"].as_object().unwrap().len(), read["chunk_indexes"]);
     }
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
@@ -111,6 +145,11 @@ fn foxglove_s_own_client_connects_to_the_live_view_under_either_name_of_the_prot
             }
         }
         assert!(seen["topics"]["/truth"].as_u64().unwrap_or(0) > 0, "{seen}");
+        // Joining late, a viewer gets what a seek would give it: the area, drawn when it moves,
+        // and the events so far (the run's start, at t = 0, among them).
+        for topic in ["/scene/area", "/map/area", "/events"] {
+            assert!(seen["topics"][topic].as_u64().unwrap_or(0) > 0, "{subprotocol}: nothing on {topic} for a late viewer: {seen}");
+        }
     }
     run.signal(Signal::SIGTERM);
     run.wait(WATCHDOG);

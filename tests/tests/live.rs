@@ -53,6 +53,8 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
             wanted.push(path.split('.').next().unwrap().to_owned());
         }
     }
+    // The quickstart has no site: no shore to draw.
+    wanted.retain(|t| t != "/scene/shore");
     while !wanted.iter().all(|t| channels.contains_key(t)) {
         assert!(Instant::now() < deadline, "the layout wants {wanted:?}; served {:?}", channels.keys().collect::<Vec<_>>());
         if let Message::Text(text) = ws.read().unwrap() {

@@ -212,7 +212,9 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
 fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
     let dir = TestDir::new("restart");
     let script = "[[operator]]\nat_s = 30.0\ncommand = \"restart\"\nbuoy = \"b2\"\n\n[radio]";
-    let file = dir.scenario_from("quickstart.toml", &[("[radio]", script)]);
+    // Every tick recorded (not the default detail): its first answer after the restart, at
+    // 40.1 s, before it has heard anyone.
+    let file = dir.scenario_from("quickstart.toml", &[("[radio]", script), ("seed = 1\n", "seed = 1\ndetail_hz = 10.0\n")]);
     let out = dir.path.join("run");
     let s = tests::run(&file, &out, &[]).unwrap();
     assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");

@@ -167,3 +167,32 @@ fn a_field_build_run_restarts_a_buoy_rides_out_a_paused_world_and_fails_cleanly_
     assert!(!devices.exists(), "{} outlived the run", devices.display());
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
+
+/// The field build's GPS clock and the recording keep the scenario's start in UTC: a mission
+/// that starts four seconds before midnight on 28 February 2026 runs over the change of date,
+/// every buoy taking its clock from its GPS's sentences, and the recording's times are that
+/// night's.
+#[test]
+fn the_field_builds_gps_clock_and_the_recording_keep_the_scenarios_utc_over_midnight() {
+    let dir = TestDir::new("serial-utc");
+    let file = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\nstart_utc = \"2026-02-28T23:59:56Z\"\n")]);
+    let out = dir.path.join("out");
+    let s = run(&file, &out, &["--until", "12", "--realtime", "1", "--hardware", "serial"]).unwrap();
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s}");
+    // 2026-02-28T23:59:56Z: 20,512 days (2026-01-01 is day 20,454, and 58 days on) and 86,396 s.
+    let start_ns = (20_512 * 86_400 + 86_396) * 1_000_000_000u64;
+    let bytes = std::fs::read(out.join("run.mcap")).unwrap();
+    assert_eq!(orchestrator::record::start_unix_ns(&bytes).unwrap(), start_ns);
+    for b in 0..6 {
+        let log = out.join(format!("logs/b{b}.log"));
+        // The first time the GPS gave is the mission's, not a day off (a receiver's date read
+        // against another start), and it kept giving fixes over midnight: a cycle without a
+        // fix is one whose time did not move on.
+        let first_ms = numbers_after(&log, "the GPS gave the time")[0];
+        assert!(first_ms < 12_000, "b{b}'s GPS first said {first_ms} ms into the mission");
+        let counts = numbers_after(&log, " cycles=");
+        let (cycles, without_fix) = (counts[0], counts[1]);
+        assert!(cycles >= 40 && without_fix * 4 < cycles, "b{b}: {cycles} cycles, {without_fix} without a fix");
+    }
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

@@ -93,17 +93,26 @@ fn the_rehearsal_site_runs_clear_of_the_shore() {
         let launch = Vec2::from(site.launch(if i < 8 { "jetty" } else { "east-slip" }).unwrap().position_m);
         assert!((p - launch).norm() < 8.0, "b{i} starts at {p}, {launch} is its launch point");
     }
-    // The shore is on the scene once, with its island.
+    // The shore is drawn once, at the start, on a topic of its own (a viewer's seek finds it),
+    // with its island; and on the map, the water a polygon with the island its hole.
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
-    let shore: Vec<serde_json::Value> = topics["/scene"]
-        .iter()
-        .filter_map(|(_, json)| {
-            let update: serde_json::Value = serde_json::from_slice(json).unwrap();
-            update["entities"].as_array().unwrap().iter().find(|e| e["id"] == "shore").cloned()
-        })
-        .collect();
+    let json = |topic: &str| -> Vec<(u64, serde_json::Value)> { topics[topic].iter().map(|(t, j)| (*t, serde_json::from_slice(j).unwrap())).collect() };
+    let shore = json("/scene/shore");
     assert_eq!(shore.len(), 1, "the shore is drawn once");
-    assert_eq!(shore[0]["lines"].as_array().unwrap().len(), 2, "the outline and the island");
+    assert_eq!(shore[0].0, 0, "at the start");
+    let entities = shore[0].1["entities"].as_array().unwrap();
+    assert_eq!((entities.len(), entities[0]["id"].as_str()), (1, Some("shore")));
+    assert_eq!(entities[0]["lines"].as_array().unwrap().len(), 2, "the outline and the island");
+    assert!(json("/scene").iter().all(|(_, u)| u["entities"].as_array().unwrap().iter().all(|e| e["id"] == "buoys")));
+    let map = json("/map/site");
+    assert_eq!(map.len(), 1);
+    let geojson: serde_json::Value = serde_json::from_str(map[0].1["geojson"].as_str().unwrap()).unwrap();
+    let rings = geojson["features"][0]["geometry"]["coordinates"].as_array().unwrap();
+    assert_eq!(rings.len(), 2, "the outline and the island as its hole: {geojson}");
+    let first = &rings[0][0];
+    assert_eq!(first, rings[0].as_array().unwrap().last().unwrap(), "a closed ring");
+    let datum = site.datum;
+    assert!((first[0].as_f64().unwrap() - datum.lon_deg).abs() < 0.01 && (first[1].as_f64().unwrap() - datum.lat_deg).abs() < 0.01, "[lon, lat] near the datum: {first}");
 }
 
 /// `orchestrator preflight` on a copy of the rehearsal's site and scenario, edited: its exit

@@ -22,7 +22,7 @@ use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use swarm_core::serial::{EPOCH_DATE, LineReader, MotorCommand, MotorStatus, frame, gps_time, line_time_s};
+use swarm_core::serial::{LineReader, MotorCommand, MotorStatus, frame, line_time_s};
 use swarm_core::wire::{GpsFix, SensorFrame, SimNanos};
 use tracing::info;
 
@@ -43,6 +43,13 @@ pub struct SerialConfig {
     pub status_hz: f64,
     /// How often the GPS receiver gives a fix, Hz: it says so even in an outage, with a void fix.
     pub gps_rate_hz: f64,
+    /// Simulated time 0 in UTC, ns since the Unix epoch: the receiver's clock.
+    #[serde(default = "default_start_unix_ns")]
+    pub start_unix_ns: u64,
+}
+
+fn default_start_unix_ns() -> u64 {
+    swarm_core::serial::DEFAULT_START_UNIX_NS
 }
 
 /// The link names of a buoy's two devices in `dir`.
@@ -67,22 +74,22 @@ fn degrees_minutes(deg: f64) -> (u64, String) {
     (d, format!("{:02}.{:06}", mm / 1_000_000, mm % 1_000_000))
 }
 
-/// `hhmmss.ss` and `ddmmyy` of simulated time `t`.
-fn time_and_date(t: SimNanos) -> (String, String) {
-    let (days, _) = gps_time(t);
-    let cs = (t % 86_400_000_000_000) / 10_000_000;
+/// `hhmmss.ss` and `ddmmyy` (UTC) of `unix_ns`, ns since the Unix epoch.
+fn time_and_date(unix_ns: u64) -> (String, String) {
+    const DAY_NS: u64 = 86_400_000_000_000;
+    let cs = (unix_ns % DAY_NS) / 10_000_000;
     let time = format!("{:02}{:02}{:02}.{:02}", cs / 360_000, cs / 6_000 % 60, cs / 100 % 60, cs % 100);
-    let (y, m, d) = EPOCH_DATE;
-    let date = chrono::NaiveDate::from_ymd_opt(y, m, d).expect("the epoch is a date") + chrono::Days::new(days);
+    let date = chrono::NaiveDate::default() + chrono::Days::new(unix_ns / DAY_NS);
     use chrono::Datelike;
     (time, format!("{:02}{:02}{:02}", date.day(), date.month(), date.year() % 100))
 }
 
-/// The receiver's sentences for one epoch: GGA then RMC; void ones without a fix.
-pub fn gps_sentences(t: SimNanos, fix: Option<&GpsFix>) -> [String; 2] {
+/// The receiver's sentences for one epoch: GGA then RMC; void ones without a fix. Simulated
+/// time 0 is `start_unix_ns` in UTC.
+pub fn gps_sentences(start_unix_ns: u64, t: SimNanos, fix: Option<&GpsFix>) -> [String; 2] {
     match fix {
         Some(f) => {
-            let (time, date) = time_and_date(f.t_ns);
+            let (time, date) = time_and_date(start_unix_ns + f.t_ns);
             let (lat, lon) = (latitude(f.position.lat_deg), longitude(f.position.lon_deg));
             let [east, north] = f.velocity_mps;
             let sog_kn = east.hypot(north) * 3600.0 / 1852.0;
@@ -93,7 +100,7 @@ pub fn gps_sentences(t: SimNanos, fix: Option<&GpsFix>) -> [String; 2] {
             ]
         }
         None => {
-            let (time, date) = time_and_date(t);
+            let (time, date) = time_and_date(start_unix_ns + t);
             [frame(&format!("GPGGA,{time},,,,,0,00,99.9,,,,,,")), frame(&format!("GPRMC,{time},V,,,,,,,{date},,,N"))]
         }
     }
@@ -211,7 +218,7 @@ impl Lines {
         }
         let device = &mut self.devices[i];
         if sensed.gps.is_some() || now >= device.next_gps_ns {
-            nmea.extend(gps_sentences(now, sensed.gps.as_ref()));
+            nmea.extend(gps_sentences(self.config.start_unix_ns, now, sensed.gps.as_ref()));
             device.next_gps_ns = now + swarm_core::wire::nanos(1.0 / self.config.gps_rate_hz) - 1;
         }
         for s in nmea {
@@ -360,7 +367,7 @@ fn read_commands(motor: &File, latest: &Mutex<Option<(MotorCommand, Instant)>>, 
 mod tests {
     use super::*;
     use swarm_core::LatLon;
-    use swarm_core::serial::{GGA_MAX_BYTES, HDT_MAX_BYTES, RMC_MAX_BYTES};
+    use swarm_core::serial::{DEFAULT_START_UNIX_NS, GGA_MAX_BYTES, HDT_MAX_BYTES, RMC_MAX_BYTES};
     use swarm_core::wire::FixQuality;
 
     #[test]
@@ -371,11 +378,11 @@ mod tests {
             t_ns: 86_399_990_000_000,
             velocity_mps: [-99.0, -99.0],
         };
-        let [gga, rmc] = gps_sentences(fix.t_ns, Some(&fix));
+        let [gga, rmc] = gps_sentences(DEFAULT_START_UNIX_NS, fix.t_ns, Some(&fix));
         assert!(gga.len() <= GGA_MAX_BYTES && rmc.len() <= RMC_MAX_BYTES, "{gga}{rmc}");
         assert!(heading_sentence(-0.001).len() <= HDT_MAX_BYTES);
         assert!(rmc.starts_with("$GPRMC,235959.99,A,8959.999994,S,17959.999994,W,"), "{rmc}");
-        let [vgga, vrmc] = gps_sentences(0, None);
+        let [vgga, vrmc] = gps_sentences(DEFAULT_START_UNIX_NS, 0, None);
         assert!(vgga.len() <= GGA_MAX_BYTES && vrmc.len() <= RMC_MAX_BYTES);
         assert_eq!(vrmc, frame("GPRMC,000000.00,V,,,,,,,010126,,,N"));
         // Minutes that round up to 60 carry into the degrees.
@@ -384,7 +391,12 @@ mod tests {
 
     #[test]
     fn the_date_rolls_over_at_midnight() {
-        let (time, date) = time_and_date(31 * 86_400_000_000_000 + 3_723_450_000_000);
+        let (time, date) = time_and_date(DEFAULT_START_UNIX_NS + 31 * 86_400_000_000_000 + 3_723_450_000_000);
         assert_eq!((time.as_str(), date.as_str()), ("010203.45", "010226"));
+        // 2024 is a leap year: 28 February 23:59:59.99, then 29 February; and the Unix epoch.
+        let feb = 1_709_164_799_990_000_000;
+        assert_eq!(time_and_date(feb), ("235959.99".to_owned(), "280224".to_owned()));
+        assert_eq!(time_and_date(feb + 10_000_000), ("000000.00".to_owned(), "290224".to_owned()));
+        assert_eq!(time_and_date(0), ("000000.00".to_owned(), "010170".to_owned()));
     }
 }

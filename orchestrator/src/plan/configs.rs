@@ -67,10 +67,10 @@ pub fn agent_config(b: &world::BuoySetup, v0: f64, zenoh: &Path, hardware: &str,
 }
 
 /// The field build's serial lines (`--hardware serial`): the world serves them in `dir`.
-pub fn serial_config(scenario: &Loaded, dir: PathBuf) -> world::serial::SerialConfig {
+pub fn serial_config(scenario: &Loaded, dir: PathBuf) -> Result<world::serial::SerialConfig, swarm_scenario::ScenarioError> {
     let s = &scenario.scenario;
     let c = &s.serial;
-    world::serial::SerialConfig {
+    Ok(world::serial::SerialConfig {
         dir,
         nmea_baud: c.nmea_baud,
         motor_baud: c.motor_baud,
@@ -79,7 +79,8 @@ pub fn serial_config(scenario: &Loaded, dir: PathBuf) -> world::serial::SerialCo
         watchdog_s: c.watchdog_s,
         status_hz: c.status_hz,
         gps_rate_hz: s.world.gps.rate_hz,
-    }
+        start_unix_ns: scenario.start_unix_ns()?,
+    })
 }
 
 /// A buoy's `[hardware]` section for the field build: its GPS and motor controller on the
@@ -87,8 +88,9 @@ pub fn serial_config(scenario: &Loaded, dir: PathBuf) -> world::serial::SerialCo
 pub fn serial_hardware(c: &world::serial::SerialConfig, node: &str, open_timeout_s: f64) -> String {
     let (nmea, motor) = world::serial::device_paths(&c.dir, node);
     format!(
-        "[hardware]\nbackend = \"serial\"\nopen_timeout_s = {:?}\n\n[hardware.nmea]\npath = {:?}\nbaud = {}\n\n[hardware.motor]\npath = {:?}\nbaud = {}\n",
+        "[hardware]\nbackend = \"serial\"\nopen_timeout_s = {:?}\nstart_unix_ns = {}\n\n[hardware.nmea]\npath = {:?}\nbaud = {}\n\n[hardware.motor]\npath = {:?}\nbaud = {}\n",
         open_timeout_s,
+        c.start_unix_ns,
         nmea.display().to_string(),
         c.nmea_baud,
         motor.display().to_string(),

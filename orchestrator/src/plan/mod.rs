@@ -104,7 +104,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     if let Some((key, _)) = &host_key {
         write_private(&host_credentials, &remote_names.iter().map(|n| format!("{n}:{key}\n")).collect::<String>())?;
     }
-    let serial = (opts.hardware == Hardware::Serial).then(|| configs::serial_config(scenario, runtime_dir.sockets.join("dev")));
+    let serial = (opts.hardware == Hardware::Serial).then(|| configs::serial_config(scenario, runtime_dir.sockets.join("dev"))).transpose()?;
     let mut local = vec![true; n];
     let mut remote_hosts = Vec::new();
     for (name, range) in placement.iter().skip(1) {

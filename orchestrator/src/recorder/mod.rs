@@ -11,6 +11,7 @@ mod buoy;
 mod questions;
 mod radio;
 pub mod stats;
+pub mod view;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
@@ -37,10 +38,15 @@ pub struct Recorder {
     /// Each buoy's channel ids, by [`BuoyTopic`], once written: no topic string is made per message.
     buoy_channels: Vec<[Option<u16>; BuoyTopic::ALL.len()]>,
     level: RecordLevel,
-    /// The boundary last drawn on `/scene`, to redraw it only when it moves.
-    drawn_area: Vec<Vec2>,
-    /// The site's shorelines, drawn on the first `/scene` (then taken).
-    shore: Option<world_model::shore::Water>,
+    /// What the viewers draw ([`view`]).
+    view: view::View,
+    /// Simulated time 0 in UTC, ns since the Unix epoch: log times are real times from it.
+    start_unix_ns: u64,
+    /// How often each buoy is drawn (its channels, the scene, the map), and whether this tick is
+    /// one of those (`run.detail_hz`; by default every tick).
+    detail_every_ns: SimNanos,
+    next_detail_ns: SimNanos,
+    detail_due: bool,
     /// The buoys report their telemetry (not in the field build).
     telemetry: bool,
     /// The live view, which gets every message the recording does.
@@ -152,8 +158,11 @@ impl Recorder {
             schemas: BTreeMap::new(),
             buoy_channels: vec![[None; BuoyTopic::ALL.len()]; n],
             level,
-            drawn_area: Vec::new(),
-            shore: None,
+            view: view::View::new(swarm_core::LocalFrame::new(swarm_core::LatLon { lat_deg: 0.0, lon_deg: 0.0 })),
+            start_unix_ns: 0,
+            detail_every_ns: 0,
+            next_detail_ns: 0,
+            detail_due: false,
             telemetry: true,
             live: None,
             sequences: Vec::new(),
@@ -207,10 +216,35 @@ impl Recorder {
         self
     }
 
-    /// Draws the site's shorelines on `/scene` (entity `shore`), once, with the first tick.
-    pub fn with_shore(mut self, water: Option<world_model::shore::Water>) -> Self {
-        self.shore = water;
+    /// Where the site is (the local frame's origin, for the map) and its water, drawn once with
+    /// the first tick (`/scene/shore`, `/map/site`).
+    pub fn with_site(mut self, frame: swarm_core::LocalFrame, water: Option<world_model::shore::Water>) -> Self {
+        self.view.frame = frame;
+        self.view.water = water;
         self
+    }
+
+    /// Simulated time 0 is `start_unix_ns` (ns since the Unix epoch, UTC): every log time, and
+    /// every timestamp a message carries, is real time from it. Said in the file's metadata
+    /// (`clock`: `start_unix_ns`, `start_utc`), so that a reader gets simulated time back.
+    pub fn with_start(mut self, start_unix_ns: u64, start_utc: &str) -> anyhow::Result<Self> {
+        self.start_unix_ns = start_unix_ns;
+        self.writer.write_metadata(&mcap::records::Metadata {
+            name: record::CLOCK_METADATA.into(),
+            metadata: BTreeMap::from([("start_unix_ns".to_owned(), start_unix_ns.to_string()), ("start_utc".to_owned(), start_utc.to_owned())]),
+        })?;
+        Ok(self)
+    }
+
+    /// Draws each buoy `hz` times a second of simulated time (`run.detail_hz`), not every tick.
+    pub fn with_detail_hz(mut self, hz: f64) -> Self {
+        self.detail_every_ns = swarm_core::wire::nanos(1.0 / hz);
+        self
+    }
+
+    /// The real time of simulated time `t_ns`, ns since the Unix epoch.
+    fn utc(&self, t_ns: SimNanos) -> u64 {
+        self.start_unix_ns + t_ns
     }
 
     /// Mirrors the recording to a live view (`--live`).
@@ -264,11 +298,12 @@ impl Recorder {
             self.sequences.resize(index + 1, 0);
         }
         self.sequences[index] += 1;
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequences[index], log_time: t_ns, publish_time: t_ns };
+        let at = self.utc(t_ns);
+        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequences[index], log_time: at, publish_time: at };
         let bytes = record::encode(value);
         self.writer.write_to_known_channel(&header, &bytes)?;
         if let Some(live) = &self.live {
-            live.log(channel, t_ns, &bytes);
+            live.log(channel, at, &bytes);
         }
         Ok(())
     }
@@ -345,9 +380,6 @@ impl Recorder {
         }
         self.next_tick = frame.tick + 1;
         self.last_t_ns = t;
-        if let Some(live) = &mut self.live {
-            live.world(frame);
-        }
         for fault in &frame.faults {
             if let swarm_core::wire::Fault::Restart { id, .. } = fault
                 && let Some(b) = self.buoys.get_mut(*id as usize)
@@ -361,6 +393,11 @@ impl Recorder {
         let now = Instant::now();
         self.first_tick_at.get_or_insert(now);
         self.last_tick_at = Some(now);
+        // A tick a little early (a tick period that does not divide the detail period) counts.
+        self.detail_due = self.detailed() && t >= self.next_detail_ns;
+        if self.detail_due {
+            self.next_detail_ns = t + self.detail_every_ns.saturating_sub(1);
+        }
         self.digest.update(frame.tick.to_le_bytes());
         for b in &frame.buoys {
             self.digest.update(b.id.to_le_bytes());
@@ -398,8 +435,8 @@ impl Recorder {
             };
             self.event(t, Event { event: "failed".into(), node: Some(node), reason: Some(reason.clone()), ..Default::default() })?;
         }
-        if self.detailed() {
-            self.scene(frame)?;
+        if self.detail_due {
+            self.view(frame)?;
         }
         if t >= self.next_metrics_ns {
             self.sample_metrics(frame)?;
@@ -490,10 +527,12 @@ pub(super) enum BuoyTopic {
     Thrusters,
     Telemetry,
     Disturbance,
+    Location,
+    LocationBelieved,
 }
 
 impl BuoyTopic {
-    const ALL: [BuoyTopic; 4] = [BuoyTopic::Sensors, BuoyTopic::Thrusters, BuoyTopic::Telemetry, BuoyTopic::Disturbance];
+    const ALL: [BuoyTopic; 6] = [BuoyTopic::Sensors, BuoyTopic::Thrusters, BuoyTopic::Telemetry, BuoyTopic::Disturbance, BuoyTopic::Location, BuoyTopic::LocationBelieved];
 
     fn name(self) -> &'static str {
         match self {
@@ -501,6 +540,8 @@ impl BuoyTopic {
             BuoyTopic::Thrusters => "thrusters",
             BuoyTopic::Telemetry => "telemetry",
             BuoyTopic::Disturbance => "disturbance",
+            BuoyTopic::Location => "location",
+            BuoyTopic::LocationBelieved => "location_believed",
         }
     }
 }

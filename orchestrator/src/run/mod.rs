@@ -109,11 +109,12 @@ fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::R
         scenario.last_heal_s(),
         record_level,
     )?
-    .with_shore(plan.world.water.clone())
+    .with_site(swarm_core::LocalFrame::new(scenario.origin()), plan.world.water.clone())
+    .with_start(scenario.start_unix_ns()?, &scenario.start_utc()?)?
+    .with_detail_hz(scenario.run_section()?.detail_hz())
     .with_live(match &opts.live {
         Some(addr) => {
-            let nodes: Vec<(String, String)> = plan.buoys.iter().map(|b| (b.node.clone(), b.class.name().to_owned())).collect();
-            let live = crate::live::Live::start(addr, scenario, &nodes)?;
+            let live = crate::live::Live::start(addr, &s.scenario.name)?;
             eprintln!("live view: {} (Foxglove: open a connection, Foxglove WebSocket; layout foxglove/rehearsal-layout.json)", live.url);
             if !crate::live::is_loopback(addr) {
                 eprintln!(
