@@ -586,3 +586,18 @@ impl Drop for HostDaemon {
         let _ = self.child.wait();
     }
 }
+
+/// What `tests/node/read-mcap.mjs` says of a recording: read as Foxglove and Lichtblick read it,
+/// with `@mcap/core`'s indexed reader (`args`: the file, then seek times in seconds; or
+/// `--stream` and the file, for a file cut short). Panics if the Node readers are not installed
+/// (the README's test command, `.ci/run`, installs them).
+pub fn foxglove_read(args: &[&str]) -> serde_json::Value {
+    let node = repo_root().join("tests/node");
+    assert!(
+        node.join("node_modules/@mcap/core").is_dir(),
+        "the Node readers are not installed: npm ci --prefix tests/node (the README's test command, .ci/run, does)"
+    );
+    let done = Command::new("node").arg(node.join("read-mcap.mjs")).args(args).output().expect("node is on the PATH");
+    let said = String::from_utf8_lossy(&done.stdout);
+    serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
+}

@@ -12,18 +12,6 @@ use std::time::Duration;
 use nix::sys::signal::Signal;
 use tests::*;
 
-/// What `read-mcap.mjs` says of `file`.
-fn foxglove_read(args: &[&str]) -> serde_json::Value {
-    let node = repo_root().join("tests/node");
-    assert!(
-        node.join("node_modules/@mcap/core").is_dir(),
-        "the Node readers are not installed: npm ci --prefix tests/node (the README's test command, .ci/run, does)"
-    );
-    let done = Command::new("node").arg(node.join("read-mcap.mjs")).args(args).output().expect("node is on the PATH");
-    let said = String::from_utf8_lossy(&done.stdout);
-    serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
-}
-
 /// Simulated time 0 of a scenario that names none (`run.start_utc`): 2026-01-01T00:00:00Z, ns
 /// since the Unix epoch (20,454 days of 86,400 s).
 const DEFAULT_START_NS: u64 = 20_454 * 86_400 * 1_000_000_000;

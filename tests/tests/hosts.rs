@@ -65,6 +65,11 @@ fn a_run_split_over_two_hosts_completes_and_matches_the_single_host_digest() {
     }
     assert_eq!(split["truth_digest"], single["truth_digest"], "the same scenario and seed over two hosts must give the same truth");
     assert_eq!(split["ticks_recorded"], single["ticks_recorded"]);
+    // Its recording reads as a viewer reads it, every message through the index.
+    let file = out.join("run.mcap");
+    let read = foxglove_read(&[file.to_str().unwrap()]);
+    let ours: usize = mcap_messages(&file).unwrap().values().map(Vec::len).sum();
+    assert_eq!((&read["errors"], read["messages"].as_u64()), (&serde_json::json!([]), Some(ours as u64)), "{read}");
 
     // The host served its one run and is gone, with its agents and every file of the run.
     let status = host.wait(Duration::from_secs(60));
