@@ -1,11 +1,13 @@
 //! The run's recording, `run.mcap`, and the figures of its summary.
 //!
 //! Protobuf messages, each channel with its real schema ([`crate::record`]), in zstd-compressed
-//! chunks; `/scene` uses Foxglove's own `foxglove.SceneUpdate` so the 3D panel shows the buoys
-//! and the target area (redrawn only when it has moved). Log times are simulated time. The file
-//! is flushed (chunk closed) about once a second of wall time, so a run that is killed still
-//! leaves a file readable up to the last flush. At the `truth` level only `/truth`, `/events`
-//! and `/metrics` are written; the summary's figures are the same at every level.
+//! chunks, each followed by its message indexes; what a viewer draws uses Foxglove's own schemas
+//! ([`view`]). Log times are UTC from the scenario's start (`run.start_utc`, said in the `clock`
+//! metadata record). `/truth` has every tick; each buoy's own channels and the scene are written
+//! at the detail rate (`run.detail_hz`). The file is flushed (chunk closed) about once a second
+//! of wall time, so a run that is killed still leaves a file readable up to the last flush. At
+//! the `truth` level only `/truth`, `/events` and `/metrics` are written; the summary's figures
+//! are the same at every level.
 
 mod buoy;
 mod questions;
