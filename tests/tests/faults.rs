@@ -77,8 +77,8 @@ fn a_slow_recorder_on_a_loaded_machine_loses_no_frame() {
 }
 
 /// Stops `victim` for good once the run is under way; the run must end as failed, promptly, with
-/// a readable recording and nothing left running.
-fn hang(victim: &str, expected: &str) {
+/// a readable recording and nothing left running, and an outcome that says one of `expected`.
+fn hang(victim: &str, expected: &[&str]) {
     let dir = TestDir::new(&format!("hung-{victim}"));
     let path = dir.scenario_from("quickstart.toml", &[("seed = 1\n", "seed = 1\ngrace_s = 2.0\n")]);
     let out = dir.path.join("out");
@@ -93,7 +93,7 @@ fn hang(victim: &str, expected: &str) {
     assert!(!status.success(), "a run whose {victim} hung must fail");
     let s = summary(&out).unwrap();
     let outcome = s["outcome"].as_str().unwrap();
-    assert!(outcome.contains(expected), "hung {victim}: outcome {outcome:?}, took {took:?}");
+    assert!(expected.iter().any(|e| outcome.contains(e)), "hung {victim}: outcome {outcome:?}, took {took:?}");
     // Whole and readable, every tick the world closed in it.
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
     let recorded = truth_ticks_without_gap(&topics);
@@ -107,12 +107,15 @@ fn hang(victim: &str, expected: &str) {
 
 #[test]
 fn a_hung_radio_emulator_fails_the_run() {
-    hang("radio-emu", "radio emulator did not account for tick");
+    // Where the stop finds it decides which wait runs out first: the world's, for the tick's
+    // accounting, or the ground station's, for messages the emulator said it had delivered.
+    // Either way the outcome names the radio emulator.
+    hang("radio-emu", &["radio emulator did not account for tick", "the radio emulator is hung or lost them"]);
 }
 
 #[test]
 fn a_hung_world_fails_the_run() {
-    hang("world", "the world stopped: no tick for");
+    hang("world", &["the world stopped: no tick for"]);
 }
 
 #[test]

@@ -29,6 +29,9 @@ pub(super) struct Shared {
     /// Buoys the operator killed or restarted, the tick, and whether to start them again: their
     /// processes are killed once the world has closed it.
     pub(super) kills: std::sync::Mutex<Vec<(String, u64, bool)>>,
+    /// The tick + 1 whose radio messages the ground station is waiting for (those the emulator
+    /// said it delivered to it), 0 when it is not: why it has not answered, if the world asks.
+    pub(super) awaiting_radio_tick: AtomicU64,
 }
 
 /// Frames on their way from the ground station's thread to the recorder's.
@@ -125,7 +128,12 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
             if fail_at_tick == Some(frame.tick) {
                 anyhow::bail!("fault injected: the ground station fails at tick {}", frame.tick);
             }
-            let Some(heard) = radio.take_unless(Some(&frame.radio_delivered), DELIVERY_WAIT, || shared.stop.load(Ordering::Relaxed))? else { break };
+            if !frame.radio_delivered.is_empty() {
+                shared.awaiting_radio_tick.store(frame.tick + 1, Ordering::Relaxed);
+            }
+            let heard = radio.take_unless(Some(&frame.radio_delivered), DELIVERY_WAIT, || shared.stop.load(Ordering::Relaxed));
+            shared.awaiting_radio_tick.store(0, Ordering::Relaxed);
+            let Some(heard) = heard? else { break };
             report.undelivered += heard.undelivered;
             if heard.undelivered > 0 {
                 eprintln!("warning: the ground station heard {} message(s) at tick {} that the radio never delivered", heard.undelivered, frame.tick);

@@ -99,6 +99,7 @@ impl<'a> Supervisor<'a> {
             recorded: AtomicU64::new(0),
             ticks_run: AtomicU64::new(0),
             kills: std::sync::Mutex::new(Vec::new()),
+            awaiting_radio_tick: AtomicU64::new(0),
         });
         let (ground, recording, control_socket) = start_stations(scenario, plan, recorder, &shared)?;
         // The agents after the ground station, so that its radio is first in the router's queue:
@@ -350,7 +351,16 @@ impl<'a> Supervisor<'a> {
                 "completed".to_owned()
             } else {
                 let why = last_error(&self.logs.join("world.log")).map(|e| format!(": {e}")).unwrap_or_default();
-                format!("world failed ({status}){why}")
+                // A station that did not answer because the radio emulator's deliveries never
+                // came: the emulator is the cause, whichever of the two waits ran out first.
+                let awaiting = match self.shared.awaiting_radio_tick.load(Ordering::Relaxed) {
+                    t if t > 0 && why.contains("did not answer tick") => format!(
+                        "; the ground station was still waiting for the radio messages the radio emulator said it had delivered at tick {}: the radio emulator is hung or lost them",
+                        t - 1
+                    ),
+                    _ => String::new(),
+                };
+                format!("world failed ({status}){why}{awaiting}")
             });
         }
         if let Some(status) = self.children.procs[self.radio_idx].exit {
