@@ -6,7 +6,7 @@
 //! same topic with the same schema and log time, the map's among them (`recorder::view`), so
 //! what a viewer sees live is what it sees playing the file back. A viewer that joins late gets,
 //! as it subscribes, what a seek in the file would give it: the latest message of the topics
-//! drawn once or seldom (the shore, the site, the area) and every event so far (up to
+//! drawn once or seldom (the shore, the site, the area) and the events so far (the latest
 //! [`EVENTS_KEPT`]). Nothing else is kept for a viewer, so a run without viewers pays little more
 //! than the server's thread.
 //!
@@ -25,8 +25,10 @@ use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, Web
 /// The topics whose latest message a late viewer gets as it subscribes.
 const LATCHED: [&str; 4] = ["/scene/shore", "/scene/area", "/map/site", "/map/area"];
 
-/// The events a late viewer gets as it subscribes to `/events`: the latest this many.
-pub const EVENTS_KEPT: usize = 10_000;
+/// The events a late viewer gets as it subscribes to `/events`: the latest this many. The
+/// server queues 1,024 messages a viewer and drops the oldest when the queue is full, so more
+/// would push out the first of them.
+pub const EVENTS_KEPT: usize = 500;
 
 pub struct Live {
     ctx: Arc<Context>,
@@ -53,8 +55,9 @@ struct Replay(Arc<Mutex<BTreeMap<String, Kept>>>);
 
 impl ServerListener for Replay {
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
-        // The lock is the one `Live::log` holds while it keeps and sends a message: each message
-        // reaches the viewer live or here, once, never neither.
+        // The lock is the one `Live::log` holds while it keeps and sends a message: no message
+        // reaches the viewer neither live nor here. One logged between the subscription and this
+        // call reaches it both ways (the same shore twice; an event shown twice).
         let kept = self.0.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(k) = kept.get(channel.topic()) {
             for (t, bytes) in &k.messages {
