@@ -130,6 +130,10 @@ pub struct Transmission {
     pub out_of_range: u32,
 }
 
+/// One receiver's fate. Delivered at the message's own time plus `latency_s` (the tick's time is
+/// when the sender handed it to its radio). The distance to 1/1024 m and the latency to 2^-30 s
+/// (a nanosecond), each a binary fraction, so that the double's low bits are zeros that zstd
+/// removes: the exact values' bits cost the recording a fifth of its size.
 #[derive(Encode)]
 pub struct Reception {
     pub to: String,
@@ -137,8 +141,14 @@ pub struct Reception {
     /// `delivered`, `duplicate` or `dropped`.
     pub fate: String,
     pub reason: Option<String>,
-    pub at_s: Option<f64>,
     pub latency_s: Option<f64>,
+}
+
+/// `x` to the nearest multiple of 2^-`bits`: exact in binary (a power of two scales a double
+/// exactly), so the mantissa's bits below it are zero.
+pub fn binary_rounded(x: f64, bits: i32) -> f64 {
+    let scale = f64::from(bits).exp2();
+    (x * scale).round() / scale
 }
 
 /// `/radio/links`: per link, over the last window.
@@ -559,6 +569,20 @@ mod tests {
         assert_eq!(start_unix_ns(&numbered(&[1])).unwrap(), 0);
         assert_eq!(read_json(&numbered(&[1, 2]), true).unwrap()["/truth"][1].0, 1);
         assert_eq!(start_unix_ns(b"garbage").unwrap(), 0);
+    }
+
+    #[test]
+    fn binary_rounding_keeps_the_nearest_multiple_and_zeroes_the_bits_below_it() {
+        // By hand: 0.1 m is 102.4 / 1024, so 102 / 1024 = 0.099609375; 1.5 / 1024 rounds away
+        // from zero, to 2 / 1024; a multiple of 2^-10 stays as it is.
+        assert_eq!(binary_rounded(0.1, 10), 0.099609375);
+        assert_eq!(binary_rounded(1.5 / 1024.0, 10), 2.0 / 1024.0);
+        assert_eq!(binary_rounded(-1.5 / 1024.0, 10), -2.0 / 1024.0);
+        assert_eq!(binary_rounded(37.25, 10), 37.25);
+        // 1234.5678 m: 2^10 < x < 2^11, so its ulp is 2^-42 and the 32 bits below 2^-10 are zero.
+        let bits = binary_rounded(1234.5678, 10).to_bits();
+        assert_eq!(bits & ((1 << 32) - 1), 0, "{bits:#x}");
+        assert!((binary_rounded(1234.5678, 10) - 1234.5678).abs() <= 0.5 / 1024.0);
     }
 
     #[test]

@@ -116,10 +116,31 @@ fn the_papers_22_buoy_field_test_runs() {
         assert_eq!(frame["buoys"].as_array().unwrap().len(), 22);
     }
     // The last buoy's own channels at every detail tick (5 Hz: 601 in 120 s, less the first
-    // before it has answered), its sensors at every GPS fix besides.
+    // before it has answered). Its sensors at every GPS fix (5 Hz, out of phase with the detail
+    // ticks), and not at the detail ticks besides: once a fix, not twice.
     for topic in ["/b21/sensors", "/b21/telemetry", "/b21/thrusters"] {
         assert!(topics.get(topic).is_some_and(|m| m.len() >= 600), "{topic}: {:?}", topics.get(topic).map(Vec::len));
     }
+    let sensors = &topics["/b21/sensors"];
+    let fixes = sensors.iter().filter(|(_, json)| !serde_json::from_slice::<serde_json::Value>(json).unwrap()["gps"].is_null()).count();
+    assert!(sensors.len() <= 602 && fixes + 2 >= sensors.len(), "{} sensor messages, {fixes} with a fix", sensors.len());
+    // Each reception's distance to 1/1024 m and its latency to 2^-30 s, binary fractions (their
+    // low bits are zeros, which zstd removes). Within 1e-6 of a whole number of steps, since
+    // serde_json's parser (without `float_roundtrip`) can miss a double by its last bit; an
+    // exact distance or latency lands anywhere between two steps.
+    let whole_steps = |x: f64, bits: i32| (x * f64::from(bits).exp2() - (x * f64::from(bits).exp2()).round()).abs() < 1e-6;
+    let mut delivered = 0;
+    for (_, json) in &topics["/radio/transmissions"] {
+        let tick: serde_json::Value = serde_json::from_slice(json).unwrap();
+        for r in tick["transmissions"].as_array().unwrap().iter().flat_map(|t| t["receptions"].as_array().unwrap()) {
+            assert!(whole_steps(r["distance_m"].as_f64().unwrap(), 10), "{r}");
+            if let Some(latency_s) = r["latency_s"].as_f64() {
+                assert!(latency_s > 0.0 && whole_steps(latency_s, 30), "{r}");
+                delivered += 1;
+            }
+        }
+    }
+    assert!(delivered > 1000, "{delivered} deliveries recorded");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 

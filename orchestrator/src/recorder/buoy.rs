@@ -12,10 +12,14 @@ impl Recorder {
     pub(super) fn buoy(&mut self, b: &swarm_core::wire::BuoyTick, t: SimNanos) -> anyhow::Result<()> {
         let id = b.id as usize;
         let node = self.buoys[id].node.clone();
-        // A buoy's channels at the detail ticks (`run.detail_hz`), and its sensors at every GPS
-        // fix besides: no fix goes unrecorded.
+        // A buoy's channels at the detail ticks (`run.detail_hz`). Its sensors at every GPS fix,
+        // so that no fix goes unrecorded, and at a detail tick only if none were written for a
+        // detail period: a 5 Hz receiver out of phase with the detail ticks would otherwise
+        // write them twice as often, a fifth of the file's messages and their index entries.
         let detailed = self.detail_due;
-        if let Some(s) = b.sensors.as_ref().filter(|s| detailed || (self.detailed() && s.gps.is_some())) {
+        let stale = self.sensors_written_ns[id].is_none_or(|at| t.saturating_sub(at) + 1 >= self.detail_every_ns);
+        if let Some(s) = b.sensors.as_ref().filter(|s| self.detailed() && (s.gps.is_some() || (detailed && stale))) {
+            self.sensors_written_ns[id] = Some(t);
             let gps = s.gps.map(|g| record::Gps { lat_deg: g.position.lat_deg, lon_deg: g.position.lon_deg, quality: format!("{:?}", g.quality) });
             self.write_buoy(id, BuoyTopic::Sensors, t, &record::Sensors { gps, heading_rad: s.heading_rad, battery: s.battery_fraction })?;
         }

@@ -113,6 +113,8 @@ pub struct Recorder {
     cpu_agents: Vec<CpuSpan>,
     /// What each buoy said it had dropped, as of its latest telemetry.
     rejected_by_buoy: Vec<swarm_core::rejection::Rejections>,
+    /// When each buoy's sensors were last written.
+    sensors_written_ns: Vec<Option<SimNanos>>,
     pub rejected: MessagesRejected,
 }
 
@@ -132,6 +134,7 @@ impl Recorder {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
             // Large chunks, each followed by its message indexes: optional in MCAP, but the
             // indexed readers the viewers use (`@mcap/core`'s, Foxglove's, Lichtblick's) read no
             // message through a chunk index without them. The writer keeps every chunk's index
@@ -203,6 +206,7 @@ impl Recorder {
             heal_s,
             reconnected_s: None,
             rejected_by_buoy: vec![Default::default(); n],
+            sensors_written_ns: vec![None; n],
             cpu_world: CpuSpan::default(),
             cpu_radio: CpuSpan::default(),
             cpu_orchestrator: CpuSpan::default(),
@@ -446,6 +450,10 @@ impl Recorder {
         self.ticks += 1;
         if self.last_flush.elapsed() > Duration::from_secs(1) {
             self.writer.flush()?;
+            // Once a second of wall time (a chunk closes at each flush): what the threads' arenas
+            // freed goes back, so that the orchestrator's resident set follows its heap, which
+            // grows only by the chunk index (docs/performance.md, "Long runs").
+            swarm_link::process::return_free_heap();
             self.last_flush = Instant::now();
             self.durable_ticks = self.ticks;
         }

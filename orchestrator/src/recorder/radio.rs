@@ -77,6 +77,7 @@ impl Recorder {
         for r in &tx.receptions {
             let receiver = name(r.receiver);
             let link = self.links.entry((origin_index, r.receiver)).or_default();
+            let distance_m = record::binary_rounded(r.distance_m, 10);
             let fate = match r.fate {
                 Fate::Delivered(at) => {
                     let latency_s = secs(at) - secs(tx.sent_ns);
@@ -93,11 +94,11 @@ impl Recorder {
                             senders.insert(origin.clone());
                         }
                     }
-                    record::Reception { to: receiver, distance_m: r.distance_m, fate: "delivered".into(), reason: None, at_s: Some(secs(at)), latency_s: Some(latency_s) }
+                    record::Reception { to: receiver, distance_m, fate: "delivered".into(), reason: None, latency_s: Some(record::binary_rounded(latency_s, 30)) }
                 }
                 Fate::Duplicate => {
                     self.radio.duplicates += 1;
-                    record::Reception { to: receiver, distance_m: r.distance_m, fate: "duplicate".into(), reason: None, at_s: None, latency_s: None }
+                    record::Reception { to: receiver, distance_m, fate: "duplicate".into(), reason: None, latency_s: None }
                 }
                 other => {
                     if other != Fate::ReceiverDown {
@@ -111,7 +112,7 @@ impl Recorder {
                         Fate::ReceiverDown => self.radio.dropped_receiver_down += 1,
                         _ => {}
                     }
-                    record::Reception { to: receiver, distance_m: r.distance_m, fate: "dropped".into(), reason: Some(other.name().into()), at_s: None, latency_s: None }
+                    record::Reception { to: receiver, distance_m, fate: "dropped".into(), reason: Some(other.name().into()), latency_s: None }
                 }
             };
             if !matches!(r.fate, Fate::ReceiverDown | Fate::Duplicate) {

@@ -94,6 +94,17 @@ pub fn release_start_up_pages() -> u64 {
     rss_before.saturating_sub(resident_bytes())
 }
 
+/// Returns the free memory inside `malloc`'s heaps to the kernel (glibc's `malloc_trim`; nothing
+/// elsewhere), so that a long-running process's resident set is what it holds, not what its
+/// threads' arenas once held.
+pub fn return_free_heap() {
+    // SAFETY: glibc's own call; it only returns free memory to the kernel.
+    #[cfg(target_env = "gnu")]
+    unsafe {
+        libc::malloc_trim(0)
+    };
+}
+
 /// What is kept of the stack below where [`release_start_up_pages`] runs, for the calls to come.
 const STACK_KEPT_BYTES: usize = 64 * 1024;
 

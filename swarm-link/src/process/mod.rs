@@ -12,7 +12,7 @@ mod usage;
 
 pub use exit::{has_exited, is_exiting, wait_for_dead_parent};
 pub use limits::raise_fd_limit;
-pub use memory::{FilePages, pristine_file_mappings, release_start_up_pages};
+pub use memory::{FilePages, pristine_file_mappings, release_start_up_pages, return_free_heap};
 pub use setup::{ConfigError, init_logging, read_config};
 pub use signals::{catch_termination, termination_requested, with_signals_for_this_thread};
 pub use usage::{cpu_ns, resident_bytes, resident_kib};
