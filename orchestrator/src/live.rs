@@ -12,6 +12,12 @@
 //!
 //! Viewers connect through [`door`], which serves the protocol under both its names
 //! (`foxglove.websocket.v1`, `foxglove.sdk.v1`).
+//!
+//! The server keeps the time (the protocol's `time` capability): each tick's simulated UTC goes
+//! out before the tick's messages. Foxglove and Lichtblick stamp a live message with the
+//! server's latest time when it has one, and with their own clock otherwise: without it the
+//! live view's timeline was the wall clock's, not the scenario's (a lockstep run's forty
+//! simulated seconds fell into one second of it).
 
 mod door;
 
@@ -19,7 +25,7 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use foxglove::websocket::{ChannelView, Client, ServerListener};
+use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 
 /// The topics whose latest message a late viewer gets as it subscribes.
@@ -79,6 +85,7 @@ impl Live {
         let server = WebSocketServer::new()
             .name(format!("buoy-swarm testbed: {name}"))
             .bind("127.0.0.1", 0)
+            .capabilities([Capability::Time])
             .context(&ctx)
             .listener(Arc::new(Replay(kept.clone())))
             .start_blocking()
@@ -104,6 +111,13 @@ impl Live {
         }
         self.mirrored.insert(id, channel);
         Ok(())
+    }
+
+    /// The time now, in the recording's log time: to every viewer, before the tick's messages.
+    pub fn time(&self, t_ns: u64) {
+        if let Some(server) = &self.server {
+            server.broadcast_time(t_ns);
+        }
     }
 
     /// A message of the recording, at log time `t_ns`.

@@ -6,7 +6,8 @@
 //
 // SUBPROTOCOL defaults to the client's own (FoxgloveClient.SUPPORTED_SUBPROTOCOL,
 // "foxglove.websocket.v1"). Prints one JSON object: the subprotocol the server chose, the
-// server's name, messages by topic, and every error; exits 1 if it could not connect.
+// server's name and capabilities, its time messages, messages by topic, and every error; exits 1
+// if it could not connect.
 
 import wsProtocol from "@foxglove/ws-protocol";
 import protobuf from "protobufjs";
@@ -35,6 +36,14 @@ client.on("open", () => {
 });
 client.on("serverInfo", (info) => {
   out.server = info.name;
+  out.capabilities = info.capabilities;
+});
+// The server's clock (the `time` capability), in nanoseconds since 1970: the first and the last.
+client.on("time", ({ timestamp }) => {
+  out.times ??= 0;
+  out.times += 1;
+  out.first_time_ns ??= String(timestamp);
+  out.last_time_ns = String(timestamp);
 });
 client.on("error", (e) => out.errors.length < 20 && out.errors.push(`client: ${e.message ?? e}`));
 client.on("advertise", (channels) => {

@@ -133,6 +133,13 @@ fn foxglove_s_own_client_connects_to_the_live_view_under_either_name_of_the_prot
             }
         }
         assert!(seen["topics"]["/truth"].as_u64().unwrap_or(0) > 0, "{seen}");
+        // The server keeps the scenario's time (2026-01-01T00:00:00Z, the default start, plus
+        // the simulated seconds), which viewers stamp live messages with, not their own clock.
+        assert!(seen["capabilities"].as_array().unwrap().contains(&serde_json::json!("time")), "{seen}");
+        let time_ns = |k: &str| seen[k].as_str().and_then(|s| s.parse::<u64>().ok()).unwrap_or_else(|| panic!("no {k}: {seen}"));
+        let start = 1_767_225_600_000_000_000;
+        assert!(seen["times"].as_u64().unwrap() >= 10, "{seen}");
+        assert!(start + 1_000_000_000 <= time_ns("first_time_ns") && time_ns("first_time_ns") < time_ns("last_time_ns") && time_ns("last_time_ns") <= start + 60_000_000_000, "{seen}");
         // Joining late, a viewer gets what a seek would give it: the area, drawn when it moves,
         // and the events so far (the run's start, at t = 0, among them).
         for topic in ["/scene/area", "/map/area", "/events"] {

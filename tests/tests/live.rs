@@ -70,9 +70,15 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
     let subscriptions: Vec<serde_json::Value> = (0..6).map(|i| serde_json::json!({"id": i, "channelId": channels[&format!("/b{i}/location")].0})).collect();
     ws.send(Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string())).unwrap();
     let mut fixes: Vec<Vec<(u64, f64, f64)>> = vec![Vec::new(); 6];
+    let mut times = Vec::new();
     while fixes.iter().any(|f| f.len() < 20) {
         assert!(Instant::now() < deadline, "fixes so far: {:?}", fixes.iter().map(Vec::len).collect::<Vec<_>>());
         if let Message::Binary(bytes) = ws.read().unwrap() {
+            // The server's clock: op 2, the time (u64), before each tick's messages.
+            if bytes[0] == 2 {
+                times.push(u64::from_le_bytes(bytes[1..9].try_into().unwrap()));
+                continue;
+            }
             // Message data: op 1, subscription id (u32), log time (u64), payload.
             assert_eq!(bytes[0], 1);
             let sub = u32::from_le_bytes(bytes[1..5].try_into().unwrap()) as usize;
@@ -85,8 +91,14 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
     assert_eq!(summary(&out).unwrap()["outcome"], "running", "the fixes must come while the run goes on");
     for (i, f) in fixes.iter().enumerate() {
         assert!(f.windows(2).all(|w| w[0].0 < w[1].0), "b{i}'s fixes in simulated-time order");
+        // Each fix no later than the clock the server last sent: the tick's time came first.
+        assert!(f.iter().all(|(t, _, _)| times.first().is_some_and(|first| first <= t)), "b{i}: {:?} before the first time {:?}", f[0], times.first());
         assert!(f.iter().all(|(_, lat, lon)| (lat - 1.3404).abs() < 0.001 && (lon - 103.9306).abs() < 0.001), "b{i}: {:?}", f[0]);
     }
+    // The clock goes forward by ticks (10 Hz; a step of more than one only if the server's
+    // queue for a slow reader overflowed), in the recording's UTC.
+    assert!(times.len() >= 20 && times.windows(2).all(|w| w[1] > w[0] && (w[1] - w[0]) % 100_000_000 == 0), "{} times: {:?}", times.len(), &times[..times.len().min(5)]);
+    assert!(times[0] >= 1_767_225_600_000_000_000, "{}", times[0]);
     let _ = ws.close(None);
     assert!(run.wait(WATCHDOG).success());
     let s = summary(&out).unwrap();

@@ -375,6 +375,9 @@ impl Recorder {
 
     pub fn world(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
         let t = frame.t_ns;
+        if let Some(live) = &self.live {
+            live.time(self.utc(t));
+        }
         if self.ticks == 0 {
             // The event log opens with the run: a live view's event panel has its channel at once.
             self.event(t, Event { event: "started".into(), count: Some(frame.buoys.len() as u64), ..Default::default() })?;
