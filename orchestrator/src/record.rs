@@ -132,8 +132,8 @@ pub struct Transmission {
 
 /// One receiver's fate. Delivered at the message's own time plus `latency_s` (the tick's time is
 /// when the sender handed it to its radio). The distance to 1/1024 m and the latency to 2^-30 s
-/// (a nanosecond), each a binary fraction, so that the double's low bits are zeros that zstd
-/// removes: the exact values' bits cost the recording a fifth of its size.
+/// (0.93 ns), each a binary fraction, so that the double's low bits are zeros that zstd removes:
+/// the exact values' bits (and `at_s`, gone) were 15% of `paper-field-22.toml`'s recording.
 #[derive(Encode)]
 pub struct Reception {
     pub to: String,
