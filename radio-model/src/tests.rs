@@ -308,3 +308,19 @@ fn the_physical_check_names_the_first_field_out_of_range_and_takes_the_edges() {
     assert_eq!(with(&|p| p.min_backoff_exponent = 5), Ok(()));
     assert_eq!(with(&|p| p.min_backoff_exponent = 6), Err("min_backoff_exponent"));
 }
+
+#[test]
+fn a_ramped_event_goes_linearly_from_its_value_to_its_end_over_its_window() {
+    // Worked by hand: from 0.2 at 10 s to 0.6 at 20 s, so 0.2 + 0.4 * (t - 10) / 10.
+    let loss = Event::Loss { from_s: 10.0, until_s: 20.0, value: 0.2, to: Some(0.6) };
+    for (t_s, want) in [(5.0, 0.2), (10.0, 0.2), (12.5, 0.3), (15.0, 0.4), (20.0, 0.6), (25.0, 0.6)] {
+        assert!((loss.ramp(t_s, 0.2, Some(0.6)) - want).abs() < 1e-12, "at {t_s} s: {} against {want}", loss.ramp(t_s, 0.2, Some(0.6)));
+    }
+    // Without an end the value holds; a window of no length holds its start value.
+    assert_eq!(loss.ramp(15.0, 0.2, None), 0.2);
+    let instant = Event::Latency { from_s: 10.0, until_s: 10.0, value: 0.5, to: Some(1.5) };
+    assert_eq!(instant.ramp(10.0, 0.5, Some(1.5)), 0.5);
+    // Downwards as well: 3 dB to 1 dB over [0, 4) s is 2.5 dB at 1 s.
+    let fade = Event::Attenuation { from_s: 0.0, until_s: 4.0, value: 3.0, to: Some(1.0) };
+    assert!((fade.ramp(1.0, 3.0, Some(1.0)) - 2.5).abs() < 1e-12);
+}
