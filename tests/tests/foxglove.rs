@@ -78,16 +78,20 @@ const DRAWN: [&str; 5] = ["/scene", "/scene/area", "/map/area", "/bN/location", 
 fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     let dir = TestDir::new("foxglove-readers");
     // Lockstep, everything recorded; paced, truth only; the field build (serial links, no
-    // telemetry: no believed location); a site, with its shore.
+    // telemetry: no believed location); a site, with its shore; the bench's scenario (`bench
+    // run`'s own text: 22 buoys on a grid, every world model on).
     let with_site = [&DRAWN[..], &["/scene/shore", "/map/site"]].concat();
+    let bench = dir.path.join("bench.toml");
+    std::fs::write(&bench, orchestrator::bench::run::run_scenario_text(22, 10.0, 1.0, false, Some(60.0))).unwrap();
     for (name, file, extra, drawn) in [
-        ("lockstep", "quickstart.toml", vec!["--until", "20"], &DRAWN[..]),
-        ("paced-truth", "quickstart.toml", vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),
-        ("field-build", "quickstart.toml", vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..4]),
-        ("site", "rehearsal-site.toml", vec!["--until", "10"], &with_site[..]),
+        ("lockstep", scenario("quickstart.toml"), vec!["--until", "20"], &DRAWN[..]),
+        ("paced-truth", scenario("quickstart.toml"), vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),
+        ("field-build", scenario("quickstart.toml"), vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..4]),
+        ("site", scenario("rehearsal-site.toml"), vec!["--until", "10"], &with_site[..]),
+        ("bench", bench.clone(), vec![], &DRAWN[..]),
     ] {
         let out = dir.path.join(name);
-        run(&scenario(file), &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        run(&file, &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         let read = reads_like_a_viewer(&out, DEFAULT_START_NS, drawn);
         println!("{name}: {} messages on {} topics, {} chunk indexes", read["messages"], read["topics"].as_object().unwrap().len(), read["chunk_indexes"]);
     }
