@@ -324,3 +324,23 @@ fn a_ramped_event_goes_linearly_from_its_value_to_its_end_over_its_window() {
     let fade = Event::Attenuation { from_s: 0.0, until_s: 4.0, value: 3.0, to: Some(1.0) };
     assert!((fade.ramp(1.0, 3.0, Some(1.0)) - 2.5).abs() < 1e-12);
 }
+
+#[test]
+fn beyond_the_breakpoint_the_path_loss_is_the_two_ray_models_own() {
+    // The two-ray model's far field (Rappaport, 2nd ed., eq. 4.52): PL = 40 log10 d - 20 log10
+    // (ha hb), whatever the wavelength. Antennas at 0.5 m and 2 m (ha hb = 1 m^2): the
+    // breakpoint is 4 pi / lambda = 102.3 m at 2.44 GHz, and at 1 km PL = 120 dB exactly.
+    let links = Links::new(physical(vec![]), vec!["a".into(), "b".into()], 0.1);
+    assert!((links.path_loss_db(1000.0, 0.5, 2.0) - 120.0).abs() < 1e-9, "{}", links.path_loss_db(1000.0, 0.5, 2.0));
+    // 2 km: 6.02 dB more (40 log10 2).
+    assert!((links.path_loss_db(2000.0, 0.5, 2.0) - 120.0 - 40.0 * 2f64.log10()).abs() < 1e-9);
+    // Inside it, free space: 20 log10(4 pi d / lambda), lambda = c / 2.44 GHz; at 10 m, 60.195 dB.
+    let lambda = 299_792_458.0 / 2.44e9;
+    assert!((links.path_loss_db(10.0, 0.5, 2.0) - 20.0 * (4.0 * std::f64::consts::PI * 10.0 / lambda).log10()).abs() < 1e-9);
+    assert!((links.path_loss_db(10.0, 0.5, 2.0) - 60.195).abs() < 1e-3);
+    // Received: 8 dBm out, 2.1 dBi at each end, 120 dB lost, 3 dB more of an event's
+    // attenuation: 8 + 4.2 - 120 - 3 = -110.8 dBm.
+    assert!((links.mean_rx_dbm(1000.0, 0.5, 2.0, 3.0) - (-110.8)).abs() < 1e-9, "{}", links.mean_rx_dbm(1000.0, 0.5, 2.0, 3.0));
+    // The noise floor sits the SINR that sensitivity needs below the sensitivity: -103 - 0.42.
+    assert!((links.noise_floor_dbm() - (-103.42)).abs() < 1e-12, "{}", links.noise_floor_dbm());
+}
