@@ -327,9 +327,10 @@ fn a_ramped_event_goes_linearly_from_its_value_to_its_end_over_its_window() {
 
 #[test]
 fn beyond_the_breakpoint_the_path_loss_is_the_two_ray_models_own() {
-    // The two-ray model's far field (Rappaport, 2nd ed., eq. 4.52): PL = 40 log10 d - 20 log10
-    // (ha hb), whatever the wavelength. Antennas at 0.5 m and 2 m (ha hb = 1 m^2): the
-    // breakpoint is 4 pi / lambda = 102.3 m at 2.44 GHz, and at 1 km PL = 120 dB exactly.
+    // The two-ray model's far field (Rappaport, *Wireless Communications*, 2nd ed., sec. 4.6):
+    // PL = 40 log10 d - 20 log10(ha hb), whatever the wavelength. Antennas at 0.5 m and 2 m
+    // (ha hb = 1 m^2): the breakpoint is 4 pi / lambda = 102.3 m at 2.44 GHz, and at 1 km
+    // PL = 120 dB exactly.
     let links = Links::new(physical(vec![]), vec!["a".into(), "b".into()], 0.1);
     assert!((links.path_loss_db(1000.0, 0.5, 2.0) - 120.0).abs() < 1e-9, "{}", links.path_loss_db(1000.0, 0.5, 2.0));
     // 2 km: 6.02 dB more (40 log10 2).
