@@ -26,7 +26,13 @@ if (!a.app || !a.layout || !a.out || !(a.file || a.live)) {
 // source reads the file's summary and then its chunks by range).
 const types = { ".html": "text/html", ".js": "text/javascript", ".wasm": "application/wasm", ".png": "image/png", ".svg": "image/svg+xml", ".json": "application/json", ".css": "text/css" };
 const server = http.createServer((req, res) => {
-  const url = decodeURIComponent(req.url.split("?")[0]);
+  let url;
+  try {
+    url = decodeURIComponent(req.url.split("?")[0]);
+  } catch {
+    res.writeHead(400);
+    return res.end();
+  }
   let p = url === "/run.mcap" && a.file ? a.file : path.join(a.app, path.normalize(url === "/" ? "index.html" : url));
   let st;
   try {

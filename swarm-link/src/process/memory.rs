@@ -73,12 +73,7 @@ pub fn release_start_up_pages() -> u64 {
         // loader's mappings stay for the process's life.
         let _ = unsafe { dont_need(m.start, m.end) };
     }
-    // SAFETY: glibc's own call (other C libraries have none); it only returns free memory
-    // to the kernel.
-    #[cfg(target_env = "gnu")]
-    unsafe {
-        libc::malloc_trim(0)
-    };
+    return_free_heap();
     let here = 0u8;
     let sp = std::ptr::addr_of!(here) as usize;
     // 4 KiB on x86-64; 16 or 64 KiB on some ARM boards.
