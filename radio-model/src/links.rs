@@ -241,7 +241,7 @@ impl Links {
     }
 
     /// The pair's shadowing fade now (dB), stepped exactly from its last value.
-    fn fade(&mut self, a: usize, b: usize, t_s: f64, rng: &mut impl Rng) -> f64 {
+    pub(crate) fn fade(&mut self, a: usize, b: usize, t_s: f64, rng: &mut impl Rng) -> f64 {
         let key = (a.min(b), a.max(b));
         let (sigma, tau) = (self.p().shadowing_db, self.p().shadowing_time_s);
         let n = normal(rng);

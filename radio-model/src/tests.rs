@@ -345,3 +345,77 @@ fn beyond_the_breakpoint_the_path_loss_is_the_two_ray_models_own() {
     // The noise floor sits the SINR that sensitivity needs below the sensitivity: -103 - 0.42.
     assert!((links.noise_floor_dbm() - (-103.42)).abs() < 1e-12, "{}", links.noise_floor_dbm());
 }
+
+#[test]
+fn a_partition_cuts_between_its_groups_and_leaves_the_unnamed_alone() {
+    // b0 and b1 on one side, b2 on the other, b3 in no group (it hears everyone).
+    let nodes = [buoy(0.0), buoy(10.0), buoy(20.0), buoy(30.0)];
+    let names: Vec<String> = (0..4).map(|i| format!("b{i}")).collect();
+    let groups = vec![vec!["b0".to_string(), "b1".to_string()], vec!["b2".to_string()]];
+    let config = LinkConfig { model: ModelKind::Simple, range_m: None, events: vec![Event::Partition { from_s: 0.0, until_s: 10.0, groups }], ..physical(vec![]) };
+    let mut links = Links::new(config, names, 0.1);
+    let fates = |links: &mut Links, sender: usize| -> Vec<(usize, bool)> {
+        let sent = links.tick(1.0, &[Offer { sender, bytes: 10 }], &nodes, &mut rng());
+        sent[0].receptions.iter().map(|r| (r.0, r.2 == Fate::Partition)).collect()
+    };
+    assert_eq!(fates(&mut links, 0), vec![(1, false), (2, true), (3, false)]);
+    assert_eq!(fates(&mut links, 2), vec![(0, true), (1, true), (3, false)]);
+    assert_eq!(fates(&mut links, 3), vec![(0, false), (1, false), (2, false)]);
+}
+
+#[test]
+fn the_expected_delivery_takes_the_burst_chains_good_share_and_the_extra_loss() {
+    // At 1 m the link budget has some 60 dB to spare: only the chain and the independent loss
+    // lose packets. Worked by hand: good share 0.3 / (0.1 + 0.3) = 0.75, times 1 - 0.2.
+    let mut config = physical(vec![]);
+    config.loss = 0.2;
+    config.physical.burst_enter = 0.1;
+    config.physical.burst_exit = 0.3;
+    let links = Links::new(config, vec![], 0.1);
+    let p = links.expected_delivery(1.0, 60);
+    // The quadrature stops at 6 sigma, leaving out 2e-9 of the normal's mass.
+    assert!((p - 0.6).abs() < 1e-8, "{p}");
+}
+
+#[test]
+fn a_loss_event_compounds_with_the_links_own_loss() {
+    // Independent: delivered with probability (1 - 0.2) (1 - 0.5) = 0.4. 20,000 packets: the
+    // ratio is good to 0.0035 (1 sigma); the tolerance is 4 sigma.
+    let config = LinkConfig {
+        model: ModelKind::Simple,
+        range_m: None,
+        loss: 0.2,
+        events: vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.5, to: None }],
+        ..physical(vec![])
+    };
+    let mut links = Links::new(config, vec!["b0".into(), "b1".into()], 0.1);
+    let nodes = [buoy(0.0), buoy(10.0)];
+    let mut r = rng();
+    let n = 20_000;
+    let delivered = (0..n).filter(|_| matches!(links.tick(5.0, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut r)[0].receptions[0].2, Fate::Delivered(_))).count();
+    let ratio = delivered as f64 / n as f64;
+    assert!((ratio - 0.4).abs() < 0.014, "{ratio}");
+}
+
+#[test]
+fn the_shadowing_fade_is_gauss_markov_with_the_configured_size_and_time() {
+    // sigma 4 dB, tau 10 s (the defaults). The first fade of each pair is N(0, sigma^2); one
+    // pair sampled every tau / 2 is an AR(1) series with lag-one correlation exp(-1/2) = 0.6065.
+    let mut links = Links::new(physical(vec![]), vec![], 0.1);
+    let mut r = rng();
+    let moments = |xs: &[f64]| {
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (xs.len() - 1) as f64;
+        (mean, var)
+    };
+    let first: Vec<f64> = (0..4000).map(|i| links.fade(i, i + 10_000, 0.0, &mut r)).collect();
+    let (mean, var) = moments(&first);
+    // 4,000 draws: the mean is good to 0.063 dB and the variance to 0.36 dB^2 (1 sigma).
+    assert!(mean.abs() < 0.3 && (var - 16.0).abs() < 1.6, "first fades: mean {mean}, variance {var}");
+    let series: Vec<f64> = (0..20_000).map(|k| links.fade(0, 1, k as f64 * 5.0, &mut r)).collect();
+    let (mean, var) = moments(&series);
+    let lag1 = series.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>() / ((series.len() - 1) as f64 * var);
+    // About 9,000 effective samples: the variance to 2.4 %, the correlation to 0.006 (1 sigma).
+    assert!((var - 16.0).abs() < 1.6, "stepped variance {var}");
+    assert!((lag1 - (-0.5f64).exp()).abs() < 0.03, "lag-one correlation {lag1}");
+}
