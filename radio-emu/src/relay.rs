@@ -31,7 +31,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let allowed = allowed_keys(config.buoys.len(), config.stations.len());
     let acl: Vec<(String, String)> = names_by_index.iter().cloned().zip(allowed.iter().cloned()).collect();
     let endpoints: Vec<String> = std::iter::once(config.endpoint.clone()).chain(config.tcp_endpoint.clone()).collect();
-    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&endpoints, &config.credentials_file, &acl, config.wait_s))
+    let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&endpoints, &config.credentials_file, &acl, config.wait_s, config.startup_s))
         .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
     // zenoh's threads start here: the tick protocol's signals must find this thread instead.
     let session = swarm_link::process::with_signals_for_this_thread(|| zenoh::open(zconfig).wait())
@@ -342,15 +342,17 @@ mod tests {
 
     /// zenoh admits 1,000 sessions by default: the router must take a thousand buoys and the
     /// ground station, and keep zenoh's defaults otherwise (100 links accepted at once: more made
-    /// a thousand buoys' start-up fail, see `zenoh_config::router`).
+    /// a thousand buoys' start-up fail, see `zenoh_config::router`). A handshake is not cut
+    /// short within the start-up time: zenoh's 10 s left sessions half open at 1,000 buoys
+    /// (`zenoh_config::handshake_ms`).
     #[test]
     fn the_router_admits_every_node() {
         let nodes: Vec<(String, String)> = (0..1001).map(|i| (format!("b{i}"), BEACON_KEY.to_owned())).collect();
-        let text = swarm_link::zenoh_config::router(&["unixsock-stream//tmp/radio.sock".to_owned()], "/tmp/credentials.txt", &nodes, 10.0);
+        let text = swarm_link::zenoh_config::router(&["unixsock-stream//tmp/radio.sock".to_owned()], "/tmp/credentials.txt", &nodes, 10.0, 120.0);
         let config = zenoh::Config::from_json5(&text).expect("a valid router configuration");
         let get = |key: &str| config.get_json(key).expect(key).parse::<usize>().expect(key);
         assert!(get("transport/unicast/max_sessions") > 1001);
         assert_eq!(get("transport/unicast/accept_pending"), 100, "zenoh's default");
-        assert_eq!(get("transport/unicast/accept_timeout"), 10_000, "zenoh's default");
+        assert_eq!(get("transport/unicast/accept_timeout"), 120_000, "the start-up time");
     }
 }

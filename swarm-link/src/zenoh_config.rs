@@ -9,7 +9,9 @@
 /// as a delivery). The emulator's own session is inside the router and not subject to the rules.
 /// `endpoints`: every endpoint it listens on (its unix socket, and TCP for remote hosts'
 /// agents, under the same rules).
-pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)], grace_s: f64) -> String {
+/// `startup_s`: the run's start-up time, within which every handshake must be let finish (see
+/// [`handshake_ms`]).
+pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)], grace_s: f64, startup_s: f64) -> String {
     let rule = |id: String, message: &str, flow: &str, key: String| {
         serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] })
     };
@@ -38,9 +40,10 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
         // the 100 links zenoh accepts at once. With room for every buoy at once, a thousand
         // handshakes at a time on the router's one thread left 270 to 630 of the buoys
         // never receiving a delivery (each run of three), failed at the first tick that
-        // delivered to them; the cause inside zenoh was not found.
+        // delivered to them: each handshake took longer than `accept_timeout`, the cause
+        // (`handshake_ms`).
         "transport": {
-            "unicast": { "max_sessions": nodes.len() + 16 },
+            "unicast": { "max_sessions": nodes.len() + 16, "accept_timeout": handshake_ms(startup_s) },
             "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
             "link": link_for(lease(grace_s)),
         },
@@ -53,6 +56,23 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
         },
     })
     .to_string()
+}
+
+/// How long, in ms, zenoh may take over one session's handshake, on the router's side
+/// (`accept_timeout`) and the node's (`open_timeout`): the run's whole start-up time, instead of
+/// zenoh's 10 s. zenoh 1.10.2 runs a handshake under a timeout that cancels it at whatever
+/// `.await` it has reached (`TransportManager::handle_new_link_unicast`, and `open_transport_unicast`
+/// for the node). Cancelled after the transport has been registered and its sending started but
+/// before its reading starts (`init_new_transport_unicast`: `start_tx()`, then an `.await` on
+/// `notify_new_link_unicast`, then `start_rx()`), the session is left half open for good: the
+/// router sends it keep-alives, so it looks connected to the node, and never reads what it
+/// sends, so the node's subscription never reaches the router. That was the 1,000-buoy
+/// "never subscribed" agents: on a loaded machine, with a thousand handshakes queued 100 at a
+/// time, some took more than 10 s. Shrinking the router's timeout to 20 ms made 100 buoys fail
+/// the same way on an idle machine. A handshake that outlasts the start-up time fails the run
+/// anyway, so none is cut short before it would.
+pub fn handshake_ms(startup_s: f64) -> u64 {
+    (startup_s.max(10.0) * 1e3).round() as u64
 }
 
 /// zenoh's runtime for a process with one session of modest traffic (a buoy's radio, the
@@ -83,7 +103,11 @@ pub fn emulated_node(endpoint: &str, node: &str, password: &str, connect_s: f64,
         "connect": { "endpoints": [endpoint], "timeout_ms": (connect_s * 1e3).round() as u64, "exit_on_failure": true },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "user": node, "password": password } }, "link": link_for(lease(grace_s)) },
+        "transport": {
+            "unicast": { "open_timeout": handshake_ms(connect_s) },
+            "auth": { "usrpwd": { "user": node, "password": password } },
+            "link": link_for(lease(grace_s)),
+        },
     })
     .to_string()
 }
@@ -100,4 +124,31 @@ pub fn lease(grace_s: f64) -> std::time::Duration {
 /// zenoh's `transport.link` settings for a session that keeps a silent peer for `lease`.
 pub(crate) fn link_for(lease: std::time::Duration) -> serde_json::Value {
     serde_json::json!({ "tx": { "lease": lease.as_millis() as u64, "keep_alive": 4 } })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field(text: &str, path: &[&str]) -> serde_json::Value {
+        let mut v: serde_json::Value = serde_json::from_str(text).expect("JSON");
+        for p in path {
+            v = v[*p].take();
+        }
+        v
+    }
+
+    /// Neither side of a handshake cuts it short within the start-up time (`handshake_ms`): a
+    /// thousand buoys' start-up on a loaded machine took more than zenoh's 10 s for some.
+    #[test]
+    fn a_handshake_may_take_the_whole_start_up_time() {
+        assert_eq!(handshake_ms(120.0), 120_000);
+        assert_eq!(handshake_ms(2.5), 10_000, "never below zenoh's own default");
+        let node = emulated_node("unixsock-stream//tmp/r.sock", "b3", "pw", 95.0, 10.0);
+        assert_eq!(field(&node, &["transport", "unicast", "open_timeout"]), 95_000);
+        assert_eq!(field(&node, &["connect", "timeout_ms"]), 95_000);
+        let router = router(&["unixsock-stream//tmp/r.sock".to_owned()], "/tmp/c.txt", &[("b3".to_owned(), "swarm/beacon".to_owned())], 10.0, 95.0);
+        assert_eq!(field(&router, &["transport", "unicast", "accept_timeout"]), 95_000);
+        assert_eq!(field(&router, &["transport", "unicast", "max_sessions"]), 17);
+    }
 }
