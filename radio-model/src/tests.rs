@@ -419,3 +419,16 @@ fn the_shadowing_fade_is_gauss_markov_with_the_configured_size_and_time() {
     assert!((var - 16.0).abs() < 1.6, "stepped variance {var}");
     assert!((lag1 - (-0.5f64).exp()).abs() < 0.03, "lag-one correlation {lag1}");
 }
+
+#[test]
+fn attenuation_shrinks_the_simple_range_as_path_loss_at_exponent_four_would() {
+    // 12 dB at exponent 4: the range times 10^(-12 / 40) = 0.501187 (worked by hand), 100 m
+    // to 50.12 m; 40 dB: a tenth.
+    let config = LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), ..physical(vec![]) };
+    let links = Links::new(config, vec![], 0.1);
+    let h = PhysicalConfig::default().buoy_antenna_m;
+    let at = |db: f64| links.reach_m(h, h, db).expect("a range");
+    assert!((at(12.0) - 50.1187).abs() < 1e-3, "{}", at(12.0));
+    assert!((at(40.0) - 10.0).abs() < 1e-9, "{}", at(40.0));
+    assert_eq!(at(0.0), 100.0);
+}

@@ -1,0 +1,156 @@
+use rand::SeedableRng;
+
+use super::*;
+
+fn rng() -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(31)
+}
+
+/// `int S(w) w^n dw` of JONSWAP's shape between `a` and `b` rad/s, by the midpoint rule.
+fn integral(n: i32, wp: f64, gamma: f64, a: f64, b: f64) -> f64 {
+    let steps = 200_000;
+    let dw = (b - a) / steps as f64;
+    (0..steps).map(|i| a + (i as f64 + 0.5) * dw).map(|w| jonswap_shape(w, wp, gamma) * w.powi(n) * dw).sum()
+}
+
+#[test]
+fn the_pierson_moskowitz_shape_has_its_closed_form_moments() {
+    // With gamma = 1, int w^-5 exp(-b w^-4) w^n dw = Gamma((4 - n) / 4) / (4 b^((4 - n) / 4)),
+    // b = 5/4 wp^4: m0 = 1 / (5 wp^4); m2 = sqrt(pi) / (4 sqrt(5/4) wp²). So the mean
+    // zero-crossing period 2 pi sqrt(m0 / m2) = 0.7104 Tp (worked by hand).
+    let wp = 2.0 * PI / 2.0;
+    let m0 = integral(0, wp, 1.0, 1e-3, 200.0 * wp);
+    let m2 = integral(2, wp, 1.0, 1e-3, 200.0 * wp);
+    assert!((m0 - 1.0 / (5.0 * wp.powi(4))).abs() / m0 < 1e-4, "{m0}");
+    assert!((m2 - PI.sqrt() / (4.0 * 1.25f64.sqrt() * wp * wp)).abs() / m2 < 1e-2, "{m2}");
+    let tz = 2.0 * PI * (m0 / m2).sqrt();
+    assert!((tz / 2.0 - 0.7104).abs() < 0.004, "Tz / Tp = {}", tz / 2.0);
+    // The band the sea is drawn over leaves out 2e-9 below and 0.1 % above.
+    let inside = integral(0, wp, 1.0, BAND.0 * wp, BAND.1 * wp);
+    assert!((1.0 - inside / m0 - 1.25 / 6f64.powi(4)).abs() < 2e-4, "{}", 1.0 - inside / m0);
+}
+
+#[test]
+fn the_jonswap_peak_is_at_the_peak_period_and_gamma_times_pm_there() {
+    let wp = 2.0 * PI / 3.0;
+    let peak = (1..4000).map(|i| wp * (0.5 + i as f64 * 1e-3)).max_by(|a, b| jonswap_shape(*a, wp, 3.3).total_cmp(&jonswap_shape(*b, wp, 3.3))).unwrap();
+    assert!((peak - wp).abs() < 2e-3 * wp, "{peak} vs {wp}");
+    assert!((jonswap_shape(wp, wp, 3.3) / jonswap_shape(wp, wp, 1.0) - 3.3).abs() < 1e-12);
+}
+
+/// The elevation at one point over `seconds`, at 20 Hz.
+fn record(sea: &Sea, seconds: f64) -> Vec<f64> {
+    (0..(seconds * 20.0) as usize).map(|i| sea.at(Vec2::new(3.0, -2.0), i as f64 / 20.0).elevation_m).collect()
+}
+
+#[test]
+fn the_simulated_sea_has_the_spectrums_own_moments() {
+    // Hs 0.4 m, Tp 2.5 s, JONSWAP: a long record at one point must show the variance (Hs / 4)²
+    // and Rice's mean zero-upcrossing period 2 pi sqrt(m0 / m2) of the spectrum over the band,
+    // integrated here and not drawn.
+    let config = WaveConfig { hs_m: 0.4, tp_s: 2.5, gamma: 3.3, towards_deg: 30.0, components: 128 };
+    let sea = Sea::new(&config, &mut rng());
+    assert!((sea.moment(0) - 0.01).abs() < 1e-12, "drawn m0 {}", sea.moment(0));
+    let eta = record(&sea, 3600.0);
+    let mean = eta.iter().sum::<f64>() / eta.len() as f64;
+    let var = eta.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / eta.len() as f64;
+    assert!(mean.abs() < 0.005, "mean level {mean}");
+    // 1,440 peak periods: the variance of a record this long is good to a few per cent.
+    assert!((var / 0.01 - 1.0).abs() < 0.06, "Hs from the record {}", 4.0 * var.sqrt());
+    let upcrossings = eta.windows(2).filter(|w| w[0] < 0.0 && w[1] >= 0.0).count();
+    let tz_record = 3600.0 / upcrossings as f64;
+    let wp = 2.0 * PI / 2.5;
+    let (m0, m2) = (integral(0, wp, 3.3, BAND.0 * wp, BAND.1 * wp), integral(2, wp, 3.3, BAND.0 * wp, BAND.1 * wp));
+    let tz = 2.0 * PI * (m0 / m2).sqrt();
+    assert!((tz_record / tz - 1.0).abs() < 0.03, "Tz: record {tz_record:.3} s, spectrum {tz:.3} s");
+    // The drawn sea's own ratio, too.
+    assert!(((sea.moment(0) / sea.moment(2)).sqrt() * 2.0 * PI / tz - 1.0).abs() < 0.03);
+}
+
+#[test]
+fn the_surface_quantities_are_one_anothers_derivatives() {
+    // The displacement's time derivative is the orbital velocity; the elevation's space
+    // derivative along the waves is the slope; across them, nothing changes.
+    let config = WaveConfig { hs_m: 0.5, tp_s: 2.0, towards_deg: 60.0, ..WaveConfig::default() };
+    let sea = Sea::new(&config, &mut rng());
+    let d = Vec2::new(60f64.to_radians().cos(), 60f64.to_radians().sin());
+    let across = Vec2::new(-d.y, d.x);
+    let (p, h) = (Vec2::new(4.0, 1.0), 1e-5);
+    for t in [0.0, 1.3, 17.9] {
+        let s = sea.at(p, t);
+        let dxi = (sea.at(p, t + h).displacement_m - sea.at(p, t - h).displacement_m) / (2.0 * h);
+        assert!((dxi - s.orbital_mps).norm() < 1e-6, "{dxi:?} vs {:?}", s.orbital_mps);
+        let deta = (sea.at(p + d * h, t).elevation_m - sea.at(p - d * h, t).elevation_m) / (2.0 * h);
+        assert!((deta - s.slope).abs() < 1e-6, "{deta} vs {}", s.slope);
+        assert!((sea.at(p + across * 3.0, t).elevation_m - s.elevation_m).abs() < 1e-12);
+        let (u, _) = sea.orbital_at_depth(p, 0.0, t);
+        assert!((u - s.orbital_mps).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn a_floating_particle_drifts_at_the_stokes_drift() {
+    // One wave, a 0.1 m and T 2 s: a particle carried by the orbital velocity (horizontal and
+    // vertical, decaying with depth) drifts on at w k a² = 0.0318 m/s (worked by hand: w = pi,
+    // k = w² / g = 1.0064 rad/m), the drift `stokes_drift` gives.
+    let sea = Sea::regular(0.1, 2.0, 0.0);
+    let (a, w) = (0.1, PI);
+    let k = w * w / G_MPS2;
+    let expected = w * k * a * a;
+    assert!((sea.stokes_drift().x - expected).abs() < 1e-12 && sea.stokes_drift().y.abs() < 1e-15);
+    // RK4 in the wave's vertical plane, over 100 periods.
+    let velocity = |x: f64, z: f64, t: f64| {
+        let (u, w) = sea.orbital_at_depth(Vec2::new(x, 0.0), -z, t);
+        (u.x, w)
+    };
+    // It starts at the crest, at the top of an orbit centred on the mean surface.
+    let (mut x, mut z, dt) = (0.0, a, 0.005);
+    let periods = 100.0;
+    let steps = (periods * 2.0 * PI / w / dt).round() as usize;
+    for i in 0..steps {
+        let t = i as f64 * dt;
+        let k1 = velocity(x, z, t);
+        let k2 = velocity(x + k1.0 * dt / 2.0, z + k1.1 * dt / 2.0, t + dt / 2.0);
+        let k3 = velocity(x + k2.0 * dt / 2.0, z + k2.1 * dt / 2.0, t + dt / 2.0);
+        let k4 = velocity(x + k3.0 * dt, z + k3.1 * dt, t + dt);
+        x += dt / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+        z += dt / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+    }
+    let drift = x / (steps as f64 * dt);
+    // The orbit's own excursion (a = 0.1 m over 628 s) and higher orders: under 2 %.
+    assert!((drift / expected - 1.0).abs() < 0.02, "drift {drift:.5} m/s, Stokes {expected:.5} m/s");
+    assert!((0.0314..0.0322).contains(&expected), "{expected}");
+}
+
+#[test]
+fn a_wind_over_a_fetch_raises_jonswaps_sea_and_no_more_than_a_full_one() {
+    // 10 m/s over 2 km (worked by hand): chi = g F / U² = 196.1; Hs = 1.6e-3 sqrt(chi) U² / g
+    // = 0.2285 m; Tp = 0.286 chi^(1/3) U / g = 1.694 s.
+    let c = WaveConfig::from_wind(10.0, 2000.0, 45.0);
+    assert!((c.hs_m - 0.2285).abs() < 1e-3 && (c.tp_s - 1.694).abs() < 2e-3, "{c:?}");
+    assert_eq!((c.gamma, c.towards_deg), (3.3, 45.0));
+    // Over an ocean's fetch the sea is fully developed: 0.243 U² / g = 2.478 m, 7.70 U / g.
+    let full = WaveConfig::from_wind(10.0, 5.0e6, 0.0);
+    assert!((full.hs_m - 2.478).abs() < 1e-3 && (full.tp_s - 7.852).abs() < 2e-3 && full.gamma == 1.0, "{full:?}");
+    assert_eq!(WaveConfig::from_wind(0.0, 1000.0, 0.0).hs_m, 0.0);
+    assert!(c.check().is_ok());
+}
+
+#[test]
+fn a_bad_sea_is_named_by_its_field() {
+    let with = |f: &dyn Fn(&mut WaveConfig)| {
+        let mut c = WaveConfig { hs_m: 0.3, ..WaveConfig::default() };
+        f(&mut c);
+        c.check().map_err(|(field, _)| field)
+    };
+    assert_eq!(with(&|_| {}), Ok(()));
+    assert_eq!(with(&|c| c.hs_m = -0.1), Err("hs_m"));
+    assert_eq!(with(&|c| c.hs_m = f64::NAN), Err("hs_m"));
+    assert_eq!(with(&|c| c.tp_s = 0.0), Err("tp_s"));
+    assert_eq!(with(&|c| c.gamma = 0.9), Err("gamma"));
+    assert_eq!(with(&|c| c.gamma = 1.0), Ok(()));
+    assert_eq!(with(&|c| c.components = 0), Err("components"));
+    assert_eq!(with(&|c| c.towards_deg = f64::INFINITY), Err("towards_deg"));
+    let flat = Sea::new(&WaveConfig::default(), &mut rng());
+    assert!(flat.is_flat() && flat.at(Vec2::new(1.0, 1.0), 3.0) == SurfaceState::default() && flat.stokes_drift() == Vec2::zeros());
+}
