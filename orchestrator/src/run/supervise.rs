@@ -138,7 +138,7 @@ impl<'a> Supervisor<'a> {
             died_before_start: Vec::new(),
             next_resend_ms: 0,
             restarts: 0,
-            stalled_after_ms: ((3.0 * grace_s + 2.0) * 1e3) as u64,
+            stalled_after_ms: stalled_after_ms(grace_s),
             first_tick_by_ms: ((plan.world.startup_s + 3.0 * grace_s + 5.0) * 1e3) as u64,
             logs,
             progress,
@@ -514,4 +514,30 @@ fn start_agents(plan: &Plan, children: &mut Children, agent_bin: &Path, logs: &P
         eprintln!("waiting for {n} agents to join");
     }
     Ok(agent_idx)
+}
+
+/// How long a world may go without a tick before the run takes it as stopped: longer than the
+/// longest tick a working world can take, so that a world that is slow, not stopped, always
+/// fails or goes on by its own waits first. One tick may wait a grace period for a restarted
+/// buoy to rejoin, one for the buoys' answers and two for the radio emulator (`world/src/tick.rs`);
+/// 5 s more for the model and the frames on a loaded machine. It was three grace periods and
+/// 2 s, which left out the rejoin, and a 1,000-buoy run on a loaded machine ended "the world
+/// stopped" after tick 0 with no node failed (docs/performance.md, December 22).
+pub(super) fn stalled_after_ms(grace_s: f64) -> u64 {
+    ((4.0 * grace_s + 5.0) * 1e3) as u64
+}
+
+#[cfg(test)]
+mod tests {
+    /// A working world's longest tick, worked from `world/src/tick.rs`'s waits: a grace period
+    /// for a rejoining buoy, one for the answers, two for the radio emulator. The watchdog must
+    /// wait longer, with room for the model on a loaded machine.
+    #[test]
+    fn the_stall_watchdog_outwaits_a_working_worlds_longest_tick() {
+        for grace_s in [2.0, 10.0, 30.0] {
+            let longest_tick_ms = (4.0 * grace_s * 1e3) as u64;
+            assert!(super::stalled_after_ms(grace_s) >= longest_tick_ms + 5_000, "grace {grace_s} s");
+        }
+        assert_eq!(super::stalled_after_ms(10.0), 45_000);
+    }
 }
