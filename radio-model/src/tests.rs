@@ -432,3 +432,88 @@ fn attenuation_shrinks_the_simple_range_as_path_loss_at_exponent_four_would() {
     assert!((at(40.0) - 10.0).abs() < 1e-9, "{}", at(40.0));
     assert_eq!(at(0.0), 100.0);
 }
+
+#[test]
+fn a_saturated_channel_defers_sends_within_the_tick_and_gives_up_on_some() {
+    // 40 buoys a metre apart (all within carrier sense: -85 dBm is some 80 m between 0.3 m
+    // antennas), each with 200 bytes (7.36 ms on air at 250 kb/s): 294 ms of traffic for a
+    // 100 ms tick. CSMA must place none before the tick, each for exactly its airtime, none over
+    // another unless both started within one turnaround (neither could hear the other yet), and
+    // give up on some after its backoffs (channel busy).
+    let mut config = physical(vec![]);
+    config.physical.burst_enter = 0.0;
+    let names: Vec<String> = (0..40).map(|i| format!("b{i}")).collect();
+    let mut links = Links::new(config, names, 0.1);
+    let nodes: Vec<Node> = (0..40).map(|i| buoy(100.0 + i as f64)).collect();
+    let offers: Vec<Offer> = (0..40).map(|i| Offer { sender: i, bytes: 200 }).collect();
+    let p = PhysicalConfig::default();
+    let airtime = 230.0 * 8.0 / 250_000.0;
+    let t0 = 10.0;
+    let sent = links.tick(t0, &offers, &nodes, &mut rng());
+    let busy = sent.iter().filter(|s| s.receptions.iter().all(|r| r.2 == Fate::ChannelBusy)).count();
+    assert!(busy > 0 && busy < 40, "{busy} of 40 gave up");
+    let placed: Vec<&Sent> = sent.iter().filter(|s| s.receptions.iter().any(|r| r.2 != Fate::ChannelBusy)).collect();
+    for s in &placed {
+        assert!(s.start_s >= t0 + p.turnaround_s - 1e-12, "on air at {} before the tick at {t0}", s.start_s);
+        assert!((s.end_s - s.start_s - airtime).abs() < 1e-12);
+    }
+    for (i, a) in placed.iter().enumerate() {
+        for b in &placed[i + 1..] {
+            let overlap = a.start_s < b.end_s && b.start_s < a.end_s;
+            assert!(!overlap || (a.start_s - b.start_s).abs() < p.turnaround_s + 1e-12, "{:?} and {:?} overlap", (a.start_s, a.end_s), (b.start_s, b.end_s));
+        }
+    }
+}
+
+#[test]
+fn the_reception_records_the_pairs_own_distance() {
+    let mut links = Links::new(physical(vec![]), vec!["a".into(), "b".into()], 0.1);
+    let nodes = [Node { position: Vec2::new(50.0, 20.0), antenna_m: 0.3, alive: true }, Node { position: Vec2::new(56.0, 28.0), antenna_m: 0.3, alive: true }];
+    let sent = links.tick(0.0, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng());
+    assert_eq!(sent[0].receptions[0].1, 10.0, "a 6-8-10 triangle");
+}
+
+/// The fates of `packets` single packets between two buoys `d` m apart, by kind.
+fn fates_at(d: f64, packets: usize) -> std::collections::HashMap<&'static str, usize> {
+    let mut links = Links::new(physical(vec![]), vec!["a".into(), "b".into()], 0.1);
+    let nodes = [buoy(0.0), buoy(d)];
+    let mut r = rng();
+    let mut counts = std::collections::HashMap::new();
+    for k in 0..packets {
+        let sent = links.tick(k as f64 * 0.1, &[Offer { sender: 0, bytes: 60 }], &nodes, &mut r);
+        let kind = match sent[0].receptions[0].2 {
+            Fate::Delivered(_) => "delivered",
+            Fate::OutOfRange => "out of range",
+            Fate::Lost => "lost",
+            Fate::Shadowed => "shadowed",
+            Fate::Burst => "burst",
+            _ => "other",
+        };
+        *counts.entry(kind).or_insert(0) += 1;
+    }
+    counts
+}
+
+#[test]
+fn a_packet_lost_where_the_mean_signal_is_hopeless_is_out_of_range_and_only_there() {
+    let links = Links::new(physical(vec![]), vec![], 0.1);
+    let h = PhysicalConfig::default().buoy_antenna_m;
+    let reach = links.reach_m(h, h, 0.0).expect("a reach");
+    // At 80 % of the reach the mean signal is some 16 dB below what a packet needs: nearly
+    // every packet is out of range (a fade of 4 sigma up, or the burst chain, aside).
+    let far = fates_at(0.8 * reach, 4000);
+    let out = far.get("out of range").copied().unwrap_or(0);
+    assert!(out > 3600, "at 80 % of the reach: {far:?}");
+    // Where the model delivers half, the mean signal is not hopeless: losses are fades and
+    // errors, never out of range.
+    let (mut near, mut farther) = (1.0, reach);
+    for _ in 0..50 {
+        let mid = (near + farther) / 2.0;
+        if links.expected_delivery(mid, 60) > 0.5 { near = mid } else { farther = mid }
+    }
+    let half = fates_at(near, 4000);
+    assert_eq!(half.get("out of range"), None, "at {near:.0} m: {half:?}");
+    let delivered = half.get("delivered").copied().unwrap_or(0) as f64 / 4000.0;
+    // 400 s of packets hold about 40 independent fades (10 s each): good to 0.08 (1 sigma).
+    assert!((delivered - 0.5).abs() < 0.25, "at {near:.0} m: {half:?}");
+}
