@@ -517,3 +517,29 @@ fn a_packet_lost_where_the_mean_signal_is_hopeless_is_out_of_range_and_only_ther
     // 400 s of packets hold about 40 independent fades (10 s each): good to 0.08 (1 sigma).
     assert!((delivered - 0.5).abs() < 0.25, "at {near:.0} m: {half:?}");
 }
+
+#[test]
+fn a_near_sender_is_heard_through_a_far_hidden_ones_packet() {
+    // R at 0 hears A at 5 m (free space: 54.2 dB of loss, -42 dBm); C at 200 m is hidden from A
+    // (-100 dBm between them, under the -85 dBm of carrier sense), so the two often overlap on
+    // air, and C reaches R at about -101 dBm: some 59 dB under A. A's packet must get through
+    // every overlap (capture); only a receiver's own transmission would make it deaf.
+    let mut config = physical(vec![]);
+    config.physical.burst_enter = 0.0;
+    config.physical.shadowing_db = 0.0;
+    let mut links = Links::new(config, vec!["r".into(), "a".into(), "c".into()], 0.1);
+    let nodes = [buoy(0.0), buoy(5.0), buoy(200.0)];
+    let mut r = rng();
+    let mut overlaps = 0;
+    for k in 0..3000 {
+        let sent = links.tick(k as f64 * 0.1, &[Offer { sender: 1, bytes: 60 }, Offer { sender: 2, bytes: 60 }], &nodes, &mut r);
+        let (a, c) = (&sent[0], &sent[1]);
+        if a.start_s < c.end_s && c.start_s < a.end_s {
+            overlaps += 1;
+            let at_r = a.receptions.iter().find(|x| x.0 == 0).expect("R is in A's reach").2;
+            assert!(matches!(at_r, Fate::Delivered(_)), "tick {k}: A at R {at_r:?} through C's packet");
+        }
+    }
+    // About 2 x 2.88 ms of a 100 ms tick: some 170 overlaps in 3,000 ticks.
+    assert!(overlaps > 60, "{overlaps} overlaps");
+}
