@@ -543,3 +543,101 @@ fn a_near_sender_is_heard_through_a_far_hidden_ones_packet() {
     // About 2 x 2.88 ms of a 100 ms tick: some 170 overlaps in 3,000 ticks.
     assert!(overlaps > 60, "{overlaps} overlaps");
 }
+
+/// The fates, by kind, of `ticks` ticks in which `senders` each offer 60 bytes, at `receiver`.
+fn fates_with(config: LinkConfig, nodes: &[Node], senders: &[usize], receiver: usize, ticks: usize) -> std::collections::HashMap<&'static str, usize> {
+    let names = (0..nodes.len()).map(|i| format!("n{i}")).collect();
+    let latency_s = config.latency_s;
+    let mut links = Links::new(config, names, 0.1);
+    let offers: Vec<Offer> = senders.iter().map(|s| Offer { sender: *s, bytes: 60 }).collect();
+    let mut r = rng();
+    let mut counts = std::collections::HashMap::new();
+    for k in 0..ticks {
+        let t0 = k as f64 * 0.1;
+        for s in links.tick(t0, &offers, nodes, &mut r).iter().take(1) {
+            let Some(fate) = s.receptions.iter().find(|x| x.0 == receiver).map(|x| x.2) else { continue };
+            let kind = match fate {
+                Fate::Delivered(at) => {
+                    let p = PhysicalConfig::default();
+                    let floor = p.turnaround_s + 90.0 * 8.0 / p.data_rate_bps + p.processing_s;
+                    if swarm_core::wire::secs(at) - t0 < floor + latency_s - 1e-9 { "early" } else { "delivered" }
+                }
+                Fate::OutOfRange => "out of range",
+                Fate::Lost => "lost",
+                Fate::Shadowed => "shadowed",
+                Fate::Collision => "collision",
+                _ => "other",
+            };
+            *counts.entry(kind).or_insert(0) += 1;
+        }
+    }
+    counts
+}
+
+/// The distance at which a clean link (no fade, no bursts) loses half its packets to noise.
+fn half_way_m() -> f64 {
+    let mut config = physical(vec![]);
+    config.physical.shadowing_db = 0.0;
+    config.physical.burst_enter = 0.0;
+    let links = Links::new(config, vec![], 0.1);
+    let (mut near, mut far) = (1.0, 1000.0);
+    for _ in 0..60 {
+        let mid = (near + far) / 2.0;
+        if links.expected_delivery(mid, 60) > 0.5 { near = mid } else { far = mid }
+    }
+    near
+}
+
+#[test]
+fn each_loss_has_its_own_fate_and_the_links_loss_and_latency_come_on_top() {
+    // No fade, no bursts, at the distance where noise alone loses half: lost to the signal
+    // with probability 0.5, then to the link's own loss (0.3) of the rest, 0.65 in all; the
+    // delivered come 0.4 s of latency late. Worked by hand: 0.5 x 0.7 = 0.35 delivered.
+    let d = half_way_m();
+    let mut config = physical(vec![]);
+    config.physical.shadowing_db = 0.0;
+    config.physical.burst_enter = 0.0;
+    config.loss = 0.3;
+    config.latency_s = 0.4;
+    let f = fates_with(config.clone(), &[buoy(0.0), buoy(d)], &[0], 1, 4000);
+    let share = |k: &str| f.get(k).copied().unwrap_or(0) as f64 / 4000.0;
+    assert!((share("delivered") - 0.35).abs() < 0.03 && (share("lost") - 0.65).abs() < 0.03, "at {d:.0} m: {f:?}");
+    assert_eq!((share("early"), share("shadowed"), share("collision"), share("out of range")), (0.0, 0.0, 0.0, 0.0), "{f:?}");
+    // With the fade, a packet the mean signal would carry but the fade does not is shadowed.
+    config.physical.shadowing_db = 4.0;
+    let f = fates_with(config, &[buoy(0.0), buoy(d)], &[0], 1, 4000);
+    assert!(f.get("shadowed").copied().unwrap_or(0) > 100, "{f:?}");
+}
+
+#[test]
+fn two_hidden_senders_of_equal_power_collide_at_the_receiver_between_them() {
+    // R halfway between A and C, 100 m from each (-88.7 dBm, 14.7 dB over the noise), A and C
+    // 200 m apart and deaf to each other's carrier. A packet of A's that overlaps one of C's
+    // reaches R at 0 dB of SINR, where 802.15.4's spreading still carries most of them: some
+    // collide, and only those that overlap.
+    let mut config = physical(vec![]);
+    config.physical.shadowing_db = 0.0;
+    config.physical.burst_enter = 0.0;
+    let mut links = Links::new(config, vec!["r".into(), "a".into(), "c".into()], 0.1);
+    let nodes = [buoy(0.0), buoy(-100.0), buoy(100.0)];
+    let mut r = rng();
+    let (mut overlaps, mut collisions) = (0, 0);
+    for k in 0..3000 {
+        let sent = links.tick(k as f64 * 0.1, &[Offer { sender: 1, bytes: 60 }, Offer { sender: 2, bytes: 60 }], &nodes, &mut r);
+        let (a, c) = (&sent[0], &sent[1]);
+        let overlap = a.start_s < c.end_s && c.start_s < a.end_s;
+        overlaps += overlap as usize;
+        let at_r = a.receptions.iter().find(|x| x.0 == 0).expect("R in reach").2;
+        match at_r {
+            Fate::Collision => {
+                assert!(overlap, "tick {k}: a collision without an overlap");
+                collisions += 1;
+            }
+            Fate::Delivered(_) => {}
+            other => panic!("tick {k}: {other:?}"),
+        }
+    }
+    // Overlap about 2 x 2.88 ms of 100 ms: some 170 of 3,000.
+    assert!((60..400).contains(&overlaps), "{overlaps} overlaps");
+    assert!(collisions >= 5 && collisions < overlaps, "{collisions} collisions in {overlaps} overlaps");
+}
