@@ -467,10 +467,13 @@ fn a_saturated_channel_defers_sends_within_the_tick_and_gives_up_on_some() {
 
 #[test]
 fn the_reception_records_the_pairs_own_distance() {
-    let mut links = Links::new(physical(vec![]), vec!["a".into(), "b".into()], 0.1);
     let nodes = [Node { position: Vec2::new(50.0, 20.0), antenna_m: 0.3, alive: true }, Node { position: Vec2::new(56.0, 28.0), antenna_m: 0.3, alive: true }];
-    let sent = links.tick(0.0, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng());
-    assert_eq!(sent[0].receptions[0].1, 10.0, "a 6-8-10 triangle");
+    let simple = LinkConfig { model: ModelKind::Simple, range_m: None, ..physical(vec![]) };
+    for config in [physical(vec![]), simple] {
+        let mut links = Links::new(config, vec!["a".into(), "b".into()], 0.1);
+        let sent = links.tick(0.0, &[Offer { sender: 0, bytes: 10 }], &nodes, &mut rng());
+        assert_eq!(sent[0].receptions[0].1, 10.0, "a 6-8-10 triangle");
+    }
 }
 
 /// The fates of `packets` single packets between two buoys `d` m apart, by kind.
