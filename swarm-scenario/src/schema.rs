@@ -304,6 +304,44 @@ pub struct WorldSection {
     pub wind: WindSection,
     #[serde(default)]
     pub current: world_model::current::CurrentConfig,
+    #[serde(default)]
+    pub waves: WavesSection,
+}
+
+/// `[world.waves]`: a sea drawn from the JONSWAP spectrum (`docs/world-models.md`, "Waves"):
+/// either `hs_m` and `tp_s`, or `fetch_m`, the sea `[world.wind]` raises over that much open
+/// water. Neither: a flat sea.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct WavesSection {
+    /// Significant wave height, m.
+    pub hs_m: Option<f64>,
+    /// Peak period, s.
+    pub tp_s: Option<f64>,
+    /// Open water upwind, m: the sea grows from the wind's mean speed over it.
+    pub fetch_m: Option<f64>,
+    /// Peak enhancement (1: Pierson-Moskowitz; default 3.3, or the wind's growth law's).
+    pub gamma: Option<f64>,
+    /// The direction the waves travel towards, degrees counter-clockwise from east (default 0, or
+    /// the wind's).
+    pub towards_deg: Option<f64>,
+    /// Sinusoids the sea is drawn with (default 128).
+    pub components: Option<usize>,
+}
+
+impl WavesSection {
+    /// The sea's configuration, grown from `wind` where `fetch_m` is set.
+    pub fn config(&self, wind: &WindSection) -> world_model::waves::WaveConfig {
+        let mut c = match self.fetch_m {
+            Some(fetch_m) => world_model::waves::WaveConfig::from_wind(wind.speed_mps, fetch_m, wind.towards_deg),
+            None => world_model::waves::WaveConfig { hs_m: self.hs_m.unwrap_or(0.0), ..Default::default() },
+        };
+        c.tp_s = self.tp_s.unwrap_or(c.tp_s);
+        c.gamma = self.gamma.unwrap_or(c.gamma);
+        c.towards_deg = self.towards_deg.unwrap_or(c.towards_deg);
+        c.components = self.components.unwrap_or(c.components);
+        c
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -327,6 +365,12 @@ pub struct GpsSection {
     pub dropouts_per_hour: f64,
     #[serde(default = "default_dropout_mean_s")]
     pub dropout_mean_s: f64,
+    #[serde(default = "default_antenna_height_m")]
+    pub antenna_height_m: f64,
+}
+
+fn default_antenna_height_m() -> f64 {
+    0.3
 }
 
 fn default_bias_time_s() -> f64 {
@@ -354,6 +398,7 @@ impl GpsSection {
             outages_s: self.outages_s.clone(),
             dropouts_per_hour: self.dropouts_per_hour,
             dropout_mean_s: self.dropout_mean_s,
+            antenna_height_m: self.antenna_height_m,
         }
     }
 }

@@ -236,6 +236,27 @@ fn an_operator_file_round_trips_and_garbage_is_an_error() {
 }
 
 #[test]
+fn a_sea_is_set_by_its_height_and_period_or_by_the_wind_and_its_fetch() {
+    let calm = parse(Path::new("s.toml"), run_scenario("")).unwrap();
+    assert_eq!(calm.scenario.world.waves.config(&calm.scenario.world.wind).hs_m, 0.0, "no [world.waves]: a flat sea");
+    let grown = parse(Path::new("s.toml"), run_scenario("[world.wind]\nspeed_mps = 8.0\ntowards_deg = 200.0\n\n[world.waves]\nfetch_m = 1000.0\n")).unwrap();
+    let w = &grown.scenario.world;
+    assert_eq!(w.waves.config(&w.wind), world_model::waves::WaveConfig::from_wind(8.0, 1000.0, 200.0));
+    for (waves, field, says) in [
+        ("fetch_m = 1000.0\nhs_m = 0.3", "world.waves.hs_m", "not both"),
+        ("fetch_m = 1000.0\ntp_s = 2.0", "world.waves.tp_s", "not both"),
+        ("hs_m = 0.3", "world.waves.tp_s", "needs both"),
+        ("tp_s = 2.0", "world.waves.hs_m", "needs both"),
+        ("hs_m = 0.3\ntp_s = 2.0\ngamma = 0.5", "world.waves.gamma", "[1, 10]"),
+        ("hs_m = 0.3\ntp_s = 2.0\ncomponents = 0", "world.waves.components", "1 to 4096"),
+    ] {
+        let e = err(&run_scenario(&format!("[world.waves]\n{waves}\n")));
+        assert_eq!(e.field, field, "{waves}: {e}");
+        assert!(e.line.is_some() && e.message.contains(says), "{waves}: {e}");
+    }
+}
+
+#[test]
 fn radio_events_are_checked() {
     let bad_name = run_scenario("[[radio.events]]\nkind = \"partition\"\nfrom_s = 1.0\nuntil_s = 2.0\ngroups = [[\"b0\"], [\"b7\"]]\n");
     let e = err(&bad_name);
@@ -379,6 +400,14 @@ velocity_noise_mps = 0.05
 outages_s = [[10.0, 20.0]]
 dropouts_per_hour = 0.5
 dropout_mean_s = 10.0
+antenna_height_m = 0.3
+
+[world.waves]
+hs_m = 0.2
+tp_s = 2.0
+gamma = 3.3
+towards_deg = 225.0
+components = 64
 
 [world.compass]
 bias_deg = 2.0
@@ -491,7 +520,8 @@ join_timeout_s = 30.0
 "#;
 
 const EVERY_FIELD_SIMPLE: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\
-    [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n[radio]\nrange_m = 50.0\nlatency_s = 0.2\nloss = 0.1\n";
+    [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n[radio]\nrange_m = 50.0\nlatency_s = 0.2\nloss = 0.1\n\n\
+    [world.waves]\nfetch_m = 1000.0\n";
 
 /// Fields where -1 is a legal value: coordinates, angles and powers in dB.
 fn signed(path: &str) -> bool {

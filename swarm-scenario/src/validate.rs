@@ -273,6 +273,7 @@ impl Loaded {
         non_negative("world.gps.velocity_noise_mps", g.velocity_noise_mps)?;
         non_negative("world.gps.dropouts_per_hour", g.dropouts_per_hour)?;
         positive("world.gps.dropout_mean_s", g.dropout_mean_s)?;
+        non_negative("world.gps.antenna_height_m", g.antenna_height_m)?;
         for (i, [a, b]) in g.outages_s.iter().enumerate() {
             if !(*a >= 0.0 && a < b && b.is_finite()) {
                 return Err(self.error(&format!("world.gps.outages_s.{i}"), format!("an outage [{a}, {b}] must start at 0 s or later, before it ends")));
@@ -288,6 +289,21 @@ impl Loaded {
             return Err(self.error("world.wind.surface_drift", format!("must be in [0, 0.1], got {}", w.surface_drift)));
         }
         self.check_angle("world.wind.towards_deg", w.towards_deg)?;
+        let waves = &s.world.waves;
+        if waves.fetch_m.is_some() {
+            for (field, set) in [("hs_m", waves.hs_m.is_some()), ("tp_s", waves.tp_s.is_some())] {
+                if set {
+                    return Err(self.error(&format!("world.waves.{field}"), "set either hs_m and tp_s, or fetch_m (the sea [world.wind] raises over it), not both"));
+                }
+            }
+            positive("world.waves.fetch_m", waves.fetch_m.unwrap_or(0.0))?;
+        } else if waves.hs_m.is_some() != waves.tp_s.is_some() {
+            let missing = if waves.hs_m.is_some() { "tp_s" } else { "hs_m" };
+            return Err(self.error(&format!("world.waves.{missing}"), "a sea needs both hs_m (its significant height, m) and tp_s (its peak period, s), or fetch_m instead"));
+        }
+        if let Err((field, why)) = waves.config(w).check() {
+            return Err(self.error(&format!("world.waves.{field}"), why));
+        }
         let c = &s.world.current;
         non_negative("world.current.gyre_radius_m", c.gyre_radius_m)?;
         self.check_point("world.current.gyre_center_m", c.gyre_center_m)?;

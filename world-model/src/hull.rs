@@ -10,13 +10,21 @@
 //! (I_z + I_a) dr/dt = L sum(f_i) - (n_lin + n_quad |r|) r
 //! ```
 //!
-//! `v_c` is the water's velocity (current). The three thrusters push tangentially at body angles
+//! `v_c` is the water's velocity (current, and in a sea the waves' orbital motion: `step_in`). The three thrusters push tangentially at body angles
 //! 0, 120 and 240 degrees, at arm `L`; each gives `f_i = T_max sign(c_i) |c_i|^k`. Coefficients
 //! and their sources are in `docs/world-models.md`.
 
 use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
 use swarm_core::wire::{BuoyClass, TruthState};
+
+use crate::waves::Sea;
+
+/// Depth at which a hull feels the waves' orbital motion, m: the centroid of the submerged
+/// volume, 0.049 m for the v1 (a sphere of radius 0.175 m at a 0.135 m draft) and 0.030 m for the
+/// v2 (half its 0.060 m draft). One value for both: at a 1 s period (k = 4 rad/m) `e^(-k d)` at
+/// 0.04 m is within 4% of either's own.
+pub const ORBITAL_DEPTH_M: f64 = 0.04;
 
 /// Body angles of the thrusters' push directions (the agent's allocation assumes the same).
 pub const THRUSTER_ANGLES_RAD: [f64; 3] = [0.0, 2.0 * std::f64::consts::PI / 3.0, 4.0 * std::f64::consts::PI / 3.0];
@@ -142,17 +150,36 @@ impl Hull {
         (force, self.params.thruster_arm_m * sum)
     }
 
-    /// Advances by `dt_s` in `substeps` semi-implicit Euler steps.
+    /// Advances by `dt_s` in `substeps` semi-implicit Euler steps, in calm water.
     pub fn step(&mut self, commands: [f64; 3], env: &Environment, dt_s: f64, substeps: u32) {
+        self.step_in(commands, env, &Sea::flat(), 0.0, dt_s, substeps);
+    }
+
+    /// Advances by `dt_s` from time `t_s` in `substeps` semi-implicit Euler steps, floating in
+    /// `sea`. The waves act three ways (`docs/world-models.md`, "Waves"): drag acts on the
+    /// velocity relative to the water's orbital motion as well as the current; the water's
+    /// acceleration along the hull's path carries the hull (Morison's inertia term: a floating
+    /// body's displaced mass is its own, so with its added mass it takes the whole of `Du/Dt`),
+    /// from which the Stokes drift follows without being added; and the hull tilts with the
+    /// surface, so the thrust's part along the waves shrinks by the cosine of the slope. An
+    /// axisymmetric hull feels no first-order yaw moment from waves: the heading is left alone.
+    /// A flat sea gives `step`'s result to the last bit.
+    pub fn step_in(&mut self, commands: [f64; 3], env: &Environment, sea: &Sea, t_s: f64, dt_s: f64, substeps: u32) {
         let p = self.params;
         let (body_force, moment) = self.thruster_wrench(commands);
         let h = dt_s / substeps as f64;
         let mass = p.mass_kg + p.added_mass_kg;
         let inertia = p.yaw_inertia_kg_m2 + p.added_yaw_inertia_kg_m2;
-        for _ in 0..substeps {
+        let towards = sea.towards();
+        let (mut orbital, mut slope) = sea.felt_by_hull(self.position, ORBITAL_DEPTH_M, t_s);
+        for k in 0..substeps {
             let (s, c) = self.heading_rad.sin_cos();
-            let thrust = Vec2::new(c * body_force.x - s * body_force.y, s * body_force.x + c * body_force.y);
-            let relative = self.velocity - env.current_mps;
+            let mut thrust = Vec2::new(c * body_force.x - s * body_force.y, s * body_force.x + c * body_force.y);
+            if slope != 0.0 {
+                let along = thrust.dot(&towards);
+                thrust -= towards * (along * (1.0 - 1.0 / slope.hypot(1.0)));
+            }
+            let relative = self.velocity - env.current_mps - orbital;
             let drag = -(p.drag_linear_n_s_per_m + p.drag_quadratic_n_s2_per_m2 * relative.norm()) * relative;
             self.velocity += h / mass * (thrust + drag + env.force_n);
             let r = self.yaw_rate_rad_s;
@@ -160,6 +187,11 @@ impl Hull {
             self.yaw_rate_rad_s += h / inertia * (moment + yaw_drag);
             self.position += h * self.velocity;
             self.heading_rad = (self.heading_rad + h * self.yaw_rate_rad_s).rem_euclid(std::f64::consts::TAU);
+            if !sea.is_flat() {
+                let (next, next_slope) = sea.felt_by_hull(self.position, ORBITAL_DEPTH_M, t_s + f64::from(k + 1) * h);
+                self.velocity += next - orbital;
+                (orbital, slope) = (next, next_slope);
+            }
         }
     }
 

@@ -35,6 +35,14 @@ pub struct GpsConfig {
     /// Random dropouts: how often, and how long on average.
     pub dropouts_per_hour: f64,
     pub dropout_mean_s: f64,
+    /// Height of the antenna above the hull's centre, m: a hull tilted by the waves swings it
+    /// sideways by this times the sine of the tilt.
+    #[serde(default = "default_antenna_height_m")]
+    pub antenna_height_m: f64,
+}
+
+fn default_antenna_height_m() -> f64 {
+    0.3
 }
 
 impl GpsConfig {
@@ -50,6 +58,7 @@ impl GpsConfig {
             outages_s: Vec::new(),
             dropouts_per_hour: 0.0,
             dropout_mean_s: 10.0,
+            antenna_height_m: default_antenna_height_m(),
         }
     }
 }
@@ -119,14 +128,10 @@ impl Gps {
             || self.dropout.is_some_and(|(a, b)| now >= a && now < b)
     }
 
-    /// Advances the receiver to `now` and returns the fix delivered now, if any.
-    pub fn sample(
-        &mut self,
-        now: SimNanos,
-        truth: Vec2,
-        velocity: Vec2,
-        frame: &LocalFrame,
-    ) -> Option<Measured> {
+    /// Advances the receiver to `now` and returns the fix delivered now, if any: of the hull at
+    /// `truth`, its antenna `antenna_m` from it (a tilted mast's swing), which is part of the
+    /// error the fix reports.
+    pub fn sample(&mut self, now: SimNanos, truth: Vec2, antenna_m: Vec2, velocity: Vec2, frame: &LocalFrame) -> Option<Measured> {
         let rng = &mut self.rng;
         if self.config.bias_m > 0.0 {
             let dt = secs(now.saturating_sub(self.last_bias_ns));
@@ -142,7 +147,7 @@ impl Gps {
             let white = Vec2::new(normal(rng), normal(rng)) * self.config.noise_m;
             let v_noise = Vec2::new(normal(rng), normal(rng)) * self.config.velocity_noise_mps;
             if !self.in_outage(now) {
-                let error_m = self.bias + white;
+                let error_m = self.bias + white + antenna_m;
                 let v = velocity + v_noise;
                 let fix = GpsFix { position: frame.to_geodetic(truth + error_m), quality: FixQuality::Fix3D, t_ns: now, velocity_mps: [v.x, v.y] };
                 self.in_flight.push_back((now + nanos(self.config.latency_s), Measured { fix, error_m }));
@@ -193,7 +198,7 @@ mod tests {
         (0..ticks)
             .filter_map(|k| {
                 let now = nanos(k as f64 * tick_s);
-                gps.sample(now, truth, Vec2::zeros(), &frame()).map(|m| (now, frame().to_local(m.fix.position) - truth))
+                gps.sample(now, truth, Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| (now, frame().to_local(m.fix.position) - truth))
             })
             .collect()
     }
@@ -227,7 +232,7 @@ mod tests {
     fn latency_delays_the_fix() {
         let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, 1);
         let got: Vec<Option<SimNanos>> =
-            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| m.fix.t_ns)).collect();
+            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| m.fix.t_ns)).collect();
         assert_eq!(got, vec![None, None, None, Some(0), Some(nanos(0.1)), Some(nanos(0.2))]);
     }
 
@@ -275,7 +280,7 @@ mod tests {
         let (truth, velocity) = (Vec2::new(10.0, 20.0), Vec2::new(0.3, -0.2));
         let mut v_errors = Vec::new();
         for k in 0..10_000u64 {
-            let m = gps.sample(nanos(k as f64), truth, velocity, &frame()).expect("a fix every second");
+            let m = gps.sample(nanos(k as f64), truth, Vec2::zeros(), velocity, &frame()).expect("a fix every second");
             let off = frame().to_local(m.fix.position) - truth;
             assert!((off - m.error_m).norm() < 1e-6, "fix {off} against the error it reports {}", m.error_m);
             v_errors.push(Vec2::from(m.fix.velocity_mps) - velocity);
@@ -289,7 +294,7 @@ mod tests {
     fn an_outage_added_on_the_way_holds_from_its_start_to_its_end() {
         let mut gps = Gps::new(GpsConfig::perfect(1.0), 1);
         gps.add_outage(5.0, 8.0);
-        let times: Vec<u64> = (0..12u64).filter(|k| gps.sample(nanos(*k as f64), Vec2::zeros(), Vec2::zeros(), &frame()).is_some()).collect();
+        let times: Vec<u64> = (0..12u64).filter(|k| gps.sample(nanos(*k as f64), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).is_some()).collect();
         assert_eq!(times, vec![0, 1, 2, 3, 4, 8, 9, 10, 11]);
     }
 

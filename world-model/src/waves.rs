@@ -178,6 +178,16 @@ impl Sea {
         Self { components: vec![Component { amplitude_m, w, k: w * w / G_MPS2, phase: 0.0 }], towards: Vec2::new(a.cos(), a.sin()) }
     }
 
+    /// No waves: what a run without `[world.waves]` floats on.
+    pub fn flat() -> Self {
+        Self { components: Vec::new(), towards: Vec2::new(1.0, 0.0) }
+    }
+
+    /// Unit vector the waves travel towards.
+    pub fn towards(&self) -> Vec2 {
+        self.towards
+    }
+
     pub fn is_flat(&self) -> bool {
         self.components.is_empty()
     }
@@ -215,6 +225,25 @@ impl Sea {
             w += speed * s;
         }
         (self.towards * u, w)
+    }
+
+    /// What a hull at `p` feels at `t_s`: the water's horizontal orbital velocity `depth_m` below
+    /// the instantaneous surface (m/s), for the hull heaves with it, and the surface's slope
+    /// along the waves (the hull, a wave follower, tilts with it). Each component's velocity is
+    /// `a w e^(-k (depth - eta))`, linear theory carried to the displaced surface: of the Stokes
+    /// drift a floating body makes, this heave gives half, the horizontal excursion along its
+    /// path the other half.
+    pub fn felt_by_hull(&self, p: Vec2, depth_m: f64, t_s: f64) -> (Vec2, f64) {
+        let x = p.dot(&self.towards);
+        let phase = |c: &Component| (c.k * x - c.w * t_s + c.phase).sin_cos();
+        let eta: f64 = self.components.iter().map(|c| c.amplitude_m * phase(c).1).sum();
+        let (mut u, mut slope) = (0.0, 0.0);
+        for c in &self.components {
+            let (s, co) = phase(c);
+            u += c.amplitude_m * c.w * (-c.k * (depth_m - eta)).exp() * co;
+            slope -= c.amplitude_m * c.k * s;
+        }
+        (self.towards * u, slope)
     }
 
     /// The Stokes drift at the surface, m/s: `sum a² w k` along the waves (deep water, each

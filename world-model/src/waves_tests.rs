@@ -154,3 +154,55 @@ fn a_bad_sea_is_named_by_its_field() {
     let flat = Sea::new(&WaveConfig::default(), &mut rng());
     assert!(flat.is_flat() && flat.at(Vec2::new(1.0, 1.0), 3.0) == SurfaceState::default() && flat.stokes_drift() == Vec2::zeros());
 }
+
+#[test]
+fn a_free_hull_follows_the_water_and_drifts_at_the_stokes_drift() {
+    // A regular wave, a = 0.05 m, T = 2 s, towards the north: w = pi, k = w² / g = 1.00642 rad/m,
+    // a² w k = 0.0079043 m/s. A hull d = ORBITAL_DEPTH_M = 0.04 m down moves to and fro with the
+    // water there (excursion a e^(-k d)) and up and down with the surface (excursion a): the
+    // first gives a² w k e^(-2 k d) / 2, the second a² w k e^(-k d) / 2, together 0.0079043 x
+    // (0.92264 + 0.96053) / 2 = 0.0074425 m/s (worked by hand; at d = 0, Stokes's a² w k).
+    // Nothing adds that drift: it comes from the water's acceleration carrying the hull along
+    // its own path. The theory is second order: the next terms add (k a)² of it, 0.5 % here (and
+    // 1.6 % at a = 0.1 m, four times as much, when the test was written); the orbit's end points
+    // move the mean by 0.05 m in 4,000 s.
+    let sea = Sea::regular(0.05, 2.0, 90.0);
+    let mut hull = crate::hull::Hull::new(crate::hull::HullParams::of(swarm_core::wire::BuoyClass::V1), Vec2::zeros(), 0.0);
+    hull.velocity = sea.felt_by_hull(hull.position, crate::hull::ORBITAL_DEPTH_M, 0.0).0;
+    let (ticks, dt) = (40_000, 0.1);
+    for k in 0..ticks {
+        hull.step_in([0.0; 3], &crate::hull::Environment::default(), &sea, k as f64 * dt, dt, 10);
+    }
+    let drift = hull.position / (ticks as f64 * dt);
+    assert!((drift.y - 0.0074425).abs() < 0.01 * 0.0074425, "drift {drift:?}");
+    assert!(drift.x.abs() < 1e-12, "nothing across the waves: {drift:?}");
+    assert!((hull.velocity.y - sea.felt_by_hull(hull.position, crate::hull::ORBITAL_DEPTH_M, ticks as f64 * dt).0.y).abs() < 1e-3, "it moves with the water");
+}
+
+#[test]
+fn a_hull_tilted_by_the_slope_loses_the_cosine_of_its_thrust_along_the_waves_only() {
+    // A wave of slope a k = 0.75 where the hull is (k x = pi / 2 at t = 0: the slope is -a k):
+    // tilted by atan(0.75), the thrust's part along the waves is cos = 1 / sqrt(1 + 0.75²) = 0.8
+    // of itself, the part across them all of it. The hull moves with the water (no drag), so
+    // over one substep its velocity changes by h F / m, tilted, plus the water's own change.
+    let (w, h) = (PI, 1e-3);
+    let k = w * w / G_MPS2;
+    let sea = Sea::regular(0.75 / k, 2.0, 0.0);
+    let params = crate::hull::HullParams::of(swarm_core::wire::BuoyClass::V2);
+    let mass = params.mass_kg + params.added_mass_kg;
+    let depth = crate::hull::ORBITAL_DEPTH_M;
+    for (heading, along) in [(0.0, true), (PI / 2.0, false)] {
+        let start = Vec2::new(PI / 2.0 / k, 0.0);
+        let mut hull = crate::hull::Hull::new(params, start, heading);
+        let (force, _) = hull.thruster_wrench([1.0, 0.0, 0.0]);
+        assert!(force.y.abs() < 1e-12 && force.x > 0.0);
+        let (u0, slope) = sea.felt_by_hull(start, depth, 0.0);
+        assert!((slope + 0.75).abs() < 1e-12, "{slope}");
+        hull.velocity = u0;
+        hull.step_in([1.0, 0.0, 0.0], &crate::hull::Environment::default(), &sea, 0.0, h, 1);
+        let water = sea.felt_by_hull(hull.position, depth, h).0 - u0;
+        let pushed = hull.velocity - u0 - water;
+        let expected = if along { Vec2::new(0.8 * h * force.x / mass, 0.0) } else { Vec2::new(0.0, h * force.x / mass) };
+        assert!((pushed - expected).norm() < 1e-12, "heading {heading}: {pushed:?} vs {expected:?}");
+    }
+}

@@ -22,6 +22,7 @@ use world_model::current::CurrentConfig;
 use world_model::hull::{Environment, Hull};
 use world_model::sensors::{Compass, CompassConfig, Gps, GpsConfig};
 use world_model::{shore, wind};
+use world_model::waves::{Sea, WaveConfig};
 use world_model::wind::{Wind, WindConfig};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +60,9 @@ pub struct WorldConfig {
     pub compass: CompassConfig,
     pub wind: WindConfig,
     pub current: CurrentConfig,
+    /// The sea (default: flat).
+    #[serde(default)]
+    pub waves: WaveConfig,
     /// Wall-clock time the nodes and the radio emulator have to come up.
     pub startup_s: f64,
     /// The site's water (a site file's); none: open water everywhere.
@@ -93,6 +97,7 @@ pub struct World {
     grounded: Vec<bool>,
     disturbances: Vec<Disturbance>,
     wind: Wind,
+    sea: Sea,
     rng: ChaCha8Rng,
     tick: u64,
 }
@@ -111,6 +116,8 @@ impl World {
         let compasses = config.buoys.iter().map(|b| Compass::new(config.compass, stream(b.id, 2))).collect();
         let batteries = config.buoys.iter().map(|b| Battery::full(b.params.battery)).collect();
         let wind = Wind::new(config.wind, &mut rng);
+        // The sea from a stream of its own: waves change no other draw, a flat sea none at all.
+        let sea = Sea::new(&config.waves, &mut ChaCha8Rng::seed_from_u64(config.seed ^ 0x5ea5_5ea5));
         // A buoy launched on land is aground from the start.
         let grounded = config.buoys.iter().map(|b| config.water.as_ref().is_some_and(|w| !w.contains(Vec2::from(b.start_m)))).collect();
         let mut world = Self {
@@ -123,6 +130,7 @@ impl World {
             batteries,
             grounded,
             wind,
+            sea,
             tick: 0,
             config,
         };
@@ -178,7 +186,14 @@ impl World {
     pub fn sense(&mut self, i: usize) -> SensorFrame {
         let now = self.now();
         let hull = &self.hulls[i];
-        let measured = self.gps[i].sample(now, hull.position, hull.velocity, &self.frame);
+        // The hull tilts with the surface and swings its mast along the waves.
+        let antenna = if self.sea.is_flat() {
+            Vec2::zeros()
+        } else {
+            let slope = self.sea.felt_by_hull(hull.position, world_model::hull::ORBITAL_DEPTH_M, swarm_core::wire::secs(now)).1;
+            self.sea.towards() * (self.config.gps.antenna_height_m * slope / slope.hypot(1.0))
+        };
+        let measured = self.gps[i].sample(now, hull.position, antenna, hull.velocity, &self.frame);
         let heading = self.compasses[i].read(hull.heading_rad);
         let d = &mut self.disturbances[i];
         d.gps_error_m = measured.map(|m| [m.error_m.x, m.error_m.y]);
@@ -198,6 +213,7 @@ impl World {
     /// stays there aground.
     pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) {
         let dt = self.config.tick_s;
+        let now_s = swarm_core::wire::secs(self.now());
         let wind = self.wind.velocity();
         for (i, cmd) in commands.iter().enumerate() {
             let params = self.config.buoys[i].params;
@@ -213,7 +229,7 @@ impl World {
                 continue;
             }
             let before = self.hulls[i].position;
-            self.hulls[i].step(commands, &env, dt, self.config.substeps);
+            self.hulls[i].step_in(commands, &env, &self.sea, now_s, dt, self.config.substeps);
             if let Some(water) = &self.config.water
                 && !water.contains(self.hulls[i].position)
             {
@@ -252,6 +268,7 @@ mod tests {
             compass: CompassConfig { bias_rad: 0.0, noise_rad: 0.0 },
             wind: WindConfig::default(),
             current: CurrentConfig::default(),
+            waves: WaveConfig::default(),
             startup_s: 1.0,
             water: None,
             serial: None,
@@ -284,6 +301,40 @@ mod tests {
             charged.advance(&[full]);
         }
         assert!(charged.hulls()[0].velocity.norm() > 1.0 && !charged.disturbance(0).battery_empty);
+    }
+
+    #[test]
+    fn in_a_sea_an_idle_buoy_drifts_with_the_waves_and_its_fix_swings_with_the_mast() {
+        let mut rough = config(100.0);
+        rough.waves = WaveConfig { hs_m: 0.3, tp_s: 2.0, towards_deg: 90.0, ..WaveConfig::default() };
+        let mut world = World::new(rough);
+        let (mut sway_sq, mut fixes) = (0.0, 0);
+        for _ in 0..600 {
+            world.advance(&[None]);
+            let hull = world.hulls()[0];
+            let d = world.disturbance(0);
+            world.sense(0);
+            let error = world.disturbance(0).gps_error_m.expect("a perfect receiver fixes every tick");
+            assert!(d.current_mps == [0.0, 0.0], "the waves are not a current");
+            // Along the waves only, and never more than the mast's height.
+            assert!(error[0].abs() < 1e-12 && error[1].abs() <= 0.3, "{error:?}");
+            let slope = world.sea.felt_by_hull(hull.position, world_model::hull::ORBITAL_DEPTH_M, swarm_core::wire::secs(world.now())).1;
+            assert!((error[1] - 0.3 * (slope.atan()).sin()).abs() < 1e-12);
+            sway_sq += error[1] * error[1];
+            fixes += 1;
+        }
+        assert!((sway_sq / fixes as f64).sqrt() > 0.01, "the mast swings");
+        let p = world.hulls()[0].position;
+        assert!(p.y > 0.3 && p.x.abs() < 1e-9, "60 s of Stokes drift to the north: {p}");
+        // A flat sea is the calm world's to the last bit.
+        let mut flat = config(100.0);
+        flat.waves = WaveConfig { hs_m: 0.0, tp_s: 5.0, towards_deg: 30.0, ..WaveConfig::default() };
+        let (mut flat, mut calm) = (World::new(flat), World::new(config(100.0)));
+        for _ in 0..100 {
+            flat.advance(&[Some([0.3, 0.2, 0.1])]);
+            calm.advance(&[Some([0.3, 0.2, 0.1])]);
+        }
+        assert_eq!(flat.hulls()[0], calm.hulls()[0]);
     }
 
     #[test]

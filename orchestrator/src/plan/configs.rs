@@ -27,6 +27,7 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
         compass: world_model::sensors::CompassConfig { bias_rad: s.world.compass.bias_deg.to_radians(), noise_rad: s.world.compass.noise_deg.to_radians() },
         wind: s.world.wind.config(),
         current: s.world.current,
+        waves: s.world.waves.config(&s.world.wind),
         startup_s: run.startup_s(buoys.len()),
         water: scenario.site.as_ref().map(|site| site.water.clone()),
         serial: None,
