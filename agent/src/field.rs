@@ -504,3 +504,7 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "field_real_receivers.rs"]
+mod real_receivers;

@@ -8,6 +8,12 @@
 /// The longest sentence NMEA 0183 allows, `$` to `\n` included.
 pub const MAX_SENTENCE_BYTES: usize = 82;
 
+/// The longest line the reader passes on (a `\r` included). Not the standard's 82: real
+/// receivers write longer sentences (a Trimble's RTK fixes, with eight decimals of a minute, run
+/// to 92: gpsd's `nmea-rtk.log`, `agent/tests/nmea/`), and the `nmea` crate takes up to 102. A
+/// bound on a line whose end was lost, well above both; the parser judges the rest.
+pub const MAX_LINE_BYTES: usize = 128;
+
 /// The swarm's clock on the GPS, unless the scenario says otherwise (`run.start_utc`):
 /// simulated time 0 is 2026-01-01T00:00:00Z, ns since the Unix epoch. The world's NMEA
 /// sentences carry the time, and the agent reads its clock from them as it would on the water.
@@ -71,8 +77,8 @@ pub fn unframe(line: &[u8]) -> Result<&str, FrameError> {
     Ok(body)
 }
 
-/// Splits a byte stream into lines as they come, whatever the reads' sizes. A line longer than a
-/// sentence can be (a lost line end: two sentences run together, or noise) is dropped up to the
+/// Splits a byte stream into lines as they come, whatever the reads' sizes. A line longer than
+/// [`MAX_LINE_BYTES`] (lost line ends: sentences run together, or noise) is dropped up to the
 /// next line end and counted.
 #[derive(Debug, Default)]
 pub struct LineReader {
@@ -97,7 +103,7 @@ impl LineReader {
                 }
                 self.line.clear();
                 self.overlong = false;
-            } else if self.line.len() >= MAX_SENTENCE_BYTES {
+            } else if self.line.len() >= MAX_LINE_BYTES {
                 self.overlong = true;
             } else {
                 self.line.push(b);
@@ -238,7 +244,7 @@ mod tests {
         });
         assert_eq!(lines, 1);
         // Lost between many: one overlong line, dropped and counted.
-        let run_together = format!("{}\n", a.trim_end().repeat(6));
+        let run_together = format!("{}\n", a.trim_end().repeat(MAX_LINE_BYTES / 10));
         reader.feed(run_together.as_bytes(), |_| lines += 1);
         assert_eq!((lines, reader.overlong_lines), (1, 1));
         reader.feed(a.as_bytes(), |_| lines += 1);
@@ -266,14 +272,14 @@ mod tests {
     }
 
     proptest! {
-        /// Whatever comes down the line, the reader and both decoders return, and every line is
-        /// at most a sentence long.
+        /// Whatever comes down the line, the reader and both decoders return, and no line is
+        /// longer than the reader's bound.
         #[test]
         fn arbitrary_bytes_never_panic(chunks in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 0..200), 0..8)) {
             let mut reader = LineReader::default();
             for chunk in &chunks {
                 reader.feed(chunk, |line| {
-                    assert!(line.len() <= MAX_SENTENCE_BYTES);
+                    assert!(line.len() <= MAX_LINE_BYTES);
                     let _ = MotorCommand::from_line(line);
                     let _ = MotorStatus::from_line(line);
                 });
