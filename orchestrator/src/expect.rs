@@ -145,7 +145,7 @@ mod tests {
         let mean = r.mean_metrics(10.0, 20.0).unwrap();
         r.finish().1.unwrap();
         let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
-        let samples: Vec<f64> = crate::record::read_json(&bytes, true).unwrap()["/metrics"]
+        let samples: Vec<f64> = swarm_record::read_json(&bytes, true).unwrap()["/metrics"]
             .iter()
             .filter(|(t, _)| (10e9..20e9).contains(&(*t as f64)))
             .map(|(_, m)| m["p_c"].as_f64().unwrap())

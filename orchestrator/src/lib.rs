@@ -6,7 +6,7 @@
 //! | floor | modules | what they are |
 //! |---|---|---|
 //! | 0 | [`runtime`] | a run's directories, private files, output directory and processes, knowing nothing of scenarios |
-//! | 1 | [`plan`], [`record`], [`live`] | the plan of a run (fleet, missions, every process's configuration); the recording's format and reader; the live view |
+//! | 1 | [`plan`], [`live`] | the plan of a run (fleet, missions, every process's configuration); the live view (the recording's format and reader are `swarm-record`'s) |
 //! | 2 | [`recorder`], [`operator`], [`replay`], [`preflight`], [`hosts`] | the recording's writer and running sums; the operator's console and socket; the ideal replay; the pre-flight check; runs over several hosts |
 //! | 3 | [`expect`] | the scenario's expectations, checked against the recorder |
 //! | 4 | [`run`] | one emulated run, as its phases |
@@ -22,7 +22,6 @@ pub mod live;
 pub mod operator;
 pub mod plan;
 pub mod preflight;
-pub mod record;
 pub mod recorder;
 pub mod replay;
 pub mod run;

@@ -373,7 +373,7 @@ pub fn mcap_messages(path: &Path) -> anyhow::Result<Topics> {
 
 fn decoded(path: &Path, whole: bool) -> anyhow::Result<Topics> {
     let bytes = std::fs::read(path)?;
-    let topics = orchestrator::record::read_json(&bytes, whole).map_err(|e| anyhow::anyhow!("{}: {e:#}", path.display()))?;
+    let topics = swarm_record::read_json(&bytes, whole).map_err(|e| anyhow::anyhow!("{}: {e:#}", path.display()))?;
     Ok(topics.into_iter().map(|(topic, messages)| (topic, messages.into_iter().map(|(t, v)| (t, serde_json::to_vec(&v).expect("JSON"))).collect())).collect())
 }
 

@@ -21,7 +21,6 @@ const MAX_FN_LINES: usize = 120;
 const ORCHESTRATOR_FLOORS: &[(&str, u32)] = &[
     ("runtime", 0),
     ("plan", 1),
-    ("record", 1),
     ("live", 1),
     ("recorder", 2),
     ("operator", 2),

@@ -45,14 +45,15 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("radio-model", &["swarm-core"]),
     ("swarm-scenario", &["swarm-core", "world-model", "radio-model"]),
     ("swarm-analysis", &["swarm-core", "buoy-behaviour", "swarm-scenario"]),
-    ("agent", &["swarm-core", "swarm-link", "buoy-behaviour"]),
+    ("swarm-record", &[]),
+    ("agent", &["swarm-core", "swarm-link", "buoy-behaviour", "swarm-record"]),
     ("world", &["swarm-core", "swarm-link", "world-model"]),
     ("radio-emu", &["swarm-core", "swarm-link", "radio-model"]),
     (
         "orchestrator",
-        &["swarm-core", "swarm-link", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis", "agent", "world", "radio-emu"],
+        &["swarm-core", "swarm-link", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis", "swarm-record", "agent", "world", "radio-emu"],
     ),
-    ("tests", &["orchestrator", "swarm-core", "swarm-scenario"]),
+    ("tests", &["orchestrator", "swarm-core", "swarm-scenario", "swarm-record"]),
 ];
 
 /// The crates that must build without any transport: the core, the behaviour and models, the

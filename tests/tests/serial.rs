@@ -182,7 +182,7 @@ fn the_field_builds_gps_clock_and_the_recording_keep_the_scenarios_utc_over_midn
     // 2026-02-28T23:59:56Z: 20,512 days (2026-01-01 is day 20,454, and 58 days on) and 86,396 s.
     let start_ns = (20_512 * 86_400 + 86_396) * 1_000_000_000u64;
     let bytes = std::fs::read(out.join("run.mcap")).unwrap();
-    assert_eq!(orchestrator::record::start_unix_ns(&bytes).unwrap(), start_ns);
+    assert_eq!(swarm_record::start_unix_ns(&bytes).unwrap(), start_ns);
     for b in 0..6 {
         let log = out.join(format!("logs/b{b}.log"));
         // The first time the GPS gave is the mission's, not a day off (a receiver's date read

@@ -3,7 +3,7 @@
 
 use swarm_core::wire::{SimNanos, secs};
 
-use crate::record::{self, Event};
+use swarm_record::{self as record, Event};
 use crate::recorder::{BuoyTopic, Recorder};
 
 impl Recorder {

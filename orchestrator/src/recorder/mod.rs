@@ -29,7 +29,7 @@ use swarm_core::wire::{SimNanos, WorldFrame, secs};
 use swarm_core::{Area, TargetSpec, Vec2};
 use swarm_scenario::RecordLevel;
 
-use crate::record::{self, Event};
+use swarm_record::{self as record, Event};
 use crate::recorder::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
 
 pub struct Recorder {

@@ -4,7 +4,7 @@
 
 use swarm_core::wire::{Fate, RadioFrame, Refused, SimNanos, Transmission, secs};
 
-use crate::record::{self, Event};
+use swarm_record::{self as record, Event};
 use crate::recorder::Recorder;
 use crate::recorder::stats::RadioSecond;
 
