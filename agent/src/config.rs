@@ -51,6 +51,10 @@ pub struct AgentConfig {
     /// Log filter (`tracing` syntax), default `info`.
     #[serde(default)]
     pub log: Option<String>,
+    /// `[field_log]`: the buoy's own log of what it saw and did (`agent::field_log`); none: no
+    /// log.
+    #[serde(default)]
+    pub field_log: Option<crate::field_log::FieldLogConfig>,
 }
 
 /// `[security]`: the keys the buoy checks its radio messages with (`docs/security.md`).
@@ -122,6 +126,14 @@ impl AgentConfig {
         let age = config.security.mission_max_age_s;
         if !(age > 0.0 && age.is_finite()) {
             return Err(invalid("security.mission_max_age_s", format!("must be positive, got {age}")));
+        }
+        if let Some(log) = &mut config.field_log {
+            if log.max_bytes < 1 << 20 {
+                return Err(invalid("field_log.max_bytes", format!("must be at least 1 MiB (1048576), got {}", log.max_bytes)));
+            }
+            if log.path.is_relative() {
+                log.path = path.parent().unwrap_or(Path::new(".")).join(&log.path);
+            }
         }
         if config.zenoh_config.is_relative() {
             config.zenoh_config = path.parent().unwrap_or(Path::new(".")).join(&config.zenoh_config);

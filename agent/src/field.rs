@@ -26,7 +26,9 @@ use swarm_link::LinkError;
 use swarm_link::process::{catch_termination, termination_requested};
 use tracing::{info, warn};
 
+use crate::field_log::{Channel, FieldLog, When};
 use crate::hal::{Cycle, Hardware};
+use swarm_record::{MotorReport, NmeaLine};
 
 /// One serial device.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -244,12 +246,17 @@ pub struct Serial {
     cycles_without_fix: u64,
     seq: u32,
     commands_dropped: u64,
+    log: Option<FieldLog>,
+    /// The lines' reader threads: joined at the end (within a poll's 100 ms), so that the counts
+    /// said and the field log hold every line read.
+    readers: Vec<std::thread::JoinHandle<()>>,
 }
 
 impl Serial {
     /// Opens both lines (waiting up to `open_timeout` for each device) and arms the motor
     /// controller with a neutral command, which is how it knows the buoy's software is up.
-    pub fn open(nmea: &PortConfig, motor: &PortConfig, control_hz: f64, open_timeout: Duration, start_unix_ns: u64) -> Result<Self, LinkError> {
+    /// With `log`, every line read goes into the field log as it comes in.
+    pub fn open(nmea: &PortConfig, motor: &PortConfig, control_hz: f64, open_timeout: Duration, start_unix_ns: u64, log: Option<FieldLog>) -> Result<Self, LinkError> {
         catch_termination().map_err(|e| LinkError::Device(format!("installing the termination handler: {e}")))?;
         let nmea_file = open_port(nmea, open_timeout)?;
         let motor_file = Arc::new(open_port(motor, open_timeout)?);
@@ -257,12 +264,17 @@ impl Serial {
         let stop = Arc::new(AtomicBool::new(false));
         let nmea_counts = Arc::new(LineCounts::default());
         let motor_counts = Arc::new(LineCounts::default());
+        let mut readers = Vec::with_capacity(2);
         {
-            let (tx, stop, counts) = (tx.clone(), stop.clone(), nmea_counts.clone());
-            std::thread::Builder::new()
+            let (tx, stop, counts, log) = (tx.clone(), stop.clone(), nmea_counts.clone(), log.clone());
+            let reader = std::thread::Builder::new()
                 .name("nmea".into())
                 .spawn(move || {
                     let result = read_lines(&nmea_file, &stop, &counts, |line, at| {
+                        if let Some(log) = &log {
+                            let read = NmeaLine { line: String::from_utf8_lossy(line).into_owned(), read_at_s: log.since_start_s(at) };
+                            log.log(Channel::Nmea, When::Read(at), &read);
+                        }
                         if let Some(e) = decode_nmea(line, at, start_unix_ns, &counts) {
                             let _ = tx.send(e);
                         }
@@ -272,15 +284,20 @@ impl Serial {
                     }
                 })
                 .map_err(|e| LinkError::Device(format!("starting the NMEA reader: {e}")))?;
+            readers.push(reader);
         }
         {
-            let (file, stop, counts) = (motor_file.clone(), stop.clone(), motor_counts.clone());
-            std::thread::Builder::new()
+            let (file, stop, counts, log) = (motor_file.clone(), stop.clone(), motor_counts.clone(), log.clone());
+            let reader = std::thread::Builder::new()
                 .name("motor".into())
                 .spawn(move || {
-                    let result = read_lines(&file, &stop, &counts, |line, _| match MotorStatus::from_line(line) {
+                    let result = read_lines(&file, &stop, &counts, |line, at| match MotorStatus::from_line(line) {
                         Ok(s) => {
                             counts.add(&counts.sentences);
+                            if let Some(log) = &log {
+                                let report = MotorReport { battery_fraction: s.battery_fraction, watchdog_tripped: s.watchdog_tripped, read_at_s: log.since_start_s(at) };
+                                log.log(Channel::Motor, When::Read(at), &report);
+                            }
                             let _ = tx.send(Event::Status(s));
                         }
                         Err(FrameError::Checksum) => counts.add(&counts.bad_checksum),
@@ -291,6 +308,7 @@ impl Serial {
                     }
                 })
                 .map_err(|e| LinkError::Device(format!("starting the motor line's reader: {e}")))?;
+            readers.push(reader);
         }
         let now = Instant::now();
         let mut serial = Self {
@@ -311,6 +329,8 @@ impl Serial {
             cycles_without_fix: 0,
             seq: 0,
             commands_dropped: 0,
+            log,
+            readers,
         };
         serial.send_command([0.0; 3]);
         info!(nmea = %nmea.path.display(), motor = %motor.path.display(), "serial lines open, motor controller armed");
@@ -363,6 +383,9 @@ impl Hardware for Serial {
                         info!(mission_ms = t / 1_000_000, "the GPS gave the time");
                     }
                     self.clock = Some((t, read_at));
+                    if let Some(log) = &self.log {
+                        log.clock(t, read_at);
+                    }
                     if self.last_epoch_ns.is_some_and(|last| t <= last) {
                         continue;
                     }
@@ -393,6 +416,9 @@ impl Drop for Serial {
         // Thrusters off before the software goes.
         self.send_command([0.0; 3]);
         self.stop.store(true, Ordering::Relaxed);
+        for reader in self.readers.drain(..) {
+            let _ = reader.join();
+        }
         info!(
             cycles = self.cycles,
             cycles_without_fix = self.cycles_without_fix,

@@ -3,11 +3,13 @@
 //!
 //! - [`hal`]: the hardware trait and its emulated backend;
 //! - [`field`]: the field backend, NMEA 0183 and the motor controller over serial lines;
+//! - [`field_log`]: the buoy's own log, the recording's format, bounded and safe on power loss;
 //! - [`radio`]: the zenoh radio node;
 //! - [`run`]: the binary's main loop.
 
 pub mod config;
 pub mod field;
+pub mod field_log;
 pub mod hal;
 pub mod radio;
 
@@ -20,6 +22,7 @@ use tracing::{debug, info, warn};
 use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
 use crate::field::Serial;
+use crate::field_log::{Channel, FieldLog, When};
 use crate::hal::{Emulated, Hardware};
 use crate::radio::Radio;
 
@@ -39,10 +42,22 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         warn!("fault injected: exiting while joining, its radio up and its hardware not");
         std::process::exit(3);
     }
+    let (log, log_writer) = match &config.field_log {
+        Some(c) => {
+            let start_unix_ns = match &config.hardware {
+                HardwareConfig::Serial { start_unix_ns, .. } => *start_unix_ns,
+                HardwareConfig::Iceoryx2 { .. } => 0,
+            };
+            let (log, writer) = FieldLog::open(c, &format!("b{}", config.id), start_unix_ns)?;
+            info!(path = %c.path.display(), max_bytes = c.max_bytes, "field log open");
+            (Some(log), Some(writer))
+        }
+        None => (None, None),
+    };
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
         HardwareConfig::Serial { nmea, motor, open_timeout_s, start_unix_ns } => {
-            Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s), *start_unix_ns)?)
+            Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s), *start_unix_ns, log.clone())?)
         }
     };
     let mut buoy = Buoy::new(BuoyParams {
@@ -67,23 +82,51 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         }
         let mut inbox = Vec::with_capacity(heard.messages.len());
         for (key, bytes) in heard.messages {
-            match open(&key, &bytes, config.id, &keys) {
-                Ok(msg) => inbox.push(msg),
+            let outcome = match open(&key, &bytes, config.id, &keys) {
+                Ok(msg) => {
+                    inbox.push(msg);
+                    "taken"
+                }
                 Err(why) => {
                     debug!(key, bytes = bytes.len(), reason = why.name(), "dropped a radio message");
                     buoy.reject(why);
+                    why.name()
                 }
+            };
+            if let Some(log) = &log {
+                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome));
             }
         }
         let mission_before = buoy.mission().map(|m| m.seq);
         let out = buoy.cycle(CycleInput { t_ns: cycle.t_ns, gps: cycle.gps, heading_rad: cycle.heading_rad }, inbox);
         if buoy.mission().map(|m| m.seq) != mission_before {
             info!(seq = ?buoy.mission().map(|m| m.seq), "new mission");
+            if let (Some(log), Some(m)) = (&log, buoy.mission()) {
+                let taken = swarm_record::MissionTaken {
+                    seq: m.seq,
+                    swarm_size: m.swarm_size,
+                    start_s: swarm_core::wire::secs(m.start_ns),
+                    mode: format!("{:?}", m.mode),
+                    target: format!("{:?}", m.target),
+                };
+                log.log(Channel::Mission, When::At(cycle.t_ns), &taken);
+            }
         }
         if let Some(beacon) = &out.beacon {
-            radio.send(beacon_key, auth::seal_beacon(beacon, &keys.swarm))?;
+            let sealed = auth::seal_beacon(beacon, &keys.swarm);
+            if let Some(log) = &log {
+                log_radio(log, cycle.t_ns, "sent", beacon_key, sealed.len(), None);
+            }
+            radio.send(beacon_key, sealed)?;
         }
         let telemetry = swarm_core::wire::Telemetry { cpu_ns: swarm_link::process::cpu_ns(), ..out.telemetry };
+        if let Some(log) = &log {
+            let at = When::At(cycle.t_ns);
+            let sensors = swarm_record::Sensors { gps: cycle.gps.as_ref().map(swarm_record::Gps::of), heading_rad: cycle.heading_rad, battery: cycle.battery_fraction };
+            log.log(Channel::Sensors, at, &sensors);
+            log.log(Channel::Thrusters, at, &swarm_record::Thrusters { commands: out.thrusters.to_vec() });
+            log.log(Channel::Telemetry, at, &swarm_record::Telemetry::of(&telemetry));
+        }
         hardware.command(out.thrusters, radio.take_sent(), &telemetry)?;
         if !started {
             // Start-up is over (the radio and the hardware up, a whole cycle run): what this
@@ -94,7 +137,19 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         }
     }
     info!("shutting down");
+    // The hardware first: its lines' readers hold handles to the log.
+    drop(hardware);
+    drop(log);
+    if let Some(writer) = log_writer {
+        writer.close()?;
+        info!("field log closed");
+    }
     Ok(())
+}
+
+fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>) {
+    let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None };
+    log.log(Channel::Radio, When::At(t_ns), &message);
 }
 
 /// How long a cycle waits for the messages the emulator says it delivered: far beyond any pause

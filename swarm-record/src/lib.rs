@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use foxglove::Encode;
+pub use foxglove::Encode;
 use prost::Message;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
 use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};
@@ -69,6 +69,27 @@ pub struct Telemetry {
 pub struct Count {
     pub reason: String,
     pub count: u64,
+}
+
+impl Gps {
+    pub fn of(fix: &swarm_core::wire::GpsFix) -> Self {
+        Gps { lat_deg: fix.position.lat_deg, lon_deg: fix.position.lon_deg, quality: format!("{:?}", fix.quality) }
+    }
+}
+
+impl Telemetry {
+    /// The recording's form of what a buoy says of itself.
+    pub fn of(m: &swarm_core::wire::Telemetry) -> Self {
+        Telemetry {
+            estimate_m: m.estimate_m.map(Vec::from).unwrap_or_default(),
+            desired_velocity_mps: m.desired_velocity_mps.to_vec(),
+            neighbours: m.neighbours,
+            neighbours_heard: m.neighbours_heard,
+            beacons_received: m.beacons_received,
+            mission_seq: m.mission_seq,
+            rejected: m.rejected.by_reason().filter(|(_, n)| *n > 0).map(|(why, count)| Count { reason: why.name().into(), count }).collect(),
+        }
+    }
 }
 
 /// `/<buoy>/disturbance`: the world's forces and errors on the buoy.
@@ -443,6 +464,86 @@ pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, V
         out.entry(m.channel.topic.clone()).or_default().push((t, value));
     }
     Ok(out)
+}
+
+/// The field log's own channels, for what only a buoy on the water has (its other channels,
+/// `/<node>/sensors`, `/<node>/thrusters`, `/<node>/telemetry`, are the recording's).
+///
+/// `/<node>/nmea`: a line from the GPS and compass, as it came in.
+#[derive(Encode)]
+pub struct NmeaLine {
+    /// The line without its line end, as read (a garbled one too).
+    pub line: String,
+    /// When it was read, s since the buoy's software started (its monotonic clock).
+    pub read_at_s: f64,
+}
+
+/// `/<node>/motor`: the motor controller's status line.
+#[derive(Encode)]
+pub struct MotorReport {
+    pub battery_fraction: f64,
+    pub watchdog_tripped: bool,
+    pub read_at_s: f64,
+}
+
+/// `/<node>/radio`: a message the buoy sent or heard.
+#[derive(Encode)]
+pub struct RadioMessage {
+    /// `sent` or `heard`.
+    pub direction: String,
+    pub key: String,
+    pub bytes: u32,
+    /// Of a message heard: `taken`, or why it was dropped (a rejection's name).
+    pub outcome: Option<String>,
+    /// The radio's received signal strength, where its hardware gives it (none: it does not).
+    pub rssi_dbm: Option<f64>,
+}
+
+/// `/<node>/mission`: a new mission taken.
+#[derive(Encode)]
+pub struct MissionTaken {
+    pub seq: u64,
+    pub swarm_size: u32,
+    /// Mission time zero, s on the swarm's clock.
+    pub start_s: f64,
+    pub mode: String,
+    pub target: String,
+}
+
+/// The metadata record a field log ends with: what it dropped, by channel and reason
+/// (`<topic> full` past its bound on disk, `<topic> queue` when the disk fell behind), and its
+/// bound (`max_bytes`).
+pub const FIELD_LOG_METADATA: &str = "field_log";
+
+/// The metadata record named `name` of a file, if it has one (the first; a cut file is read as
+/// far as it goes).
+pub fn metadata(bytes: &[u8], name: &str) -> Option<BTreeMap<String, String>> {
+    let reader = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).ok()?;
+    for record in reader {
+        match record {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == name => return Some(m.metadata),
+            Err(_) => return None,
+            Ok(_) => {}
+        }
+    }
+    None
+}
+
+/// How every recording is written: zstd chunks of up to `chunk_bytes`, compressed on the writing
+/// thread, each followed by its message indexes (optional in MCAP, but the indexed readers the
+/// viewers use, `@mcap/core`'s, Foxglove's and Lichtblick's, read no message through a chunk
+/// index without them), and each built in memory and written whole: seeking, the crate wrote a
+/// chunk's header first with a placeholder length (2^64 - 1) to patch when the chunk closed, and
+/// a file cut there ended in it, which `@mcap/core`'s stream reader refuses ("Record content
+/// length ... is too large") instead of stopping at the last whole record.
+pub fn write_options(chunk_bytes: u64) -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .chunk_size(Some(chunk_bytes))
+        .emit_message_indexes(true)
+        .disable_seeking(true)
+        .profile("")
 }
 
 /// The schema record of `T`: name, encoding and data.

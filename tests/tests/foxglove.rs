@@ -74,6 +74,26 @@ fn reads_like_a_viewer(out: &Path, start_ns: u64, drawn: &[&str]) -> serde_json:
 /// What a viewer draws of an emulated run: the 3D panel's and the map's topics.
 const DRAWN: [&str; 5] = ["/scene", "/scene/area", "/map/area", "/bN/location", "/bN/location_believed"];
 
+/// Each buoy's field log of a rehearsal, through the same reader: every message, in order on
+/// each channel, and where a channel is the recording's, the recording's schema.
+fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value) {
+    for i in 0..6 {
+        let file = out.join(format!("field/b{i}.mcap"));
+        let ours = swarm_record::read_json(&std::fs::read(&file).unwrap(), true).unwrap();
+        let read = foxglove_read(&[file.to_str().unwrap()]);
+        assert_eq!(read["errors"], serde_json::json!([]), "{read}");
+        assert_eq!((read["out_of_order"].as_u64(), read["messages"].as_u64()), (Some(0), Some(ours.values().map(Vec::len).sum::<usize>() as u64)), "{read}");
+        assert_eq!(read["start_ns"].as_str().map(|t| t.parse::<u64>().unwrap() >= DEFAULT_START_NS), Some(true), "on the scenario's clock: {read}");
+        for channel in ["sensors", "thrusters"] {
+            let topic = format!("/b{i}/{channel}");
+            assert_eq!(read["topics"][&topic]["schema"], recording["topics"][&topic]["schema"], "{topic}");
+        }
+        for channel in ["nmea", "motor", "radio", "mission", "telemetry"] {
+            assert!(read["topics"][&format!("/b{i}/{channel}")]["messages"].as_u64() > Some(0), "{channel}: {read}");
+        }
+    }
+}
+
 #[test]
 fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     let dir = TestDir::new("foxglove-readers");
@@ -94,6 +114,9 @@ fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
         run(&file, &out, &extra).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         let read = reads_like_a_viewer(&out, DEFAULT_START_NS, drawn);
         println!("{name}: {} messages on {} topics, {} chunk indexes", read["messages"], read["topics"].as_object().unwrap().len(), read["chunk_indexes"]);
+        if name == "field-build" {
+            field_logs_read_like_the_recording(&out, &read);
+        }
     }
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }

@@ -45,7 +45,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("radio-model", &["swarm-core"]),
     ("swarm-scenario", &["swarm-core", "world-model", "radio-model"]),
     ("swarm-analysis", &["swarm-core", "buoy-behaviour", "swarm-scenario"]),
-    ("swarm-record", &[]),
+    ("swarm-record", &["swarm-core"]),
     ("agent", &["swarm-core", "swarm-link", "buoy-behaviour", "swarm-record"]),
     ("world", &["swarm-core", "swarm-link", "world-model"]),
     ("radio-emu", &["swarm-core", "swarm-link", "radio-model"]),

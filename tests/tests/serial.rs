@@ -78,6 +78,30 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
         assert!(log.contains("new mission"), "b{i} never heard the mission");
     }
 
+    // Each buoy kept its field log, in the run's field/: whole, on the recording's schemas, with
+    // every line its software read (the counts it said at the end), a command every cycle, the
+    // motor controller's reports, its radio traffic and the mission; nothing dropped.
+    for i in 0..6 {
+        let node = format!("b{i}");
+        let path = out.join(format!("field/{node}.mcap"));
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let topics = swarm_record::read_json(&bytes, true).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        let n = |channel: &str| topics.get(&format!("/{node}/{channel}")).map_or(0, |m| m.len() as u64);
+        let said = numbers_after(&out.join(format!("logs/{node}.log")), "serial lines closed; NMEA: ");
+        let [used, bad_checksum, malformed, _overlong, ignored, _, _, _, _, _, cycles, ..] = said[..] else { panic!("{said:?}") };
+        assert_eq!(n("nmea"), used + bad_checksum + malformed + ignored, "{node}: every line read is in its field log: {said:?}");
+        assert!(cycles - n("thrusters") <= 1 && n("sensors") == n("thrusters") && n("telemetry") == n("thrusters"), "{node}: {cycles} cycles, {} commands", n("thrusters"));
+        assert!(n("motor") > 30 && n("mission") >= 1, "{node}: {} motor reports, {} missions", n("motor"), n("mission"));
+        let radio = &topics[&format!("/{node}/radio")];
+        let heard = radio.iter().filter(|(_, m)| m["direction"] == "heard").count();
+        assert!(heard > 0 && radio.len() > heard, "{node}: {} radio messages, {heard} heard", radio.len());
+        let dropped = swarm_record::metadata(&bytes, swarm_record::FIELD_LOG_METADATA).expect("the drop counts");
+        assert_eq!(dropped.len(), 1, "{node} dropped nothing: {dropped:?}");
+        // On the GPS's clock, as the recording: no message after the run's end.
+        let last = topics.values().flat_map(|m| m.iter().map(|(t, _)| *t)).max().unwrap();
+        assert!(last as f64 * 1e-9 <= s["ticks_run"].as_f64().unwrap() / 10.0 + 5.0, "{node}: a message at {last} ns");
+    }
+
     // While b1 was stopped its motor controller held the thrusters at zero: no command recorded
     // for most of the pause. The others kept theirs.
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();

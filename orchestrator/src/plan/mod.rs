@@ -189,9 +189,16 @@ fn agent_files(
             });
         } else {
             write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(endpoint, &b.node, secrets.password(&b.node), startup_s, grace_s))?;
+            // The field build keeps its field log, which lands in the run's `field/`.
             let hardware = match serial {
                 None => iceoryx2_hardware(&b.node, ipc)?,
-                Some(c) => serial_hardware(c, &b.node, startup_s),
+                Some(c) => {
+                    let log = std::path::absolute(config_dir.parent().unwrap_or(config_dir).join("field").join(format!("{}.mcap", b.node)))?;
+                    format!("{}
+[field_log]
+path = {:?}
+", serial_hardware(c, &b.node, startup_s), log)
+                }
             };
             write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, secrets))?;
         }

@@ -20,21 +20,12 @@ impl Recorder {
         let stale = self.sensors_written_ns[id].is_none_or(|at| t.saturating_sub(at) + 1 >= self.detail_every_ns);
         if let Some(s) = b.sensors.as_ref().filter(|s| self.detailed() && (s.gps.is_some() || (detailed && stale))) {
             self.sensors_written_ns[id] = Some(t);
-            let gps = s.gps.map(|g| record::Gps { lat_deg: g.position.lat_deg, lon_deg: g.position.lon_deg, quality: format!("{:?}", g.quality) });
+            let gps = s.gps.as_ref().map(record::Gps::of);
             self.write_buoy(id, BuoyTopic::Sensors, t, &record::Sensors { gps, heading_rad: s.heading_rad, battery: s.battery_fraction })?;
         }
         if let Some(a) = &b.actuators {
             if detailed {
-                let m = &a.telemetry;
-                let telemetry = record::Telemetry {
-                    estimate_m: m.estimate_m.map(Vec::from).unwrap_or_default(),
-                    desired_velocity_mps: m.desired_velocity_mps.to_vec(),
-                    neighbours: m.neighbours,
-                    neighbours_heard: m.neighbours_heard,
-                    beacons_received: m.beacons_received,
-                    mission_seq: m.mission_seq,
-                    rejected: m.rejected.by_reason().filter(|(_, n)| *n > 0).map(|(why, count)| record::Count { reason: why.name().into(), count }).collect(),
-                };
+                let telemetry = record::Telemetry::of(&a.telemetry);
                 self.write_buoy(id, BuoyTopic::Thrusters, t, &record::Thrusters { commands: a.thrusters.to_vec() })?;
                 if self.telemetry {
                     self.write_buoy(id, BuoyTopic::Telemetry, t, &telemetry)?;

@@ -132,24 +132,10 @@ impl Recorder {
         level: RecordLevel,
     ) -> anyhow::Result<Self> {
         let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_threads(0)
-            // Large chunks, each followed by its message indexes: optional in MCAP, but the
-            // indexed readers the viewers use (`@mcap/core`'s, Foxglove's, Lichtblick's) read no
-            // message through a chunk index without them. The writer keeps every chunk's index
-            // entry, with an offset per channel, until the end, for the file's summary: one
-            // chunk a second of wall time (a flush closes it), a few kilobytes each.
-            .chunk_size(Some(4 << 20))
-            .emit_message_indexes(true)
-            // Each chunk built in memory and written whole: seeking, the crate wrote a chunk's
-            // header first with a placeholder length (2^64 - 1) to patch when the chunk closed,
-            // and a file cut by a killed orchestrator ended in it, which @mcap/core's stream
-            // reader refuses ("Record content length ... is too large") instead of stopping at
-            // the last whole record.
-            .disable_seeking(true)
-            .profile("")
-            .create(BufWriter::new(file))?;
+        // One chunk a second of wall time (a flush closes it), a few kilobytes each: the writer
+        // keeps every chunk's index entry, with an offset per channel, until the end, for the
+        // file's summary.
+        let mut writer = record::write_options(4 << 20).create(BufWriter::new(file))?;
         writer.write_metadata(&mcap::records::Metadata {
             name: "scenario".into(),
             metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]),
