@@ -126,11 +126,13 @@ impl FieldLog {
         if let Some(dir) = config.path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("field log: cannot create {}", dir.display()))?;
         }
-        let file = File::create(&config.path).with_context(|| format!("field log: cannot create {}", config.path.display()))?;
+        let (path, file) = create_new(&config.path)?;
+        if path != config.path {
+            tracing::info!(path = %path.display(), "field log: an earlier one is there (a restart, a reboot): this one goes beside it");
+        }
         let (tx, rx) = mpsc::sync_channel(QUEUE);
         let queue_dropped: Arc<[AtomicU64; 7]> = Arc::new(Default::default());
         let disk = DiskWriter::new(file, config, node, start_unix_ns, queue_dropped.clone())?;
-        let path = config.path.clone();
         let thread = std::thread::Builder::new()
             .name("field-log".into())
             .spawn(move || disk.run(rx).with_context(|| format!("field log {}", path.display())))
@@ -162,6 +164,21 @@ impl Writer {
         let _ = self.tx.send(Msg::Close);
         self.thread.take().map_or(Ok(()), |t| t.join().map_err(|_| anyhow::anyhow!("field log: its writer panicked"))?)
     }
+}
+
+/// Creates `path`, or, where a log is there already (the software restarted, the buoy
+/// rebooted), `<stem>-2.<ext>`, `-3`, ...: never over an earlier log.
+fn create_new(path: &std::path::Path) -> anyhow::Result<(PathBuf, File)> {
+    let (stem, ext) = (path.file_stem().unwrap_or_default().to_string_lossy(), path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default());
+    for n in 1..10_000 {
+        let candidate = if n == 1 { path.to_owned() } else { path.with_file_name(format!("{stem}-{n}{ext}")) };
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&candidate) {
+            Ok(file) => return Ok((candidate, file)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(anyhow::anyhow!("field log: cannot create {}: {e}", candidate.display())),
+        }
+    }
+    anyhow::bail!("field log: 10,000 logs beside {} already", path.display())
 }
 
 /// A file that counts what it is given and whose flush reaches the disk.

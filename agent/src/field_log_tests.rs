@@ -105,3 +105,19 @@ fn a_field_log_cut_by_a_power_loss_reads_to_its_last_chunk() {
     assert!(part.len() >= 500, "the first chunk holds the first 500: {}", part.len());
     assert_eq!(part[..], whole[..part.len()], "the cut file is the whole one's beginning");
 }
+
+#[test]
+fn a_restarted_buoys_log_goes_beside_the_earlier_one_never_over_it() {
+    let dir = Dir::new("restart");
+    let config = FieldLogConfig { path: dir.0.join("b3.mcap"), max_bytes: 1 << 30 };
+    for k in 0..3u64 {
+        let (log, writer) = FieldLog::open(&config, "b3", 0).unwrap();
+        log.log(Channel::Nmea, When::At(k), &line(k));
+        drop(log);
+        writer.close().unwrap();
+    }
+    for (k, name) in ["b3.mcap", "b3-2.mcap", "b3-3.mcap"].iter().enumerate() {
+        let topics = swarm_record::read_json(&std::fs::read(dir.0.join(name)).unwrap(), true).unwrap();
+        assert_eq!(topics["/b3/nmea"][0].1["line"], line(k as u64).line, "{name}");
+    }
+}

@@ -186,6 +186,12 @@ fn a_field_build_run_restarts_a_buoy_rides_out_a_paused_world_and_fails_cleanly_
         let without_fix = numbers_after(&out.join("logs").join(log), "cycles_without_fix=")[0];
         assert!(without_fix >= 5, "{log}: {without_fix} cycles without a fix through a 2 s pause of its GPS");
     }
+    // The restarted buoy's second field log went beside its first, which reads up to the restart.
+    let log_of = |name: &str| swarm_record::read_json(&std::fs::read(out.join("field").join(name)).unwrap(), false).unwrap();
+    let (first, second) = (log_of("b2.mcap"), log_of("b2-2.mcap"));
+    let last_s = first["/b2/nmea"].last().unwrap().0 as f64 * 1e-9;
+    assert!(last_s > 1.0 && last_s < 10.0, "b2's first log ends at {last_s} s, at the restart (3 s)");
+    assert!(second["/b2/nmea"].len() > 10 && second["/b2/thrusters"].last().unwrap().0 as f64 * 1e-9 > 4.0, "b2's second log");
     let left: Vec<_> = children.iter().filter(|(p, _)| alive(*p)).collect();
     assert!(left.is_empty(), "still running: {left:?}");
     assert!(!devices.exists(), "{} outlived the run", devices.display());
