@@ -161,8 +161,22 @@ impl FieldLog {
 impl Writer {
     /// Finishes the file with what was handed over before, and waits for it.
     pub fn close(mut self) -> anyhow::Result<()> {
+        self.finish()
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
         let _ = self.tx.send(Msg::Close);
         self.thread.take().map_or(Ok(()), |t| t.join().map_err(|_| anyhow::anyhow!("field log: its writer panicked"))?)
+    }
+}
+
+/// On a way out that never closed it (an error), the file is finished all the same: what the
+/// process does next may be to exit, which would cut it.
+impl Drop for Writer {
+    fn drop(&mut self) {
+        if let Err(e) = self.finish() {
+            tracing::warn!("{e:#}");
+        }
     }
 }
 

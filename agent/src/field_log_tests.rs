@@ -121,3 +121,16 @@ fn a_restarted_buoys_log_goes_beside_the_earlier_one_never_over_it() {
         assert_eq!(topics["/b3/nmea"][0].1["line"], line(k as u64).line, "{name}");
     }
 }
+
+#[test]
+fn a_log_whose_writer_is_dropped_unclosed_is_finished_all_the_same() {
+    let dir = Dir::new("dropped");
+    let config = FieldLogConfig { path: dir.0.join("b4.mcap"), max_bytes: 1 << 30 };
+    let (log, writer) = FieldLog::open(&config, "b4", 0).unwrap();
+    log.log(Channel::Nmea, When::At(7), &line(7));
+    // The way out of an error: the writer goes first, a handle is still held.
+    drop(writer);
+    let topics = swarm_record::read_json(&std::fs::read(&config.path).unwrap(), true).expect("a whole file");
+    assert_eq!(topics["/b4/nmea"].len(), 1);
+    drop(log);
+}
