@@ -135,7 +135,15 @@ impl FieldLog {
         let disk = DiskWriter::new(file, config, node, start_unix_ns, queue_dropped.clone())?;
         let thread = std::thread::Builder::new()
             .name("field-log".into())
-            .spawn(move || disk.run(rx).with_context(|| format!("field log {}", path.display())))
+            .spawn(move || {
+                let done = disk.run(rx).with_context(|| format!("field log {}", path.display()));
+                // Said when it happens (a full disk, a pulled card): the buoy goes on without its
+                // log, what it hands over from now is counted as dropped, and its exit says so.
+                if let Err(e) = &done {
+                    tracing::error!("{e:#}: the field log stops here");
+                }
+                done
+            })
             .context("field log: starting its writer")?;
         Ok((FieldLog { tx: tx.clone(), queue_dropped, started: Instant::now() }, Writer { thread: Some(thread), tx }))
     }
