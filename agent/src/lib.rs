@@ -82,8 +82,13 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         }
         let mut inbox = Vec::with_capacity(heard.messages.len());
         for (key, bytes) in heard.messages {
+            // Who sent it: an authentic beacon's id, else what it claims (for the log only).
+            let mut sender = swarm_core::auth::claimed_beacon_sender(&bytes);
             let outcome = match open(&key, &bytes, config.id, &keys) {
                 Ok(msg) => {
+                    if let Incoming::Beacon(b) = &msg {
+                        sender = Some(b.id);
+                    }
                     inbox.push(msg);
                     "taken"
                 }
@@ -94,7 +99,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
                 }
             };
             if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome));
+                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), sender);
             }
         }
         let mission_before = buoy.mission().map(|m| m.seq);
@@ -115,7 +120,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         if let Some(beacon) = &out.beacon {
             let sealed = auth::seal_beacon(beacon, &keys.swarm);
             if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "sent", beacon_key, sealed.len(), None);
+                log_radio(log, cycle.t_ns, "sent", beacon_key, sealed.len(), None, Some(config.id));
             }
             radio.send(beacon_key, sealed)?;
         }
@@ -147,8 +152,9 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>) {
-    let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None };
+fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>, sender: Option<u32>) {
+    let sender = sender.map(|id| format!("b{id}"));
+    let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None, sender };
     log.log(Channel::Radio, When::At(t_ns), &message);
 }
 

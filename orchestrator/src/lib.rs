@@ -14,6 +14,8 @@
 //! | 6 | [`commands`] | the command line |
 
 pub mod bench;
+pub mod calibrate;
+pub mod compare;
 pub mod commands;
 pub mod degrade;
 pub mod expect;

@@ -497,6 +497,9 @@ pub struct RadioMessage {
     pub outcome: Option<String>,
     /// The radio's received signal strength, where its hardware gives it (none: it does not).
     pub rssi_dbm: Option<f64>,
+    /// Its sender's node (`b3`): the buoy itself for what it sent; for a beacon heard, its
+    /// authenticated id, or the id a rejected one claims; none for a mission.
+    pub sender: Option<String>,
 }
 
 /// `/<node>/mission`: a new mission taken.

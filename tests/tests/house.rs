@@ -31,6 +31,8 @@ const ORCHESTRATOR_FLOORS: &[(&str, u32)] = &[
     ("run", 4),
     ("degrade", 5),
     ("bench", 5),
+    ("calibrate", 5),
+    ("compare", 5),
     ("commands", 6),
 ];
 

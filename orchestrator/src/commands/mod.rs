@@ -3,6 +3,7 @@
 
 mod analysis;
 mod bench;
+mod calibrate;
 mod ctl;
 mod host;
 mod preflight;
@@ -41,6 +42,12 @@ enum Command {
     /// Before the trial: whether the fleet will work on its site (water, endurance, transit,
     /// radio); writes preflight.svg and preflight.json to DIR and exits non-zero if not.
     Preflight(preflight::PreflightArgs),
+    /// Fits the world's models to logs (field logs, recordings, receivers' NMEA captures): writes
+    /// calibration.json, fragment.toml, scenario.toml (with --scenario) and report.svg to DIR.
+    Calibrate(calibrate::CalibrateArgs),
+    /// Sets a trial's field logs beside the emulated run of the same mission: P_T and P_C over
+    /// time, tracks and delivery ratio; writes compare.json and compare.svg to DIR.
+    Compare(calibrate::CompareArgs),
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -69,6 +76,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Degrade(args) => analysis::degrade(args),
         Command::Check { files } => check(&files),
         Command::Preflight(args) => preflight::preflight(args),
+        Command::Calibrate(args) => calibrate::calibrate(args),
+        Command::Compare(args) => calibrate::compare(args),
         Command::Bench { what } => bench::bench(what),
     }
 }

@@ -1,0 +1,250 @@
+//! The GPS's error from still runs, per axis: white noise `σw²` and a Gauss-Markov bias of
+//! variance `σb²` and correlation time `τ` (the world's own model, `world_model::sensors`).
+//!
+//! Each run is first freed of its drift (a straight line, by least squares: water and wind carry
+//! an unpowered buoy along), and that line takes some of the bias with it, the more the longer τ
+//! is against the run. So the fit does not compare the runs' structure functions with the
+//! model's but with what the model's would be *after the same detrending*: for a run of `n`
+//! fixes, `E[D(k)] = σw² W(k) + σb² B(k; τ)`, where `W` and `B` are the structure functions
+//! expected of unit white noise and of a unit AR(1) once the line is taken out (worked exactly:
+//! `(I - P) Σ (I - P)`, `P` the projection on a constant and a slope). Over a grid of τ, the two
+//! variances come by least squares over every run's lags at once; the interval is the
+//! jackknife's over the runs (each run and axis an independent draw).
+
+use std::collections::HashMap;
+
+use super::stats::{self, Interval};
+
+/// One axis of one still run: evenly spaced fixes, m.
+pub struct Run {
+    pub dt_s: f64,
+    pub x: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct Fit {
+    pub noise_var: f64,
+    pub bias_var: f64,
+    pub tau_s: f64,
+    /// τ at an end of the grid: the runs cannot time the bias.
+    pub tau_at_edge: bool,
+    /// Relative RMS of the fit over every run's lags.
+    pub residual: f64,
+}
+
+pub struct Pooled {
+    pub fit: Fit,
+    pub noise_var: Option<Interval>,
+    pub bias_var: Option<Interval>,
+    pub tau_s: Option<Interval>,
+    /// Per run: lags (s), the detrended structure function, and the fit's expectation of it.
+    pub curves: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+}
+
+const TAUS: usize = 200;
+
+/// A run's drift taken out: the residuals of its straight line.
+pub fn detrend(x: &[f64]) -> Vec<f64> {
+    let n = x.len() as f64;
+    let tm = (n - 1.0) / 2.0;
+    let xm = x.iter().sum::<f64>() / n;
+    let sxx: f64 = (0..x.len()).map(|i| (i as f64 - tm).powi(2)).sum();
+    let sxy: f64 = x.iter().enumerate().map(|(i, v)| (i as f64 - tm) * (v - xm)).sum();
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    x.iter().enumerate().map(|(i, v)| v - xm - slope * (i as f64 - tm)).collect()
+}
+
+/// The structure function expected at `lags` of a detrended series of `n` samples whose
+/// covariance is `φ^|i-j|` (`phi` = 0: white noise of unit variance).
+fn expected(n: usize, phi: f64, lags: &[usize]) -> Vec<f64> {
+    let nf = n as f64;
+    let tm = (nf - 1.0) / 2.0;
+    let norm = (0..n).map(|i| (i as f64 - tm).powi(2)).sum::<f64>().sqrt();
+    let u: [Vec<f64>; 2] = [vec![1.0 / nf.sqrt(); n], (0..n).map(|i| (i as f64 - tm) / norm).collect()];
+    // s_a = Σ u_a by a forward and a backward pass.
+    let sigma_times = |v: &[f64]| -> Vec<f64> {
+        let mut f = vec![0.0; n];
+        let mut b = vec![0.0; n];
+        for i in 0..n {
+            f[i] = v[i] + if i > 0 { phi * f[i - 1] } else { 0.0 };
+        }
+        for i in (0..n).rev() {
+            b[i] = v[i] + if i + 1 < n { phi * b[i + 1] } else { 0.0 };
+        }
+        (0..n).map(|i| f[i] + b[i] - v[i]).collect()
+    };
+    let s = [sigma_times(&u[0]), sigma_times(&u[1])];
+    let c = [[dot(&u[0], &s[0]), dot(&u[0], &s[1])], [dot(&u[1], &s[0]), dot(&u[1], &s[1])]];
+    // M_ij = Σ_ij - Σ_a (u_a,i s_a,j + s_a,i u_a,j) + Σ_ab u_a,i c_ab u_b,j
+    let m = |i: usize, j: usize| -> f64 {
+        let mut v = phi.powi((i as i64 - j as i64).unsigned_abs() as i32);
+        if phi == 0.0 {
+            v = if i == j { 1.0 } else { 0.0 };
+        }
+        for a in 0..2 {
+            v -= u[a][i] * s[a][j] + s[a][i] * u[a][j];
+            for b in 0..2 {
+                v += u[a][i] * c[a][b] * u[b][j];
+            }
+        }
+        v
+    };
+    let diag: Vec<f64> = (0..n).map(|i| m(i, i)).collect();
+    lags.iter().map(|&k| (0..n - k).map(|i| diag[i + k] + diag[i] - 2.0 * m(i + k, i)).sum::<f64>() / (2.0 * (n - k) as f64)).collect()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// A run ready to fit: its lags, its detrended structure function, and the bases.
+struct Prepared {
+    lags_s: Vec<f64>,
+    d: Vec<f64>,
+    white: Vec<f64>,
+    /// Per τ of the grid.
+    bias: Vec<Vec<f64>>,
+    /// Each lag's weight: `1/D²` of the mean over the runs of the same length (a run's own `D`
+    /// would weigh its low draws up and bias the fit down).
+    weight: Vec<f64>,
+}
+
+pub fn fit(runs: &[Run]) -> Option<Pooled> {
+    if runs.is_empty() {
+        return None;
+    }
+    let longest = runs.iter().map(|r| r.dt_s * r.x.len() as f64).fold(0.0, f64::max);
+    let shortest_dt = runs.iter().map(|r| r.dt_s).fold(f64::INFINITY, f64::min);
+    let (tau_min, tau_max) = (shortest_dt, (longest / 3.0).max(2.0 * shortest_dt));
+    let taus: Vec<f64> = (0..TAUS).map(|g| tau_min * (tau_max / tau_min).powf(g as f64 / (TAUS - 1) as f64)).collect();
+    let mut cache: HashMap<(usize, u64), (Vec<f64>, Vec<Vec<f64>>)> = HashMap::new();
+    let prepared: Vec<Prepared> = runs
+        .iter()
+        .map(|r| {
+            let lags = stats::lags(r.x.len() / 3);
+            let d = stats::structure(&detrend(&r.x), &lags);
+            let (white, bias) = cache
+                .entry((r.x.len(), r.dt_s.to_bits()))
+                .or_insert_with(|| (expected(r.x.len(), 0.0, &lags), taus.iter().map(|tau| expected(r.x.len(), (-r.dt_s / tau).exp(), &lags)).collect()))
+                .clone();
+            Prepared { lags_s: lags.iter().map(|k| *k as f64 * r.dt_s).collect(), d, white, bias, weight: Vec::new() }
+        })
+        .collect();
+    let mut prepared = prepared;
+    let mut means: HashMap<usize, (Vec<f64>, usize)> = HashMap::new();
+    for p in &prepared {
+        let m = means.entry(p.d.len()).or_insert_with(|| (vec![0.0; p.d.len()], 0));
+        m.0.iter_mut().zip(&p.d).for_each(|(a, d)| *a += d);
+        m.1 += 1;
+    }
+    for p in &mut prepared {
+        let (sum, n) = &means[&p.d.len()];
+        p.weight = sum.iter().map(|s| if *s > 0.0 { (*n as f64 / s).powi(2) } else { 0.0 }).collect();
+    }
+    let all: Vec<usize> = (0..prepared.len()).collect();
+    let best = solve(&prepared, &all, &taus)?;
+    let mut jack = Vec::new();
+    if prepared.len() >= stats::MIN_ESTIMATES {
+        for leave in 0..prepared.len() {
+            let rest: Vec<usize> = all.iter().copied().filter(|i| *i != leave).collect();
+            jack.extend(solve(&prepared, &rest, &taus));
+        }
+    }
+    let interval = |value: f64, of: &dyn Fn(&Fit) -> f64| -> Option<Interval> {
+        if jack.len() < stats::MIN_ESTIMATES {
+            return None;
+        }
+        let n = jack.len() as f64;
+        let mean = jack.iter().map(of).sum::<f64>() / n;
+        let var = (n - 1.0) / n * jack.iter().map(|f| (of(f) - mean).powi(2)).sum::<f64>();
+        // The jackknife's own correction of the estimate's bias (of order 1/n): a nonlinear fit
+        // over runs of a few correlation times leans short.
+        let value = n * value - (n - 1.0) * mean;
+        let half = stats::t975(jack.len() - 1) * var.sqrt() + value.abs() * 1e-9;
+        Some(Interval { value, lo: value - half, hi: value + half })
+    };
+    let g = taus.iter().position(|t| *t == best.tau_s).expect("from the grid");
+    let curves = prepared.iter().map(|p| (p.lags_s.clone(), p.d.clone(), p.white.iter().zip(&p.bias[g]).map(|(w, b)| best.noise_var * w + best.bias_var * b).collect())).collect();
+    Some(Pooled { fit: best, noise_var: interval(best.noise_var, &|f| f.noise_var), bias_var: interval(best.bias_var, &|f| f.bias_var), tau_s: interval(best.tau_s, &|f| f.tau_s), curves })
+}
+
+/// The best τ of the grid for the runs `use_runs`, and its two variances (non-negative).
+fn solve(runs: &[Prepared], use_runs: &[usize], taus: &[f64]) -> Option<Fit> {
+    let mut best: Option<(f64, Fit)> = None;
+    let rows_of = |g: usize, cols: [bool; 2]| {
+        let mut rows = Vec::new();
+        let (mut b, mut w) = (Vec::new(), Vec::new());
+        for &r in use_runs {
+            let p = &runs[r];
+            for (k, d) in p.d.iter().enumerate() {
+                rows.push([p.white[k], p.bias[g][k]].iter().zip(cols).filter(|(_, c)| *c).map(|(x, _)| *x).collect::<Vec<f64>>());
+                b.push(*d);
+                w.push(p.weight[k]);
+            }
+        }
+        (rows, b, w)
+    };
+    for (g, tau) in taus.iter().enumerate() {
+        for cols in [[true, true], [true, false], [false, true]] {
+            let (rows, b, w) = rows_of(g, cols);
+            let Some(x) = stats::least_squares(&rows, &b, &w) else { continue };
+            if x.iter().any(|v| *v < 0.0) {
+                continue;
+            }
+            let (noise_var, bias_var) = match cols {
+                [true, true] => (x[0], x[1]),
+                [true, false] => (x[0], 0.0),
+                _ => (0.0, x[0]),
+            };
+            let sse: f64 = rows.iter().zip(&b).zip(&w).map(|((r, y), wi)| wi * (dot(r, &x) - y).powi(2)).sum();
+            if best.as_ref().is_none_or(|(s, _)| sse < *s) {
+                let fit = Fit { noise_var, bias_var, tau_s: *tau, tau_at_edge: g == 0 || g == taus.len() - 1, residual: (sse / b.len().max(1) as f64).sqrt() };
+                best = Some((sse, fit));
+            }
+        }
+    }
+    best.map(|(_, f)| f)
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    use super::*;
+
+    #[test]
+    fn detrending_white_noise_leaves_what_the_projection_says() {
+        // Unit white noise less its line: D(k) = 1 - (stuff of order 1/n); at n = 2 the two
+        // residuals are both 0, so D(1) = 0.
+        assert!(expected(2, 0.0, &[1])[0].abs() < 1e-12);
+        let d = expected(400, 0.0, &[1, 10, 100]);
+        assert!(d.iter().all(|v| (v - 1.0).abs() < 0.02), "{d:?}");
+    }
+
+    #[test]
+    fn drifting_runs_give_back_their_noise_bias_and_time_inside_the_intervals() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (noise, bias, tau, dt) = (1.2f64, 0.8f64, 20.0f64, 1.0f64);
+        let runs: Vec<Run> = (0..24)
+            .map(|r| {
+                let phi = (-dt / tau).exp();
+                let mut normal = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 { StandardNormal.sample(rng) };
+                let mut b: f64 = bias * normal(&mut rng);
+                let v = 0.01 * r as f64;
+                (0..400)
+                    .map(|i| {
+                        b = phi * b + bias * (1.0 - phi * phi).sqrt() * normal(&mut rng);
+                        v * i as f64 * dt + b + noise * normal(&mut rng)
+                    })
+                    .collect()
+            })
+            .map(|x| Run { dt_s: dt, x })
+            .collect();
+        let p = fit(&runs).unwrap();
+        let (n, b, t) = (p.noise_var.unwrap(), p.bias_var.unwrap(), p.tau_s.unwrap());
+        assert!(n.holds(noise * noise) && b.holds(bias * bias) && t.holds(tau), "{n:?} {b:?} {t:?}");
+        // And they mean something: not wider than the values themselves.
+        assert!(n.hi - n.lo < 0.3 * noise * noise && b.hi - b.lo < bias * bias, "{n:?} {b:?}");
+    }
+}
