@@ -82,13 +82,8 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         }
         let mut inbox = Vec::with_capacity(heard.messages.len());
         for (key, bytes) in heard.messages {
-            // Who sent it: an authentic beacon's id, else what it claims (for the log only).
-            let mut sender = swarm_core::auth::claimed_beacon_sender(&bytes);
             let outcome = match open(&key, &bytes, config.id, &keys) {
                 Ok(msg) => {
-                    if let Incoming::Beacon(b) = &msg {
-                        sender = Some(b.id);
-                    }
                     inbox.push(msg);
                     "taken"
                 }
@@ -99,7 +94,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
                 }
             };
             if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), sender);
+                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), swarm_core::auth::claimed_beacon_sender(&bytes));
             }
         }
         let mission_before = buoy.mission().map(|m| m.seq);
@@ -152,6 +147,8 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `sender`: the buoy itself for what it sent; for a beacon heard, the id it says (an authentic
+/// one's is its own), for the log only.
 fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>, sender: Option<u32>) {
     let sender = sender.map(|id| format!("b{id}"));
     let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None, sender };

@@ -9,8 +9,8 @@
 //! | 1 | [`plan`], [`live`] | the plan of a run (fleet, missions, every process's configuration); the live view (the recording's format and reader are `swarm-record`'s) |
 //! | 2 | [`recorder`], [`operator`], [`replay`], [`preflight`], [`hosts`] | the recording's writer and running sums; the operator's console and socket; the ideal replay; the pre-flight check; runs over several hosts |
 //! | 3 | [`expect`] | the scenario's expectations, checked against the recorder |
-//! | 4 | [`run`] | one emulated run, as its phases |
-//! | 5 | [`degrade`], [`bench`] | what is made of many runs |
+//! | 4 | [`run`], [`calibrate`] | one emulated run, as its phases; the world's models fitted to logs |
+//! | 5 | [`degrade`], [`bench`], [`compare`] | what is made of many runs; a trial beside its emulation |
 //! | 6 | [`commands`] | the command line |
 
 pub mod bench;

@@ -31,7 +31,7 @@ const ORCHESTRATOR_FLOORS: &[(&str, u32)] = &[
     ("run", 4),
     ("degrade", 5),
     ("bench", 5),
-    ("calibrate", 5),
+    ("calibrate", 4),
     ("compare", 5),
     ("commands", 6),
 ];

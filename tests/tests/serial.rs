@@ -120,6 +120,30 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     let b1_gap = gap_s("b1");
     assert!(b1_gap >= 2.0, "b1 was stopped for 3 s, yet its thrusters went without a command for {b1_gap:.2} s at most");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+
+    // The field logs are what `calibrate` and `compare` read: the radio's delivery between the
+    // buoys is fitted (the simple model: no loss set, none found within the range), and set
+    // beside the lockstep run of the same mission, launched from the same points.
+    let logs: Vec<std::path::PathBuf> = (0..6).map(|i| out.join(format!("field/b{i}.mcap"))).collect();
+    let cal = dir.path.join("calibration");
+    let done = std::process::Command::new(binary("orchestrator")).arg("calibrate").args(&logs).arg("--scenario").arg(&file).arg("--out").arg(&cal).output_noted().unwrap();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cal.join("calibration.json")).unwrap()).unwrap();
+    let loss = c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == "radio.loss").unwrap_or_else(|| panic!("{c}"));
+    assert!(loss["interval"]["lo"].as_f64().unwrap() == 0.0 && loss["interval"]["hi"].as_f64().unwrap() < 0.05, "{loss}");
+    assert_eq!(c["links"].as_array().unwrap().len(), 30, "every ordered pair of the six buoys: {}", c["links"]);
+    let cmp = dir.path.join("compare");
+    let done = std::process::Command::new(binary("orchestrator")).arg("compare").args(&logs).arg("--run").arg(dir.path.join("iceoryx2")).arg("--scenario").arg(&file).arg("--out").arg(&cmp).output_noted().unwrap();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cmp.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(r["unmatched"].as_array().unwrap().len(), 0, "{}", r["unmatched"]);
+    for (node, d) in r["launch_offset_m"].as_object().unwrap() {
+        assert!(d.as_f64().unwrap() < 1.0, "{node} launched {d} m from its emulated twin");
+    }
+    let (f, e) = (r["field"]["mean_p_c"].as_f64().unwrap(), r["emulated"]["mean_p_c"].as_f64().unwrap());
+    assert!((f - e).abs() < 0.1, "P_C over the mission: field {f:.3}, emulated {e:.3}");
+    assert!(r["field"]["delivery_ratio"].as_f64().unwrap() > 0.8 && r["emulated"]["delivery_ratio"].as_f64().unwrap() > 0.8, "{}", r["field"]);
+    assert!(std::fs::read_to_string(cmp.join("compare.svg")).unwrap().starts_with("<svg"));
 }
 
 /// Bad input is named before anything starts: the field build needs the wall clock, and a line

@@ -15,7 +15,10 @@ pub const MIN_STILL_S: f64 = 60.0;
 /// After the motors stop, the hull coasts this long before it is still, s.
 pub const SETTLE_S: f64 = 10.0;
 /// Fewest fixes a still segment's GPS fit takes.
-pub const MIN_FIXES: usize = 60;
+pub const MIN_FIXES: usize = 30;
+/// Fewer still runs than an interval needs (one receiver's capture) are cut into blocks of at
+/// least this many fixes.
+pub const MIN_BLOCK: usize = 20;
 
 /// One fitted scenario field.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -121,8 +124,18 @@ pub fn still(segments: &[Still]) -> StillFits {
     let mut drift: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let mut drift_residual = Vec::new();
     let mut compass = Vec::new();
-    for s in segments {
-        for (dt, run) in runs_of(s) {
+    let mut all: Vec<(String, f64, Vec<Vec2>)> = segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
+    if !all.is_empty() && all.len() < stats::MIN_ESTIMATES {
+        let parts = stats::MIN_ESTIMATES.div_ceil(all.len());
+        if all.iter().all(|(_, _, r)| r.len() / parts >= MIN_BLOCK) {
+            all = all.into_iter().flat_map(|(label, dt, r)| {
+                let size = r.len() / parts;
+                (0..parts).map(move |k| (format!("{label} block {}", k + 1), dt, r[k * size..(k + 1) * size].to_vec())).collect::<Vec<_>>()
+            }).collect();
+        }
+    }
+    for (label, dt, run) in all {
+        {
             for (axis, name) in [(0, "east"), (1, "north")] {
                 let x: Vec<f64> = run.iter().map(|p| p[axis]).collect();
                 let t: Vec<f64> = (0..x.len()).map(|i| i as f64 * dt).collect();
@@ -132,10 +145,12 @@ pub fn still(segments: &[Still]) -> StillFits {
                     let rms = (x.iter().zip(&t).map(|(x, t)| (x - c[0] - c[1] * t).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
                     drift_residual.push(rms);
                 }
-                labels.push(format!("{} {:.0}-{:.0} s {name}", s.track.source, s.from_s, s.to_s));
+                labels.push(format!("{label} {name}"));
                 runs.push(gps::Run { dt_s: dt, x });
             }
         }
+    }
+    for s in segments {
         if let Some(var) = compass_noise(s) {
             compass.push(var);
         }

@@ -18,6 +18,9 @@ use swarm_core::LatLon;
 
 /// A gap in a channel's times beyond this is a clock that jumped, not a pause: s.
 pub const MAX_GAP_S: f64 = 3600.0;
+/// A receiver's clock may step back this much as it settles (a real Telit HE910 does, by 0.3 s):
+/// the fix is left out. Further back is a clock that jumped. s.
+pub const MAX_STEP_BACK_S: f64 = 1.0;
 
 /// One buoy's log, on the local frame of the whole set of logs.
 #[derive(Debug, Clone, Default)]
@@ -58,6 +61,9 @@ pub struct Logs {
     pub beacon_bytes: Option<u32>,
 }
 
+/// A send this close to the end of a receiver's log is left out of its link's count, s.
+pub const LAST_HEARD_S: f64 = 1.0;
+
 /// The window over which a link's deliveries are counted, s.
 pub const LINK_WINDOW_S: f64 = 10.0;
 
@@ -77,42 +83,59 @@ pub fn read(files: &[impl AsRef<Path>], origin: Option<LatLon>) -> anyhow::Resul
     };
     let frame = LocalFrame::new(origin);
     let mut logs = Logs::default();
+    // Field logs: each buoy's sends against every other logged buoy's hearings, over all files.
+    let mut heard: Vec<(String, String, f64)> = Vec::new();
+    let mut sent: Vec<(String, f64)> = Vec::new();
+    let mut ends: BTreeMap<String, f64> = BTreeMap::new();
     for r in raw {
         logs.notes.extend(r.notes);
         logs.beacon_bytes = logs.beacon_bytes.max(r.beacon_bytes);
-        let mut heard: Vec<(String, String, f64)> = Vec::new();
-        let mut sent: Vec<(String, f64)> = Vec::new();
         for b in r.buoys {
             if b.fixes.is_empty() {
                 logs.notes.push(format!("{}: no GPS fix, left out", b.source));
                 continue;
             }
+            let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().copied()).chain(b.heard.last().map(|h| h.1)).fold(0.0, f64::max);
+            ends.insert(b.node.clone(), end);
             sent.extend(b.sent.iter().map(|t| (b.node.clone(), *t)));
             heard.extend(b.heard.iter().map(|(from, t)| (from.clone(), b.node.clone(), *t)));
             let fixes = b.fixes.iter().map(|(t, p)| (*t, frame.to_local(*p))).collect();
             logs.tracks.push(Track { source: b.source, node: b.node, fixes, headings: b.headings, thrusts: b.thrusts, battery: b.battery });
         }
         logs.links.extend(r.links);
-        logs.links.extend(windows(&sent, &heard));
     }
+    logs.links.extend(windows(&sent, &heard, &ends));
     Ok(logs)
 }
 
 /// A field log's sent and heard messages counted per link and window: each buoy's sends against
 /// each other buoy's hearings of it (a buoy that heard nothing of a sender it has a log for heard
-/// none of its messages).
-fn windows(sent: &[(String, f64)], heard: &[(String, String, f64)]) -> Vec<LinkWindow> {
+/// none of its messages). A send within [`LAST_HEARD_S`] of the end of a receiver's log is not
+/// counted for it: it may not have been heard yet when that log ends.
+fn windows(sent: &[(String, f64)], heard: &[(String, String, f64)], ends: &BTreeMap<String, f64>) -> Vec<LinkWindow> {
     let nodes: std::collections::BTreeSet<&String> = sent.iter().map(|(n, _)| n).collect();
     let mut count: BTreeMap<(String, String, i64), (u32, u32)> = BTreeMap::new();
     for (from, t) in sent {
         for to in &nodes {
-            if *to != from {
+            if *to != from && ends.get(*to).is_some_and(|end| *t <= end - LAST_HEARD_S) {
                 count.entry((from.clone(), (*to).clone(), (t / LINK_WINDOW_S).floor() as i64)).or_default().0 += 1;
             }
         }
     }
+    // A message heard is its sender's latest send at or before it (it cannot be heard earlier,
+    // and the next one is not sent yet): counted in that send's window, wherever its own
+    // delivery time fell.
+    let mut sends: BTreeMap<&String, Vec<f64>> = BTreeMap::new();
+    for (from, t) in sent {
+        sends.entry(from).or_default().push(*t);
+    }
+    for times in sends.values_mut() {
+        times.sort_by(f64::total_cmp);
+    }
     for (from, to, t) in heard {
-        if let Some(c) = count.get_mut(&(from.clone(), to.clone(), (t / LINK_WINDOW_S).floor() as i64)) {
+        let Some(times) = sends.get(from) else { continue };
+        let Some(sent_at) = times.partition_point(|s| s <= t).checked_sub(1).map(|i| times[i]) else { continue };
+        if let Some(c) = count.get_mut(&(from.clone(), to.clone(), (sent_at / LINK_WINDOW_S).floor() as i64)) {
             c.1 += 1;
         }
     }
@@ -305,7 +328,7 @@ fn secs(t_ns: u64) -> f64 {
 fn read_nmea(bytes: &[u8]) -> anyhow::Result<Raw> {
     let mut rmc: Vec<(usize, f64, Option<LatLon>)> = Vec::new();
     let mut gga: Vec<(usize, f64, Option<LatLon>)> = Vec::new();
-    let (mut lines, mut bad, mut sentences) = (0usize, 0usize, 0usize);
+    let (mut lines, mut bad, mut other, mut sentences) = (0usize, 0usize, 0usize, 0usize);
     let mut last_rmc_day: Option<f64> = None;
     for (i, line) in bytes.split(|b| *b == b'\n').enumerate() {
         let line = line.strip_suffix(b"\r").unwrap_or(line);
@@ -317,9 +340,16 @@ fn read_nmea(bytes: &[u8]) -> anyhow::Result<Raw> {
             bad += 1;
             continue;
         }
-        let Ok(parsed) = nmea::parse_bytes(line) else {
-            bad += 1;
-            continue;
+        let parsed = match nmea::parse_bytes(line) {
+            Ok(p) => p,
+            Err(nmea::Error::Unsupported(_) | nmea::Error::Unknown(_) | nmea::Error::DisabledSentence) => {
+                other += 1;
+                continue;
+            }
+            Err(_) => {
+                bad += 1;
+                continue;
+            }
         };
         sentences += 1;
         match parsed {
@@ -342,31 +372,38 @@ fn read_nmea(bytes: &[u8]) -> anyhow::Result<Raw> {
     if sentences == 0 {
         bail!("neither an MCAP file nor an NMEA log: none of its {lines} lines is an NMEA sentence");
     }
-    let use_rmc = rmc.iter().any(|(_, _, f)| f.is_some());
+    let use_rmc = rmc.iter().any(|(_, _, f)| f.is_some()) || !gga.iter().any(|(_, _, f)| f.is_some());
     let (chosen, name) = if use_rmc { (rmc, "RMC") } else { (unwrap_midnight(gga), "GGA") };
     let mut b = RawBuoy { node: String::new(), ..RawBuoy::default() };
     let mut t0 = None;
-    for w in chosen.windows(2) {
-        let ((l0, a, _), (l1, t, _)) = (&w[0], &w[1]);
-        if t < a {
-            bail!("line {l1}: the {name} time goes back {:.1} s from line {l0}'s: the clock jumped", a - t);
+    let mut stepped_back = 0usize;
+    let mut last: Option<(usize, f64)> = None;
+    for (line, t, f) in &chosen {
+        if let Some((l0, a)) = last {
+            if *t < a - MAX_STEP_BACK_S {
+                bail!("line {line}: the {name} time goes back {:.1} s from line {l0}'s: the clock jumped", a - t);
+            }
+            if t - a > MAX_GAP_S {
+                bail!("line {line}: the {name} time is {:.0} s after line {l0}'s: the clock jumped", t - a);
+            }
+            if *t <= a {
+                stepped_back += 1;
+                continue;
+            }
         }
-        if t - a > MAX_GAP_S {
-            bail!("line {l1}: the {name} time is {:.0} s after line {l0}'s: the clock jumped", t - a);
-        }
-    }
-    for (_, t, f) in &chosen {
+        last = Some((*line, *t));
         let Some(f) = f else { continue };
         let t0 = *t0.get_or_insert(*t);
-        if b.fixes.last().is_none_or(|(last, _)| t - t0 > *last) {
-            b.fixes.push((t - t0, *f));
-        }
+        b.fixes.push((t - t0, *f));
     }
     if b.fixes.is_empty() {
         bail!("no fix in its {} {name} sentences ({lines} lines): a fix-less log", chosen.len());
     }
     let mut raw = Raw { buoys: vec![b], ..Raw::default() };
-    raw.notes.push(format!("an NMEA capture: {} fixes from {name} in {lines} lines, {bad} unreadable; no motors, so all one still segment", raw.buoys[0].fixes.len()));
+    raw.notes.push(format!(
+        "an NMEA capture: {} fixes from {name} in {lines} lines ({bad} unreadable, {other} sentences of kinds not read, {stepped_back} not after the one before: the receiver's clock stepping back by under {MAX_STEP_BACK_S} s); no motors, so all one still segment",
+        raw.buoys[0].fixes.len()
+    ));
     Ok(raw)
 }
 
@@ -394,4 +431,22 @@ fn unwrap_midnight(mut fixes: Vec<(usize, f64, Option<LatLon>)>) -> Vec<(usize, 
         last = *t;
     }
     fixes
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Arbitrary bytes, as an MCAP (its magic in front) or as an NMEA capture, are an error
+        /// or a log, never a panic.
+        #[test]
+        fn arbitrary_bytes_never_panic(tail in proptest::collection::vec(any::<u8>(), 0..4096), nmea_lines in proptest::collection::vec("[$A-Z0-9,.*\r\n]{0,90}", 0..40)) {
+            let mut bytes = mcap::MAGIC.to_vec();
+            bytes.extend_from_slice(&tail);
+            let _ = super::read_mcap(&bytes);
+            let _ = super::read_nmea(&tail);
+            let _ = super::read_nmea(nmea_lines.concat().as_bytes());
+        }
+    }
 }

@@ -1,0 +1,127 @@
+//! `orchestrator calibrate` against known truth: a run of the testbed's own with a world the fit
+//! is not told (`scenarios/calibration-known.toml`), each fitted value's interval holding the
+//! value the world was given; and the bad logs a field crew brings back (cut, garbled, fix-less,
+//! clock-jumping), each refused or read with a located error, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use tests::*;
+
+fn calibrate(logs: &[PathBuf], scenario: Option<&Path>, out: &Path) -> Output {
+    let mut c = Command::new(binary("orchestrator"));
+    c.arg("calibrate").args(logs).arg("--out").arg(out);
+    if let Some(s) = scenario {
+        c.arg("--scenario").arg(s);
+    }
+    c.output_noted().unwrap()
+}
+
+#[test]
+fn calibrate_recovers_a_known_world_inside_its_intervals_and_names_what_it_cannot_tell() {
+    let dir = TestDir::new("calibrate-known");
+    let file = scenario("calibration-known.toml");
+    let s = run(&file, &dir.path.join("run"), &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let out = dir.path.join("cal");
+    let done = calibrate(&[dir.path.join("run/run.mcap")], Some(&file), &out);
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
+    let field = |name: &str| c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == name).unwrap_or_else(|| panic!("no {name} in {c}")).clone();
+    // What the scenario gave the world, and the fit was not told.
+    let truth = [
+        ("world.gps.noise_m", 1.2),
+        ("world.gps.bias_m", 0.8),
+        ("world.gps.bias_time_s", 20.0),
+        ("world.current.drift_mps.0", 0.03),
+        ("world.current.drift_mps.1", -0.02),
+        ("world.compass.noise_deg", 3.0),
+        ("fleet.0.battery_wh", 60.0),
+        ("fleet.1.battery_wh", 90.0),
+        ("radio.physical.far_exponent", 3.3),
+        ("radio.physical.shadowing_db", 5.0),
+    ];
+    for (name, value) in truth {
+        let f = field(name);
+        let i = &f["interval"];
+        assert!(!i.is_null(), "{name} undetermined: {f}");
+        let (lo, hi) = (i["lo"].as_f64().unwrap(), i["hi"].as_f64().unwrap());
+        assert!(lo <= value && value <= hi, "{name}: the world's {value} is outside the fit's 95% interval {lo} to {hi}");
+        // An interval that says something: narrower than the value itself.
+        assert!(hi - lo < value.abs(), "{name}: {lo} to {hi} says little of {value}");
+    }
+    // What no log of a round buoy can tell is said to be undetermined, not guessed.
+    for name in ["world.compass.bias_deg", "world.wind.surface_drift"] {
+        assert!(field(name)["interval"].is_null(), "{}", field(name));
+    }
+    // The calibrated scenario loads and carries the fitted values.
+    let check = Command::new(binary("orchestrator")).arg("check").arg(out.join("scenario.toml")).output_noted().unwrap();
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
+    let calibrated: toml::Value = toml::from_str(&std::fs::read_to_string(out.join("scenario.toml")).unwrap()).unwrap();
+    let noise = calibrated["world"]["gps"]["noise_m"].as_float().unwrap();
+    assert_eq!(noise, field("world.gps.noise_m")["interval"]["value"].as_f64().unwrap());
+    assert!(std::fs::read_to_string(out.join("report.svg")).unwrap().starts_with("<svg"));
+}
+
+/// The field crew's bad logs. Each gets an error that names the file and where in it, or (a cut
+/// file) is read up to the cut and says so; none makes the command panic.
+#[test]
+fn bad_logs_get_located_errors_never_a_panic() {
+    let dir = TestDir::new("calibrate-bad");
+    let file = scenario("calibration-known.toml");
+    let s = run(&file, &dir.path.join("run"), &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let whole = std::fs::read(dir.path.join("run/run.mcap")).unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.path.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let failed = |p: &Path| {
+        let done = calibrate(&[p.to_path_buf()], None, &dir.path.join("out"));
+        let stderr = String::from_utf8_lossy(&done.stderr).into_owned();
+        assert!(!stderr.contains("panicked"), "{}: {stderr}", p.display());
+        assert!(!done.status.success(), "{} was taken: {}", p.display(), String::from_utf8_lossy(&done.stdout));
+        assert!(stderr.contains(&p.display().to_string()), "the error names the file: {stderr}");
+        stderr
+    };
+
+    // Cut short (the power went): read up to the cut, and said.
+    let cut = write("cut.mcap", &whole[..whole.len() / 2]);
+    let done = calibrate(&[cut.clone()], None, &dir.path.join("out-cut"));
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    assert!(String::from_utf8_lossy(&done.stdout).contains("not closed (cut short)"), "{}", String::from_utf8_lossy(&done.stdout));
+
+    // Garbled in four places (messages are most of the file: some chunk is hit): its checksum
+    // or its records fail, named.
+    let mut garbled = whole.clone();
+    for k in 1..5 {
+        let at = garbled.len() * k / 5;
+        for b in &mut garbled[at..at + 512] {
+            *b ^= 0x5a;
+        }
+    }
+    let e = failed(&write("garbled.mcap", &garbled));
+    assert!(e.contains("garbled.mcap"), "{e}");
+
+    // Not a log at all.
+    let e = failed(&write("noise.log", &(0..20_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect::<Vec<u8>>()));
+    assert!(e.contains("neither an MCAP file nor an NMEA log"), "{e}");
+
+    // NMEA captures: fix-less (a receiver that never got a fix), and a clock that jumped back.
+    let line = |t: &str, status: &str| swarm_core::serial::frame(&format!("GPRMC,{t},{status},5050.4122,N,00420.8266,E,0.1,0.0,120319,,,A"));
+    let fixless: String = (0..100).map(|k| line(&format!("10{:02}{:02}.00", 51 + k / 60, k % 60), "V")).collect();
+    let e = failed(&write("fixless.nmea", fixless.as_bytes()));
+    assert!(e.contains("no fix in its 100 RMC sentences"), "{e}");
+    let mut jumping: String = (0..50).map(|k| line(&format!("1051{:02}.00", k), "A")).collect();
+    jumping += &line("105030.00", "A");
+    let e = failed(&write("jumping.nmea", jumping.as_bytes()));
+    assert!(e.contains("line 51") && e.contains("goes back 79.0 s"), "{e}");
+
+    // A recording whose GPS never gave a fix.
+    let fixless_run = dir.scenario_from("calibration-known.toml", &[("[world.gps]\n", "[world.gps]\noutages_s = [[0.0, 1000.0]]\n")]);
+    let s = run(&fixless_run, &dir.path.join("run-fixless"), &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let e = failed(&dir.path.join("run-fixless/run.mcap"));
+    assert!(e.contains("a fix-less log"), "{e}");
+}
