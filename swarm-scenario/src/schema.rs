@@ -285,6 +285,12 @@ pub struct FleetEntry {
     pub max_speed_mps: Option<f64>,
     /// A battery of this capacity instead of the class's, Wh (an endurance pack).
     pub battery_wh: Option<f64>,
+    /// The hull's quadratic drag instead of the class's, N s²/m² (a calibrated hull:
+    /// `orchestrator calibrate`).
+    pub drag_quadratic_n_s2_per_m2: Option<f64>,
+    /// The water the hull carries along instead of the class's, kg (the hull's mass itself is
+    /// weighed on land; this is what calibration can tell).
+    pub added_mass_kg: Option<f64>,
 }
 
 fn default_spacing_m() -> f64 {

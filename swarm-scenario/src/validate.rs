@@ -196,6 +196,12 @@ impl Loaded {
             if let Some(v) = f.battery_wh {
                 positive(&at("battery_wh"), v)?;
             }
+            if let Some(v) = f.drag_quadratic_n_s2_per_m2 {
+                positive(&at("drag_quadratic_n_s2_per_m2"), v)?;
+            }
+            if let Some(v) = f.added_mass_kg {
+                positive(&at("added_mass_kg"), v)?;
+            }
         }
         Ok(())
     }

@@ -38,6 +38,8 @@ fn calibrate_recovers_a_known_world_inside_its_intervals_and_names_what_it_canno
         ("world.compass.noise_deg", 3.0),
         ("fleet.0.battery_wh", 60.0),
         ("fleet.1.battery_wh", 90.0),
+        ("fleet.0.drag_quadratic_n_s2_per_m2", 20.0),
+        ("fleet.1.drag_quadratic_n_s2_per_m2", 8.0),
         ("radio.physical.far_exponent", 3.3),
         ("radio.physical.shadowing_db", 5.0),
     ];

@@ -132,6 +132,11 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     let loss = c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == "radio.loss").unwrap_or_else(|| panic!("{c}"));
     assert!(loss["interval"]["lo"].as_f64().unwrap() == 0.0 && loss["interval"]["hi"].as_f64().unwrap() < 0.05, "{loss}");
     assert_eq!(c["links"].as_array().unwrap().len(), 30, "every ordered pair of the six buoys: {}", c["links"]);
+    // Known truth through the field build's own logs: the four v1's battery is the class's 74 Wh,
+    // told from the motor controller's reports against the commands logged.
+    let battery = c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == "fleet.0.battery_wh").unwrap();
+    let (lo, hi) = (battery["interval"]["lo"].as_f64().unwrap(), battery["interval"]["hi"].as_f64().unwrap());
+    assert!(lo <= 74.0 && 74.0 <= hi && hi - lo < 10.0, "{battery}");
     let cmp = dir.path.join("compare");
     let done = std::process::Command::new(binary("orchestrator")).arg("compare").args(&logs).arg("--run").arg(dir.path.join("iceoryx2")).arg("--scenario").arg(&file).arg("--out").arg(&cmp).output_noted().unwrap();
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));

@@ -232,7 +232,7 @@ fn compass_noise(s: &Still) -> Option<f64> {
 
 /// Each fleet entry's battery: the capacity that makes the class's draw model (its base load and
 /// thrusters, from the commands logged) empty the battery as fast as the logs saw it.
-pub fn battery(logs: &Logs, entries: &[(usize, ClassParams)], entry_of: impl Fn(&str) -> Option<usize>) -> Vec<Fitted> {
+pub fn battery(logs: &Logs, entries: &[(usize, ClassParams)], entry_of: &impl Fn(&str) -> Option<usize>) -> Vec<Fitted> {
     let mut per_entry: Vec<Vec<(f64, f64)>> = vec![Vec::new(); entries.len()];
     for track in &logs.tracks {
         let (Some(e), Some(thrusts)) = (entry_of(&track.node), &track.thrusts) else { continue };

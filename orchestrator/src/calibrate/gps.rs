@@ -8,10 +8,14 @@
 //! fixes, `E[D(k)] = σw² W(k) + σb² B(k; τ)`, where `W` and `B` are the structure functions
 //! expected of unit white noise and of a unit AR(1) once the line is taken out (worked exactly:
 //! `(I - P) Σ (I - P)`, `P` the projection on a constant and a slope). Over a grid of τ, the two
-//! variances come by least squares over every run's lags at once; the interval is the
-//! jackknife's over the runs (each run and axis an independent draw).
+//! variances come by least squares over every run's lags at once. The intervals are a parametric
+//! bootstrap's: the fitted model drawn again for runs of the same lengths and fitted again (the
+//! jackknife over the runs held the truth in only 75 to 85% of known worlds).
 
 use std::collections::HashMap;
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
 
 use super::stats::{self, Interval};
 
@@ -42,6 +46,8 @@ pub struct Pooled {
 }
 
 const TAUS: usize = 200;
+/// Draws of the parametric bootstrap.
+const RESAMPLES: usize = 200;
 
 /// A run's drift taken out: the residuals of its straight line.
 pub fn detrend(x: &[f64]) -> Vec<f64> {
@@ -97,6 +103,20 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// A run of `n` fixes `dt_s` apart under the fitted model: its bias and white noise.
+fn simulate(n: usize, dt_s: f64, f: &Fit, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+    let mut normal = || -> f64 { StandardNormal.sample(rng) };
+    let (sb, sw) = (f.bias_var.sqrt(), f.noise_var.sqrt());
+    let phi = (-dt_s / f.tau_s).exp();
+    let mut b = sb * normal();
+    (0..n)
+        .map(|_| {
+            b = phi * b + sb * (1.0 - phi * phi).sqrt() * normal();
+            b + sw * normal()
+        })
+        .collect()
+}
+
 /// A run ready to fit: its lags, its detrended structure function, and the bases.
 struct Prepared {
     lags_s: Vec<f64>,
@@ -143,29 +163,41 @@ pub fn fit(runs: &[Run]) -> Option<Pooled> {
     }
     let all: Vec<usize> = (0..prepared.len()).collect();
     let best = solve(&prepared, &all, &taus)?;
-    let mut jack = Vec::new();
+    // The parametric bootstrap: the fitted model drawn again for runs of the same lengths, each
+    // detrended and fitted as the logs were. Its spread is the fit's own, grid and all.
+    let mut draws = Vec::new();
     if prepared.len() >= stats::MIN_ESTIMATES {
-        for leave in 0..prepared.len() {
-            let rest: Vec<usize> = all.iter().copied().filter(|i| *i != leave).collect();
-            jack.extend(solve(&prepared, &rest, &taus));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6770_7366);
+        for _ in 0..RESAMPLES {
+            let again: Vec<Prepared> = runs
+                .iter()
+                .zip(&prepared)
+                .map(|(r, p)| {
+                    let x = simulate(r.x.len(), r.dt_s, &best, &mut rng);
+                    let lags: Vec<usize> = p.lags_s.iter().map(|t| (t / r.dt_s).round() as usize).collect();
+                    Prepared { lags_s: Vec::new(), d: stats::structure(&detrend(&x), &lags), white: p.white.clone(), bias: p.bias.clone(), weight: p.weight.clone() }
+                })
+                .collect();
+            draws.extend(solve(&again, &all, &taus));
         }
     }
-    let interval = |value: f64, of: &dyn Fn(&Fit) -> f64| -> Option<Interval> {
-        if jack.len() < stats::MIN_ESTIMATES {
+    // `floor`: the least the quantity can be (a variance 0).
+    let interval = |value: f64, of: &dyn Fn(&Fit) -> f64, floor: f64| -> Option<Interval> {
+        if draws.len() < RESAMPLES / 2 {
             return None;
         }
-        let n = jack.len() as f64;
-        let mean = jack.iter().map(of).sum::<f64>() / n;
-        let var = (n - 1.0) / n * jack.iter().map(|f| (of(f) - mean).powi(2)).sum::<f64>();
-        // The jackknife's own correction of the estimate's bias (of order 1/n): a nonlinear fit
-        // over runs of a few correlation times leans short.
-        let value = n * value - (n - 1.0) * mean;
-        let half = stats::t975(jack.len() - 1) * var.sqrt() + value.abs() * 1e-9;
-        Some(Interval { value, lo: value - half, hi: value + half })
+        let mut xs: Vec<f64> = draws.iter().map(of).collect();
+        xs.sort_by(f64::total_cmp);
+        let q = |p: f64| xs[((xs.len() - 1) as f64 * p).round() as usize];
+        // The basic bootstrap: the draws' spread about the fit, mirrored about the estimate.
+        let lo = 2.0 * value - q(0.975);
+        Some(Interval { value, lo: lo.max(floor).min(value), hi: (2.0 * value - q(0.025)).max(value) })
     };
     let g = taus.iter().position(|t| *t == best.tau_s).expect("from the grid");
     let curves = prepared.iter().map(|p| (p.lags_s.clone(), p.d.clone(), p.white.iter().zip(&p.bias[g]).map(|(w, b)| best.noise_var * w + best.bias_var * b).collect())).collect();
-    Some(Pooled { fit: best, noise_var: interval(best.noise_var, &|f| f.noise_var), bias_var: interval(best.bias_var, &|f| f.bias_var), tau_s: interval(best.tau_s, &|f| f.tau_s), curves })
+    // τ is a scale, its draws skewed: its interval is worked on its logarithm.
+    let tau_s = interval(best.tau_s.ln(), &|f| f.tau_s.ln(), f64::NEG_INFINITY).map(|i| Interval { value: best.tau_s, lo: i.lo.exp(), hi: i.hi.exp() });
+    Some(Pooled { fit: best, noise_var: interval(best.noise_var, &|f| f.noise_var, 0.0), bias_var: interval(best.bias_var, &|f| f.bias_var, 0.0), tau_s, curves })
 }
 
 /// The best τ of the grid for the runs `use_runs`, and its two variances (non-negative).

@@ -7,6 +7,7 @@
 
 pub mod fits;
 mod gps;
+mod hull;
 pub mod logs;
 mod plot;
 pub mod radio;
@@ -83,7 +84,10 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
                     id < end
                 })
             };
-            fitted.extend(fits::battery(&logs, &entries, entry_of));
+            fitted.extend(fits::battery(&logs, &entries, &entry_of));
+            let drift = |axis: usize| fitted.iter().find(|f| f.field == format!("world.current.drift_mps.{axis}")).and_then(|f| f.interval).map_or(0.0, |i| i.value);
+            let water = swarm_core::Vec2::new(drift(0), drift(1));
+            fitted.extend(hull::fit(&logs, &entries, &entry_of, water));
             let r = &s.scenario.radio;
             let config = radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
             let heard = fits::distances(&logs);
@@ -94,7 +98,6 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
         }
         None => notes.push("no --scenario: the battery and the radio are not fitted (the fleet's classes and the link budget come from it)".into()),
     }
-    notes.push("each class's hull (drag and speed response from thrust steps) is not fitted by this version".into());
     let calibration = Calibration {
         logs: req.logs.iter().map(|p| p.display().to_string()).collect(),
         scenario: req.scenario.map(|s| s.path.display().to_string()),
@@ -126,10 +129,19 @@ pub fn write(out: &Path, calibration: &Calibration, curves: &plot::Curves, scena
                 insert(&mut doc, &f.field, i.value);
             }
         }
+        // A site file named relative to the original is named absolutely, so that it is found from
+        // the new file's place.
+        if let Some(site) = doc.get_mut("site").and_then(|t| t.get_mut("geojson"))
+            && let Some(relative) = site.as_str().map(Path::new).filter(|p| p.is_relative())
+        {
+            let base = s.path.parent().unwrap_or(Path::new("."));
+            let absolute = std::fs::canonicalize(base.join(relative)).with_context(|| format!("the site file {} of {}", relative.display(), s.path.display()))?;
+            *site = toml::Value::String(absolute.display().to_string());
+        }
         let text = format!("# {} calibrated by `orchestrator calibrate` (fragment.toml); comments of the original are not kept.\n{}", s.path.display(), toml::to_string_pretty(&doc)?);
         let path = out.join("scenario.toml");
-        // It must load as a scenario: a site file named relative to the original stays found.
-        swarm_scenario::parse(&s.path, text.clone()).map_err(|e| anyhow::anyhow!("the calibrated scenario does not load: {e}"))?;
+        // It must load as a scenario, from where it is written.
+        swarm_scenario::parse(&path, text.clone()).map_err(|e| anyhow::anyhow!("the calibrated scenario does not load: {e}"))?;
         std::fs::write(&path, text)?;
     }
     plot::draw(&out.join("report.svg"), calibration, curves)

@@ -3,8 +3,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
-
 #[derive(clap::Args)]
 pub(super) struct CalibrateArgs {
     /// Field logs (`field/<node>.mcap`), recordings (`run.mcap`) or receivers' NMEA captures.
@@ -53,16 +51,15 @@ pub(super) struct CompareArgs {
     /// The emulated run of the same mission (its output directory, holding run.mcap).
     #[arg(long)]
     run: PathBuf,
-    /// The scenario both follow (its area and legs); default: the run's own copy.
+    /// The scenario both follow (its area and legs).
     #[arg(long)]
-    scenario: Option<PathBuf>,
+    scenario: PathBuf,
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
 }
 
 pub(super) fn compare(args: CompareArgs) -> anyhow::Result<()> {
-    let scenario_path = args.scenario.clone().unwrap_or_else(|| args.run.join("scenario.toml"));
-    let scenario = super::load(&scenario_path).with_context(|| format!("the scenario (give it with --scenario): {}", scenario_path.display()))?;
+    let scenario = super::load(&args.scenario)?;
     let report = crate::compare::compare(&args.field_logs, &args.run.join("run.mcap"), &scenario)?;
     crate::compare::write(&args.out, &report)?;
     print!("{}", report.text());

@@ -25,6 +25,12 @@ pub fn fleet(scenario: &Loaded, seed: u64) -> (Vec<world::BuoySetup>, Vec<f64>) 
         if let Some(wh) = entry.battery_wh {
             params.battery.capacity_wh = wh;
         }
+        if let Some(d) = entry.drag_quadratic_n_s2_per_m2 {
+            params.hull.drag_quadratic_n_s2_per_m2 = d;
+        }
+        if let Some(m) = entry.added_mass_kg {
+            params.hull.added_mass_kg = m;
+        }
         for p in positions {
             let id = buoys.len() as u32;
             let heading = entry.heading_deg.map_or_else(|| rng.random_range(0.0..std::f64::consts::TAU), f64::to_radians);
