@@ -94,7 +94,13 @@ fn track_error(forces: &[(f64, Vec2)], fixes: &[&(f64, Vec2)], p: &ClassParams, 
 }
 
 /// Per fleet entry: `fleet.N.drag_quadratic_n_s2_per_m2` and `fleet.N.added_mass_kg`.
-pub fn fit(logs: &Logs, entries: &[(usize, ClassParams)], entry_of: &impl Fn(&str) -> Option<usize>, water: Vec2) -> Vec<Fitted> {
+pub fn fit(logs: &Logs, entries: &[(usize, ClassParams)], entry_of: &impl Fn(&str) -> Option<usize>, water: Option<Vec2>) -> Vec<Fitted> {
+    let Some(water) = water else {
+        // A hull's speed through the water is its speed over ground less the water's: unknown,
+        // every drag would carry the current's error (a breeze's drift of 6 cm/s is 12% of 0.5 m/s).
+        let why = "the water's own motion is undetermined (no still segment measured the drift), and the track's speed is over ground";
+        return (0..entries.len()).flat_map(|e| [format!("fleet.{e}.drag_quadratic_n_s2_per_m2"), format!("fleet.{e}.added_mass_kg")]).map(|f| Fitted::undetermined(&f, why)).collect();
+    };
     let mut per: Vec<Vec<([(f64, bool); 2], f64)>> = vec![Vec::new(); entries.len()];
     for track in &logs.tracks {
         if let Some(e) = entry_of(&track.node)

@@ -85,8 +85,9 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
                 })
             };
             fitted.extend(fits::battery(&logs, &entries, &entry_of));
-            let drift = |axis: usize| fitted.iter().find(|f| f.field == format!("world.current.drift_mps.{axis}")).and_then(|f| f.interval).map_or(0.0, |i| i.value);
-            let water = swarm_core::Vec2::new(drift(0), drift(1));
+            // The water the hull moves in: the still segments' drift, if they tell it.
+            let drift = |axis: usize| fitted.iter().find(|f| f.field == format!("world.current.drift_mps.{axis}")).and_then(|f| f.interval).map(|i| i.value);
+            let water = drift(0).zip(drift(1)).map(|(x, y)| swarm_core::Vec2::new(x, y));
             fitted.extend(hull::fit(&logs, &entries, &entry_of, water));
             let r = &s.scenario.radio;
             let config = radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
