@@ -148,6 +148,7 @@ fn draw(path: &Path, r: &Report) -> Result<(), Box<dyn std::error::Error>> {
     let (top, bottom) = left.split_vertically(500);
     let end = [&r.field, &r.emulated].iter().flat_map(|s| s.metrics.last()).map(|m| m.0).fold(1.0, f64::max);
     let start = [&r.field, &r.emulated].iter().flat_map(|s| s.metrics.first()).map(|m| m.0).fold(end, f64::min);
+    let end = end.max(start + 1.0);
     let mut chart = ChartBuilder::on(&top).caption("P_T and P_C over time (solid: field; dashed: emulated)", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(50).build_cartesian_2d(start..end, 0f64..1.05)?;
     chart.configure_mesh().x_desc("t (s)").y_desc("performance").draw()?;
     for (side, dashed) in [(&r.field, false), (&r.emulated, true)] {

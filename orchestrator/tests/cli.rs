@@ -236,3 +236,25 @@ fn the_model_and_auth_benchmarks_print_their_figures() {
     let text = stdout(&out);
     assert!(text.contains("control law, N =  20") && text.contains("P_C, N = 20"), "{text}");
 }
+
+/// `calibrate` on the real receivers' captures (no process to start): each fitted or said to be
+/// undetermined, the files written; and its bad arguments named.
+#[test]
+fn calibrate_reads_a_receivers_capture_and_names_bad_arguments() {
+    let dir = Dir::new("calibrate");
+    let capture = Path::new(env!("CARGO_MANIFEST_DIR")).join("../agent/tests/nmea/telit-he910.log");
+    let out = orchestrator().arg("calibrate").arg(&capture).arg("--out").arg(dir.0.join("cal")).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("world.gps.bias_m"), "{}", stdout(&out));
+    for f in ["calibration.json", "fragment.toml", "report.svg"] {
+        assert!(dir.0.join("cal").join(f).exists(), "no {f}");
+    }
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.0.join("cal/calibration.json")).unwrap()).unwrap();
+    assert!(c["fitted"].as_array().unwrap().iter().any(|f| f["field"] == "world.gps.bias_m" && !f["interval"].is_null()), "{c}");
+    let missing = orchestrator().args(["calibrate", "/nonexistent/b0.mcap", "--out"]).arg(dir.0.join("x")).output().unwrap();
+    assert!(!missing.status.success() && stderr(&missing).contains("cannot read /nonexistent/b0.mcap"), "{}", stderr(&missing));
+    let bad = orchestrator().arg("calibrate").arg(&capture).args(["--still", "b1:30:10"]).output().unwrap();
+    assert!(!bad.status.success() && stderr(&bad).contains("ends (10 s) before it starts (30 s)"), "{}", stderr(&bad));
+    let stranger = orchestrator().arg("calibrate").arg(&capture).args(["--still", "b7:0:60", "--out"]).arg(dir.0.join("y")).output().unwrap();
+    assert!(!stranger.status.success() && stderr(&stranger).contains("--still b7: no log has a buoy or file of that name"), "{}", stderr(&stranger));
+}

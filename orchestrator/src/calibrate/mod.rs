@@ -67,6 +67,9 @@ impl Calibration {
 pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
     let origin = req.scenario.map(Loaded::origin);
     let logs = logs::read(req.logs, origin)?;
+    for (node, _, _) in req.still {
+        anyhow::ensure!(logs.tracks.iter().any(|t| t.node == *node || t.source.ends_with(node.as_str())), "--still {node}: no log has a buoy or file of that name (logs of {})", logs.tracks.iter().map(|t| t.source.as_str()).collect::<Vec<_>>().join(", "));
+    }
     let segments = fits::still_segments(&logs, req.still);
     let still = fits::still(&segments);
     let mut fitted = still.fitted;
