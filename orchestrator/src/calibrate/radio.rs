@@ -28,6 +28,12 @@ pub struct LinkRow {
     pub heard: u64,
     pub mean_distance_m: f64,
     pub expected: Option<f64>,
+    /// The physical model: this link's own path-loss exponent, the pooled shadowing kept, from
+    /// its delivery ratio at its mean distance (Wilson's interval mapped through the model's
+    /// curve); none where its delivery is all or nothing within the grid (it tells no exponent).
+    /// The link's own fade is in it (what it behaves as, not the site's exponent), and its
+    /// windows share that fade, so the interval is narrower than independent draws would make it.
+    pub far_exponent: Option<Interval>,
 }
 
 pub struct RadioFit {
@@ -70,6 +76,8 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
         }
         return out;
     }
+    type PerLink = Box<dyn Fn(f64, u64, u64) -> Option<Interval>>;
+    let mut link_exponent: Option<PerLink> = None;
     let expected: Box<dyn Fn(f64) -> f64> = match config.model {
         ModelKind::Physical => {
             // The model's own delivery, at each grid point and distance bin: its delivery
@@ -112,6 +120,19 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
                     Fitted { field: field.into(), interval: Some(i), how: format!("maximum likelihood of {sent} beacons' delivery against distance, the rest of the link budget from the scenario; interval from {RESAMPLES} resamplings of the {} links", all.len()), residual, residual_unit: "delivery ratio (RMS over distance bins, weighted by messages)".into(), estimates: all.len() }
                 });
             }
+            let s_idx = g % SHADOWING_DB.2;
+            link_exponent = Some(Box::new(move |d: f64, n: u64, k: u64| {
+                let b = ((((d.max(lo) / lo).ln() / (hi / lo).ln().max(1e-9)) * (BINS - 1) as f64).round() as usize).min(BINS - 1);
+                let p = |i: usize| table[i * SHADOWING_DB.2 + s_idx][b];
+                let w = stats::wilson(k, n)?;
+                if w.hi >= p(0) || w.lo <= p(EXPONENTS.2 - 1) {
+                    return None;
+                }
+                // The delivery falls as the exponent grows: where it first drops to each ratio.
+                let cross = |ratio: f64| (0..EXPONENTS.2).find(|&i| p(i) <= ratio).map(|i| grid(EXPONENTS, i));
+                let half_step = (EXPONENTS.1 - EXPONENTS.0) / (EXPONENTS.2 - 1) as f64 / 2.0;
+                Some(Interval { value: cross(w.value)?, lo: cross(w.hi)? - half_step, hi: cross(w.lo)? + half_step })
+            }));
             let mut c = config.clone();
             c.physical.far_exponent = n;
             c.physical.shadowing_db = s;
@@ -137,7 +158,8 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
             let (n, k) = w.iter().fold((0u64, 0u64), |(n, k), h| (n + u64::from(h.sent), k + u64::from(h.heard)));
             let mean_d = w.iter().map(|h| h.distance_m * f64::from(h.sent)).sum::<f64>() / n as f64;
             let exp = w.iter().map(|h| expected(h.distance_m) * f64::from(h.sent)).sum::<f64>() / n as f64;
-            LinkRow { from: from.clone(), to: to.clone(), sent: n, heard: k, mean_distance_m: mean_d, expected: Some(exp) }
+            let far_exponent = link_exponent.as_ref().and_then(|f| f(mean_d, n, k));
+            LinkRow { from: from.clone(), to: to.clone(), sent: n, heard: k, mean_distance_m: mean_d, expected: Some(exp), far_exponent }
         })
         .collect();
     out
