@@ -261,7 +261,7 @@ mod tests {
         let runs: Vec<Run> = (0..24)
             .map(|r| {
                 let phi = (-dt / tau).exp();
-                let mut normal = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 { StandardNormal.sample(rng) };
+                let normal = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 { StandardNormal.sample(rng) };
                 let mut b: f64 = bias * normal(&mut rng);
                 let v = 0.01 * r as f64;
                 (0..400)
