@@ -1,7 +1,7 @@
 //! `orchestrator compare`: a trial's field logs beside the emulated run of the same mission. Both
 //! are read alike (`calibrate::logs`): each buoy's own GPS fixes, never the run's ground truth, so
-//! the two sides are measured the same way. P_T and P_C over time (the scenario's area and legs,
-//! at each second, of the buoys' latest fixes), the delivery ratio of the beacons between logged
+//! the two sides are measured the same way. P_T and P_C over time (the scenario's legs and the
+//! operator's area commands, at each second, of the buoys' latest fixes), the delivery ratio of the beacons between logged
 //! buoys, each buoy's track and how far apart the two launches were.
 
 use std::collections::BTreeMap;
@@ -84,12 +84,28 @@ pub fn compare(field_logs: &[PathBuf], run: &Path, scenario: &Loaded) -> anyhow:
     }
     unmatched.extend(emulated_side.tracks.keys().filter(|n| !field_side.tracks.contains_key(*n)).map(|n| format!("{n}: in the run, not in the field logs")));
     let mut notes = field.notes;
-    notes.push("P_T and P_C of the buoys' own GPS fixes on both sides, over the scenario's area and legs (operator commands that move the area are not applied)".into());
+    notes.push("P_T and P_C of the buoys' own GPS fixes on both sides, over the scenario's legs and the operator's area commands".into());
     Ok(Report { field_logs: field_logs.iter().map(|p| p.display().to_string()).collect(), run: run.display().to_string(), field: field_side, emulated: emulated_side, launch_offset_m, unmatched, notes })
 }
 
+/// The areas in force over the mission: the plan's legs, and each operator's `area` command from
+/// its time on (the scenario's `[[operator]]` and `--operator`'s, as the ground station takes
+/// them); (start s, area), by start.
+fn areas(scenario: &Loaded) -> anyhow::Result<Vec<(f64, swarm_core::TargetSpec)>> {
+    let mut areas = scenario.legs()?;
+    for e in scenario.operator_schedule() {
+        if e.command == swarm_scenario::operator::CommandKind::Area
+            && let Some(table) = &e.area
+        {
+            areas.push((e.at_s, scenario.target_of(table, "area")?));
+        }
+    }
+    areas.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(areas)
+}
+
 fn side(logs: &Logs, scenario: &Loaded) -> anyhow::Result<Side> {
-    let legs = scenario.legs()?;
+    let legs = areas(scenario)?;
     let n = logs.tracks.len();
     let surface = legs.first().map(|(_, t)| t.surface_m2()).context("the scenario has no mission leg")?;
     let radius = scenario.scenario.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(surface, scenario.fleet_size()));

@@ -54,12 +54,19 @@ pub(super) struct CompareArgs {
     /// The scenario both follow (its area and legs).
     #[arg(long)]
     scenario: PathBuf,
+    /// The operator's commands on the day (a run's `operator.toml`): their area commands move
+    /// the area the metrics are taken over, as they moved the mission.
+    #[arg(long)]
+    operator: Option<PathBuf>,
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
 }
 
 pub(super) fn compare(args: CompareArgs) -> anyhow::Result<()> {
-    let scenario = super::load(&args.scenario)?;
+    let mut scenario = super::load(&args.scenario)?;
+    if let Some(file) = &args.operator {
+        scenario.add_operator(swarm_scenario::operator::load_file(file)?, file)?;
+    }
     let report = crate::compare::compare(&args.field_logs, &args.run.join("run.mcap"), &scenario)?;
     crate::compare::write(&args.out, &report)?;
     print!("{}", report.text());
