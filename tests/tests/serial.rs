@@ -147,6 +147,10 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     }
     let (f, e) = (r["field"]["mean_p_c"].as_f64().unwrap(), r["emulated"]["mean_p_c"].as_f64().unwrap());
     assert!((f - e).abs() < 0.1, "P_C over the mission: field {f:.3}, emulated {e:.3}");
+    // Quickstart's GPS is perfect: the emulated side's P_C from its fixes is the recorder's own
+    // from the truth (sampled each second, not at the recorder's rate).
+    let truth = reference["p_c_mean"].as_f64().unwrap();
+    assert!((e - truth).abs() < 0.02, "P_C of the run's fixes {e:.4}, of its truth {truth:.4}");
     assert!(r["field"]["delivery_ratio"].as_f64().unwrap() > 0.8 && r["emulated"]["delivery_ratio"].as_f64().unwrap() > 0.8, "{}", r["field"]);
     assert!(std::fs::read_to_string(cmp.join("compare.svg")).unwrap().starts_with("<svg"));
 }
