@@ -106,7 +106,6 @@ fn areas(scenario: &Loaded) -> anyhow::Result<Vec<(f64, swarm_core::TargetSpec)>
 
 fn side(logs: &Logs, scenario: &Loaded) -> anyhow::Result<Side> {
     let legs = areas(scenario)?;
-    let n = logs.tracks.len();
     let surface = legs.first().map(|(_, t)| t.surface_m2()).context("the scenario has no mission leg")?;
     let radius = scenario.scenario.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(surface, scenario.fleet_size()));
     let end = logs.tracks.iter().filter_map(|t| t.fixes.last()).map(|f| f.0).fold(0.0, f64::max);
@@ -138,15 +137,23 @@ fn side(logs: &Logs, scenario: &Loaded) -> anyhow::Result<Side> {
     }
     let delivery: Vec<(f64, f64)> = windows.iter().filter(|(_, c)| c.0 > 0).map(|(w, c)| (*w as f64 * logs::LINK_WINDOW_S, c.1 as f64 / c.0 as f64)).collect();
     let (sent, heard) = windows.values().fold((0u64, 0u64), |a, c| (a.0 + c.0, a.1 + c.1));
+    // A restarted buoy's logs (`<node>.mcap`, `<node>-2.mcap`) are one track.
+    let mut tracks: BTreeMap<String, Vec<(f64, Vec2)>> = BTreeMap::new();
+    for t in &logs.tracks {
+        tracks.entry(t.node.clone()).or_default().extend(t.fixes.iter().copied());
+    }
+    for fixes in tracks.values_mut() {
+        fixes.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
     let mean = |i: usize| (!metrics.is_empty()).then(|| metrics.iter().map(|m: &(f64, f64, f64)| [m.1, m.2][i]).sum::<f64>() / metrics.len() as f64);
     Ok(Side {
-        buoys: n,
+        buoys: tracks.len(),
         mean_p_t: mean(0),
         mean_p_c: mean(1),
         delivery_ratio: (sent > 0).then(|| heard as f64 / sent as f64),
         metrics,
         delivery,
-        tracks: logs.tracks.iter().map(|t| (t.node.clone(), t.fixes.clone())).collect(),
+        tracks,
     })
 }
 
