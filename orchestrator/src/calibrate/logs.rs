@@ -186,8 +186,12 @@ fn read_mcap(bytes: &[u8]) -> anyhow::Result<Raw> {
     }
     let mut buoys: BTreeMap<String, RawBuoy> = BTreeMap::new();
     for (topic, messages) in &topics {
-        check_clock(topic, messages)?;
         let Some((node, channel)) = topic.strip_prefix('/').and_then(|t| t.split_once('/')) else { continue };
+        // Only the channels read are held to a steady clock: a sparse one (`/events` over a
+        // six-hour soak) may be quiet for hours.
+        if matches!(channel, "sensors" | "thrusters" | "radio") || topic == "/radio/transmissions" {
+            check_clock(topic, messages)?;
+        }
         let buoy = || RawBuoy { node: node.to_owned(), ..RawBuoy::default() };
         let at = |i: usize| format!("{topic} message {}", i + 1);
         match channel {
