@@ -199,7 +199,7 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
             }
         }
         beacons = sent;
-        world.advance(&commands);
+        world.advance(&commands).map_err(|e| anyhow::anyhow!("the rehearsal's world: {e}"))?;
     }
     Ok(duty)
 }

@@ -311,6 +311,11 @@ pub struct Disturbance {
     pub battery_empty: bool,
     /// It has run aground on the site's shore.
     pub grounded: bool,
+    /// The hull's heave, m above the mean surface: a wave follower's, the surface's elevation
+    /// under it (0 on a flat sea).
+    pub heave_m: f64,
+    /// The surface's slope under the hull along the waves (rise over run): the hull's tilt.
+    pub surface_slope: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

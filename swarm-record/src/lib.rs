@@ -28,6 +28,11 @@ pub struct BuoyTruth {
     pub vx: f64,
     pub vy: f64,
     pub heading_rad: f64,
+    /// The hull's heave, m above the mean surface (a wave follower's: the surface's elevation
+    /// under it; 0 on a flat sea).
+    pub heave_m: f64,
+    /// The surface's slope under the hull along the waves, rise over run: the hull's tilt.
+    pub surface_slope: f64,
 }
 
 /// `/<buoy>/sensors`: what the world told the buoy this tick.
@@ -576,10 +581,10 @@ mod tests {
 
     #[test]
     fn every_field_comes_back_under_its_own_name() {
-        let truth = Truth { tick: 7, t_s: 0.7, buoys: vec![BuoyTruth { id: 3, alive: true, x: -1.5, y: 2.25, vx: 0.0, vy: 0.1, heading_rad: 3.0 }] };
+        let truth = Truth { tick: 7, t_s: 0.7, buoys: vec![BuoyTruth { id: 3, alive: true, x: -1.5, y: 2.25, vx: 0.0, vy: 0.1, heading_rad: 3.0, heave_m: -0.125, surface_slope: 0.5 }] };
         assert_eq!(
             round_trip(&truth),
-            json!({"tick": 7, "t_s": 0.7, "buoys": [{"id": 3, "alive": true, "x": -1.5, "y": 2.25, "vx": 0.0, "vy": 0.1, "heading_rad": 3.0}]})
+            json!({"tick": 7, "t_s": 0.7, "buoys": [{"id": 3, "alive": true, "x": -1.5, "y": 2.25, "vx": 0.0, "vy": 0.1, "heading_rad": 3.0, "heave_m": -0.125, "surface_slope": 0.5}]})
         );
         let e = Event { event: "failed".into(), node: Some("b3".into()), reason: Some("exited".into()), ..Default::default() };
         let v = round_trip(&e);

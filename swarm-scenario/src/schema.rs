@@ -682,3 +682,8 @@ pub const MAX_OFFSET_M: f64 = 100_000.0;
 
 /// The fastest water current a scenario may set, m/s: several times any buoy's speed.
 pub const MAX_CURRENT_MPS: f64 = 10.0;
+/// The strongest wind a scenario may set, mean or gust, m/s (the strongest gust measured on
+/// Earth, Barrow Island 1996, was 113 m/s).
+pub const MAX_WIND_MPS: f64 = 100.0;
+/// The largest GPS error a scenario may set, per axis, m.
+pub const MAX_GPS_ERROR_M: f64 = 1000.0;

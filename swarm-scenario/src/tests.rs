@@ -249,11 +249,32 @@ fn a_sea_is_set_by_its_height_and_period_or_by_the_wind_and_its_fetch() {
         ("tp_s = 2.0", "world.waves.hs_m", "needs both"),
         ("hs_m = 0.3\ntp_s = 2.0\ngamma = 0.5", "world.waves.gamma", "[1, 10]"),
         ("hs_m = 0.3\ntp_s = 2.0\ncomponents = 0", "world.waves.components", "1 to 4096"),
+        // Accepted once, then NaN from the first tick: steeper than breaking, or outside the
+        // model's periods.
+        ("hs_m = 1.0\ntp_s = 2.0", "world.waves.hs_m", "steeper than waves stand"),
+        ("hs_m = 1e308\ntp_s = 2.0", "world.waves.hs_m", "steeper than waves stand"),
+        ("hs_m = 5.0\ntp_s = 1.0", "world.waves.hs_m", "steeper than waves stand"),
+        ("hs_m = 0.3\ntp_s = 0.001", "world.waves.tp_s", "1 to 25 s"),
+        ("hs_m = 0.3\ntp_s = 1e308", "world.waves.tp_s", "1 to 25 s"),
+        // A fetch with no wind was a silent flat sea.
+        ("fetch_m = 1000.0", "world.waves.fetch_m", "needs a wind"),
     ] {
         let e = err(&run_scenario(&format!("[world.waves]\n{waves}\n")));
         assert_eq!(e.field, field, "{waves}: {e}");
         assert!(e.line.is_some() && e.message.contains(says), "{waves}: {e}");
     }
+    // A grown sea outside the model is the fetch's fault, or the wind's, never a tp_s the file
+    // does not set: 40 m/s over 5,000 km grows a fully developed 31 s sea; 20 m/s over 815 m a
+    // 0.29 m, 1.6 s one, steeper than stands.
+    for (wind, fetch, says) in [("40.0", "5000000.0", "tp_s must be a peak period"), ("20.0", "815.0", "hs_m a sea of")] {
+        let e = err(&run_scenario(&format!("[world.wind]\nspeed_mps = {wind}\n\n[world.waves]\nfetch_m = {fetch}\n")));
+        assert_eq!(e.field, "world.waves.fetch_m", "{e}");
+        assert!(e.message.contains(says) && e.message.contains(&format!("{} m/s wind", wind.trim_end_matches(".0"))), "{e}");
+    }
+    let e = err(&run_scenario("[world.wind]\nspeed_mps = 1e300\n"));
+    assert_eq!(e.field, "world.wind.speed_mps", "{e}");
+    let e = err(&run_scenario("[world.gps]\nnoise_m = 1e300\n"));
+    assert_eq!(e.field, "world.gps.noise_m", "{e}");
 }
 
 #[test]
@@ -521,7 +542,7 @@ join_timeout_s = 30.0
 
 const EVERY_FIELD_SIMPLE: &str = "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 10.0\n\n\
     [[fleet]]\nclass = \"v1\"\ncount = 3\nlaunch_m = [0.0, 0.0]\n\n[radio]\nrange_m = 50.0\nlatency_s = 0.2\nloss = 0.1\n\n\
-    [world.waves]\nfetch_m = 1000.0\n";
+    [world.wind]\nspeed_mps = 5.0\n\n[world.waves]\nfetch_m = 1000.0\n";
 
 /// Fields where -1 is a legal value: coordinates, angles and powers in dB.
 fn signed(path: &str) -> bool {

@@ -3,7 +3,7 @@
 
 use swarm_core::Vec2;
 
-use crate::{AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_FLEET_ENTRY, MAX_OFFSET_M, ScenarioError, Shape, tcp_endpoint, valid_host_name};
+use crate::{AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_GPS_ERROR_M, MAX_WIND_MPS, MAX_FLEET_ENTRY, MAX_OFFSET_M, ScenarioError, Shape, tcp_endpoint, valid_host_name};
 
 impl Loaded {
     pub(crate) fn check_positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -83,7 +83,9 @@ impl Loaded {
         }
         if let Some(r) = &s.run {
             positive("run.duration_s", r.duration_s)?;
-            positive("run.tick_hz", r.tick_hz)?;
+            if !(1.0..=1000.0).contains(&r.tick_hz) {
+                return Err(self.error("run.tick_hz", format!("must be 1 to 1000 Hz (the hulls take ten steps a tick: a longer tick outruns the thrust and the waves), got {}", r.tick_hz)));
+            }
             positive("run.grace_s", r.grace_s)?;
             if let Some(s) = r.startup_s {
                 positive("run.startup_s", s)?;
@@ -274,6 +276,11 @@ impl Loaded {
         positive("world.gps.rate_hz", g.rate_hz)?;
         non_negative("world.gps.noise_m", g.noise_m)?;
         non_negative("world.gps.bias_m", g.bias_m)?;
+        for (field, v) in [("world.gps.noise_m", g.noise_m), ("world.gps.bias_m", g.bias_m), ("world.gps.antenna_height_m", g.antenna_height_m)] {
+            if v > MAX_GPS_ERROR_M {
+                return Err(self.error(field, format!("must be at most {MAX_GPS_ERROR_M} m (a receiver that far off has no fix), got {v}")));
+            }
+        }
         positive("world.gps.bias_time_s", g.bias_time_s)?;
         non_negative("world.gps.latency_s", g.latency_s)?;
         non_negative("world.gps.velocity_noise_mps", g.velocity_noise_mps)?;
@@ -290,25 +297,40 @@ impl Loaded {
         let w = &s.world.wind;
         non_negative("world.wind.speed_mps", w.speed_mps)?;
         non_negative("world.wind.gust_mps", w.gust_mps)?;
+        for (field, v) in [("world.wind.speed_mps", w.speed_mps), ("world.wind.gust_mps", w.gust_mps)] {
+            if v > MAX_WIND_MPS {
+                return Err(self.error(field, format!("must be at most {MAX_WIND_MPS} m/s (beyond the strongest gust ever measured), got {v}")));
+            }
+        }
         positive("world.wind.gust_time_s", w.gust_time_s)?;
         if !(0.0..=0.1).contains(&w.surface_drift) {
             return Err(self.error("world.wind.surface_drift", format!("must be in [0, 0.1], got {}", w.surface_drift)));
         }
         self.check_angle("world.wind.towards_deg", w.towards_deg)?;
         let waves = &s.world.waves;
-        if waves.fetch_m.is_some() {
+        if let Some(fetch_m) = waves.fetch_m {
             for (field, set) in [("hs_m", waves.hs_m.is_some()), ("tp_s", waves.tp_s.is_some())] {
                 if set {
                     return Err(self.error(&format!("world.waves.{field}"), "set either hs_m and tp_s, or fetch_m (the sea [world.wind] raises over it), not both"));
                 }
             }
-            positive("world.waves.fetch_m", waves.fetch_m.unwrap_or(0.0))?;
+            positive("world.waves.fetch_m", fetch_m)?;
+            if w.speed_mps == 0.0 {
+                return Err(self.error("world.waves.fetch_m", "a sea raised over a fetch needs a wind: [world.wind] speed_mps is 0 (set it, or hs_m and tp_s instead)"));
+            }
         } else if waves.hs_m.is_some() != waves.tp_s.is_some() {
             let missing = if waves.hs_m.is_some() { "tp_s" } else { "hs_m" };
             return Err(self.error(&format!("world.waves.{missing}"), "a sea needs both hs_m (its significant height, m) and tp_s (its peak period, s), or fetch_m instead"));
         }
-        if let Err((field, why)) = waves.config(w).check() {
-            return Err(self.error(&format!("world.waves.{field}"), why));
+        let sea = waves.config(w);
+        if let Err((field, why)) = sea.check() {
+            // A sea grown from the wind is blamed on what the file set: the fetch (or the wind),
+            // never a height or a period it does not name.
+            let grown = waves.fetch_m.is_some() && matches!(field, "hs_m" | "tp_s") && !(field == "tp_s" && waves.tp_s.is_some());
+            return Err(match grown {
+                true => self.error("world.waves.fetch_m", format!("the sea a {} m/s wind raises over {} m (Hs {:.3} m, Tp {:.3} s) is outside the model: {field} {why}", w.speed_mps, waves.fetch_m.unwrap_or(0.0), sea.hs_m, sea.tp_s)),
+                false => self.error(&format!("world.waves.{field}"), why),
+            });
         }
         let c = &s.world.current;
         non_negative("world.current.gyre_radius_m", c.gyre_radius_m)?;

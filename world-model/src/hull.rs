@@ -180,10 +180,15 @@ impl Hull {
                 thrust -= towards * (along * (1.0 - 1.0 / slope.hypot(1.0)));
             }
             let relative = self.velocity - env.current_mps - orbital;
-            let drag = -(p.drag_linear_n_s_per_m + p.drag_quadratic_n_s2_per_m2 * relative.norm()) * relative;
+            let k_drag = p.drag_linear_n_s_per_m + p.drag_quadratic_n_s2_per_m2 * relative.norm();
+            // Drag at most stops the hull in the water within a substep, never throws it back
+            // (an explicit step with `k h / m > 1` would, and then diverge): for the designs'
+            // coefficients and a 1 ms to 0.1 s substep it never binds, and changes no digest.
+            let drag = if k_drag * h <= mass { -k_drag * relative } else { -(mass / h) * relative };
             self.velocity += h / mass * (thrust + drag + env.force_n);
             let r = self.yaw_rate_rad_s;
-            let yaw_drag = -(p.yaw_drag_linear_n_m_s + p.yaw_drag_quadratic_n_m_s2 * r.abs()) * r;
+            let k_yaw = p.yaw_drag_linear_n_m_s + p.yaw_drag_quadratic_n_m_s2 * r.abs();
+            let yaw_drag = if k_yaw * h <= inertia { -k_yaw * r } else { -(inertia / h) * r };
             self.yaw_rate_rad_s += h / inertia * (moment + yaw_drag);
             self.position += h * self.velocity;
             self.heading_rad = (self.heading_rad + h * self.yaw_rate_rad_s).rem_euclid(std::f64::consts::TAU);

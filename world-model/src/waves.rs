@@ -2,7 +2,9 @@
 //! its `gamma = 1`), given a significant wave height and a peak period, or grown from the wind's
 //! speed over a fetch. Linear (Airy) theory, a sum of sinusoids with random phases: the surface's
 //! elevation, its slope, the water's orbital velocity and displacement at the surface, and the
-//! Stokes drift, the mean forward drift of a floating body. Sources: `docs/world-models.md`,
+//! Stokes drift, the mean forward drift of a floating body. Above the mean surface the
+//! kinematics are carried by Wheeler's stretching, never by extrapolating the exponential (under
+//! a crest a short component would grow by `e^(k eta)`). Sources: `docs/world-models.md`,
 //! "Waves".
 
 use std::f64::consts::PI;
@@ -71,14 +73,27 @@ impl WaveConfig {
         Self { hs_m: hs.min(hs_full), tp_s: tp.min(tp_full), gamma: if developed { 1.0 } else { 3.3 }, towards_deg, ..Self::default() }
     }
 
+    /// The sea's significant steepness `2 pi H_s / (g T_p²)`: its height over the peak's
+    /// deep-water wavelength, times 2 pi.
+    pub fn steepness(&self) -> f64 {
+        2.0 * PI * self.hs_m / (G_MPS2 * self.tp_s * self.tp_s)
+    }
+
     /// What is wrong with the configuration, by field name.
     pub fn check(&self) -> Result<(), (&'static str, String)> {
         let bad = |field, why: &str, v: f64| Err((field, format!("{why}, got {v}")));
         if !(self.hs_m >= 0.0 && self.hs_m.is_finite()) {
             return bad("hs_m", "must be a height in metres, 0 or more", self.hs_m);
         }
-        if !(self.tp_s > 0.0 && self.tp_s.is_finite()) {
-            return bad("tp_s", "must be a period in seconds, above 0", self.tp_s);
+        if !(TP_RANGE_S.0..=TP_RANGE_S.1).contains(&self.tp_s) {
+            return bad("tp_s", &format!("must be a peak period of {} to {} s (the model's deep-water gravity waves, long against the hull)", TP_RANGE_S.0, TP_RANGE_S.1), self.tp_s);
+        }
+        if self.hs_m > 0.0 {
+            let (steepness, limit) = (self.steepness(), max_steepness(self.tp_s));
+            if steepness > limit {
+                let hs_max = limit * G_MPS2 * self.tp_s * self.tp_s / (2.0 * PI);
+                return Err(("hs_m", format!("a sea of {} m at a {} s peak is steeper than waves stand (2 pi Hs / (g Tp²) = 1/{:.1}, the breaking limit 1/{:.0}: at most {hs_max:.2} m), got {}", self.hs_m, self.tp_s, 1.0 / steepness, 1.0 / limit, self.hs_m)));
+            }
         }
         if !(1.0..=10.0).contains(&self.gamma) {
             return bad("gamma", "must be in [1, 10] (1: Pierson-Moskowitz, 3.3: JONSWAP)", self.gamma);
@@ -91,6 +106,19 @@ impl WaveConfig {
         }
         Ok(())
     }
+}
+
+/// The peak periods the model holds for, s: below 1 s the band's shortest components (6 times
+/// the peak's frequency, 4 cm long at 1 s) are ripples that capillarity rules and a 0.35 m hull
+/// does not follow; above 25 s, swell longer than any deep water a buoy swarm works in.
+pub const TP_RANGE_S: (f64, f64) = (1.0, 25.0);
+
+/// The steepest sea that stands, `2 pi H_s / (g T_p²)`: 1/15 for peak periods up to 8 s, 1/25
+/// from 15 s, linear between (DNV-RP-C205, "Environmental conditions and environmental loads",
+/// 2010, section 3.5.5.4: the limiting average steepness of a sea state, set by breaking).
+pub fn max_steepness(tp_s: f64) -> f64 {
+    let f = ((tp_s - 8.0) / 7.0).clamp(0.0, 1.0);
+    1.0 / 15.0 + f * (1.0 / 25.0 - 1.0 / 15.0)
 }
 
 /// JONSWAP's spectral shape at angular frequency `w` (rad/s) for a peak at `wp`, unnormalised:
@@ -228,22 +256,40 @@ impl Sea {
     }
 
     /// What a hull at `p` feels at `t_s`: the water's horizontal orbital velocity `depth_m` below
-    /// the instantaneous surface (m/s), for the hull heaves with it, and the surface's slope
-    /// along the waves (the hull, a wave follower, tilts with it). Each component's velocity is
-    /// `a w e^(-k (depth - eta))`, linear theory carried to the displaced surface: of the Stokes
-    /// drift a floating body makes, this heave gives half, the horizontal excursion along its
-    /// path the other half.
+    /// the instantaneous surface (m/s), for the hull heaves with it, and the surface's slope along
+    /// the waves (the hull, a wave follower, tilts with it).
+    ///
+    /// Above the mean surface linear theory says nothing; extrapolating its `e^(k z)` to the
+    /// surface under a crest would grow a short component by `e^(k eta)`, with `eta` the whole
+    /// sea's. Wheeler's stretching (J. D. Wheeler, "Method for calculating forces produced by
+    /// irregular waves", *J. Petroleum Technology* 22(3), 1970) maps the water column between
+    /// the bed and the instantaneous surface onto the one below the mean surface; in deep water a
+    /// point `depth_m` below the instantaneous surface takes the kinematics of `depth_m` below the
+    /// mean one: each component gives `a w e^(-k depth) cos(theta)`, under a crest or a trough
+    /// alike, so the hull can never outrun `sum a w e^(-k depth)`.
+    ///
+    /// The stretching drops the second-order term that heaving with the surface adds (a body
+    /// riding up into the faster water under each crest): `eta du/dz`, whose mean is the heave's
+    /// share of the Stokes drift, `a² w k e^(-k depth) / 2` per component (the cross terms
+    /// between components average out; Stokes 1847, for a spectrum K. E. Kenyon, "Stokes drift
+    /// for random gravity waves", *J. Geophys. Res.* 74(28), 1969). That mean is added along the
+    /// waves; the horizontal excursion's share comes out of the hull's own path through the field
+    /// (`Hull::step_in`).
     pub fn felt_by_hull(&self, p: Vec2, depth_m: f64, t_s: f64) -> (Vec2, f64) {
         let x = p.dot(&self.towards);
-        let phase = |c: &Component| (c.k * x - c.w * t_s + c.phase).sin_cos();
-        let eta: f64 = self.components.iter().map(|c| c.amplitude_m * phase(c).1).sum();
         let (mut u, mut slope) = (0.0, 0.0);
         for c in &self.components {
-            let (s, co) = phase(c);
-            u += c.amplitude_m * c.w * (-c.k * (depth_m - eta)).exp() * co;
+            let (s, co) = (c.k * x - c.w * t_s + c.phase).sin_cos();
+            u += c.amplitude_m * c.w * (-c.k * depth_m).exp() * co;
             slope -= c.amplitude_m * c.k * s;
         }
-        (self.towards * u, slope)
+        (self.towards * (u + self.heave_drift(depth_m)), slope)
+    }
+
+    /// The heave's share of the Stokes drift a body `depth_m` below the surface makes, m/s:
+    /// `sum a² w k e^(-k depth) / 2` (see [`Sea::felt_by_hull`]).
+    pub fn heave_drift(&self, depth_m: f64) -> f64 {
+        self.components.iter().map(|c| c.amplitude_m * c.amplitude_m * c.w * c.k * (-c.k * depth_m).exp() / 2.0).sum()
     }
 
     /// The Stokes drift at the surface, m/s: `sum a² w k` along the waves (deep water, each

@@ -151,6 +151,20 @@ fn a_bad_sea_is_named_by_its_field() {
     assert_eq!(with(&|c| c.gamma = 1.0), Ok(()));
     assert_eq!(with(&|c| c.components = 0), Err("components"));
     assert_eq!(with(&|c| c.towards_deg = f64::INFINITY), Err("towards_deg"));
+    // Seas that no water stands: steeper than breaking allows (at 2 s, 2 pi Hs / (g Tp²) = 1/15
+    // is Hs = 0.4162 m, worked by hand), or periods outside the model's deep-water gravity waves.
+    for hs in [1.0, 100.0, 1e308, 0.42] {
+        assert_eq!(with(&|c| c.hs_m = hs), Err("hs_m"), "Hs {hs} at 2 s");
+    }
+    assert_eq!(with(&|c| c.hs_m = 0.41), Ok(()));
+    assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (5.0, 1.0)), Err("hs_m"));
+    // From 15 s on the limit is 1/25: at 20 s, Hs = 9.81 x 400 / (25 x 2 pi) = 24.97 m.
+    assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (25.5, 20.0)), Err("hs_m"));
+    assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (24.5, 20.0)), Ok(()));
+    for tp in [0.001, 0.99, 25.01, 1e308, f64::NAN] {
+        assert_eq!(with(&|c| c.tp_s = tp), Err("tp_s"), "Tp {tp}");
+    }
+    assert!((max_steepness(11.5) - (1.0 / 15.0 + 1.0 / 25.0) / 2.0).abs() < 1e-15, "halfway from 8 to 15 s");
     let flat = Sea::new(&WaveConfig::default(), &mut rng());
     assert!(flat.is_flat() && flat.at(Vec2::new(1.0, 1.0), 3.0) == SurfaceState::default() && flat.stokes_drift() == Vec2::zeros());
 }
@@ -204,5 +218,182 @@ fn a_hull_tilted_by_the_slope_loses_the_cosine_of_its_thrust_along_the_waves_onl
         let pushed = hull.velocity - u0 - water;
         let expected = if along { Vec2::new(0.8 * h * force.x / mass, 0.0) } else { Vec2::new(0.0, h * force.x / mass) };
         assert!((pushed - expected).norm() < 1e-12, "heading {heading}: {pushed:?} vs {expected:?}");
+    }
+}
+
+/// Welch's estimate of the one-sided cross-spectrum of `x` and `y`, sampled every `dt_s`, at the
+/// angular frequencies `ws` (its real part; `x = y`: the power spectrum, whose integral over `w`
+/// is the variance): Hann-windowed segments of `seg` samples, half overlapping, each taken as
+/// `dt |X|² / (pi sum window²)`.
+fn welch(x: &[f64], y: &[f64], dt_s: f64, seg: usize, ws: &[f64]) -> Vec<f64> {
+    let window: Vec<f64> = (0..seg).map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / seg as f64).cos()).collect();
+    let power: f64 = window.iter().map(|w| w * w).sum();
+    let mut sums = vec![0.0; ws.len()];
+    let mut segments = 0;
+    let mut start = 0;
+    while start + seg <= x.len() {
+        let (mx, my) = (x[start..start + seg].iter().sum::<f64>() / seg as f64, y[start..start + seg].iter().sum::<f64>() / seg as f64);
+        for (s, w) in sums.iter_mut().zip(ws) {
+            let (mut xr, mut xi, mut yr, mut yi) = (0.0, 0.0, 0.0, 0.0);
+            for i in 0..seg {
+                let (sn, cs) = (w * i as f64 * dt_s).sin_cos();
+                let (a, b) = ((x[start + i] - mx) * window[i], (y[start + i] - my) * window[i]);
+                (xr, xi, yr, yi) = (xr + a * cs, xi - a * sn, yr + b * cs, yi - b * sn);
+            }
+            *s += dt_s * (xr * yr + xi * yi) / (PI * power);
+        }
+        segments += 1;
+        start += seg / 2;
+    }
+    sums.iter().map(|s| s / segments as f64).collect()
+}
+
+/// A hull left to the sea, one tick at a time as the world steps it: its heave (the surface
+/// under it), its velocity along the waves and its speed, after a minute to settle.
+struct Floating {
+    sea: Sea,
+    heave_m: Vec<f64>,
+    along_mps: Vec<f64>,
+    speed_mps: Vec<f64>,
+    /// Its mean velocity along the waves over the record, from where it went.
+    drift_mps: f64,
+}
+
+fn float(config: &WaveConfig, class: swarm_core::wire::BuoyClass, dt_s: f64, seconds: f64, seed: u64) -> Floating {
+    use crate::hull::{Environment, Hull, HullParams};
+    let sea = Sea::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+    let mut hull = Hull::new(HullParams::of(class), Vec2::new(3.0, -4.0), 0.7);
+    let settle = (60.0 / dt_s) as usize;
+    let ticks = (seconds / dt_s) as usize + settle;
+    let (mut heave_m, mut along_mps, mut speed_mps) = (Vec::new(), Vec::new(), Vec::new());
+    let mut from = Vec2::zeros();
+    for k in 0..ticks {
+        let t = k as f64 * dt_s;
+        if k == settle {
+            from = hull.position;
+        }
+        if k >= settle {
+            heave_m.push(sea.at(hull.position, t).elevation_m);
+            along_mps.push(hull.velocity.dot(&sea.towards()));
+            speed_mps.push(hull.velocity.norm());
+        }
+        hull.step_in([0.0; 3], &Environment::default(), &sea, t, dt_s, 10);
+    }
+    let drift_mps = (hull.position - from).dot(&sea.towards()) / (seconds + dt_s);
+    Floating { sea, heave_m, along_mps, speed_mps, drift_mps }
+}
+
+/// Linear theory's own figures for a hull `d` below the surface of the spectrum `config` gives,
+/// integrated over the band the sea is drawn from (not drawn; `S` scaled so that
+/// `m0 = (H_s / 4)²`).
+struct Theory {
+    /// The variance of its velocity, `int S(w) w² e^(-2 k d) dw`.
+    velocity_var: f64,
+    /// Its mean drift, `int S(w) w k (e^(-2 k d) + e^(-k d)) dw`: the horizontal excursion's
+    /// half and the heave's.
+    drift_mps: f64,
+    /// Its mean heave, `int S(w) k e^(-k d) dw`: a float carried to and fro by the water meets
+    /// each crest a little forward of its mean place and each trough behind it, so on average it
+    /// rides `<xi d(eta)/dx>` above the mean surface (the Lagrangian mean level, `k a² / 2` for
+    /// one wave at the surface: M. S. Longuet-Higgins, "Eulerian and Lagrangian aspects of
+    /// surface waves", *J. Fluid Mech.* 173, 1986).
+    level_m: f64,
+    /// The surface's mean-square slope, `int S(w) k² dw`: the size, relative to what linear
+    /// theory gives, of the terms it leaves out. A float is carried by the long waves' orbital
+    /// motion through the short ones, which it meets Doppler-shifted by `k u`: its own
+    /// statistics differ from the water's at a fixed point by that order.
+    slope_var: f64,
+}
+
+fn linear_theory(config: &WaveConfig, d: f64) -> Theory {
+    let wp = 2.0 * PI / config.tp_s;
+    let (a, b) = (BAND.0 * wp, BAND.1 * wp);
+    let steps = 100_000;
+    let dw = (b - a) / steps as f64;
+    let (mut m0, mut var, mut drift, mut level, mut slope) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..steps {
+        let w = a + (i as f64 + 0.5) * dw;
+        let (s, k) = (jonswap_shape(w, wp, config.gamma) * dw, w * w / G_MPS2);
+        m0 += s;
+        var += s * w * w * (-2.0 * k * d).exp();
+        drift += s * w * k * ((-2.0 * k * d).exp() + (-k * d).exp());
+        level += s * k * (-k * d).exp();
+        slope += s * k * k;
+    }
+    let scale = (config.hs_m / 4.0).powi(2) / m0;
+    Theory { velocity_var: var * scale, drift_mps: drift * scale, level_m: level * scale, slope_var: slope * scale }
+}
+
+fn mean_and_variance(xs: &[f64]) -> (f64, f64) {
+    let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+    (mean, xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64)
+}
+
+/// The peak period of a record of the heave: Young's estimate, the centroid of the fourth power
+/// of its spectrum (I. R. Young, "The determination of confidence limits associated with
+/// estimates of the spectral peak frequency", *Ocean Engineering* 22(7), 1995), which a sea of
+/// discrete components does not throw from one line to the next as the highest point does.
+/// `config`: the spectrum itself instead (what the estimate should give, which for an asymmetric
+/// peak is not quite `T_p`).
+fn peak_period_s(heave_m: &[f64], dt_s: f64, config: &WaveConfig, from_the_spectrum: bool) -> f64 {
+    let wp = 2.0 * PI / config.tp_s;
+    let grid: Vec<f64> = (0..=200).map(|i| wp * (0.5 + i as f64 * 0.01)).collect();
+    let s = if from_the_spectrum {
+        grid.iter().map(|w| jonswap_shape(*w, wp, config.gamma)).collect()
+    } else {
+        welch(heave_m, heave_m, dt_s, (32.0 * config.tp_s / dt_s) as usize, &grid)
+    };
+    let centroid = grid.iter().zip(&s).map(|(w, s)| w * s.powi(4)).sum::<f64>() / s.iter().map(|s| s.powi(4)).sum::<f64>();
+    2.0 * PI / centroid
+}
+
+#[test]
+fn in_irregular_seas_a_free_hull_moves_as_linear_theory_says_at_every_tick_length() {
+    // Seas from a short chop to a swell, with the steepest near the breaking limit (a 0.4 m sea
+    // at 2 s is 1/15.6 steep, the limit 1/15), each at three tick lengths. Against linear
+    // theory's figures, integrated here: the hull's velocity variance, drift and mean level,
+    // to within twice the mean-square slope, the order of what linear theory leaves out (three
+    // times for the level, which weighs the short waves more), and 2% for the record; its
+    // transfer function, velocity over heave, `w² e^(-2 k d)`, over the waves that carry the
+    // energy; Hs and Tp from its heave. No tick is faster than every component's orbital speed
+    // and drift together, nor than 7 standard deviations of linear theory's velocity (the
+    // extrapolated kinematics this replaced threw hulls at 120).
+    use swarm_core::wire::BuoyClass;
+    let d = crate::hull::ORBITAL_DEPTH_M;
+    let seas = [
+        (WaveConfig { hs_m: 0.3, tp_s: 2.0, gamma: 3.3, ..WaveConfig::default() }, BuoyClass::V1, 7),
+        (WaveConfig { hs_m: 0.4, tp_s: 2.0, gamma: 3.3, towards_deg: 135.0, ..WaveConfig::default() }, BuoyClass::V2, 8),
+        (WaveConfig { hs_m: 0.1, tp_s: 1.2, gamma: 1.0, towards_deg: -40.0, ..WaveConfig::default() }, BuoyClass::V1, 9),
+        (WaveConfig { hs_m: 1.0, tp_s: 4.5, gamma: 3.3, towards_deg: 200.0, ..WaveConfig::default() }, BuoyClass::V2, 10),
+    ];
+    for (config, class, seed) in seas {
+        assert!(config.check().is_ok(), "{config:?}");
+        let theory = linear_theory(&config, d);
+        let within = 0.02 + 2.0 * theory.slope_var;
+        for dt_s in [0.05, 0.1, 0.2] {
+            let f = float(&config, class, dt_s, 1800.0, seed);
+            let at = format!("Hs {} m, Tp {} s, tick {dt_s} s", config.hs_m, config.tp_s);
+            let bound = f.sea.components.iter().map(|c| c.amplitude_m * c.w * ((-c.k * d).exp() + c.amplitude_m * c.k)).sum::<f64>();
+            let fastest = f.speed_mps.iter().fold(0.0f64, |a, b| a.max(*b));
+            assert!(fastest <= bound && fastest < 7.0 * theory.velocity_var.sqrt(), "{at}: a tick at {fastest:.3} m/s (the sea's most {bound:.3} m/s, sigma {:.3} m/s)", theory.velocity_var.sqrt());
+            let (_, var) = mean_and_variance(&f.along_mps);
+            assert!((var / theory.velocity_var - 1.0).abs() < within, "{at}: velocity variance {var:.5} against linear theory's {:.5}", theory.velocity_var);
+            assert!((f.drift_mps / theory.drift_mps - 1.0).abs() < within, "{at}: drift {:.5} m/s against {:.5}", f.drift_mps, theory.drift_mps);
+            let (level, heave_var) = mean_and_variance(&f.heave_m);
+            assert!((level / theory.level_m - 1.0).abs() < 1.5 * within, "{at}: mean heave {level:.5} m, linear theory's {:.5} m", theory.level_m);
+            let hs = 4.0 * heave_var.sqrt();
+            assert!((hs / config.hs_m - 1.0).abs() < 0.01 + theory.slope_var, "{at}: Hs from the heave {hs:.4} m");
+            let (tp, tp_theory) = (peak_period_s(&f.heave_m, dt_s, &config, false), peak_period_s(&[], dt_s, &config, true));
+            assert!((tp / tp_theory - 1.0).abs() < 0.02 + theory.slope_var, "{at}: Tp from the heave {tp:.3} s, from the spectrum {tp_theory:.3} s");
+            let wp = 2.0 * PI / config.tp_s;
+            let ws: Vec<f64> = (0..9).map(|i| wp * (0.9 + 0.1 * i as f64)).filter(|w| *w < 0.8 * PI / dt_s).collect();
+            let seg = (32.0 * config.tp_s / dt_s) as usize;
+            let (suu, shh) = (welch(&f.along_mps, &f.along_mps, dt_s, seg, &ws), welch(&f.heave_m, &f.heave_m, dt_s, seg, &ws));
+            for ((w, u), h) in ws.iter().zip(&suu).zip(&shh) {
+                let theory = w * w * (-2.0 * w * w / G_MPS2 * d).exp();
+                assert!((u / h / theory - 1.0).abs() < 2.0 * within, "{at}: |H({w:.2})|² = {:.3}, linear theory's {theory:.3}", u / h);
+            }
+            eprintln!("{at}: fastest {fastest:.3} m/s ({:.1} sigma), velocity variance {:.3}, drift {:.3}, level {:.3} of linear theory's (within {within:.3}); Hs {hs:.3} m, Tp {tp:.3} s of {tp_theory:.3}", fastest / theory.velocity_var.sqrt(), var / theory.velocity_var, f.drift_mps / theory.drift_mps, level / theory.level_m);
+        }
     }
 }

@@ -10,6 +10,7 @@ mod tick;
 
 pub use tick::{Ending, run};
 
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -171,9 +172,18 @@ impl World {
 
     fn update_environment(&mut self) {
         let wind = self.wind.velocity();
+        let now_s = swarm_core::wire::secs(self.now());
         for i in 0..self.hulls.len() {
             let water = self.water_at(self.hulls[i].position);
+            let (heave_m, surface_slope) = if self.sea.is_flat() {
+                (0.0, 0.0)
+            } else {
+                let p = self.hulls[i].position;
+                (self.sea.at(p, now_s).elevation_m, self.sea.felt_by_hull(p, world_model::hull::ORBITAL_DEPTH_M, now_s).1)
+            };
             let d = &mut self.disturbances[i];
+            d.heave_m = heave_m;
+            d.surface_slope = surface_slope;
             d.wind_mps = [wind.x, wind.y];
             d.current_mps = [water.x, water.y];
             d.battery_fraction = self.batteries[i].fraction();
@@ -210,8 +220,10 @@ impl World {
 
     /// Advances every hull by one tick under its commands (none: idle). A buoy whose battery is
     /// empty gets no thrust; one whose path leaves the water stops where it meets the shore, and
-    /// stays there aground.
-    pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) {
+    /// stays there aground. A state that is no longer finite (a model pushed outside what it
+    /// holds for) is an error that names the buoy and the tick: the run must stop there, not go
+    /// on with NaN.
+    pub fn advance(&mut self, commands: &[Option<[f64; 3]>]) -> Result<(), NonFinite> {
         let dt = self.config.tick_s;
         let now_s = swarm_core::wire::secs(self.now());
         let wind = self.wind.velocity();
@@ -243,8 +255,49 @@ impl World {
         self.wind.step(dt, &mut self.rng);
         self.tick += 1;
         self.update_environment();
+        self.check_finite()
+    }
+
+    /// Every state the world carries is a number.
+    fn check_finite(&self) -> Result<(), NonFinite> {
+        let at = |what: String, value: String| NonFinite { tick: self.tick, t_s: swarm_core::wire::secs(self.now()), what, value };
+        let wind = self.wind.velocity();
+        if !(wind.x.is_finite() && wind.y.is_finite()) {
+            return Err(at("the wind".into(), format!("{wind:?}")));
+        }
+        for (i, hull) in self.hulls.iter().enumerate() {
+            let node = &self.config.buoys[i].node;
+            let d = &self.disturbances[i];
+            let numbers = [hull.position.x, hull.position.y, hull.velocity.x, hull.velocity.y, hull.heading_rad, hull.yaw_rate_rad_s];
+            if !numbers.iter().all(|x| x.is_finite()) {
+                let value = format!("position {:?} m, velocity {:?} m/s, heading {} rad, yaw rate {} rad/s", hull.position.as_slice(), hull.velocity.as_slice(), hull.heading_rad, hull.yaw_rate_rad_s);
+                return Err(at(format!("{node}'s hull"), value));
+            }
+            let environment = [d.current_mps[0], d.current_mps[1], d.heave_m, d.surface_slope, d.battery_fraction];
+            if !environment.iter().all(|x| x.is_finite()) {
+                return Err(at(format!("the water or battery at {node}"), format!("{d:?}")));
+            }
+        }
+        Ok(())
     }
 }
+
+/// A state of the world that is no longer a number.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NonFinite {
+    pub tick: u64,
+    pub t_s: f64,
+    pub what: String,
+    pub value: String,
+}
+
+impl std::fmt::Display for NonFinite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} is no longer finite at tick {} (t = {:.3} s): {}; the scenario drives a model outside what it holds for", self.what, self.tick, self.t_s, self.value)
+    }
+}
+
+impl std::error::Error for NonFinite {}
 
 #[cfg(test)]
 mod tests {
@@ -283,7 +336,7 @@ mod tests {
         // Full thrust along body x without torque: the others at half thrust (command 0.5^(1/2)).
         let full = Some([1.0, -std::f64::consts::FRAC_1_SQRT_2, -std::f64::consts::FRAC_1_SQRT_2]);
         for _ in 0..20 {
-            world.advance(&[full]);
+            world.advance(&[full]).unwrap();
         }
         let d = world.disturbance(0);
         assert!(d.battery_empty && d.battery_fraction == 0.0, "{d:?}");
@@ -291,14 +344,14 @@ mod tests {
         let moving = world.hulls()[0].velocity.norm();
         assert!(moving > 0.1, "it had been thrusting: {moving}");
         for _ in 0..300 {
-            world.advance(&[full]);
+            world.advance(&[full]).unwrap();
         }
         let coasting = world.hulls()[0].velocity.norm();
         assert!(coasting < 0.02, "commands must do nothing once empty: {coasting} m/s");
         // With charge left the same commands keep it going.
         let mut charged = World::new(config(100.0));
         for _ in 0..320 {
-            charged.advance(&[full]);
+            charged.advance(&[full]).unwrap();
         }
         assert!(charged.hulls()[0].velocity.norm() > 1.0 && !charged.disturbance(0).battery_empty);
     }
@@ -310,7 +363,7 @@ mod tests {
         let mut world = World::new(rough);
         let (mut sway_sq, mut fixes) = (0.0, 0);
         for _ in 0..600 {
-            world.advance(&[None]);
+            world.advance(&[None]).unwrap();
             let hull = world.hulls()[0];
             let d = world.disturbance(0);
             world.sense(0);
@@ -331,10 +384,53 @@ mod tests {
         flat.waves = WaveConfig { hs_m: 0.0, tp_s: 5.0, towards_deg: 30.0, ..WaveConfig::default() };
         let (mut flat, mut calm) = (World::new(flat), World::new(config(100.0)));
         for _ in 0..100 {
-            flat.advance(&[Some([0.3, 0.2, 0.1])]);
-            calm.advance(&[Some([0.3, 0.2, 0.1])]);
+            flat.advance(&[Some([0.3, 0.2, 0.1])]).unwrap();
+            calm.advance(&[Some([0.3, 0.2, 0.1])]).unwrap();
         }
         assert_eq!(flat.hulls()[0], calm.hulls()[0]);
+    }
+
+    /// Four idle buoys in the sea (a JONSWAP sea of 0.3 m at 2 s, no wind, no current),
+    /// as the world steps them: once, 0.3% of ticks were above 3 m/s, up to 31.9 m/s. Now none
+    /// is faster than every component's orbital speed and drift together, and the median is
+    /// linear theory's: the velocity along the waves is normal with variance
+    /// `int S w² e^(-2 k d) dw` = 0.0713 m²/s² (integrated in world-model's tests), so the median
+    /// speed is 0.6745 x 0.267 = 0.180 m/s, and a little more for the drift and the sway.
+    #[test]
+    fn in_an_irregular_sea_no_hull_is_thrown() {
+        let mut rough = config(100.0);
+        rough.waves = WaveConfig { hs_m: 0.3, tp_s: 2.0, ..WaveConfig::default() };
+        rough.buoys = (0..4)
+            .map(|i| BuoySetup { id: i, node: format!("b{i}"), class: BuoyClass::V1, params: ClassParams::of(BuoyClass::V1), start_m: [7.0 * f64::from(i), -3.0 * f64::from(i)], start_heading_rad: 0.0 })
+            .collect();
+        rough.duration_s = 600.0;
+        let mut world = World::new(rough);
+        let mut speeds = Vec::new();
+        for _ in 0..6000 {
+            world.advance(&[None; 4]).unwrap();
+            speeds.extend(world.hulls().iter().map(|h| h.velocity.norm()));
+        }
+        speeds.sort_by(f64::total_cmp);
+        let (median, fastest) = (speeds[speeds.len() / 2], speeds[speeds.len() - 1]);
+        assert!((0.17..0.23).contains(&median), "median speed {median:.3} m/s");
+        assert!(fastest < 7.0 * 0.267, "a tick at {fastest:.3} m/s");
+        let heave = world.disturbance(2).heave_m;
+        assert!(heave != 0.0 && heave.abs() < 0.5 && world.disturbance(2).surface_slope != 0.0);
+    }
+
+    /// A model pushed outside what it holds for (here a sea no check would pass) stops the world
+    /// at the first tick it is no longer finite, naming the buoy.
+    #[test]
+    fn a_state_that_is_no_longer_finite_names_the_buoy_and_the_tick() {
+        let mut wild = config(100.0);
+        wild.waves = WaveConfig { hs_m: 1e200, tp_s: 2.0, ..WaveConfig::default() };
+        let mut world = World::new(wild);
+        let e = world.advance(&[None]).unwrap_err();
+        assert_eq!(e.tick, 1, "{e}");
+        let said = e.to_string();
+        assert!(said.contains("b0's hull is no longer finite at tick 1 (t = 0.100 s)"), "{said}");
+        let mut calm = World::new(config(100.0));
+        assert!(calm.advance(&[Some([0.3, 0.2, 0.1])]).is_ok());
     }
 
     #[test]
@@ -349,7 +445,7 @@ mod tests {
         let full = Some([1.0, -std::f64::consts::FRAC_1_SQRT_2, -std::f64::consts::FRAC_1_SQRT_2]);
         let mut aground_at = None;
         for k in 0..200 {
-            world.advance(&[full]);
+            world.advance(&[full]).unwrap();
             if aground_at.is_none() && world.disturbance(0).grounded {
                 aground_at = Some((k, world.hulls()[0].position));
             }
@@ -362,7 +458,7 @@ mod tests {
         // Without the shore it goes on.
         let mut open = World::new(config(100.0));
         for _ in 0..200 {
-            open.advance(&[full]);
+            open.advance(&[full]).unwrap();
         }
         assert!(open.hulls()[0].position.x > 10.0 && !open.disturbance(0).grounded);
     }

@@ -184,7 +184,7 @@ impl<'a> Lockstep<'a> {
             // The world moves on to the next tick while the radio emulator works (nothing of the
             // world's motion depends on the radio's frame), except after the last.
             if tick < self.world.last_tick() {
-                self.advance(&answers);
+                self.advance(&answers)?;
             }
             self.await_radio(tick)?;
             if tick >= self.world.last_tick() {
@@ -441,12 +441,13 @@ impl<'a> Lockstep<'a> {
     }
 
     /// The world's models one tick on, under each live buoy's thrust commands.
-    fn advance(&mut self, answers: &[Option<ActuatorFrame>]) {
+    fn advance(&mut self, answers: &[Option<ActuatorFrame>]) -> anyhow::Result<()> {
         let commands: Vec<Option<[f64; 3]>> =
             (0..self.n_buoys).map(|i| answers[i].as_ref().filter(|_| self.nodes[i].alive).map(|a| a.thrusters)).collect();
         let start = Instant::now();
-        self.world.advance(&commands);
+        let advanced = self.world.advance(&commands);
         self.model_wall_ns += start.elapsed().as_nanos() as u64;
+        Ok(advanced?)
     }
 
     /// The radio emulator accounts for this tick's traffic and delivers what is due next. It may

@@ -138,3 +138,52 @@ pub fn radio_config(
         free_running_buoys,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    /// A value from `lo` to `hi` spread evenly over its logarithm, or one of its ends.
+    fn spread(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+        prop_oneof![Just(lo), Just(hi), (0.0..1.0f64).prop_map(move |u| lo * (hi / lo).powf(u))]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Whatever world a scenario that `check` accepts sets (its sea, wind, gusts, current,
+        /// tick and hulls at the ends of their ranges or between), the world stays finite: the
+        /// checks refuse what would not (a sea of 1 m at 2 s, a tick of an hour, a drag no hull
+        /// has made the world NaN from its first tick).
+        #[test]
+        fn no_world_a_scenario_check_accepts_becomes_non_finite(
+            hs in spread(0.01, 30.0), tp in spread(0.5, 30.0), fetch in prop::option::of(spread(1.0, 1e7)),
+            wind in spread(0.01, 100.0), gust in spread(0.01, 100.0), gust_time in spread(1e-3, 1e4),
+            drift in spread(1e-3, 7.0), tick_hz in spread(1.0, 1000.0),
+            drag in spread(1e-6, 1e12), added in spread(1e-6, 1e6), thrust in 0.0..1.0f64,
+        ) {
+            let waves = match fetch {
+                Some(f) => format!("fetch_m = {f:?}"),
+                None => format!("hs_m = {hs:?}\ntp_s = {tp:?}"),
+            };
+            let text = format!(
+                "[area]\nshape = \"disk\"\nradius_m = 10.0\n\n[run]\nduration_s = 20.0\ntick_hz = {tick_hz:?}\n\n\
+                 [agent]\ncontrol_hz = 1.0\nbeacon_hz = 1.0\n\n\
+                 [[fleet]]\nclass = \"v1\"\ncount = 2\nlaunch_m = [0.0, 0.0]\ndrag_quadratic_n_s2_per_m2 = {drag:?}\nadded_mass_kg = {added:?}\n\n\
+                 [[fleet]]\nclass = \"v2\"\ncount = 1\nlaunch_m = [5.0, 0.0]\n\n\
+                 [world.wind]\nspeed_mps = {wind:?}\ngust_mps = {gust:?}\ngust_time_s = {gust_time:?}\nsurface_drift = 0.03\n\n\
+                 [world.current]\ndrift_mps = [{drift:?}, 0.0]\n\n[world.waves]\n{waves}\n"
+            );
+            let Ok(scenario) = swarm_scenario::parse(std::path::Path::new("s.toml"), text) else { return Ok(()) };
+            let (buoys, _) = crate::plan::fleet::fleet(&scenario, 1);
+            let ipc = swarm_link::IpcSettings { prefix: "unused_".into(), run_id: "unused".into(), root_dir: "/nonexistent".into(), max_nodes: 3 };
+            let mut world = world::World::new(super::world_config(&scenario, ipc, 1, 20.0, buoys));
+            let ticks = (20.0 * tick_hz).min(2000.0) as usize;
+            for k in 0..ticks {
+                let c = if k % 50 < 25 { thrust } else { -thrust };
+                if let Err(e) = world.advance(&[Some([c, -c, 0.5 * c]), None, Some([1.0, 1.0, 1.0])]) {
+                    prop_assert!(false, "{e}");
+                }
+            }
+        }
+    }
+}

@@ -411,6 +411,8 @@ impl Recorder {
                 vx: b.truth.velocity_mps[0],
                 vy: b.truth.velocity_mps[1],
                 heading_rad: b.truth.heading_rad,
+                heave_m: b.disturbance.heave_m,
+                surface_slope: b.disturbance.surface_slope,
             })
             .collect();
         self.write("/truth", t, &record::Truth { tick: frame.tick, t_s: secs(t), buoys })?;

@@ -122,7 +122,7 @@ fn every_frame_kind_round_trips() {
     ];
     same(ActuatorFrame { faults: faults.clone(), ..actuators.clone() });
     let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
-    let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, grounded: true, battery_fraction: 0.9, battery_empty: true };
+    let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, grounded: true, battery_fraction: 0.9, battery_empty: true, heave_m: 0.25, surface_slope: -0.125 };
     let buoys = (0..40)
         .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
         .collect();
