@@ -69,7 +69,9 @@ impl Report {
 pub fn compare(field_logs: &[PathBuf], run: &Path, scenario: &Loaded) -> anyhow::Result<Report> {
     let origin = Some(scenario.origin());
     let field = logs::read(field_logs, origin)?;
+    logs::check_scenario(&field, scenario)?;
     let emulated = logs::read(&[run], origin).with_context(|| format!("the emulated run {}", run.display()))?;
+    logs::check_scenario(&emulated, scenario).with_context(|| format!("the emulated run {}", run.display()))?;
     let field_side = side(&field, scenario)?;
     let emulated_side = side(&emulated, scenario)?;
     let mut launch_offset_m = BTreeMap::new();

@@ -252,7 +252,17 @@ fn calibrate_reads_a_receivers_capture_and_names_bad_arguments() {
     let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.0.join("cal/calibration.json")).unwrap()).unwrap();
     assert!(c["fitted"].as_array().unwrap().iter().any(|f| f["field"] == "world.gps.bias_m" && !f["interval"].is_null()), "{c}");
     let missing = orchestrator().args(["calibrate", "/nonexistent/b0.mcap", "--out"]).arg(dir.0.join("x")).output().unwrap();
-    assert!(!missing.status.success() && stderr(&missing).contains("cannot read /nonexistent/b0.mcap"), "{}", stderr(&missing));
+    assert!(!missing.status.success() && stderr(&missing).contains("/nonexistent/b0.mcap: cannot read it"), "{}", stderr(&missing));
+    // Not a file: a device read until memory runs out, a pipe that hangs the reader. Refused
+    // before reading, by what they are.
+    let fifo = dir.0.join("pipe");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    for (path, kind) in [(Path::new("/dev/zero"), "a character device"), (Path::new("/dev/urandom"), "a character device"), (fifo.as_path(), "a named pipe")] {
+        let refused = orchestrator().arg("calibrate").arg(path).arg("--out").arg(dir.0.join("z")).output().unwrap();
+        assert!(!refused.status.success() && stderr(&refused).contains(&format!("not a regular file ({kind})")), "{}: {}", path.display(), stderr(&refused));
+    }
+    let nobody = orchestrator().arg("calibrate").arg(&capture).args(["--still", ":0:80"]).output().unwrap();
+    assert!(!nobody.status.success() && stderr(&nobody).contains("no buoy or file named"), "{}", stderr(&nobody));
     let bad = orchestrator().arg("calibrate").arg(&capture).args(["--still", "b1:30:10"]).output().unwrap();
     assert!(!bad.status.success() && stderr(&bad).contains("ends (10 s) before it starts (30 s)"), "{}", stderr(&bad));
     let stranger = orchestrator().arg("calibrate").arg(&capture).args(["--still", "b7:0:60", "--out"]).arg(dir.0.join("y")).output().unwrap();

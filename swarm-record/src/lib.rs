@@ -5,6 +5,8 @@
 
 use std::collections::BTreeMap;
 
+pub mod stream;
+
 pub use foxglove::Encode;
 use prost::Message;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
@@ -431,44 +433,20 @@ pub fn start_unix_ns(bytes: &[u8]) -> anyhow::Result<u64> {
 /// Simulated time is the log time less the file's start ([`start_unix_ns`]); a message logged
 /// before the start is an error.
 pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, Vec<(u64, Value)>>> {
-    let start = start_unix_ns(bytes)?;
     let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
-    let mut decoder = Decoder::default();
-    let mut known = std::collections::BTreeSet::new();
-    let mut next_sequence: BTreeMap<u16, u32> = BTreeMap::new();
-    let stream = if whole {
-        anyhow::ensure!(mcap::read::footer(bytes).is_ok(), "the recording has no footer: it was not closed");
-        mcap::MessageStream::new(bytes)?
-    } else {
-        mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
-    };
-    for message in stream {
-        let m = match message {
-            Ok(m) => m,
-            Err(e) if whole => return Err(e.into()),
-            Err(_) => break,
-        };
-        let schema = m.channel.schema.as_ref().ok_or_else(|| anyhow::anyhow!("channel {} has no schema", m.channel.topic))?;
-        anyhow::ensure!(schema.encoding == "protobuf", "channel {}: schema encoding {:?}, not protobuf", m.channel.topic, schema.encoding);
-        if known.insert(schema.id) {
-            decoder.add_schema(&schema.name, &schema.data)?;
+    let read = stream::stream(bytes, &|_| true, &mut |item| {
+        if let stream::Item::Message { topic, t_ns, value } = item {
+            out.entry(topic.to_owned()).or_default().push((t_ns, value));
         }
-        let value = decoder.decode(&schema.name, &m.data).map_err(|e| anyhow::anyhow!("{} at {} ns: {e}", m.channel.topic, m.log_time))?;
-        // Each channel numbers its messages 1, 2, 3, ...: a gap is a message lost.
-        let next = next_sequence.entry(m.channel.id).or_insert(1);
-        anyhow::ensure!(
-            m.sequence == *next,
-            "{}: message {} is missing (the one at {} ns is number {})",
-            m.channel.topic,
-            *next,
-            m.log_time,
-            m.sequence
-        );
-        *next += 1;
-        let t = m.log_time.checked_sub(start).ok_or_else(|| anyhow::anyhow!("{}: message {} at {} ns, before the recording's start ({start} ns)", m.channel.topic, m.sequence, m.log_time))?;
-        out.entry(m.channel.topic.clone()).or_default().push((t, value));
+        Ok(())
+    });
+    match read {
+        Ok(ending) if whole && !ending.closed => anyhow::bail!("the recording has no footer: it was not closed ({})", ending.cut.unwrap_or_default()),
+        Ok(_) => Ok(out),
+        // Not whole: read as far as it is intact.
+        Err(e) if !whole && e.downcast_ref::<stream::Garbled>().is_some() => Ok(out),
+        Err(e) => Err(e),
     }
-    Ok(out)
 }
 
 /// The field log's own channels, for what only a buoy on the water has (its other channels,

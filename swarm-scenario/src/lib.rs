@@ -24,6 +24,7 @@ mod validate;
 pub use area::{AreaSection, Shape};
 pub use loaded::{Loaded, load, parse};
 pub use locate::ScenarioError;
+pub use read::kind_of as file_kind;
 pub use schema::*;
 
 #[cfg(test)]

@@ -34,7 +34,8 @@ pub fn read_text(path: &Path, what: &str, max_bytes: u64) -> Result<String, Scen
     String::from_utf8(bytes).map_err(|e| fail(format!("the {what} is not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
 }
 
-fn kind_of(meta: &std::fs::Metadata) -> &'static str {
+/// What a file that is not a regular one is: a directory, a named pipe, a device...
+pub fn kind_of(meta: &std::fs::Metadata) -> &'static str {
     use std::os::unix::fs::FileTypeExt;
     let t = meta.file_type();
     if t.is_dir() {

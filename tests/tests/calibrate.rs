@@ -104,7 +104,24 @@ fn bad_logs_get_located_errors_never_a_panic() {
         }
     }
     let e = failed(&write("garbled.mcap", &garbled));
-    assert!(e.contains("garbled.mcap"), "{e}");
+    assert!(e.contains("garbled.mcap") && e.contains("garbled at byte "), "{e}");
+    // What was once called a fix-less log or a cut record, named for what it is and where: cut
+    // after 3,000 bytes (before any fix), the magic followed by random bytes, 20 KB garbled in
+    // the middle.
+    let e = failed(&write("short.mcap", &whole[..3000]));
+    assert!(e.contains("not closed (cut short): it ends at byte 3000, inside the record that starts at byte ") && e.contains("no GPS fix before that"), "{e}");
+    let mut random = mcap::MAGIC.to_vec();
+    random.extend((0..20_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 11) as u8));
+    let e = failed(&write("random.mcap", &random));
+    assert!(e.contains("garbled at byte 8:"), "{e}");
+    let mut middle = whole.clone();
+    let from = whole.len() / 2;
+    for b in &mut middle[from..from + 20_000] {
+        *b = b.wrapping_mul(31).wrapping_add(7);
+    }
+    let e = failed(&write("middle.mcap", &middle));
+    let at: u64 = e.split("garbled at byte ").nth(1).and_then(|r| r.split(':').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{e}"));
+    assert!(at <= from as u64 + 20_000 && at + (4 << 20) >= from as u64, "garbled at byte {at}, the damage at {from}: {e}");
 
     // Not a log at all.
     let e = failed(&write("noise.log", &(0..20_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect::<Vec<u8>>()));
@@ -114,7 +131,7 @@ fn bad_logs_get_located_errors_never_a_panic() {
     let line = |t: &str, status: &str| swarm_core::serial::frame(&format!("GPRMC,{t},{status},5050.4122,N,00420.8266,E,0.1,0.0,120319,,,A"));
     let fixless: String = (0..100).map(|k| line(&format!("10{:02}{:02}.00", 51 + k / 60, k % 60), "V")).collect();
     let e = failed(&write("fixless.nmea", fixless.as_bytes()));
-    assert!(e.contains("no fix in its 100 RMC sentences"), "{e}");
+    assert!(e.contains("no fix in its 0 GGA and 100 RMC sentences"), "{e}");
     let mut jumping: String = (0..50).map(|k| line(&format!("1051{:02}.00", k), "A")).collect();
     jumping += &line("105030.00", "A");
     let e = failed(&write("jumping.nmea", jumping.as_bytes()));
@@ -126,4 +143,28 @@ fn bad_logs_get_located_errors_never_a_panic() {
     assert_eq!(s["outcome"], "completed", "{s}");
     let e = failed(&dir.path.join("run-fixless/run.mcap"));
     assert!(e.contains("a fix-less log"), "{e}");
+
+    // One log given twice, or two recordings of one run: refused, not counted twice (it once
+    // took the radio's loss from 0 to 0.14 and narrowed every interval).
+    let copy = write("copy.mcap", &whole);
+    let done = calibrate(&[dir.path.join("run/run.mcap"), copy.clone()], Some(&file), &dir.path.join("out-twice"));
+    let e = String::from_utf8_lossy(&done.stderr);
+    assert!(!done.status.success() && e.contains("b0 is in ") && e.contains("over the same time") && e.contains("copy.mcap"), "{e}");
+    // Another run's scenario: refused, naming both fleets.
+    let other = calibrate(&[dir.path.join("run/run.mcap")], Some(&scenario("paper-field-22.toml")), &dir.path.join("out-other"));
+    let e = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success() && e.contains("was made under another scenario than") && e.contains("6 v1 + 3 v2") && e.contains("18 v1 + 4 v2"), "{e}");
+    let compared = Command::new(binary("orchestrator"))
+        .arg("compare")
+        .arg(dir.path.join("run/run.mcap"))
+        .arg("--run")
+        .arg(dir.path.join("run"))
+        .arg("--scenario")
+        .arg(scenario("paper-field-22.toml"))
+        .arg("--out")
+        .arg(dir.path.join("cmp"))
+        .output_noted()
+        .unwrap();
+    let e = String::from_utf8_lossy(&compared.stderr);
+    assert!(!compared.status.success() && e.contains("was made under another scenario than"), "{e}");
 }

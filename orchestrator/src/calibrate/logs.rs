@@ -2,35 +2,45 @@
 //! MCAP, on the same channels where they mean the same thing) and receivers' NMEA captures (text).
 //! Only what a buoy on the water could have recorded is read: its GPS fixes, compass, thruster
 //! commands and battery from `/<node>/sensors` and `/<node>/thrusters`, and the radio; a
-//! recording's ground truth (`/truth`, `/<node>/disturbance`) is never used.
+//! recording's ground truth (`/truth`, `/<node>/disturbance`) is never decoded.
+//!
+//! Every file is streamed (`swarm_record::stream`, or line by line): memory grows with what the
+//! fits keep (a fix, a command, a beacon heard), never with the file; a whole trial's logs read on
+//! one machine. Only regular files are read (a pipe would hang, `/dev/zero` never end).
 //!
 //! A log that cannot be read is an error that names the file and where in it (a line of an NMEA
-//! capture, a channel and message of an MCAP); a cut MCAP is read up to the cut, and said.
+//! capture, a channel and message of an MCAP, the byte at which it is garbled); a cut MCAP is read
+//! up to the cut, and said. The same buoy twice (a log given twice, two recordings of one run) is
+//! refused; a restarted buoy's logs, one after the other, are one track.
 
 use std::collections::BTreeMap;
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 use anyhow::{Context, bail};
 use serde_json::Value;
-use swarm_core::Vec2;
 use swarm_core::geodesy::LocalFrame;
-use swarm_core::LatLon;
+use swarm_core::{LatLon, Vec2};
 
 /// A gap in a channel's times beyond this is a clock that jumped, not a pause: s.
 pub const MAX_GAP_S: f64 = 3600.0;
 /// A receiver's clock may step back this much as it settles (a real Telit HE910 does, by 0.3 s):
 /// the fix is left out. Further back is a clock that jumped. s.
 pub const MAX_STEP_BACK_S: f64 = 1.0;
+/// The longest line of an NMEA capture kept, bytes (a sentence is at most 82, a Trimble's RTK
+/// fix 128); a longer one is counted unreadable and skipped, never held.
+pub const MAX_NMEA_LINE: usize = 1024;
 
 /// One buoy's log, on the local frame of the whole set of logs.
 #[derive(Debug, Clone, Default)]
 pub struct Track {
-    /// The file, and the node within it.
+    /// The file, and the node within it (a restarted buoy's files, joined by " + ").
     pub source: String,
     pub node: String,
     /// GPS fixes: time s, position m (east, north).
     pub fixes: Vec<(f64, Vec2)>,
-    /// Compass: time s, heading rad counter-clockwise from east.
+    /// Compass: time s, heading rad counter-clockwise from east; only while the motors are off
+    /// (what the compass's fit reads), or all of them in a log without motors.
     pub headings: Vec<(f64, f64)>,
     /// Thruster commands, each in [-1, 1]; none: the log does not have the motors (a receiver's
     /// capture), so it is all one still segment.
@@ -59,6 +69,8 @@ pub struct Logs {
     pub notes: Vec<String>,
     /// A beacon's size on the radio, as the logs saw it, bytes.
     pub beacon_bytes: Option<u32>,
+    /// The scenario each recording says it was made under (its `scenario` metadata): file, text.
+    pub scenarios: Vec<(String, String)>,
 }
 
 /// A send this close to the end of a receiver's log is left out of its link's count, s.
@@ -69,12 +81,11 @@ pub const LINK_WINDOW_S: f64 = 10.0;
 
 /// Reads every file; `origin` fixes the local frame (else the first fix read).
 pub fn read(files: &[impl AsRef<Path>], origin: Option<LatLon>) -> anyhow::Result<Logs> {
+    let mut names = Names::default();
     let mut raw = Vec::new();
     for f in files {
         let f = f.as_ref();
-        let bytes = std::fs::read(f).with_context(|| format!("cannot read {}", f.display()))?;
-        let what = if bytes.starts_with(mcap::MAGIC) { read_mcap(&bytes) } else { read_nmea(&bytes) };
-        raw.push(what.with_context(|| format!("{}", f.display()))?.named(&f.display().to_string()));
+        raw.push(read_file(f, &mut names).with_context(|| format!("{}", f.display()))?.named(&f.display().to_string()));
     }
     let origin = origin.or_else(|| raw.iter().flat_map(|r| &r.buoys).flat_map(|b| b.fixes.first()).map(|f| f.1).next());
     let Some(origin) = origin else {
@@ -83,63 +94,137 @@ pub fn read(files: &[impl AsRef<Path>], origin: Option<LatLon>) -> anyhow::Resul
     };
     let frame = LocalFrame::new(origin);
     let mut logs = Logs::default();
-    // Field logs: each buoy's sends against every other logged buoy's hearings, over all files.
-    let mut heard: Vec<(String, String, f64)> = Vec::new();
-    let mut sent: Vec<(String, f64)> = Vec::new();
-    let mut ends: BTreeMap<String, f64> = BTreeMap::new();
+    let mut buoys = Vec::new();
     for r in raw {
         logs.notes.extend(r.notes);
         logs.beacon_bytes = logs.beacon_bytes.max(r.beacon_bytes);
+        logs.links.extend(r.links);
+        logs.scenarios.extend(r.scenario);
         for b in r.buoys {
             if b.fixes.is_empty() {
                 logs.notes.push(format!("{}: no GPS fix, left out", b.source));
                 continue;
             }
-            let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().copied()).chain(b.heard.last().map(|h| h.1)).fold(0.0, f64::max);
-            ends.insert(b.node.clone(), end);
-            sent.extend(b.sent.iter().map(|t| (b.node.clone(), *t)));
-            heard.extend(b.heard.iter().map(|(from, t)| (from.clone(), b.node.clone(), *t)));
-            let fixes = b.fixes.iter().map(|(t, p)| (*t, frame.to_local(*p))).collect();
-            logs.tracks.push(Track { source: b.source, node: b.node, fixes, headings: b.headings, thrusts: b.thrusts, battery: b.battery });
+            buoys.push(b);
         }
-        logs.links.extend(r.links);
     }
-    logs.links.extend(windows(&sent, &heard, &ends));
+    let buoys = join_restarts(buoys)?;
+    // Field logs: each buoy's sends against every other logged buoy's hearings, over all files.
+    let mut windows = Windows::default();
+    for b in buoys {
+        let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().copied()).chain(b.heard.values().filter_map(|h| h.last().copied())).fold(0.0, f64::max);
+        let node = names.id(&b.node);
+        windows.ends.insert(node, end);
+        windows.sent.insert(node, b.sent);
+        for (from, times) in b.heard {
+            windows.heard.entry((from, node)).or_default().extend(times);
+        }
+        let fixes = b.fixes.iter().map(|(t, p)| (*t, frame.to_local(*p))).collect();
+        logs.tracks.push(Track { source: b.source, node: b.node, fixes, headings: b.headings, thrusts: b.thrusts, battery: b.battery });
+    }
+    logs.links.extend(windows.count(&names));
     Ok(logs)
 }
 
-/// A field log's sent and heard messages counted per link and window: each buoy's sends against
-/// each other buoy's hearings of it (a buoy that heard nothing of a sender it has a log for heard
-/// none of its messages). A send within [`LAST_HEARD_S`] of the end of a receiver's log is not
-/// counted for it: it may not have been heard yet when that log ends.
-fn windows(sent: &[(String, f64)], heard: &[(String, String, f64)], ends: &BTreeMap<String, f64>) -> Vec<LinkWindow> {
-    let nodes: std::collections::BTreeSet<&String> = sent.iter().map(|(n, _)| n).collect();
-    let mut count: BTreeMap<(String, String, i64), (u32, u32)> = BTreeMap::new();
-    for (from, t) in sent {
-        for to in &nodes {
-            if *to != from && ends.get(*to).is_some_and(|end| *t <= end - LAST_HEARD_S) {
-                count.entry((from.clone(), (*to).clone(), (t / LINK_WINDOW_S).floor() as i64)).or_default().0 += 1;
+/// The scenario a calibration or comparison is given, checked against what the logs say of
+/// themselves: a recording's own scenario (its fleet's classes in order and its site's origin
+/// must be the given one's), and every buoy logged must be one of the fleet's.
+pub fn check_scenario(logs: &Logs, scenario: &swarm_scenario::Loaded) -> anyhow::Result<()> {
+    let given = &scenario.scenario;
+    let fleet = |s: &swarm_scenario::Scenario| s.fleet.iter().map(|e| format!("{} {}", e.count, e.class.name())).collect::<Vec<_>>().join(" + ");
+    for (file, text) in &logs.scenarios {
+        let own = swarm_scenario::parse(Path::new(file), text.clone()).map_err(|e| anyhow::anyhow!("{file}: its own scenario record does not load: {e}"))?;
+        let (a, b) = (own.origin(), scenario.origin());
+        let apart_m = (LocalFrame::new(b).to_local(a)).norm();
+        if fleet(&own.scenario) != fleet(given) || apart_m > 1.0 {
+            bail!(
+                "{file} was made under another scenario than {}: its fleet is {} at ({:.5}, {:.5}), the given one's {} at ({:.5}, {:.5}); give the scenario the logs were made under",
+                scenario.path.display(),
+                fleet(&own.scenario),
+                a.lat_deg,
+                a.lon_deg,
+                fleet(given),
+                b.lat_deg,
+                b.lon_deg
+            );
+        }
+    }
+    let n = scenario.fleet_size();
+    for t in &logs.tracks {
+        if t.node.is_empty() {
+            continue;
+        }
+        let id = t.node.strip_prefix('b').and_then(|i| i.parse::<usize>().ok());
+        if id.is_none_or(|i| i >= n) {
+            bail!("{}: buoy {} is not one of {}'s fleet (b0 to b{})", t.source, t.node, scenario.path.display(), n.saturating_sub(1));
+        }
+    }
+    Ok(())
+}
+
+/// Node names, each a small number, so that a trial's millions of beacons heard cost a few
+/// bytes each.
+#[derive(Default)]
+struct Names {
+    ids: BTreeMap<String, u16>,
+    names: Vec<String>,
+}
+
+impl Names {
+    fn id(&mut self, name: &str) -> u16 {
+        if let Some(id) = self.ids.get(name) {
+            return *id;
+        }
+        let id = self.names.len() as u16;
+        self.ids.insert(name.to_owned(), id);
+        self.names.push(name.to_owned());
+        id
+    }
+}
+
+/// Sends and hearings of field logs, counted per link and window at the end.
+#[derive(Default)]
+struct Windows {
+    sent: BTreeMap<u16, Vec<f64>>,
+    heard: BTreeMap<(u16, u16), Vec<f64>>,
+    ends: BTreeMap<u16, f64>,
+}
+
+impl Windows {
+    /// Each buoy's sends against each other buoy's hearings of it (a buoy that heard nothing of a
+    /// sender it has a log for heard none of its messages). A send within [`LAST_HEARD_S`] of the
+    /// end of a receiver's log is not counted for it: it may not have been heard yet when that
+    /// log ends. A message heard is its sender's latest send at or before it (it cannot be heard
+    /// earlier, and the next one is not sent yet): counted in that send's window, wherever its own
+    /// delivery time fell.
+    fn count(mut self, names: &Names) -> Vec<LinkWindow> {
+        let window = |t: f64| (t / LINK_WINDOW_S).floor() as i64;
+        let mut count: BTreeMap<(u16, u16, i64), (u32, u32)> = BTreeMap::new();
+        for times in self.sent.values_mut() {
+            times.sort_by(f64::total_cmp);
+        }
+        for (from, times) in &self.sent {
+            for (to, end) in &self.ends {
+                if to == from || !self.sent.contains_key(to) {
+                    continue;
+                }
+                for t in times.iter().filter(|t| **t <= end - LAST_HEARD_S) {
+                    count.entry((*from, *to, window(*t))).or_default().0 += 1;
+                }
             }
         }
-    }
-    // A message heard is its sender's latest send at or before it (it cannot be heard earlier,
-    // and the next one is not sent yet): counted in that send's window, wherever its own
-    // delivery time fell.
-    let mut sends: BTreeMap<&String, Vec<f64>> = BTreeMap::new();
-    for (from, t) in sent {
-        sends.entry(from).or_default().push(*t);
-    }
-    for times in sends.values_mut() {
-        times.sort_by(f64::total_cmp);
-    }
-    for (from, to, t) in heard {
-        let Some(times) = sends.get(from) else { continue };
-        let Some(sent_at) = times.partition_point(|s| s <= t).checked_sub(1).map(|i| times[i]) else { continue };
-        if let Some(c) = count.get_mut(&(from.clone(), to.clone(), (sent_at / LINK_WINDOW_S).floor() as i64)) {
-            c.1 += 1;
+        for ((from, to), heard) in &self.heard {
+            let Some(times) = self.sent.get(from) else { continue };
+            for t in heard {
+                let Some(sent_at) = times.partition_point(|s| s <= t).checked_sub(1).map(|i| times[i]) else { continue };
+                if let Some(c) = count.get_mut(&(*from, *to, window(sent_at))) {
+                    c.1 += 1;
+                }
+            }
         }
+        let name = |i: u16| names.names[i as usize].clone();
+        count.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from: name(from), to: name(to), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k.min(n) }).collect()
     }
-    count.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from, to, t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k.min(n) }).collect()
 }
 
 /// One file's buoys before they are put on the local frame.
@@ -149,6 +234,7 @@ struct Raw {
     links: Vec<LinkWindow>,
     notes: Vec<String>,
     beacon_bytes: Option<u32>,
+    scenario: Option<(String, String)>,
 }
 
 #[derive(Default)]
@@ -160,8 +246,20 @@ struct RawBuoy {
     thrusts: Option<Vec<(f64, [f64; 3])>>,
     battery: Vec<(f64, f64)>,
     sent: Vec<f64>,
-    heard: Vec<(String, f64)>,
+    /// Beacons heard, by sender.
+    heard: BTreeMap<u16, Vec<f64>>,
     beacon_bytes: Option<u32>,
+}
+
+impl RawBuoy {
+    fn span(&self) -> (f64, f64) {
+        (self.fixes[0].0, self.fixes[self.fixes.len() - 1].0)
+    }
+
+    /// The motors are off (or the log has none): the compass's fit reads this heading.
+    fn still(&self) -> bool {
+        self.thrusts.as_ref().and_then(|t| t.last()).is_none_or(|(_, c)| c.iter().all(|x| x.abs() < 1e-9))
+    }
 }
 
 impl Raw {
@@ -172,78 +270,188 @@ impl Raw {
         for n in &mut self.notes {
             *n = format!("{file}: {n}");
         }
+        if let Some((f, _)) = &mut self.scenario {
+            *f = file.to_owned();
+        }
         self
     }
 }
 
-fn read_mcap(bytes: &[u8]) -> anyhow::Result<Raw> {
-    let closed = mcap::read::footer(bytes).is_ok();
-    let topics = swarm_record::read_json(bytes, closed)?;
+/// The same buoy in several files: one after the other (a restart's `<node>-2.mcap`) they are
+/// one track; over the same time, the same log twice (or two recordings of one run), refused.
+/// Two captures of a receiver with the very same fixes are the same file twice.
+fn join_restarts(buoys: Vec<RawBuoy>) -> anyhow::Result<Vec<RawBuoy>> {
+    let mut by_node: BTreeMap<String, Vec<RawBuoy>> = BTreeMap::new();
+    let mut out = Vec::new();
+    for b in buoys {
+        if b.node.is_empty() {
+            let same = |o: &RawBuoy| o.node.is_empty() && o.fixes.len() == b.fixes.len() && o.fixes.first() == b.fixes.first() && o.fixes.last() == b.fixes.last();
+            if let Some(o) = out.iter().find(|o| same(o)) {
+                bail!("{} and {} hold the same {} fixes: the same capture given twice", o.source, b.source, b.fixes.len());
+            }
+            out.push(b);
+        } else {
+            by_node.entry(b.node.clone()).or_default().push(b);
+        }
+    }
+    for (node, mut logs) in by_node {
+        logs.sort_by(|a, b| a.span().0.total_cmp(&b.span().0));
+        for w in logs.windows(2) {
+            let ((a0, a1), (b0, _)) = (w[0].span(), w[1].span());
+            if b0 <= a1 {
+                bail!(
+                    "{node} is in {} and in {} over the same time ({:.1} to {:.1} s): the same log given twice, or two recordings of one run; give each buoy's log once",
+                    w[0].source,
+                    w[1].source,
+                    b0.max(a0),
+                    a1
+                );
+            }
+        }
+        let mut joined = logs.remove(0);
+        for next in logs {
+            joined.source = format!("{} + {}", joined.source, next.source);
+            joined.fixes.extend(next.fixes);
+            joined.headings.extend(next.headings);
+            joined.battery.extend(next.battery);
+            joined.sent.extend(next.sent);
+            for (from, times) in next.heard {
+                joined.heard.entry(from).or_default().extend(times);
+            }
+            joined.beacon_bytes = joined.beacon_bytes.max(next.beacon_bytes);
+            joined.thrusts = match (joined.thrusts, next.thrusts) {
+                (Some(mut a), Some(b)) => {
+                    a.extend(b);
+                    Some(a)
+                }
+                (a, b) => a.or(b),
+            };
+        }
+        out.push(joined);
+    }
+    Ok(out)
+}
+
+/// A log, streamed: an MCAP by its magic, else an NMEA capture.
+fn read_file(path: &Path, names: &mut Names) -> anyhow::Result<Raw> {
+    // Before opening: opening a named pipe blocks until something writes to it.
+    let meta = std::fs::metadata(path).context("cannot read it")?;
+    if !meta.is_file() {
+        bail!("not a regular file ({}): give the log itself", swarm_scenario::file_kind(&meta));
+    }
+    let mut file = BufReader::with_capacity(1 << 20, std::fs::File::open(path).context("cannot read it")?);
+    let mut magic = Vec::with_capacity(8);
+    (&mut file).take(8).read_to_end(&mut magic)?;
+    let rest = std::io::Cursor::new(magic.clone()).chain(file);
+    if magic == mcap::MAGIC { read_mcap(rest, names) } else { read_nmea(rest, meta.len()) }
+}
+
+/// What the MCAP reader keeps of each channel it reads, as it streams.
+#[derive(Default)]
+struct McapState {
+    buoys: BTreeMap<String, RawBuoy>,
+    /// Each read channel's last time: they never go back.
+    last: BTreeMap<String, (u64, u64)>,
+    transmissions: BTreeMap<(u16, u16, i64), (u32, u32)>,
+    beacon_bytes: Option<u32>,
+    sensor_messages: u64,
+    scenario: Option<String>,
+}
+
+fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
+    let mut state = McapState::default();
+    let wanted = |topic: &str| topic == "/radio/transmissions" || topic.strip_prefix('/').and_then(|t| t.split_once('/')).is_some_and(|(_, c)| matches!(c, "sensors" | "thrusters" | "radio"));
+    let ending = swarm_record::stream::stream(bytes, &wanted, &mut |item| match item {
+        swarm_record::stream::Item::Metadata { name, metadata } => {
+            if name == "scenario" {
+                state.scenario = metadata.get("scenario.toml").cloned();
+            }
+            Ok(())
+        }
+        swarm_record::stream::Item::Message { topic, t_ns, value } => state.message(topic, t_ns, &value, names),
+    })?;
     let mut raw = Raw::default();
-    if !closed {
-        let last = topics.values().filter_map(|v| v.last()).map(|(t, _)| *t).max().unwrap_or(0);
-        raw.notes.push(format!("not closed (cut short): read up to its last whole chunk, t = {:.1} s", last as f64 / 1e9));
+    if let Some(cut) = ending.cut {
+        raw.notes.push(format!("{cut}; read up to its last whole chunk, t = {:.1} s", ending.last_t_ns as f64 / 1e9));
     }
-    let mut buoys: BTreeMap<String, RawBuoy> = BTreeMap::new();
-    for (topic, messages) in &topics {
-        let Some((node, channel)) = topic.strip_prefix('/').and_then(|t| t.split_once('/')) else { continue };
-        // Only the channels read are held to a steady clock: a sparse one (`/events` over a
-        // six-hour soak) may be quiet for hours.
-        if matches!(channel, "sensors" | "thrusters" | "radio") || topic == "/radio/transmissions" {
-            check_clock(topic, messages)?;
-        }
-        let buoy = || RawBuoy { node: node.to_owned(), ..RawBuoy::default() };
-        let at = |i: usize| format!("{topic} message {}", i + 1);
-        match channel {
-            "sensors" => {
-                let b = buoys.entry(node.to_owned()).or_insert_with(buoy);
-                for (i, (t, m)) in messages.iter().enumerate() {
-                    sensors(b, secs(*t), m).with_context(|| at(i))?;
-                }
-            }
-            "thrusters" => {
-                let b = buoys.entry(node.to_owned()).or_insert_with(buoy);
-                let thrusts = b.thrusts.get_or_insert_with(Vec::new);
-                for (i, (t, m)) in messages.iter().enumerate() {
-                    let c = numbers(m, "commands").with_context(|| at(i))?;
-                    let c: [f64; 3] = c.try_into().map_err(|c: Vec<f64>| anyhow::anyhow!("{}: {} thruster commands, not 3", at(i), c.len()))?;
-                    thrusts.push((secs(*t), c));
-                }
-            }
-            "radio" => {
-                let b = buoys.entry(node.to_owned()).or_insert_with(buoy);
-                for (i, (t, m)) in messages.iter().enumerate() {
-                    radio(b, secs(*t), m).with_context(|| at(i))?;
-                }
-            }
-            _ if topic == "/radio/transmissions" => {}
-            _ => {}
-        }
-    }
-    if let Some(tx) = topics.get("/radio/transmissions") {
-        (raw.links, raw.beacon_bytes) = transmissions(tx)?;
-    }
-    raw.beacon_bytes = raw.beacon_bytes.max(buoys.values().map(|b| b.beacon_bytes).max().flatten());
-    raw.buoys = buoys.into_values().collect();
+    raw.links = state.transmissions.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from: names.names[from as usize].clone(), to: names.names[to as usize].clone(), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k }).collect();
+    raw.beacon_bytes = state.beacon_bytes.max(state.buoys.values().map(|b| b.beacon_bytes).max().flatten());
+    raw.buoys = state.buoys.into_values().collect();
+    raw.scenario = state.scenario.map(|s| (String::new(), s));
     if raw.buoys.iter().all(|b| b.fixes.is_empty()) {
-        let n: usize = topics.iter().filter(|(t, _)| t.ends_with("/sensors")).map(|(_, m)| m.len()).sum();
-        bail!("no GPS fix in its {n} sensor messages (channels /<node>/sensors): a fix-less log");
+        match raw.notes.first() {
+            Some(cut) => bail!("{cut}, and holds no GPS fix before that ({} messages read, {} of them sensor messages)", ending.messages, state.sensor_messages),
+            None => bail!("no GPS fix in its {} sensor messages (channels /<node>/sensors) of {} messages in all: a fix-less log", state.sensor_messages, ending.messages),
+        }
     }
     Ok(raw)
 }
 
-/// Log times never go back, nor leap an hour forward: either is a clock that jumped.
-fn check_clock(topic: &str, messages: &[(u64, Value)]) -> anyhow::Result<()> {
-    for (i, w) in messages.windows(2).enumerate() {
-        let (a, b) = (secs(w[0].0), secs(w[1].0));
+impl McapState {
+    fn message(&mut self, topic: &str, t_ns: u64, m: &Value, names: &mut Names) -> anyhow::Result<()> {
+        // Only the channels read are held to a steady clock: a sparse one (`/events` over a
+        // six-hour soak) may be quiet for hours.
+        if !self.last.contains_key(topic) {
+            self.last.insert(topic.to_owned(), (0, t_ns));
+        }
+        let (count, last) = self.last.get_mut(topic).expect("inserted");
+        *count += 1;
+        let count = *count;
+        let at = || format!("{topic} message {count}");
+        let (a, b) = (secs(*last), secs(t_ns));
         if b < a {
-            bail!("{topic} message {} at t = {b:.3} s goes back {:.3} s from message {}'s: the clock jumped", i + 2, a - b, i + 1);
+            bail!("{} at t = {b:.3} s goes back {:.3} s from the one before: the clock jumped", at(), a - b);
         }
         if b - a > MAX_GAP_S {
-            bail!("{topic} message {} at t = {b:.1} s is {:.0} s after message {}'s: the clock jumped", i + 2, b - a, i + 1);
+            bail!("{} at t = {b:.1} s is {:.0} s after the one before: the clock jumped", at(), b - a);
+        }
+        *last = t_ns;
+        let t = secs(t_ns);
+        if topic == "/radio/transmissions" {
+            return self.transmissions(m, names).with_context(at);
+        }
+        let Some((node, channel)) = topic.strip_prefix('/').and_then(|t| t.split_once('/')) else { return Ok(()) };
+        let b = self.buoys.entry(node.to_owned()).or_insert_with(|| RawBuoy { node: node.to_owned(), ..RawBuoy::default() });
+        match channel {
+            "sensors" => {
+                self.sensor_messages += 1;
+                sensors(b, t, m).with_context(at)
+            }
+            "thrusters" => {
+                let c = numbers(m, "commands").with_context(at)?;
+                let c: [f64; 3] = c.try_into().map_err(|c: Vec<f64>| anyhow::anyhow!("{}: {} thruster commands, not 3", at(), c.len()))?;
+                b.thrusts.get_or_insert_with(Vec::new).push((t, c));
+                Ok(())
+            }
+            "radio" => radio(b, t, m, names).with_context(at),
+            _ => Ok(()),
         }
     }
-    Ok(())
+
+    /// The emulator's own account of each transmission, in windows like a field log's.
+    fn transmissions(&mut self, m: &Value, names: &mut Names) -> anyhow::Result<()> {
+        for tx in m.get("transmissions").and_then(Value::as_array).into_iter().flatten() {
+            let from = tx.get("from").and_then(Value::as_str).context("a transmission without its sender")?;
+            let key = tx.get("key").and_then(Value::as_str).unwrap_or_default();
+            let relayed = tx.get("relay_of").is_some_and(|r| !r.is_null());
+            if !key.ends_with("beacon") || relayed || !from.starts_with('b') {
+                continue;
+            }
+            let start = tx.get("start_s").and_then(Value::as_f64).context("a transmission without its start")?;
+            self.beacon_bytes = self.beacon_bytes.max(tx.get("bytes").and_then(Value::as_u64).map(|n| n as u32));
+            let from = names.id(from);
+            for r in tx.get("receptions").and_then(Value::as_array).into_iter().flatten() {
+                let to = r.get("to").and_then(Value::as_str).context("a reception without its receiver")?;
+                if !to.starts_with('b') {
+                    continue;
+                }
+                let c = self.transmissions.entry((from, names.id(to), (start / LINK_WINDOW_S).floor() as i64)).or_default();
+                c.0 += 1;
+                c.1 += u32::from(r.get("fate").and_then(Value::as_str) == Some("delivered"));
+            }
+        }
+        Ok(())
+    }
 }
 
 fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
@@ -258,7 +466,9 @@ fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
             b.fixes.push((t, LatLon { lat_deg: lat, lon_deg: lon }));
         }
     }
-    if let Some(h) = m.get("heading_rad").and_then(Value::as_f64) {
+    if let Some(h) = m.get("heading_rad").and_then(Value::as_f64)
+        && b.still()
+    {
         b.headings.push((t, h));
     }
     if let Some(f) = m.get("battery").and_then(Value::as_f64) {
@@ -267,7 +477,7 @@ fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn radio(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
+fn radio(b: &mut RawBuoy, t: f64, m: &Value, names: &mut Names) -> anyhow::Result<()> {
     let key = m.get("key").and_then(Value::as_str).context("no key")?;
     // Beacons only (a mission is the ground station's), by their sender.
     let Some(sender) = m.get("sender").and_then(Value::as_str).filter(|_| key.ends_with("beacon")) else { return Ok(()) };
@@ -276,39 +486,10 @@ fn radio(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
             b.sent.push(t);
             b.beacon_bytes = b.beacon_bytes.max(m.get("bytes").and_then(Value::as_u64).map(|n| n as u32));
         }
-        Some("heard") => b.heard.push((sender.to_owned(), t)),
+        Some("heard") => b.heard.entry(names.id(sender)).or_default().push(t),
         other => bail!("direction {other:?}, not \"sent\" or \"heard\""),
     }
     Ok(())
-}
-
-/// The emulator's own account of each transmission, in windows like a field log's.
-fn transmissions(messages: &[(u64, Value)]) -> anyhow::Result<(Vec<LinkWindow>, Option<u32>)> {
-    let mut count: BTreeMap<(String, String, i64), (u32, u32)> = BTreeMap::new();
-    let mut bytes = None;
-    for (i, (_, m)) in messages.iter().enumerate() {
-        let at = || format!("/radio/transmissions message {}", i + 1);
-        for tx in m.get("transmissions").and_then(Value::as_array).into_iter().flatten() {
-            let from = tx.get("from").and_then(Value::as_str).with_context(at)?;
-            let key = tx.get("key").and_then(Value::as_str).unwrap_or_default();
-            let relayed = tx.get("relay_of").is_some_and(|r| !r.is_null());
-            if !key.ends_with("beacon") || relayed || !from.starts_with('b') {
-                continue;
-            }
-            let start = tx.get("start_s").and_then(Value::as_f64).with_context(at)?;
-            bytes = bytes.max(tx.get("bytes").and_then(Value::as_u64).map(|n| n as u32));
-            for r in tx.get("receptions").and_then(Value::as_array).into_iter().flatten() {
-                let to = r.get("to").and_then(Value::as_str).with_context(at)?;
-                if !to.starts_with('b') {
-                    continue;
-                }
-                let c = count.entry((from.to_owned(), to.to_owned(), (start / LINK_WINDOW_S).floor() as i64)).or_default();
-                c.0 += 1;
-                c.1 += u32::from(r.get("fate").and_then(Value::as_str) == Some("delivered"));
-            }
-        }
-    }
-    Ok((count.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from, to, t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k }).collect(), bytes))
 }
 
 fn number(m: &Value, field: &str) -> anyhow::Result<f64> {
@@ -326,115 +507,10 @@ fn secs(t_ns: u64) -> f64 {
     t_ns as f64 / 1e9
 }
 
-/// A receiver's NMEA capture: its fixes (RMC, or GGA where it gives no RMC) and headings (HDT),
-/// timed by the receiver's own clock. Lines that do not parse are counted, not fatal: a capture
-/// off a serial line has some.
-fn read_nmea(bytes: &[u8]) -> anyhow::Result<Raw> {
-    let mut rmc: Vec<(usize, f64, Option<LatLon>)> = Vec::new();
-    let mut gga: Vec<(usize, f64, Option<LatLon>)> = Vec::new();
-    let (mut lines, mut bad, mut other, mut sentences) = (0usize, 0usize, 0usize, 0usize);
-    let mut last_rmc_day: Option<f64> = None;
-    for (i, line) in bytes.split(|b| *b == b'\n').enumerate() {
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
-        if line.is_empty() {
-            continue;
-        }
-        lines += 1;
-        if !line.starts_with(b"$") {
-            bad += 1;
-            continue;
-        }
-        let parsed = match nmea::parse_bytes(line) {
-            Ok(p) => p,
-            Err(nmea::Error::Unsupported(_) | nmea::Error::Unknown(_) | nmea::Error::DisabledSentence) => {
-                other += 1;
-                continue;
-            }
-            Err(_) => {
-                bad += 1;
-                continue;
-            }
-        };
-        sentences += 1;
-        match parsed {
-            nmea::ParseResult::RMC(r) => {
-                let Some(time) = r.fix_time else { continue };
-                let day = r.fix_date.map(|d| d.and_hms_opt(0, 0, 0).expect("midnight").and_utc().timestamp() as f64);
-                last_rmc_day = day.or(last_rmc_day);
-                let t = day.or(last_rmc_day).unwrap_or(0.0) + seconds_of_day(time);
-                let valid = !matches!(r.status_of_fix, nmea::sentences::rmc::RmcStatusOfFix::Invalid);
-                rmc.push((i + 1, t, fix(valid, r.lat, r.lon)));
-            }
-            nmea::ParseResult::GGA(g) => {
-                let Some(time) = g.fix_time else { continue };
-                let valid = g.fix_type.is_some_and(|f| f.is_valid());
-                gga.push((i + 1, seconds_of_day(time), fix(valid, g.latitude, g.longitude)));
-            }
-            _ => {}
-        }
-    }
-    if sentences == 0 {
-        bail!("neither an MCAP file nor an NMEA log: none of its {lines} lines is an NMEA sentence");
-    }
-    let use_rmc = rmc.iter().any(|(_, _, f)| f.is_some()) || !gga.iter().any(|(_, _, f)| f.is_some());
-    let (chosen, name) = if use_rmc { (rmc, "RMC") } else { (unwrap_midnight(gga), "GGA") };
-    let mut b = RawBuoy { node: String::new(), ..RawBuoy::default() };
-    let mut t0 = None;
-    let mut stepped_back = 0usize;
-    let mut last: Option<(usize, f64)> = None;
-    for (line, t, f) in &chosen {
-        if let Some((l0, a)) = last {
-            if *t < a - MAX_STEP_BACK_S {
-                bail!("line {line}: the {name} time goes back {:.1} s from line {l0}'s: the clock jumped", a - t);
-            }
-            if t - a > MAX_GAP_S {
-                bail!("line {line}: the {name} time is {:.0} s after line {l0}'s: the clock jumped", t - a);
-            }
-            if *t <= a {
-                stepped_back += 1;
-                continue;
-            }
-        }
-        last = Some((*line, *t));
-        let Some(f) = f else { continue };
-        let t0 = *t0.get_or_insert(*t);
-        b.fixes.push((t - t0, *f));
-    }
-    if b.fixes.is_empty() {
-        bail!("no fix in its {} {name} sentences ({lines} lines): a fix-less log", chosen.len());
-    }
-    let mut raw = Raw { buoys: vec![b], ..Raw::default() };
-    raw.notes.push(format!(
-        "an NMEA capture: {} fixes from {name} in {lines} lines ({bad} unreadable, {other} sentences of kinds not read, {stepped_back} not after the one before: the receiver's clock stepping back by under {MAX_STEP_BACK_S} s); no motors, so all one still segment",
-        raw.buoys[0].fixes.len()
-    ));
-    Ok(raw)
-}
-
-fn fix(valid: bool, lat: Option<f64>, lon: Option<f64>) -> Option<LatLon> {
-    match (valid, lat, lon) {
-        (true, Some(lat), Some(lon)) if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) => Some(LatLon { lat_deg: lat, lon_deg: lon }),
-        _ => None,
-    }
-}
-
-fn seconds_of_day(t: chrono::NaiveTime) -> f64 {
-    use chrono::Timelike;
-    f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) / 1e9
-}
-
-/// GGA gives the time of day only: a time more than 12 hours before the last is the next day.
-fn unwrap_midnight(mut fixes: Vec<(usize, f64, Option<LatLon>)>) -> Vec<(usize, f64, Option<LatLon>)> {
-    let mut days = 0.0;
-    let mut last = f64::NEG_INFINITY;
-    for (_, t, _) in &mut fixes {
-        if *t + days * 86_400.0 < last - 43_200.0 {
-            days += 1.0;
-        }
-        *t += days * 86_400.0;
-        last = *t;
-    }
-    fixes
+/// A receiver's capture: one buoy, all one still segment.
+fn read_nmea(bytes: impl Read, size: u64) -> anyhow::Result<Raw> {
+    let capture = super::nmea::read(bytes, size)?;
+    Ok(Raw { buoys: vec![RawBuoy { fixes: capture.fixes, ..RawBuoy::default() }], notes: vec![capture.note], ..Raw::default() })
 }
 
 #[cfg(test)]
@@ -448,9 +524,10 @@ mod tests {
         fn arbitrary_bytes_never_panic(tail in proptest::collection::vec(any::<u8>(), 0..4096), nmea_lines in proptest::collection::vec("[$A-Z0-9,.*\r\n]{0,90}", 0..40)) {
             let mut bytes = mcap::MAGIC.to_vec();
             bytes.extend_from_slice(&tail);
-            let _ = super::read_mcap(&bytes);
-            let _ = super::read_nmea(&tail);
-            let _ = super::read_nmea(nmea_lines.concat().as_bytes());
+            let _ = super::read_mcap(&bytes[..], &mut super::Names::default());
+            let _ = super::read_nmea(&tail[..], tail.len() as u64);
+            let lines = nmea_lines.concat();
+            let _ = super::read_nmea(lines.as_bytes(), lines.len() as u64);
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod fits;
 mod gps;
 mod hull;
 pub mod logs;
+mod nmea;
 mod plot;
 pub mod radio;
 pub mod stats;
@@ -67,6 +68,9 @@ impl Calibration {
 pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
     let origin = req.scenario.map(Loaded::origin);
     let logs = logs::read(req.logs, origin)?;
+    if let Some(s) = req.scenario {
+        logs::check_scenario(&logs, s)?;
+    }
     for (node, _, _) in req.still {
         anyhow::ensure!(logs.tracks.iter().any(|t| t.node == *node || t.source.ends_with(node.as_str())), "--still {node}: no log has a buoy or file of that name (logs of {})", logs.tracks.iter().map(|t| t.source.as_str()).collect::<Vec<_>>().join(", "));
     }

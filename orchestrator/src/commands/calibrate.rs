@@ -24,6 +24,9 @@ fn still(s: &str) -> Result<(String, f64, f64), String> {
     let parts: Vec<&str> = s.rsplitn(3, ':').collect();
     let [to, from, node] = parts[..] else { return Err(format!("{s:?}: expected NODE:FROM:TO, e.g. b3:120:600")) };
     let num = |x: &str| x.parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or_else(|| format!("{s:?}: {x:?} is not a time in seconds"));
+    if node.is_empty() {
+        return Err(format!("{s:?}: no buoy or file named before the first ':' (NODE:FROM:TO, e.g. b3:120:600)"));
+    }
     let (from, to) = (num(from)?, num(to)?);
     if to <= from {
         return Err(format!("{s:?}: the segment ends ({to} s) before it starts ({from} s)"));
