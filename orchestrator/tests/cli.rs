@@ -261,6 +261,15 @@ fn calibrate_reads_a_receivers_capture_and_names_bad_arguments() {
         let refused = orchestrator().arg("calibrate").arg(path).arg("--out").arg(dir.0.join("z")).output().unwrap();
         assert!(!refused.status.success() && stderr(&refused).contains(&format!("not a regular file ({kind})")), "{}: {}", path.display(), stderr(&refused));
     }
+    // A ZED-F9P's GGA and RMC merged by epoch: once read as RMC alone, 2 fixes and every field
+    // undetermined; now the 141 epochs that start a line (grep -c '^$GNGGA', 2 of them with an RMC
+    // too).
+    let f9p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../agent/tests/nmea/ublox-zed-f9p-hpg1.11-head.log");
+    let out = orchestrator().arg("calibrate").arg(&f9p).arg("--out").arg(dir.0.join("f9p")).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("141 fixes (2 epochs with both a GGA and an RMC, 139 with a GGA alone, 0 with an RMC alone)"), "{}", stdout(&out));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.0.join("f9p/calibration.json")).unwrap()).unwrap();
+    assert!(c["fitted"].as_array().unwrap().iter().any(|f| f["field"] == "world.gps.bias_m" && !f["interval"].is_null()), "{c}");
     let nobody = orchestrator().arg("calibrate").arg(&capture).args(["--still", ":0:80"]).output().unwrap();
     assert!(!nobody.status.success() && stderr(&nobody).contains("no buoy or file named"), "{}", stderr(&nobody));
     let bad = orchestrator().arg("calibrate").arg(&capture).args(["--still", "b1:30:10"]).output().unwrap();

@@ -206,3 +206,46 @@ fn seconds_of_day(t: chrono::NaiveTime) -> f64 {
     use chrono::Timelike;
     f64::from(t.num_seconds_from_midnight()) + f64::from(t.nanosecond()) / 1e9
 }
+
+#[cfg(test)]
+mod tests {
+    use swarm_core::serial::frame;
+
+    fn gga(t: &str, quality: u8, lat: &str) -> String {
+        frame(&format!("GPGGA,{t},{lat},N,00420.8266,E,{quality},08,1.0,10.0,M,47.0,M,,"))
+    }
+
+    fn rmc(t: &str, status: &str, lat: &str) -> String {
+        frame(&format!("GPRMC,{t},{status},{lat},N,00420.8266,E,0.1,0.0,120319,,,A"))
+    }
+
+    #[test]
+    fn a_gga_and_an_rmc_of_one_epoch_are_one_fix_and_each_alone_is_one_too() {
+        // Epoch 1: both, with fixes (the GGA's position kept); 2: a GGA alone; 3: an RMC alone;
+        // 4: a GGA without a fix and an RMC with one; 5: neither has a fix.
+        let text = [
+            gga("100000.00", 1, "5050.0000"),
+            rmc("100000.00", "A", "5050.0001"),
+            gga("100001.00", 1, "5050.0002"),
+            rmc("100002.00", "A", "5050.0003"),
+            gga("100003.00", 0, "5050.0004"),
+            rmc("100003.00", "A", "5050.0005"),
+            rmc("100004.00", "V", "5050.0006"),
+            gga("100004.00", 0, "5050.0006"),
+        ]
+        .concat();
+        let c = super::read(text.as_bytes(), text.len() as u64).unwrap();
+        let times: Vec<f64> = c.fixes.iter().map(|f| f.0).collect();
+        assert_eq!(times, [0.0, 1.0, 2.0, 3.0]);
+        let minutes = |f: &(f64, swarm_core::LatLon)| ((f.1.lat_deg - 50.0) * 60.0 * 1e4).round() as i64;
+        assert_eq!(c.fixes.iter().map(minutes).collect::<Vec<_>>(), [500_000, 500_002, 500_003, 500_005]);
+        assert!(c.note.contains("4 fixes (1 epochs with both a GGA and an RMC, 1 with a GGA alone, 2 with an RMC alone)"), "{}", c.note);
+    }
+
+    #[test]
+    fn gga_times_pass_midnight() {
+        let text = [gga("235959.00", 1, "5050.0000"), gga("000000.00", 1, "5050.0000"), gga("000001.00", 1, "5050.0000")].concat();
+        let c = super::read(text.as_bytes(), text.len() as u64).unwrap();
+        assert_eq!(c.fixes.iter().map(|f| f.0).collect::<Vec<_>>(), [0.0, 1.0, 2.0]);
+    }
+}
