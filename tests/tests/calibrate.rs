@@ -65,6 +65,34 @@ fn calibrate_recovers_a_known_world_inside_its_intervals_and_names_what_it_canno
     assert!(std::fs::read_to_string(out.join("report.svg")).unwrap().starts_with("<svg"));
 }
 
+/// Still buoys in a sea under a precise receiver (`scenarios/waves-still.toml`): the waves'
+/// swing of the fixes and their slow drift are taken out, not fitted as the GPS's bias or the
+/// current (they once came out as a 0.32 m bias of 11 s and a 0.084 m/s current), and the
+/// calibrated scenario keeps the sea with the current alone, counting nothing twice.
+#[test]
+fn calibrate_takes_the_sea_into_account_and_counts_nothing_twice() {
+    let dir = TestDir::new("calibrate-waves");
+    let file = scenario("waves-still.toml");
+    let s = run(&file, &dir.path.join("run"), &[]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let out = dir.path.join("cal");
+    let done = calibrate(&[dir.path.join("run/run.mcap")], Some(&file), &out);
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
+    let field = |name: &str| c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == name).unwrap_or_else(|| panic!("no {name} in {c}")).clone();
+    for (name, value) in [("world.gps.noise_m", 0.05), ("world.gps.bias_m", 0.15), ("world.gps.bias_time_s", 20.0), ("world.current.drift_mps.0", 0.03), ("world.current.drift_mps.1", -0.02)] {
+        let i = field(name)["interval"].clone();
+        assert!(!i.is_null(), "{name} undetermined: {}", field(name));
+        let (lo, hi) = (i["lo"].as_f64().unwrap(), i["hi"].as_f64().unwrap());
+        assert!(lo <= value && value <= hi, "{name}: the world's {value} is outside the fit's 95% interval {lo} to {hi}");
+    }
+    assert!(c["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().contains("the scenario's sea (Hs 0.30 m, Tp 2.00 s")), "{}", c["notes"]);
+    let calibrated: toml::Value = toml::from_str(&std::fs::read_to_string(out.join("scenario.toml")).unwrap()).unwrap();
+    assert_eq!(calibrated["world"]["waves"]["hs_m"].as_float(), Some(0.3), "the sea is kept");
+    let current = calibrated["world"]["current"]["drift_mps"].as_array().unwrap();
+    assert!((current[0].as_float().unwrap() - 0.03).abs() < 0.005 && (current[1].as_float().unwrap() + 0.02).abs() < 0.005, "the current alone, not the sea's drift again: {current:?}");
+}
+
 /// The field crew's bad logs. Each gets an error that names the file and where in it, or (a cut
 /// file) is read up to the cut and says so; none makes the command panic.
 #[test]

@@ -93,3 +93,41 @@ fn a_short_gps_outage_is_ridden_out() {
     println!("largest difference at the outage's end: {worst:.3} m");
     assert!(worst < 2.0, "a buoy strayed {worst:.3} m from the run without the outage");
 }
+
+/// Still buoys in a sea, through the real binaries: the recording's `/truth` carries each hull's
+/// heave, from which the sea state is read back (Hs from its variance, Tp from its mean
+/// zero-upcrossing period), and no hull moves faster than the sea allows. Linear theory's
+/// figures for this sea (JONSWAP, Hs 0.3 m, Tp 2 s, gamma 3.3, over the band 0.5 to 6 times the
+/// peak), integrated by hand: Tz = 2 pi sqrt(m0 / m2) = 0.788 Tp; the hull's velocity along the
+/// waves, `int S w² e^(-2 k d) dw`, has a standard deviation of 0.267 m/s.
+#[test]
+fn a_sea_is_read_back_from_the_recorded_heave() {
+    let dir = TestDir::new("waves-still");
+    let out = dir.path.join("run");
+    let s = run(&scenario("waves-still.toml"), &out, &["--until", "600"]).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let truth = &mcap_messages(&out.join("run.mcap")).unwrap()["/truth"];
+    let frames: Vec<serde_json::Value> = truth.iter().map(|(_, j)| serde_json::from_slice(j).unwrap()).collect();
+    let buoys = frames[0]["buoys"].as_array().unwrap().len();
+    assert_eq!(buoys, 8);
+    let (mut var, mut upcrossings, mut samples, mut fastest) = (0.0, 0usize, 0usize, 0.0f64);
+    for b in 0..buoys {
+        // After a minute to settle.
+        let heave: Vec<f64> = frames[600..].iter().map(|f| f["buoys"][b]["heave_m"].as_f64().unwrap()).collect();
+        let mean = heave.iter().sum::<f64>() / heave.len() as f64;
+        var += heave.iter().map(|h| (h - mean).powi(2)).sum::<f64>();
+        upcrossings += heave.windows(2).filter(|w| w[0] < mean && w[1] >= mean).count();
+        samples += heave.len();
+        for f in &frames {
+            let v = &f["buoys"][b];
+            fastest = fastest.max(v["vx"].as_f64().unwrap().hypot(v["vy"].as_f64().unwrap()));
+        }
+    }
+    let hs = 4.0 * (var / samples as f64).sqrt();
+    let tz = samples as f64 * 0.1 / upcrossings as f64;
+    let tp = tz / 0.788;
+    assert!((hs / 0.3 - 1.0).abs() < 0.05, "Hs from the recorded heave {hs:.4} m, the scenario's 0.3 m");
+    assert!((tp / 2.0 - 1.0).abs() < 0.05, "Tp from the recorded heave {tp:.3} s (Tz {tz:.3} s), the scenario's 2 s");
+    assert!(fastest < 7.0 * 0.267, "a hull at {fastest:.3} m/s in /truth");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

@@ -108,6 +108,56 @@ impl WaveConfig {
     }
 }
 
+/// Bins of the spectral integrals below, equal in `ln w` over [`BAND`]: fine enough that
+/// `cos(w tau)` is resolved out to lags of minutes.
+const INTEGRAL_BINS: usize = 20_000;
+
+impl WaveConfig {
+    /// The spectrum over [`BAND`] as `(w, S(w) dw)`, scaled so that it sums to `(H_s / 4)²`:
+    /// what the sea is drawn from, integrated instead of drawn.
+    fn bins(&self) -> Vec<(f64, f64)> {
+        if self.hs_m == 0.0 {
+            return Vec::new();
+        }
+        let wp = 2.0 * PI / self.tp_s;
+        let ratio = (BAND.1 / BAND.0).ln() / INTEGRAL_BINS as f64;
+        let mut bins: Vec<(f64, f64)> = (0..INTEGRAL_BINS)
+            .map(|i| {
+                let (lo, hi) = (BAND.0 * wp * (ratio * i as f64).exp(), BAND.0 * wp * (ratio * (i + 1) as f64).exp());
+                let w = 0.5 * (lo + hi);
+                (w, jonswap_shape(w, wp, self.gamma) * (hi - lo))
+            })
+            .collect();
+        let m0: f64 = bins.iter().map(|b| b.1).sum();
+        let scale = (self.hs_m / 4.0).powi(2) / m0;
+        bins.iter_mut().for_each(|b| b.1 *= scale);
+        bins
+    }
+
+    /// Linear theory's mean drift of a free hull `depth_m` below the surface, along the waves,
+    /// m/s: `int S(w) w k (e^(-2 k d) + e^(-k d)) dw`, the horizontal excursion's share and the
+    /// heave's (`Sea::felt_by_hull`). What an unpowered buoy drifts at in this sea beside the
+    /// current and the wind.
+    pub fn hull_drift_mps(&self, depth_m: f64) -> f64 {
+        self.bins().iter().map(|(w, s)| {
+            let k = w * w / G_MPS2;
+            s * w * k * ((-2.0 * k * depth_m).exp() + (-k * depth_m).exp())
+        }).sum()
+    }
+
+    /// What the waves add to a still hull's GPS fixes along their direction, as the structure
+    /// function `D(tau) = int S_x(w) (1 - cos(w tau)) dw` at each lag (m², s): the hull's own
+    /// orbital excursion `a e^(-k d)` and its mast's swing `h a k` (the tilt `a k` times the
+    /// antenna's height), in phase, so `S_x = S (e^(-k d) + h k)²`.
+    pub fn fix_structure_m2(&self, depth_m: f64, antenna_m: f64, lags_s: &[f64]) -> Vec<f64> {
+        let motion: Vec<(f64, f64)> = self.bins().iter().map(|(w, s)| {
+            let k = w * w / G_MPS2;
+            (*w, s * ((-k * depth_m).exp() + antenna_m * k).powi(2))
+        }).collect();
+        lags_s.iter().map(|tau| motion.iter().map(|(w, s)| s * (1.0 - (w * tau).cos())).sum()).collect()
+    }
+}
+
 /// The peak periods the model holds for, s: below 1 s the band's shortest components (6 times
 /// the peak's frequency, 4 cm long at 1 s) are ripples that capillarity rules and a 0.35 m hull
 /// does not follow; above 25 s, swell longer than any deep water a buoy swarm works in.
@@ -290,6 +340,26 @@ impl Sea {
     /// `sum a² w k e^(-k depth) / 2` (see [`Sea::felt_by_hull`]).
     pub fn heave_drift(&self, depth_m: f64) -> f64 {
         self.components.iter().map(|c| c.amplitude_m * c.amplitude_m * c.w * c.k * (-c.k * depth_m).exp() / 2.0).sum()
+    }
+
+    /// Where a free hull's GPS antenna is, tick by tick, in this sea: the hull (of `class`,
+    /// unpowered, in still water and still air otherwise) stepped as the world steps it from the
+    /// origin at time 0, its mast of `antenna_m` tilted with the surface (`World::sense`). What
+    /// the waves alone do to a still buoy's fixes: its orbital excursion, its drift and the
+    /// drift's slow swell with the wave groups, and its mast's swing.
+    pub fn still_antenna_m(&self, class: &crate::class::ClassParams, antenna_m: f64, tick_s: f64, ticks: usize) -> Vec<Vec2> {
+        use crate::hull::{Environment, Hull, ORBITAL_DEPTH_M};
+        let mut hull = Hull::new(class.hull, Vec2::zeros(), 0.0);
+        (0..ticks)
+            .map(|k| {
+                let t = k as f64 * tick_s;
+                let slope = self.felt_by_hull(hull.position, ORBITAL_DEPTH_M, t).1;
+                let at = hull.position + self.towards * (antenna_m * slope / slope.hypot(1.0));
+                let env = Environment { current_mps: Vec2::zeros(), force_n: crate::wind::windage_force(Vec2::zeros(), hull.velocity, class.windage_area_m2, class.windage_cd) };
+                hull.step_in([0.0; 3], &env, self, t, tick_s, 10);
+                at
+            })
+            .collect()
     }
 
     /// The Stokes drift at the surface, m/s: `sum a² w k` along the waves (deep water, each

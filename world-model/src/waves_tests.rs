@@ -397,3 +397,34 @@ fn in_irregular_seas_a_free_hull_moves_as_linear_theory_says_at_every_tick_lengt
         }
     }
 }
+
+#[test]
+fn the_seas_drift_integral_is_what_its_hulls_show_and_its_antenna_swings_with_the_orbits() {
+    // The drift integral `calibrate` takes out, against the hull in a drawn sea; and the still
+    // antenna's track: on a flat sea it stays at the origin, in a sea its swing about its drift
+    // has the first-order structure function `int S (e^(-k d) + h k)² (1 - cos w tau) dw` at
+    // lags up to a period, to within 15% and twice the mean-square slope (a float meets the
+    // short waves that swing its mast Doppler-shifted by the long ones' orbital speed, and the
+    // drift's slow swell with the wave groups adds to it at longer lags).
+    use swarm_core::wire::BuoyClass;
+    let d = crate::hull::ORBITAL_DEPTH_M;
+    let config = WaveConfig { hs_m: 0.3, tp_s: 2.0, towards_deg: 60.0, ..WaveConfig::default() };
+    let theory = linear_theory(&config, d);
+    assert!((config.hull_drift_mps(d) / theory.drift_mps - 1.0).abs() < 1e-3, "{} vs {}", config.hull_drift_mps(d), theory.drift_mps);
+    let f = float(&config, BuoyClass::V1, 0.1, 1800.0, 5);
+    assert!((f.drift_mps / config.hull_drift_mps(d) - 1.0).abs() < 0.02 + 2.0 * theory.slope_var, "{} vs {}", f.drift_mps, config.hull_drift_mps(d));
+    let params = crate::class::ClassParams::of(BuoyClass::V1);
+    assert!(Sea::flat().still_antenna_m(&params, 0.3, 0.1, 100).iter().all(|p| *p == Vec2::zeros()));
+    let sea = Sea::new(&config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+    let track = sea.still_antenna_m(&params, 0.3, 0.05, 72_000);
+    // About its mean drift (the hull's, from where it went).
+    let drift = track[track.len() - 1].dot(&sea.towards()) / (track.len() - 1) as f64;
+    let along: Vec<f64> = track.iter().enumerate().map(|(i, p)| p.dot(&sea.towards()) - drift * i as f64).collect();
+    let across = track.iter().map(|p| (p - sea.towards() * p.dot(&sea.towards())).norm()).fold(0.0, f64::max);
+    assert!(across < 1e-9, "nothing across the waves: {across}");
+    for (k, lag) in [(1usize, 0.05), (2, 0.1), (4, 0.2), (6, 0.3), (10, 0.5), (20, 1.0)] {
+        let expected = config.fix_structure_m2(d, 0.3, &[lag])[0];
+        let measured = along.windows(k + 1).map(|w| (w[k] - w[0]).powi(2)).sum::<f64>() / (2.0 * (along.len() - k) as f64);
+        assert!((measured / expected - 1.0).abs() < 0.15 + 2.0 * theory.slope_var, "lag {lag} s: {measured:.6} against {expected:.6}");
+    }
+}

@@ -418,6 +418,25 @@ mod tests {
         assert!(heave != 0.0 && heave.abs() < 0.5 && world.disturbance(2).surface_slope != 0.0);
     }
 
+    /// What `calibrate` simulates of the waves (`Sea::still_antenna_m`) is what the world does
+    /// to a still buoy's antenna, tick by tick.
+    #[test]
+    fn the_still_antenna_track_calibrate_simulates_is_the_worlds() {
+        let mut rough = config(100.0);
+        rough.waves = WaveConfig { hs_m: 0.3, tp_s: 2.0, towards_deg: 60.0, ..WaveConfig::default() };
+        rough.buoys[0].class = BuoyClass::V1;
+        rough.buoys[0].params = ClassParams::of(BuoyClass::V1);
+        let sea = Sea::new(&rough.waves, &mut ChaCha8Rng::seed_from_u64(rough.seed ^ 0x5ea5_5ea5));
+        let track = sea.still_antenna_m(&rough.buoys[0].params, rough.gps.antenna_height_m, rough.tick_s, 300);
+        let mut world = World::new(rough);
+        for (k, expected) in track.iter().enumerate() {
+            world.sense(0);
+            let at = world.hulls()[0].position + Vec2::from(world.disturbance(0).gps_error_m.expect("a fix every tick"));
+            assert!((at - expected).norm() < 1e-12, "tick {k}: the world's antenna at {at}, calibrate's at {expected}");
+            world.advance(&[None]).unwrap();
+        }
+    }
+
     /// A model pushed outside what it holds for (here a sea no check would pass) stops the world
     /// at the first tick it is no longer finite, naming the buoy.
     #[test]

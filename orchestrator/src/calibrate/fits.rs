@@ -118,13 +118,29 @@ pub struct StillFits {
     pub curves: Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>)>,
 }
 
-pub fn still(segments: &[Still]) -> StillFits {
+/// `waves`: the sea the logs rode, as the scenario gives it: its swing is taken out of the GPS's
+/// fit and its drift out of the water's, so that neither is counted as the GPS's or the
+/// current's (a calibrated scenario that keeps the sea would count them twice).
+pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
+    let mut all: Vec<(String, f64, Vec<Vec2>)> = segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
+    if waves.is_some() {
+        // In a sea the waves' share is simulated as long as a run: runs of half an hour at most.
+        all = all.into_iter().flat_map(|(label, dt, r)| {
+            let size = ((gps::MAX_RUN_IN_WAVES_S / dt) as usize).max(MIN_FIXES);
+            let parts = r.len().div_ceil(size);
+            r.chunks(r.len().div_ceil(parts)).enumerate().map(|(k, c)| (if parts > 1 { format!("{label} part {}", k + 1) } else { label.clone() }, dt, c.to_vec())).collect::<Vec<_>>()
+        }).filter(|(_, _, r)| r.len() >= MIN_FIXES).collect();
+    }
+    // The sea's still hulls, as long as the longest run: their swing and their drift.
+    let longest = all.iter().map(|(_, dt, r)| dt * r.len() as f64).fold(0.0, f64::max);
+    let swing = waves.map(|w| gps::Swing::new(w, longest));
+    let sea_drifts = swing.as_ref().map(gps::Swing::drifts_mps).unwrap_or_default();
+    let wave_drift = if sea_drifts.is_empty() { Vec2::zeros() } else { sea_drifts.iter().sum::<Vec2>() / sea_drifts.len() as f64 };
     let mut runs = Vec::new();
     let mut labels = Vec::new();
     let mut drift: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let mut drift_residual = Vec::new();
     let mut compass = Vec::new();
-    let mut all: Vec<(String, f64, Vec<Vec2>)> = segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
     if !all.is_empty() && all.len() < stats::MIN_ESTIMATES {
         let parts = stats::MIN_ESTIMATES.div_ceil(all.len());
         if all.iter().all(|(_, _, r)| r.len() / parts >= MIN_BLOCK) {
@@ -141,12 +157,12 @@ pub fn still(segments: &[Still]) -> StillFits {
                 let t: Vec<f64> = (0..x.len()).map(|i| i as f64 * dt).collect();
                 let rows: Vec<Vec<f64>> = t.iter().map(|t| vec![1.0, *t]).collect();
                 if let Some(c) = stats::least_squares(&rows, &x, &vec![1.0; x.len()]) {
-                    drift[axis].push(c[1]);
+                    drift[axis].push(c[1] - wave_drift[axis]);
                     let rms = (x.iter().zip(&t).map(|(x, t)| (x - c[0] - c[1] * t).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
                     drift_residual.push(rms);
                 }
                 labels.push(format!("{label} {name}"));
-                runs.push(gps::Run { dt_s: dt, x });
+                runs.push(gps::Run { dt_s: dt, x, axis });
             }
         }
     }
@@ -155,15 +171,30 @@ pub fn still(segments: &[Still]) -> StillFits {
             compass.push(var);
         }
     }
-    let pooled = gps::fit(&runs);
+    let pooled = gps::fit(&runs, swing.as_ref());
     let mut fitted = gps_fields(pooled.as_ref(), runs.len());
     let curves = pooled.map(|p| labels.into_iter().zip(p.curves).map(|(l, (t, d, f))| (l, t, d, f)).collect()).unwrap_or_default();
     for (axis, field) in [(0, "world.current.drift_mps.0"), (1, "world.current.drift_mps.1")] {
-        fitted.push(match stats::mean_interval(&drift[axis]) {
+        // The sea's drift differs from one sea of its spectrum to the next: the real one is one
+        // of them, so its spread widens the interval.
+        let spread = if sea_drifts.len() > 1 {
+            let mean = wave_drift[axis];
+            (sea_drifts.iter().map(|d| (d[axis] - mean).powi(2)).sum::<f64>() / (sea_drifts.len() - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        let widened = stats::mean_interval(&drift[axis]).map(|i| {
+            let half = ((i.hi - i.value).powi(2) + (1.96 * spread).powi(2)).sqrt();
+            stats::Interval { value: i.value, lo: i.value - half, hi: i.value + half }
+        });
+        fitted.push(match widened {
             Some(i) => Fitted {
                 field: field.into(),
                 interval: Some(i),
-                how: "the still segments' mean velocity (water and the wind's push together: the log has no anemometer)".into(),
+                how: match waves {
+                    Some(_) => format!("the still segments' mean velocity (water and the wind's push together: the log has no anemometer), less the sea's drift of a still hull ({:.4} m/s, the mean of {} seas of its spectrum, which spread by {spread:.4} m/s: in the interval)", wave_drift[axis], sea_drifts.len()),
+                    None => "the still segments' mean velocity (water and the wind's push together: the log has no anemometer)".into(),
+                },
                 residual: Some(mean(&drift_residual)),
                 residual_unit: "m (RMS about a straight drift)".into(),
                 estimates: drift[axis].len(),

@@ -11,10 +11,17 @@
 //! variances come by least squares over every run's lags at once. The intervals are a parametric
 //! bootstrap's: the fitted model drawn again for runs of the same lengths and fitted again (the
 //! jackknife over the runs held the truth in only 75 to 85% of known worlds).
+//!
+//! In a sea the fixes also move with the waves: the hull's orbital excursion, its mast's tilt,
+//! and its drift's slow swell with the wave groups (a second-order motion of minutes, of the
+//! GPS bias's own size and time). With the sea given ([`Waves`]), still hulls are stepped in
+//! seas drawn from it as the world steps them (`Sea::still_antenna_m`), their structure function
+//! is taken out of each run's before the fit, and the bootstrap's runs ride those tracks too, so
+//! that the waves are not fitted as the GPS's bias.
 
 use std::collections::HashMap;
 
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::stats::{self, Interval};
@@ -23,6 +30,77 @@ use super::stats::{self, Interval};
 pub struct Run {
     pub dt_s: f64,
     pub x: Vec<f64>,
+    /// East (0) or north (1).
+    pub axis: usize,
+}
+
+/// The sea the still runs rode, as the scenario gives it, and the hull that rode it.
+pub struct Waves {
+    pub config: world_model::waves::WaveConfig,
+    pub class: world_model::class::ClassParams,
+    /// The antenna's height above the hull, m, and the world's tick, s.
+    pub antenna_m: f64,
+    pub tick_s: f64,
+}
+
+/// Seas drawn, a still antenna's track in each.
+const SEAS: usize = 12;
+/// The longest still run fitted in a sea, s: a longer one is cut into runs of this (a bias's
+/// time is minutes), and the seas are simulated this long and a minute more.
+pub const MAX_RUN_IN_WAVES_S: f64 = 1800.0;
+
+/// The waves' own motion of a still antenna, in [`SEAS`] seas drawn from the scenario's: what
+/// is taken out of the GPS's fit, and the drift taken out of the current's.
+pub struct Swing {
+    tracks: Vec<Vec<swarm_core::Vec2>>,
+    tick_s: f64,
+}
+
+impl Swing {
+    /// Tracks `seconds` long, and a minute more.
+    pub fn new(w: &Waves, seconds: f64) -> Self {
+        let ticks = ((seconds + 60.0) / w.tick_s).ceil() as usize;
+        let tracks = (0..SEAS)
+            .map(|s| {
+                let sea = world_model::waves::Sea::new(&w.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0x7761_7665 + s as u64));
+                sea.still_antenna_m(&w.class, w.antenna_m, w.tick_s, ticks)
+            })
+            .collect();
+        Self { tracks, tick_s: w.tick_s }
+    }
+
+    /// The still hull's mean drift in each sea, m/s (east, north): what the waves carry it at,
+    /// the second-order excess over linear theory's integral included.
+    pub fn drifts_mps(&self) -> Vec<swarm_core::Vec2> {
+        self.tracks.iter().map(|t| (t[t.len() - 1] - t[0]) / ((t.len() - 1) as f64 * self.tick_s)).collect()
+    }
+
+    /// `n` samples `dt_s` apart on `axis` of track `track`, from `start` ticks on.
+    fn segment(&self, track: usize, start: usize, n: usize, dt_s: f64, axis: usize) -> Vec<f64> {
+        let step = ((dt_s / self.tick_s).round() as usize).max(1);
+        (0..n).map(|i| self.tracks[track][(start + i * step).min(self.tracks[track].len() - 1)][axis]).collect()
+    }
+
+    /// How many ticks a run of `n` samples `dt_s` apart leaves free at the start of a track.
+    fn slack(&self, n: usize, dt_s: f64) -> usize {
+        let step = ((dt_s / self.tick_s).round() as usize).max(1);
+        self.tracks[0].len().saturating_sub(n * step)
+    }
+
+    /// The detrended structure function the waves alone give a run's axis, at `lags`: the mean
+    /// over every sea and three starts in each.
+    fn expected(&self, n: usize, dt_s: f64, axis: usize, lags: &[usize]) -> Vec<f64> {
+        let mut sum = vec![0.0; lags.len()];
+        let mut count = 0.0;
+        for track in 0..self.tracks.len() {
+            for third in 0..3 {
+                let d = stats::structure(&detrend(&self.segment(track, self.slack(n, dt_s) * third / 3, n, dt_s, axis)), lags);
+                sum.iter_mut().zip(&d).for_each(|(s, d)| *s += d);
+                count += 1.0;
+            }
+        }
+        sum.iter().map(|s| s / count).collect()
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -129,7 +207,7 @@ struct Prepared {
     weight: Vec<f64>,
 }
 
-pub fn fit(runs: &[Run]) -> Option<Pooled> {
+pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
     if runs.is_empty() {
         return None;
     }
@@ -138,11 +216,18 @@ pub fn fit(runs: &[Run]) -> Option<Pooled> {
     let (tau_min, tau_max) = (shortest_dt, (longest / 3.0).max(2.0 * shortest_dt));
     let taus: Vec<f64> = (0..TAUS).map(|g| tau_min * (tau_max / tau_min).powf(g as f64 / (TAUS - 1) as f64)).collect();
     let mut cache: HashMap<(usize, u64), (Vec<f64>, Vec<Vec<f64>>)> = HashMap::new();
+    let mut known: HashMap<(usize, u64, usize), Vec<f64>> = HashMap::new();
+    let mut known_of = |r: &Run, lags: &[usize]| -> Vec<f64> {
+        match swing {
+            Some(s) => known.entry((r.x.len(), r.dt_s.to_bits(), r.axis)).or_insert_with(|| s.expected(r.x.len(), r.dt_s, r.axis, lags)).clone(),
+            None => vec![0.0; lags.len()],
+        }
+    };
     let prepared: Vec<Prepared> = runs
         .iter()
         .map(|r| {
             let lags = stats::lags(r.x.len() / 3);
-            let d = stats::structure(&detrend(&r.x), &lags);
+            let d = stats::structure(&detrend(&r.x), &lags).iter().zip(known_of(r, &lags)).map(|(d, k)| d - k).collect();
             let (white, bias) = cache
                 .entry((r.x.len(), r.dt_s.to_bits()))
                 .or_insert_with(|| (expected(r.x.len(), 0.0, &lags), taus.iter().map(|tau| expected(r.x.len(), (-r.dt_s / tau).exp(), &lags)).collect()))
@@ -173,9 +258,15 @@ pub fn fit(runs: &[Run]) -> Option<Pooled> {
                 .iter()
                 .zip(&prepared)
                 .map(|(r, p)| {
-                    let x = simulate(r.x.len(), r.dt_s, &best, &mut rng);
+                    let mut x = simulate(r.x.len(), r.dt_s, &best, &mut rng);
                     let lags: Vec<usize> = p.lags_s.iter().map(|t| (t / r.dt_s).round() as usize).collect();
-                    Prepared { lags_s: Vec::new(), d: stats::structure(&detrend(&x), &lags), white: p.white.clone(), bias: p.bias.clone(), weight: p.weight.clone() }
+                    if let Some(s) = swing {
+                        // One of the seas' tracks, from a start drawn, taken out as the logs' were.
+                        let (track, start) = (rng.random_range(0..s.tracks.len()), rng.random_range(0..=s.slack(r.x.len(), r.dt_s)));
+                        x.iter_mut().zip(s.segment(track, start, r.x.len(), r.dt_s, r.axis)).for_each(|(x, w)| *x += w);
+                    }
+                    let d = stats::structure(&detrend(&x), &lags).iter().zip(known_of(r, &lags)).map(|(d, k)| d - k).collect();
+                    Prepared { lags_s: Vec::new(), d, white: p.white.clone(), bias: p.bias.clone(), weight: p.weight.clone() }
                 })
                 .collect();
             draws.extend(solve(&again, &all, &taus));
@@ -271,9 +362,9 @@ mod tests {
                     })
                     .collect()
             })
-            .map(|x| Run { dt_s: dt, x })
+            .map(|x| Run { dt_s: dt, x, axis: 0 })
             .collect();
-        let p = fit(&runs).unwrap();
+        let p = fit(&runs, None).unwrap();
         let (n, b, t) = (p.noise_var.unwrap(), p.bias_var.unwrap(), p.tau_s.unwrap());
         assert!(n.holds(noise * noise) && b.holds(bias * bias) && t.holds(tau), "{n:?} {b:?} {t:?}");
         // And they mean something: not wider than the values themselves.

@@ -75,9 +75,20 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
         anyhow::ensure!(logs.tracks.iter().any(|t| t.node == *node || t.source.ends_with(node.as_str())), "--still {node}: no log has a buoy or file of that name (logs of {})", logs.tracks.iter().map(|t| t.source.as_str()).collect::<Vec<_>>().join(", "));
     }
     let segments = fits::still_segments(&logs, req.still);
-    let still = fits::still(&segments);
+    let waves = req.scenario.and_then(sea_of);
+    let still = fits::still(&segments, waves.as_ref());
     let mut fitted = still.fitted;
     let mut notes = logs.notes.clone();
+    if let Some(w) = &waves {
+        let swing = w.config.fix_structure_m2(world_model::hull::ORBITAL_DEPTH_M, w.antenna_m, &[1e6])[0].sqrt();
+        notes.push(format!(
+            "the scenario's sea (Hs {:.2} m, Tp {:.2} s, towards {:.0} degrees): its swing of the fixes ({swing:.3} m RMS along it) is taken out of the GPS's fit and its drift of a free hull ({:.4} m/s) out of the current's; the calibrated scenario keeps the sea",
+            w.config.hs_m,
+            w.config.tp_s,
+            w.config.towards_deg,
+            w.config.hull_drift_mps(world_model::hull::ORBITAL_DEPTH_M)
+        ));
+    }
     let mut links = Vec::new();
     let mut radio_plot = (Vec::new(), Vec::new());
     match req.scenario {
@@ -94,7 +105,12 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
             fitted.extend(fits::battery(&logs, &entries, &entry_of));
             // The water the hull moves in: the still segments' drift, if they tell it.
             let drift = |axis: usize| fitted.iter().find(|f| f.field == format!("world.current.drift_mps.{axis}")).and_then(|f| f.interval).map(|i| i.value);
-            let water = drift(0).zip(drift(1)).map(|(x, y)| swarm_core::Vec2::new(x, y));
+            // The sea's drift is the water's too, for the hull (its mean over the waves).
+            let stokes = waves.as_ref().map_or(swarm_core::Vec2::zeros(), |w| {
+                let a = w.config.towards_deg.to_radians();
+                swarm_core::Vec2::new(a.cos(), a.sin()) * w.config.hull_drift_mps(world_model::hull::ORBITAL_DEPTH_M)
+            });
+            let water = drift(0).zip(drift(1)).map(|(x, y)| swarm_core::Vec2::new(x, y) + stokes);
             fitted.extend(hull::fit(&logs, &entries, &entry_of, water));
             let r = &s.scenario.radio;
             let config = radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
@@ -115,6 +131,15 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
         notes,
     };
     Ok((calibration, plot::Curves { gps: still.curves, radio_bins: radio_plot.0, radio_curve: radio_plot.1 }))
+}
+
+/// The scenario's sea, if it has one: what the still buoys' fixes rode.
+fn sea_of(scenario: &Loaded) -> Option<gps::Waves> {
+    let w = &scenario.scenario.world;
+    let config = w.waves.config(&w.wind);
+    let class = ClassParams::of(scenario.scenario.fleet.first()?.class);
+    let tick_s = scenario.scenario.run.as_ref().map_or(0.1, |r| 1.0 / r.tick_hz);
+    (config.hs_m > 0.0).then(|| gps::Waves { config, class, antenna_m: w.gps.antenna_height_m, tick_s })
 }
 
 /// Writes `calibration.json`, `fragment.toml`, the calibrated `scenario.toml` (with a scenario)
