@@ -1,11 +1,12 @@
 //! `orchestrator bench ...`: benchmarks that print figures, never timed assertions: the model's
 //! hot paths ([`model`]), the emulated swarm ([`run`]), the live view ([`live`]), the radio's
-//! authentication ([`auth`]), the tick protocol's wake-ups ([`wake`]) and runs over several
-//! hosts ([`hosts`]). Medians over repeats: the machine is noisy.
+//! authentication ([`auth`]), the tick protocol's wake-ups ([`wake`]), runs over several hosts
+//! ([`hosts`]) and reading a trial's logs ([`logs`]). Medians over repeats: the machine is noisy.
 
 pub mod auth;
 pub mod hosts;
 pub mod live;
+pub mod logs;
 pub mod model;
 pub mod run;
 pub mod wake;

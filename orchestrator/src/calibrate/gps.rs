@@ -291,37 +291,40 @@ pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
     Some(Pooled { fit: best, noise_var: interval(best.noise_var, &|f| f.noise_var, 0.0), bias_var: interval(best.bias_var, &|f| f.bias_var, 0.0), tau_s, curves })
 }
 
-/// The best τ of the grid for the runs `use_runs`, and its two variances (non-negative).
+/// The best τ of the grid for the runs `use_runs`, and its two variances (non-negative): weighted
+/// least squares on the white and bias bases, both or either alone, from the normal equations'
+/// sums (no matrix is built: the bootstrap solves this hundreds of times over every lag).
 fn solve(runs: &[Prepared], use_runs: &[usize], taus: &[f64]) -> Option<Fit> {
     let mut best: Option<(f64, Fit)> = None;
-    let rows_of = |g: usize, cols: [bool; 2]| {
-        let mut rows = Vec::new();
-        let (mut b, mut w) = (Vec::new(), Vec::new());
+    let rows: usize = use_runs.iter().map(|r| runs[*r].d.len()).sum();
+    for (g, tau) in taus.iter().enumerate() {
+        // Σ w a², Σ w a b, Σ w b², Σ w a y, Σ w b y, Σ w y² for a the white basis, b the bias's.
+        let (mut aa, mut ab, mut bb, mut ay, mut by, mut yy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for &r in use_runs {
             let p = &runs[r];
-            for (k, d) in p.d.iter().enumerate() {
-                rows.push([p.white[k], p.bias[g][k]].iter().zip(cols).filter(|(_, c)| *c).map(|(x, _)| *x).collect::<Vec<f64>>());
-                b.push(*d);
-                w.push(p.weight[k]);
+            for (k, y) in p.d.iter().enumerate() {
+                let (a, b, w) = (p.white[k], p.bias[g][k], p.weight[k]);
+                aa += w * a * a;
+                ab += w * a * b;
+                bb += w * b * b;
+                ay += w * a * y;
+                by += w * b * y;
+                yy += w * y * y;
             }
         }
-        (rows, b, w)
-    };
-    for (g, tau) in taus.iter().enumerate() {
-        for cols in [[true, true], [true, false], [false, true]] {
-            let (rows, b, w) = rows_of(g, cols);
-            let Some(x) = stats::least_squares(&rows, &b, &w) else { continue };
-            if x.iter().any(|v| *v < 0.0) {
+        let det = aa * bb - ab * ab;
+        let candidates = [
+            (det != 0.0).then(|| ((bb * ay - ab * by) / det, (aa * by - ab * ay) / det)),
+            (aa != 0.0).then(|| (ay / aa, 0.0)),
+            (bb != 0.0).then(|| (0.0, by / bb)),
+        ];
+        for (noise_var, bias_var) in candidates.into_iter().flatten() {
+            if !(noise_var >= 0.0 && bias_var >= 0.0 && noise_var.is_finite() && bias_var.is_finite()) {
                 continue;
             }
-            let (noise_var, bias_var) = match cols {
-                [true, true] => (x[0], x[1]),
-                [true, false] => (x[0], 0.0),
-                _ => (0.0, x[0]),
-            };
-            let sse: f64 = rows.iter().zip(&b).zip(&w).map(|((r, y), wi)| wi * (dot(r, &x) - y).powi(2)).sum();
+            let sse = (noise_var * noise_var * aa + 2.0 * noise_var * bias_var * ab + bias_var * bias_var * bb - 2.0 * (noise_var * ay + bias_var * by) + yy).max(0.0);
             if best.as_ref().is_none_or(|(s, _)| sse < *s) {
-                let fit = Fit { noise_var, bias_var, tau_s: *tau, tau_at_edge: g == 0 || g == taus.len() - 1, residual: (sse / b.len().max(1) as f64).sqrt() };
+                let fit = Fit { noise_var, bias_var, tau_s: *tau, tau_at_edge: g == 0 || g == taus.len() - 1, residual: (sse / rows.max(1) as f64).sqrt() };
                 best = Some((sse, fit));
             }
         }

@@ -17,6 +17,8 @@ use super::stats;
 
 /// The stretch of powered motion fitted after each step, s.
 pub const POWERED_S: f64 = 40.0;
+// The logs keep the compass that long after a step.
+const _: () = assert!(POWERED_S < super::logs::HEADINGS_AFTER_A_STEP_S);
 const DRAG: (f64, f64, usize) = (1.0, 60.0, 60);
 const ADDED_MASS: (f64, f64, usize) = (0.2, 20.0, 40);
 const SUBSTEP_S: f64 = 0.02;

@@ -40,7 +40,8 @@ pub struct Track {
     /// GPS fixes: time s, position m (east, north).
     pub fixes: Vec<(f64, Vec2)>,
     /// Compass: time s, heading rad counter-clockwise from east; only while the motors are off
-    /// (what the compass's fit reads), or all of them in a log without motors.
+    /// (what the compass's fit reads) and for [`HEADINGS_AFTER_A_STEP_S`] after they start (the
+    /// hull's fit), or all of them in a log without motors.
     pub headings: Vec<(f64, f64)>,
     /// Thruster commands, each in [-1, 1]; none: the log does not have the motors (a receiver's
     /// capture), so it is all one still segment.
@@ -72,6 +73,10 @@ pub struct Logs {
     /// The scenario each recording says it was made under (its `scenario` metadata): file, text.
     pub scenarios: Vec<(String, String)>,
 }
+
+/// How long after the motors start the compass is kept, s: the hull's fit reads the first
+/// powered stretch after a still one.
+pub const HEADINGS_AFTER_A_STEP_S: f64 = 60.0;
 
 /// A send this close to the end of a receiver's log is left out of its link's count, s.
 pub const LAST_HEARD_S: f64 = 1.0;
@@ -249,6 +254,8 @@ struct RawBuoy {
     /// Beacons heard, by sender.
     heard: BTreeMap<u16, Vec<f64>>,
     beacon_bytes: Option<u32>,
+    /// When the motors last started after being off.
+    powered_from: Option<f64>,
 }
 
 impl RawBuoy {
@@ -256,9 +263,14 @@ impl RawBuoy {
         (self.fixes[0].0, self.fixes[self.fixes.len() - 1].0)
     }
 
-    /// The motors are off (or the log has none): the compass's fit reads this heading.
+    /// The motors are off (or the log has none).
     fn still(&self) -> bool {
         self.thrusts.as_ref().and_then(|t| t.last()).is_none_or(|(_, c)| c.iter().all(|x| x.abs() < 1e-9))
+    }
+
+    /// A fit reads the heading at `t`: the motors are off, or started a moment ago.
+    fn heading_read(&self, t: f64) -> bool {
+        self.still() || self.powered_from.is_some_and(|from| t - from <= HEADINGS_AFTER_A_STEP_S)
     }
 }
 
@@ -420,6 +432,9 @@ impl McapState {
             "thrusters" => {
                 let c = numbers(m, "commands").with_context(at)?;
                 let c: [f64; 3] = c.try_into().map_err(|c: Vec<f64>| anyhow::anyhow!("{}: {} thruster commands, not 3", at(), c.len()))?;
+                if b.still() && c.iter().any(|x| x.abs() >= 1e-9) {
+                    b.powered_from = Some(t);
+                }
                 b.thrusts.get_or_insert_with(Vec::new).push((t, c));
                 Ok(())
             }
@@ -467,7 +482,7 @@ fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
         }
     }
     if let Some(h) = m.get("heading_rad").and_then(Value::as_f64)
-        && b.still()
+        && b.heading_read(t)
     {
         b.headings.push((t, h));
     }

@@ -47,6 +47,19 @@ pub(super) enum BenchWhat {
         #[arg(long)]
         sweep: Option<PathBuf>,
     },
+    /// Reading a trial's field logs: `calibrate`'s wall time and peak memory against the logs'
+    /// size, beside only decompressing them (logs made here at a field build's rates).
+    Logs {
+        #[arg(long, default_value_t = 22)]
+        buoys: usize,
+        /// Hours of trial, each size measured in turn.
+        #[arg(long, value_delimiter = ',', default_value = "0.375,1.5,6")]
+        hours: Vec<f64>,
+        /// Where the logs are made and kept, to be read again by a later measurement (default: a
+        /// temporary directory, removed after each size).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
     /// The answering end of the wake-up floor's measurement (run by `bench run`).
     #[command(hide = true)]
     Echo { settings: PathBuf, index: usize },
@@ -82,6 +95,7 @@ pub(super) fn bench(what: BenchWhat) -> anyhow::Result<()> {
         BenchWhat::Wake { rounds, repeats } => wake(rounds, repeats),
         BenchWhat::Auth => auth(),
         BenchWhat::Model { sweep } => model(sweep),
+        BenchWhat::Logs { buoys, hours, dir } => logs(buoys, &hours, dir),
     }
 }
 
@@ -206,6 +220,35 @@ fn model(sweep: Option<PathBuf>) -> anyhow::Result<()> {
         super::analysis::run_sweep(&file, &out, None, None)?;
         println!("  full sweep of {}: {:.1} s wall on {} threads", file.display(), t.elapsed().as_secs_f64(), rayon::current_num_threads());
         std::fs::remove_dir_all(&out).ok();
+    }
+    Ok(())
+}
+
+fn logs(buoys: usize, hours: &[f64], dir: Option<PathBuf>) -> anyhow::Result<()> {
+    anyhow::ensure!(buoys >= 1 && hours.iter().all(|h| *h > 0.0), "--buoys must be at least 1 and every --hours above 0");
+    let keep = dir.is_some();
+    let dir = dir.unwrap_or_else(|| std::env::temp_dir().join(format!("bst-bench-logs-{}", std::process::id())));
+    let removed = bench::RemovedOnDrop(dir.clone());
+    println!("calibrate over a trial's field logs ({buoys} buoys, made at a field build's rates), one process each size");
+    println!("| hours | logs, MB | bytes a buoy-second | decompress only, s | calibrate, s | MB/s | vs decompressing | peak memory, MB | memory / logs |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let rows = bench::logs::logs(&dir, buoys, hours, keep)?;
+    if keep {
+        removed.keep();
+    }
+    for r in rows {
+        let mb = r.bytes as f64 / 1e6;
+        println!(
+            "| {} | {mb:.0} | {:.0} | {:.1} | {:.1} | {:.0} | {:.2}x | {:.0} | {:.3} |",
+            r.hours,
+            r.bytes as f64 / (r.buoys as f64 * r.hours * 3600.0),
+            r.decompress_s,
+            r.calibrate_s,
+            mb / r.calibrate_s,
+            r.calibrate_s / r.decompress_s,
+            r.peak_rss_bytes as f64 / 1e6,
+            r.peak_rss_bytes as f64 / r.bytes as f64,
+        );
     }
     Ok(())
 }
