@@ -421,6 +421,40 @@ fn the_shadowing_fade_is_gauss_markov_with_the_configured_size_and_time() {
 }
 
 #[test]
+fn the_shadowing_fades_time_is_time_however_often_it_is_sampled() {
+    // Sampled every tick of 0.05 s or 0.2 s, every second, or at irregular times (a link's
+    // packets), the fade keeps its 10 s: correlated e^-1 = 0.368 at 10 s apart, e^-0.5 at 5 s.
+    // One that decayed once a packet would be e^-(10 / dt) at 10 s.
+    let mut r = rng();
+    for step in [0.05, 0.2, 1.0] {
+        let mut links = Links::new(physical(vec![]), vec![], step);
+        let series: Vec<f64> = (0..(100_000.0 / step) as usize).map(|k| links.fade(0, 1, k as f64 * step, &mut r)).collect();
+        let n = series.len() as f64;
+        let mean = series.iter().sum::<f64>() / n;
+        let var = series.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        for (lag_s, expected) in [(10.0, (-1.0f64).exp()), (5.0, (-0.5f64).exp())] {
+            let lag = (lag_s / step) as usize;
+            let c = series.windows(lag + 1).map(|w| (w[0] - mean) * (w[lag] - mean)).sum::<f64>() / ((series.len() - lag) as f64 * var);
+            // 10,000 correlation times: good to about 0.015 (1 sigma).
+            assert!((c - expected).abs() < 0.05, "every {step} s: correlation {c:.3} at {lag_s} s");
+        }
+        assert!((var - 16.0).abs() < 1.6, "every {step} s: variance {var}");
+    }
+    // Irregular: pairs of samples exactly 10 s apart, each pair after a gap drawn from 0.01 to
+    // 30 s; the pairs' correlation is e^-1 whatever came before.
+    let mut links = Links::new(physical(vec![]), vec![], 0.1);
+    let (mut t, mut pairs) = (0.0, Vec::new());
+    for _ in 0..20_000 {
+        t += 0.01 + 30.0 * rand::Rng::random::<f64>(&mut r);
+        let a = links.fade(0, 1, t, &mut r);
+        t += 10.0;
+        pairs.push((a, links.fade(0, 1, t, &mut r)));
+    }
+    let c = pairs.iter().map(|(a, b)| a * b).sum::<f64>() / pairs.iter().map(|(a, _)| a * a).sum::<f64>();
+    assert!((c - (-1.0f64).exp()).abs() < 0.03, "irregular: correlation {c:.3} at 10 s");
+}
+
+#[test]
 fn attenuation_shrinks_the_simple_range_as_path_loss_at_exponent_four_would() {
     // 12 dB at exponent 4: the range times 10^(-12 / 40) = 0.501187 (worked by hand), 100 m
     // to 50.12 m; 40 dB: a tenth.

@@ -228,6 +228,77 @@ mod tests {
         assert!((auto - (-1.0f64).exp()).abs() < 0.06, "autocorrelation at tau {auto}");
     }
 
+    /// The lag-`lag` autocorrelation of a series.
+    fn autocorrelation(xs: &[f64], lag: usize) -> f64 {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        xs.windows(lag + 1).map(|w| (w[0] - mean) * (w[lag] - mean)).sum::<f64>() / ((xs.len() - lag) as f64 * var)
+    }
+
+    #[test]
+    fn the_bias_decays_with_time_not_with_fixes_at_every_rate_and_tick() {
+        // A Gauss-Markov bias of 10 s: its fixes, whatever their rate and the world's tick, are
+        // correlated e^(-L / 10) at a lag of L seconds (worked by hand: e^-1 = 0.368 at 10 s,
+        // e^-0.5 = 0.607 at 5 s). A bias that decayed once a fix, or once a tick, would be
+        // e^-5 at 10 s with 5 Hz fixes, e^-0.05 at 2 s fixes.
+        let tau = 10.0;
+        for rate in [0.5, 2.0, 5.0] {
+            for tick in [0.05, 0.1, 0.2] {
+                let e = errors(GpsConfig { bias_m: 1.0, bias_time_s: tau, ..GpsConfig::perfect(rate) }, 20_000, tick);
+                assert_eq!(e.len(), (20_000.0 * rate) as usize, "{rate} Hz, tick {tick} s: every fix");
+                let xs: Vec<f64> = e.iter().map(|(_, e)| e.x).collect();
+                // 2,000 correlation times: each correlation good to about 0.02 (1 sigma).
+                for (lag_s, expected) in [(tau, (-1.0f64).exp()), (tau / 2.0, (-0.5f64).exp())] {
+                    let r = autocorrelation(&xs, (lag_s * rate).round() as usize);
+                    assert!((r - expected).abs() < 0.07, "{rate} Hz, tick {tick} s: correlation {r:.3} at {lag_s} s, e^(-lag / tau) = {expected:.3}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dropouts_last_their_mean_and_come_at_their_rate_at_every_tick() {
+        // One a minute of 5 s on average, exponential both: 5 / 65 of the time without a fix,
+        // and outages of 5 s on average, measured at the tick (a tick's length either side).
+        for tick in [0.05, 0.2, 1.0] {
+            let config = GpsConfig { dropouts_per_hour: 60.0, dropout_mean_s: 5.0, ..GpsConfig::perfect(1.0 / tick) };
+            let mut gps = Gps::new(config, 9);
+            let ticks = (72_000.0 / tick) as u64;
+            let (mut lost, mut outages, mut in_outage) = (0u64, 0u64, false);
+            for k in 0..ticks {
+                let out = gps.sample(nanos(k as f64 * tick), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).is_none();
+                lost += u64::from(out);
+                outages += u64::from(out && !in_outage);
+                in_outage = out;
+            }
+            let share = lost as f64 / ticks as f64;
+            let mean_s = lost as f64 * tick / outages as f64;
+            // About 1,100 outages: the share good to 0.004, the mean length to 0.15 s (1 sigma).
+            assert!((share - 5.0 / 65.0).abs() < 0.015, "tick {tick} s: {share:.4} of the time without a fix");
+            assert!((mean_s - 5.0).abs() < 0.6 + tick, "tick {tick} s: outages of {mean_s:.2} s on average");
+        }
+    }
+
+    #[test]
+    fn latency_is_time_at_every_tick() {
+        // 0.3 s of latency: a fix taken at t is delivered at the first tick at or after t + 0.3
+        // (worked by hand): at 0.05 s ticks 0.30 s later, at 0.2 s ticks 0.4 s, at 0.25 s 0.5 s.
+        for (tick, delay) in [(0.05, 0.3), (0.1, 0.3), (0.2, 0.4), (0.25, 0.5)] {
+            let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(1.0 / tick) }, 1);
+            let got: Vec<(f64, f64)> = (0..40)
+                .filter_map(|k| {
+                    let now = nanos(k as f64 * tick);
+                    gps.sample(now, Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| (secs(now), secs(m.fix.t_ns)))
+                })
+                .collect();
+            assert!(!got.is_empty());
+            for (at, taken) in &got {
+                assert!((at - taken - delay).abs() < 1e-9, "tick {tick} s: taken at {taken}, delivered at {at}");
+            }
+        }
+    }
+
     #[test]
     fn latency_delays_the_fix() {
         let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, 1);

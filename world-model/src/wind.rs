@@ -116,6 +116,30 @@ mod tests {
     }
 
     #[test]
+    fn the_gusts_time_is_time_at_every_step() {
+        // The OU step is exact for any step: stepped every 0.05, 0.5, 2 or 8 s, the gust is
+        // correlated e^-1 at a lag of its 8 s, and keeps its variance. A gust that decayed once a
+        // step whatever its length would be e^-(8 / dt) at that lag.
+        let config = WindConfig { speed_mps: 0.0, towards_deg: 0.0, gust_mps: 1.0, gust_time_s: 8.0, surface_drift: 0.0 };
+        for dt in [0.05, 0.5, 2.0, 8.0] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let mut wind = Wind::new(config, &mut rng);
+            let n = (160_000.0 / dt) as usize;
+            let xs: Vec<f64> = (0..n).map(|_| {
+                wind.step(dt, &mut rng);
+                wind.velocity().x
+            }).collect();
+            let mean = xs.iter().sum::<f64>() / n as f64;
+            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+            let lag = (8.0 / dt) as usize;
+            let auto = xs.windows(lag + 1).map(|w| (w[0] - mean) * (w[lag] - mean)).sum::<f64>() / ((n - lag) as f64 * var);
+            // 20,000 correlation times: the variance good to 1%, the correlation to 0.01.
+            assert!((var - 1.0).abs() < 0.05, "step {dt} s: variance {var}");
+            assert!((auto - (-1.0f64).exp()).abs() < 0.04, "step {dt} s: correlation {auto:.3} at 8 s");
+        }
+    }
+
+    #[test]
     fn windage_pushes_along_the_relative_wind() {
         let f = windage_force(Vec2::new(10.0, 0.0), Vec2::zeros(), 0.04, 0.5);
         assert!((f.x - 0.5 * AIR_DENSITY_KG_M3 * 0.5 * 0.04 * 100.0).abs() < 1e-12 && f.y == 0.0);

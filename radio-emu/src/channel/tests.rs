@@ -50,6 +50,26 @@ fn a_delivery_is_due_at_the_first_boundary_after_it_and_never_before_the_next_ti
 }
 
 #[test]
+fn latency_is_time_at_every_tick_length() {
+    // 0.25 s of latency for a send in tick 5, at other tick lengths (worked by hand): at 0.05 s
+    // sent at 0.25 s, delivered 0.50 s, the boundary that starts tick 10: handed over by the end
+    // of tick 9; at 0.2 s sent at 1.0 s, delivered 1.25 s, inside tick 6: by the end of tick 6;
+    // at 0.25 s sent 1.25 s, delivered 1.5 s, the start of tick 6: by the end of tick 5.
+    for (tick_s, due_at) in [(0.05, 9), (0.2, 6), (0.25, 5)] {
+        let config = LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), station_range_m: None, loss: 0.0, latency_s: 0.25, physical: Default::default(), relay_hops: 0, events: Vec::new() };
+        let names = vec!["b0".to_owned(), "b1".to_owned()];
+        let mut c = Channel::new(Links::new(config, names, tick_s), 7, tick_s, 2);
+        let at = nodes(&[0.0, 50.0]);
+        let sent = c.transmit(5, 0, &[], &[message(0, 0)], &at);
+        assert_eq!(fates(&sent[0]), vec![(1, Fate::Delivered(nanos(5.0 * tick_s + 0.25)))], "tick {tick_s} s");
+        for tick in 5..due_at {
+            assert!(due(&mut c, tick, &at).is_empty(), "tick {tick_s} s: handed over at tick {tick}, before {due_at}");
+        }
+        assert_eq!(due(&mut c, due_at, &at), vec![(1, 0, 0)], "tick {tick_s} s");
+    }
+}
+
+#[test]
 fn a_broadcast_reaches_who_is_in_range_at_the_next_tick_once() {
     let mut c = channel(0, 0.0, &["b0", "b1", "b2"]);
     let at = nodes(&[0.0, 80.0, 160.0]);
