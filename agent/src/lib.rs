@@ -94,7 +94,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
                 }
             };
             if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), swarm_core::auth::claimed_beacon_sender(&bytes));
+                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), swarm_core::auth::claimed_beacon(&bytes));
             }
         }
         let mission_before = buoy.mission().map(|m| m.seq);
@@ -115,7 +115,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         if let Some(beacon) = &out.beacon {
             let sealed = auth::seal_beacon(beacon, &keys.swarm);
             if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "sent", beacon_key, sealed.len(), None, Some(config.id));
+                log_radio(log, cycle.t_ns, "sent", beacon_key, sealed.len(), None, Some((config.id, beacon.seq)));
             }
             radio.send(beacon_key, sealed)?;
         }
@@ -147,11 +147,11 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `sender`: the buoy itself for what it sent; for a beacon heard, the id it says (an authentic
-/// one's is its own), for the log only.
-fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>, sender: Option<u32>) {
-    let sender = sender.map(|id| format!("b{id}"));
-    let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None, sender };
+/// `beacon`: its sender and sequence number: the buoy itself for what it sent; for a beacon heard,
+/// what it says (an authentic one's are its own), for the log only.
+fn log_radio(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, direction: &str, key: &str, bytes: usize, outcome: Option<&str>, beacon: Option<(u32, u64)>) {
+    let (sender, sequence) = (beacon.map(|(id, _)| format!("b{id}")), beacon.map(|(_, seq)| seq));
+    let message = swarm_record::RadioMessage { direction: direction.into(), key: key.into(), bytes: bytes as u32, outcome: outcome.map(Into::into), rssi_dbm: None, sender, sequence };
     log.log(Channel::Radio, When::At(t_ns), &message);
 }
 

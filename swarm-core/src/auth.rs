@@ -161,10 +161,15 @@ fn decoded<M: Message>(body: &[u8]) -> Result<M, Rejection> {
 /// holders of the swarm key can): for the radio emulator, to hold each node to its own name.
 /// `None` if `bytes` is not a beacon.
 pub fn claimed_beacon_sender(bytes: &[u8]) -> Option<u32> {
+    claimed_beacon(bytes).map(|(id, _)| id)
+}
+
+/// The sender and sequence number a sealed beacon says it has (not authenticated: for a log).
+pub fn claimed_beacon(bytes: &[u8]) -> Option<(u32, u64)> {
     if wire::kind_of(bytes)? != Beacon::KIND || bytes.len() < 4 + MIC_BYTES {
         return None;
     }
-    wire::decode::<Beacon>(&bytes[..bytes.len() - MIC_BYTES]).ok().map(|b| b.id)
+    wire::decode::<Beacon>(&bytes[..bytes.len() - MIC_BYTES]).ok().map(|b| (b.id, b.seq))
 }
 
 pub fn open(bytes: &[u8], keys: &Keys) -> Result<Opened, Rejection> {
@@ -303,6 +308,7 @@ mod tests {
     fn the_claimed_sender_is_read_without_the_key() {
         let (keys, signer) = keys();
         assert_eq!(claimed_beacon_sender(&seal_beacon(&beacon(), &keys.swarm)), Some(4));
+        assert_eq!(claimed_beacon(&seal_beacon(&Beacon { seq: 77, ..beacon() }, &keys.swarm)), Some((4, 77)));
         // Whoever sealed it: the emulator checks names, not tags.
         assert_eq!(claimed_beacon_sender(&seal_beacon(&Beacon { id: 9, ..beacon() }, &SwarmKey::from_bytes([4; 32]))), Some(9));
         assert_eq!(claimed_beacon_sender(&seal_mission(&mission(), &signer)), None);

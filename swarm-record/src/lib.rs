@@ -5,9 +5,11 @@
 
 use std::collections::BTreeMap;
 
+mod pick;
 pub mod stream;
 
 pub use foxglove::Encode;
+pub use pick::{Picked, Picker};
 use prost::Message;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
 use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};
@@ -199,7 +201,7 @@ pub struct Link {
 #[derive(Default)]
 pub struct Decoder {
     /// Message types by full name (`package.Name`).
-    messages: BTreeMap<String, DescriptorProto>,
+    pub(crate) messages: BTreeMap<String, DescriptorProto>,
     /// Enum values by enum type's full name.
     enums: BTreeMap<String, BTreeMap<i32, String>>,
 }
@@ -293,7 +295,7 @@ impl Decoder {
     /// The value(s) of one occurrence of a field (several: a packed repeated scalar).
     /// The full name that `type_name`, as written in message `scope`, refers to: protobuf's
     /// scoping, innermost first.
-    fn resolve(&self, scope: &str, type_name: &str, known: impl Fn(&str) -> bool) -> Option<String> {
+    pub(crate) fn resolve(&self, scope: &str, type_name: &str, known: impl Fn(&str) -> bool) -> Option<String> {
         if let Some(full) = type_name.strip_prefix('.') {
             return Some(full.to_owned());
         }
@@ -385,7 +387,7 @@ fn default_of(t: Type) -> Value {
     }
 }
 
-fn varint(b: &[u8], at: &mut usize) -> Option<u64> {
+pub(crate) fn varint(b: &[u8], at: &mut usize) -> Option<u64> {
     let mut v = 0u64;
     for shift in (0..64).step_by(7) {
         let byte = *b.get(*at)?;
@@ -398,7 +400,7 @@ fn varint(b: &[u8], at: &mut usize) -> Option<u64> {
     None
 }
 
-fn take<'a>(b: &'a [u8], at: &mut usize, n: usize) -> Option<&'a [u8]> {
+pub(crate) fn take<'a>(b: &'a [u8], at: &mut usize, n: usize) -> Option<&'a [u8]> {
     let out = b.get(*at..at.checked_add(n)?)?;
     *at += n;
     Some(out)
@@ -435,8 +437,8 @@ pub fn start_unix_ns(bytes: &[u8]) -> anyhow::Result<u64> {
 pub fn read_json(bytes: &[u8], whole: bool) -> anyhow::Result<BTreeMap<String, Vec<(u64, Value)>>> {
     let mut out: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
     let read = stream::stream(bytes, &|_| true, &mut |item| {
-        if let stream::Item::Message { topic, t_ns, value } = item {
-            out.entry(topic.to_owned()).or_default().push((t_ns, value));
+        if let stream::Item::Message(m) = item {
+            out.entry(m.topic.to_owned()).or_default().push((m.t_ns, m.json()?));
         }
         Ok(())
     });
@@ -483,6 +485,9 @@ pub struct RadioMessage {
     /// Its sender's node (`b3`): the buoy itself for what it sent; for a beacon heard, its
     /// authenticated id, or the id a rejected one claims; none for a mission.
     pub sender: Option<String>,
+    /// A beacon's sequence number, as its sender numbered it (a heard one's as it says): which
+    /// send a hearing is of, however late the buoy read it.
+    pub sequence: Option<u64>,
 }
 
 /// `/<node>/mission`: a new mission taken.

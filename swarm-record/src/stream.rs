@@ -35,9 +35,29 @@ pub struct Garbled {
 pub enum Item<'a> {
     /// A metadata record (the `scenario`, the `clock`, a field log's drop counts).
     Metadata { name: &'a str, metadata: &'a BTreeMap<String, String> },
-    /// A message of a channel asked for: its topic, simulated time (ns since the file's clock
-    /// start) and its content decoded by the channel's own schema.
-    Message { topic: &'a str, t_ns: u64, value: Value },
+    /// A message of a channel asked for.
+    Message(Message<'a>),
+}
+
+/// A message of a channel asked for: its topic, simulated time (ns since the file's clock start)
+/// and its bytes, with the decoder that has its channel's schema: decoded whole ([`Message::json`])
+/// or a few fields picked ([`Decoder::picker`]).
+pub struct Message<'a> {
+    pub topic: &'a str,
+    pub t_ns: u64,
+    pub data: &'a [u8],
+    /// Its schema's name.
+    pub schema: &'a str,
+    pub decoder: &'a Decoder,
+    /// Its number on its channel (1, 2, ...).
+    pub sequence: u32,
+}
+
+impl Message<'_> {
+    /// The whole message as JSON, by its channel's schema.
+    pub fn json(&self) -> anyhow::Result<Value> {
+        self.decoder.decode(self.schema, self.data).map_err(|e| anyhow::anyhow!("{} message {}: {e}", self.topic, self.sequence))
+    }
 }
 
 /// How a stream ended.
@@ -49,9 +69,9 @@ pub struct Ending {
     pub cut: Option<String>,
     /// Bytes read.
     pub bytes: u64,
-    /// Messages in the file (of every channel), and of those asked for.
+    /// Messages in the file (of every channel), and of the channels asked for.
     pub messages: u64,
-    pub decoded: u64,
+    pub asked: u64,
     /// The last message's simulated time, ns.
     pub last_t_ns: u64,
 }
@@ -164,7 +184,7 @@ impl State<'_> {
                 if header.uncompressed_crc != 0 && crc32fast::hash(&raw) != header.uncompressed_crc {
                     return Err(Garbled { at, what: "a chunk that fails its CRC".into() }.into());
                 }
-                let mut messages = Vec::new();
+                let mut messages: Vec<(u16, u64, u32, &[u8])> = Vec::new();
                 let mut pos = 0usize;
                 while pos < raw.len() {
                     let head = raw.get(pos..pos + 9).ok_or_else(|| Garbled { at, what: format!("a chunk whose last record is cut, {} bytes into it", pos) })?;
@@ -176,21 +196,27 @@ impl State<'_> {
                     }
                     pos += 9 + body.len();
                 }
-                for (topic, t_ns, value) in messages {
-                    visit(Item::Message { topic: &topic, t_ns, value })?;
+                for (id, t_ns, sequence, data) in messages {
+                    self.visit(id, t_ns, sequence, data, visit)?;
                 }
             }
             other => {
-                if let Some((topic, t_ns, value)) = self.inner(other, at, visit)? {
-                    visit(Item::Message { topic: &topic, t_ns, value })?;
+                if let Some((id, t_ns, sequence, data)) = self.inner(other, at, visit)? {
+                    self.visit(id, t_ns, sequence, data, visit)?;
                 }
             }
         }
         Ok(())
     }
 
-    /// A record outside a chunk or in one: the messages of wanted channels come back decoded.
-    fn inner(&mut self, record: Record, at: u64, visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<Option<(String, u64, Value)>> {
+    fn visit(&self, id: u16, t_ns: u64, sequence: u32, data: &[u8], visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<()> {
+        let c = &self.channels[&id];
+        let schema = c.schema.as_deref().expect("a wanted channel has a schema");
+        visit(Item::Message(Message { topic: &c.topic, t_ns, data, schema, decoder: &self.decoder, sequence }))
+    }
+
+    /// A record outside a chunk or in one: the messages of wanted channels come back, by channel.
+    fn inner<'r>(&mut self, record: Record<'r>, at: u64, visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<Option<(u16, u64, u32, &'r [u8])>> {
         match record {
             Record::Schema { header, data } => {
                 self.schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
@@ -242,10 +268,11 @@ impl State<'_> {
                 let t_ns = header.log_time.checked_sub(self.start_ns).with_context(|| format!("{}: message {} at {} ns, before the recording's start ({} ns)", c.topic, header.sequence, header.log_time, self.start_ns))?;
                 self.ending.last_t_ns = self.ending.last_t_ns.max(t_ns);
                 if c.wanted {
-                    let name = c.schema.as_ref().expect("a wanted channel has a schema");
-                    let value = self.decoder.decode(name, &data).map_err(|e| anyhow::anyhow!("{} message {} (at byte {at}): {e}", c.topic, header.sequence))?;
-                    self.ending.decoded += 1;
-                    return Ok(Some((c.topic.clone(), t_ns, value)));
+                    self.ending.asked += 1;
+                    let std::borrow::Cow::Borrowed(data) = data else {
+                        return Err(Garbled { at, what: format!("{} message {}: not read in place", c.topic, header.sequence) }.into());
+                    };
+                    return Ok(Some((header.channel_id, t_ns, header.sequence, data)));
                 }
             }
             _ => {}
@@ -297,8 +324,8 @@ mod tests {
     fn read(bytes: &[u8], wanted: &dyn Fn(&str) -> bool) -> anyhow::Result<(Ending, Vec<(String, u64, Value)>)> {
         let mut got = Vec::new();
         let ending = stream(bytes, wanted, &mut |item| {
-            if let Item::Message { topic, t_ns, value } = item {
-                got.push((topic.to_owned(), t_ns, value));
+            if let Item::Message(m) = item {
+                got.push((m.topic.to_owned(), m.t_ns, m.json()?));
             }
             Ok(())
         })?;
@@ -311,7 +338,7 @@ mod tests {
         assert!(chunks.len() > 5, "{} chunks", chunks.len());
         let (ending, got) = read(&bytes, &|t| t.ends_with("/sensors")).unwrap();
         assert!(ending.closed && ending.cut.is_none() && ending.bytes == bytes.len() as u64, "{ending:?}");
-        assert_eq!((ending.messages, ending.decoded, got.len()), (600, 300, 300));
+        assert_eq!((ending.messages, ending.asked, got.len()), (600, 300, 300));
         assert_eq!((got[0].1, got[299].1), (100_000_000, 30_000_000_000));
         assert_eq!(got[41].2["heading_rad"], 42.0);
     }
@@ -363,7 +390,7 @@ mod tests {
         one[chunks[1] as usize + 80] ^= 0x20;
         let mut seen = 0;
         let e = stream(&one[..], &|_| true, &mut |i| {
-            seen += matches!(i, Item::Message { .. }) as usize;
+            seen += matches!(i, Item::Message(_)) as usize;
             Ok(())
         })
         .unwrap_err();

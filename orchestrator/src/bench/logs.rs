@@ -3,9 +3,10 @@
 //! decompress them (the floor a streaming reader is held to).
 //!
 //! The logs are made here, on the field log's own channels and schemas at a field build's rates
-//! (`agent::field_log`): every NMEA line a receiver sends (GGA, RMC and HDT at 5 Hz), a sensor
-//! frame and a thruster command each control cycle (10 Hz), the motor controller's report each
-//! second, a beacon sent each second and every other buoy's heard. Each buoy lies still for its
+//! (`agent::field_log`), as a rehearsal's field logs hold them (`--hardware serial`): every NMEA
+//! line the receiver and compass send (GGA, RMC and HDT at 10 Hz), a sensor frame, a thruster
+//! command and the buoy's telemetry each control cycle (10 Hz), the motor controller's report
+//! each second, a beacon sent each second and every other buoy's heard. Each buoy lies still for its
 //! first ten minutes, then drives: what `calibrate` fits from a trial.
 
 use std::collections::BTreeMap;
@@ -18,7 +19,7 @@ use swarm_record as record;
 
 /// The field build's rates: control cycles, GPS epochs, beacons, a second.
 const CONTROL_HZ: u64 = 10;
-const GPS_HZ: u64 = 5;
+const GPS_HZ: u64 = 10;
 
 /// One size measured.
 pub struct Row {
@@ -63,6 +64,7 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
     channel(&mut w, &mut ch, "nmea", record::schema_of::<record::NmeaLine>())?;
     channel(&mut w, &mut ch, "sensors", record::schema_of::<record::Sensors>())?;
     channel(&mut w, &mut ch, "thrusters", record::schema_of::<record::Thrusters>())?;
+    channel(&mut w, &mut ch, "telemetry", record::schema_of::<record::Telemetry>())?;
     channel(&mut w, &mut ch, "motor", record::schema_of::<record::MotorReport>())?;
     channel(&mut w, &mut ch, "radio", record::schema_of::<record::RadioMessage>())?;
     let mut put = |w: &mut mcap::Writer<BufWriter<std::fs::File>>, name: &str, t_ns: u64, data: &[u8]| -> anyhow::Result<()> {
@@ -86,7 +88,10 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
             heading += 0.01;
             x += 0.05 * heading.cos();
             y += 0.05 * heading.sin();
-            battery -= 2e-6;
+            // The motor controller's report, each second: the frames repeat it between.
+            if k % CONTROL_HZ == 0 {
+                battery -= 2e-5;
+            }
         }
         if k % (CONTROL_HZ / GPS_HZ) == 0 {
             let (e, n) = (x + rng.random_range(-1.0..1.0), y + rng.random_range(-1.0..1.0));
@@ -105,9 +110,20 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
         let gps = record::Gps { lat_deg: lat, lon_deg: lon, quality: "Fix3D".into() };
         put(&mut w, "sensors", t_ns, &record::encode(&record::Sensors { gps: Some(gps), heading_rad: Some(heading_rad), battery }))?;
         put(&mut w, "thrusters", t_ns, &record::encode(&record::Thrusters { commands }))?;
+        let telemetry = record::Telemetry {
+            estimate_m: vec![x + rng.random_range(-0.5..0.5), y + rng.random_range(-0.5..0.5)],
+            desired_velocity_mps: vec![0.5 * heading.cos(), 0.5 * heading.sin()],
+            neighbours: buoys as u32 - 1,
+            neighbours_heard: buoys as u32 - 1,
+            beacons_received: k / CONTROL_HZ * (buoys as u64 - 1),
+            mission_seq: Some(1),
+            rejected: Vec::new(),
+        };
+        put(&mut w, "telemetry", t_ns, &record::encode(&telemetry))?;
         if k % CONTROL_HZ == 0 {
             put(&mut w, "motor", t_ns, &record::encode(&record::MotorReport { battery_fraction: battery, watchdog_tripped: false, read_at_s: t_s }))?;
-            let beacon = |direction: &str, sender: String| record::RadioMessage { direction: direction.into(), key: "swarm/beacon".into(), bytes: 96, outcome: (direction == "heard").then(|| "taken".into()), rssi_dbm: None, sender: Some(sender) };
+            let seq = k / CONTROL_HZ;
+            let beacon = |direction: &str, sender: String| record::RadioMessage { direction: direction.into(), key: "swarm/beacon".into(), bytes: 96, outcome: (direction == "heard").then(|| "taken".into()), rssi_dbm: None, sender: Some(sender), sequence: Some(seq) };
             put(&mut w, "radio", t_ns, &record::encode(&beacon("sent", node.clone())))?;
             for j in (0..buoys).filter(|j| *j != i) {
                 if rng.random::<f64>() < 0.97 {

@@ -221,7 +221,7 @@ fn gps_fields(pooled: Option<&gps::Pooled>, runs: usize) -> Vec<Fitted> {
     let made = |field: &str, i: Interval, how: &str| Fitted { field: field.into(), interval: Some(i), how: how.into(), residual, residual_unit: ru.clone(), estimates: runs };
     vec![
         match p.noise_var {
-            Some(i) => made("world.gps.noise_m", sd(i), "white noise per axis: the structure function's step at lag 0 (jackknife over the runs)"),
+            Some(i) => made("world.gps.noise_m", sd(i), "white noise per axis: the structure function's step at lag 0 (a parametric bootstrap's percentiles)"),
             None => too_few("world.gps.noise_m"),
         },
         match p.bias_var {
@@ -295,9 +295,10 @@ fn capacity_wh(track: &Track, thrusts: &[(f64, [f64; 3])], p: &ClassParams) -> O
         let e = energy.last().expect("one").1 + power(&w[0].1) * (w[1].0 - w[0].0);
         energy.push((w[1].0, e));
     }
+    // Each command holds until the next: the energy drawn by `t` within it grows at its power.
     let at = |t: f64| {
-        let i = energy.partition_point(|(te, _)| *te <= t);
-        (i > 0).then(|| energy[i - 1].1)
+        let i = energy.partition_point(|(te, _)| *te <= t).checked_sub(1)?;
+        Some(energy[i].1 + power(&thrusts[i].1) * (t - energy[i].0))
     };
     let pts: Vec<(f64, f64)> = track.battery.iter().filter_map(|(t, f)| at(*t).map(|e| (e, *f))).collect();
     let (first, last) = (pts.first()?, pts.last()?);

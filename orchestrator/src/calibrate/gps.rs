@@ -9,8 +9,11 @@
 //! expected of unit white noise and of a unit AR(1) once the line is taken out (worked exactly:
 //! `(I - P) Σ (I - P)`, `P` the projection on a constant and a slope). Over a grid of τ, the two
 //! variances come by least squares over every run's lags at once. The intervals are a parametric
-//! bootstrap's: the fitted model drawn again for runs of the same lengths and fitted again (the
-//! jackknife over the runs held the truth in only 75 to 85% of known worlds).
+//! bootstrap's: the fitted model drawn again for runs of the same lengths and fitted again, 400
+//! times, the refits' own 2.5th and 97.5th percentiles (measured over 200 worlds of the world's
+//! own GPS model, short runs and long: each quantity's interval held the truth in 92% to 97% of
+//! them; the basic bootstrap mirrored about the estimate, which this replaced, held a short
+//! run's bias in 82% and its time in 78%; a jackknife over the runs in 75 to 85%).
 //!
 //! In a sea the fixes also move with the waves: the hull's orbital excursion, its mast's tilt,
 //! and its drift's slow swell with the wave groups (a second-order motion of minutes, of the
@@ -121,11 +124,14 @@ pub struct Pooled {
     pub tau_s: Option<Interval>,
     /// Per run: lags (s), the detrended structure function, and the fit's expectation of it.
     pub curves: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// The parametric bootstrap's refits (read by the coverage measurement).
+    #[cfg(test)]
+    pub draws: Vec<Fit>,
 }
 
 const TAUS: usize = 200;
 /// Draws of the parametric bootstrap.
-const RESAMPLES: usize = 200;
+const RESAMPLES: usize = 400;
 
 /// A run's drift taken out: the residuals of its straight line.
 pub fn detrend(x: &[f64]) -> Vec<f64> {
@@ -272,23 +278,66 @@ pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
             draws.extend(solve(&again, &all, &taus));
         }
     }
-    // `floor`: the least the quantity can be (a variance 0).
-    let interval = |value: f64, of: &dyn Fn(&Fit) -> f64, floor: f64| -> Option<Interval> {
-        if draws.len() < RESAMPLES / 2 {
-            return None;
-        }
-        let mut xs: Vec<f64> = draws.iter().map(of).collect();
-        xs.sort_by(f64::total_cmp);
-        let q = |p: f64| xs[((xs.len() - 1) as f64 * p).round() as usize];
-        // The basic bootstrap: the draws' spread about the fit, mirrored about the estimate.
-        let lo = 2.0 * value - q(0.975);
-        Some(Interval { value, lo: lo.max(floor).min(value), hi: (2.0 * value - q(0.025)).max(value) })
-    };
     let g = taus.iter().position(|t| *t == best.tau_s).expect("from the grid");
     let curves = prepared.iter().map(|p| (p.lags_s.clone(), p.d.clone(), p.white.iter().zip(&p.bias[g]).map(|(w, b)| best.noise_var * w + best.bias_var * b).collect())).collect();
-    // τ is a scale, its draws skewed: its interval is worked on its logarithm.
-    let tau_s = interval(best.tau_s.ln(), &|f| f.tau_s.ln(), f64::NEG_INFINITY).map(|i| Interval { value: best.tau_s, lo: i.lo.exp(), hi: i.hi.exp() });
-    Some(Pooled { fit: best, noise_var: interval(best.noise_var, &|f| f.noise_var, 0.0), bias_var: interval(best.bias_var, &|f| f.bias_var, 0.0), tau_s, curves })
+    let enough = draws.len() >= RESAMPLES / 2;
+    let interval = |of: &dyn Fn(&Fit) -> f64| enough.then(|| bootstrap_interval(of(&best), &draws.iter().map(of).collect::<Vec<_>>(), METHOD));
+    Some(Pooled {
+        fit: best,
+        noise_var: interval(&|f| f.noise_var),
+        bias_var: interval(&|f| f.bias_var),
+        tau_s: interval(&|f| f.tau_s),
+        curves,
+        #[cfg(test)]
+        draws,
+    })
+}
+
+/// How an interval is made of a bootstrap's draws (the others than [`METHOD`] are measured
+/// beside it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(not(test), allow(dead_code))]
+pub enum Method {
+    /// The basic bootstrap: the draws' spread about the fit, mirrored about the estimate
+    /// (`2 v - q975` to `2 v - q025`), floored at 0.
+    Basic,
+    /// The basic bootstrap on the logarithm (`v² / q975` to `v² / q025`): for a scale, whose
+    /// draws are skewed and never cross 0.
+    BasicLog,
+    /// The percentile bootstrap: the draws' own 2.5th and 97.5th percentiles.
+    Percentile,
+    /// The bias-corrected percentile bootstrap (B. Efron, "Nonparametric standard errors and
+    /// confidence intervals", *Canadian J. Statistics* 9(2), 1981): the percentiles moved by how
+    /// far the draws' median sits from the estimate, `z0 = Phi^-1(share of draws below it)`,
+    /// to `Phi(2 z0 -+ 1.96)`. For an estimator that leans one way, as the bias's does when a
+    /// short run's line takes part of it.
+    BiasCorrected,
+}
+
+/// The method the fit's intervals use, chosen by its measured coverage
+/// (`coverage_of_the_gps_intervals`, `docs/calibration.md`).
+pub const METHOD: Method = Method::Percentile;
+
+/// A 95% interval for `value` from its bootstrap `draws`, by `method`; a value or draw of 0 (a
+/// variance fitted at nothing) leaves the logarithm's methods the percentile's.
+pub fn bootstrap_interval(value: f64, draws: &[f64], method: Method) -> Interval {
+    let mut xs: Vec<f64> = draws.to_vec();
+    xs.sort_by(f64::total_cmp);
+    let q = |p: f64| xs[((xs.len() - 1) as f64 * p).round() as usize];
+    let (q025, q975) = (q(0.025), q(0.975));
+    let (lo, hi) = match method {
+        Method::Basic => ((2.0 * value - q975).max(0.0), 2.0 * value - q025),
+        Method::BasicLog if value > 0.0 && q025 > 0.0 => (value * value / q975, value * value / q025),
+        Method::BasicLog | Method::Percentile => (q025, q975),
+        Method::BiasCorrected => {
+            // Ties at the estimate count half: a variance fitted at 0 with half its draws at 0.
+            let below = xs.iter().filter(|x| **x < value).count() as f64 + 0.5 * xs.iter().filter(|x| **x == value).count() as f64;
+            let share = (below / xs.len() as f64).clamp(0.5 / xs.len() as f64, 1.0 - 0.5 / xs.len() as f64);
+            let z0 = stats::normal_quantile(share);
+            (q(stats::normal_cdf(2.0 * z0 - 1.959_964)), q(stats::normal_cdf(2.0 * z0 + 1.959_964)))
+        }
+    };
+    Interval { value, lo: lo.min(value), hi: hi.max(value) }
 }
 
 /// The best τ of the grid for the runs `use_runs`, and its two variances (non-negative): weighted
@@ -338,6 +387,61 @@ mod tests {
     use rand_distr::{Distribution, StandardNormal};
 
     use super::*;
+
+    /// Still runs of the world's own GPS model (`world_model::sensors::Gps`, not this fit's
+    /// simulation) at `rate_hz`, `seconds` long, `buoys` of them, each axis a run.
+    fn world_runs(buoys: usize, seconds: f64, rate_hz: f64, noise: f64, bias: f64, tau: f64, seed: u64) -> Vec<Run> {
+        let frame = swarm_core::LocalFrame::new(swarm_core::LatLon { lat_deg: 1.34, lon_deg: 103.93 });
+        let config = world_model::sensors::GpsConfig { noise_m: noise, bias_m: bias, bias_time_s: tau, ..world_model::sensors::GpsConfig::perfect(rate_hz) };
+        (0..buoys)
+            .flat_map(|b| {
+                let mut gps = world_model::sensors::Gps::new(config.clone(), seed * 1000 + b as u64);
+                let truth = swarm_core::Vec2::new(10.0 * b as f64, 0.0);
+                let fixes: Vec<swarm_core::Vec2> = (0..(seconds * 10.0) as u64)
+                    .filter_map(|k| gps.sample(swarm_core::wire::nanos(k as f64 * 0.1), truth, swarm_core::Vec2::zeros(), swarm_core::Vec2::zeros(), &frame))
+                    .map(|m| frame.to_local(m.fix.position) - truth)
+                    .collect();
+                [0, 1].map(|axis| Run { dt_s: 1.0 / rate_hz, x: fixes.iter().map(|p| p[axis]).collect(), axis })
+            })
+            .collect()
+    }
+
+    /// How often each method's 95% intervals hold the world's noise, bias and bias time, over
+    /// `seeds` worlds of still runs: the measurement `METHOD` was chosen by (`docs/calibration.md`).
+    /// Slow (about a second a seed): `cargo test --release -p orchestrator -- --ignored coverage`.
+    #[test]
+    #[ignore]
+    fn coverage_of_the_gps_intervals() {
+        let seeds: u64 = std::env::var("BST_COVERAGE_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
+        // (what, buoys, seconds, rate, noise, bias, tau): the issue's short stretch (six buoys
+        // still for five minutes at 2 Hz, a 40 s bias), and calibration-known's long one.
+        let cases = [("short: 6 buoys, 300 s at 2 Hz, bias 1.3 m of 40 s, noise 0.5 m", 6, 300.0, 2.0, 0.5, 1.3, 40.0), ("long: 9 buoys, 400 s at 1 Hz, bias 0.8 m of 20 s, noise 1.2 m", 9, 400.0, 1.0, 1.2, 0.8, 20.0)];
+        let methods = [Method::Basic, Method::BasicLog, Method::Percentile, Method::BiasCorrected];
+        let mut worst = 1.0f64;
+        for (what, buoys, seconds, rate, noise, bias, tau) in cases {
+            let mut held = [[0u32; 3]; 4];
+            let mut given = [[0u32; 3]; 4];
+            for seed in 1..=seeds {
+                let Some(p) = fit(&world_runs(buoys, seconds, rate, noise, bias, tau, seed), None) else { continue };
+                for (m, method) in methods.iter().enumerate() {
+                    for (q, (value, truth, of)) in [(p.fit.noise_var, noise * noise, (|f: &Fit| f.noise_var) as fn(&Fit) -> f64), (p.fit.bias_var, bias * bias, |f: &Fit| f.bias_var), (p.fit.tau_s, tau, |f: &Fit| f.tau_s)].into_iter().enumerate() {
+                        let i = bootstrap_interval(value, &p.draws.iter().map(of).collect::<Vec<_>>(), *method);
+                        given[m][q] += 1;
+                        held[m][q] += u32::from(i.holds(truth));
+                    }
+                }
+            }
+            println!("{what}, {seeds} seeds: held / given");
+            for (m, method) in methods.iter().enumerate() {
+                let share = |q: usize| f64::from(held[m][q]) / f64::from(given[m][q].max(1));
+                println!("  {method:?}: noise {}/{} ({:.0}%), bias {}/{} ({:.0}%), bias time {}/{} ({:.0}%)", held[m][0], given[m][0], 100.0 * share(0), held[m][1], given[m][1], 100.0 * share(1), held[m][2], given[m][2], 100.0 * share(2));
+                if *method == METHOD {
+                    worst = worst.min(share(0)).min(share(1)).min(share(2));
+                }
+            }
+        }
+        assert!(worst >= 0.9, "the chosen method's intervals held the truth in {:.0}% at worst", 100.0 * worst);
+    }
 
     #[test]
     fn detrending_white_noise_leaves_what_the_projection_says() {

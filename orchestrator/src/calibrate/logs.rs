@@ -46,7 +46,8 @@ pub struct Track {
     /// Thruster commands, each in [-1, 1]; none: the log does not have the motors (a receiver's
     /// capture), so it is all one still segment.
     pub thrusts: Option<Vec<(f64, [f64; 3])>>,
-    /// Battery fraction.
+    /// Battery fraction, as it changes (a motor controller reports it each second, the frames
+    /// repeat it).
     pub battery: Vec<(f64, f64)>,
 }
 
@@ -117,7 +118,7 @@ pub fn read(files: &[impl AsRef<Path>], origin: Option<LatLon>) -> anyhow::Resul
     // Field logs: each buoy's sends against every other logged buoy's hearings, over all files.
     let mut windows = Windows::default();
     for b in buoys {
-        let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().copied()).chain(b.heard.values().filter_map(|h| h.last().copied())).fold(0.0, f64::max);
+        let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().map(|s| s.0)).chain(b.heard.values().filter_map(|h| h.last().map(|h| h.0))).fold(0.0, f64::max);
         let node = names.id(&b.node);
         windows.ends.insert(node, end);
         windows.sent.insert(node, b.sent);
@@ -190,39 +191,71 @@ impl Names {
 /// Sends and hearings of field logs, counted per link and window at the end.
 #[derive(Default)]
 struct Windows {
-    sent: BTreeMap<u16, Vec<f64>>,
-    heard: BTreeMap<(u16, u16), Vec<f64>>,
+    sent: BTreeMap<u16, Vec<(f64, u32)>>,
+    heard: BTreeMap<(u16, u16), Vec<(f64, u32)>>,
     ends: BTreeMap<u16, f64>,
 }
+
+/// How far a receiver's clock may run ahead of its sender's, s: a hearing is of a send with its
+/// sequence number at or before this much after it.
+const CLOCK_SLACK_S: f64 = 5.0;
 
 impl Windows {
     /// Each buoy's sends against each other buoy's hearings of it (a buoy that heard nothing of a
     /// sender it has a log for heard none of its messages). A send within [`LAST_HEARD_S`] of the
     /// end of a receiver's log is not counted for it: it may not have been heard yet when that
-    /// log ends. A message heard is its sender's latest send at or before it (it cannot be heard
-    /// earlier, and the next one is not sent yet): counted in that send's window, wherever its own
-    /// delivery time fell.
+    /// log ends. A hearing is of the send with the sequence number it says (the latest of that
+    /// number, a restarted buoy counting from 0 again), however late the receiver read it (a
+    /// buoy paused for seconds reads them all at once: attributed to its latest sends instead,
+    /// they once made a window that a pause crossed look lossy), and each send is heard once at
+    /// most (a replay is not a second delivery). An older log's hearing, without the number, is
+    /// of its sender's latest send at or before it.
     fn count(mut self, names: &Names) -> Vec<LinkWindow> {
         let window = |t: f64| (t / LINK_WINDOW_S).floor() as i64;
         let mut count: BTreeMap<(u16, u16, i64), (u32, u32)> = BTreeMap::new();
         for times in self.sent.values_mut() {
-            times.sort_by(f64::total_cmp);
+            times.sort_by(|a, b| a.0.total_cmp(&b.0));
         }
-        for (from, times) in &self.sent {
+        for (from, sends) in &self.sent {
             for (to, end) in &self.ends {
                 if to == from || !self.sent.contains_key(to) {
                     continue;
                 }
-                for t in times.iter().filter(|t| **t <= end - LAST_HEARD_S) {
+                for (t, _) in sends.iter().filter(|(t, _)| *t <= end - LAST_HEARD_S) {
                     count.entry((*from, *to, window(*t))).or_default().0 += 1;
                 }
             }
         }
+        let mut by_sequence: BTreeMap<u16, std::collections::HashMap<u32, Vec<usize>>> = BTreeMap::new();
+        for (from, sends) in &self.sent {
+            let of = by_sequence.entry(*from).or_default();
+            for (i, (_, seq)) in sends.iter().enumerate().filter(|(_, (_, seq))| *seq != NO_SEQUENCE) {
+                of.entry(*seq).or_default().push(i);
+            }
+        }
         for ((from, to), heard) in &self.heard {
-            let Some(times) = self.sent.get(from) else { continue };
-            for t in heard {
-                let Some(sent_at) = times.partition_point(|s| s <= t).checked_sub(1).map(|i| times[i]) else { continue };
-                if let Some(c) = count.get_mut(&(*from, *to, window(sent_at))) {
+            let Some(sends) = self.sent.get(from) else { continue };
+            let mut matched = vec![false; sends.len()];
+            for (t, seq) in heard {
+                match by_sequence.get(from).and_then(|m| m.get(seq)).filter(|_| *seq != NO_SEQUENCE) {
+                    Some(ix) => {
+                        if let Some(i) = ix.iter().rev().find(|i| sends[**i].0 <= t + CLOCK_SLACK_S).or(ix.first()) {
+                            matched[*i] = true;
+                        }
+                    }
+                    // An older log's hearing, without the number: counted in its sender's latest
+                    // send's window (the window's count held to its sends).
+                    None => {
+                        if let Some(i) = sends.partition_point(|s| s.0 <= *t).checked_sub(1)
+                            && let Some(c) = count.get_mut(&(*from, *to, window(sends[i].0)))
+                        {
+                            c.1 += 1;
+                        }
+                    }
+                }
+            }
+            for (i, _) in matched.iter().enumerate().filter(|(_, m)| **m) {
+                if let Some(c) = count.get_mut(&(*from, *to, window(sends[i].0))) {
                     c.1 += 1;
                 }
             }
@@ -250,12 +283,15 @@ struct RawBuoy {
     headings: Vec<(f64, f64)>,
     thrusts: Option<Vec<(f64, [f64; 3])>>,
     battery: Vec<(f64, f64)>,
-    sent: Vec<f64>,
-    /// Beacons heard, by sender.
-    heard: BTreeMap<u16, Vec<f64>>,
+    /// Beacons sent: time, sequence number.
+    sent: Vec<(f64, u32)>,
+    /// Beacons heard, by sender: time, the sequence number they say.
+    heard: BTreeMap<u16, Vec<(f64, u32)>>,
     beacon_bytes: Option<u32>,
     /// When the motors last started after being off.
     powered_from: Option<f64>,
+    /// The last command's time, kept or not.
+    last_command_s: f64,
 }
 
 impl RawBuoy {
@@ -358,9 +394,18 @@ fn read_file(path: &Path, names: &mut Names) -> anyhow::Result<Raw> {
     if magic == mcap::MAGIC { read_mcap(rest, names) } else { read_nmea(rest, meta.len()) }
 }
 
+/// The fields read of each channel, picked out of its messages by the file's own schema.
+const SENSORS: [&str; 5] = ["gps", "gps.lat_deg", "gps.lon_deg", "heading_rad", "battery"];
+const THRUSTERS: [&str; 1] = ["commands"];
+const RADIO: [&str; 5] = ["key", "sender", "direction", "bytes", "sequence?"];
+/// A beacon without its sequence number (a log from before they were kept).
+const NO_SEQUENCE: u32 = u32::MAX;
+
 /// What the MCAP reader keeps of each channel it reads, as it streams.
 #[derive(Default)]
 struct McapState {
+    /// Pickers by schema name.
+    pickers: BTreeMap<String, swarm_record::Picker>,
     buoys: BTreeMap<String, RawBuoy>,
     /// Each read channel's last time: they never go back.
     last: BTreeMap<String, (u64, u64)>,
@@ -380,7 +425,7 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
             }
             Ok(())
         }
-        swarm_record::stream::Item::Message { topic, t_ns, value } => state.message(topic, t_ns, &value, names),
+        swarm_record::stream::Item::Message(m) => state.message(&m, names),
     })?;
     let mut raw = Raw::default();
     if let Some(cut) = ending.cut {
@@ -388,6 +433,23 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
     }
     raw.links = state.transmissions.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from: names.names[from as usize].clone(), to: names.names[to as usize].clone(), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k }).collect();
     raw.beacon_bytes = state.beacon_bytes.max(state.buoys.values().map(|b| b.beacon_bytes).max().flatten());
+    for b in state.buoys.values_mut() {
+        // The last command held to the log's last one (a still segment runs to it).
+        if let Some(thrusts) = &mut b.thrusts
+            && let Some(&(t, c)) = thrusts.last()
+            && t < b.last_command_s
+        {
+            thrusts.push((b.last_command_s, c));
+        }
+        b.fixes.shrink_to_fit();
+        b.headings.shrink_to_fit();
+        b.battery.shrink_to_fit();
+        b.sent.shrink_to_fit();
+        b.heard.values_mut().for_each(Vec::shrink_to_fit);
+        if let Some(t) = &mut b.thrusts {
+            t.shrink_to_fit();
+        }
+    }
     raw.buoys = state.buoys.into_values().collect();
     raw.scenario = state.scenario.map(|s| (String::new(), s));
     if raw.buoys.iter().all(|b| b.fixes.is_empty()) {
@@ -400,7 +462,17 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
 }
 
 impl McapState {
-    fn message(&mut self, topic: &str, t_ns: u64, m: &Value, names: &mut Names) -> anyhow::Result<()> {
+    /// The fields `fields` of message `m`, by a picker made once for its schema.
+    fn pick<'m>(&mut self, m: &swarm_record::stream::Message<'m>, fields: &[&str]) -> anyhow::Result<Vec<swarm_record::Picked<'m>>> {
+        if !self.pickers.contains_key(m.schema) {
+            let picker = m.decoder.picker(m.schema, fields).with_context(|| format!("{}: schema {}", m.topic, m.schema))?;
+            self.pickers.insert(m.schema.to_owned(), picker);
+        }
+        self.pickers[m.schema].pick(m.data).map_err(|e| anyhow::anyhow!("{e}"))
+    }
+
+    fn message(&mut self, m: &swarm_record::stream::Message, names: &mut Names) -> anyhow::Result<()> {
+        let (topic, t_ns) = (m.topic, m.t_ns);
         // Only the channels read are held to a steady clock: a sparse one (`/events` over a
         // six-hour soak) may be quiet for hours.
         if !self.last.contains_key(topic) {
@@ -420,26 +492,44 @@ impl McapState {
         *last = t_ns;
         let t = secs(t_ns);
         if topic == "/radio/transmissions" {
-            return self.transmissions(m, names).with_context(at);
+            return self.transmissions(&m.json()?, names).with_context(at);
         }
         let Some((node, channel)) = topic.strip_prefix('/').and_then(|t| t.split_once('/')) else { return Ok(()) };
-        let b = self.buoys.entry(node.to_owned()).or_insert_with(|| RawBuoy { node: node.to_owned(), ..RawBuoy::default() });
+        let fields: &[&str] = match channel {
+            "sensors" => &SENSORS,
+            "thrusters" => &THRUSTERS,
+            "radio" => &RADIO,
+            _ => return Ok(()),
+        };
+        let picked = self.pick(m, fields).with_context(at)?;
+        if !self.buoys.contains_key(node) {
+            self.buoys.insert(node.to_owned(), RawBuoy { node: node.to_owned(), ..RawBuoy::default() });
+        }
+        let b = self.buoys.get_mut(node).expect("inserted");
         match channel {
             "sensors" => {
                 self.sensor_messages += 1;
-                sensors(b, t, m).with_context(at)
+                sensors(b, t, &picked).with_context(at)
             }
             "thrusters" => {
-                let c = numbers(m, "commands").with_context(at)?;
-                let c: [f64; 3] = c.try_into().map_err(|c: Vec<f64>| anyhow::anyhow!("{}: {} thruster commands, not 3", at(), c.len()))?;
+                let swarm_record::Picked::Numbers(c) = &picked[0] else { bail!("{}: no list commands", at()) };
+                anyhow::ensure!(c.iter().all(|x| x.is_finite()), "{}: commands {c:?} are not all finite numbers", at());
+                let c: [f64; 3] = c.as_slice().try_into().map_err(|_| anyhow::anyhow!("{}: {} thruster commands, not 3", at(), c.len()))?;
                 if b.still() && c.iter().any(|x| x.abs() >= 1e-9) {
                     b.powered_from = Some(t);
                 }
-                b.thrusts.get_or_insert_with(Vec::new).push((t, c));
+                // A command that repeats the one before holds on: only its first time is kept
+                // (the segments and the energy drawn are the same), but for the stretch after a
+                // step, which the hull's fit reads command by command with the compass.
+                let thrusts = b.thrusts.get_or_insert_with(Vec::new);
+                let repeats = thrusts.last().is_some_and(|(_, last)| *last == c);
+                if !repeats || b.powered_from.is_some_and(|from| t - from <= HEADINGS_AFTER_A_STEP_S) {
+                    thrusts.push((t, c));
+                }
+                b.last_command_s = t;
                 Ok(())
             }
-            "radio" => radio(b, t, m, names).with_context(at),
-            _ => Ok(()),
+            _ => radio(b, t, &picked, names).with_context(at),
         }
     }
 
@@ -469,10 +559,15 @@ impl McapState {
     }
 }
 
-fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
-    if let Some(gps) = m.get("gps").filter(|g| !g.is_null()) {
-        let lat = number(gps, "lat_deg")?;
-        let lon = number(gps, "lon_deg")?;
+/// A sensor frame: [`SENSORS`] picked.
+fn sensors(b: &mut RawBuoy, t: f64, m: &[swarm_record::Picked]) -> anyhow::Result<()> {
+    if m[0] == swarm_record::Picked::Present {
+        let finite = |i: usize, field: &str| -> anyhow::Result<f64> {
+            let x = m[i].number().with_context(|| format!("no number gps.{field}"))?;
+            anyhow::ensure!(x.is_finite(), "gps.{field} is {x}");
+            Ok(x)
+        };
+        let (lat, lon) = (finite(1, "lat_deg")?, finite(2, "lon_deg")?);
         if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
             bail!("GPS fix at ({lat}, {lon}) is not on the Earth");
         }
@@ -481,41 +576,34 @@ fn sensors(b: &mut RawBuoy, t: f64, m: &Value) -> anyhow::Result<()> {
             b.fixes.push((t, LatLon { lat_deg: lat, lon_deg: lon }));
         }
     }
-    if let Some(h) = m.get("heading_rad").and_then(Value::as_f64)
+    if let Some(h) = m[3].number()
         && b.heading_read(t)
     {
         b.headings.push((t, h));
     }
-    if let Some(f) = m.get("battery").and_then(Value::as_f64) {
+    if let Some(f) = m[4].number()
+        && b.battery.last().is_none_or(|(_, last)| *last != f)
+    {
         b.battery.push((t, f));
     }
     Ok(())
 }
 
-fn radio(b: &mut RawBuoy, t: f64, m: &Value, names: &mut Names) -> anyhow::Result<()> {
-    let key = m.get("key").and_then(Value::as_str).context("no key")?;
+/// A radio message: [`RADIO`] picked.
+fn radio(b: &mut RawBuoy, t: f64, m: &[swarm_record::Picked], names: &mut Names) -> anyhow::Result<()> {
+    let key = m[0].text().context("no key")?;
     // Beacons only (a mission is the ground station's), by their sender.
-    let Some(sender) = m.get("sender").and_then(Value::as_str).filter(|_| key.ends_with("beacon")) else { return Ok(()) };
-    match m.get("direction").and_then(Value::as_str) {
+    let Some(sender) = m[1].text().filter(|_| key.ends_with("beacon")) else { return Ok(()) };
+    let sequence = m[4].number().map_or(NO_SEQUENCE, |s| s.min(f64::from(NO_SEQUENCE - 1)) as u32);
+    match m[2].text() {
         Some("sent") => {
-            b.sent.push(t);
-            b.beacon_bytes = b.beacon_bytes.max(m.get("bytes").and_then(Value::as_u64).map(|n| n as u32));
+            b.sent.push((t, sequence));
+            b.beacon_bytes = b.beacon_bytes.max(m[3].number().map(|n| n as u32));
         }
-        Some("heard") => b.heard.entry(names.id(sender)).or_default().push(t),
+        Some("heard") => b.heard.entry(names.id(sender)).or_default().push((t, sequence)),
         other => bail!("direction {other:?}, not \"sent\" or \"heard\""),
     }
     Ok(())
-}
-
-fn number(m: &Value, field: &str) -> anyhow::Result<f64> {
-    let x = m.get(field).and_then(Value::as_f64).with_context(|| format!("no number {field}"))?;
-    anyhow::ensure!(x.is_finite(), "{field} is {x}");
-    Ok(x)
-}
-
-fn numbers(m: &Value, field: &str) -> anyhow::Result<Vec<f64>> {
-    let a = m.get(field).and_then(Value::as_array).with_context(|| format!("no list {field}"))?;
-    a.iter().map(|x| x.as_f64().filter(|x| x.is_finite()).with_context(|| format!("{field}: {x} is not a finite number"))).collect()
 }
 
 fn secs(t_ns: u64) -> f64 {
@@ -531,6 +619,37 @@ fn read_nmea(bytes: impl Read, size: u64) -> anyhow::Result<Raw> {
 #[cfg(test)]
 mod tests {
     use proptest::prelude::*;
+
+    use super::{NO_SEQUENCE, Names, Windows};
+
+    /// Two buoys beaconing at 1 Hz (b0 at k + 0.2 s, b1 at k + 0.7 s) for 40 s, b1 paused from
+    /// 17.5 to 21.5 s: what b0 sent meanwhile reaches b1's radio and is read at 21.5 s, all at
+    /// once. Every beacon was delivered: no window may look lossy, though the pause crosses 20 s.
+    #[test]
+    fn a_paused_receiver_reads_late_and_loses_nothing() {
+        let mut names = Names::default();
+        let (b0, b1) = (names.id("b0"), names.id("b1"));
+        let windows = |numbered: bool| {
+            let seq = |k: u32| if numbered { k } else { NO_SEQUENCE };
+            let mut w = Windows::default();
+            w.sent.insert(b0, (0..40).map(|k| (f64::from(k) + 0.2, seq(k))).collect());
+            w.sent.insert(b1, (0..40).filter(|k| !(17..22).contains(k)).map(|k| (f64::from(k) + 0.7, seq(k))).collect());
+            let read_at = |sent: f64| if (17.5..21.5).contains(&sent) { 21.5 } else { sent + 0.1 };
+            w.heard.insert((b0, b1), (0..40).map(|k| (read_at(f64::from(k) + 0.2), seq(k))).collect());
+            w.heard.insert((b1, b0), (0..40).filter(|k| !(17..22).contains(k)).map(|k| (f64::from(k) + 0.8, seq(k))).collect());
+            w.ends.insert(b0, 40.0);
+            w.ends.insert(b1, 40.0);
+            w.count(&names)
+        };
+        let lost = |links: &[super::LinkWindow]| links.iter().map(|l| l.sent - l.heard).sum::<u32>();
+        let numbered = windows(true);
+        assert_eq!(lost(&numbered), 0, "{numbered:?}");
+        assert_eq!(numbered.iter().filter(|l| l.from == "b0").map(|l| l.sent).sum::<u32>(), 39, "b0's sends, the last within a second of b1's end left out");
+        // Without the numbers (an older log) the hearings read at 21.5 s are of b0's 21.2 s send:
+        // its sends at 18.2 and 19.2 s look lost, and 20.2 s's window holds the others. What made
+        // the field-build test fail now and then.
+        assert_eq!(lost(&windows(false)), 2);
+    }
 
     proptest! {
         /// Arbitrary bytes, as an MCAP (its magic in front) or as an NMEA capture, are an error

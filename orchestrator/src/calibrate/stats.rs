@@ -100,6 +100,21 @@ pub fn structure(x: &[f64], lags: &[usize]) -> Vec<f64> {
 }
 
 /// The standard normal's distribution function.
+/// The standard normal's quantile: the `x` at which [`normal_cdf`] is `p`, by bisection (to
+/// 1e-12; `p` in (0, 1)).
+pub fn normal_quantile(p: f64) -> f64 {
+    let (mut lo, mut hi) = (-40.0, 40.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if normal_cdf(mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 pub fn normal_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
 }
