@@ -254,8 +254,8 @@ fn a_sea_is_set_by_its_height_and_period_or_by_the_wind_and_its_fetch() {
         ("hs_m = 1.0\ntp_s = 2.0", "world.waves.hs_m", "steeper than waves stand"),
         ("hs_m = 1e308\ntp_s = 2.0", "world.waves.hs_m", "steeper than waves stand"),
         ("hs_m = 5.0\ntp_s = 1.0", "world.waves.hs_m", "steeper than waves stand"),
-        ("hs_m = 0.3\ntp_s = 0.001", "world.waves.tp_s", "1 to 25 s"),
-        ("hs_m = 0.3\ntp_s = 1e308", "world.waves.tp_s", "1 to 25 s"),
+        ("hs_m = 0.3\ntp_s = 0.001", "world.waves.tp_s", "0.8 to 25 s"),
+        ("hs_m = 0.3\ntp_s = 1e308", "world.waves.tp_s", "0.8 to 25 s"),
         // A fetch with no wind was a silent flat sea.
         ("fetch_m = 1000.0", "world.waves.fetch_m", "needs a wind"),
     ] {

@@ -158,10 +158,11 @@ impl WaveConfig {
     }
 }
 
-/// The peak periods the model holds for, s: below 1 s the band's shortest components (6 times
-/// the peak's frequency, 4 cm long at 1 s) are ripples that capillarity rules and a 0.35 m hull
-/// does not follow; above 25 s, swell longer than any deep water a buoy swarm works in.
-pub const TP_RANGE_S: (f64, f64) = (1.0, 25.0);
+/// The peak periods the model holds for, s: below 0.8 s the peak's waves are shorter than three
+/// hull diameters (1 m), which a 0.35 m hull no longer follows as a wave follower, and the band's
+/// shortest (six times the peak's frequency, 2.8 cm long at 0.8 s) are ripples that capillarity
+/// rules; above 25 s, swell longer than any deep water a buoy swarm works in.
+pub const TP_RANGE_S: (f64, f64) = (0.8, 25.0);
 
 /// The steepest sea that stands, `2 pi H_s / (g T_p²)`: 1/15 for peak periods up to 8 s, 1/25
 /// from 15 s, linear between (DNV-RP-C205, "Environmental conditions and environmental loads",

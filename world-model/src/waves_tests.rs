@@ -158,10 +158,12 @@ fn a_bad_sea_is_named_by_its_field() {
     }
     assert_eq!(with(&|c| c.hs_m = 0.41), Ok(()));
     assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (5.0, 1.0)), Err("hs_m"));
+    // The reservoir's own chop, a 3 m/s breeze over 1 km: 0.048 m at 0.89 s, in the model.
+    assert_eq!(WaveConfig::from_wind(3.0, 1000.0, 0.0).check(), Ok(()));
     // From 15 s on the limit is 1/25: at 20 s, Hs = 9.81 x 400 / (25 x 2 pi) = 24.97 m.
     assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (25.5, 20.0)), Err("hs_m"));
     assert_eq!(with(&|c| (c.hs_m, c.tp_s) = (24.5, 20.0)), Ok(()));
-    for tp in [0.001, 0.99, 25.01, 1e308, f64::NAN] {
+    for tp in [0.001, 0.79, 25.01, 1e308, f64::NAN] {
         assert_eq!(with(&|c| c.tp_s = tp), Err("tp_s"), "Tp {tp}");
     }
     assert!((max_steepness(11.5) - (1.0 / 15.0 + 1.0 / 25.0) / 2.0).abs() < 1e-15, "halfway from 8 to 15 s");
