@@ -2,17 +2,26 @@
 """How often `orchestrator calibrate`'s 95% intervals hold the truth: scenarios/calibration-known.toml
 run under SEEDS different seeds (the world's draws change, its parameters do not), each recording
 calibrated, and per fitted field the share of intervals that hold the value the world was given.
+With --short, a trial's short still stretch instead: the nine buoys still for 300 s (their
+mission after the run), fixes at 2 Hz, a bias of 1.3 m and 40 s over 0.5 m of noise.
 
-    cargo build --release --workspace && python3 scripts/calibration_coverage.py [SEEDS] [DIR]
+    cargo build --release --workspace && python3 scripts/calibration_coverage.py [--short] [SEEDS] [DIR]
 """
 import json, pathlib, re, subprocess, sys, tomllib
 
-seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 20
+short = "--short" in sys.argv
+args = [a for a in sys.argv[1:] if a != "--short"]
+seeds = int(args[0]) if len(args) > 0 else 20
 root = pathlib.Path(__file__).resolve().parent.parent
-work = pathlib.Path(sys.argv[2] if len(sys.argv) > 2 else "/tmp/calibration-coverage")
+work = pathlib.Path(args[1] if len(args) > 1 else "/tmp/calibration-coverage" + ("-short" if short else ""))
 work.mkdir(parents=True, exist_ok=True)
 orchestrator = root / "target/release/orchestrator"
 text = (root / "scenarios/calibration-known.toml").read_text()
+if short:
+    for a, b in [("duration_s = 460.0", "duration_s = 300.0"), ("start_s = 400.0", "start_s = 1000.0"), ("rate_hz = 1.0", "rate_hz = 2.0"),
+                 ("noise_m = 1.2", "noise_m = 0.5"), ("bias_m = 0.8", "bias_m = 1.3"), ("bias_time_s = 20.0", "bias_time_s = 40.0")]:
+        assert a in text, a
+        text = text.replace(a, b)
 s = tomllib.loads(text)
 truth = {
     "world.gps.noise_m": s["world"]["gps"]["noise_m"],
