@@ -131,3 +131,23 @@ fn a_sea_is_read_back_from_the_recorded_heave() {
     assert!(fastest < 7.0 * 0.267, "a hull at {fastest:.3} m/s in /truth");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
+
+/// A world state that is no longer a number (a model pushed outside what it holds for; the
+/// checks leave no scenario that does it, so the test suite's fault makes one) stops the run at
+/// that tick, naming the buoy and the tick, with a recording readable up to it: once, NaN hulls
+/// made each beacon wait 10 s and the run crawl on at a simulated second a minute, unsaid.
+#[test]
+fn a_world_that_is_no_longer_finite_fails_the_run_at_once_naming_the_buoy() {
+    let dir = TestDir::new("nonfinite");
+    let out = dir.path.join("run");
+    let mut o = Orchestrator::start_with_env(&scenario("quickstart.toml"), &out, &[], &[("BST_INJECT_NONFINITE", "50:b3")]);
+    let status = o.wait(WATCHDOG);
+    assert_eq!(status.code(), Some(1), "{}", std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default());
+    let s = summary(&out).unwrap();
+    let outcome = s["outcome"].as_str().unwrap();
+    assert!(outcome.contains("world failed") && outcome.contains("b3's hull is no longer finite at tick 51 (t = 5.100 s)"), "{outcome}");
+    assert!(s["ticks_run"].as_u64().unwrap() <= 52, "{s}");
+    let recorded = truth_ticks_without_gap(&mcap_messages(&out.join("run.mcap")).unwrap());
+    assert!(recorded >= 50, "{recorded} ticks recorded");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

@@ -258,6 +258,11 @@ impl World {
         self.check_finite()
     }
 
+    /// Makes buoy `i`'s hull NaN: the test suite's fault (`BST_INJECT_NONFINITE`), nothing else's.
+    pub fn spoil(&mut self, i: usize) {
+        self.hulls[i].velocity = Vec2::new(f64::NAN, 0.0);
+    }
+
     /// Every state the world carries is a number.
     fn check_finite(&self) -> Result<(), NonFinite> {
         let at = |what: String, value: String| NonFinite { tick: self.tick, t_s: swarm_core::wire::secs(self.now()), what, value };

@@ -98,6 +98,8 @@ struct Lockstep<'a> {
     /// on by running the first ticks faster than asked).
     wall_start: Instant,
     start_ns: SimNanos,
+    /// The test suite's fault: (tick, buoy).
+    spoil_at: Option<(u64, usize)>,
 }
 
 impl<'a> Lockstep<'a> {
@@ -135,7 +137,14 @@ impl<'a> Lockstep<'a> {
             None => None,
         };
         let grace = Duration::from_secs_f64(config.grace_s);
+        // The test suite's fault (`BST_INJECT_NONFINITE=TICK:NODE`, read by nothing else): that
+        // buoy's hull made NaN at that tick, as a model pushed outside its range would.
+        let spoil_at = std::env::var("BST_INJECT_NONFINITE").ok().and_then(|v| {
+            let (tick, node) = v.split_once(':')?;
+            Some((tick.parse().ok()?, nodes[..n_buoys].iter().position(|n| n.name == node)?))
+        });
         Ok(Self {
+            spoil_at,
             ipc,
             wake,
             control,
@@ -445,6 +454,11 @@ impl<'a> Lockstep<'a> {
         let commands: Vec<Option<[f64; 3]>> =
             (0..self.n_buoys).map(|i| answers[i].as_ref().filter(|_| self.nodes[i].alive).map(|a| a.thrusters)).collect();
         let start = Instant::now();
+        if let Some((tick, i)) = self.spoil_at
+            && tick == self.world.tick()
+        {
+            self.world.spoil(i);
+        }
         let advanced = self.world.advance(&commands);
         self.model_wall_ns += start.elapsed().as_nanos() as u64;
         Ok(advanced?)

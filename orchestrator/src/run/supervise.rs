@@ -70,9 +70,23 @@ pub(super) struct Supervisor<'a> {
 fn last_error(log: &Path) -> Option<String> {
     let text = std::fs::read_to_string(log).ok()?;
     let line = text.lines().rev().find(|l| l.contains(" ERROR "))?;
-    // `2026-... ERROR span{..}: target: message`: the message follows the target's colon.
-    let after = &line[line.find(" ERROR ")? + 7..];
-    Some(after.splitn(3, ": ").last().unwrap_or(after).trim().to_owned())
+    Some(error_message(&line[line.find(" ERROR ")? + 7..]))
+}
+
+/// `span{..}: span{..}: target: message`, or `target: message`: the message (itself free to hold
+/// `: `), after any spans and the target.
+fn error_message(after_level: &str) -> String {
+    let mut rest = after_level;
+    while let Some((head, tail)) = rest.split_once(": ")
+        && head.ends_with('}')
+    {
+        rest = tail;
+    }
+    let message = match rest.split_once(": ") {
+        Some((target, message)) if !target.contains(' ') => message,
+        _ => rest,
+    };
+    message.trim().to_owned()
 }
 
 impl<'a> Supervisor<'a> {
@@ -539,5 +553,14 @@ mod tests {
             assert!(super::stalled_after_ms(grace_s) >= longest_tick_ms + 5_000, "grace {grace_s} s");
         }
         assert_eq!(super::stalled_after_ms(10.0), 45_000);
+    }
+
+    #[test]
+    fn an_error_lines_message_is_what_follows_its_spans_and_target_however_many_colons_it_has() {
+        let m = super::error_message;
+        assert_eq!(m("world: b3's hull is no longer finite at tick 51 (t = 5.100 s): position [NaN]"), "b3's hull is no longer finite at tick 51 (t = 5.100 s): position [NaN]");
+        assert_eq!(m("tick{tick=5}: world::tick: the station gs did not answer tick 5 within 10.0 s"), "the station gs did not answer tick 5 within 10.0 s");
+        assert_eq!(m("run{id=1}:tick{tick=5}: radio_emu::relay: cannot: deliver"), "cannot: deliver");
+        assert_eq!(m("no target here"), "no target here");
     }
 }
