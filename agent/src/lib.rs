@@ -229,4 +229,39 @@ mod tests {
         assert_eq!(open(BEACON_KEY, &auth::seal_beacon(&good, &keys.swarm), 3, &keys).unwrap_err(), Rejection::NotAuthorised);
         assert_eq!(open(MISSION_KEY, &auth::seal_beacon(&good, &keys.swarm), 5, &keys).unwrap_err(), Rejection::NotAuthorised);
     }
+
+    /// Where the buoy opens what it hears: every byte of a beacon's MIC and of a mission's
+    /// signature changed, the frames cut short and lengthened, each refused and never taken.
+    #[test]
+    fn the_buoy_refuses_any_byte_of_a_tag_changed_and_any_frame_cut_or_lengthened() {
+        let keys = keys();
+        let signer = auth::MissionSigner::from_seed([8; 32]);
+        let beacon = Beacon { id: 3, class: BuoyClass::V1, seq: 9, t_ns: 0, position: LatLon { lat_deg: 1.34, lon_deg: 103.93 }, velocity_mps: [0.0; 2] };
+        let mission = swarm_core::wire::Mission {
+            seq: 1,
+            origin: LatLon { lat_deg: 1.34, lon_deg: 103.93 },
+            target: swarm_core::TargetSpec::Disk(swarm_core::area::Disk::new(20.0, [0.0, 0.0]).unwrap()),
+            swarm_size: 6,
+            speed_rule: swarm_core::SpeedRule::Capped,
+            start_ns: 0,
+            mode: swarm_core::wire::MissionMode::Cover,
+            issued_ns: 0,
+        };
+        for (key, sealed) in [(BEACON_KEY, auth::seal_beacon(&beacon, &keys.swarm)), (MISSION_KEY, auth::seal_mission(&mission, &signer))] {
+            assert!(open(key, &sealed, 5, &keys).is_ok(), "{key}");
+            let tag = if key == BEACON_KEY { 8 } else { 64 };
+            for at in sealed.len() - tag..sealed.len() {
+                for flip in [0x01u8, 0x80, 0xff] {
+                    let mut forged = sealed.clone();
+                    forged[at] ^= flip;
+                    assert!(open(key, &forged, 5, &keys).is_err(), "{key}: byte {at} ^ {flip:#04x} taken");
+                }
+            }
+            for len in [sealed.len() - 1, sealed.len() - tag / 2, sealed.len() + 1] {
+                let mut changed = sealed.clone();
+                changed.resize(len, 0);
+                assert!(open(key, &changed, 5, &keys).is_err(), "{key}: {len} bytes of {} taken", sealed.len());
+            }
+        }
+    }
 }

@@ -317,6 +317,35 @@ mod tests {
         assert_eq!(claimed_beacon_sender(b""), None);
     }
 
+    /// Each frame with every byte of its authenticator changed in turn (each bit, and all eight),
+    /// cut short by one byte or more, and lengthened by a byte: refused, every one. A receiver
+    /// that compared only part of the tag (the first half of a beacon's MIC, say) would take some.
+    #[test]
+    fn any_byte_of_an_authenticator_changed_and_any_frame_cut_or_lengthened_is_refused() {
+        let (keys, signer) = keys();
+        for (what, sealed, tag) in [("beacon", seal_beacon(&beacon(), &keys.swarm), MIC_BYTES), ("mission", seal_mission(&mission(), &signer), SIGNATURE_BYTES)] {
+            assert!(open(&sealed, &keys).is_ok(), "{what}");
+            for at in sealed.len() - tag..sealed.len() {
+                for flip in [0x01u8, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40, 0x80, 0xff] {
+                    let mut forged = sealed.clone();
+                    forged[at] ^= flip;
+                    assert_eq!(open(&forged, &keys), Err(Rejection::BadSignature), "{what}: byte {at} of {} ^ {flip:#04x}", sealed.len());
+                }
+            }
+            for cut in 1..=tag + 4 {
+                assert!(open(&sealed[..sealed.len() - cut], &keys).is_err(), "{what} cut by {cut}");
+            }
+            for extra in [0x00u8, 0xff] {
+                let mut longer = sealed.clone();
+                longer.push(extra);
+                assert!(open(&longer, &keys).is_err(), "{what} with a byte {extra:#04x} more");
+                let mut inserted = sealed.clone();
+                inserted.insert(sealed.len() - tag, extra);
+                assert!(open(&inserted, &keys).is_err(), "{what} with a byte {extra:#04x} before its tag");
+            }
+        }
+    }
+
     #[test]
     fn a_key_is_never_printed() {
         assert_eq!(format!("{:?}", SwarmKey::from_bytes([3; 32])), "SwarmKey(..)");
