@@ -23,6 +23,7 @@ cases=(
   "soak-partition.toml|"
   "soak-long.toml|--until 600"
   "soak-day-100.toml|--until 120"
+  "waves-still.toml|--until 300"
 )
 for c in "${cases[@]}"; do
   file=${c%%|*}
