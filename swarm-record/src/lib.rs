@@ -6,10 +6,12 @@
 use std::collections::BTreeMap;
 
 mod pick;
+mod recover;
 pub mod stream;
 
 pub use foxglove::Encode;
 pub use pick::{Picked, Picker};
+pub use recover::{Recovered, recover};
 use prost::Message;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
 use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};

@@ -35,6 +35,9 @@ pub struct Garbled {
 pub enum Item<'a> {
     /// A metadata record (the `scenario`, the `clock`, a field log's drop counts).
     Metadata { name: &'a str, metadata: &'a BTreeMap<String, String> },
+    /// A channel, when the file first gives it: its record, and its schema's name, encoding and
+    /// data (a copy of the file needs them).
+    Channel { channel: &'a mcap::records::Channel, schema: Option<(&'a str, &'a str, &'a [u8])> },
     /// A message of a channel asked for.
     Message(Message<'a>),
 }
@@ -49,8 +52,11 @@ pub struct Message<'a> {
     /// Its schema's name.
     pub schema: &'a str,
     pub decoder: &'a Decoder,
-    /// Its number on its channel (1, 2, ...).
+    /// Its number on its channel (1, 2, ...), and its times as the file has them (ns since the
+    /// Unix epoch, or simulated time in a file without a clock).
     pub sequence: u32,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
 }
 
 impl Message<'_> {
@@ -145,6 +151,15 @@ fn what_failed(e: &mcap::McapError) -> &'static str {
     }
 }
 
+/// A message's number and times.
+#[derive(Clone, Copy)]
+struct Times {
+    t_ns: u64,
+    sequence: u32,
+    log: u64,
+    publish: u64,
+}
+
 struct State<'w> {
     wants: &'w dyn Fn(&str) -> bool,
     start_ns: u64,
@@ -184,7 +199,7 @@ impl State<'_> {
                 if header.uncompressed_crc != 0 && crc32fast::hash(&raw) != header.uncompressed_crc {
                     return Err(Garbled { at, what: "a chunk that fails its CRC".into() }.into());
                 }
-                let mut messages: Vec<(u16, u64, u32, &[u8])> = Vec::new();
+                let mut messages: Vec<(u16, Times, &[u8])> = Vec::new();
                 let mut pos = 0usize;
                 while pos < raw.len() {
                     let head = raw.get(pos..pos + 9).ok_or_else(|| Garbled { at, what: format!("a chunk whose last record is cut, {} bytes into it", pos) })?;
@@ -196,27 +211,27 @@ impl State<'_> {
                     }
                     pos += 9 + body.len();
                 }
-                for (id, t_ns, sequence, data) in messages {
-                    self.visit(id, t_ns, sequence, data, visit)?;
+                for (id, times, data) in messages {
+                    self.visit(id, times, data, visit)?;
                 }
             }
             other => {
-                if let Some((id, t_ns, sequence, data)) = self.inner(other, at, visit)? {
-                    self.visit(id, t_ns, sequence, data, visit)?;
+                if let Some((id, times, data)) = self.inner(other, at, visit)? {
+                    self.visit(id, times, data, visit)?;
                 }
             }
         }
         Ok(())
     }
 
-    fn visit(&self, id: u16, t_ns: u64, sequence: u32, data: &[u8], visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    fn visit(&self, id: u16, times: Times, data: &[u8], visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<()> {
         let c = &self.channels[&id];
         let schema = c.schema.as_deref().expect("a wanted channel has a schema");
-        visit(Item::Message(Message { topic: &c.topic, t_ns, data, schema, decoder: &self.decoder, sequence }))
+        visit(Item::Message(Message { topic: &c.topic, t_ns: times.t_ns, data, schema, decoder: &self.decoder, sequence: times.sequence, log_time_ns: times.log, publish_time_ns: times.publish }))
     }
 
     /// A record outside a chunk or in one: the messages of wanted channels come back, by channel.
-    fn inner<'r>(&mut self, record: Record<'r>, at: u64, visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<Option<(u16, u64, u32, &'r [u8])>> {
+    fn inner<'r>(&mut self, record: Record<'r>, at: u64, visit: &mut dyn FnMut(Item) -> anyhow::Result<()>) -> anyhow::Result<Option<(u16, Times, &'r [u8])>> {
         match record {
             Record::Schema { header, data } => {
                 self.schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
@@ -243,6 +258,7 @@ impl State<'_> {
                 if wanted && let Some((name, _, data)) = schema {
                     self.decoder.add_schema(name, data).with_context(|| format!("channel {}", c.topic))?;
                 }
+                visit(Item::Channel { channel: &c, schema: schema.map(|(n, e, d)| (n.as_str(), e.as_str(), d.as_slice())) })?;
                 let schema = schema.map(|(name, _, _)| name.clone());
                 self.channels.insert(c.id, Channel { topic: c.topic, schema, wanted, next_sequence: 1 });
             }
@@ -272,12 +288,20 @@ impl State<'_> {
                     let std::borrow::Cow::Borrowed(data) = data else {
                         return Err(Garbled { at, what: format!("{} message {}: not read in place", c.topic, header.sequence) }.into());
                     };
-                    return Ok(Some((header.channel_id, t_ns, header.sequence, data)));
+                    return Ok(Some((header.channel_id, Times { t_ns, sequence: header.sequence, log: header.log_time, publish: header.publish_time }, data)));
                 }
             }
             _ => {}
         }
         Ok(None)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests_support {
+    /// A closed file of `n` ticks on two channels, in chunks of about a kilobyte.
+    pub(crate) fn file(n: u32) -> Vec<u8> {
+        super::tests::file(n).0
     }
 }
 
@@ -288,7 +312,7 @@ mod tests {
 
     /// A closed file of `n` ticks on two channels, in chunks of about a kilobyte; the offsets of
     /// its chunks.
-    fn file(n: u32) -> (Vec<u8>, Vec<u64>) {
+    pub(super) fn file(n: u32) -> (Vec<u8>, Vec<u64>) {
         let mut w = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).chunk_size(Some(1024)).create(std::io::Cursor::new(Vec::new())).unwrap();
         w.write_metadata(&mcap::records::Metadata { name: CLOCK_METADATA.into(), metadata: BTreeMap::from([("start_unix_ns".to_owned(), "1000".to_owned())]) }).unwrap();
         let (name, encoding, data) = schema_of::<Truth>();

@@ -139,6 +139,45 @@ fn a_killed_orchestrators_cut_recording_streams_to_its_last_chunk() {
     assert!(ours["/truth"].len() >= 30, "{} ticks", ours["/truth"].len());
     assert_eq!(read["messages"], total, "{read}");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+
+    // The dead run is told as crashed by the next command that finds it, and the next run into
+    // the directory keeps it aside instead of writing over it (it once overwrote the cut file,
+    // exit 0, not a word).
+    assert_eq!(summary(&out).unwrap()["outcome"], "running", "what a SIGKILL leaves");
+    let cut = std::fs::read(&file).unwrap();
+    let ctl = Command::new(binary("orchestrator")).arg("ctl").arg(&out).arg("hold").output_noted().unwrap();
+    let said = String::from_utf8_lossy(&ctl.stderr);
+    assert!(!ctl.status.success() && said.contains("its run crashed") && said.contains("orchestrator recover"), "{said}");
+    let told = summary(&out).unwrap();
+    assert!(told["outcome"].as_str().unwrap().starts_with("crashed: the orchestrator (pid ") && told["reached_s"].as_f64() > Some(2.9), "{told}");
+    let again = run(&scenario("quickstart.toml"), &out, &["--until", "5"]).unwrap();
+    assert_eq!(again["outcome"], "completed");
+    let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap();
+    assert!(stderr.contains("note: the run before this one (pid ") && stderr.contains("crashed-1"), "{stderr}");
+    let kept = out.join("crashed-1/run.mcap");
+    assert_eq!(std::fs::read(&kept).unwrap(), cut, "the cut recording, kept as it was");
+    assert!(summary(&out.join("crashed-1")).unwrap()["outcome"].as_str().unwrap().starts_with("crashed"));
+    assert!(!out.join("crashed-1/ctl.sock").exists() && !out.join("ctl.sock").exists());
+
+    // `recover` makes it whole: the indexed reader, which refuses the cut file, and Python's
+    // `mcap` read every message of its whole chunks.
+    let recovered = out.join("crashed-1/run.recovered.mcap");
+    let done = Command::new(binary("orchestrator")).arg("recover").arg(&kept).output_noted().unwrap();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let read = foxglove_read(&[recovered.to_str().unwrap()]);
+    assert_eq!(read["errors"], serde_json::json!([]), "{read}");
+    assert_eq!(read["messages"], total, "{read}");
+    assert!(read["chunk_indexes"].as_u64() > Some(0), "{read}");
+    let python = Command::new("python3")
+        .arg("-c")
+        .arg("import sys\nfrom mcap.reader import make_reader\nr = make_reader(open(sys.argv[1], 'rb'))\nprint(r.get_summary().statistics.message_count, sum(1 for _ in r.iter_messages()))")
+        .arg(&recovered)
+        .output_noted()
+        .unwrap();
+    assert!(python.status.success(), "python's mcap: {}", String::from_utf8_lossy(&python.stderr));
+    assert_eq!(String::from_utf8_lossy(&python.stdout).trim(), format!("{total} {total}"), "python's mcap reader");
+    let refused = Command::new("python3").arg("-c").arg("import sys\nfrom mcap.reader import make_reader\nmake_reader(open(sys.argv[1], 'rb')).get_summary()").arg(&kept).output_noted().unwrap();
+    assert!(!refused.status.success(), "python's mcap reads the cut file's summary: the test no longer tests recover");
 }
 
 #[test]

@@ -426,6 +426,7 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
             Ok(())
         }
         swarm_record::stream::Item::Message(m) => state.message(&m, names),
+        swarm_record::stream::Item::Channel { .. } => Ok(()),
     })?;
     let mut raw = Raw::default();
     if let Some(cut) = ending.cut {

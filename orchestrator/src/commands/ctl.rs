@@ -21,6 +21,19 @@ pub(super) fn ctl(args: CtlArgs) -> anyhow::Result<()> {
     if let Err((field, message)) = entry.check_form() {
         anyhow::bail!("{}: {field}: {message}", entry.command.name());
     }
+    // A run that is not going on is told for what it is: ended, crashed (its summary then
+    // rewritten as crashed, with the time its recording reached), or none at all.
+    match crate::runtime::outdir::state(&args.run) {
+        crate::runtime::outdir::RunState::Running { .. } => {}
+        crate::runtime::outdir::RunState::Ended => anyhow::bail!("{}: its run has ended (summary.json says how); there is nothing to command", args.run.display()),
+        crate::runtime::outdir::RunState::Crashed { pid, reached_s } => anyhow::bail!(
+            "{}: its run crashed (its orchestrator, pid {pid}, is gone) at {}: there is nothing to command; its summary now says so, and `orchestrator recover {}` makes its cut recording readable",
+            args.run.display(),
+            reached_s.map_or_else(|| "an unknown time".to_owned(), |t| format!("t = {t:.1} s")),
+            args.run.join("run.mcap").display()
+        ),
+        crate::runtime::outdir::RunState::NoRun => anyhow::bail!("{}: no run's output directory (no {})", args.run.display(), crate::runtime::outdir::MARKER),
+    }
     println!("{}", crate::operator::send(&args.run, &entry)?);
     Ok(())
 }

@@ -48,6 +48,14 @@ enum Command {
     /// Sets a trial's field logs beside the emulated run of the same mission: P_T and P_C over
     /// time, tracks and delivery ratio; writes compare.json and compare.svg to DIR.
     Compare(calibrate::CompareArgs),
+    /// A closed, indexed copy of a recording or field log that was cut short (a killed run's, a
+    /// pulled card's): every whole chunk of it, which every reader then opens.
+    Recover {
+        file: PathBuf,
+        /// The copy (default: FILE with `.recovered.mcap` for `.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -78,8 +86,32 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Preflight(args) => preflight::preflight(args),
         Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Compare(args) => calibrate::compare(args),
+        Command::Recover { file, out } => recover(&file, out),
         Command::Bench { what } => bench::bench(what),
     }
+}
+
+fn recover(file: &std::path::Path, out: Option<PathBuf>) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let out = out.unwrap_or_else(|| file.with_extension("recovered.mcap"));
+    anyhow::ensure!(out != file, "{}: the copy must go elsewhere than the file it recovers", out.display());
+    let meta = std::fs::metadata(file).with_context(|| format!("{}: cannot read it", file.display()))?;
+    anyhow::ensure!(meta.is_file(), "{}: not a regular file ({})", file.display(), swarm_scenario::file_kind(&meta));
+    let input = std::io::BufReader::with_capacity(1 << 20, std::fs::File::open(file).with_context(|| format!("{}: cannot read it", file.display()))?);
+    let output = std::io::BufWriter::new(std::fs::File::create(&out).with_context(|| format!("cannot create {}", out.display()))?);
+    let recovered = swarm_record::recover(input, output).with_context(|| format!("{}", file.display()));
+    let (r, output) = match recovered {
+        Ok(done) => done,
+        Err(e) => {
+            let _ = std::fs::remove_file(&out);
+            return Err(e);
+        }
+    };
+    output.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).with_context(|| format!("cannot write {}", out.display()))?;
+    let how = r.cut.as_deref().unwrap_or("closed: copied whole");
+    println!("{}: {how}", file.display());
+    println!("wrote {}: {} messages on {} channels, {} metadata records, to t = {:.1} s; closed and indexed", out.display(), r.messages, r.channels, r.metadata, r.reached_ns as f64 / 1e9);
+    Ok(())
 }
 
 /// Loads a scenario, saying its warnings.

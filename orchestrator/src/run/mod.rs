@@ -26,6 +26,11 @@ use crate::run::supervise::Supervisor;
 /// Runs the scenario; the summary says how it ended. An error means the run could not be done.
 pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
     let plan = plan(scenario, opts)?;
+    if let Some(crashed) = &plan.out_dir.crashed {
+        // Said where the user looks first, and in the run's own log.
+        eprintln!("note: {crashed}");
+        tracing::warn!("{crashed}");
+    }
     execute(scenario, opts, &plan)
 }
 
