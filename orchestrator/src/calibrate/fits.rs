@@ -318,8 +318,8 @@ fn capacity_wh(track: &Track, thrusts: &[(f64, [f64; 3])], p: &ClassParams) -> O
 /// A link's window with the distance between its ends, from their own GPS fixes.
 #[derive(Debug, Clone)]
 pub struct Heard {
-    pub from: String,
-    pub to: String,
+    pub from: std::sync::Arc<str>,
+    pub to: std::sync::Arc<str>,
     pub distance_m: f64,
     pub sent: u32,
     pub heard: u32,
@@ -327,8 +327,9 @@ pub struct Heard {
 
 /// Each window's distance: between the two ends' fixes nearest its middle (within a window).
 pub fn distances(logs: &Logs) -> Vec<Heard> {
+    let tracks: std::collections::BTreeMap<&str, &Track> = logs.tracks.iter().map(|t| (t.node.as_str(), t)).collect();
     let at = |node: &str, t: f64| -> Option<Vec2> {
-        let track = logs.tracks.iter().find(|tr| tr.node == node)?;
+        let track = tracks.get(node)?;
         let i = track.fixes.partition_point(|(tf, _)| *tf < t);
         let near = [i.checked_sub(1), Some(i)].into_iter().flatten().filter_map(|j| track.fixes.get(j)).min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))?;
         ((near.0 - t).abs() <= super::logs::LINK_WINDOW_S).then_some(near.1)

@@ -16,6 +16,7 @@
 use std::collections::BTreeMap;
 use std::io::{BufReader, Read};
 use std::path::Path;
+use std::sync::Arc;
 
 use anyhow::{Context, bail};
 use serde_json::Value;
@@ -55,8 +56,8 @@ pub struct Track {
 /// heard by `to`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkWindow {
-    pub from: String,
-    pub to: String,
+    pub from: Arc<str>,
+    pub to: Arc<str>,
     pub t_s: f64,
     pub sent: u32,
     pub heard: u32,
@@ -118,7 +119,7 @@ pub fn read(files: &[impl AsRef<Path>], origin: Option<LatLon>) -> anyhow::Resul
     // Field logs: each buoy's sends against every other logged buoy's hearings, over all files.
     let mut windows = Windows::default();
     for b in buoys {
-        let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().map(|s| s.0)).chain(b.heard.values().filter_map(|h| h.last().map(|h| h.0))).fold(0.0, f64::max);
+        let end = b.fixes.last().map(|f| f.0).into_iter().chain(b.sent.last().map(|s| s.0)).chain(b.heard.values().filter_map(|h| h.last().map(|h| ms_to_s(h.0)))).fold(0.0, f64::max);
         let node = names.id(&b.node);
         windows.ends.insert(node, end);
         windows.sent.insert(node, b.sent);
@@ -173,7 +174,7 @@ pub fn check_scenario(logs: &Logs, scenario: &swarm_scenario::Loaded) -> anyhow:
 #[derive(Default)]
 struct Names {
     ids: BTreeMap<String, u16>,
-    names: Vec<String>,
+    names: Vec<Arc<str>>,
 }
 
 impl Names {
@@ -183,7 +184,7 @@ impl Names {
         }
         let id = self.names.len() as u16;
         self.ids.insert(name.to_owned(), id);
-        self.names.push(name.to_owned());
+        self.names.push(Arc::from(name));
         id
     }
 }
@@ -192,8 +193,17 @@ impl Names {
 #[derive(Default)]
 struct Windows {
     sent: BTreeMap<u16, Vec<(f64, u32)>>,
-    heard: BTreeMap<(u16, u16), Vec<(f64, u32)>>,
+    heard: BTreeMap<(u16, u16), Vec<(u32, u32)>>,
     ends: BTreeMap<u16, f64>,
+}
+
+/// A hearing's time, ms, as kept.
+fn s_to_ms(t: f64) -> u32 {
+    (t * 1000.0).round().clamp(0.0, f64::from(u32::MAX)) as u32
+}
+
+fn ms_to_s(t: u32) -> f64 {
+    f64::from(t) / 1000.0
 }
 
 /// How far a receiver's clock may run ahead of its sender's, s: a hearing is of a send with its
@@ -237,6 +247,7 @@ impl Windows {
             let Some(sends) = self.sent.get(from) else { continue };
             let mut matched = vec![false; sends.len()];
             for (t, seq) in heard {
+                let t = &ms_to_s(*t);
                 match by_sequence.get(from).and_then(|m| m.get(seq)).filter(|_| *seq != NO_SEQUENCE) {
                     Some(ix) => {
                         if let Some(i) = ix.iter().rev().find(|i| sends[**i].0 <= t + CLOCK_SLACK_S).or(ix.first()) {
@@ -285,8 +296,9 @@ struct RawBuoy {
     battery: Vec<(f64, f64)>,
     /// Beacons sent: time, sequence number.
     sent: Vec<(f64, u32)>,
-    /// Beacons heard, by sender: time, the sequence number they say.
-    heard: BTreeMap<u16, Vec<(f64, u32)>>,
+    /// Beacons heard, by sender: time (ms, a field log's clock to a trial's length), the sequence
+    /// number they say; a trial's millions of hearings at 8 bytes each.
+    heard: BTreeMap<u16, Vec<(u32, u32)>>,
     beacon_bytes: Option<u32>,
     /// When the motors last started after being off.
     powered_from: Option<f64>,
@@ -433,6 +445,7 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
         raw.notes.push(format!("{cut}; read up to its last whole chunk, t = {:.1} s", ending.last_t_ns as f64 / 1e9));
     }
     raw.links = state.transmissions.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from: names.names[from as usize].clone(), to: names.names[to as usize].clone(), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k }).collect();
+    raw.links.shrink_to_fit();
     raw.beacon_bytes = state.beacon_bytes.max(state.buoys.values().map(|b| b.beacon_bytes).max().flatten());
     for b in state.buoys.values_mut() {
         // The last command held to the log's last one (a still segment runs to it).
@@ -601,7 +614,7 @@ fn radio(b: &mut RawBuoy, t: f64, m: &[swarm_record::Picked], names: &mut Names)
             b.sent.push((t, sequence));
             b.beacon_bytes = b.beacon_bytes.max(m[3].number().map(|n| n as u32));
         }
-        Some("heard") => b.heard.entry(names.id(sender)).or_default().push((t, sequence)),
+        Some("heard") => b.heard.entry(names.id(sender)).or_default().push((s_to_ms(t), sequence)),
         other => bail!("direction {other:?}, not \"sent\" or \"heard\""),
     }
     Ok(())
@@ -636,8 +649,8 @@ mod tests {
             w.sent.insert(b0, (0..40).map(|k| (f64::from(k) + 0.2, seq(k))).collect());
             w.sent.insert(b1, (0..40).filter(|k| !(17..22).contains(k)).map(|k| (f64::from(k) + 0.7, seq(k))).collect());
             let read_at = |sent: f64| if (17.5..21.5).contains(&sent) { 21.5 } else { sent + 0.1 };
-            w.heard.insert((b0, b1), (0..40).map(|k| (read_at(f64::from(k) + 0.2), seq(k))).collect());
-            w.heard.insert((b1, b0), (0..40).filter(|k| !(17..22).contains(k)).map(|k| (f64::from(k) + 0.8, seq(k))).collect());
+            w.heard.insert((b0, b1), (0..40).map(|k| (super::s_to_ms(read_at(f64::from(k) + 0.2)), seq(k))).collect());
+            w.heard.insert((b1, b0), (0..40).filter(|k| !(17..22).contains(k)).map(|k| (super::s_to_ms(f64::from(k) + 0.8), seq(k))).collect());
             w.ends.insert(b0, 40.0);
             w.ends.insert(b1, 40.0);
             w.count(&names)
@@ -645,7 +658,7 @@ mod tests {
         let lost = |links: &[super::LinkWindow]| links.iter().map(|l| l.sent - l.heard).sum::<u32>();
         let numbered = windows(true);
         assert_eq!(lost(&numbered), 0, "{numbered:?}");
-        assert_eq!(numbered.iter().filter(|l| l.from == "b0").map(|l| l.sent).sum::<u32>(), 39, "b0's sends, the last within a second of b1's end left out");
+        assert_eq!(numbered.iter().filter(|l| &*l.from == "b0").map(|l| l.sent).sum::<u32>(), 39, "b0's sends, the last within a second of b1's end left out");
         // Without the numbers (an older log) the hearings read at 21.5 s are of b0's 21.2 s send:
         // its sends at 18.2 and 19.2 s look lost, and 20.2 s's window holds the others. What made
         // the field-build test fail now and then.

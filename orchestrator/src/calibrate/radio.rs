@@ -49,7 +49,7 @@ fn grid((a, b, n): (f64, f64, usize), i: usize) -> f64 {
 }
 
 pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
-    let mut per_link: BTreeMap<(String, String), Vec<&Heard>> = BTreeMap::new();
+    let mut per_link: BTreeMap<(std::sync::Arc<str>, std::sync::Arc<str>), Vec<&Heard>> = BTreeMap::new();
     for h in heard.iter().filter(|h| h.sent > 0) {
         per_link.entry((h.from.clone(), h.to.clone())).or_default().push(h);
     }
@@ -159,7 +159,7 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
             let mean_d = w.iter().map(|h| h.distance_m * f64::from(h.sent)).sum::<f64>() / n as f64;
             let exp = w.iter().map(|h| expected(h.distance_m) * f64::from(h.sent)).sum::<f64>() / n as f64;
             let far_exponent = link_exponent.as_ref().and_then(|f| f(mean_d, n, k));
-            LinkRow { from: from.clone(), to: to.clone(), sent: n, heard: k, mean_distance_m: mean_d, expected: Some(exp), far_exponent }
+            LinkRow { from: from.to_string(), to: to.to_string(), sent: n, heard: k, mean_distance_m: mean_d, expected: Some(exp), far_exponent }
         })
         .collect();
     out
