@@ -106,8 +106,8 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
                     seq: m.seq,
                     swarm_size: m.swarm_size,
                     start_s: swarm_core::wire::secs(m.start_ns),
-                    mode: format!("{:?}", m.mode),
-                    target: format!("{:?}", m.target),
+                    mode: m.mode.name().into(),
+                    target: swarm_record::TargetArea::of(&m.target),
                 };
                 log.log(Channel::Mission, When::At(cycle.t_ns), &taken);
             }

@@ -60,16 +60,19 @@ pub struct Console {
     schedule: std::collections::VecDeque<OperatorEntry>,
     live: Option<mpsc::Receiver<Live>>,
     log: Option<std::fs::File>,
+    /// What `operator.toml` holds so far: bytes and commands.
+    logged: (u64, usize),
     tick_s: f64,
     node_names: Vec<String>,
 }
 
 impl Console {
     pub fn new(scenario: &Loaded, legs: Vec<Mission>, tick_s: f64, live: Option<mpsc::Receiver<Live>>, log: Option<&Path>) -> anyhow::Result<Self> {
+        let header = swarm_scenario::operator::file_header(&scenario.path);
         let log = match log {
             Some(path) => {
                 let mut f = std::fs::File::create(path)?;
-                f.write_all(swarm_scenario::operator::file_header(&scenario.path).as_bytes())?;
+                f.write_all(header.as_bytes())?;
                 Some(f)
             }
             None => None,
@@ -82,6 +85,7 @@ impl Console {
             leg: None,
             live,
             log,
+            logged: (header.len() as u64, 0),
             tick_s,
             node_names: crate::plan::fleet::fleet(scenario, 0).0.into_iter().map(|b| b.node).collect(),
         })
@@ -119,9 +123,21 @@ impl Console {
                 due.push((l.entry, Some(l.reply)));
             }
         }
-        let t_s = tick as f64 * self.tick_s;
+        // The tick's time to the nanosecond: what is written reads back as that tick (76 x 0.1 is
+        // 7.6000000000000005, and was written so).
+        let t_s = (tick as f64 * self.tick_s * 1e9).round() / 1e9;
         for (mut entry, reply) in due {
             entry.at_s = t_s;
+            let written = format!("\n{}\n", swarm_scenario::operator::to_toml(&entry).trim_end());
+            if let Some(reply) = &reply
+                && (self.logged.0 + written.len() as u64 > swarm_scenario::operator::MAX_OPERATOR_BYTES || self.logged.1 >= swarm_scenario::MAX_OPERATOR_ENTRIES)
+            {
+                let _ = reply.send(format!(
+                    "error: the run has taken {} commands ({} bytes of operator.toml): no more, so that what it wrote replays",
+                    self.logged.1, self.logged.0
+                ));
+                continue;
+            }
             let mut area = None;
             match entry.command {
                 CommandKind::Area => {
@@ -151,9 +167,10 @@ impl Console {
             }
             changed |= entry.command.is_mission();
             if let Some(log) = &mut self.log {
-                log.write_all(format!("\n{}\n", swarm_scenario::operator::to_toml(&entry).trim_end()).as_bytes())?;
+                log.write_all(written.as_bytes())?;
                 log.flush()?;
             }
+            self.logged = (self.logged.0 + written.len() as u64, self.logged.1 + 1);
             if let Some(reply) = reply {
                 let _ = reply.send(format!("ok: {} at t = {t_s:.1} s (tick {tick})", entry.describe()));
             }
@@ -181,8 +198,6 @@ impl Console {
 /// gets an error, and the run goes on: no connection holds up another.
 pub fn serve(listener: UnixListener, scenario: Loaded, to_ground: mpsc::Sender<Live>, stop: &AtomicBool) {
     let _ = listener.set_nonblocking(true);
-    let buoys = scenario.fleet_size();
-    let duration_s = scenario.run_section().map_or(f64::INFINITY, |r| r.duration_s);
     let open = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|scope| {
         while !stop.load(Ordering::Relaxed) {
@@ -195,7 +210,7 @@ pub fn serve(listener: UnixListener, scenario: Loaded, to_ground: mpsc::Sender<L
                     open.fetch_add(1, Ordering::Relaxed);
                     let (scenario, to_ground, open) = (&scenario, to_ground.clone(), &open);
                     let spawned = std::thread::Builder::new().name("ctl-connection".into()).spawn_scoped(scope, move || {
-                        let answer = answer(&stream, scenario, buoys, duration_s, &to_ground);
+                        let answer = answer(&stream, scenario, &to_ground);
                         let _ = stream.write_all(format!("{answer}\n").as_bytes());
                         open.fetch_sub(1, Ordering::Relaxed);
                     });
@@ -245,7 +260,7 @@ fn read_line_by(stream: &UnixStream, deadline: std::time::Instant) -> Result<Str
     String::from_utf8(line).map_err(|_| "error: not a command: not UTF-8".to_owned())
 }
 
-fn answer(stream: &UnixStream, scenario: &Loaded, buoys: usize, duration_s: f64, to_ground: &mpsc::Sender<Live>) -> String {
+fn answer(stream: &UnixStream, scenario: &Loaded, to_ground: &mpsc::Sender<Live>) -> String {
     let line = match read_line_by(stream, std::time::Instant::now() + READ_TIMEOUT) {
         Ok(line) => line,
         Err(e) => return e,
@@ -255,13 +270,9 @@ fn answer(stream: &UnixStream, scenario: &Loaded, buoys: usize, duration_s: f64,
         Err(e) => return format!("error: not a command: {e}"),
     };
     entry.at_s = 0.0;
-    if let Err((field, message)) = entry.check(buoys, duration_s) {
-        return format!("error: {field}: {message}");
-    }
-    if let Some(a) = &entry.area
-        && let Err(e) = scenario.target_of(a, "area")
-    {
-        return format!("error: {}: {}", e.field, e.message);
+    // The one check a command gets wherever it comes from: what is taken here replays.
+    if let Err(e) = scenario.check_operator_entry(&entry, "operator") {
+        return format!("error: {}: {}", e.field.trim_start_matches("operator."), e.message);
     }
     let (reply, answered) = mpsc::channel();
     if to_ground.send(Live { entry, reply }).is_err() {

@@ -173,6 +173,18 @@ pub enum MissionMode {
     Stop,
 }
 
+impl MissionMode {
+    /// Its name in a recording: `cover`, `hold`, `recall`, `stop`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MissionMode::Cover => "cover",
+            MissionMode::Hold => "hold",
+            MissionMode::Recall => "recall",
+            MissionMode::Stop => "stop",
+        }
+    }
+}
+
 /// The ground station's command on `swarm/mission`; the newest `seq` wins.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Mission {
@@ -211,6 +223,17 @@ pub enum FixQuality {
     NoFix,
     Fix2D,
     Fix3D,
+}
+
+impl FixQuality {
+    /// Its name in a recording: `no_fix`, `fix_2d`, `fix_3d`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FixQuality::NoFix => "no_fix",
+            FixQuality::Fix2D => "fix_2d",
+            FixQuality::Fix3D => "fix_3d",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

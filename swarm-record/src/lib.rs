@@ -53,6 +53,7 @@ pub struct Sensors {
 pub struct Gps {
     pub lat_deg: f64,
     pub lon_deg: f64,
+    /// `no_fix`, `fix_2d` or `fix_3d`.
     pub quality: String,
 }
 
@@ -84,7 +85,7 @@ pub struct Count {
 
 impl Gps {
     pub fn of(fix: &swarm_core::wire::GpsFix) -> Self {
-        Gps { lat_deg: fix.position.lat_deg, lon_deg: fix.position.lon_deg, quality: format!("{:?}", fix.quality) }
+        Gps { lat_deg: fix.position.lat_deg, lon_deg: fix.position.lon_deg, quality: fix.quality.name().into() }
     }
 }
 
@@ -499,8 +500,50 @@ pub struct MissionTaken {
     pub swarm_size: u32,
     /// Mission time zero, s on the swarm's clock.
     pub start_s: f64,
+    /// `cover`, `hold`, `recall` or `stop`.
     pub mode: String,
-    pub target: String,
+    pub target: TargetArea,
+}
+
+/// A mission's target area as numbers, local metres.
+#[derive(Encode)]
+pub struct TargetArea {
+    /// `peanut`, `disk` or `polygon`.
+    pub shape: String,
+    pub center_m: Vec<f64>,
+    /// A peanut's equal-area radius `R0`, a disk's radius; a polygon's equal-area radius.
+    pub size_m: f64,
+    /// A peanut's axis, degrees counter-clockwise from east.
+    pub axis_deg: f64,
+    /// A peanut's fixed `alpha`, or none: it follows `1 - cos(omega t)`.
+    pub alpha: Option<f64>,
+    pub omega_rad_per_s: Option<f64>,
+    /// A polygon's vertices, east and north in turn.
+    pub vertices_m: Vec<f64>,
+}
+
+impl TargetArea {
+    pub fn of(t: &swarm_core::TargetSpec) -> Self {
+        use swarm_core::area::AlphaLaw;
+        use swarm_core::TargetSpec as T;
+        let none = |shape: &str| TargetArea { shape: shape.into(), center_m: Vec::new(), size_m: 0.0, axis_deg: 0.0, alpha: None, omega_rad_per_s: None, vertices_m: Vec::new() };
+        match t {
+            T::Peanut { r0_m, axis_rad, center_m, law } => {
+                let (alpha, omega_rad_per_s) = match law {
+                    AlphaLaw::Fixed { alpha } => (Some(*alpha), None),
+                    AlphaLaw::Oscillating { omega_rad_per_s } => (None, Some(*omega_rad_per_s)),
+                };
+                TargetArea { center_m: center_m.to_vec(), size_m: *r0_m, axis_deg: axis_rad.to_degrees(), alpha, omega_rad_per_s, ..none("peanut") }
+            }
+            T::Disk(d) => TargetArea { center_m: d.center_m.to_vec(), size_m: d.radius_m, ..none("disk") },
+            T::Polygon(p) => {
+                let vertices: Vec<f64> = p.vertices().iter().flat_map(|v| [v.x, v.y]).collect();
+                let n = (vertices.len() / 2).max(1) as f64;
+                let centre = [vertices.iter().step_by(2).sum::<f64>() / n, vertices.iter().skip(1).step_by(2).sum::<f64>() / n];
+                TargetArea { center_m: centre.to_vec(), size_m: (t.surface_m2() / std::f64::consts::PI).sqrt(), vertices_m: vertices, ..none("polygon") }
+            }
+        }
+    }
 }
 
 /// The metadata record a field log ends with: what it dropped, by channel and reason

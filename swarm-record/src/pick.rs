@@ -218,7 +218,7 @@ mod tests {
     fn picked_fields_are_the_full_decoders_and_absent_is_told_from_zero() {
         let (d, name) = decoder::<Sensors>();
         let p = d.picker(&name, &["gps", "gps.lat_deg", "gps.lon_deg", "heading_rad", "battery"]).unwrap();
-        let with = encode(&Sensors { gps: Some(Gps { lat_deg: 1.25, lon_deg: -103.5, quality: "Fix3D".into() }), heading_rad: Some(0.0), battery: 0.75 });
+        let with = encode(&Sensors { gps: Some(Gps { lat_deg: 1.25, lon_deg: -103.5, quality: "fix_3d".into() }), heading_rad: Some(0.0), battery: 0.75 });
         assert_eq!(p.pick(&with).unwrap(), [Picked::Present, Picked::Number(1.25), Picked::Number(-103.5), Picked::Number(0.0), Picked::Number(0.75)]);
         let json = d.decode(&name, &with).unwrap();
         assert_eq!((json["gps"]["lat_deg"].as_f64(), json["battery"].as_f64()), (Some(1.25), Some(0.75)));

@@ -212,9 +212,14 @@ pub struct OperatorFile {
     pub operator: Vec<OperatorEntry>,
 }
 
+/// The largest `operator.toml` read, bytes: what a run writes is less (a scenario's own entries
+/// are within its 4 MiB of text, and a run takes no live command that would write past this or
+/// past [`crate::MAX_OPERATOR_ENTRIES`] commands), so that whatever a run wrote replays.
+pub const MAX_OPERATOR_BYTES: u64 = 256 << 20;
+
 /// Reads an `operator.toml`; errors name the file, the line and the field.
 pub fn load_file(path: &Path) -> Result<Vec<OperatorEntry>, ScenarioError> {
-    let text = crate::read::read_text(path, "operator file", crate::read::MAX_SCENARIO_BYTES)?;
+    let text = crate::read::read_text(path, "operator file", MAX_OPERATOR_BYTES)?;
     let file: OperatorFile = toml::from_str(&text).map_err(|e| {
         let span = e.span();
         ScenarioError {

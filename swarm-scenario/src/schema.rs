@@ -685,5 +685,8 @@ pub const MAX_CURRENT_MPS: f64 = 10.0;
 /// The strongest wind a scenario may set, mean or gust, m/s (the strongest gust measured on
 /// Earth, Barrow Island 1996, was 113 m/s).
 pub const MAX_WIND_MPS: f64 = 100.0;
+/// The most operator commands a run takes, from its scenario and its control socket together: its
+/// `operator.toml` then replays ([`operator::MAX_OPERATOR_BYTES`](crate::operator::MAX_OPERATOR_BYTES)).
+pub const MAX_OPERATOR_ENTRIES: usize = 200_000;
 /// The largest GPS error a scenario may set, per axis, m.
 pub const MAX_GPS_ERROR_M: f64 = 1000.0;

@@ -3,7 +3,7 @@
 
 use swarm_core::Vec2;
 
-use crate::{AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_GPS_ERROR_M, MAX_WIND_MPS, MAX_FLEET_ENTRY, MAX_OFFSET_M, ScenarioError, Shape, tcp_endpoint, valid_host_name};
+use crate::{AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_GPS_ERROR_M, MAX_OPERATOR_ENTRIES, MAX_WIND_MPS, MAX_FLEET_ENTRY, MAX_OFFSET_M, ScenarioError, Shape, tcp_endpoint, valid_host_name};
 
 impl Loaded {
     pub(crate) fn check_positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -31,11 +31,15 @@ impl Loaded {
         if a.shape != Shape::Polygon {
             only_for("vertices_m", a.vertices_m.is_some(), "polygon")?;
         }
-        if let Some(r0) = a.r0_m {
-            self.check_positive(&field("r0_m"), r0)?;
-        }
-        if let Some(r) = a.radius_m {
-            self.check_positive(&field("radius_m"), r)?;
+        // An area larger than the local frame's reach makes no metric (its surface overflows:
+        // `r0_m = 1e308` once gave a P_C of NaN).
+        for (name, size) in [("r0_m", a.r0_m), ("radius_m", a.radius_m)] {
+            if let Some(r) = size {
+                self.check_positive(&field(name), r)?;
+                if r > MAX_OFFSET_M {
+                    return Err(self.error(&field(name), format!("must be at most {} km (the local frame's reach), got {r}", MAX_OFFSET_M / 1000.0)));
+                }
+            }
         }
         if let Some(alpha) = a.alpha {
             if !(0.0..=2.0).contains(&alpha) {
@@ -143,16 +147,28 @@ impl Loaded {
     /// `[[operator]]`: each entry's command and its parameters, against the fleet and the run.
     pub(crate) fn validate_operator(&self) -> Result<(), ScenarioError> {
         let s = &self.scenario;
-        let duration_s = s.run.as_ref().map_or(f64::INFINITY, |r| r.duration_s);
+        if s.operator.len() > MAX_OPERATOR_ENTRIES {
+            return Err(self.error("operator", format!("{} entries, more than the {MAX_OPERATOR_ENTRIES} a run takes", s.operator.len())));
+        }
         for (i, e) in s.operator.iter().enumerate() {
-            e.check(self.fleet_size(), duration_s).map_err(|(field, message)| self.error(&format!("operator.{i}.{field}"), message))?;
-            if let Some(a) = &e.area {
-                self.validate_area(a, &format!("operator.{i}.area"))?;
-                self.area_target(a, &format!("operator.{i}.area"), None)?;
-            }
-            if let Some(c) = e.center_m {
-                self.check_point(&format!("operator.{i}.center_m"), c)?;
-            }
+            self.check_operator_entry(e, &format!("operator.{i}"))?;
+        }
+        Ok(())
+    }
+
+    /// One operator command, wherever it comes from (the scenario, `ctl`'s socket, a replayed
+    /// `operator.toml`), by the one check: its form, its time and whom it acts on, its area as an
+    /// `[area]` and its point within the local frame's reach. What a run takes, it writes, and
+    /// what it writes replays.
+    pub fn check_operator_entry(&self, e: &crate::operator::OperatorEntry, at: &str) -> Result<(), ScenarioError> {
+        let duration_s = self.scenario.run.as_ref().map_or(f64::INFINITY, |r| r.duration_s);
+        e.check(self.fleet_size(), duration_s).map_err(|(field, message)| self.error(&format!("{at}.{field}"), message))?;
+        if let Some(a) = &e.area {
+            self.validate_area(a, &format!("{at}.area"))?;
+            self.area_target(a, &format!("{at}.area"), None)?;
+        }
+        if let Some(c) = e.center_m {
+            self.check_point(&format!("{at}.center_m"), c)?;
         }
         Ok(())
     }
@@ -518,6 +534,9 @@ impl Loaded {
         self.legs()?;
         if let Some(r) = s.metrics.sensing_radius_m {
             positive("metrics.sensing_radius_m", r)?;
+            if r > MAX_OFFSET_M {
+                return Err(self.error("metrics.sensing_radius_m", format!("must be at most {} km, got {r}", MAX_OFFSET_M / 1000.0)));
+            }
         }
         if let Some(sw) = &s.sweep {
             if sw.n < 1 {

@@ -107,7 +107,7 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
             }
         }
         let heading_rad = heading + rng.random_range(-0.03..0.03);
-        let gps = record::Gps { lat_deg: lat, lon_deg: lon, quality: "Fix3D".into() };
+        let gps = record::Gps { lat_deg: lat, lon_deg: lon, quality: "fix_3d".into() };
         put(&mut w, "sensors", t_ns, &record::encode(&record::Sensors { gps: Some(gps), heading_rad: Some(heading_rad), battery }))?;
         put(&mut w, "thrusters", t_ns, &record::encode(&record::Thrusters { commands }))?;
         let telemetry = record::Telemetry {
