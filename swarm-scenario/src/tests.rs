@@ -600,4 +600,14 @@ fn every_numeric_field_set_to_nan_inf_or_minus_one_is_a_located_error() {
     assert_eq!((far.field.as_str(), far.line), ("fleet.0.launch_m", Some(11)), "{far}");
     let fast = parse(Path::new("s.toml"), format!("{EVERY_FIELD_SIMPLE}\n[world.current]\ndrift_mps = [30.0, 0.0]\n")).unwrap_err();
     assert_eq!(fast.field, "world.current.drift_mps", "{fast}");
+    // An area larger than the local frame (a P_C of NaN), or a sensing disk.
+    for (from, to, field) in [("radius_m = 10.0", "radius_m = 1e308", "area.radius_m"), ("radius_m = 10.0", "radius_m = 100001.0", "area.radius_m")] {
+        let e = parse(Path::new("s.toml"), EVERY_FIELD_SIMPLE.replace(from, to)).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.message.contains("at most 100 km"), "{e}");
+    }
+    let peanut = EVERY_FIELD_SIMPLE.replace("shape = \"disk\"\nradius_m = 10.0", "shape = \"peanut\"\nr0_m = 1e308");
+    assert_eq!(parse(Path::new("s.toml"), peanut).unwrap_err().field, "area.r0_m");
+    let sensing = format!("{EVERY_FIELD_SIMPLE}\n[metrics]\nsensing_radius_m = 1e308\n");
+    assert_eq!(parse(Path::new("s.toml"), sensing).unwrap_err().field, "metrics.sensing_radius_m");
 }

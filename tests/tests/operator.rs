@@ -58,7 +58,8 @@ fn a_recall_sent_with_ctl_brings_every_buoy_home_and_its_replay_is_the_same_run(
 
     // The run's operator.toml, replayed in lockstep, gives the same truth.
     let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
-    assert!(operator.contains("command = \"recall\"") && operator.contains(&format!("at_s = {}", recalls[0])), "{operator}");
+    let at_s: f64 = operator.lines().find_map(|l| l.strip_prefix("at_s = ")).and_then(|v| v.parse().ok()).unwrap();
+    assert!(operator.contains("command = \"recall\"") && (at_s - recalls[0]).abs() < 1e-9, "{operator}");
     let replay = dir.path.join("replay");
     let again = tests::run(&file, &replay, &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
     assert_eq!(again["truth_digest"], s["truth_digest"], "the replay must reproduce the rehearsal");
@@ -187,6 +188,11 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
         (b"{\"command\": \"partition\", \"groups\": [[\"b0\"], [\"b1\", \"b0\"]], \"seconds\": 3}\n".to_vec(), "b0 is in two groups"),
         (b"{\"command\": \"gps-outage\", \"buoy\": \"b0\", \"seconds\": 1e308}\n".to_vec(), "at most the run's 60 s"),
         (b"{\"command\": \"restart\", \"buoy\": \"b1\", \"seconds\": 1e308}\n".to_vec(), "at most the run's 60 s"),
+        // Once taken here and then refused by the replay of the run's own operator.toml; and an
+        // area too large to measure (P_C came out NaN).
+        (b"{\"command\": \"jam\", \"seconds\": 5, \"center_m\": [1e308, 1e308]}\n".to_vec(), "center_m: must be within 100 km"),
+        (b"{\"command\": \"area\", \"area\": {\"shape\": \"disk\", \"radius_m\": 1e308}}\n".to_vec(), "area.radius_m: must be at most 100 km"),
+        (b"{\"command\": \"area\", \"area\": {\"shape\": \"peanut\", \"r0_m\": 1e308}}\n".to_vec(), "area.r0_m: must be at most 100 km"),
     ];
     for (bytes, expected) in &cases {
         let answer = raw(&socket, bytes);
@@ -205,7 +211,51 @@ fn the_control_socket_refuses_garbage_and_the_run_goes_on() {
     let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
     assert_eq!(operator.matches("[[operator]]").count(), 1, "only the one good command: {operator}");
     let (ok, said) = ctl(&out, &["hold"]);
-    assert!(!ok && said.contains("no run is listening"), "{said}");
+    assert!(!ok && said.contains("its run has ended"), "{said}");
+}
+
+/// Whatever a run takes from the operator it writes, and what it writes replays to the same
+/// truth: a scenario of 110,000 `[[operator]]` entries (its operator.toml, some 4.7 MB, was once
+/// past what a replay read), commands sent live at a distant but valid point and over a
+/// polygon of many vertices, each written at its tick's time to the nanosecond (`7.6`, once
+/// `7.6000000000000005`).
+#[test]
+fn what_a_run_takes_from_the_operator_it_writes_and_replays_to_the_same_truth() {
+    let dir = TestDir::new("operator-replays");
+    let entries: String = (0..110_000).map(|k| format!("{{at_s = {:.1}, command = \"{}\"}},\n", 1.0 + (k % 880) as f64 * 0.1, if k % 2 == 0 { "hold" } else { "resume" })).collect();
+    let text = format!("operator = [\n{entries}]\n\n{}", std::fs::read_to_string(scenario("quickstart.toml")).unwrap());
+    let file = dir.path.join("many.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.path.join("live");
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "4"]);
+    wait_for_tick(&out, 100, WATCHDOG);
+    let vertices: String = (0..400).map(|k| {
+        let a = k as f64 * std::f64::consts::TAU / 400.0;
+        format!("[{:.3}, {:.3}], ", 12.0 * a.cos(), 12.0 * a.sin())
+    }).collect();
+    let polygon = dir.path.join("polygon.toml");
+    std::fs::write(&polygon, format!("[area]\nshape = \"polygon\"\nvertices_m = [{vertices}]\n")).unwrap();
+    for args in [&["jam", "3", "--center-m", "60000", "-40000", "--radius-m", "10"][..], &["area", "--file", polygon.to_str().unwrap()]] {
+        let (ok, said) = ctl(&out, args);
+        assert!(ok, "{args:?}: {said}");
+    }
+    assert!(run.wait(WATCHDOG).success());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let operator = std::fs::read_to_string(out.join("operator.toml")).unwrap();
+    assert!(operator.len() > 4 << 20 && operator.matches("[[operator]]").count() == 110_002, "{} bytes", operator.len());
+    for line in operator.lines().filter(|l| l.starts_with("at_s = ")) {
+        let decimals = line.split('.').nth(1).map_or(0, str::len);
+        assert!(decimals <= 9, "{line}: more than the nanosecond");
+    }
+    assert!(operator.contains("at_s = 7.6\n"), "the tick at 7.6 s, written as such");
+    let again = tests::run(&scenario("quickstart.toml"), &dir.path.join("replay"), &["--replay-operator", out.join("operator.toml").to_str().unwrap()]).unwrap();
+    assert_eq!(again["truth_digest"], s["truth_digest"], "the replay must reproduce the run");
+    // The recording's words are names, not a program's debug strings.
+    let sensors = &mcap_messages(&out.join("run.mcap")).unwrap()["/b0/sensors"];
+    let fix: serde_json::Value = serde_json::from_slice(&sensors.last().unwrap().1).unwrap();
+    assert_eq!(fix["gps"]["quality"], "fix_3d", "{fix}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
 #[test]

@@ -92,6 +92,10 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
         assert_eq!(n("nmea"), used + bad_checksum + malformed + ignored, "{node}: every line read is in its field log: {said:?}");
         assert!(cycles - n("thrusters") <= 1 && n("sensors") == n("thrusters") && n("telemetry") == n("thrusters"), "{node}: {cycles} cycles, {} commands", n("thrusters"));
         assert!(n("motor") > 30 && n("mission") >= 1, "{node}: {} motor reports, {} missions", n("motor"), n("mission"));
+        // The mission as numbers and names (it was a program's debug string).
+        let mission = &topics[&format!("/{node}/mission")][0].1;
+        assert_eq!((mission["mode"].as_str(), mission["target"]["shape"].as_str()), (Some("cover"), Some("peanut")), "{mission}");
+        assert!(mission["target"]["size_m"].as_f64() > Some(0.0) && mission["target"]["center_m"].as_array().map(Vec::len) == Some(2), "{mission}");
         let radio = &topics[&format!("/{node}/radio")];
         let heard = radio.iter().filter(|(_, m)| m["direction"] == "heard").count();
         assert!(heard > 0 && radio.len() > heard, "{node}: {} radio messages, {heard} heard", radio.len());
