@@ -103,7 +103,7 @@ impl Live {
             .schema(Schema::new(schema_name, schema_encoding, schema.to_vec()))
             .context(&self.ctx)
             .build_raw()?;
-        let keep = if topic == "/events" { EVENTS_KEPT } else if LATCHED.contains(&topic) { 1 } else { 0 };
+        let keep = if topic == "/events" || topic == "/log" { EVENTS_KEPT } else if LATCHED.contains(&topic) { 1 } else { 0 };
         if keep > 0 {
             let kept = Kept { channel: channel.clone(), keep, messages: VecDeque::new() };
             self.kept.lock().unwrap_or_else(|e| e.into_inner()).insert(topic.to_owned(), kept);

@@ -122,6 +122,11 @@ pub struct Disturbance {
 #[derive(Encode, Default)]
 pub struct Event {
     pub event: String,
+    /// When it happened: s of simulated time, and in UTC (`2026-01-01T00:00:07.500Z`). Its own,
+    /// for a viewer stamps a live message with the server's latest time, and one that joins late
+    /// gets the events so far all at once.
+    pub t_s: f64,
+    pub utc: String,
     pub node: Option<String>,
     pub reason: Option<String>,
     pub count: Option<u64>,
@@ -129,6 +134,24 @@ pub struct Event {
     pub bytes: Option<u32>,
     pub from_tick: Option<u64>,
     pub to_tick: Option<u64>,
+}
+
+/// A time in UTC to the millisecond, `2026-01-01T00:00:07.500Z`, from ns since the Unix epoch.
+pub fn utc_text(unix_ns: u64) -> String {
+    let secs = unix_ns / 1_000_000_000;
+    let millis = (unix_ns % 1_000_000_000) / 1_000_000;
+    // The civil date of a day count (H. Hinnant, "chrono-Compatible Low-Level Date Algorithms").
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    let s = secs % 86_400;
+    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{millis:03}Z", s / 3600, s / 60 % 60, s % 60)
 }
 
 /// `/metrics`: the paper's two performance measures over the live buoys.
@@ -706,6 +729,18 @@ mod tests {
         assert_eq!(start_unix_ns(&numbered(&[1])).unwrap(), 0);
         assert_eq!(read_json(&numbered(&[1, 2]), true).unwrap()["/truth"][1].0, 1);
         assert_eq!(start_unix_ns(b"garbage").unwrap(), 0);
+    }
+
+    #[test]
+    fn utc_text_is_the_calendars() {
+        // 2026-01-01 is day 20,454 (worked by hand from 1970: 56 years, 14 of them leap).
+        assert_eq!(utc_text(20_454 * 86_400 * 1_000_000_000 + 7_500_000_000), "2026-01-01T00:00:07.500Z");
+        // 2026-02-28T23:59:56Z and four seconds on: 1 March (2026 is not a leap year).
+        let feb28 = (20_512 * 86_400 + 86_396) * 1_000_000_000u64;
+        assert_eq!(utc_text(feb28), "2026-02-28T23:59:56.000Z");
+        assert_eq!(utc_text(feb28 + 4_000_000_000), "2026-03-01T00:00:00.000Z");
+        assert_eq!(utc_text(0), "1970-01-01T00:00:00.000Z");
+        assert_eq!(utc_text(951_782_400 * 1_000_000_000), "2000-02-29T00:00:00.000Z");
     }
 
     #[test]

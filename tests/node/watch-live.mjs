@@ -60,11 +60,16 @@ client.on("advertise", (channels) => {
     }
   }
 });
-client.on("message", ({ subscriptionId, data }) => {
+client.on("message", ({ subscriptionId, timestamp, data }) => {
   const s = subscriptions.get(subscriptionId);
   try {
-    s.type.decode(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
+    const m = s.type.decode(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
     out.topics[s.topic] += 1;
+    // The events as the viewer gets them: each one's own time, and the time it came with.
+    if (s.topic === "/events") {
+      out.events ??= [];
+      out.events.push({ event: m.event, t_s: m.tS ?? m.t_s, utc: m.utc, timestamp_ns: String(timestamp) });
+    }
   } catch (e) {
     if (out.errors.length < 20) out.errors.push(`${s?.topic}: ${e.message}`);
   }

@@ -208,9 +208,14 @@ fn foxglove_s_own_client_connects_to_the_live_view_under_either_name_of_the_prot
         assert!(start + 1_000_000_000 <= time_ns("first_time_ns") && time_ns("first_time_ns") < time_ns("last_time_ns") && time_ns("last_time_ns") <= start + 60_000_000_000, "{seen}");
         // Joining late, a viewer gets what a seek would give it: the area, drawn when it moves,
         // and the events so far (the run's start, at t = 0, among them).
-        for topic in ["/scene/area", "/map/area", "/events"] {
+        for topic in ["/scene/area", "/map/area", "/events", "/log"] {
             assert!(seen["topics"][topic].as_u64().unwrap_or(0) > 0, "{subprotocol}: nothing on {topic} for a late viewer: {seen}");
         }
+        // Each event carries its own time: the start's is 0 s, 2026-01-01T00:00:00.000Z, though
+        // the viewer joined seconds later and stamps what it gets with the server's latest time
+        // (the events once all read as the moment it joined).
+        let started = seen["events"].as_array().unwrap().iter().find(|e| e["event"] == "started").unwrap_or_else(|| panic!("no start among {}", seen["events"]));
+        assert_eq!((started["t_s"].as_f64(), started["utc"].as_str()), (Some(0.0), Some("2026-01-01T00:00:00.000Z")), "{started}");
     }
     run.signal(Signal::SIGTERM);
     run.wait(WATCHDOG);

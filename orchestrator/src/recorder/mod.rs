@@ -300,8 +300,30 @@ impl Recorder {
         Ok(())
     }
 
-    fn event(&mut self, t_ns: SimNanos, event: Event) -> anyhow::Result<()> {
-        self.write("/events", t_ns, &event)
+    /// An event on `/events`, with its own time, and as a line on `/log` (`foxglove.Log`, which a
+    /// Log panel shows at its own time, in UTC).
+    fn event(&mut self, t_ns: SimNanos, mut event: Event) -> anyhow::Result<()> {
+        event.t_s = secs(t_ns);
+        event.utc = record::utc_text(self.utc(t_ns));
+        let warn = matches!(event.event.as_str(), "failed" | "rejected" | "battery_empty" | "grounded" | "gap");
+        let mut message = event.event.clone();
+        for part in [&event.node, &event.reason, &event.key].into_iter().flatten() {
+            message += &format!(" {part}");
+        }
+        if let Some(n) = event.count {
+            message += &format!(" ({n})");
+        }
+        self.write("/events", t_ns, &event)?;
+        let at = self.utc(t_ns);
+        let line = foxglove::messages::Log {
+            timestamp: Some(foxglove::messages::Timestamp::new((at / 1_000_000_000) as u32, (at % 1_000_000_000) as u32)),
+            level: if warn { foxglove::messages::log::Level::Warning } else { foxglove::messages::log::Level::Info } as i32,
+            message,
+            name: event.node.clone().unwrap_or_else(|| "run".into()),
+            file: String::new(),
+            line: 0,
+        };
+        self.write("/log", t_ns, &line)
     }
 
     /// Whether the per-buoy, scene and radio channels are written.
