@@ -11,6 +11,7 @@
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -191,32 +192,48 @@ impl Console {
 }
 
 /// The control socket: until `stop`, each connection on a thread of its own (at most
-/// [`MAX_CONNECTIONS`] at once; one more is told so and closed), each one line of JSON (an
+/// [`MAX_CONNECTIONS`] at once: one more takes the slot of the connection silent longest, or is
+/// told to try again if every one has sent its command), each one line of JSON (an
 /// [`OperatorEntry`] without `at_s`), checked as a scenario's entry would be, handed to the
 /// ground station, and answered with what it made of it. Garbage, a line too long, or a
 /// connection that has not sent its whole line within [`READ_TIMEOUT`] (however it trickles)
 /// gets an error, and the run goes on: no connection holds up another.
 pub fn serve(listener: UnixListener, scenario: Loaded, to_ground: mpsc::Sender<Live>, stop: &AtomicBool) {
     let _ = listener.set_nonblocking(true);
-    let open = std::sync::atomic::AtomicUsize::new(0);
+    // The connections open: each one's start, its stream (to end it) and whether its command
+    // has come whole. When all the slots are taken, the one silent longest gives its slot up to
+    // the newcomer (a held connection once locked the operator out).
+    let slots: std::sync::Mutex<Vec<(u64, UnixStream, Arc<AtomicBool>)>> = std::sync::Mutex::new(Vec::new());
+    let mut next_key = 0u64;
     std::thread::scope(|scope| {
         while !stop.load(Ordering::Relaxed) {
             match listener.accept() {
                 Ok((mut stream, _)) => {
-                    if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
-                        let _ = stream.write_all(format!("error: {MAX_CONNECTIONS} connections are open already; try again\n").as_bytes());
-                        continue;
+                    let mut open = slots.lock().unwrap_or_else(|e| e.into_inner());
+                    if open.len() >= MAX_CONNECTIONS {
+                        match open.iter().enumerate().filter(|(_, (_, _, said))| !said.load(Ordering::Relaxed)).min_by_key(|(_, (at, _, _))| *at).map(|(i, _)| i) {
+                            Some(i) => {
+                                let (_, silent, _) = open.remove(i);
+                                let _ = silent.shutdown(std::net::Shutdown::Both);
+                            }
+                            None => {
+                                let _ = stream.write_all(format!("error: {MAX_CONNECTIONS} commands are being carried out already; try again\n").as_bytes());
+                                continue;
+                            }
+                        }
                     }
-                    open.fetch_add(1, Ordering::Relaxed);
-                    let (scenario, to_ground, open) = (&scenario, to_ground.clone(), &open);
-                    let spawned = std::thread::Builder::new().name("ctl-connection".into()).spawn_scoped(scope, move || {
-                        let answer = answer(&stream, scenario, &to_ground);
+                    let said = Arc::new(AtomicBool::new(false));
+                    let Ok(handle) = stream.try_clone() else { continue };
+                    let key = next_key;
+                    next_key += 1;
+                    open.push((key, handle, said.clone()));
+                    drop(open);
+                    let (scenario, to_ground, slots) = (&scenario, to_ground.clone(), &slots);
+                    let _ = std::thread::Builder::new().name("ctl-connection".into()).spawn_scoped(scope, move || {
+                        let answer = answer(&stream, scenario, &to_ground, &said);
                         let _ = stream.write_all(format!("{answer}\n").as_bytes());
-                        open.fetch_sub(1, Ordering::Relaxed);
+                        slots.lock().unwrap_or_else(|e| e.into_inner()).retain(|(at, _, _)| *at != key);
                     });
-                    if spawned.is_err() {
-                        open.fetch_sub(1, Ordering::Relaxed);
-                    }
                 }
                 Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
@@ -260,11 +277,12 @@ fn read_line_by(stream: &UnixStream, deadline: std::time::Instant) -> Result<Str
     String::from_utf8(line).map_err(|_| "error: not a command: not UTF-8".to_owned())
 }
 
-fn answer(stream: &UnixStream, scenario: &Loaded, to_ground: &mpsc::Sender<Live>) -> String {
+fn answer(stream: &UnixStream, scenario: &Loaded, to_ground: &mpsc::Sender<Live>, said: &AtomicBool) -> String {
     let line = match read_line_by(stream, std::time::Instant::now() + READ_TIMEOUT) {
         Ok(line) => line,
         Err(e) => return e,
     };
+    said.store(true, Ordering::Relaxed);
     let mut entry: OperatorEntry = match serde_json::from_str(line.trim()) {
         Ok(e) => e,
         Err(e) => return format!("error: not a command: {e}"),

@@ -105,3 +105,70 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
     assert_eq!(s["outcome"], "completed");
     assert!(dir.shm_left().is_empty());
 }
+
+/// A WebSocket viewer of `url`, handshaken under `foxglove.sdk.v1`, that has subscribed to every
+/// channel advertised in its first seconds.
+fn greedy_viewer(url: &str) -> tungstenite::WebSocket<std::net::TcpStream> {
+    let mut request = url.into_client_request().unwrap();
+    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let stream = std::net::TcpStream::connect(url.trim_start_matches("ws://")).unwrap();
+    stream.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let (mut ws, _) = tungstenite::client(request, stream).unwrap();
+    // The server advertises its channels at once: the first advertisement is nearly all of them.
+    let mut subscriptions = Vec::new();
+    while subscriptions.is_empty() {
+        if let Message::Text(text) = ws.read().unwrap() {
+            let msg: serde_json::Value = serde_json::from_str(&text).unwrap();
+            for c in msg["channels"].as_array().into_iter().flatten() {
+                subscriptions.push(serde_json::json!({"id": subscriptions.len(), "channelId": c["id"]}));
+            }
+        }
+    }
+    ws.send(Message::text(serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string())).unwrap();
+    ws
+}
+
+/// Sixty-four viewers that subscribe to everything and then read nothing, and sixty-four `ctl`
+/// connections that say nothing: once they held every slot, a new viewer was closed during its
+/// handshake and the operator's real command was refused ("64 connections are open already").
+/// A viewer that has stopped reading loses its slot before a new one is refused, and a silent
+/// connection before the operator's command.
+#[test]
+fn viewers_that_stop_reading_and_silent_connections_give_up_their_slots() {
+    let dir = TestDir::new("live-slots");
+    let out = dir.path.join("run");
+    let file = dir.scenario_from("quickstart.toml", &[("duration_s = 90.0", "duration_s = 900.0")]);
+    let mut run = Orchestrator::start(&file, &out, &["--realtime", "4", "--live", "127.0.0.1:0"]);
+    wait_for_tick(&out, 10, WATCHDOG);
+    let url = std::fs::read_to_string(out.join("live.url")).unwrap().trim().to_owned();
+    let stalled: Vec<_> = (0..64).map(|_| greedy_viewer(&url)).collect();
+    // What they are sent piles up until the door's writes to them block; until then a newcomer
+    // may be turned away, after it must not be.
+    let admitted_by = Instant::now() + Duration::from_secs(120);
+    let mut late = loop {
+        match std::panic::catch_unwind(|| greedy_viewer(&url)) {
+            Ok(ws) => break ws,
+            Err(_) => {
+                assert!(Instant::now() < admitted_by, "a new viewer was turned away for two minutes by viewers that read nothing");
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        }
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut got = 0;
+    while got < 10 {
+        assert!(Instant::now() < deadline, "the new viewer got {got} messages");
+        if let Ok(Message::Binary(_)) = late.read() {
+            got += 1;
+        }
+    }
+    let socket = out.join("ctl.sock");
+    let silent: Vec<_> = (0..64).map(|_| std::os::unix::net::UnixStream::connect(&socket).unwrap()).collect();
+    let done = std::process::Command::new(binary("orchestrator")).arg("ctl").arg(&out).arg("hold").output().unwrap();
+    let said = String::from_utf8_lossy(&done.stdout);
+    assert!(done.status.success() && said.starts_with("ok: hold"), "{said}{}", String::from_utf8_lossy(&done.stderr));
+    drop((stalled, silent, late));
+    run.signal(nix::sys::signal::Signal::SIGTERM);
+    run.wait(WATCHDOG);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}

@@ -12,7 +12,8 @@
 use std::io::{Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -22,8 +23,24 @@ pub const SDK_V1: &str = "foxglove.sdk.v1";
 /// The most a handshake's head may be, and how long a client may take to send it.
 const MAX_HEAD_BYTES: usize = 16 << 10;
 const HEAD_DEADLINE: Duration = Duration::from_secs(5);
-/// Connections served at once; beyond, a new one is closed at once.
+/// Connections served at once. Beyond, a new one takes the slot of a viewer that has stopped
+/// reading (the door's writes to it blocked for [`STALLED`] or more), or is closed at once.
 const MAX_CONNECTIONS: usize = 64;
+/// A viewer whose reading has stopped this long may lose its slot to a new one.
+const STALLED: Duration = Duration::from_secs(1);
+/// A viewer that reads nothing this long is dropped, full or not.
+const GONE: Duration = Duration::from_secs(60);
+
+/// A connection's slot: whether the door is stuck writing to its viewer, since when (ms since
+/// the door opened), and its stream, to end it.
+struct Slot {
+    id: u64,
+    blocked_since_ms: Arc<AtomicU64>,
+    client: TcpStream,
+}
+
+/// No write to the viewer is waiting.
+const NOT_BLOCKED: u64 = u64::MAX;
 
 pub struct Door {
     pub addr: SocketAddr,
@@ -37,10 +54,11 @@ impl Door {
         let listener = TcpListener::bind((host.trim_start_matches('[').trim_end_matches(']'), port))?;
         let addr = listener.local_addr()?;
         let stop = Arc::new(AtomicBool::new(false));
-        let open = Arc::new(AtomicUsize::new(0));
+        let slots: Arc<Mutex<Vec<Slot>>> = Arc::new(Mutex::new(Vec::new()));
+        let opened = Instant::now();
         let stopping = stop.clone();
         let accepting = std::thread::Builder::new().name("live-door".into()).spawn(move || {
-            for client in listener.incoming() {
+            for (id, client) in (0u64..).zip(listener.incoming()) {
                 if stopping.load(Ordering::Relaxed) {
                     return;
                 }
@@ -49,18 +67,35 @@ impl Door {
                     std::thread::sleep(Duration::from_millis(50));
                     continue;
                 };
-                if open.fetch_add(1, Ordering::AcqRel) >= MAX_CONNECTIONS {
-                    open.fetch_sub(1, Ordering::AcqRel);
-                    continue;
+                let now_ms = opened.elapsed().as_millis() as u64;
+                let mut open = slots.lock().unwrap_or_else(|e| e.into_inner());
+                if open.len() >= MAX_CONNECTIONS {
+                    let stalled = open
+                        .iter()
+                        .enumerate()
+                        .map(|(i, s)| (i, s.blocked_since_ms.load(Ordering::Relaxed)))
+                        .filter(|(_, since)| *since != NOT_BLOCKED && now_ms.saturating_sub(*since) >= STALLED.as_millis() as u64)
+                        .min_by_key(|(_, since)| *since);
+                    match stalled {
+                        Some((i, _)) => {
+                            let gone = open.remove(i);
+                            let _ = gone.client.shutdown(Shutdown::Both);
+                        }
+                        None => continue,
+                    }
                 }
-                let done = open.clone();
+                let blocked_since_ms = Arc::new(AtomicU64::new(NOT_BLOCKED));
+                let Ok(handle) = client.try_clone() else { continue };
+                open.push(Slot { id, blocked_since_ms: blocked_since_ms.clone(), client: handle });
+                drop(open);
+                let mine = slots.clone();
                 let served = std::thread::Builder::new().name("live-door-conn".into()).spawn(move || {
-                    let _ = serve(client, inner);
-                    done.fetch_sub(1, Ordering::AcqRel);
+                    let _ = serve(client, inner, &blocked_since_ms, opened);
+                    mine.lock().unwrap_or_else(|e| e.into_inner()).retain(|s| s.id != id);
                 });
                 if served.is_err() {
                     // No thread for it: the connection went with the closure.
-                    open.fetch_sub(1, Ordering::AcqRel);
+                    slots.lock().unwrap_or_else(|e| e.into_inner()).retain(|s| s.id != id);
                 }
             }
         })?;
@@ -88,8 +123,10 @@ fn wake_addr(addr: SocketAddr) -> SocketAddr {
     a
 }
 
-/// One viewer: the handshake, renamed where need be, then bytes both ways until either side ends.
-fn serve(mut client: TcpStream, inner: SocketAddr) -> std::io::Result<()> {
+/// One viewer: the handshake, renamed where need be, then bytes both ways until either side ends
+/// (or the viewer reads nothing for [`GONE`]); `blocked_since_ms` says since when a write to it
+/// has waited.
+fn serve(mut client: TcpStream, inner: SocketAddr, blocked_since_ms: &AtomicU64, opened: Instant) -> std::io::Result<()> {
     let (head, rest) = read_head(&mut client)?;
     let (request, legacy_only) = offer_both(&head);
     let mut server = TcpStream::connect_timeout(&inner, Duration::from_secs(5))?;
@@ -106,11 +143,53 @@ fn serve(mut client: TcpStream, inner: SocketAddr) -> std::io::Result<()> {
         let _ = std::io::copy(&mut up_from, &mut up_to);
         let _ = up_to.shutdown(Shutdown::Write);
     })?;
-    let _ = std::io::copy(&mut server, &mut client);
+    let _ = copy_to_viewer(&mut server, &mut client, blocked_since_ms, opened);
     let _ = client.shutdown(Shutdown::Both);
     let _ = server.shutdown(Shutdown::Both);
     let _ = up.join();
     Ok(())
+}
+
+/// The server's bytes to the viewer, each write waited on in short steps so that a viewer that
+/// has stopped reading shows as blocked (and loses its slot when the door is full), and is let go
+/// after [`GONE`].
+fn copy_to_viewer(server: &mut TcpStream, client: &mut TcpStream, blocked_since_ms: &AtomicU64, opened: Instant) -> std::io::Result<()> {
+    client.set_write_timeout(Some(Duration::from_millis(250)))?;
+    // A send buffer of its own size, not the kernel's autotuned megabytes: a viewer that stops
+    // reading shows so within a quarter of a megabyte, not after many.
+    let size: libc::c_int = 256 << 10;
+    // SAFETY: the socket is this stream's, the option's value a c_int that outlives the call.
+    unsafe {
+        use std::os::fd::AsRawFd;
+        libc::setsockopt(client.as_raw_fd(), libc::SOL_SOCKET, libc::SO_SNDBUF, (&size as *const libc::c_int).cast(), std::mem::size_of::<libc::c_int>() as libc::socklen_t);
+    }
+    let mut buf = vec![0u8; 64 << 10];
+    loop {
+        let n = server.read(&mut buf)?;
+        if n == 0 {
+            return Ok(());
+        }
+        let mut done = 0;
+        let since = Instant::now();
+        while done < n {
+            if blocked_since_ms.load(Ordering::Relaxed) == NOT_BLOCKED {
+                blocked_since_ms.store(opened.elapsed().as_millis() as u64, Ordering::Relaxed);
+            }
+            match client.write(&buf[done..n]) {
+                Ok(0) => return Ok(()),
+                Ok(k) => {
+                    done += k;
+                    blocked_since_ms.store(NOT_BLOCKED, Ordering::Relaxed);
+                }
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted) => {
+                    if since.elapsed() >= GONE {
+                        return Err(e);
+                    }
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
 }
 
 /// An HTTP head up to its blank line, whole within [`HEAD_DEADLINE`] and [`MAX_HEAD_BYTES`],
