@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 mod pick;
 mod recover;
 pub mod stream;
+pub mod view;
 
 pub use foxglove::Encode;
 pub use pick::{Picked, Picker};

@@ -126,7 +126,7 @@ pub struct RunSection {
     pub start_utc: Option<String>,
     /// How often the recording draws each buoy, per second of simulated time: its own channels
     /// (thrusters, telemetry, disturbance; sensors at every GPS fix besides), `/scene` and the
-    /// map's locations (at most [`MAP_HZ`]). Default [`DEFAULT_DETAIL_HZ`], or `tick_hz` if
+    /// map's locations (at most twice a second, `swarm_record::view::MAP_HZ`). Default [`DEFAULT_DETAIL_HZ`], or `tick_hz` if
     /// slower; `tick_hz` records every tick. `/truth`, `/events`, `/metrics` and the radio's
     /// channels keep their own rates.
     pub detail_hz: Option<f64>,
@@ -135,9 +135,6 @@ pub struct RunSection {
 /// How often the recording draws each buoy by default, Hz of simulated time.
 pub const DEFAULT_DETAIL_HZ: f64 = 5.0;
 
-/// How often the recording writes the map's locations at most, Hz of simulated time: a map at
-/// zoom 17 shows a metre a pixel, and a buoy moves about a metre a second.
-pub const MAP_HZ: f64 = 2.0;
 
 impl RunSection {
     /// `detail_hz`, or its default.

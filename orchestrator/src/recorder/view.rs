@@ -9,19 +9,13 @@
 //! channels: a map needs no more, and every message costs the file sixteen bytes of message
 //! index besides its own.
 
-use foxglove::messages::{Color, GeoJson, LinePrimitive, LocationFix, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3};
+use foxglove::messages::{GeoJson, LinePrimitive, Point3, SceneEntity, SceneUpdate};
+use swarm_core::LocalFrame;
+use swarm_core::Vec2;
 use swarm_core::wire::WorldFrame;
-use swarm_core::{LocalFrame, Vec2};
-use swarm_scenario::MAP_HZ;
+use swarm_record::view::{AREA_POINTS, AREA_REDRAW_M, BELIEF, MAP_HZ, area_geojson, area_scene, buoys_scene, class_colour, colour, level, location, lon_lat, timestamp};
 
 use crate::recorder::{BuoyTopic, Recorder};
-
-/// The area is drawn again when a point of its boundary has moved more than this, m: a tenth of
-/// the smallest sensing radius the scenarios use, and the width of the line drawn.
-const AREA_REDRAW_M: f64 = 0.25;
-
-/// Points on the area's drawn boundary (the metrics use their own, finer).
-const AREA_POINTS: usize = 120;
 
 /// What the view has drawn, and what it has still to draw once.
 pub(super) struct View {
@@ -38,36 +32,6 @@ impl View {
     }
 }
 
-fn colour(r: f64, g: f64, b: f64) -> Option<Color> {
-    Some(Color { r, g, b, a: 1.0 })
-}
-
-fn flat(x: f64, y: f64) -> Option<Vector3> {
-    Some(Vector3 { x, y, z: 0.0 })
-}
-
-fn level() -> Option<Pose> {
-    Some(Pose { position: flat(0.0, 0.0), orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }) })
-}
-
-/// A closed ring of local points as GeoJSON's `[lon, lat]` positions, first point again last.
-fn lon_lat(frame: &LocalFrame, ring: impl IntoIterator<Item = Vec2>) -> Vec<[f64; 2]> {
-    let mut out: Vec<[f64; 2]> = ring
-        .into_iter()
-        .map(|p| {
-            let g = frame.to_geodetic(p);
-            // To 1e-7 degrees (a centimetre): the text is half as long, and zstd's work too.
-            [(g.lon_deg * 1e7).round() / 1e7, (g.lat_deg * 1e7).round() / 1e7]
-        })
-        .collect();
-    if let Some(first) = out.first().copied()
-        && out.last() != Some(&first)
-    {
-        out.push(first);
-    }
-    out
-}
-
 /// The site's water as GeoJSON: a polygon per body, its islands as holes.
 pub fn water_geojson(frame: &LocalFrame, water: &world_model::shore::Water) -> String {
     let features: Vec<serde_json::Value> = water
@@ -81,19 +45,12 @@ pub fn water_geojson(frame: &LocalFrame, water: &world_model::shore::Water) -> S
     serde_json::json!({"type": "FeatureCollection", "features": features}).to_string()
 }
 
-/// The target area's boundary as GeoJSON.
-pub fn area_geojson(frame: &LocalFrame, ring: &[Vec2]) -> String {
-    let feature = serde_json::json!({"type": "Feature", "properties": {"role": "area"}, "geometry": {"type": "Polygon", "coordinates": [lon_lat(frame, ring.iter().copied())]}});
-    serde_json::json!({"type": "FeatureCollection", "features": [feature]}).to_string()
-}
-
 impl Recorder {
     /// The view's share of a tick that draws the buoys: the shore and the site with the first,
     /// the area when it has moved, the buoys.
     pub(super) fn view(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
         let t = frame.t_ns;
         let at = self.utc(t);
-        let timestamp = Some(Timestamp::new((at / 1_000_000_000) as u32, (at % 1_000_000_000) as u32));
         if let Some(water) = self.view.water.take() {
             let lines = water
                 .bodies()
@@ -107,7 +64,7 @@ impl Recorder {
                     ..Default::default()
                 })
                 .collect();
-            let shore = SceneEntity { timestamp, frame_id: "map".into(), id: "shore".into(), lines, ..Default::default() };
+            let shore = SceneEntity { timestamp: timestamp(at), frame_id: "map".into(), id: "shore".into(), lines, ..Default::default() };
             self.write("/scene/shore", t, &SceneUpdate { deletions: vec![], entities: vec![shore] })?;
             let site = water_geojson(&self.view.frame, &water);
             self.write("/map/site", t, &GeoJson { geojson: site })?;
@@ -115,45 +72,18 @@ impl Recorder {
         let ring = self.area_at(t).boundary(AREA_POINTS);
         let drawn = &self.view.drawn_area;
         if ring.len() != drawn.len() || ring.iter().zip(drawn).any(|(a, b)| (a - b).norm() > AREA_REDRAW_M) {
-            // A closed line strip: the boundary, then its first point again.
-            let line = LinePrimitive {
-                pose: level(),
-                thickness: 0.3,
-                points: ring.iter().chain(ring.first()).map(|p| Point3 { x: p.x, y: p.y, z: 0.0 }).collect(),
-                color: colour(0.1, 0.4, 0.9),
-                ..Default::default()
-            };
-            let area = SceneEntity { timestamp, frame_id: "map".into(), id: "area".into(), lines: vec![line], ..Default::default() };
-            self.write("/scene/area", t, &SceneUpdate { deletions: vec![], entities: vec![area] })?;
-            let geojson = area_geojson(&self.view.frame, &ring);
-            self.write("/map/area", t, &GeoJson { geojson })?;
+            self.write("/scene/area", t, &area_scene(at, &ring))?;
+            self.write("/map/area", t, &area_geojson(&self.view.frame, &ring))?;
             self.view.drawn_area = ring;
         }
-        self.buoys_drawn(frame, timestamp)
+        self.buoys_drawn(frame, at)
     }
 
     /// The buoys on `/scene`, and each buoy's true and believed location for the map.
-    fn buoys_drawn(&mut self, frame: &WorldFrame, timestamp: Option<Timestamp>) -> anyhow::Result<()> {
+    fn buoys_drawn(&mut self, frame: &WorldFrame, at: u64) -> anyhow::Result<()> {
         let t = frame.t_ns;
-        let class_colour = |alive: bool, class: &str| match (alive, class) {
-            (false, _) => colour(0.5, 0.5, 0.5),
-            (true, "v2") => colour(0.85, 0.15, 0.15),
-            _ => colour(0.1, 0.1, 0.1),
-        };
-        let spheres = frame
-            .buoys
-            .iter()
-            .map(|b| SpherePrimitive {
-                pose: Some(Pose {
-                    position: flat(b.truth.position_m[0], b.truth.position_m[1]),
-                    orientation: Some(Quaternion { x: 0.0, y: 0.0, z: (b.truth.heading_rad / 2.0).sin(), w: (b.truth.heading_rad / 2.0).cos() }),
-                }),
-                size: Some(Vector3 { x: 1.0, y: 1.0, z: 1.0 }),
-                color: class_colour(b.alive, self.buoys[b.id as usize].class.as_str()),
-            })
-            .collect();
-        let buoys = SceneEntity { timestamp, frame_id: "map".into(), id: "buoys".into(), spheres, ..Default::default() };
-        self.write("/scene", t, &SceneUpdate { deletions: vec![], entities: vec![buoys] })?;
+        let buoys: Vec<_> = frame.buoys.iter().map(|b| (Vec2::from(b.truth.position_m), b.truth.heading_rad, class_colour(b.alive, self.buoys[b.id as usize].class.as_str()))).collect();
+        self.write("/scene", t, &buoys_scene(at, &buoys))?;
         if t < self.view.next_map_ns {
             return Ok(());
         }
@@ -161,12 +91,10 @@ impl Recorder {
         for b in &frame.buoys {
             let id = b.id as usize;
             let g = self.view.frame.to_geodetic(Vec2::from(b.truth.position_m));
-            let color = class_colour(b.alive, self.buoys[id].class.as_str());
-            let truth = LocationFix { timestamp, frame_id: "map".into(), latitude: g.lat_deg, longitude: g.lon_deg, heading: Some(b.truth.heading_rad), color, ..Default::default() };
+            let truth = location(at, g, Some(b.truth.heading_rad), class_colour(b.alive, self.buoys[id].class.as_str()));
             self.write_buoy(id, BuoyTopic::Location, t, &truth)?;
             if let Some(estimate) = b.actuators.as_ref().and_then(|a| a.telemetry.estimate_m) {
-                let g = self.view.frame.to_geodetic(Vec2::from(estimate));
-                let believed = LocationFix { timestamp, frame_id: "map".into(), latitude: g.lat_deg, longitude: g.lon_deg, color: colour(0.1, 0.5, 0.95), ..Default::default() };
+                let believed = location(at, self.view.frame.to_geodetic(Vec2::from(estimate)), None, colour(BELIEF.0, BELIEF.1, BELIEF.2));
                 self.write_buoy(id, BuoyTopic::LocationBelieved, t, &believed)?;
             }
         }
