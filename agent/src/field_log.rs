@@ -6,8 +6,13 @@
 //! `/<node>/telemetry`. What only the water has is on channels of its own: `/<node>/nmea` (every
 //! line from the GPS and compass as it came in, with the time it was read), `/<node>/motor` (the
 //! motor controller's status: the battery, its watchdog), `/<node>/radio` (every message sent and
-//! heard, and what became of it), `/<node>/mission` (each mission taken). Log times are UTC on the
-//! GPS's clock, as the recording's are (its `clock` metadata says when the swarm's time 0 was).
+//! heard, and what became of it), `/<node>/mission` (each mission taken). And what a viewer draws,
+//! on the recording's topics and schemas, from what the buoy believes (`field_view`): its fixes
+//! and its estimate on the map (`/<node>/location`, `/<node>/location_believed`), itself and its
+//! neighbours as it heard them (`/scene`), the mission's area (`/scene/area`, `/map/area`), the
+//! coverage as far as it can tell (`/metrics`), and its events (`/events`, `/log`): one layout
+//! opens a field log as it opens a recording. Log times are UTC on the GPS's clock, as the
+//! recording's are (its `clock` metadata says when the swarm's time 0 was, as a count and in UTC).
 //!
 //! Bounded on disk: past `max_bytes` nothing more is written, and the file ends with a metadata
 //! record that says what was dropped, by channel (`field_log`); a queue the disk fell behind on
@@ -53,10 +58,37 @@ pub enum Channel {
     Motor,
     Radio,
     Mission,
+    Location,
+    LocationBelieved,
+    Scene,
+    SceneArea,
+    MapArea,
+    Metrics,
+    Events,
+    Log,
 }
 
+/// How many channels a log has.
+const CHANNELS: usize = 15;
+
 impl Channel {
-    const ALL: [Channel; 7] = [Channel::Sensors, Channel::Thrusters, Channel::Telemetry, Channel::Nmea, Channel::Motor, Channel::Radio, Channel::Mission];
+    const ALL: [Channel; CHANNELS] = [
+        Channel::Sensors,
+        Channel::Thrusters,
+        Channel::Telemetry,
+        Channel::Nmea,
+        Channel::Motor,
+        Channel::Radio,
+        Channel::Mission,
+        Channel::Location,
+        Channel::LocationBelieved,
+        Channel::Scene,
+        Channel::SceneArea,
+        Channel::MapArea,
+        Channel::Metrics,
+        Channel::Events,
+        Channel::Log,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -67,6 +99,23 @@ impl Channel {
             Channel::Motor => "motor",
             Channel::Radio => "radio",
             Channel::Mission => "mission",
+            Channel::Location => "location",
+            Channel::LocationBelieved => "location_believed",
+            Channel::Scene => "scene",
+            Channel::SceneArea => "scene/area",
+            Channel::MapArea => "map/area",
+            Channel::Metrics => "metrics",
+            Channel::Events => "events",
+            Channel::Log => "log",
+        }
+    }
+
+    /// Its topic in a log of `node`: the buoy's own (`/b3/sensors`), or, for what the
+    /// recording draws of the whole run, the recording's (`/scene`).
+    pub fn topic(self, node: &str) -> String {
+        match self {
+            Channel::Scene | Channel::SceneArea | Channel::MapArea | Channel::Metrics | Channel::Events | Channel::Log => format!("/{}", self.name()),
+            _ => format!("/{node}/{}", self.name()),
         }
     }
 
@@ -80,6 +129,12 @@ impl Channel {
             Channel::Motor => schema_of::<MotorReport>(),
             Channel::Radio => schema_of::<RadioMessage>(),
             Channel::Mission => schema_of::<MissionTaken>(),
+            Channel::Location | Channel::LocationBelieved => schema_of::<foxglove::messages::LocationFix>(),
+            Channel::Scene | Channel::SceneArea => schema_of::<foxglove::messages::SceneUpdate>(),
+            Channel::MapArea => schema_of::<foxglove::messages::GeoJson>(),
+            Channel::Metrics => schema_of::<Metrics>(),
+            Channel::Events => schema_of::<Event>(),
+            Channel::Log => schema_of::<foxglove::messages::Log>(),
         }
     }
 }
@@ -104,7 +159,7 @@ enum Msg {
 #[derive(Clone)]
 pub struct FieldLog {
     tx: mpsc::SyncSender<Msg>,
-    queue_dropped: Arc<[AtomicU64; 7]>,
+    queue_dropped: Arc<[AtomicU64; CHANNELS]>,
     started: Instant,
 }
 
@@ -131,7 +186,7 @@ impl FieldLog {
             tracing::info!(path = %path.display(), "field log: an earlier one is there (a restart, a reboot): this one goes beside it");
         }
         let (tx, rx) = mpsc::sync_channel(QUEUE);
-        let queue_dropped: Arc<[AtomicU64; 7]> = Arc::new(Default::default());
+        let queue_dropped: Arc<[AtomicU64; CHANNELS]> = Arc::new(Default::default());
         let disk = DiskWriter::new(file, config, node, start_unix_ns, queue_dropped.clone())?;
         let thread = std::thread::Builder::new()
             .name("field-log".into())
@@ -252,17 +307,17 @@ struct DiskWriter {
     pending: u64,
     chunks: u64,
     last_flush: Instant,
-    full_dropped: [u64; 7],
-    queue_dropped: Arc<[AtomicU64; 7]>,
+    full_dropped: [u64; CHANNELS],
+    queue_dropped: Arc<[AtomicU64; CHANNELS]>,
 }
 
 impl DiskWriter {
-    fn new(file: File, config: &FieldLogConfig, node: &str, start_unix_ns: u64, queue_dropped: Arc<[AtomicU64; 7]>) -> anyhow::Result<Self> {
+    fn new(file: File, config: &FieldLogConfig, node: &str, start_unix_ns: u64, queue_dropped: Arc<[AtomicU64; CHANNELS]>) -> anyhow::Result<Self> {
         let written = Arc::new(AtomicU64::new(0));
         let mut writer = swarm_record::write_options(1 << 20).create(BufWriter::with_capacity(BUFFERED as usize, Durable { file, written: written.clone() }))?;
         writer.write_metadata(&mcap::records::Metadata {
             name: swarm_record::CLOCK_METADATA.into(),
-            metadata: BTreeMap::from([("start_unix_ns".to_owned(), start_unix_ns.to_string())]),
+            metadata: BTreeMap::from([("start_unix_ns".to_owned(), start_unix_ns.to_string()), ("start_utc".to_owned(), swarm_record::utc_text(start_unix_ns))]),
         })?;
         writer.flush()?;
         Ok(Self {
@@ -278,7 +333,7 @@ impl DiskWriter {
             pending: 0,
             chunks: 0,
             last_flush: Instant::now(),
-            full_dropped: [0; 7],
+            full_dropped: [0; CHANNELS],
             queue_dropped,
         })
     }
@@ -335,7 +390,7 @@ impl DiskWriter {
             None => {
                 let (name, encoding, data) = channel.schema();
                 let schema = self.writer.add_schema(&name, &encoding, &data)?;
-                let id = self.writer.add_channel(schema, &format!("/{}/{}", self.node, channel.name()), "protobuf", &BTreeMap::new())?;
+                let id = self.writer.add_channel(schema, &channel.topic(&self.node), "protobuf", &BTreeMap::new())?;
                 self.channels.insert(channel, id);
                 id
             }
@@ -354,7 +409,7 @@ impl DiskWriter {
     fn finish(mut self) -> anyhow::Result<()> {
         let mut dropped = BTreeMap::from([("max_bytes".to_owned(), self.max_bytes.to_string())]);
         for channel in Channel::ALL {
-            let topic = format!("/{}/{}", self.node, channel.name());
+            let topic = channel.topic(&self.node);
             for (why, n) in [("full", self.full_dropped[channel as usize]), ("queue", self.queue_dropped[channel as usize].load(Ordering::Relaxed))] {
                 if n > 0 {
                     dropped.insert(format!("{topic} {why}"), n.to_string());

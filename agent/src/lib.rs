@@ -10,6 +10,7 @@
 pub mod config;
 pub mod field;
 pub mod field_log;
+mod field_view;
 pub mod hal;
 pub mod radio;
 
@@ -42,6 +43,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         warn!("fault injected: exiting while joining, its radio up and its hardware not");
         std::process::exit(3);
     }
+    let mut view = None;
     let (log, log_writer) = match &config.field_log {
         Some(c) => {
             let start_unix_ns = match &config.hardware {
@@ -50,6 +52,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             };
             let (log, writer) = FieldLog::open(c, &format!("b{}", config.id), start_unix_ns)?;
             info!(path = %c.path.display(), max_bytes = c.max_bytes, "field log open");
+            view = Some(field_view::FieldView::new(&format!("b{}", config.id), config.class.name(), start_unix_ns));
             (Some(log), Some(writer))
         }
         None => (None, None),
@@ -126,6 +129,9 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             log.log(Channel::Sensors, at, &sensors);
             log.log(Channel::Thrusters, at, &swarm_record::Thrusters { commands: out.thrusters.to_vec() });
             log.log(Channel::Telemetry, at, &swarm_record::Telemetry::of(&telemetry));
+            if let Some(view) = &mut view {
+                view.cycle(log, cycle.t_ns, cycle.gps.as_ref(), telemetry.estimate_m, cycle.heading_rad, &buoy);
+            }
         }
         hardware.command(out.thrusters, radio.take_sent(), &telemetry)?;
         if !started {

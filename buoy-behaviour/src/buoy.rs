@@ -204,6 +204,11 @@ impl Buoy {
         self.mission.as_ref()
     }
 
+    /// Its neighbours as it last heard them: id and beaconed position.
+    pub fn neighbour_positions(&self) -> impl Iterator<Item = (u32, LatLon)> + '_ {
+        self.neighbours.iter().map(|(id, n)| (*id, n.position))
+    }
+
     pub fn cycle(&mut self, input: CycleInput, mut inbox: Vec<Incoming>) -> CycleOutput {
         let now = input.t_ns;
         inbox.sort_by_key(Incoming::order_key);

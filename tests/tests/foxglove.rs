@@ -91,7 +91,37 @@ fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value)
         for channel in ["nmea", "motor", "radio", "mission", "telemetry"] {
             assert!(read["topics"][&format!("/b{i}/{channel}")]["messages"].as_u64() > Some(0), "{channel}: {read}");
         }
+        // On a map as a recording is: its fixes and its estimate as locations, the area, the
+        // scene and the coverage as far as it can tell, every topic the shipped layout opens,
+        // and its clock in UTC (once, none of these).
+        for (topic, schema) in [(format!("/b{i}/location"), "foxglove.LocationFix"), (format!("/b{i}/location_believed"), "foxglove.LocationFix"), ("/map/area".into(), "foxglove.GeoJSON")] {
+            assert_eq!(read["topics"][&topic]["schema"], schema, "{topic}: {read}");
+            assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "{topic}: {read}");
+        }
+        for topic in layout_topics() {
+            assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "b{i}'s field log has nothing on the layout's {topic}: {read}");
+            assert_eq!(read["topics"][&topic]["schema"], recording["topics"][&topic]["schema"], "{topic}");
+        }
+        let clock = swarm_record::metadata(&std::fs::read(&file).unwrap(), swarm_record::CLOCK_METADATA).unwrap();
+        assert_eq!(clock.get("start_utc").map(String::as_str), Some("2026-01-01T00:00:00.000Z"), "{clock:?}");
     }
+}
+
+/// The topics the shipped layout's panels open (the Map panel takes every location and GeoJSON
+/// topic there is).
+fn layout_topics() -> Vec<String> {
+    let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
+    let mut topics = std::collections::BTreeSet::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
+        let named = panel["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
+        for path in paths.chain(named).chain(panel["topicPath"].as_str().map(str::to_owned)) {
+            topics.insert(path.split('.').next().unwrap().to_owned());
+        }
+    }
+    // A site's shore: none in the quickstart, recording or field log.
+    topics.remove("/scene/shore");
+    topics.into_iter().collect()
 }
 
 #[test]
