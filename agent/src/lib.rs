@@ -43,20 +43,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         warn!("fault injected: exiting while joining, its radio up and its hardware not");
         std::process::exit(3);
     }
-    let mut view = None;
-    let (log, log_writer) = match &config.field_log {
-        Some(c) => {
-            let start_unix_ns = match &config.hardware {
-                HardwareConfig::Serial { start_unix_ns, .. } => *start_unix_ns,
-                HardwareConfig::Iceoryx2 { .. } => 0,
-            };
-            let (log, writer) = FieldLog::open(c, &format!("b{}", config.id), start_unix_ns)?;
-            info!(path = %c.path.display(), max_bytes = c.max_bytes, "field log open");
-            view = Some(field_view::FieldView::new(&format!("b{}", config.id), config.class.name(), start_unix_ns));
-            (Some(log), Some(writer))
-        }
-        None => (None, None),
-    };
+    let (log, log_writer, mut view) = open_field_log(config)?;
     let mut hardware: Box<dyn Hardware> = match &config.hardware {
         HardwareConfig::Iceoryx2 { ipc, node } => Box::new(Emulated::open(ipc, node, config.id as usize)?),
         HardwareConfig::Serial { nmea, motor, open_timeout_s, start_unix_ns } => {
@@ -83,36 +70,13 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         for _ in 0..heard.undelivered {
             buoy.reject(Rejection::NotAuthorised);
         }
-        let mut inbox = Vec::with_capacity(heard.messages.len());
-        for (key, bytes) in heard.messages {
-            let outcome = match open(&key, &bytes, config.id, &keys) {
-                Ok(msg) => {
-                    inbox.push(msg);
-                    "taken"
-                }
-                Err(why) => {
-                    debug!(key, bytes = bytes.len(), reason = why.name(), "dropped a radio message");
-                    buoy.reject(why);
-                    why.name()
-                }
-            };
-            if let Some(log) = &log {
-                log_radio(log, cycle.t_ns, "heard", &key, bytes.len(), Some(outcome), swarm_core::auth::claimed_beacon(&bytes));
-            }
-        }
+        let inbox = take_heard(heard.messages, config.id, &keys, &mut buoy, log.as_ref(), cycle.t_ns);
         let mission_before = buoy.mission().map(|m| m.seq);
         let out = buoy.cycle(CycleInput { t_ns: cycle.t_ns, gps: cycle.gps, heading_rad: cycle.heading_rad }, inbox);
         if buoy.mission().map(|m| m.seq) != mission_before {
             info!(seq = ?buoy.mission().map(|m| m.seq), "new mission");
             if let (Some(log), Some(m)) = (&log, buoy.mission()) {
-                let taken = swarm_record::MissionTaken {
-                    seq: m.seq,
-                    swarm_size: m.swarm_size,
-                    start_s: swarm_core::wire::secs(m.start_ns),
-                    mode: m.mode.name().into(),
-                    target: swarm_record::TargetArea::of(&m.target),
-                };
-                log.log(Channel::Mission, When::At(cycle.t_ns), &taken);
+                log_mission(log, cycle.t_ns, m);
             }
         }
         if let Some(beacon) = &out.beacon {
@@ -151,6 +115,55 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
         info!("field log closed");
     }
     Ok(())
+}
+
+/// The field log this buoy keeps, if its configuration asks for one: the log, its writer (closed
+/// at the end) and the view drawn into it.
+fn open_field_log(config: &AgentConfig) -> anyhow::Result<(Option<FieldLog>, Option<field_log::Writer>, Option<field_view::FieldView>)> {
+    let Some(c) = &config.field_log else { return Ok((None, None, None)) };
+    let start_unix_ns = match &config.hardware {
+        HardwareConfig::Serial { start_unix_ns, .. } => *start_unix_ns,
+        HardwareConfig::Iceoryx2 { .. } => 0,
+    };
+    let (log, writer) = FieldLog::open(c, &format!("b{}", config.id), start_unix_ns)?;
+    info!(path = %c.path.display(), max_bytes = c.max_bytes, "field log open");
+    let view = field_view::FieldView::new(&format!("b{}", config.id), config.class.name(), start_unix_ns);
+    Ok((Some(log), Some(writer), Some(view)))
+}
+
+/// What the radio delivered this cycle, opened: the messages that are authentic and for this
+/// buoy; each of the others counted as the buoy's rejection. Each is logged with its outcome.
+fn take_heard(messages: Vec<(String, Vec<u8>)>, id: u32, keys: &auth::Keys, buoy: &mut Buoy, log: Option<&FieldLog>, t_ns: swarm_core::wire::SimNanos) -> Vec<Incoming> {
+    let mut inbox = Vec::with_capacity(messages.len());
+    for (key, bytes) in messages {
+        let outcome = match open(&key, &bytes, id, keys) {
+            Ok(msg) => {
+                inbox.push(msg);
+                "taken"
+            }
+            Err(why) => {
+                debug!(key, bytes = bytes.len(), reason = why.name(), "dropped a radio message");
+                buoy.reject(why);
+                why.name()
+            }
+        };
+        if let Some(log) = log {
+            log_radio(log, t_ns, "heard", &key, bytes.len(), Some(outcome), swarm_core::auth::claimed_beacon(&bytes));
+        }
+    }
+    inbox
+}
+
+/// A new mission taken, in the field log.
+fn log_mission(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, m: &swarm_core::wire::Mission) {
+    let taken = swarm_record::MissionTaken {
+        seq: m.seq,
+        swarm_size: m.swarm_size,
+        start_s: swarm_core::wire::secs(m.start_ns),
+        mode: m.mode.name().into(),
+        target: swarm_record::TargetArea::of(&m.target),
+    };
+    log.log(Channel::Mission, When::At(t_ns), &taken);
 }
 
 /// `beacon`: its sender and sequence number: the buoy itself for what it sent; for a beacon heard,

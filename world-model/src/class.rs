@@ -2,10 +2,12 @@
 //! its source is in `docs/world-models.md`.
 
 use serde::{Deserialize, Serialize};
+use swarm_core::Vec2;
 use swarm_core::wire::BuoyClass;
 
 use crate::battery::BatteryParams;
-use crate::hull::HullParams;
+use crate::hull::{Environment, Hull, HullParams, ORBITAL_DEPTH_M};
+use crate::waves::Sea;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -38,5 +40,24 @@ impl ClassParams {
                 nominal_speed_mps: 0.9,
             },
         }
+    }
+
+    /// Where a free hull's GPS antenna is, tick by tick, in `sea`: the hull (of this class,
+    /// unpowered, in still water and still air otherwise) stepped as the world steps it from the
+    /// origin at time 0, its mast of `antenna_m` tilted with the surface (`World::sense`). What
+    /// the waves alone do to a still buoy's fixes: its orbital excursion, its drift and the
+    /// drift's slow swell with the wave groups, and its mast's swing.
+    pub fn still_antenna_m(&self, sea: &Sea, antenna_m: f64, tick_s: f64, ticks: usize) -> Vec<Vec2> {
+        let mut hull = Hull::new(self.hull, Vec2::zeros(), 0.0);
+        (0..ticks)
+            .map(|k| {
+                let t = k as f64 * tick_s;
+                let slope = sea.felt_by_hull(hull.position, ORBITAL_DEPTH_M, t).1;
+                let at = hull.position + sea.towards() * (antenna_m * slope / slope.hypot(1.0));
+                let env = Environment { current_mps: Vec2::zeros(), force_n: crate::wind::windage_force(Vec2::zeros(), hull.velocity, self.windage_area_m2, self.windage_cd) };
+                hull.step_in([0.0; 3], &env, sea, t, tick_s, 10);
+                at
+            })
+            .collect()
     }
 }

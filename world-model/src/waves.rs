@@ -343,26 +343,6 @@ impl Sea {
         self.components.iter().map(|c| c.amplitude_m * c.amplitude_m * c.w * c.k * (-c.k * depth_m).exp() / 2.0).sum()
     }
 
-    /// Where a free hull's GPS antenna is, tick by tick, in this sea: the hull (of `class`,
-    /// unpowered, in still water and still air otherwise) stepped as the world steps it from the
-    /// origin at time 0, its mast of `antenna_m` tilted with the surface (`World::sense`). What
-    /// the waves alone do to a still buoy's fixes: its orbital excursion, its drift and the
-    /// drift's slow swell with the wave groups, and its mast's swing.
-    pub fn still_antenna_m(&self, class: &crate::class::ClassParams, antenna_m: f64, tick_s: f64, ticks: usize) -> Vec<Vec2> {
-        use crate::hull::{Environment, Hull, ORBITAL_DEPTH_M};
-        let mut hull = Hull::new(class.hull, Vec2::zeros(), 0.0);
-        (0..ticks)
-            .map(|k| {
-                let t = k as f64 * tick_s;
-                let slope = self.felt_by_hull(hull.position, ORBITAL_DEPTH_M, t).1;
-                let at = hull.position + self.towards * (antenna_m * slope / slope.hypot(1.0));
-                let env = Environment { current_mps: Vec2::zeros(), force_n: crate::wind::windage_force(Vec2::zeros(), hull.velocity, class.windage_area_m2, class.windage_cd) };
-                hull.step_in([0.0; 3], &env, self, t, tick_s, 10);
-                at
-            })
-            .collect()
-    }
-
     /// The Stokes drift at the surface, m/s: `sum a² w k` along the waves (deep water, each
     /// component's own `w k a²`).
     pub fn stokes_drift(&self) -> Vec2 {

@@ -416,9 +416,9 @@ fn the_seas_drift_integral_is_what_its_hulls_show_and_its_antenna_swings_with_th
     let f = float(&config, BuoyClass::V1, 0.1, 1800.0, 5);
     assert!((f.drift_mps / config.hull_drift_mps(d) - 1.0).abs() < 0.02 + 2.0 * theory.slope_var, "{} vs {}", f.drift_mps, config.hull_drift_mps(d));
     let params = crate::class::ClassParams::of(BuoyClass::V1);
-    assert!(Sea::flat().still_antenna_m(&params, 0.3, 0.1, 100).iter().all(|p| *p == Vec2::zeros()));
+    assert!(params.still_antenna_m(&Sea::flat(), 0.3, 0.1, 100).iter().all(|p| *p == Vec2::zeros()));
     let sea = Sea::new(&config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
-    let track = sea.still_antenna_m(&params, 0.3, 0.05, 72_000);
+    let track = params.still_antenna_m(&sea, 0.3, 0.05, 72_000);
     // About its mean drift (the hull's, from where it went).
     let drift = track[track.len() - 1].dot(&sea.towards()) / (track.len() - 1) as f64;
     let along: Vec<f64> = track.iter().enumerate().map(|(i, p)| p.dot(&sea.towards()) - drift * i as f64).collect();

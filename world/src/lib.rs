@@ -423,7 +423,7 @@ mod tests {
         assert!(heave != 0.0 && heave.abs() < 0.5 && world.disturbance(2).surface_slope != 0.0);
     }
 
-    /// What `calibrate` simulates of the waves (`Sea::still_antenna_m`) is what the world does
+    /// What `calibrate` simulates of the waves (`ClassParams::still_antenna_m`) is what the world does
     /// to a still buoy's antenna, tick by tick.
     #[test]
     fn the_still_antenna_track_calibrate_simulates_is_the_worlds() {
@@ -432,7 +432,7 @@ mod tests {
         rough.buoys[0].class = BuoyClass::V1;
         rough.buoys[0].params = ClassParams::of(BuoyClass::V1);
         let sea = Sea::new(&rough.waves, &mut ChaCha8Rng::seed_from_u64(rough.seed ^ 0x5ea5_5ea5));
-        let track = sea.still_antenna_m(&rough.buoys[0].params, rough.gps.antenna_height_m, rough.tick_s, 300);
+        let track = rough.buoys[0].params.still_antenna_m(&sea, rough.gps.antenna_height_m, rough.tick_s, 300);
         let mut world = World::new(rough);
         for (k, expected) in track.iter().enumerate() {
             world.sense(0);

@@ -18,7 +18,7 @@
 //! In a sea the fixes also move with the waves: the hull's orbital excursion, its mast's tilt,
 //! and its drift's slow swell with the wave groups (a second-order motion of minutes, of the
 //! GPS bias's own size and time). With the sea given ([`Waves`]), still hulls are stepped in
-//! seas drawn from it as the world steps them (`Sea::still_antenna_m`), their structure function
+//! seas drawn from it as the world steps them (`ClassParams::still_antenna_m`), their structure function
 //! is taken out of each run's before the fit, and the bootstrap's runs ride those tracks too, so
 //! that the waves are not fitted as the GPS's bias.
 
@@ -66,7 +66,7 @@ impl Swing {
         let tracks = (0..SEAS)
             .map(|s| {
                 let sea = world_model::waves::Sea::new(&w.config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0x7761_7665 + s as u64));
-                sea.still_antenna_m(&w.class, w.antenna_m, w.tick_s, ticks)
+                w.class.still_antenna_m(&sea, w.antenna_m, w.tick_s, ticks)
             })
             .collect();
         Self { tracks, tick_s: w.tick_s }
@@ -213,14 +213,34 @@ struct Prepared {
     weight: Vec<f64>,
 }
 
+/// The grid of bias times the fit tries: [`TAUS`] of them, geometric, from the shortest run's
+/// tick to a third of the longest run, s.
+fn tau_grid(runs: &[Run]) -> Vec<f64> {
+    let longest = runs.iter().map(|r| r.dt_s * r.x.len() as f64).fold(0.0, f64::max);
+    let shortest_dt = runs.iter().map(|r| r.dt_s).fold(f64::INFINITY, f64::min);
+    let (tau_min, tau_max) = (shortest_dt, (longest / 3.0).max(2.0 * shortest_dt));
+    (0..TAUS).map(|g| tau_min * (tau_max / tau_min).powf(g as f64 / (TAUS - 1) as f64)).collect()
+}
+
+/// Each run's lag weights, `1/D²` of the mean structure function over the runs of its length.
+fn weigh(prepared: &mut [Prepared]) {
+    let mut means: HashMap<usize, (Vec<f64>, usize)> = HashMap::new();
+    for p in prepared.iter() {
+        let m = means.entry(p.d.len()).or_insert_with(|| (vec![0.0; p.d.len()], 0));
+        m.0.iter_mut().zip(&p.d).for_each(|(a, d)| *a += d);
+        m.1 += 1;
+    }
+    for p in prepared.iter_mut() {
+        let (sum, n) = &means[&p.d.len()];
+        p.weight = sum.iter().map(|s| if *s > 0.0 { (*n as f64 / s).powi(2) } else { 0.0 }).collect();
+    }
+}
+
 pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
     if runs.is_empty() {
         return None;
     }
-    let longest = runs.iter().map(|r| r.dt_s * r.x.len() as f64).fold(0.0, f64::max);
-    let shortest_dt = runs.iter().map(|r| r.dt_s).fold(f64::INFINITY, f64::min);
-    let (tau_min, tau_max) = (shortest_dt, (longest / 3.0).max(2.0 * shortest_dt));
-    let taus: Vec<f64> = (0..TAUS).map(|g| tau_min * (tau_max / tau_min).powf(g as f64 / (TAUS - 1) as f64)).collect();
+    let taus = tau_grid(runs);
     let mut cache: HashMap<(usize, u64), (Vec<f64>, Vec<Vec<f64>>)> = HashMap::new();
     let mut known: HashMap<(usize, u64, usize), Vec<f64>> = HashMap::new();
     let mut known_of = |r: &Run, lags: &[usize]| -> Vec<f64> {
@@ -242,16 +262,7 @@ pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
         })
         .collect();
     let mut prepared = prepared;
-    let mut means: HashMap<usize, (Vec<f64>, usize)> = HashMap::new();
-    for p in &prepared {
-        let m = means.entry(p.d.len()).or_insert_with(|| (vec![0.0; p.d.len()], 0));
-        m.0.iter_mut().zip(&p.d).for_each(|(a, d)| *a += d);
-        m.1 += 1;
-    }
-    for p in &mut prepared {
-        let (sum, n) = &means[&p.d.len()];
-        p.weight = sum.iter().map(|s| if *s > 0.0 { (*n as f64 / s).powi(2) } else { 0.0 }).collect();
-    }
+    weigh(&mut prepared);
     let all: Vec<usize> = (0..prepared.len()).collect();
     let best = solve(&prepared, &all, &taus)?;
     // The parametric bootstrap: the fitted model drawn again for runs of the same lengths, each

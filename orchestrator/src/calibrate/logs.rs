@@ -23,14 +23,7 @@ use serde_json::Value;
 use swarm_core::geodesy::LocalFrame;
 use swarm_core::{LatLon, Vec2};
 
-/// A gap in a channel's times beyond this is a clock that jumped, not a pause: s.
-pub const MAX_GAP_S: f64 = 3600.0;
-/// A receiver's clock may step back this much as it settles (a real Telit HE910 does, by 0.3 s):
-/// the fix is left out. Further back is a clock that jumped. s.
-pub const MAX_STEP_BACK_S: f64 = 1.0;
-/// The longest line of an NMEA capture kept, bytes (a sentence is at most 82, a Trimble's RTK
-/// fix 128); a longer one is counted unreadable and skipped, never held.
-pub const MAX_NMEA_LINE: usize = 1024;
+use super::nmea::MAX_GAP_S;
 
 /// One buoy's log, on the local frame of the whole set of logs.
 #[derive(Debug, Clone, Default)]

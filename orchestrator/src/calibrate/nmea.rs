@@ -8,7 +8,14 @@ use std::io::Read;
 use anyhow::bail;
 use swarm_core::LatLon;
 
-use super::logs::{MAX_GAP_S, MAX_NMEA_LINE, MAX_STEP_BACK_S};
+/// A gap in a channel's times beyond this is a clock that jumped, not a pause: s.
+pub const MAX_GAP_S: f64 = 3600.0;
+/// A receiver's clock may step back this much as it settles (a real Telit HE910 does, by 0.3 s):
+/// the fix is left out. Further back is a clock that jumped. s.
+pub const MAX_STEP_BACK_S: f64 = 1.0;
+/// The longest line of an NMEA capture kept, bytes (a sentence is at most 82, a Trimble's RTK
+/// fix 128); a longer one is counted unreadable and skipped, never held.
+pub const MAX_NMEA_LINE: usize = 1024;
 
 /// A capture's fixes (time s from its first, position) and what a reader should know of it.
 pub struct Capture {
