@@ -67,7 +67,7 @@ impl FieldView {
             if let Some((p_t, p_c)) = buoy_behaviour::belief::coverage(&area, &believed, radius) {
                 // What one buoy can tell: itself and the neighbours it hears; not how many of
                 // the swarm's messages were delivered.
-                log.log(Channel::Metrics, When::At(t_ns), &swarm_record::Metrics { p_t, p_c, alive: believed.len() as u32, delivery_ratio: None });
+                log.log(Channel::Metrics, When::At(t_ns), &swarm_record::Metrics { p_t, p_c, alive: believed.len() as u32, delivery_ratio: None, counted: None });
             }
         }
     }

@@ -29,7 +29,7 @@ use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 
 /// The topics whose latest message a late viewer gets as it subscribes.
-const LATCHED: [&str; 4] = ["/scene/shore", "/scene/area", "/map/site", "/map/area"];
+const LATCHED: [&str; 5] = ["/scene/shore", "/scene/site", "/scene/area", "/map/site", "/map/area"];
 
 /// The events a late viewer gets as it subscribes to `/events`: the latest this many. The
 /// server queues 1,024 messages a viewer and drops the oldest when the queue is full, so more

@@ -164,6 +164,9 @@ pub struct Metrics {
     /// Delivered over attempted receptions by live nodes since the previous sample (none: no
     /// traffic).
     pub delivery_ratio: Option<f64>,
+    /// Whether the summary's means count this sample (from `run.metrics_from_s` on): a plot of
+    /// it marks the window. None where no means are taken (a field log).
+    pub counted: Option<bool>,
 }
 
 /// `/radio/transmissions`: every transmission of a tick and its fate at each receiver in reach.

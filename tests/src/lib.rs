@@ -34,6 +34,22 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_owned()
 }
 
+/// The topics the shipped layout's panels open (`foxglove/rehearsal-layout.json`), without a
+/// field path; the Map panel, which takes every location and GeoJSON topic there is, names none.
+pub fn layout_topics() -> Vec<String> {
+    let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
+    let mut topics = std::collections::BTreeSet::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
+        let named = panel["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
+        let single = ["topicPath", "topicToRender"].into_iter().filter_map(|k| panel[k].as_str().map(str::to_owned));
+        for path in paths.chain(named).chain(single) {
+            topics.insert(path.split('.').next().unwrap().to_owned());
+        }
+    }
+    topics.into_iter().collect()
+}
+
 pub fn scenario(name: &str) -> PathBuf {
     repo_root().join("scenarios").join(name)
 }

@@ -47,6 +47,24 @@ fn quickstart_runs_to_the_end() {
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
+#[test]
+fn the_metrics_mark_the_window_the_means_count() {
+    let dir = TestDir::new("means-window");
+    let path = dir.scenario_from("quickstart.toml", &[("[run]\n", "[run]\nmetrics_from_s = 30.0\n")]);
+    let s = run(&path, &dir.path.join("out"), &["--until", "60"]).unwrap();
+    let topics = mcap_messages(&dir.path.join("out/run.mcap")).unwrap();
+    // Each sample says whether the summary's means count it, so that a plot marks the window:
+    // the means are the means of the samples so marked.
+    let from_s = s["metrics_from_s"].as_f64().unwrap();
+    let samples: Vec<(f64, serde_json::Value)> = topics["/metrics"].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).collect();
+    assert!(samples.iter().all(|(t, m)| m["counted"] == (*t >= from_s)), "counted from {from_s} s");
+    let counted: Vec<f64> = samples.iter().filter(|(_, m)| m["counted"] == true).map(|(_, m)| m["p_t"].as_f64().unwrap()).collect();
+    let mean = counted.iter().sum::<f64>() / counted.len() as f64;
+    assert!((mean - s["p_t_mean"].as_f64().unwrap()).abs() < 1e-9, "{mean} from the marked samples, {} in the summary", s["p_t_mean"]);
+    assert_eq!((counted.len(), samples.len()), (31, 61), "the window leaves the first 30 s out");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
 /// `paper-field-22.toml` with every random stream in use within a minute: GPS noise, bias and
 /// dropouts, the compass, gusts, a current, and the physical radio with CSMA, bursts and mesh
 /// relays.

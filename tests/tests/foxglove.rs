@@ -72,7 +72,9 @@ fn reads_like_a_viewer(out: &Path, start_ns: u64, drawn: &[&str]) -> serde_json:
 }
 
 /// What a viewer draws of an emulated run: the 3D panel's and the map's topics.
-const DRAWN: [&str; 5] = ["/scene", "/scene/area", "/map/area", "/bN/location", "/bN/location_believed"];
+/// The site's points and the map's site come with every scenario (its launch points and its ground
+/// station); a site file adds the shore.
+const DRAWN: [&str; 7] = ["/scene", "/scene/area", "/map/area", "/scene/site", "/map/site", "/bN/location", "/bN/location_believed"];
 
 /// Each buoy's field log of a rehearsal, through the same reader: every message, in order on
 /// each channel, and where a channel is the recording's, the recording's schema.
@@ -98,7 +100,7 @@ fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value)
             assert_eq!(read["topics"][&topic]["schema"], schema, "{topic}: {read}");
             assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "{topic}: {read}");
         }
-        for topic in layout_topics() {
+        for topic in field_layout_topics() {
             assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "b{i}'s field log has nothing on the layout's {topic}: {read}");
             assert_eq!(read["topics"][&topic]["schema"], recording["topics"][&topic]["schema"], "{topic}");
         }
@@ -107,21 +109,10 @@ fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value)
     }
 }
 
-/// The topics the shipped layout's panels open (the Map panel takes every location and GeoJSON
-/// topic there is).
-fn layout_topics() -> Vec<String> {
-    let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
-    let mut topics = std::collections::BTreeSet::new();
-    for panel in layout["configById"].as_object().unwrap().values() {
-        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
-        let named = panel["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
-        for path in paths.chain(named).chain(panel["topicPath"].as_str().map(str::to_owned)) {
-            topics.insert(path.split('.').next().unwrap().to_owned());
-        }
-    }
-    // A site's shore: none in the quickstart, recording or field log.
-    topics.remove("/scene/shore");
-    topics.into_iter().collect()
+/// The layout's topics that a field log has: not the site's shore and points, which come from the
+/// scenario, not from what a buoy carries.
+fn field_layout_topics() -> Vec<String> {
+    layout_topics().into_iter().filter(|t| t != "/scene/shore" && t != "/scene/site").collect()
 }
 
 #[test]
@@ -130,13 +121,13 @@ fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     // Lockstep, everything recorded; paced, truth only; the field build (serial links, no
     // telemetry: no believed location); a site, with its shore; the bench's scenario (`bench
     // run`'s own text: 22 buoys on a grid, every world model on).
-    let with_site = [&DRAWN[..], &["/scene/shore", "/map/site"]].concat();
+    let with_site = [&DRAWN[..], &["/scene/shore"]].concat();
     let bench = dir.path.join("bench.toml");
     std::fs::write(&bench, orchestrator::bench::run::run_scenario_text(22, 10.0, 1.0, false, Some(60.0))).unwrap();
     for (name, file, extra, drawn) in [
         ("lockstep", scenario("quickstart.toml"), vec!["--until", "20"], &DRAWN[..]),
         ("paced-truth", scenario("quickstart.toml"), vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),
-        ("field-build", scenario("quickstart.toml"), vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..4]),
+        ("field-build", scenario("quickstart.toml"), vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..6]),
         ("site", scenario("rehearsal-site.toml"), vec!["--until", "10"], &with_site[..]),
         ("bench", bench.clone(), vec![], &DRAWN[..]),
     ] {

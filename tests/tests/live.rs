@@ -44,16 +44,8 @@ fn a_foxglove_client_sees_every_buoy_on_the_map_while_the_run_goes_on() {
     assert_eq!(channels["/b0/location"].1, "foxglove.LocationFix");
     assert_eq!(channels["/b0/location_believed"].1, "foxglove.LocationFix");
     // Every topic the shipped layout opens is served.
-    let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
-    let mut wanted = vec!["/map/area".to_owned()];
-    for panel in layout["configById"].as_object().unwrap().values() {
-        let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
-        let topics = panel["topics"].as_object().into_iter().flat_map(|t| t.keys().cloned());
-        for path in paths.chain(topics).chain(panel["topicPath"].as_str().map(str::to_owned)) {
-            wanted.push(path.split('.').next().unwrap().to_owned());
-        }
-    }
-    // The quickstart has no site: no shore to draw.
+    let mut wanted = [vec!["/map/area".to_owned(), "/map/site".to_owned()], layout_topics()].concat();
+    // The quickstart has no site file: no shore to draw.
     wanted.retain(|t| t != "/scene/shore");
     while !wanted.iter().all(|t| channels.contains_key(t)) {
         assert!(Instant::now() < deadline, "the layout wants {wanted:?}; served {:?}", channels.keys().collect::<Vec<_>>());

@@ -113,6 +113,35 @@ fn the_rehearsal_site_runs_clear_of_the_shore() {
     assert_eq!(first, rings[0].as_array().unwrap().last().unwrap(), "a closed ring");
     let datum = site.datum;
     assert!((first[0].as_f64().unwrap() - datum.lon_deg).abs() < 0.01 && (first[1].as_f64().unwrap() - datum.lat_deg).abs() < 0.01, "[lon, lat] near the datum: {first}");
+    // The site's own points, where its file puts them, named for the crew, with the buoys each
+    // launches: on the map (a name a viewer shows) and on the 3D panel (a label).
+    let features = geojson["features"].as_array().unwrap();
+    let frame = swarm_core::LocalFrame::new(datum);
+    let point = |role: &str| -> Vec<(String, Vec2)> {
+        features
+            .iter()
+            .filter(|f| f["properties"]["role"] == role)
+            .map(|f| {
+                let at = &f["geometry"]["coordinates"];
+                let g = swarm_core::LatLon { lat_deg: at[1].as_f64().unwrap(), lon_deg: at[0].as_f64().unwrap() };
+                (f["properties"]["name"].as_str().unwrap().to_owned(), frame.to_local(g))
+            })
+            .collect()
+    };
+    let launches = point("launch");
+    assert_eq!(launches.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(), ["launch jetty: b0-b7 (v1)", "launch east-slip: b8-b11 (v2)"], "{geojson}");
+    for (name, at) in &launches {
+        let file = Vec2::from(site.launch(name.split(' ').nth(1).unwrap().trim_end_matches(':')).unwrap().position_m);
+        assert!((at - file).norm() < 0.05, "{name} drawn at {at}, the site file has {file}");
+    }
+    let station = point("ground_station");
+    assert_eq!(station.len(), 1, "{geojson}");
+    assert!((station[0].1 - Vec2::from(site.ground_station_m.unwrap())).norm() < 0.05, "{station:?}");
+    assert!(features.iter().filter(|f| f["properties"]["role"] == "water").all(|f| f["properties"]["style"]["fillOpacity"].as_f64() > Some(0.0)), "the water is filled: it reads with no map tiles");
+    let scene = json("/scene/site");
+    assert_eq!(scene.len(), 1, "the site's points are drawn once");
+    let texts: Vec<&str> = scene[0].1["entities"][0]["texts"].as_array().unwrap().iter().map(|t| t["text"].as_str().unwrap()).collect();
+    assert_eq!(texts, ["launch jetty: b0-b7 (v1)", "launch east-slip: b8-b11 (v2)", "ground station"]);
 }
 
 /// `orchestrator preflight` on a copy of the rehearsal's site and scenario, edited: its exit

@@ -86,6 +86,8 @@ pub struct Recorder {
     metrics_every_ns: SimNanos,
     next_metrics_ns: SimNanos,
     sensing_radius_m: f64,
+    /// Where the summary's means start, s of simulated time.
+    means_from_s: f64,
     /// Running sums over every window of simulated time the run will be asked about (the
     /// expectations', the summary's), so that a day-long soak keeps no series in memory.
     windows: Vec<Window>,
@@ -175,6 +177,7 @@ impl Recorder {
             metrics_every_ns: swarm_core::wire::nanos(1.0 / metrics_hz),
             next_metrics_ns: 0,
             sensing_radius_m,
+            means_from_s: 0.0,
             windows: windows
                 .iter()
                 .map(|&(from_s, until_s)| Window { from_s, until_s, p_t_sum: 0.0, p_c_sum: 0.0, samples: 0, radio: RadioSecond::default() })
@@ -208,11 +211,18 @@ impl Recorder {
         self
     }
 
-    /// Where the site is (the local frame's origin, for the map) and its water, drawn once with
-    /// the first tick (`/scene/shore`, `/map/site`).
-    pub fn with_site(mut self, frame: swarm_core::LocalFrame, water: Option<world_model::shore::Water>) -> Self {
+    /// Where the site is (the local frame's origin, for the map) and what it holds, drawn once
+    /// with the first tick (`/scene/shore`, `/scene/site`, `/map/site`).
+    pub fn with_site(mut self, frame: swarm_core::LocalFrame, site: view::SiteDrawing) -> Self {
         self.view.frame = frame;
-        self.view.water = water;
+        self.view.site = Some(site);
+        self
+    }
+
+    /// The summary's means count the samples from `from_s` on (`run.metrics_from_s`): each
+    /// `/metrics` sample says whether it is counted, which a plot shows as the window.
+    pub fn with_means_from(mut self, from_s: f64) -> Self {
+        self.means_from_s = from_s;
         self
     }
 
@@ -507,7 +517,7 @@ impl Recorder {
         }
         let radio = std::mem::take(&mut self.radio_since_metrics);
         let delivery_ratio = (radio.considered > 0).then(|| radio.delivered as f64 / radio.considered as f64);
-        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32, delivery_ratio })?;
+        self.write("/metrics", t, &record::Metrics { p_t: perf.p_t, p_c: perf.p_c, alive: positions.len() as u32, delivery_ratio, counted: Some(sample.0 >= self.means_from_s) })?;
         Ok(())
     }
 

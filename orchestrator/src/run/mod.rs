@@ -114,7 +114,8 @@ fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::R
         scenario.last_heal_s(),
         record_level,
     )?
-    .with_site(swarm_core::LocalFrame::new(scenario.origin()), plan.world.water.clone())
+    .with_site(swarm_core::LocalFrame::new(scenario.origin()), crate::recorder::view::SiteDrawing::of(scenario, plan.world.water.clone()))
+    .with_means_from(metrics_from_s(scenario, plan)?)
     .with_start(scenario.start_unix_ns()?, &scenario.start_utc()?)?
     .with_detail_hz(scenario.run_section()?.detail_hz())
     .with_live(match &opts.live {
