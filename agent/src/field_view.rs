@@ -5,7 +5,7 @@
 //! (`buoy_behaviour::belief`), and its events. A recording draws the truth; a field log draws what
 //! the buoy knew.
 
-use buoy_behaviour::buoy::Buoy;
+use buoy_behaviour::buoy::{Buoy, MAX_VELOCITY_AGE_S};
 use swarm_core::wire::{GpsFix, SimNanos, nanos};
 use swarm_core::{LocalFrame, Vec2};
 use swarm_record::view::{AREA_POINTS, AREA_REDRAW_M, BELIEF, MAP_HZ, area_geojson, area_scene, buoys_scene, class_colour, colour, location};
@@ -24,13 +24,13 @@ pub struct FieldView {
     next_map_ns: SimNanos,
     next_metrics_ns: SimNanos,
     drawn_area: Vec<Vec2>,
-    had_fix: Option<bool>,
+    fix: FixWatch,
     mission_seq: Option<u64>,
 }
 
 impl FieldView {
     pub fn new(node: &str, class: &'static str, start_unix_ns: u64) -> Self {
-        Self { node: node.to_owned(), class, start_unix_ns, next_map_ns: 0, next_metrics_ns: 0, drawn_area: Vec::new(), had_fix: None, mission_seq: None }
+        Self { node: node.to_owned(), class, start_unix_ns, next_map_ns: 0, next_metrics_ns: 0, drawn_area: Vec::new(), fix: FixWatch::default(), mission_seq: None }
     }
 
     /// After a cycle at `t_ns`: what changed, drawn.
@@ -73,13 +73,10 @@ impl FieldView {
     }
 
     /// A mission taken, the GPS lost or back: on `/events` and `/log`, at their own time.
-    fn events(&mut self, log: &FieldLog, t_ns: SimNanos, has_fix: bool, buoy: &Buoy) {
+    fn events(&mut self, log: &FieldLog, t_ns: SimNanos, new_fix: bool, buoy: &Buoy) {
         let mut said = Vec::new();
-        if self.had_fix != Some(has_fix) {
-            if self.had_fix.is_some() || !has_fix {
-                said.push((if has_fix { "gps-back" } else { "gps-lost" }, None, !has_fix));
-            }
-            self.had_fix = Some(has_fix);
+        if let Some(change) = self.fix.cycle(t_ns, new_fix) {
+            said.push((change, None, change == "gps-lost"));
         }
         let seq = buoy.mission().map(|m| m.seq);
         if seq != self.mission_seq {
@@ -109,5 +106,62 @@ impl FieldView {
             };
             log.log(Channel::Log, When::At(t_ns), &line);
         }
+    }
+}
+
+/// Whether the buoy has a GPS: a fix within [`MAX_VELOCITY_AGE_S`], the age past which its speed
+/// controller stops acting on the fix's velocity. A cycle without a new fix is not a loss: the
+/// control loop runs faster than the receiver gives fixes.
+#[derive(Debug, Default)]
+struct FixWatch {
+    last_fix_ns: Option<SimNanos>,
+    had: Option<bool>,
+}
+
+impl FixWatch {
+    /// After a cycle at `t_ns` (`new_fix`: whether it brought a fix): `gps-lost` or `gps-back` when
+    /// that changed; `gps-lost` once at the start, if the buoy starts without a fix.
+    fn cycle(&mut self, t_ns: SimNanos, new_fix: bool) -> Option<&'static str> {
+        if new_fix {
+            self.last_fix_ns = Some(t_ns);
+        }
+        let has = self.last_fix_ns.is_some_and(|t| t_ns.saturating_sub(t) <= nanos(MAX_VELOCITY_AGE_S));
+        let before = self.had.replace(has);
+        match (before, has) {
+            (Some(b), h) if b == h => None,
+            (None, true) => None,
+            (_, true) => Some("gps-back"),
+            (_, false) => Some("gps-lost"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The changes over cycles at `control_hz` for `seconds`, with a fix on the cycles `fix` says.
+    fn changes(control_hz: f64, seconds: f64, fix: impl Fn(u64, f64) -> bool) -> Vec<(f64, &'static str)> {
+        let mut w = FixWatch::default();
+        (0..(seconds * control_hz) as u64)
+            .filter_map(|k| {
+                let t = k as f64 / control_hz;
+                w.cycle(nanos(t), fix(k, t)).map(|c| (t, c))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_gps_slower_than_the_control_loop_is_not_lost_between_fixes_and_an_outage_is_told_once_each_way() {
+        // 5 Hz fixes in a 10 Hz loop, 1 Hz fixes in a 50 Hz loop: no event at all.
+        assert_eq!(changes(10.0, 60.0, |k, _| k % 2 == 0), vec![]);
+        assert_eq!(changes(50.0, 60.0, |k, _| k % 50 == 0), vec![]);
+        // A 5 s outage from 20 s: the last fix at 19.8 s, lost at the first cycle more than 1 s
+        // after it, back at the first fix after the outage.
+        let outage = changes(10.0, 60.0, |k, t| k % 2 == 0 && !(20.0..25.0).contains(&t));
+        assert_eq!(outage.iter().map(|(_, c)| *c).collect::<Vec<_>>(), vec!["gps-lost", "gps-back"]);
+        assert!((outage[0].0 - 20.9).abs() < 1e-9 && (outage[1].0 - 25.0).abs() < 1e-9, "{outage:?}");
+        // No fix at the start: lost at once, back with the first fix.
+        assert_eq!(changes(10.0, 10.0, |_, t| t >= 3.0), vec![(0.0, "gps-lost"), (3.0, "gps-back")]);
     }
 }

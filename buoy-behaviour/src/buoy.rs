@@ -78,7 +78,7 @@ struct Estimator {
 const MAX_DEAD_RECKONING_S: f64 = 30.0;
 /// A Doppler velocity older than this is not acted on (the speed controller falls back to
 /// feed-forward).
-const MAX_VELOCITY_AGE_S: f64 = 1.0;
+pub const MAX_VELOCITY_AGE_S: f64 = 1.0;
 
 impl Estimator {
     fn update(&mut self, fix: &GpsFix) {

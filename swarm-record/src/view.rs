@@ -71,7 +71,7 @@ pub fn area_geojson(frame: &LocalFrame, ring: &[Vec2]) -> GeoJson {
 pub fn area_scene(unix_ns: u64, ring: &[Vec2]) -> SceneUpdate {
     let line = LinePrimitive {
         pose: level(),
-        thickness: 0.3,
+        thickness: 1.0,
         points: ring.iter().chain(ring.first()).map(|p| Point3 { x: p.x, y: p.y, z: 0.0 }).collect(),
         color: colour(0.1, 0.4, 0.9),
         ..Default::default()

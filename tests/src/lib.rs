@@ -38,6 +38,14 @@ pub fn repo_root() -> PathBuf {
 /// field path; the Map panel, which takes every location and GeoJSON topic there is, names none.
 pub fn layout_topics() -> Vec<String> {
     let layout: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_root().join("foxglove/rehearsal-layout.json")).unwrap()).unwrap();
+    // A panel is `<type>!<id>`, and a type the viewer does not register opens as "Unknown panel
+    // type" (Lichtblick 1.19's registry, `packages/suite-base/src/panels/index.ts`, the types
+    // Foxglove's own layouts use: the Log panel is `RosOut`).
+    const PANEL_TYPES: [&str; 9] = ["3D", "map", "Plot", "RosOut", "RawMessages", "Tab", "Table", "StateTransitions", "Indicator"];
+    for id in layout["configById"].as_object().unwrap().keys() {
+        let kind = id.split('!').next().unwrap();
+        assert!(PANEL_TYPES.contains(&kind), "the layout's panel {id}: no viewer has a panel of type {kind:?} ({PANEL_TYPES:?})");
+    }
     let mut topics = std::collections::BTreeSet::new();
     for panel in layout["configById"].as_object().unwrap().values() {
         let paths = panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_owned());
@@ -86,6 +94,10 @@ impl TestDir {
             assert!(text.contains(from), "scenario {base} has no {from:?} to replace");
             text = text.replace(from, to);
         }
+        // The copy names the scenario's site file where it is: a relative path would be taken
+        // from the copy's folder.
+        let site_from = scenario(base).parent().expect("the scenarios folder").to_path_buf();
+        let text = text.replace("geojson = \"../", &format!("geojson = \"{}/../", site_from.display()));
         let path = self.path.join(base);
         std::fs::write(&path, text).expect("write scenario");
         path

@@ -104,6 +104,11 @@ fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value)
             assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "b{i}'s field log has nothing on the layout's {topic}: {read}");
             assert_eq!(read["topics"][&topic]["schema"], recording["topics"][&topic]["schema"], "{topic}");
         }
+        // What happened, not a line a cycle: the mission taken, and the GPS at most lost at the
+        // start and back (its fixes come at half the control loop's rate, and the gaps between
+        // them are no loss: once, a line a cycle).
+        let events: Vec<String> = ours["/events"].iter().map(|(_, e)| e["event"].as_str().unwrap().to_owned()).collect();
+        assert!(events.contains(&"mission".to_owned()) && events.len() <= 3, "b{i}'s events: {events:?}");
         let clock = swarm_record::metadata(&std::fs::read(&file).unwrap(), swarm_record::CLOCK_METADATA).unwrap();
         assert_eq!(clock.get("start_utc").map(String::as_str), Some("2026-01-01T00:00:00.000Z"), "{clock:?}");
     }
@@ -122,12 +127,14 @@ fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     // telemetry: no believed location); a site, with its shore; the bench's scenario (`bench
     // run`'s own text: 22 buoys on a grid, every world model on).
     let with_site = [&DRAWN[..], &["/scene/shore"]].concat();
+    // The field build's GPS at half the control loop's rate, as a real receiver's often is.
+    let field = dir.scenario_from("quickstart.toml", &[("[radio]", "[world.gps]\nrate_hz = 5.0\n\n[radio]")]);
     let bench = dir.path.join("bench.toml");
     std::fs::write(&bench, orchestrator::bench::run::run_scenario_text(22, 10.0, 1.0, false, Some(60.0))).unwrap();
     for (name, file, extra, drawn) in [
         ("lockstep", scenario("quickstart.toml"), vec!["--until", "20"], &DRAWN[..]),
         ("paced-truth", scenario("quickstart.toml"), vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),
-        ("field-build", scenario("quickstart.toml"), vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..6]),
+        ("field-build", field.clone(), vec!["--until", "8", "--realtime", "1", "--hardware", "serial"], &DRAWN[..6]),
         ("site", scenario("rehearsal-site.toml"), vec!["--until", "10"], &with_site[..]),
         ("bench", bench.clone(), vec![], &DRAWN[..]),
     ] {
