@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use swarm_scenario::expect::{Expectation, Metric};
 
-use crate::recorder::Recorder;
+use swarm_recorder::Recorder;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Checked {
@@ -43,7 +43,7 @@ pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recorder::stats::BuoyStats;
+    use swarm_recorder::stats::BuoyStats;
     use swarm_scenario::expect::{Op, windows};
     use swarm_core::wire::{ActuatorFrame, BuoyTick, Disturbance, Fate, RadioFrame, Reception, Telemetry, Transmission, TruthState, WorldFrame, nanos};
 

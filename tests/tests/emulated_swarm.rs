@@ -315,9 +315,9 @@ fn a_hung_agent_is_declared_failed_after_the_grace_period() {
 #[test]
 fn three_hundred_buoys_run_end_to_end_and_leave_nothing() {
     let dir = TestDir::new("fleet-300");
-    let range = orchestrator::bench::run::range_for_neighbours(25.0);
+    let range = swarm_bench::run::range_for_neighbours(25.0);
     let path = dir.path.join("fleet-300.toml");
-    std::fs::write(&path, orchestrator::bench::run::run_scenario_text(300, 5.0, 1.0, false, Some(range))).unwrap();
+    std::fs::write(&path, swarm_bench::run::run_scenario_text(300, 5.0, 1.0, false, Some(range))).unwrap();
     let out = dir.path.join("out");
     let s = run(&path, &out, &[]).unwrap();
     assert_eq!(s["outcome"], "completed", "{}", s["outcome"]);

@@ -130,7 +130,7 @@ fn every_kind_of_recording_reads_through_foxglove_s_indexed_reader() {
     // The field build's GPS at half the control loop's rate, as a real receiver's often is.
     let field = dir.scenario_from("quickstart.toml", &[("[radio]", "[world.gps]\nrate_hz = 5.0\n\n[radio]")]);
     let bench = dir.path.join("bench.toml");
-    std::fs::write(&bench, orchestrator::bench::run::run_scenario_text(22, 10.0, 1.0, false, Some(60.0))).unwrap();
+    std::fs::write(&bench, swarm_bench::run::run_scenario_text(22, 10.0, 1.0, false, Some(60.0))).unwrap();
     for (name, file, extra, drawn) in [
         ("lockstep", scenario("quickstart.toml"), vec!["--until", "20"], &DRAWN[..]),
         ("paced-truth", scenario("quickstart.toml"), vec!["--until", "10", "--realtime", "10", "--record", "truth"], &[][..]),

@@ -15,26 +15,25 @@ const MAX_FILE_LINES: usize = 800;
 /// The longest a function outside tests may be, lines.
 const MAX_FN_LINES: usize = 120;
 
-/// The orchestrator's floors: each top-level module, and the floor it stands on. A module uses
-/// only modules on lower floors (and itself); a new module must be given its floor here (and in
-/// `orchestrator/src/lib.rs`'s table).
-const ORCHESTRATOR_FLOORS: &[(&str, u32)] = &[
-    ("runtime", 0),
-    ("plan", 1),
-    ("live", 1),
-    ("recorder", 2),
-    ("operator", 2),
-    ("replay", 2),
-    ("preflight", 2),
-    ("hosts", 2),
-    ("expect", 3),
-    ("run", 4),
-    ("degrade", 5),
-    ("bench", 5),
-    ("calibrate", 4),
-    ("compare", 5),
-    ("commands", 6),
-];
+/// The orchestrator's floors, from the one table of them, in `ARCHITECTURE.md` ("The
+/// orchestrator's floors"): each top-level module and the floor it stands on. A module uses only
+/// modules on lower floors (and itself); a new module must be given its floor there.
+fn orchestrator_floors(root: &Path) -> Vec<(String, u32)> {
+    let text = std::fs::read_to_string(root.join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    let section = text.split("### The orchestrator's floors").nth(1).expect("ARCHITECTURE.md has the orchestrator's floors");
+    let mut floors = Vec::new();
+    for row in section.lines().skip_while(|l| !l.starts_with('|')).take_while(|l| l.starts_with('|')) {
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let Ok(floor) = cells[1].parse::<u32>() else { continue };
+        floors.extend(cells[2].split(',').map(|m| (m.trim().trim_matches('`').to_owned(), floor)));
+    }
+    assert!(!floors.is_empty(), "ARCHITECTURE.md's floor table has no rows");
+    floors
+}
+
+/// The largest share of the library code the orchestrator may hold, and any crate.
+const ORCHESTRATOR_SHARE: f64 = 0.25;
+const CRATE_SHARE: f64 = 1.0 / 3.0;
 
 fn repo() -> PathBuf {
     match std::env::var_os("BST_REPO") {
@@ -370,7 +369,7 @@ fn floor_violations(graph: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>, floors
             continue;
         }
         let Some(f) = floor(from) else {
-            out.push(format!("{} stands on no floor: give it one in ORCHESTRATOR_FLOORS", from[0]));
+            out.push(format!("{} stands on no floor: give it one in ARCHITECTURE.md's floor table", from[0]));
             continue;
         };
         for to in tos.iter().filter(|t| t.first() != from.first()) {
@@ -450,7 +449,9 @@ fn survey(root: &Path) -> House {
         let graph = import_graph(&files);
         house.circles.extend(circles(&graph).into_iter().map(|c| (dir.clone(), c)));
         if package == "orchestrator" {
-            house.floor_violations = floor_violations(&graph, ORCHESTRATOR_FLOORS);
+            let floors = orchestrator_floors(root);
+            let floors: Vec<(&str, u32)> = floors.iter().map(|(m, f)| (m.as_str(), *f)).collect();
+            house.floor_violations = floor_violations(&graph, &floors);
         }
         // Every Rust file of the member for size; its library's code outside tests for functions.
         let mut all = Vec::new();
@@ -523,6 +524,9 @@ fn the_house_keeps_its_shape() {
     assert!(house.floor_violations.is_empty(), "the orchestrator's floors: {:#?}", house.floor_violations);
     assert!(house.long_files.is_empty(), "files over {MAX_FILE_LINES} lines: {:?}", house.long_files);
     assert!(house.long_functions.is_empty(), "functions over {MAX_FN_LINES} lines outside tests: {:?}", house.long_functions);
+    let share = |name: &str| house.crates.iter().find(|c| c.0 == name).map_or(0.0, |c| c.2 as f64 / total as f64);
+    assert!(share("orchestrator") <= ORCHESTRATOR_SHARE, "the orchestrator holds {:.0}% of the library code, more than {:.0}%", 100.0 * share("orchestrator"), 100.0 * ORCHESTRATOR_SHARE);
+    assert!(*big_lines as f64 <= CRATE_SHARE * total as f64, "{big_crate} holds more than a third of the library code");
 }
 
 /// A crate of `files` (module path, code), as `sources` would give it.
@@ -551,7 +555,7 @@ fn the_checks_catch_a_circle_a_floor_and_a_long_function() {
     // A floor used from below, and a module with no floor.
     let floors = [("runtime", 0), ("run", 4)];
     let upward = fake(&[("runtime", "use crate::run::go;"), ("run", "pub fn go() {}"), ("stray", "use crate::runtime::x;")]);
-    assert_eq!(floor_violations(&import_graph(&upward), &floors), vec!["runtime (floor 0) uses run (floor 4)", "stray stands on no floor: give it one in ORCHESTRATOR_FLOORS"]);
+    assert_eq!(floor_violations(&import_graph(&upward), &floors), vec!["runtime (floor 0) uses run (floor 4)", "stray stands on no floor: give it one in ARCHITECTURE.md's floor table"]);
     // A long function, counted from its `fn` to its closing brace; a short one is not.
     let body = "    let x = 1;\n".repeat(130);
     let long = format!("fn short() {{}}\nfn long() {{\n{body}}}\n");

@@ -49,11 +49,32 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("agent", &["swarm-core", "swarm-link", "buoy-behaviour", "swarm-record"]),
     ("world", &["swarm-core", "swarm-link", "world-model"]),
     ("radio-emu", &["swarm-core", "swarm-link", "radio-model"]),
+    // The fits read logs and recordings through the format, and know the models they fit; they
+    // start no process.
+    ("swarm-calibrate", &["swarm-core", "swarm-record", "swarm-scenario", "swarm-analysis", "world-model", "radio-model"]),
+    // The recording and the live view: the format, the scenario, the metrics; no process either.
+    ("swarm-recorder", &["swarm-core", "swarm-link", "swarm-record", "swarm-scenario", "swarm-analysis", "world-model"]),
     (
         "orchestrator",
-        &["swarm-core", "swarm-link", "buoy-behaviour", "world-model", "radio-model", "swarm-scenario", "swarm-analysis", "swarm-record", "agent", "world", "radio-emu"],
+        &[
+            "swarm-core",
+            "swarm-link",
+            "buoy-behaviour",
+            "world-model",
+            "radio-model",
+            "swarm-scenario",
+            "swarm-analysis",
+            "swarm-record",
+            "swarm-calibrate",
+            "swarm-recorder",
+            "agent",
+            "world",
+            "radio-emu",
+        ],
     ),
-    ("tests", &["orchestrator", "swarm-core", "swarm-scenario", "swarm-record"]),
+    // Above the shipped command line: benchmarks run whole runs through it.
+    ("swarm-bench", &["orchestrator", "agent", "buoy-behaviour", "swarm-analysis", "swarm-core", "swarm-link", "swarm-record", "swarm-recorder", "swarm-scenario"]),
+    ("tests", &["orchestrator", "swarm-bench", "swarm-core", "swarm-scenario", "swarm-record"]),
 ];
 
 /// The crates that must build without any transport: the core, the behaviour and models, the

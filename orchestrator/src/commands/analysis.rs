@@ -110,7 +110,7 @@ pub(super) fn degrade(args: DegradeArgs) -> anyhow::Result<()> {
 
 /// The ideal model's sweep of `file`, with a progress bar: `sweep.csv`, `fit.json` and
 /// `response.svg` in `out`, and the fits' table printed.
-pub(super) fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Option<SpeedRule>) -> anyhow::Result<()> {
+pub fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Option<SpeedRule>) -> anyhow::Result<()> {
     let loaded = swarm_scenario::load(file)?;
     let name = loaded.scenario.scenario.name.clone();
     let setup = SweepSetup::from_scenario(loaded, speed_rule)?;

@@ -36,9 +36,9 @@ fn still(s: &str) -> Result<(String, f64, f64), String> {
 
 pub(super) fn calibrate(args: CalibrateArgs) -> anyhow::Result<()> {
     let scenario = args.scenario.as_deref().map(super::load).transpose()?;
-    let request = crate::calibrate::Request { logs: &args.logs, scenario: scenario.as_ref(), still: &args.still };
-    let (calibration, curves) = crate::calibrate::calibrate(&request)?;
-    crate::calibrate::write(&args.out, &calibration, &curves, scenario.as_ref())?;
+    let request = swarm_calibrate::Request { logs: &args.logs, scenario: scenario.as_ref(), still: &args.still };
+    let (calibration, curves) = swarm_calibrate::calibrate(&request)?;
+    swarm_calibrate::write(&args.out, &calibration, &curves, scenario.as_ref())?;
     println!("{} still segments in {} logs", calibration.still_segments.len(), args.logs.len());
     print!("{}", calibration.text());
     let scenario_file = if scenario.is_some() { ", scenario.toml" } else { "" };
@@ -70,8 +70,8 @@ pub(super) fn compare(args: CompareArgs) -> anyhow::Result<()> {
     if let Some(file) = &args.operator {
         scenario.add_operator(swarm_scenario::operator::load_file(file)?, file)?;
     }
-    let report = crate::compare::compare(&args.field_logs, &args.run.join("run.mcap"), &scenario)?;
-    crate::compare::write(&args.out, &report)?;
+    let report = swarm_calibrate::compare::compare(&args.field_logs, &args.run.join("run.mcap"), &scenario)?;
+    swarm_calibrate::compare::write(&args.out, &report)?;
     print!("{}", report.text());
     println!("wrote {}/{{compare.json, compare.svg}}", args.out.display());
     Ok(())

@@ -1,8 +1,7 @@
 //! The command line: `orchestrator <command>`, each command's arguments and what it prints, in a
 //! file of its own. `main.rs` calls [`main`].
 
-mod analysis;
-mod bench;
+pub mod analysis;
 mod calibrate;
 mod ctl;
 mod host;
@@ -56,10 +55,12 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Benchmarks that print figures.
+    /// Benchmarks that print figures (the `swarm-bench` binary beside this one; `orchestrator
+    /// bench --help` lists them).
+    #[command(disable_help_flag = true)]
     Bench {
-        #[command(subcommand)]
-        what: bench::BenchWhat,
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
     },
 }
 
@@ -87,7 +88,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Compare(args) => calibrate::compare(args),
         Command::Recover { file, out } => recover(&file, out),
-        Command::Bench { what } => bench::bench(what),
+        Command::Bench { args } => bench(&args),
     }
 }
 
@@ -129,4 +130,13 @@ fn check(files: &[PathBuf]) -> anyhow::Result<()> {
         println!("{}: ok", f.display());
     }
     Ok(())
+}
+
+/// `orchestrator bench ARGS`: the `swarm-bench` binary, which holds the benchmarks apart from the
+/// shipped command line's code, run with `ARGS` in this process's place.
+fn bench(args: &[std::ffi::OsString]) -> anyhow::Result<()> {
+    use std::os::unix::process::CommandExt;
+    let binary = crate::runtime::launch::binary("swarm-bench")?;
+    let e = std::process::Command::new(&binary).args(args).exec();
+    Err(anyhow::anyhow!("{}: {e}", binary.display()))
 }

@@ -12,7 +12,7 @@ use swarm_scenario::operator::{CommandKind, OperatorEntry};
 
 use crate::operator::Console;
 use crate::plan::fleet::GROUND;
-use crate::recorder::Recorder;
+use swarm_recorder::Recorder;
 
 /// Shared between the supervising main thread, the ground station's thread and the recorder's.
 pub(super) struct Shared {

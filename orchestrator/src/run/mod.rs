@@ -18,8 +18,8 @@ use swarm_scenario::Loaded;
 use crate::hosts::bridge::Hosts;
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::{Plan, plan};
-use crate::recorder::Recorder;
-use crate::recorder::stats::BuoyStats;
+use swarm_recorder::Recorder;
+use swarm_recorder::stats::BuoyStats;
 use crate::run::summary::{Summary, metrics_from_s};
 use crate::run::supervise::Supervisor;
 
@@ -114,15 +114,15 @@ fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::R
         scenario.last_heal_s(),
         record_level,
     )?
-    .with_site(swarm_core::LocalFrame::new(scenario.origin()), crate::recorder::view::SiteDrawing::of(scenario, plan.world.water.clone()))
+    .with_site(swarm_core::LocalFrame::new(scenario.origin()), swarm_recorder::view::SiteDrawing::of(scenario, plan.world.water.clone()))
     .with_means_from(metrics_from_s(scenario, plan)?)
     .with_start(scenario.start_unix_ns()?, &scenario.start_utc()?)?
     .with_detail_hz(scenario.run_section()?.detail_hz())
     .with_live(match &opts.live {
         Some(addr) => {
-            let live = crate::live::Live::start(addr, &s.scenario.name)?;
+            let live = swarm_recorder::live::Live::start(addr, &s.scenario.name)?;
             eprintln!("live view: {} (Foxglove: open a connection, Foxglove WebSocket; layout foxglove/rehearsal-layout.json)", live.url);
-            if !crate::live::is_loopback(addr) {
+            if !swarm_recorder::live::is_loopback(addr) {
                 eprintln!(
                     "warning: the live view at {addr} is served beyond this machine without authentication or encryption: anyone who can reach it can watch the run (--live 127.0.0.1:PORT keeps it here)"
                 );

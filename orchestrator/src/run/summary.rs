@@ -13,8 +13,8 @@ use crate::hosts::{DroppedCounts, HostSummary};
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
-use crate::recorder::stats::{BuoyStats, CpuPerTick, MessagesRejected, RadioStats};
-use crate::recorder::{Recorder, Recording};
+use swarm_recorder::stats::{BuoyStats, CpuPerTick, MessagesRejected, RadioStats};
+use swarm_recorder::{Recorder, Recording};
 use crate::run::ground::GroundReport;
 
 #[derive(Debug, Clone, Serialize)]

@@ -20,7 +20,7 @@ use crate::hosts::bridge::Hosts;
 use crate::operator::Console;
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
-use crate::recorder::Recorder;
+use swarm_recorder::Recorder;
 use crate::run::ground::{Frame, GroundReport, PlanForGround, RECORDER_QUEUE, RecordingEnd, Shared, ground_station, record};
 use crate::run::summary::{MemoryReport, Stopped};
 use crate::runtime::launch::{Children, binary};

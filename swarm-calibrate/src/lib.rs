@@ -13,6 +13,7 @@ mod nmea;
 mod plot;
 pub mod radio;
 pub mod stats;
+pub mod compare;
 
 use std::path::{Path, PathBuf};
 

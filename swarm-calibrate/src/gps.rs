@@ -419,7 +419,7 @@ mod tests {
 
     /// How often each method's 95% intervals hold the world's noise, bias and bias time, over
     /// `seeds` worlds of still runs: the measurement `METHOD` was chosen by (`docs/calibration.md`).
-    /// Slow (about a second a seed): `cargo test --release -p orchestrator -- --ignored coverage`.
+    /// Slow (about a second a seed): `cargo test --release -p swarm-calibrate -- --ignored coverage`.
     #[test]
     #[ignore]
     fn coverage_of_the_gps_intervals() {

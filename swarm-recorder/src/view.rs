@@ -18,7 +18,7 @@ use swarm_core::Vec2;
 use swarm_core::wire::{SimNanos, WorldFrame};
 use swarm_record::view::{AREA_POINTS, AREA_REDRAW_M, BELIEF, MAP_HZ, area_geojson, area_scene, buoys_scene, class_colour, colour, flat, level, location, lon_lat, timestamp};
 
-use crate::recorder::{BuoyTopic, Recorder};
+use crate::{BuoyTopic, Recorder};
 
 /// A named point of the site.
 #[derive(Debug, Clone, PartialEq)]

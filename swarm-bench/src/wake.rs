@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::bench::middle;
+use crate::middle;
 
 /// The lockstep protocol's floor: wall time per tick for the world's side of the tick (a sensor
 /// frame and a wake-up to each of `n` processes, and their answers) when those processes do
@@ -25,7 +25,7 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
             let node = format!("f{i}");
             nodes.push((ipc.publisher(&names::sensors(&node))?, ipc.subscriber(&names::actuators(&node))?, ipc.notifier(&names::wake(&node))?));
         }
-        let mut children = crate::runtime::launch::Children::default();
+        let mut children = orchestrator::runtime::launch::Children::default();
         let exe = std::env::current_exe()?;
         for i in 0..n {
             let index = i.to_string();

@@ -15,7 +15,7 @@ use swarm_analysis::metrics::{MetricArea, equal_area_radius};
 use swarm_core::Vec2;
 use swarm_scenario::Loaded;
 
-use crate::calibrate::logs::{self, Logs};
+use crate::logs::{self, Logs};
 
 /// The metrics' sampling period, s.
 const EVERY_S: f64 = 1.0;

@@ -1,7 +1,7 @@
 //! What the summary and the expectations ask of the recorder's running sums.
 
-use crate::recorder::Recorder;
-use crate::recorder::stats::{CpuPerTick, CpuSpan, Window};
+use crate::Recorder;
+use crate::stats::{CpuPerTick, CpuSpan, Window};
 
 impl Recorder {
     /// The window `[from_s, until_s)`, which must have been named when the recorder was created.

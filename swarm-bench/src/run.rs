@@ -1,8 +1,8 @@
 //! The emulated swarm in lockstep: what a run costs a tick, by process, and in memory.
 
 use std::time::Duration;
-use crate::bench::wake::wake_floor;
-use crate::bench::{RemovedOnDrop, middle};
+use crate::wake::wake_floor;
+use crate::{RemovedOnDrop, middle};
 
 /// One emulated run's cost.
 #[derive(Debug, Clone)]
@@ -40,7 +40,7 @@ pub struct RunBench {
     /// The recording's size per buoy and simulated second, bytes.
     pub recording_bytes_per_buoy_s: f64,
     /// CPU time per tick by process, ms; the radio emulator's per delivered message, µs.
-    pub cpu: crate::recorder::stats::CpuPerTick,
+    pub cpu: swarm_recorder::stats::CpuPerTick,
     pub radio_cpu_us_per_delivery: f64,
 }
 
@@ -114,7 +114,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             std::fs::create_dir_all(&dir)?;
             std::fs::write(&path, run_scenario_text(n, duration_s, beacon_hz, physical, range_m))?;
             let loaded = swarm_scenario::load(&path)?;
-            let opts = crate::plan::options::RunOptions { out: dir.join("out"), ..Default::default() };
+            let opts = orchestrator::plan::options::RunOptions { out: dir.join("out"), ..Default::default() };
             let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let available_before = mem_available_mib();
             let sampler = {
@@ -135,7 +135,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                     (peaks, least_available)
                 })
             };
-            let summary = crate::run::run(&loaded, &opts);
+            let summary = orchestrator::run::run(&loaded, &opts);
             done.store(true, std::sync::atomic::Ordering::Relaxed);
             let (peaks, least_available) = sampler.join().expect("sampler");
             let summary = match summary {

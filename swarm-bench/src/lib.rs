@@ -1,4 +1,4 @@
-//! `orchestrator bench ...`: benchmarks that print figures, never timed assertions: the model's
+//! `orchestrator bench ...` (the `swarm-bench` binary): benchmarks that print figures, never timed assertions: the model's
 //! hot paths ([`model`]), the emulated swarm ([`run`]), the live view ([`live`]), the radio's
 //! authentication ([`auth`]), the tick protocol's wake-ups ([`wake`]), runs over several hosts
 //! ([`hosts`]) and reading a trial's logs ([`logs`]). Medians over repeats: the machine is noisy.

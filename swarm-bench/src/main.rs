@@ -1,14 +1,14 @@
-//! `orchestrator bench ...`: the benchmarks, and the tables they print.
+//! `swarm-bench` (also run as `orchestrator bench ...`): the benchmarks, and the tables they print.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-use clap::Subcommand;
+use clap::{Parser, Subcommand};
 
-use crate::bench;
+use swarm_bench as bench;
 
 #[derive(Subcommand)]
-pub(super) enum BenchWhat {
+enum BenchWhat {
     /// What a wake-up costs: µs for one answered by another between two nodes, on iceoryx2's
     /// own inter-process event (a unix datagram socket) and on the testbed's (a futex in the
     /// event's shared memory).
@@ -86,7 +86,23 @@ pub(super) enum BenchWhat {
     },
 }
 
-pub(super) fn bench(what: BenchWhat) -> anyhow::Result<()> {
+/// Benchmarks that print figures.
+#[derive(Parser)]
+#[command(name = "orchestrator bench", bin_name = "orchestrator bench", about = "Benchmarks that print figures: medians and ratios, never timed assertions")]
+struct Args {
+    #[command(subcommand)]
+    what: BenchWhat,
+}
+
+fn main() {
+    let args = Args::parse();
+    if let Err(e) = bench(args.what) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn bench(what: BenchWhat) -> anyhow::Result<()> {
     match what {
         BenchWhat::Run { buoys, duration, beacon_hz, physical, range_m, repeats } => run(&buoys, duration, beacon_hz, physical, range_m, repeats),
         BenchWhat::Echo { settings, index } => bench::wake::echo(&settings, index),
@@ -217,7 +233,7 @@ fn model(sweep: Option<PathBuf>) -> anyhow::Result<()> {
     if let Some(file) = sweep {
         let t = Instant::now();
         let out = std::env::temp_dir().join(format!("bench-sweep-{}", std::process::id()));
-        super::analysis::run_sweep(&file, &out, None, None)?;
+        orchestrator::commands::analysis::run_sweep(&file, &out, None, None)?;
         println!("  full sweep of {}: {:.1} s wall on {} threads", file.display(), t.elapsed().as_secs_f64(), rayon::current_num_threads());
         std::fs::remove_dir_all(&out).ok();
     }

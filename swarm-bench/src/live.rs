@@ -1,8 +1,8 @@
 //! What the live view costs a tick: off, served, and watched by a viewer.
 
 use std::time::Duration;
-use crate::bench::run::run_scenario_text;
-use crate::bench::RemovedOnDrop;
+use crate::run::run_scenario_text;
+use crate::RemovedOnDrop;
 
 /// The live view's cost at one size, medians over repeats.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -33,7 +33,7 @@ pub fn live(sizes: &[usize], duration_s: f64, repeats: usize) -> anyhow::Result<
                 let loaded = swarm_scenario::load(&path)?;
                 let run_dir = dir.join("out");
                 let live = (variant != "off").then(|| "127.0.0.1:0".to_owned());
-                let opts = crate::plan::options::RunOptions { out: run_dir.clone(), live, ..Default::default() };
+                let opts = orchestrator::plan::options::RunOptions { out: run_dir.clone(), live, ..Default::default() };
                 let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
                 let viewer = (variant == "watched").then(|| {
                     let (stop, url_file) = (stop.clone(), run_dir.join("live.url"));
@@ -43,10 +43,10 @@ pub fn live(sizes: &[usize], duration_s: f64, repeats: usize) -> anyhow::Result<
                             std::thread::sleep(Duration::from_millis(20));
                         }
                         std::thread::sleep(Duration::from_millis(50));
-                        crate::live::watch(std::fs::read_to_string(&url_file)?.trim(), &stop)
+                        swarm_recorder::live::watch(std::fs::read_to_string(&url_file)?.trim(), &stop)
                     })
                 });
-                let summary = crate::run::run(&loaded, &opts);
+                let summary = orchestrator::run::run(&loaded, &opts);
                 stop.store(true, std::sync::atomic::Ordering::Relaxed);
                 let seen = match viewer {
                     Some(v) => v.join().map_err(|_| anyhow::anyhow!("the viewer panicked"))??,

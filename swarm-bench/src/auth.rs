@@ -5,7 +5,7 @@ use std::hint::black_box;
 use swarm_core::SpeedRule;
 use std::time::Duration;
 
-use crate::bench::median_rate;
+use crate::median_rate;
 
 /// What authentication costs a message: wall time to seal and to open one, and bytes on the air.
 pub struct AuthBench {

@@ -4,7 +4,7 @@
 use swarm_core::wire::{SimNanos, secs};
 
 use swarm_record::{self as record, Event};
-use crate::recorder::{BuoyTopic, Recorder};
+use crate::{BuoyTopic, Recorder};
 
 impl Recorder {
     /// One buoy's share of a world frame: its topics, what it said it dropped, its figures for

@@ -2,8 +2,8 @@
 
 use std::time::{Duration, Instant};
 
-use crate::bench::run::{range_for_neighbours, run_scenario_text};
-use crate::bench::{RemovedOnDrop, middle};
+use crate::run::{range_for_neighbours, run_scenario_text};
+use crate::{RemovedOnDrop, middle};
 
 /// One run over `hosts` hosts (the orchestrator's own and `hosts - 1` host daemons on this
 /// machine, over TCP on loopback), medians over repeats.
@@ -37,15 +37,15 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
             let names: Vec<String> = (1..h).map(|i| format!("h{i}")).collect();
             let mut text = run_scenario_text(buoys, duration_s, 1.0, false, Some(range_for_neighbours(25.0)));
             let key_file = dir.join("hosts.key");
-            crate::runtime::files::write_private(&key_file, "bench-key-0123456789\n")?;
+            orchestrator::runtime::files::write_private(&key_file, "bench-key-0123456789\n")?;
             if h > 1 {
                 let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
                 text += &format!("\n[hosts]\nremote = [{}]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n", quoted.join(", "));
             }
             let path = dir.join("bench.toml");
             std::fs::write(&path, text)?;
-            let mut daemons = crate::runtime::launch::Children::default();
-            let orchestrator = crate::runtime::launch::binary("orchestrator")?;
+            let mut daemons = orchestrator::runtime::launch::Children::default();
+            let orchestrator = orchestrator::runtime::launch::binary("orchestrator")?;
             for name in &names {
                 let join = format!("tcp/127.0.0.1:{port}");
                 let host_out = dir.join(format!("host-{name}"));
@@ -55,8 +55,8 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
                 daemons.spawn(name, &orchestrator, &args, &dir.join(format!("host-{name}.log")))?;
             }
             let loaded = swarm_scenario::load(&path)?;
-            let opts = crate::plan::options::RunOptions { out: dir.join("out"), ..Default::default() };
-            let summary = crate::run::run(&loaded, &opts)?;
+            let opts = orchestrator::plan::options::RunOptions { out: dir.join("out"), ..Default::default() };
+            let summary = orchestrator::run::run(&loaded, &opts)?;
             daemons.stop_all(Duration::from_secs(15));
             anyhow::ensure!(summary.outcome == "completed", "hosts bench with {h} hosts: {}", summary.outcome);
             anyhow::ensure!(summary.agents_failed == 0, "hosts bench with {h} hosts: {} agents failed", summary.agents_failed);
@@ -95,7 +95,7 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
     std::fs::create_dir_all(&dir)?;
     let credentials = dir.join("credentials.txt");
     let key = "bench-key-0123456789";
-    crate::runtime::files::write_private(&credentials, &format!("h1:{key}\n"))?;
+    orchestrator::runtime::files::write_private(&credentials, &format!("h1:{key}\n"))?;
     let router = open(swarm_link::host_config::orchestrator(&endpoint, &credentials.display().to_string(), &["h1".to_owned()]))?;
     let client = open(swarm_link::host_config::host(&endpoint, "h1", key))?;
     let (ping_key, pong_key) = (swarm_link::host_keys::sensors("h1"), swarm_link::host_keys::answers("h1"));

@@ -1,6 +1,7 @@
-//! The run's recording, `run.mcap`, and the figures of its summary.
+//! The run's recording, `run.mcap`, the figures of its summary, and the live view that mirrors it
+//! ([`live`]).
 //!
-//! Protobuf messages, each channel with its real schema ([`crate::record`]), in zstd-compressed
+//! Protobuf messages, each channel with its real schema (`swarm_record`), in zstd-compressed
 //! chunks, each followed by its message indexes; what a viewer draws uses Foxglove's own schemas
 //! ([`view`]). Log times are UTC from the scenario's start (`run.start_utc`, said in the `clock`
 //! metadata record). `/truth` has every tick; each buoy's own channels and the scene are written
@@ -10,6 +11,7 @@
 //! are the same at every level.
 
 mod buoy;
+pub mod live;
 mod questions;
 mod radio;
 pub mod stats;
@@ -30,7 +32,7 @@ use swarm_core::{Area, TargetSpec, Vec2};
 use swarm_scenario::RecordLevel;
 
 use swarm_record::{self as record, Event};
-use crate::recorder::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
+use crate::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
 
 pub struct Recorder {
     path: std::path::PathBuf,
@@ -555,7 +557,7 @@ pub struct Recording {
 
 /// The channels each buoy has of its own, `/bN/<name>`.
 #[derive(Debug, Clone, Copy)]
-pub(super) enum BuoyTopic {
+pub(crate) enum BuoyTopic {
     Sensors,
     Thrusters,
     Telemetry,

@@ -64,7 +64,8 @@ pub struct MessagesRejected {
 }
 
 impl MessagesRejected {
-    pub(crate) fn add(&mut self, place: fn(&mut Self) -> &mut BTreeMap<String, BTreeMap<String, u64>>, who: &str, why: &str, n: u64) {
+    /// `n` messages refused for `why`, counted for `who` in the table `place` picks.
+    pub fn add(&mut self, place: fn(&mut Self) -> &mut BTreeMap<String, BTreeMap<String, u64>>, who: &str, why: &str, n: u64) {
         self.total += n;
         *self.by_reason.entry(why.to_owned()).or_default() += n;
         *place(self).entry(who.to_owned()).or_default().entry(why.to_owned()).or_default() += n;

@@ -5,8 +5,8 @@
 use swarm_core::wire::{Fate, RadioFrame, Refused, SimNanos, Transmission, secs};
 
 use swarm_record::{self as record, Event};
-use crate::recorder::Recorder;
-use crate::recorder::stats::RadioSecond;
+use crate::Recorder;
+use crate::stats::RadioSecond;
 
 /// Simulated time between two `/radio/links` samples.
 const LINKS_EVERY_NS: SimNanos = 10_000_000_000;

@@ -8,7 +8,7 @@ use swarm_analysis::ideal::uniform_start;
 use swarm_analysis::metrics::{MetricArea, equal_area_radius};
 use swarm_core::{Area, Peanut, SpeedRule, Vec2};
 
-use crate::bench::median_rate;
+use crate::median_rate;
 
 pub struct ModelBench {
     pub control_evals_per_s: Vec<(usize, f64)>,
