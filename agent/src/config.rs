@@ -95,12 +95,7 @@ impl AgentConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let mut config: AgentConfig = swarm_link::process::read_config(path)?;
         let invalid = |field, message: String| ConfigError::Invalid { path: path.into(), field, message };
-        for (field, v) in [
-            ("max_speed_mps", config.max_speed_mps),
-            ("control_hz", config.control_hz),
-            ("beacon_hz", config.beacon_hz),
-            ("neighbour_expiry_s", config.neighbour_expiry_s),
-        ] {
+        for (field, v) in [("max_speed_mps", config.max_speed_mps), ("control_hz", config.control_hz), ("beacon_hz", config.beacon_hz), ("neighbour_expiry_s", config.neighbour_expiry_s)] {
             if !(v > 0.0 && v.is_finite()) {
                 return Err(invalid(field, format!("must be positive, got {v}")));
             }

@@ -97,7 +97,11 @@ impl LineCounts {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
     /// An RMC sentence: the epoch's time (if the receiver has it), and the fix if it is valid.
-    Rmc { time_ns: Option<SimNanos>, fix: Option<(LatLon, [f64; 2])>, read_at: Instant },
+    Rmc {
+        time_ns: Option<SimNanos>,
+        fix: Option<(LatLon, [f64; 2])>,
+        read_at: Instant,
+    },
     /// A true heading (HDT), in the buoy's convention: radians from east, counter-clockwise.
     Heading(f64),
     Status(MotorStatus),

@@ -23,7 +23,14 @@ impl Drop for Dir {
 fn line(k: u64) -> swarm_record::NmeaLine {
     // Sixty bytes that do not compress to nothing: each line its own.
     let mut x = k.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    let noise: String = (0..48).map(|_| { x ^= x << 13; x ^= x >> 7; x ^= x << 17; char::from(b'0' + (x % 43) as u8) }).collect();
+    let noise: String = (0..48)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            char::from(b'0' + (x % 43) as u8)
+        })
+        .collect();
     swarm_record::NmeaLine { line: format!("$GPXXX,{k},{noise}"), read_at_s: k as f64 }
 }
 

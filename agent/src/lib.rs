@@ -20,12 +20,12 @@ use swarm_core::auth;
 use swarm_core::rejection::Rejection;
 use tracing::{debug, info, warn};
 
-use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 use crate::config::{AgentConfig, HardwareConfig};
 use crate::field::Serial;
 use crate::field_log::{Channel, FieldLog, When};
 use crate::hal::{Emulated, Hardware};
 use crate::radio::Radio;
+use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
 
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
@@ -156,13 +156,8 @@ fn take_heard(messages: Vec<(String, Vec<u8>)>, id: u32, keys: &auth::Keys, buoy
 
 /// A new mission taken, in the field log.
 fn log_mission(log: &FieldLog, t_ns: swarm_core::wire::SimNanos, m: &swarm_core::wire::Mission) {
-    let taken = swarm_record::MissionTaken {
-        seq: m.seq,
-        swarm_size: m.swarm_size,
-        start_s: swarm_core::wire::secs(m.start_ns),
-        mode: m.mode.name().into(),
-        target: swarm_record::TargetArea::of(&m.target),
-    };
+    let taken =
+        swarm_record::MissionTaken { seq: m.seq, swarm_size: m.swarm_size, start_s: swarm_core::wire::secs(m.start_ns), mode: m.mode.name().into(), target: swarm_record::TargetArea::of(&m.target) };
     log.log(Channel::Mission, When::At(t_ns), &taken);
 }
 
@@ -220,8 +215,8 @@ pub fn open(key: &str, bytes: &[u8], own_id: u32, keys: &auth::Keys) -> Result<I
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_core::wire::{Beacon, BuoyClass};
     use swarm_core::LatLon;
+    use swarm_core::wire::{Beacon, BuoyClass};
 
     fn keys() -> auth::Keys {
         auth::Keys { swarm: auth::SwarmKey::from_bytes([7; 32]), missions: auth::MissionSigner::from_seed([8; 32]).verifier() }

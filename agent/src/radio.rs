@@ -53,8 +53,7 @@ pub struct Radio {
 impl Radio {
     /// Opens the session from its JSON5 configuration file and listens on each key of `listen`.
     pub fn open(config_path: &Path, listen: &[&str]) -> Result<Self, RadioError> {
-        let text = std::fs::read_to_string(config_path)
-            .map_err(|e| RadioError::Config { path: config_path.display().to_string(), detail: e.to_string() })?;
+        let text = std::fs::read_to_string(config_path).map_err(|e| RadioError::Config { path: config_path.display().to_string(), detail: e.to_string() })?;
         Self::open_with(&text, &config_path.display().to_string(), listen)
     }
 
@@ -64,8 +63,7 @@ impl Radio {
     }
 
     fn start(config_json5: &str, name: &str, listen: &[&str]) -> Result<Self, RadioError> {
-        let config = zenoh::Config::from_json5(config_json5)
-            .map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
+        let config = zenoh::Config::from_json5(config_json5).map_err(|e| RadioError::Config { path: name.to_owned(), detail: e.to_string() })?;
         let session = zenoh::open(config).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
         let inbox: Arc<(Mutex<Inbox>, Condvar)> = Arc::default();
         let mut subscribers = Vec::with_capacity(listen.len());
@@ -102,13 +100,7 @@ impl Radio {
     /// emulator decides what gets lost, not the local queue.
     pub fn send(&mut self, key: &str, payload: Vec<u8>) -> Result<(), RadioError> {
         let digest = swarm_core::wire::digest(key, &payload);
-        self.session
-            .put(key, payload)
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .allowed_destination(Locality::Remote)
-            .wait()
-            .map_err(|e| RadioError::Zenoh(e.to_string()))?;
+        self.session.put(key, payload).congestion_control(CongestionControl::Block).express(true).allowed_destination(Locality::Remote).wait().map_err(|e| RadioError::Zenoh(e.to_string()))?;
         self.sent.push(digest);
         Ok(())
     }

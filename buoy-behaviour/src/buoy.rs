@@ -92,8 +92,7 @@ impl Estimator {
         let (t, p) = self.last?;
         // Ages compare in whole nanoseconds: 30 s is 30 s, not 30.000000000000004.
         let age_ns = now.saturating_sub(t);
-        (age_ns <= swarm_core::wire::nanos(MAX_DEAD_RECKONING_S))
-            .then(|| self.frame.expect("set with last").to_geodetic(p + secs(age_ns) * self.velocity))
+        (age_ns <= swarm_core::wire::nanos(MAX_DEAD_RECKONING_S)).then(|| self.frame.expect("set with last").to_geodetic(p + secs(age_ns) * self.velocity))
     }
 
     /// The velocity estimate at `now`, if fresh enough to act on.
@@ -278,14 +277,7 @@ impl Buoy {
         if now >= self.next_beacon_ns {
             self.next_beacon_ns += swarm_core::wire::nanos(self.params.beacon_period_s);
             if let Some(position) = self.estimator.position(now) {
-                beacon = Some(Beacon {
-                    id: self.params.id,
-                    class: self.params.class,
-                    seq: self.beacon_seq,
-                    t_ns: now,
-                    position,
-                    velocity_mps: [self.estimator.velocity.x, self.estimator.velocity.y],
-                });
+                beacon = Some(Beacon { id: self.params.id, class: self.params.class, seq: self.beacon_seq, t_ns: now, position, velocity_mps: [self.estimator.velocity.x, self.estimator.velocity.y] });
                 self.beacon_seq += 1;
             }
         }
@@ -361,24 +353,14 @@ mod tests {
             beacon_period_s: 1.0,
             neighbour_expiry_s: 3.0,
             mission_max_age_s: 60.0,
-            hull: HullCalibration {
-                effective_mass_kg: 10.0,
-                max_thrust_n: 4.0,
-                drag_linear_n_s_per_m: 1.0,
-                drag_quadratic_n_s2_per_m2: 10.0,
-                thrust_curve_exponent: 1.0,
-            },
+            hull: HullCalibration { effective_mass_kg: 10.0, max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 },
         }
     }
 
     fn input(t_s: f64, at: Vec2) -> CycleInput {
         let position = LocalFrame::new(ORIGIN).to_geodetic(at);
         let t_ns = swarm_core::wire::nanos(t_s);
-        CycleInput {
-            t_ns,
-            gps: Some(GpsFix { position, quality: FixQuality::Fix3D, t_ns, velocity_mps: [0.0; 2] }),
-            heading_rad: Some(0.0),
-        }
+        CycleInput { t_ns, gps: Some(GpsFix { position, quality: FixQuality::Fix3D, t_ns, velocity_mps: [0.0; 2] }), heading_rad: Some(0.0) }
     }
 
     fn mission() -> Mission {
@@ -408,14 +390,7 @@ mod tests {
     #[test]
     fn beacons_fill_and_expire_the_neighbour_table() {
         let mut b = Buoy::new(params(0));
-        let other = Beacon {
-            id: 7,
-            class: BuoyClass::V2,
-            seq: 0,
-            t_ns: 0,
-            position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(1.0, 0.0)),
-            velocity_mps: [0.0; 2],
-        };
+        let other = Beacon { id: 7, class: BuoyClass::V2, seq: 0, t_ns: 0, position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(1.0, 0.0)), velocity_mps: [0.0; 2] };
         let out = b.cycle(input(0.0, Vec2::zeros()), vec![Incoming::Beacon(other.clone())]);
         assert_eq!(out.telemetry.neighbours, 1);
         assert_eq!(b.heard().iter().copied().collect::<Vec<_>>(), vec![7]);
@@ -441,12 +416,7 @@ mod tests {
     }
 
     fn fix(t_s: f64, at: Vec2, velocity: Vec2) -> GpsFix {
-        GpsFix {
-            position: LocalFrame::new(ORIGIN).to_geodetic(at),
-            quality: FixQuality::Fix3D,
-            t_ns: swarm_core::wire::nanos(t_s),
-            velocity_mps: [velocity.x, velocity.y],
-        }
+        GpsFix { position: LocalFrame::new(ORIGIN).to_geodetic(at), quality: FixQuality::Fix3D, t_ns: swarm_core::wire::nanos(t_s), velocity_mps: [velocity.x, velocity.y] }
     }
 
     #[test]
@@ -491,16 +461,7 @@ mod tests {
 
     #[test]
     fn processing_order_does_not_depend_on_arrival_order() {
-        let beacon = |id, seq, x: f64| {
-            Incoming::Beacon(Beacon {
-                id,
-                class: BuoyClass::V1,
-                seq,
-                t_ns: 0,
-                position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(x, 0.0)),
-                velocity_mps: [0.0; 2],
-            })
-        };
+        let beacon = |id, seq, x: f64| Incoming::Beacon(Beacon { id, class: BuoyClass::V1, seq, t_ns: 0, position: LocalFrame::new(ORIGIN).to_geodetic(Vec2::new(x, 0.0)), velocity_mps: [0.0; 2] });
         let msgs = vec![beacon(3, 0, 1.0), Incoming::Mission(mission()), beacon(2, 0, -1.0), beacon(3, 1, 2.0)];
         let mut reversed = msgs.clone();
         reversed.reverse();
@@ -628,9 +589,7 @@ mod tests {
         let mut b = Buoy::new(params(0));
         let seqs: Vec<u64> = (0..30).filter_map(|k| b.cycle(input(k as f64 * 0.1, Vec2::zeros()), vec![]).beacon).map(|b| b.seq).collect();
         assert_eq!(seqs, vec![0, 1, 2]);
-        let beacon = |id| {
-            Incoming::Beacon(Beacon { id, class: BuoyClass::V1, seq: 0, t_ns: swarm_core::wire::nanos(3.0), position: ORIGIN, velocity_mps: [0.0; 2] })
-        };
+        let beacon = |id| Incoming::Beacon(Beacon { id, class: BuoyClass::V1, seq: 0, t_ns: swarm_core::wire::nanos(3.0), position: ORIGIN, velocity_mps: [0.0; 2] });
         let out = b.cycle(input(3.0, Vec2::zeros()), vec![beacon(4), beacon(5)]);
         assert_eq!(out.telemetry.beacons_received, 2);
         b.reject(Rejection::BadSignature);

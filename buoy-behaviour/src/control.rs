@@ -27,12 +27,7 @@ pub struct ControlParams {
 impl ControlParams {
     /// The paper's optimised values for a swarm of `n_agents` covering `surface_m2`.
     pub fn paper(surface_m2: f64, n_agents: usize, speed_rule: SpeedRule) -> Self {
-        Self {
-            exponent: 6,
-            repulsion_m: 0.38 * (surface_m2 / n_agents.max(1) as f64).sqrt(),
-            beta_per_m2: 40.0 / surface_m2,
-            speed_rule,
-        }
+        Self { exponent: 6, repulsion_m: 0.38 * (surface_m2 / n_agents.max(1) as f64).sqrt(), beta_per_m2: 40.0 / surface_m2, speed_rule }
     }
 }
 
@@ -66,12 +61,7 @@ pub fn repulsion(own: Vec2, neighbours: impl IntoIterator<Item = Vec2>, params: 
 }
 
 /// The area-coverage target `T` of one agent.
-pub fn coverage_target(
-    area: &Area,
-    own: Vec2,
-    neighbours: impl IntoIterator<Item = Vec2>,
-    params: &ControlParams,
-) -> Vec2 {
+pub fn coverage_target(area: &Area, own: Vec2, neighbours: impl IntoIterator<Item = Vec2>, params: &ControlParams) -> Vec2 {
     attraction(area, own, params) + repulsion(own, neighbours, params)
 }
 
@@ -88,13 +78,7 @@ pub fn velocity(t: Vec2, v0_mps: f64, rule: SpeedRule) -> Vec2 {
 }
 
 /// One agent's commanded velocity: `coverage_target` then `velocity`.
-pub fn control(
-    area: &Area,
-    own: Vec2,
-    neighbours: impl IntoIterator<Item = Vec2>,
-    v0_mps: f64,
-    params: &ControlParams,
-) -> Vec2 {
+pub fn control(area: &Area, own: Vec2, neighbours: impl IntoIterator<Item = Vec2>, v0_mps: f64, params: &ControlParams) -> Vec2 {
     velocity(coverage_target(area, own, neighbours, params), v0_mps, params.speed_rule)
 }
 

@@ -84,11 +84,7 @@ pub fn commands_for_force(force_enu: Vec2, heading_rad: f64, hull: &HullCalibrat
     let force_body = Vec2::new(c * force_enu.x + s * force_enu.y, -s * force_enu.x + c * force_enu.y);
     let forces = allocate(force_body);
     let peak = forces.iter().fold(0.0f64, |m, f| m.max(f.abs()));
-    if peak > hull.max_thrust_n {
-        (forces.map(|f| hull.command_for(f * hull.max_thrust_n / peak)), true)
-    } else {
-        (forces.map(|f| hull.command_for(f)), false)
-    }
+    if peak > hull.max_thrust_n { (forces.map(|f| hull.command_for(f * hull.max_thrust_n / peak)), true) } else { (forces.map(|f| hull.command_for(f)), false) }
 }
 
 /// Proportional-integral speed control over ground, on top of the calibrated feed-forward:
@@ -132,13 +128,7 @@ mod tests {
     use super::*;
 
     fn hull() -> HullCalibration {
-        HullCalibration {
-            effective_mass_kg: 10.0,
-            max_thrust_n: 4.0,
-            drag_linear_n_s_per_m: 1.0,
-            drag_quadratic_n_s2_per_m2: 10.0,
-            thrust_curve_exponent: 1.0,
-        }
+        HullCalibration { effective_mass_kg: 10.0, max_thrust_n: 4.0, drag_linear_n_s_per_m: 1.0, drag_quadratic_n_s2_per_m2: 10.0, thrust_curve_exponent: 1.0 }
     }
 
     /// Net body force and torque (per unit arm) of thruster forces.

@@ -100,11 +100,7 @@ pub fn write_csv(path: &Path, points: &[Point]) -> anyhow::Result<()> {
     let mut s = String::from("value,seed,p_t_mean,p_c_mean,delivery_ratio,beacon_delivery_ratio,mean_latency_s,agents_failed\n");
     for p in points {
         let m = &p.summary;
-        let _ = writeln!(
-            s,
-            "{},{},{:.5},{:.5},{:.5},{:.5},{:.5},{}",
-            p.value, p.seed, m.p_t_mean, m.p_c_mean, m.delivery_ratio, m.beacon_delivery_ratio, m.mean_latency_s, m.agents_failed
-        );
+        let _ = writeln!(s, "{},{},{:.5},{:.5},{:.5},{:.5},{:.5},{}", p.value, p.seed, m.p_t_mean, m.p_c_mean, m.delivery_ratio, m.beacon_delivery_ratio, m.mean_latency_s, m.agents_failed);
     }
     std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -118,18 +114,10 @@ pub fn plot(path: &Path, points: &[Point], param: Param, title: &str) -> anyhow:
     let pad = ((hi - lo) * 0.05).max(1e-3);
     let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
     root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(14)
-        .x_label_area_size(44)
-        .y_label_area_size(52)
-        .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.05)?;
+    let mut chart = ChartBuilder::on(&root).caption(title, ("sans-serif", 18)).margin(14).x_label_area_size(44).y_label_area_size(52).build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.05)?;
     chart.configure_mesh().x_desc(param.label()).y_desc("performance / delivery ratio").draw()?;
-    let series: [(&str, RGBColor, fn(&Summary) -> f64); 3] = [
-        ("P_T mean", RGBColor(31, 119, 180), |s| s.p_t_mean),
-        ("P_C mean", RGBColor(214, 39, 40), |s| s.p_c_mean),
-        ("beacon delivery ratio", RGBColor(44, 160, 44), |s| s.beacon_delivery_ratio),
-    ];
+    let series: [(&str, RGBColor, fn(&Summary) -> f64); 3] =
+        [("P_T mean", RGBColor(31, 119, 180), |s| s.p_t_mean), ("P_C mean", RGBColor(214, 39, 40), |s| s.p_c_mean), ("beacon delivery ratio", RGBColor(44, 160, 44), |s| s.beacon_delivery_ratio)];
     for (name, color, get) in series {
         let stats: Vec<(f64, f64, f64, f64)> = values
             .iter()

@@ -43,9 +43,9 @@ pub fn check(expectations: &[Expectation], recorder: &Recorder) -> Vec<Checked> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use swarm_core::wire::{ActuatorFrame, BuoyTick, Disturbance, Fate, RadioFrame, Reception, Telemetry, Transmission, TruthState, WorldFrame, nanos};
     use swarm_recorder::stats::BuoyStats;
     use swarm_scenario::expect::{Op, windows};
-    use swarm_core::wire::{ActuatorFrame, BuoyTick, Disturbance, Fate, RadioFrame, Reception, Telemetry, Transmission, TruthState, WorldFrame, nanos};
 
     fn expect(metric: Metric, op: Op, value: f64, window: Option<(f64, f64)>) -> Expectation {
         Expectation { metric, op, value, from_s: window.map(|w| w.0), until_s: window.map(|w| w.1) }
@@ -145,11 +145,8 @@ mod tests {
         let mean = r.mean_metrics(10.0, 20.0).unwrap();
         r.finish().1.unwrap();
         let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
-        let samples: Vec<f64> = swarm_record::read_json(&bytes, true).unwrap()["/metrics"]
-            .iter()
-            .filter(|(t, _)| (10e9..20e9).contains(&(*t as f64)))
-            .map(|(_, m)| m["p_c"].as_f64().unwrap())
-            .collect();
+        let samples: Vec<f64> =
+            swarm_record::read_json(&bytes, true).unwrap()["/metrics"].iter().filter(|(t, _)| (10e9..20e9).contains(&(*t as f64))).map(|(_, m)| m["p_c"].as_f64().unwrap()).collect();
         assert_eq!(samples.len(), 10, "one sample a second");
         assert!((mean.1 - samples.iter().sum::<f64>() / 10.0).abs() < 1e-12);
     }

@@ -19,8 +19,8 @@ use std::time::Duration;
 use swarm_core::TargetSpec;
 use swarm_core::wire::{Fault, Mission, MissionMode, SimNanos};
 
-use swarm_scenario::operator::{CommandKind, OperatorEntry};
 use swarm_scenario::Loaded;
+use swarm_scenario::operator::{CommandKind, OperatorEntry};
 
 /// The control socket's name in the run directory.
 pub const SOCKET: &str = "ctl.sock";
@@ -133,10 +133,7 @@ impl Console {
             if let Some(reply) = &reply
                 && (self.logged.0 + written.len() as u64 > swarm_scenario::operator::MAX_OPERATOR_BYTES || self.logged.1 >= swarm_scenario::MAX_OPERATOR_ENTRIES)
             {
-                let _ = reply.send(format!(
-                    "error: the run has taken {} commands ({} bytes of operator.toml): no more, so that what it wrote replays",
-                    self.logged.1, self.logged.0
-                ));
+                let _ = reply.send(format!("error: the run has taken {} commands ({} bytes of operator.toml): no more, so that what it wrote replays", self.logged.1, self.logged.0));
                 continue;
             }
             let mut area = None;
@@ -159,11 +156,9 @@ impl Console {
                     orders.faults.push(Fault::Restart { id: self.buoy_id(&entry)?, rejoin_tick: tick + 1 + (boot_s / self.tick_s).ceil() as u64 });
                 }
                 CommandKind::GpsOutage => orders.faults.push(Fault::GpsOutage { id: self.buoy_id(&entry)?, seconds: entry.seconds.unwrap_or(0.0) }),
-                CommandKind::Jam => orders.faults.push(Fault::Jam {
-                    seconds: entry.seconds.unwrap_or(0.0),
-                    center_m: entry.center_m.unwrap_or_default(),
-                    radius_m: entry.radius_m.unwrap_or(f64::MAX),
-                }),
+                CommandKind::Jam => {
+                    orders.faults.push(Fault::Jam { seconds: entry.seconds.unwrap_or(0.0), center_m: entry.center_m.unwrap_or_default(), radius_m: entry.radius_m.unwrap_or(f64::MAX) })
+                }
                 CommandKind::Partition => orders.faults.push(Fault::Partition { groups: entry.groups.clone().unwrap_or_default(), seconds: entry.seconds.unwrap_or(0.0) }),
             }
             changed |= entry.command.is_mission();
@@ -312,8 +307,8 @@ pub fn listen(run_dir: &Path) -> anyhow::Result<(UnixListener, PathBuf)> {
 /// `orchestrator ctl`: sends one command to a running run, and returns its answer.
 pub fn send(run_dir: &Path, entry: &OperatorEntry) -> anyhow::Result<String> {
     let path = run_dir.join(SOCKET);
-    let mut stream = UnixStream::connect(&path)
-        .map_err(|e| anyhow::anyhow!("no run is listening at {}: {e} (is the run still going, and is {} its output directory?)", path.display(), run_dir.display()))?;
+    let mut stream =
+        UnixStream::connect(&path).map_err(|e| anyhow::anyhow!("no run is listening at {}: {e} (is the run still going, and is {} its output directory?)", path.display(), run_dir.display()))?;
     stream.set_read_timeout(Some(APPLY_TIMEOUT + Duration::from_secs(5)))?;
     let mut json = serde_json::to_value(entry)?;
     if let Some(o) = json.as_object_mut() {
@@ -322,10 +317,7 @@ pub fn send(run_dir: &Path, entry: &OperatorEntry) -> anyhow::Result<String> {
     stream.write_all(format!("{json}\n").as_bytes())?;
     let mut answer = String::new();
     if let Err(e) = BufReader::new(stream).read_line(&mut answer) {
-        anyhow::bail!(
-            "no answer from the run ({e}): the command may still be carried out; {} says what was",
-            run_dir.join("operator.toml").display()
-        );
+        anyhow::bail!("no answer from the run ({e}): the command may still be carried out; {} says what was", run_dir.join("operator.toml").display());
     }
     let answer = answer.trim().to_owned();
     anyhow::ensure!(!answer.is_empty(), "the run closed the connection without an answer");

@@ -300,16 +300,7 @@ fn water_checks(water: &world_model::shore::Water, buoys: &[world::BuoySetup], a
 /// One `[[fleet]]` entry's endurance and transit, from its buoys' duty in the rehearsal (the
 /// hungriest and the last to arrive decide).
 #[allow(clippy::too_many_arguments)]
-fn fleet_entry_checks(
-    i: usize,
-    entry: &swarm_scenario::FleetEntry,
-    buoys: &[world::BuoySetup],
-    duty: &[Duty],
-    v0: f64,
-    centre: Vec2,
-    window_s: f64,
-    mission_s: f64,
-) -> (Endurance, Vec<Check>) {
+fn fleet_entry_checks(i: usize, entry: &swarm_scenario::FleetEntry, buoys: &[world::BuoySetup], duty: &[Duty], v0: f64, centre: Vec2, window_s: f64, mission_s: f64) -> (Endurance, Vec<Check>) {
     let battery_wh = buoys[0].params.battery.capacity_wh;
     let d = *duty.iter().max_by(|a, b| a.energy_wh.total_cmp(&b.energy_wh)).expect("an entry has buoys");
     let late_power_w = d.second_half_wh * 3600.0 / (window_s / 2.0);
@@ -418,9 +409,7 @@ pub fn link_range_m(scenario: &Loaded, bytes: usize) -> Option<f64> {
             let range = r.station_range_m.or(r.range_m);
             if 1.0 - r.loss < LINK_DELIVERY { Some(0.0) } else { range }
         }
-        radio_model::ModelKind::Physical => {
-            delivery_range_m(scenario, bytes, r.physical.buoy_antenna_m, r.physical.station_antenna_m)
-        }
+        radio_model::ModelKind::Physical => delivery_range_m(scenario, bytes, r.physical.buoy_antenna_m, r.physical.station_antenna_m),
     }
 }
 
@@ -428,16 +417,7 @@ pub fn link_range_m(scenario: &Loaded, bytes: usize) -> Option<f64> {
 /// delivers [`LINK_DELIVERY`] of `bytes`-byte packets; none if everywhere.
 fn delivery_range_m(scenario: &Loaded, bytes: usize, ha: f64, hb: f64) -> Option<f64> {
     let r = &scenario.scenario.radio;
-    let config = radio_model::LinkConfig {
-        model: r.model,
-        range_m: None,
-        station_range_m: None,
-        loss: r.loss,
-        latency_s: r.latency_s,
-        physical: r.physical,
-        relay_hops: 0,
-        events: Vec::new(),
-    };
+    let config = radio_model::LinkConfig { model: r.model, range_m: None, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
     let links = radio_model::Links::new(config, vec!["b0".into(), "gs".into()], 0.1);
     let delivers = |d: f64| links.expected_delivery_between(d, bytes, ha, hb) >= LINK_DELIVERY;
     if !delivers(0.5) {
@@ -516,12 +496,7 @@ pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Resu
         (None, true) => format!("{}: preflight passed", s.scenario.name),
         (None, false) => format!("{}: FAILS {}", s.scenario.name, failed.join(", ")),
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(56)
-        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let mut chart = ChartBuilder::on(&root).caption(title, ("sans-serif", 22)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x0..x1, y0..y1)?;
     chart.configure_mesh().x_desc("east (m)").y_desc("north (m)").draw()?;
     let water_blue = RGBColor(200, 225, 245);
     let land = RGBColor(222, 205, 170);
@@ -563,11 +538,12 @@ pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Resu
         .label("ground station")
         .legend(|(x, y)| Rectangle::new([(x + 4, y - 5), (x + 14, y + 5)], RED.filled()));
     if let Some(r) = report.link_range_m {
-        let circle: Vec<(f64, f64)> = (0..=180).map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 180.0;
-            (station.x + r * a.cos(), station.y + r * a.sin())
-        })
-        .collect();
+        let circle: Vec<(f64, f64)> = (0..=180)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 180.0;
+                (station.x + r * a.cos(), station.y + r * a.sin())
+            })
+            .collect();
         chart
             .draw_series(std::iter::once(plotters::element::DashedPathElement::new(circle, 6, 4, RED.stroke_width(2))))?
             .label(format!("{:.0}% of missions delivered within {r:.0} m", LINK_DELIVERY * 100.0))

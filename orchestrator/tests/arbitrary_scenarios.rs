@@ -26,7 +26,6 @@ fn any_value() -> impl proptest::strategy::Strategy<Value = toml::Value> {
     })
 }
 
-
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
 

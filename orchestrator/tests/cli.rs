@@ -108,13 +108,7 @@ fn degrade_refuses_a_bad_value_before_the_first_run() {
         ("beacon-hz", "20", "agent.beacon_hz"),
         ("tx-power", "0", "needs [radio] model = \"physical\""),
     ] {
-        let out = orchestrator()
-            .arg("degrade")
-            .arg(&quickstart)
-            .args(["--param", param, &format!("--values={values}"), "--until", "5", "--out"])
-            .arg(&out_dir)
-            .output()
-            .unwrap();
+        let out = orchestrator().arg("degrade").arg(&quickstart).args(["--param", param, &format!("--values={values}"), "--until", "5", "--out"]).arg(&out_dir).output().unwrap();
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(1), "{param} {values}: {err}");
         assert!(err.contains(says), "{param} {values}: {err}");

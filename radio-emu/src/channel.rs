@@ -79,16 +79,10 @@ impl Channel {
         for fault in faults {
             match fault {
                 Fault::Jam { seconds, center_m, radius_m } => {
-                    self.links
-                        .config
-                        .events
-                        .push(radio_model::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
+                    self.links.config.events.push(radio_model::Event::Jam { from_s: t0_s, until_s: t0_s + seconds, center_m: *center_m, radius_m: *radius_m });
                 }
                 Fault::Partition { groups, seconds } => {
-                    self.links
-                        .config
-                        .events
-                        .push(radio_model::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
+                    self.links.config.events.push(radio_model::Event::Partition { from_s: t0_s, until_s: t0_s + seconds, groups: groups.clone() });
                 }
                 Fault::Kill { .. } | Fault::Restart { .. } | Fault::GpsOutage { .. } => {}
             }
@@ -97,11 +91,8 @@ impl Channel {
         let sent = self.links.tick(t0_s, &offers, nodes, &mut self.rng);
         let mut transmissions = Vec::with_capacity(outgoing.len());
         for (o, s) in outgoing.iter().zip(sent) {
-            let receptions = s
-                .receptions
-                .into_iter()
-                .map(|(receiver, distance_m, outcome)| Reception { receiver: receiver as u32, distance_m, fate: self.receive(tick, o, receiver, outcome) })
-                .collect();
+            let receptions =
+                s.receptions.into_iter().map(|(receiver, distance_m, outcome)| Reception { receiver: receiver as u32, distance_m, fate: self.receive(tick, o, receiver, outcome) }).collect();
             transmissions.push(Transmission {
                 sender: o.sender as u32,
                 key: o.key.to_string(),

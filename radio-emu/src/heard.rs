@@ -77,9 +77,7 @@ pub(crate) fn admit(key: &str, payload: &[u8], index: &BTreeMap<String, usize>, 
         Some(&i) if payload.len() > MAX_MESSAGE_BYTES => refuse(heard, Some(i), Rejection::TooLarge),
         Some(&i) if allowed[i] != rest => refuse(heard, Some(i), Rejection::NotAuthorised),
         // A beacon names its sender: a node may speak only in its own.
-        Some(&i) if rest == BEACON_KEY && swarm_core::auth::claimed_beacon_sender(payload) != Some(i as u32) => {
-            refuse(heard, Some(i), Rejection::NotAuthorised)
-        }
+        Some(&i) if rest == BEACON_KEY && swarm_core::auth::claimed_beacon_sender(payload) != Some(i as u32) => refuse(heard, Some(i), Rejection::NotAuthorised),
         Some(&i) => heard.queues.entry(i).or_default().push_back((swarm_core::wire::digest(rest, payload), rest.to_owned(), payload.to_vec())),
     }
 }

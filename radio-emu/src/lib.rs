@@ -21,7 +21,6 @@ use radio_model::LinkConfig;
 use serde::{Deserialize, Serialize};
 use swarm_link::IpcSettings;
 
-
 /// A radio node with no hardware: the ground station, on shore.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -34,8 +34,7 @@ pub fn run(config: RadioConfig) -> anyhow::Result<()> {
     let zconfig = zenoh::Config::from_json5(&swarm_link::zenoh_config::router(&endpoints, &config.credentials_file, &acl, config.wait_s, config.startup_s))
         .map_err(|e| anyhow::anyhow!("zenoh router configuration: {e}"))?;
     // zenoh's threads start here: the tick protocol's signals must find this thread instead.
-    let session = swarm_link::process::with_signals_for_this_thread(|| zenoh::open(zconfig).wait())
-        .map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", endpoints.join(" and ")))?;
+    let session = swarm_link::process::with_signals_for_this_thread(|| zenoh::open(zconfig).wait()).map_err(|e| anyhow::anyhow!("zenoh router on {}: {e}", endpoints.join(" and ")))?;
     let heard: Arc<(Mutex<Heard>, Condvar)> = Arc::default();
     let sink = heard.clone();
     let _subscriber = session
@@ -101,9 +100,7 @@ impl<'a> Relay<'a> {
         let control = ipc.subscriber(names::CONTROL)?;
         let world = ipc.notifier(names::WORLD_WAKE)?;
         let links = Links::new(config.link.clone(), names_by_index.clone(), config.tick_s);
-        let antennas: Vec<f64> = (0..names_by_index.len())
-            .map(|i| if i < config.buoys.len() { config.link.physical.buoy_antenna_m } else { config.link.physical.station_antenna_m })
-            .collect();
+        let antennas: Vec<f64> = (0..names_by_index.len()).map(|i| if i < config.buoys.len() { config.link.physical.buoy_antenna_m } else { config.link.physical.station_antenna_m }).collect();
         let key_names: Vec<Arc<str>> = [BEACON_KEY, MISSION_KEY].map(Arc::from).to_vec();
         let keys: HashMap<Arc<str>, usize> = key_names.iter().cloned().zip(0..).collect();
         info!(endpoint = config.endpoint, model = ?config.link.model, "radio emulator up, waiting for the nodes");
@@ -162,14 +159,7 @@ impl<'a> Relay<'a> {
             outgoing.append(&mut self.channel.take_relays());
             let transmissions = self.channel.transmit(tick, frame.t_ns, &frame.faults, &outgoing, &nodes);
             let delivered = self.deliver_due(tick, &nodes)?;
-            self.out.send(&RadioFrame {
-                tick,
-                work_wall_ns: work_start.elapsed().as_nanos() as u64,
-                cpu_ns: swarm_link::process::cpu_ns(),
-                delivered,
-                transmissions,
-                rejected: refused,
-            })?;
+            self.out.send(&RadioFrame { tick, work_wall_ns: work_start.elapsed().as_nanos() as u64, cpu_ns: swarm_link::process::cpu_ns(), delivered, transmissions, rejected: refused })?;
             self.world.notify_id(radio_event(self.config.ipc.max_nodes))?;
         }
     }
@@ -286,12 +276,7 @@ impl<'a> Relay<'a> {
 /// deliveries to one receiver into few transport frames and the receiver wakes once for them.
 fn declare(session: &zenoh::Session, receiver: &str, key: &str) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
     let key = format!("emu/{receiver}/{key}");
-    session
-        .declare_publisher(key.clone())
-        .congestion_control(CongestionControl::Block)
-        .allowed_destination(Locality::Remote)
-        .wait()
-        .map_err(|err| anyhow::anyhow!("zenoh publisher {key}: {err}"))
+    session.declare_publisher(key.clone()).congestion_control(CongestionControl::Block).allowed_destination(Locality::Remote).wait().map_err(|err| anyhow::anyhow!("zenoh publisher {key}: {err}"))
 }
 
 /// Declares every node's publishers, one per key of `keys` (their ids are the indices), and waits
@@ -309,8 +294,7 @@ fn wait_for_subscribers(session: &zenoh::Session, nodes: &[String], keys: &[Arc<
     let mut dead = std::collections::BTreeSet::new();
     let mut publishers = Vec::with_capacity(nodes.len());
     for (index, node) in nodes.iter().enumerate() {
-        let declared: HashMap<usize, zenoh::pubsub::Publisher<'static>> =
-            keys.iter().enumerate().map(|(id, key)| Ok((id, declare(session, node, key)?))).collect::<anyhow::Result<_>>()?;
+        let declared: HashMap<usize, zenoh::pubsub::Publisher<'static>> = keys.iter().enumerate().map(|(id, key)| Ok((id, declare(session, node, key)?))).collect::<anyhow::Result<_>>()?;
         let give_up = deadline.max((Instant::now() + SETTLE).min(settle_ends));
         tracing::debug!(node, "waiting for its subscription");
         loop {

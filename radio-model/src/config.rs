@@ -80,12 +80,7 @@ impl Default for PhysicalConfig {
 impl PhysicalConfig {
     /// Values the model can work with, or the first field that is not, with why.
     pub fn check(&self) -> Result<(), (&'static str, String)> {
-        let finite = [
-            ("tx_power_dbm", self.tx_power_dbm),
-            ("antenna_gain_dbi", self.antenna_gain_dbi),
-            ("sensitivity_dbm", self.sensitivity_dbm),
-            ("cca_threshold_dbm", self.cca_threshold_dbm),
-        ];
+        let finite = [("tx_power_dbm", self.tx_power_dbm), ("antenna_gain_dbi", self.antenna_gain_dbi), ("sensitivity_dbm", self.sensitivity_dbm), ("cca_threshold_dbm", self.cca_threshold_dbm)];
         for (field, v) in finite {
             if !v.is_finite() {
                 return Err((field, format!("must be a finite number of dB, got {v}")));
@@ -104,13 +99,8 @@ impl PhysicalConfig {
                 return Err((field, format!("must be positive, got {v}")));
             }
         }
-        let non_negative = [
-            ("shadowing_db", self.shadowing_db),
-            ("overhead_bytes", self.overhead_bytes),
-            ("processing_s", self.processing_s),
-            ("jitter_s", self.jitter_s),
-            ("turnaround_s", self.turnaround_s),
-        ];
+        let non_negative =
+            [("shadowing_db", self.shadowing_db), ("overhead_bytes", self.overhead_bytes), ("processing_s", self.processing_s), ("jitter_s", self.jitter_s), ("turnaround_s", self.turnaround_s)];
         for (field, v) in non_negative {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err((field, format!("must not be negative, got {v}")));

@@ -80,18 +80,10 @@ impl Within {
     /// The other nodes within reach of `sender`, in index order, and how many live ones are not.
     pub(crate) fn receivers(&self, sender: usize, nodes: &[Node]) -> (Vec<usize>, u32) {
         let s = nodes[sender];
-        let within = |r: usize| {
-            r != sender && self.reach(s.antenna_m, nodes[r].antenna_m).is_none_or(|reach| (nodes[r].position - s.position).norm() <= reach)
-        };
+        let within = |r: usize| r != sender && self.reach(s.antenna_m, nodes[r].antenna_m).is_none_or(|reach| (nodes[r].position - s.position).norm() <= reach);
         let mut found: Vec<usize> = match self.reach(s.antenna_m, self.low_m) {
             None => (0..nodes.len()).filter(|r| within(*r)).collect(),
-            Some(reach) => self
-                .tree
-                .locate_within_distance([s.position.x, s.position.y], reach * reach)
-                .map(|g| g.data)
-                .chain(self.tall.iter().copied())
-                .filter(|r| within(*r))
-                .collect(),
+            Some(reach) => self.tree.locate_within_distance([s.position.x, s.position.y], reach * reach).map(|g| g.data).chain(self.tall.iter().copied()).filter(|r| within(*r)).collect(),
         };
         found.sort_unstable();
         found.dedup();
@@ -276,12 +268,7 @@ impl Links {
             Event::Attenuation { value, to, .. } => Some((*value, *to)),
             _ => None,
         });
-        let c = Conditions {
-            t0_s,
-            loss: 1.0 - (1.0 - self.config.loss) * (1.0 - extra_loss.clamp(0.0, 1.0)),
-            latency_s: self.config.latency_s + extra_latency,
-            attenuation_db: attenuation,
-        };
+        let c = Conditions { t0_s, loss: 1.0 - (1.0 - self.config.loss) * (1.0 - extra_loss.clamp(0.0, 1.0)), latency_s: self.config.latency_s + extra_latency, attenuation_db: attenuation };
         match self.config.model {
             ModelKind::Simple => self.tick_simple(&c, offers, nodes, rng),
             ModelKind::Physical => self.tick_physical(&c, offers, nodes, rng),

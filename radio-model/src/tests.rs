@@ -6,16 +6,7 @@ use super::*;
 use crate::links::Within;
 
 fn physical(events: Vec<Event>) -> LinkConfig {
-    LinkConfig {
-        model: ModelKind::Physical,
-        range_m: None,
-        station_range_m: None,
-        loss: 0.0,
-        latency_s: 0.0,
-        physical: PhysicalConfig::default(),
-        relay_hops: 0,
-        events,
-    }
+    LinkConfig { model: ModelKind::Physical, range_m: None, station_range_m: None, loss: 0.0, latency_s: 0.0, physical: PhysicalConfig::default(), relay_hops: 0, events }
 }
 
 fn rng() -> rand_chacha::ChaCha8Rng {
@@ -173,9 +164,7 @@ fn contention_lowers_delivery_as_the_channel_model_predicts() {
 #[test]
 fn receivers_within_reach_are_exactly_those_a_brute_force_finds() {
     let mut r = rng();
-    let nodes: Vec<Node> = (0..300)
-        .map(|i| Node { position: Vec2::new(r.random::<f64>() * 200.0, r.random::<f64>() * 200.0), antenna_m: 0.3, alive: i % 7 != 0 })
-        .collect();
+    let nodes: Vec<Node> = (0..300).map(|i| Node { position: Vec2::new(r.random::<f64>() * 200.0, r.random::<f64>() * 200.0), antenna_m: 0.3, alive: i % 7 != 0 }).collect();
     let within = Within::new(&nodes, |_, _| Some(30.0));
     for sender in [0, 1, 150, 299] {
         let (got, beyond) = within.receivers(sender, &nodes);
@@ -255,9 +244,8 @@ fn scripted_events() {
     lossy.range_m = None;
     let mut l = Links::new(lossy, names.clone(), 0.1);
     let mut r = rng();
-    let lost_at = |l: &mut Links, r: &mut rand_chacha::ChaCha8Rng, t: f64| {
-        (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Fate::Lost).count() as f64 / 4000.0
-    };
+    let lost_at =
+        |l: &mut Links, r: &mut rand_chacha::ChaCha8Rng, t: f64| (0..4000).filter(|_| l.tick(t, &[Offer { sender: 0, bytes: 10 }], &nodes, r)[0].receptions[0].2 == Fate::Lost).count() as f64 / 4000.0;
     assert!((lost_at(&mut l, &mut r, 25.0) - 0.25).abs() < 0.03 && (lost_at(&mut l, &mut r, 75.0) - 0.75).abs() < 0.03);
 }
 
@@ -381,13 +369,7 @@ fn the_expected_delivery_takes_the_burst_chains_good_share_and_the_extra_loss() 
 fn a_loss_event_compounds_with_the_links_own_loss() {
     // Independent: delivered with probability (1 - 0.2) (1 - 0.5) = 0.4. 20,000 packets: the
     // ratio is good to 0.0035 (1 sigma); the tolerance is 4 sigma.
-    let config = LinkConfig {
-        model: ModelKind::Simple,
-        range_m: None,
-        loss: 0.2,
-        events: vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.5, to: None }],
-        ..physical(vec![])
-    };
+    let config = LinkConfig { model: ModelKind::Simple, range_m: None, loss: 0.2, events: vec![Event::Loss { from_s: 0.0, until_s: 100.0, value: 0.5, to: None }], ..physical(vec![]) };
     let mut links = Links::new(config, vec!["b0".into(), "b1".into()], 0.1);
     let nodes = [buoy(0.0), buoy(10.0)];
     let mut r = rng();

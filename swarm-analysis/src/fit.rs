@@ -93,13 +93,7 @@ pub fn fit(omega: &[f64], value: &[f64]) -> Option<ResponseFit> {
                 continue;
             }
             let x = solved.x;
-            let candidate = ResponseFit {
-                p0: x[0],
-                pinf: x[1],
-                omega_c: x[2].exp(),
-                lambda: x[3].exp(),
-                rmse: (2.0 * report.objective_function / omega.len() as f64).sqrt(),
-            };
+            let candidate = ResponseFit { p0: x[0], pinf: x[1], omega_c: x[2].exp(), lambda: x[3].exp(), rmse: (2.0 * report.objective_function / omega.len() as f64).sqrt() };
             if best.is_none_or(|b| candidate.rmse < b.rmse) {
                 best = Some(candidate);
             }

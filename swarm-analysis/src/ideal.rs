@@ -70,8 +70,8 @@ pub fn uniform_start(area: &Area, n: usize, seed: u64) -> Vec<Vec2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_core::SpeedRule;
     use swarm_core::AlphaLaw;
+    use swarm_core::SpeedRule;
 
     #[test]
     fn swarm_spreads_inside_a_static_disk() {
@@ -83,10 +83,7 @@ mod tests {
         for _ in 0..2000 {
             swarm.step(0.01);
         }
-        let min_gap = (0..n)
-            .flat_map(|i| (0..i).map(move |j| (i, j)))
-            .map(|(i, j)| (swarm.positions[i] - swarm.positions[j]).norm())
-            .fold(f64::INFINITY, f64::min);
+        let min_gap = (0..n).flat_map(|i| (0..i).map(move |j| (i, j))).map(|(i, j)| (swarm.positions[i] - swarm.positions[j]).norm()).fold(f64::INFINITY, f64::min);
         assert!(min_gap > 0.5 * params.repulsion_m, "agents still bunched: {min_gap}");
         assert!(swarm.positions.iter().all(|p| p.norm() < 1.1), "agents left the area");
     }

@@ -209,10 +209,7 @@ mod tests {
     }
 
     fn square(side: f64) -> Area {
-        Area::Polygon(
-            PolygonArea::new(vec![Vec2::zeros(), Vec2::new(side, 0.0), Vec2::new(side, side), Vec2::new(0.0, side)])
-                .unwrap(),
-        )
+        Area::Polygon(PolygonArea::new(vec![Vec2::zeros(), Vec2::new(side, 0.0), Vec2::new(side, side), Vec2::new(0.0, side)]).unwrap())
     }
 
     #[test]
@@ -375,10 +372,7 @@ mod tests {
             let n = 2000;
             let step = 2.0 * PI / n as f64;
             let scaled = rs * (step / step.sin()).sqrt();
-            let disks: Vec<Polygon<f64>> = positions
-                .iter()
-                .map(|c| ring((0..n).map(|k| c + scaled * Vec2::new((step * k as f64).cos(), (step * k as f64).sin()))))
-                .collect();
+            let disks: Vec<Polygon<f64>> = positions.iter().map(|c| ring((0..n).map(|k| c + scaled * Vec2::new((step * k as f64).cos(), (step * k as f64).sin())))).collect();
             geo::unary_union(&disks).intersection(&ring(m.boundary.iter().copied())).unsigned_area() / m.surface_m2
         }
         let m = MetricArea::new(&Area::Peanut(Peanut::new(30.0, 1.3, 0.2, [0.0, 0.0]).unwrap()));

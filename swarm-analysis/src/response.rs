@@ -66,8 +66,7 @@ pub fn fit_all(results: &[RunResult]) -> Fits {
     for metric in Metric::ALL {
         let per_rho = fits.entry(metric).or_default();
         for &rho in &rhos {
-            let (omega, value): (Vec<f64>, Vec<f64>) =
-                results.iter().filter(|r| r.point.rho_f == rho).map(|r| (r.point.omega_bar, metric.of(r))).unzip();
+            let (omega, value): (Vec<f64>, Vec<f64>) = results.iter().filter(|r| r.point.rho_f == rho).map(|r| (r.point.omega_bar, metric.of(r))).unzip();
             if let Some(f) = fit(&omega, &value) {
                 per_rho.insert(rho_key(rho), f);
             }
@@ -93,12 +92,7 @@ pub fn table(fits: &Fits, omega_range: (f64, f64)) -> String {
             let _ = write!(s, "{:>12}", format!("rho_f={rho}"));
         }
         s.push('\n');
-        let rows: [(&str, fn(&ResponseFit) -> f64); 4] = [
-            ("P0", |f| f.p0),
-            ("Pinf", |f| f.pinf),
-            ("omega_c (R0/v0 units)", |f| f.omega_c),
-            ("lambda", |f| f.lambda),
-        ];
+        let rows: [(&str, fn(&ResponseFit) -> f64); 4] = [("P0", |f| f.p0), ("Pinf", |f| f.pinf), ("omega_c (R0/v0 units)", |f| f.omega_c), ("lambda", |f| f.lambda)];
         for (name, get) in rows {
             let _ = write!(s, "  {:<20}{:>10.3}", name, get(&paper));
             for f in ours.values() {
@@ -121,11 +115,7 @@ pub fn table(fits: &Fits, omega_range: (f64, f64)) -> String {
         }
         for (rho, f) in ours {
             if !(omega_range.0..=omega_range.1).contains(&f.omega_c) {
-                let _ = writeln!(
-                    s,
-                    "  note: rho_f={rho}: omega_c = {:.3} lies outside the measured range [{}, {}]; P0 and Pinf are extrapolated",
-                    f.omega_c, omega_range.0, omega_range.1
-                );
+                let _ = writeln!(s, "  note: rho_f={rho}: omega_c = {:.3} lies outside the measured range [{}, {}]; P0 and Pinf are extrapolated", f.omega_c, omega_range.0, omega_range.1);
             }
         }
         s.push('\n');
@@ -133,8 +123,7 @@ pub fn table(fits: &Fits, omega_range: (f64, f64)) -> String {
     s
 }
 
-const PALETTE: [RGBColor; 5] =
-    [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14)];
+const PALETTE: [RGBColor; 5] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189), RGBColor(255, 127, 14)];
 
 /// `response.svg`: both metrics against `omega_bar`, points as the seeds' mean with their
 /// min-max spread, the fitted curves, and the paper's Table I curve dashed.
@@ -142,10 +131,7 @@ pub fn plot(path: &Path, results: &[RunResult], fits: &Fits, title: &str) -> any
     let mut rhos: Vec<f64> = results.iter().map(|r| r.point.rho_f).collect();
     rhos.sort_by(f64::total_cmp);
     rhos.dedup();
-    let (w_min, w_max) = results
-        .iter()
-        .map(|r| r.point.omega_bar)
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
+    let (w_min, w_max) = results.iter().map(|r| r.point.omega_bar).fold((f64::INFINITY, 0.0f64), |(lo, hi), w| (lo.min(w), hi.max(w)));
     let (x_lo, x_hi) = (w_min / 2.0, w_max * 2.0);
 
     let root = SVGBackend::new(path, (900, 1000)).into_drawing_area();
@@ -157,26 +143,13 @@ pub fn plot(path: &Path, results: &[RunResult], fits: &Fits, title: &str) -> any
         let values: Vec<f64> = results.iter().map(|r| metric.of(r)).collect();
         let y_lo = values.iter().copied().fold(metric.paper().pinf, f64::min) - 0.05;
         let y_hi = values.iter().copied().fold(metric.paper().p0, f64::max) + 0.05;
-        let mut chart = ChartBuilder::on(panel)
-            .caption(metric.label(), ("sans-serif", 18))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d((x_lo..x_hi).log_scale(), y_lo..y_hi)?;
-        chart
-            .configure_mesh()
-            .x_desc("omega_bar = omega R0 / v0 (v0: the slow agents' speed)")
-            .y_desc(metric.key())
-            .draw()?;
+        let mut chart =
+            ChartBuilder::on(panel).caption(metric.label(), ("sans-serif", 18)).margin(12).x_label_area_size(42).y_label_area_size(56).build_cartesian_2d((x_lo..x_hi).log_scale(), y_lo..y_hi)?;
+        chart.configure_mesh().x_desc("omega_bar = omega R0 / v0 (v0: the slow agents' speed)").y_desc(metric.key()).draw()?;
         let curve_x: Vec<f64> = (0..=200).map(|k| (x_lo.ln() + (x_hi.ln() - x_lo.ln()) * k as f64 / 200.0).exp()).collect();
         let paper = metric.paper();
         chart
-            .draw_series(DashedLineSeries::new(
-                curve_x.iter().map(|w| (*w, response(paper.p0, paper.pinf, paper.omega_c, paper.lambda, *w))),
-                6,
-                4,
-                BLACK.mix(0.6).stroke_width(2),
-            ))?
+            .draw_series(DashedLineSeries::new(curve_x.iter().map(|w| (*w, response(paper.p0, paper.pinf, paper.omega_c, paper.lambda, *w))), 6, 4, BLACK.mix(0.6).stroke_width(2)))?
             .label("paper, Table I (rho_f = 0)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.6).stroke_width(2)));
         for (k, rho) in rhos.iter().enumerate() {
@@ -201,20 +174,12 @@ pub fn plot(path: &Path, results: &[RunResult], fits: &Fits, title: &str) -> any
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
             if let Some(f) = fits[&metric].get(&rho_key(*rho)) {
                 chart
-                    .draw_series(LineSeries::new(
-                        curve_x.iter().filter(|w| (w_min..=w_max).contains(*w)).map(|w| (*w, f.eval(*w))),
-                        color.stroke_width(2),
-                    ))?
+                    .draw_series(LineSeries::new(curve_x.iter().filter(|w| (w_min..=w_max).contains(*w)).map(|w| (*w, f.eval(*w))), color.stroke_width(2)))?
                     .label(format!("rho_f = {rho}: fit, omega_c = {:.3}, lambda = {:.2}", f.omega_c, f.lambda))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
     }
     root.present().with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())

@@ -9,10 +9,10 @@ use std::f64::consts::PI;
 use std::io::Write;
 use std::path::Path;
 
-use buoy_behaviour::control::ControlParams;
-use swarm_core::SpeedRule;
 use anyhow::Context;
+use buoy_behaviour::control::ControlParams;
 use rayon::prelude::*;
+use swarm_core::SpeedRule;
 use swarm_core::{TargetSpec, Vec2};
 
 use crate::ideal::{IdealSwarm, uniform_start};
@@ -68,8 +68,7 @@ impl SweepSetup {
         let sweep = scenario.sweep()?.clone();
         let r0_m = scenario.r0_m()?;
         let surface = scenario.target(None)?.surface_m2();
-        let sensing_radius_m =
-            scenario.scenario.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(surface, sweep.n));
+        let sensing_radius_m = scenario.scenario.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(surface, sweep.n));
         Ok(Self {
             speed_rule: speed_rule.unwrap_or(scenario.scenario.control.speed_rule),
             r0_m,
@@ -112,8 +111,7 @@ impl SweepSetup {
         let dt_s = (p.dt * t0).min(period / p.steps_per_period as f64);
         let warmup_s = (p.warmup * t0).max(p.warmup_periods * period);
         let window_s = (p.window * t0).max(p.window_periods * period);
-        let samples = ((p.samples_per_period as f64 * window_s / period).ceil() as u64)
-            .clamp(p.min_samples as u64, p.max_samples as u64) as u32;
+        let samples = ((p.samples_per_period as f64 * window_s / period).ceil() as u64).clamp(p.min_samples as u64, p.max_samples as u64) as u32;
         let steps = ((warmup_s + window_s) / dt_s).ceil() as u64;
         RunPlan { omega_rad_per_s: omega, dt_s, warmup_s, window_s, samples, steps }
     }
@@ -161,15 +159,7 @@ impl SweepSetup {
         progress(plan.steps % BLOCK);
         let (p_t_mean, p_t_std) = mean_std(&p_t);
         let (p_c_mean, p_c_std) = mean_std(&p_c);
-        RunResult {
-            point,
-            plan,
-            omega_bar_mean: point.omega_bar * mean_speed.recip() * self.v0_mps,
-            p_t: p_t_mean,
-            p_c: p_c_mean,
-            p_t_std,
-            p_c_std,
-        }
+        RunResult { point, plan, omega_bar_mean: point.omega_bar * mean_speed.recip() * self.v0_mps, p_t: p_t_mean, p_c: p_c_mean, p_t_std, p_c_std }
     }
 
     /// Runs every point on `jobs` threads, longest first, reporting progress in steps.
@@ -178,11 +168,7 @@ impl SweepSetup {
         points.sort_by_key(|p| std::cmp::Reverse(self.plan(p).steps));
         let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build()?;
         let mut results: Vec<RunResult> = pool.install(|| points.par_iter().map(|p| self.run(*p, progress)).collect());
-        results.sort_by(|a, b| {
-            (a.point.rho_f, a.point.omega_bar, a.point.seed)
-                .partial_cmp(&(b.point.rho_f, b.point.omega_bar, b.point.seed))
-                .expect("finite")
-        });
+        results.sort_by(|a, b| (a.point.rho_f, a.point.omega_bar, a.point.seed).partial_cmp(&(b.point.rho_f, b.point.omega_bar, b.point.seed)).expect("finite"));
         Ok(results)
     }
 
@@ -198,14 +184,11 @@ fn mean_std(xs: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-pub const CSV_HEADER: &str =
-    "omega_bar,rho_f,seed,p_t,p_c,omega_bar_mean,p_t_std,p_c_std,samples,dt_norm,warmup_norm,window_norm";
+pub const CSV_HEADER: &str = "omega_bar,rho_f,seed,p_t,p_c,omega_bar_mean,p_t_std,p_c_std,samples,dt_norm,warmup_norm,window_norm";
 
 pub fn write_csv(path: &Path, setup: &SweepSetup, results: &[RunResult]) -> anyhow::Result<()> {
     let t0 = setup.r0_m / setup.v0_mps;
-    let mut out = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?,
-    );
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?);
     writeln!(out, "{CSV_HEADER}")?;
     for r in results {
         writeln!(

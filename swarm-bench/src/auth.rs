@@ -2,8 +2,8 @@
 
 use std::hint::black_box;
 
-use swarm_core::SpeedRule;
 use std::time::Duration;
+use swarm_core::SpeedRule;
 
 use crate::median_rate;
 
@@ -44,9 +44,6 @@ pub fn auth() -> AuthBench {
         ("mission: seal (encode + Ed25519 sign)", time(&mut || drop(black_box(seal_mission(black_box(&mission), &signer))))),
         ("mission: open (Ed25519 verify + decode)", time(&mut || drop(black_box(open(black_box(&sealed_mission), &keys))))),
     ];
-    let bytes = vec![
-        ("beacon", wire::encode(&beacon).len(), sealed_beacon.len()),
-        ("mission (peanut area)", wire::encode(&mission).len(), sealed_mission.len()),
-    ];
+    let bytes = vec![("beacon", wire::encode(&beacon).len(), sealed_beacon.len()), ("mission (peanut area)", wire::encode(&mission).len(), sealed_mission.len())];
     AuthBench { us_per_op, bytes }
 }

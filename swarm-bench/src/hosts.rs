@@ -50,8 +50,7 @@ pub fn hosts(buoys: usize, host_counts: &[usize], duration_s: f64, repeats: usiz
                 let join = format!("tcp/127.0.0.1:{port}");
                 let host_out = dir.join(format!("host-{name}"));
                 let words = ["host", "--join", &join, "--name", name, "--once", "--key-file"];
-                let args: Vec<&std::ffi::OsStr> =
-                    words.iter().map(std::ffi::OsStr::new).chain([key_file.as_os_str(), std::ffi::OsStr::new("--out"), host_out.as_os_str()]).collect();
+                let args: Vec<&std::ffi::OsStr> = words.iter().map(std::ffi::OsStr::new).chain([key_file.as_os_str(), std::ffi::OsStr::new("--out"), host_out.as_os_str()]).collect();
                 daemons.spawn(name, &orchestrator, &args, &dir.join(format!("host-{name}.log")))?;
             }
             let loaded = swarm_scenario::load(&path)?;
@@ -100,9 +99,13 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
     let client = open(swarm_link::host_config::host(&endpoint, "h1", key))?;
     let (ping_key, pong_key) = (swarm_link::host_keys::sensors("h1"), swarm_link::host_keys::answers("h1"));
     let (ping_tx, ping_rx) = std::sync::mpsc::channel::<Vec<u8>>();
-    let _ping = client.declare_subscriber(ping_key.clone()).callback(move |s| {
-        let _ = ping_tx.send(s.payload().to_bytes().into_owned());
-    }).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    let _ping = client
+        .declare_subscriber(ping_key.clone())
+        .callback(move |s| {
+            let _ = ping_tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
     let echo = {
         let client = client.clone();
         std::thread::spawn(move || {
@@ -114,9 +117,13 @@ pub fn host_round_trip(buoys: usize, rounds: usize) -> anyhow::Result<(usize, f6
         })
     };
     let (pong_tx, pong_rx) = std::sync::mpsc::channel::<Vec<u8>>();
-    let _pong = router.declare_subscriber(swarm_link::host_keys::answers("h1")).callback(move |s| {
-        let _ = pong_tx.send(s.payload().to_bytes().into_owned());
-    }).wait().map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    let _pong = router
+        .declare_subscriber(swarm_link::host_keys::answers("h1"))
+        .callback(move |s| {
+            let _ = pong_tx.send(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
     let frame = swarm_core::wire::SensorFrame {
         tick: 1,
         t_ns: 100_000_000,

@@ -1,8 +1,8 @@
 //! What the live view costs a tick: off, served, and watched by a viewer.
 
-use std::time::Duration;
-use crate::run::run_scenario_text;
 use crate::RemovedOnDrop;
+use crate::run::run_scenario_text;
+use std::time::Duration;
 
 /// The live view's cost at one size, medians over repeats.
 #[derive(Debug, Clone, serde::Serialize)]

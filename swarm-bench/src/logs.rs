@@ -38,7 +38,8 @@ pub fn write_trial(dir: &Path, buoys: usize, hours: f64, seed: u64) -> anyhow::R
     std::fs::create_dir_all(dir)?;
     let paths: Vec<PathBuf> = (0..buoys).map(|i| dir.join(format!("b{i}.mcap"))).collect();
     let jobs: Vec<(usize, &PathBuf)> = paths.iter().enumerate().collect();
-    let results: Vec<anyhow::Result<()>> = rayon::iter::ParallelIterator::collect(rayon::iter::ParallelIterator::map(rayon::iter::IntoParallelIterator::into_par_iter(jobs), |(i, p)| write_buoy(p, i, buoys, hours, seed)));
+    let results: Vec<anyhow::Result<()>> =
+        rayon::iter::ParallelIterator::collect(rayon::iter::ParallelIterator::map(rayon::iter::IntoParallelIterator::into_par_iter(jobs), |(i, p)| write_buoy(p, i, buoys, hours, seed)));
     results.into_iter().collect::<anyhow::Result<Vec<()>>>()?;
     Ok(paths)
 }
@@ -93,7 +94,7 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
                 battery -= 2e-5;
             }
         }
-        if k % (CONTROL_HZ / GPS_HZ) == 0 {
+        if k % (CONTROL_HZ / GPS_HZ).max(1) == 0 {
             let (e, n) = (x + rng.random_range(-1.0..1.0), y + rng.random_range(-1.0..1.0));
             lat = lat0 + n / 111_320.0;
             lon = lon0 + e / (111_320.0 * lat0.to_radians().cos());
@@ -123,7 +124,15 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
         if k % CONTROL_HZ == 0 {
             put(&mut w, "motor", t_ns, &record::encode(&record::MotorReport { battery_fraction: battery, watchdog_tripped: false, read_at_s: t_s }))?;
             let seq = k / CONTROL_HZ;
-            let beacon = |direction: &str, sender: String| record::RadioMessage { direction: direction.into(), key: "swarm/beacon".into(), bytes: 96, outcome: (direction == "heard").then(|| "taken".into()), rssi_dbm: None, sender: Some(sender), sequence: Some(seq) };
+            let beacon = |direction: &str, sender: String| record::RadioMessage {
+                direction: direction.into(),
+                key: "swarm/beacon".into(),
+                bytes: 96,
+                outcome: (direction == "heard").then(|| "taken".into()),
+                rssi_dbm: None,
+                sender: Some(sender),
+                sequence: Some(seq),
+            };
             put(&mut w, "radio", t_ns, &record::encode(&beacon("sent", node.clone())))?;
             for j in (0..buoys).filter(|j| *j != i) {
                 if rng.random::<f64>() < 0.97 {
@@ -150,7 +159,16 @@ fn decompress_only(files: &[PathBuf]) -> anyhow::Result<f64> {
 fn calibrate(files: &[PathBuf], scenario: &Path, out: &Path) -> anyhow::Result<(f64, u64)> {
     let exe = std::env::current_exe()?;
     let t = Instant::now();
-    let child = std::process::Command::new(exe).arg("calibrate").args(files).arg("--scenario").arg(scenario).arg("--out").arg(out).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn()?;
+    let child = std::process::Command::new(exe)
+        .arg("calibrate")
+        .args(files)
+        .arg("--scenario")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
     let pid = child.id() as libc::pid_t;
     let (mut status, mut usage) = (0, unsafe { std::mem::zeroed::<libc::rusage>() });
     // SAFETY: waits for our own child, with valid pointers for its status and usage.

@@ -124,7 +124,7 @@ fn run(buoys: &[usize], duration: f64, beacon_hz: f64, physical: bool, range_m: 
     let model = if physical { "physical" } else { "simple" };
     let range = range_m.map_or_else(|| "unlimited range".to_owned(), |r| format!("range {r:.1} m"));
     println!("emulated swarm, lockstep, control and ticks at 10 Hz, beacons at {beacon_hz} Hz, {model} radio ({range}), every world model on (median of {repeats} runs of {duration} s)");
-    let runs = bench::run::emulated(&buoys, duration, beacon_hz, physical, range_m, repeats)?;
+    let runs = bench::run::emulated(buoys, duration, beacon_hz, physical, range_m, repeats)?;
     println!(
         "| buoys | real-time factor | ms a tick | wake-up floor, ms a tick | CPU ms a tick: agents, world, radio, orchestrator | radio CPU us a delivery | deliveries a tick | agent RSS running / peak, PSS, MiB | host memory a buoy, MiB | recording, bytes a buoy-second | start-up + shut-down, s |"
     );
@@ -152,21 +152,20 @@ fn run(buoys: &[usize], duration: f64, beacon_hz: f64, physical: bool, range_m: 
             b.startup_and_shutdown_s,
         );
     }
-    println!("(agent CPU per tick, each: {}; the radio emulator's wall time per delivery: {})",
+    println!(
+        "(agent CPU per tick, each: {}; the radio emulator's wall time per delivery: {})",
         runs.iter().map(|b| format!("{:.0} us at {}", b.cpu.agent_mean * 1e3, b.buoys)).collect::<Vec<_>>().join(", "),
-        runs.iter().map(|b| format!("{:.1} us at {}", b.radio_us_per_delivery, b.buoys)).collect::<Vec<_>>().join(", "));
+        runs.iter().map(|b| format!("{:.1} us at {}", b.radio_us_per_delivery, b.buoys)).collect::<Vec<_>>().join(", ")
+    );
     Ok(())
 }
 
 fn live(buoys: &[usize], duration: f64, repeats: usize) -> anyhow::Result<()> {
-    let rows = bench::live::live(&buoys, duration, repeats)?;
+    let rows = bench::live::live(buoys, duration, repeats)?;
     println!("| buoys | live view | ms a tick | orchestrator CPU ms a tick | viewer messages/s | viewer kB/s |");
     println!("|---:|---|---:|---:|---:|---:|");
     for r in &rows {
-        println!(
-            "| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |",
-            r.buoys, r.variant, r.wall_per_tick_ms, r.orchestrator_cpu_ms_per_tick, r.messages_per_s, r.bytes_per_s / 1e3
-        );
+        println!("| {} | {} | {:.2} | {:.2} | {:.0} | {:.0} |", r.buoys, r.variant, r.wall_per_tick_ms, r.orchestrator_cpu_ms_per_tick, r.messages_per_s, r.bytes_per_s / 1e3);
     }
     Ok(())
 }
@@ -179,7 +178,7 @@ fn over_hosts(buoys: usize, hosts: &[usize], duration: f64, repeats: usize) -> a
         let (bytes, us) = bench::hosts::host_round_trip(n, 1000)?;
         println!("| {n} | {bytes} | {us:.0} |");
     }
-    let rows = bench::hosts::hosts(buoys, &hosts, duration, repeats)?;
+    let rows = bench::hosts::hosts(buoys, hosts, duration, repeats)?;
     let one = rows.iter().find(|r| r.hosts == 1).map(|r| r.wall_per_tick_ms);
     println!("\n{buoys} buoys split evenly over the hosts, {duration} s simulated, median of {repeats}");
     println!("| hosts | ms a tick | vs one host | CPU ms a tick | world | radio emulator | orchestrator (bridges included) |");

@@ -1,8 +1,8 @@
 //! The emulated swarm in lockstep: what a run costs a tick, by process, and in memory.
 
-use std::time::Duration;
 use crate::wake::wake_floor;
 use crate::{RemovedOnDrop, middle};
+use std::time::Duration;
 
 /// One emulated run's cost.
 #[derive(Debug, Clone)]
@@ -92,9 +92,7 @@ fn sample_agent_rss(peaks: &mut std::collections::BTreeMap<i32, (f64, f64)>) {
             continue;
         }
         let Ok(rollup) = std::fs::read_to_string(entry.path().join("smaps_rollup")) else { continue };
-        let mib = |name: &str| {
-            rollup.lines().find(|l| l.starts_with(name)).and_then(|l| l[name.len()..].trim().trim_end_matches("kB").trim().parse::<f64>().ok()).map(|k| k / 1024.0)
-        };
+        let mib = |name: &str| rollup.lines().find(|l| l.starts_with(name)).and_then(|l| l[name.len()..].trim().trim_end_matches("kB").trim().parse::<f64>().ok()).map(|k| k / 1024.0);
         if let (Some(rss), Some(pss)) = (mib("Rss:"), mib("Pss:")) {
             let peak = peaks.entry(pid).or_insert((0.0, 0.0));
             *peak = (peak.0.max(rss), peak.1.max(pss));
@@ -140,12 +138,9 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
             let (peaks, least_available) = sampler.join().expect("sampler");
             let summary = match summary {
                 Ok(s) if s.outcome == "completed" && s.agents_failed == 0 => s,
-                Ok(s) => anyhow::bail!(
-                    "bench run with {n} buoys: {}, {} agents failed (its recording, summary and logs are kept in {})",
-                    s.outcome,
-                    s.agents_failed,
-                    run_dir.keep().join("out").display()
-                ),
+                Ok(s) => {
+                    anyhow::bail!("bench run with {n} buoys: {}, {} agents failed (its recording, summary and logs are kept in {})", s.outcome, s.agents_failed, run_dir.keep().join("out").display())
+                }
                 Err(e) => anyhow::bail!("bench run with {n} buoys: {e:#} (what it wrote is kept in {})", run_dir.keep().join("out").display()),
             };
             let median = |pick: fn(&(f64, f64)) -> f64| middle(peaks.values().map(pick).collect());
@@ -156,9 +151,7 @@ pub fn emulated(sizes: &[usize], duration_s: f64, beacon_hz: f64, physical: bool
                 wall_s: summary.wall_time_s,
                 real_time_factor: summary.tick_loop_real_time_factor,
                 wall_per_tick_ms: summary.tick_loop_wall_s * 1e3 / (summary.ticks_recorded - 1) as f64,
-                agent_rss_running_mib: middle(
-                    summary.memory.processes.iter().filter(|p| buoys.contains(p.name.as_str())).filter_map(|p| p.end_kib).map(|k| k as f64 / 1024.0).collect(),
-                ),
+                agent_rss_running_mib: middle(summary.memory.processes.iter().filter(|p| buoys.contains(p.name.as_str())).filter_map(|p| p.end_kib).map(|k| k as f64 / 1024.0).collect()),
                 agent_rss_mib: median(|p| p.0),
                 agent_pss_mib: median(|p| p.1),
                 // NaN when /proc/meminfo could not be read (`f64::max` would hide it as 0).

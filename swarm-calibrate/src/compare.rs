@@ -87,7 +87,15 @@ pub fn compare(field_logs: &[PathBuf], run: &Path, scenario: &Loaded) -> anyhow:
     unmatched.extend(emulated_side.tracks.keys().filter(|n| !field_side.tracks.contains_key(*n)).map(|n| format!("{n}: in the run, not in the field logs")));
     let mut notes = field.notes;
     notes.push("P_T and P_C of the buoys' own GPS fixes on both sides, over the scenario's legs and the operator's area commands".into());
-    Ok(Report { field_logs: field_logs.iter().map(|p| p.display().to_string()).collect(), run: run.display().to_string(), field: field_side, emulated: emulated_side, launch_offset_m, unmatched, notes })
+    Ok(Report {
+        field_logs: field_logs.iter().map(|p| p.display().to_string()).collect(),
+        run: run.display().to_string(),
+        field: field_side,
+        emulated: emulated_side,
+        launch_offset_m,
+        unmatched,
+        notes,
+    })
 }
 
 /// The areas in force over the mission: the plan's legs, and each operator's `area` command from
@@ -148,15 +156,7 @@ fn side(logs: &Logs, scenario: &Loaded) -> anyhow::Result<Side> {
         fixes.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     let mean = |i: usize| (!metrics.is_empty()).then(|| metrics.iter().map(|m: &(f64, f64, f64)| [m.1, m.2][i]).sum::<f64>() / metrics.len() as f64);
-    Ok(Side {
-        buoys: tracks.len(),
-        mean_p_t: mean(0),
-        mean_p_c: mean(1),
-        delivery_ratio: (sent > 0).then(|| heard as f64 / sent as f64),
-        metrics,
-        delivery,
-        tracks,
-    })
+    Ok(Side { buoys: tracks.len(), mean_p_t: mean(0), mean_p_c: mean(1), delivery_ratio: (sent > 0).then(|| heard as f64 / sent as f64), metrics, delivery, tracks })
 }
 
 pub fn write(out: &Path, report: &Report) -> anyhow::Result<()> {
@@ -174,7 +174,12 @@ fn draw(path: &Path, r: &Report) -> Result<(), Box<dyn std::error::Error>> {
     let end = [&r.field, &r.emulated].iter().flat_map(|s| s.metrics.last()).map(|m| m.0).fold(1.0, f64::max);
     let start = [&r.field, &r.emulated].iter().flat_map(|s| s.metrics.first()).map(|m| m.0).fold(end, f64::min);
     let end = end.max(start + 1.0);
-    let mut chart = ChartBuilder::on(&top).caption("P_T and P_C over time (solid: field; dashed: emulated)", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(50).build_cartesian_2d(start..end, 0f64..1.05)?;
+    let mut chart = ChartBuilder::on(&top)
+        .caption("P_T and P_C over time (solid: field; dashed: emulated)", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(start..end, 0f64..1.05)?;
     chart.configure_mesh().x_desc("t (s)").y_desc("performance").draw()?;
     for (side, dashed) in [(&r.field, false), (&r.emulated, true)] {
         for (i, (name, colour)) in [("P_T", BLUE), ("P_C", RED)].into_iter().enumerate() {
@@ -188,7 +193,12 @@ fn draw(path: &Path, r: &Report) -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
-    let mut chart = ChartBuilder::on(&bottom).caption("Beacons delivered between logged buoys, per 10 s", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(50).build_cartesian_2d(start..end, 0f64..1.05)?;
+    let mut chart = ChartBuilder::on(&bottom)
+        .caption("Beacons delivered between logged buoys, per 10 s", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(start..end, 0f64..1.05)?;
     chart.configure_mesh().x_desc("t (s)").y_desc("delivery ratio").draw()?;
     chart.draw_series(LineSeries::new(r.field.delivery.iter().copied(), BLUE.stroke_width(2)))?;
     chart.draw_series(std::iter::once(DashedPathElement::new(r.emulated.delivery.clone(), 6, 4, BLUE.stroke_width(2))))?;
@@ -196,7 +206,12 @@ fn draw(path: &Path, r: &Report) -> Result<(), Box<dyn std::error::Error>> {
     let (lo, hi) = all.iter().fold((Vec2::repeat(f64::INFINITY), Vec2::repeat(f64::NEG_INFINITY)), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
     let pad = ((hi - lo).max() * 0.05).max(1.0);
     let side_m = (hi - lo).max() + 2.0 * pad;
-    let mut chart = ChartBuilder::on(&tracks).caption("Tracks (solid: field; dashed: emulated)", ("sans-serif", 18)).margin(10).x_label_area_size(35).y_label_area_size(50).build_cartesian_2d(lo.x - pad..lo.x - pad + side_m, lo.y - pad..lo.y - pad + side_m)?;
+    let mut chart = ChartBuilder::on(&tracks)
+        .caption("Tracks (solid: field; dashed: emulated)", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(lo.x - pad..lo.x - pad + side_m, lo.y - pad..lo.y - pad + side_m)?;
     chart.configure_mesh().x_desc("east (m)").y_desc("north (m)").draw()?;
     for (i, (node, fixes)) in r.field.tracks.iter().enumerate() {
         let colour = Palette99::pick(i).to_rgba();

@@ -6,8 +6,8 @@
 use swarm_core::Vec2;
 use world_model::class::ClassParams;
 
-use super::logs::{LinkWindow, Logs, Track};
 use super::gps;
+use super::logs::{LinkWindow, Logs, Track};
 use super::stats::{self, Interval};
 
 /// Motors off this long, at least, make a still segment, s.
@@ -122,14 +122,19 @@ pub struct StillFits {
 /// fit and its drift out of the water's, so that neither is counted as the GPS's or the
 /// current's (a calibrated scenario that keeps the sea would count them twice).
 pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
-    let mut all: Vec<(String, f64, Vec<Vec2>)> = segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
+    let mut all: Vec<(String, f64, Vec<Vec2>)> =
+        segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
     if waves.is_some() {
         // In a sea the waves' share is simulated as long as a run: runs of half an hour at most.
-        all = all.into_iter().flat_map(|(label, dt, r)| {
-            let size = ((gps::MAX_RUN_IN_WAVES_S / dt) as usize).max(MIN_FIXES);
-            let parts = r.len().div_ceil(size);
-            r.chunks(r.len().div_ceil(parts)).enumerate().map(|(k, c)| (if parts > 1 { format!("{label} part {}", k + 1) } else { label.clone() }, dt, c.to_vec())).collect::<Vec<_>>()
-        }).filter(|(_, _, r)| r.len() >= MIN_FIXES).collect();
+        all = all
+            .into_iter()
+            .flat_map(|(label, dt, r)| {
+                let size = ((gps::MAX_RUN_IN_WAVES_S / dt) as usize).max(MIN_FIXES);
+                let parts = r.len().div_ceil(size);
+                r.chunks(r.len().div_ceil(parts)).enumerate().map(|(k, c)| (if parts > 1 { format!("{label} part {}", k + 1) } else { label.clone() }, dt, c.to_vec())).collect::<Vec<_>>()
+            })
+            .filter(|(_, _, r)| r.len() >= MIN_FIXES)
+            .collect();
     }
     // The sea's still hulls, as long as the longest run: their swing and their drift.
     let longest = all.iter().map(|(_, dt, r)| dt * r.len() as f64).fold(0.0, f64::max);
@@ -144,10 +149,13 @@ pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
     if !all.is_empty() && all.len() < stats::MIN_ESTIMATES {
         let parts = stats::MIN_ESTIMATES.div_ceil(all.len());
         if all.iter().all(|(_, _, r)| r.len() / parts >= MIN_BLOCK) {
-            all = all.into_iter().flat_map(|(label, dt, r)| {
-                let size = r.len() / parts;
-                (0..parts).map(move |k| (format!("{label} block {}", k + 1), dt, r[k * size..(k + 1) * size].to_vec())).collect::<Vec<_>>()
-            }).collect();
+            all = all
+                .into_iter()
+                .flat_map(|(label, dt, r)| {
+                    let size = r.len() / parts;
+                    (0..parts).map(move |k| (format!("{label} block {}", k + 1), dt, r[k * size..(k + 1) * size].to_vec())).collect::<Vec<_>>()
+                })
+                .collect();
         }
     }
     for (label, dt, run) in all {
@@ -203,7 +211,14 @@ pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
         });
     }
     fitted.push(match stats::mean_interval(&compass) {
-        Some(i) => Fitted { field: "world.compass.noise_deg".into(), interval: Some(i.map(|v| v.max(0.0).sqrt().to_degrees())), how: "the still segments' heading changes from one reading to the next".into(), residual: None, residual_unit: String::new(), estimates: compass.len() },
+        Some(i) => Fitted {
+            field: "world.compass.noise_deg".into(),
+            interval: Some(i.map(|v| v.max(0.0).sqrt().to_degrees())),
+            how: "the still segments' heading changes from one reading to the next".into(),
+            residual: None,
+            residual_unit: String::new(),
+            estimates: compass.len(),
+        },
         None => Fitted::undetermined("world.compass.noise_deg", format!("{} still segments with compass readings; {} needed", compass.len(), stats::MIN_ESTIMATES)),
     });
     fitted.push(Fitted::undetermined("world.compass.bias_deg", "a round hull moves in any direction, so the GPS's course is no reference for the compass: a bias needs a heading measured on shore"));
@@ -279,7 +294,14 @@ pub fn battery(logs: &Logs, entries: &[(usize, ClassParams)], entry_of: &impl Fn
             let field = format!("fleet.{e}.battery_wh");
             let caps: Vec<f64> = fits.iter().map(|f| f.0).collect();
             match stats::mean_interval(&caps) {
-                Some(i) => Fitted { field, interval: Some(i), how: "the battery's fall against the class's draw (base load and thrusters) over the commands logged".into(), residual: Some(mean(&fits.iter().map(|f| f.1).collect::<Vec<_>>())), residual_unit: "battery fraction (RMS)".into(), estimates: caps.len() },
+                Some(i) => Fitted {
+                    field,
+                    interval: Some(i),
+                    how: "the battery's fall against the class's draw (base load and thrusters) over the commands logged".into(),
+                    residual: Some(mean(&fits.iter().map(|f| f.1).collect::<Vec<_>>())),
+                    residual_unit: "battery fraction (RMS)".into(),
+                    estimates: caps.len(),
+                },
                 None => Fitted::undetermined(&field, format!("{} of the entry's buoys have a battery that fell measurably; {} needed", caps.len(), stats::MIN_ESTIMATES)),
             }
         })

@@ -373,11 +373,7 @@ fn solve(runs: &[Prepared], use_runs: &[usize], taus: &[f64]) -> Option<Fit> {
             }
         }
         let det = aa * bb - ab * ab;
-        let candidates = [
-            (det != 0.0).then(|| ((bb * ay - ab * by) / det, (aa * by - ab * ay) / det)),
-            (aa != 0.0).then(|| (ay / aa, 0.0)),
-            (bb != 0.0).then(|| (0.0, by / bb)),
-        ];
+        let candidates = [(det != 0.0).then(|| ((bb * ay - ab * by) / det, (aa * by - ab * ay) / det)), (aa != 0.0).then(|| (ay / aa, 0.0)), (bb != 0.0).then(|| (0.0, by / bb))];
         for (noise_var, bias_var) in candidates.into_iter().flatten() {
             if !(noise_var >= 0.0 && bias_var >= 0.0 && noise_var.is_finite() && bias_var.is_finite()) {
                 continue;
@@ -426,7 +422,10 @@ mod tests {
         let seeds: u64 = std::env::var("BST_COVERAGE_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(100);
         // (what, buoys, seconds, rate, noise, bias, tau): the short stretch (six buoys
         // still for five minutes at 2 Hz, a 40 s bias), and calibration-known's long one.
-        let cases = [("short: 6 buoys, 300 s at 2 Hz, bias 1.3 m of 40 s, noise 0.5 m", 6, 300.0, 2.0, 0.5, 1.3, 40.0), ("long: 9 buoys, 400 s at 1 Hz, bias 0.8 m of 20 s, noise 1.2 m", 9, 400.0, 1.0, 1.2, 0.8, 20.0)];
+        let cases = [
+            ("short: 6 buoys, 300 s at 2 Hz, bias 1.3 m of 40 s, noise 0.5 m", 6, 300.0, 2.0, 0.5, 1.3, 40.0),
+            ("long: 9 buoys, 400 s at 1 Hz, bias 0.8 m of 20 s, noise 1.2 m", 9, 400.0, 1.0, 1.2, 0.8, 20.0),
+        ];
         let methods = [Method::Basic, Method::BasicLog, Method::Percentile, Method::BiasCorrected];
         let mut worst = 1.0f64;
         for (what, buoys, seconds, rate, noise, bias, tau) in cases {
@@ -435,7 +434,11 @@ mod tests {
             for seed in 1..=seeds {
                 let Some(p) = fit(&world_runs(buoys, seconds, rate, noise, bias, tau, seed), None) else { continue };
                 for (m, method) in methods.iter().enumerate() {
-                    for (q, (value, truth, of)) in [(p.fit.noise_var, noise * noise, (|f: &Fit| f.noise_var) as fn(&Fit) -> f64), (p.fit.bias_var, bias * bias, |f: &Fit| f.bias_var), (p.fit.tau_s, tau, |f: &Fit| f.tau_s)].into_iter().enumerate() {
+                    for (q, (value, truth, of)) in
+                        [(p.fit.noise_var, noise * noise, (|f: &Fit| f.noise_var) as fn(&Fit) -> f64), (p.fit.bias_var, bias * bias, |f: &Fit| f.bias_var), (p.fit.tau_s, tau, |f: &Fit| f.tau_s)]
+                            .into_iter()
+                            .enumerate()
+                    {
                         let i = bootstrap_interval(value, &p.draws.iter().map(of).collect::<Vec<_>>(), *method);
                         given[m][q] += 1;
                         held[m][q] += u32::from(i.holds(truth));
@@ -445,7 +448,18 @@ mod tests {
             println!("{what}, {seeds} seeds: held / given");
             for (m, method) in methods.iter().enumerate() {
                 let share = |q: usize| f64::from(held[m][q]) / f64::from(given[m][q].max(1));
-                println!("  {method:?}: noise {}/{} ({:.0}%), bias {}/{} ({:.0}%), bias time {}/{} ({:.0}%)", held[m][0], given[m][0], 100.0 * share(0), held[m][1], given[m][1], 100.0 * share(1), held[m][2], given[m][2], 100.0 * share(2));
+                println!(
+                    "  {method:?}: noise {}/{} ({:.0}%), bias {}/{} ({:.0}%), bias time {}/{} ({:.0}%)",
+                    held[m][0],
+                    given[m][0],
+                    100.0 * share(0),
+                    held[m][1],
+                    given[m][1],
+                    100.0 * share(1),
+                    held[m][2],
+                    given[m][2],
+                    100.0 * share(2)
+                );
                 if *method == METHOD {
                     worst = worst.min(share(0)).min(share(1)).min(share(2));
                 }

@@ -5,6 +5,7 @@
 //! and residual, or why it is undetermined), `fragment.toml` (the fitted fields alone), with a
 //! scenario the scenario itself calibrated (`scenario.toml`), and `report.svg`.
 
+pub mod compare;
 pub mod fits;
 mod gps;
 mod hull;
@@ -13,7 +14,6 @@ mod nmea;
 mod plot;
 pub mod radio;
 pub mod stats;
-pub mod compare;
 
 use std::path::{Path, PathBuf};
 
@@ -73,7 +73,11 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
         logs::check_scenario(&logs, s)?;
     }
     for (node, _, _) in req.still {
-        anyhow::ensure!(logs.tracks.iter().any(|t| t.node == *node || t.source.ends_with(node.as_str())), "--still {node}: no log has a buoy or file of that name (logs of {})", logs.tracks.iter().map(|t| t.source.as_str()).collect::<Vec<_>>().join(", "));
+        anyhow::ensure!(
+            logs.tracks.iter().any(|t| t.node == *node || t.source.ends_with(node.as_str())),
+            "--still {node}: no log has a buoy or file of that name (logs of {})",
+            logs.tracks.iter().map(|t| t.source.as_str()).collect::<Vec<_>>().join(", ")
+        );
     }
     let segments = fits::still_segments(&logs, req.still);
     let waves = req.scenario.and_then(sea_of);
@@ -114,7 +118,8 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
             let water = drift(0).zip(drift(1)).map(|(x, y)| swarm_core::Vec2::new(x, y) + stokes);
             fitted.extend(hull::fit(&logs, &entries, &entry_of, water));
             let r = &s.scenario.radio;
-            let config = radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
+            let config =
+                radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
             let heard = fits::distances(&logs);
             let fit = radio::fit(&heard, &config, logs.beacon_bytes.unwrap_or(100) as usize);
             fitted.extend(fit.fitted);
@@ -140,7 +145,7 @@ fn sea_of(scenario: &Loaded) -> Option<gps::Waves> {
     let config = w.waves.config(&w.wind);
     let class = ClassParams::of(scenario.scenario.fleet.first()?.class);
     let tick_s = scenario.scenario.run.as_ref().map_or(0.1, |r| 1.0 / r.tick_hz);
-    (config.hs_m > 0.0).then(|| gps::Waves { config, class, antenna_m: w.gps.antenna_height_m, tick_s })
+    (config.hs_m > 0.0).then_some(gps::Waves { config, class, antenna_m: w.gps.antenna_height_m, tick_s })
 }
 
 /// Writes `calibration.json`, `fragment.toml`, the calibrated `scenario.toml` (with a scenario)

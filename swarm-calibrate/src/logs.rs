@@ -437,7 +437,11 @@ fn read_mcap(bytes: impl Read, names: &mut Names) -> anyhow::Result<Raw> {
     if let Some(cut) = ending.cut {
         raw.notes.push(format!("{cut}; read up to its last whole chunk, t = {:.1} s", ending.last_t_ns as f64 / 1e9));
     }
-    raw.links = state.transmissions.into_iter().map(|((from, to, w), (n, k))| LinkWindow { from: names.names[from as usize].clone(), to: names.names[to as usize].clone(), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k }).collect();
+    raw.links = state
+        .transmissions
+        .into_iter()
+        .map(|((from, to, w), (n, k))| LinkWindow { from: names.names[from as usize].clone(), to: names.names[to as usize].clone(), t_s: w as f64 * LINK_WINDOW_S, sent: n, heard: k })
+        .collect();
     raw.links.shrink_to_fit();
     raw.beacon_bytes = state.beacon_bytes.max(state.buoys.values().map(|b| b.beacon_bytes).max().flatten());
     for b in state.buoys.values_mut() {

@@ -151,7 +151,11 @@ impl Reader {
             self.flush()?;
         }
         let e = self.epoch.get_or_insert_with(|| Epoch { t_ms, line: number, ..Epoch::default() });
-        if is_gga { e.gga = Some(fix) } else { e.rmc = Some(fix) }
+        if is_gga {
+            e.gga = Some(fix)
+        } else {
+            e.rmc = Some(fix)
+        }
         Ok(())
     }
 

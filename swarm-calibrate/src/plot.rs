@@ -61,7 +61,10 @@ fn gps(area: &Area, calibration: &Calibration, curves: &Curves) -> Result<(), Bo
     chart.configure_mesh().x_desc("lag (s)").y_desc("half the mean squared change (m²)").draw()?;
     for (i, (label, t, d, fit)) in runs.iter().enumerate() {
         let colour = Palette99::pick(i).to_rgba();
-        chart.draw_series(t.iter().zip(d).filter(|(_, d)| **d > 0.0).map(|(t, d)| Circle::new((*t, *d), 2, colour.filled())))?.label(label.clone()).legend(move |(x, y)| Circle::new((x + 8, y), 3, colour.filled()));
+        chart
+            .draw_series(t.iter().zip(d).filter(|(_, d)| **d > 0.0).map(|(t, d)| Circle::new((*t, *d), 2, colour.filled())))?
+            .label(label.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 3, colour.filled()));
         chart.draw_series(LineSeries::new(t.iter().zip(fit).map(|(t, f)| (*t, f.max(ymin * 0.5))), colour.stroke_width(1)))?;
     }
     chart.configure_series_labels().position(SeriesLabelPosition::LowerRight).background_style(WHITE.mix(0.8)).border_style(BLACK).label_font(("sans-serif", 11)).draw()?;

@@ -7,8 +7,8 @@
 
 use std::collections::BTreeMap;
 
-use rand::{Rng, SeedableRng};
 use radio_model::{LinkConfig, Links, ModelKind};
+use rand::{Rng, SeedableRng};
 
 use super::fits::{Fitted, Heard};
 use super::stats::{self, Interval};
@@ -117,7 +117,17 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
                 out.fitted.push(if edge(&i, range) || all.len() < stats::MIN_ESTIMATES {
                     Fitted::undetermined(field, format!("the likelihood over {} links does not close inside {}..{} (distances {lo:.0} to {hi:.0} m)", all.len(), range.0, range.1))
                 } else {
-                    Fitted { field: field.into(), interval: Some(i), how: format!("maximum likelihood of {sent} beacons' delivery against distance, the rest of the link budget from the scenario; interval from {RESAMPLES} resamplings of the {} links", all.len()), residual, residual_unit: "delivery ratio (RMS over distance bins, weighted by messages)".into(), estimates: all.len() }
+                    Fitted {
+                        field: field.into(),
+                        interval: Some(i),
+                        how: format!(
+                            "maximum likelihood of {sent} beacons' delivery against distance, the rest of the link budget from the scenario; interval from {RESAMPLES} resamplings of the {} links",
+                            all.len()
+                        ),
+                        residual,
+                        residual_unit: "delivery ratio (RMS over distance bins, weighted by messages)".into(),
+                        estimates: all.len(),
+                    }
                 });
             }
             let s_idx = g % SHADOWING_DB.2;
@@ -139,17 +149,7 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
             let links = Links::new(c, vec!["a".into(), "b".into()], 0.1);
             Box::new(move |d| links.expected_delivery(d, bytes))
         }
-        ModelKind::Simple => {
-            let range = config.range_m.unwrap_or(f64::INFINITY);
-            let inside: Vec<&&Heard> = all.iter().flat_map(|l| l.iter()).filter(|h| h.distance_m < range * 0.95).collect();
-            let (n, k) = inside.iter().fold((0u64, 0u64), |(n, k), h| (n + u64::from(h.sent), k + u64::from(h.heard)));
-            out.fitted.push(match stats::wilson(n - k, n) {
-                Some(i) => Fitted { field: "radio.loss".into(), interval: Some(i), how: format!("messages lost within 95% of the range ({n} sent)"), residual: None, residual_unit: String::new(), estimates: inside.len() },
-                None => Fitted::undetermined("radio.loss", "no message sent within the range"),
-            });
-            let loss = out.fitted[0].interval.map_or(0.0, |i| i.value);
-            Box::new(move |d| if d < range { 1.0 - loss } else { 0.0 })
-        }
+        ModelKind::Simple => simple_loss(config, &all, &mut out.fitted),
     };
     out.curve = (0..100).map(|i| lo * (hi / lo).max(1.0).powf(i as f64 / 99.0)).map(|d| (d, expected(d))).collect();
     out.links = per_link
@@ -163,6 +163,27 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
         })
         .collect();
     out
+}
+
+/// The simple model: the loss inside its range (every message beyond it lost), and the delivery
+/// it then expects at a distance.
+fn simple_loss(config: &LinkConfig, all: &[&Vec<&Heard>], fitted: &mut Vec<Fitted>) -> Box<dyn Fn(f64) -> f64> {
+    let range = config.range_m.unwrap_or(f64::INFINITY);
+    let inside: Vec<&&Heard> = all.iter().flat_map(|l| l.iter()).filter(|h| h.distance_m < range * 0.95).collect();
+    let (n, k) = inside.iter().fold((0u64, 0u64), |(n, k), h| (n + u64::from(h.sent), k + u64::from(h.heard)));
+    fitted.push(match stats::wilson(n - k, n) {
+        Some(i) => Fitted {
+            field: "radio.loss".into(),
+            interval: Some(i),
+            how: format!("messages lost within 95% of the range ({n} sent)"),
+            residual: None,
+            residual_unit: String::new(),
+            estimates: inside.len(),
+        },
+        None => Fitted::undetermined("radio.loss", "no message sent within the range"),
+    });
+    let loss = fitted[0].interval.map_or(0.0, |i| i.value);
+    Box::new(move |d| if d < range { 1.0 - loss } else { 0.0 })
 }
 
 /// The resamplings' 2.5th to 97.5th percentiles, widened by half the grid's step each way (the

@@ -334,12 +334,7 @@ impl TargetSpec {
     /// The area at simulated time `t_s` (mission time: `t = 0` is the mission's start).
     pub fn at(&self, t_s: f64) -> Area {
         match self {
-            TargetSpec::Peanut { r0_m, axis_rad, center_m, law } => Area::Peanut(Peanut {
-                r0_m: *r0_m,
-                alpha: law.alpha_at(t_s).clamp(0.0, 2.0),
-                axis_rad: *axis_rad,
-                center_m: *center_m,
-            }),
+            TargetSpec::Peanut { r0_m, axis_rad, center_m, law } => Area::Peanut(Peanut { r0_m: *r0_m, alpha: law.alpha_at(t_s).clamp(0.0, 2.0), axis_rad: *axis_rad, center_m: *center_m }),
             TargetSpec::Disk(d) => Area::Disk(*d),
             TargetSpec::Polygon(p) => Area::Polygon(p.clone()),
         }
@@ -423,10 +418,7 @@ mod tests {
                 for radius in [0.3, 1.7, 2.5, 4.0] {
                     let phi = 0.17 * k as f64;
                     let p = Vec2::new(1.0, -3.0) + radius * Vec2::new(phi.cos(), phi.sin());
-                    let fd = Vec2::new(
-                        (area.value(p + Vec2::x() * h) - area.value(p - Vec2::x() * h)) / (2.0 * h),
-                        (area.value(p + Vec2::y() * h) - area.value(p - Vec2::y() * h)) / (2.0 * h),
-                    );
+                    let fd = Vec2::new((area.value(p + Vec2::x() * h) - area.value(p - Vec2::x() * h)) / (2.0 * h), (area.value(p + Vec2::y() * h) - area.value(p - Vec2::y() * h)) / (2.0 * h));
                     let g = area.gradient(p);
                     let rel = (g - fd).norm() / g.norm().max(1e-3);
                     assert!(rel < 1e-6, "alpha {alpha} at {p:?}: exact {g:?} vs fd {fd:?} ({rel:e})");
@@ -477,13 +469,7 @@ mod tests {
     #[test]
     fn polygon_is_a_signed_distance_scaled_to_m2() {
         // A 4 x 2 rectangle, given clockwise: it is reoriented.
-        let rect = PolygonArea::new(vec![
-            Vec2::new(0.0, 0.0),
-            Vec2::new(0.0, 2.0),
-            Vec2::new(4.0, 2.0),
-            Vec2::new(4.0, 0.0),
-        ])
-        .unwrap();
+        let rect = PolygonArea::new(vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 2.0), Vec2::new(4.0, 2.0), Vec2::new(4.0, 0.0)]).unwrap();
         let l = (8.0 / PI).sqrt();
         let area = Area::Polygon(rect);
         assert!((area.surface_m2() - 8.0).abs() < 1e-12);
@@ -497,23 +483,10 @@ mod tests {
 
     #[test]
     fn polygon_gradient_matches_central_differences_off_the_medial_axis() {
-        let l_shape = Area::Polygon(
-            PolygonArea::new(vec![
-                Vec2::new(0.0, 0.0),
-                Vec2::new(3.0, 0.0),
-                Vec2::new(3.0, 1.0),
-                Vec2::new(1.0, 1.0),
-                Vec2::new(1.0, 3.0),
-                Vec2::new(0.0, 3.0),
-            ])
-            .unwrap(),
-        );
+        let l_shape = Area::Polygon(PolygonArea::new(vec![Vec2::new(0.0, 0.0), Vec2::new(3.0, 0.0), Vec2::new(3.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 3.0), Vec2::new(0.0, 3.0)]).unwrap());
         let h = 1e-6;
         for p in [Vec2::new(2.0, 0.3), Vec2::new(0.2, 2.0), Vec2::new(4.0, 0.5), Vec2::new(2.2, 1.5), Vec2::new(-1.0, -1.0)] {
-            let fd = Vec2::new(
-                (l_shape.value(p + Vec2::x() * h) - l_shape.value(p - Vec2::x() * h)) / (2.0 * h),
-                (l_shape.value(p + Vec2::y() * h) - l_shape.value(p - Vec2::y() * h)) / (2.0 * h),
-            );
+            let fd = Vec2::new((l_shape.value(p + Vec2::x() * h) - l_shape.value(p - Vec2::x() * h)) / (2.0 * h), (l_shape.value(p + Vec2::y() * h) - l_shape.value(p - Vec2::y() * h)) / (2.0 * h));
             let g = l_shape.gradient(p);
             assert!((g - fd).norm() / g.norm() < 1e-6, "at {p:?}: {g:?} vs {fd:?}");
         }

@@ -22,28 +22,12 @@ impl LocalFrame {
     }
 
     pub fn to_local(&self, p: LatLon) -> Vec2 {
-        let (e, n, _) = map_3d::geodetic2enu(
-            p.lat_deg.to_radians(),
-            p.lon_deg.to_radians(),
-            0.0,
-            self.origin.lat_deg.to_radians(),
-            self.origin.lon_deg.to_radians(),
-            0.0,
-            map_3d::Ellipsoid::WGS84,
-        );
+        let (e, n, _) = map_3d::geodetic2enu(p.lat_deg.to_radians(), p.lon_deg.to_radians(), 0.0, self.origin.lat_deg.to_radians(), self.origin.lon_deg.to_radians(), 0.0, map_3d::Ellipsoid::WGS84);
         Vec2::new(e, n)
     }
 
     pub fn to_geodetic(&self, p: Vec2) -> LatLon {
-        let (lat, lon, _) = map_3d::enu2geodetic(
-            p.x,
-            p.y,
-            0.0,
-            self.origin.lat_deg.to_radians(),
-            self.origin.lon_deg.to_radians(),
-            0.0,
-            map_3d::Ellipsoid::WGS84,
-        );
+        let (lat, lon, _) = map_3d::enu2geodetic(p.x, p.y, 0.0, self.origin.lat_deg.to_radians(), self.origin.lon_deg.to_radians(), 0.0, map_3d::Ellipsoid::WGS84);
         LatLon { lat_deg: lat.to_degrees(), lon_deg: lon.to_degrees() }
     }
 }

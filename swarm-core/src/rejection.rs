@@ -24,15 +24,7 @@ pub enum Rejection {
 }
 
 impl Rejection {
-    pub const ALL: [Rejection; 7] = [
-        Rejection::Malformed,
-        Rejection::Unsigned,
-        Rejection::BadSignature,
-        Rejection::Replayed,
-        Rejection::Stale,
-        Rejection::TooLarge,
-        Rejection::NotAuthorised,
-    ];
+    pub const ALL: [Rejection; 7] = [Rejection::Malformed, Rejection::Unsigned, Rejection::BadSignature, Rejection::Replayed, Rejection::Stale, Rejection::TooLarge, Rejection::NotAuthorised];
 
     pub fn name(self) -> &'static str {
         match self {

@@ -164,8 +164,7 @@ impl MotorStatus {
         let body = unframe(line)?;
         let mut fields = body.split(',');
         (fields.next() == Some(STATUS)).then_some(()).ok_or(FrameError::Malformed)?;
-        let battery_fraction =
-            fields.next().and_then(|f| f.parse::<f64>().ok()).filter(|f| (0.0..=1.0).contains(f)).ok_or(FrameError::Malformed)?;
+        let battery_fraction = fields.next().and_then(|f| f.parse::<f64>().ok()).filter(|f| (0.0..=1.0).contains(f)).ok_or(FrameError::Malformed)?;
         let flags = fields.next().ok_or(FrameError::Malformed)?;
         if fields.next().is_some() || !flags.chars().all(|c| c == 'W' || c == 'E') {
             return Err(FrameError::Malformed);
@@ -212,10 +211,7 @@ mod tests {
         for body in ["PBSTT,1,1.5,0,0", "PBSTT,1,NaN,0,0", "PBSTT,1,0,0", "PBSTT,1,0,0,0,0", "PBSTT,-1,0,0,0", "PBSTS,0.5,", "GPHDT,1.0,T"] {
             assert!(MotorCommand::from_line(frame(body).trim_end().as_bytes()).is_err(), "{body}");
         }
-        for status in [
-            MotorStatus { battery_fraction: 0.5, watchdog_tripped: false, battery_empty: false },
-            MotorStatus { battery_fraction: 0.0, watchdog_tripped: true, battery_empty: true },
-        ] {
+        for status in [MotorStatus { battery_fraction: 0.5, watchdog_tripped: false, battery_empty: false }, MotorStatus { battery_fraction: 0.0, watchdog_tripped: true, battery_empty: true }] {
             assert_eq!(MotorStatus::from_line(status.to_line().trim_end().as_bytes()), Ok(status));
         }
         for body in ["PBSTS,1.5,", "PBSTS,0.5,X", "PBSTS,0.5", "PBSTS,0.5,W,1"] {

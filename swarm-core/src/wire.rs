@@ -82,11 +82,7 @@ fn finite(field: &str, values: &[f64]) -> Result<(), String> {
 
 fn on_earth(p: &LatLon) -> Result<(), String> {
     finite("position", &[p.lat_deg, p.lon_deg])?;
-    if (-90.0..=90.0).contains(&p.lat_deg) && (-180.0..=180.0).contains(&p.lon_deg) {
-        Ok(())
-    } else {
-        Err(format!("position ({}, {}) is not on Earth", p.lat_deg, p.lon_deg))
-    }
+    if (-90.0..=90.0).contains(&p.lat_deg) && (-180.0..=180.0).contains(&p.lon_deg) { Ok(()) } else { Err(format!("position ({}, {}) is not on Earth", p.lat_deg, p.lon_deg)) }
 }
 
 /// The kind byte of a frame, to dispatch on before decoding.
@@ -529,11 +525,19 @@ message!(HostReport, 42);
 pub enum HostOrder {
     Assign(Assignment),
     /// Kill the buoy's process (the operator's kill, once the world has moved on).
-    Kill { run: String, id: u32 },
+    Kill {
+        run: String,
+        id: u32,
+    },
     /// Kill it and start a new process of it, with the same configuration.
-    Restart { run: String, id: u32 },
+    Restart {
+        run: String,
+        id: u32,
+    },
     /// The run is over: stop its agents and clean up.
-    Stop { run: String },
+    Stop {
+        run: String,
+    },
 }
 impl Message for HostOrder {
     const KIND: u8 = 43;

@@ -8,16 +8,13 @@ use crate::host_keys;
 /// because the host-loss detection rests on it (a host paused or cut off longer is lost).
 pub const LEASE: Duration = Duration::from_secs(10);
 
-
 /// The orchestrator's router for its hosts: listens on `endpoint` (TCP), no scouting. Every
 /// session logs in as one of `hosts` with the run's key (`dictionary_file`: `name:key` lines),
 /// and the router's access control confines each host to its own keys: it may put only its
 /// reports and answers, hear only its orders and sensor frames, hold only its own liveliness
 /// token, and learn only of the run's token and of the orchestrator's subscriptions to it.
 pub fn orchestrator(endpoint: &str, dictionary_file: &str, hosts: &[String]) -> String {
-    let rule = |id: String, message: &str, flow: &str, keys: Vec<String>| {
-        serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": keys })
-    };
+    let rule = |id: String, message: &str, flow: &str, keys: Vec<String>| serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": keys });
     let mut rules = Vec::new();
     let mut policies = Vec::new();
     for h in hosts {

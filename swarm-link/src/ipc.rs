@@ -65,8 +65,7 @@ impl IpcSettings {
 
     pub fn config(&self) -> Result<Config, LinkError> {
         let mut config = Config::default();
-        config.global.prefix =
-            FileName::new(self.prefix.as_bytes()).map_err(|e| ipc_err(format!("prefix {:?}", self.prefix), e))?;
+        config.global.prefix = FileName::new(self.prefix.as_bytes()).map_err(|e| ipc_err(format!("prefix {:?}", self.prefix), e))?;
         let mut root = self.root_dir.to_string_lossy().into_owned();
         if !root.ends_with('/') {
             root.push('/');
@@ -148,12 +147,8 @@ impl Ipc {
 
     fn with_config(settings: &IpcSettings, name: &str, config: Config) -> Result<Self, LinkError> {
         let node_name = NodeName::new(name).map_err(|e| ipc_err(format!("node name {name:?}"), e))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&config)
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-            .create::<futex::Service>()
-            .map_err(|e| ipc_err("node", e))?;
+        let node =
+            NodeBuilder::new().name(&node_name).config(&config).signal_handling_mode(SignalHandlingMode::HandleTerminationRequests).create::<futex::Service>().map_err(|e| ipc_err("node", e))?;
         // In front of the handler the node installed: a stop request that sticks.
         crate::process::catch_termination().map_err(|e| ipc_err("termination handler", e))?;
         Ok(Self { node, settings: settings.clone() })
@@ -228,28 +223,15 @@ impl Ipc {
     /// (A growing segment's publisher, and each subscriber's view of it, keep a table of the
     /// 255 segments it may grow to: 288 KiB, in every agent and once a buoy in the world.)
     pub fn publisher(&self, name: &str) -> Result<Tx, LinkError> {
-        let (strategy, initial, max_bytes) = if name.starts_with(names::NODE_PREFIX) {
-            (AllocationStrategy::Static, NODE_FRAME_MAX_BYTES, Some(NODE_FRAME_MAX_BYTES))
-        } else {
-            (AllocationStrategy::PowerOfTwo, 4096, None)
-        };
-        let publisher = self
-            .pubsub(name)?
-            .publisher_builder()
-            .initial_max_slice_len(initial)
-            .allocation_strategy(strategy)
-            .max_loaned_samples(2)
-            .create()
-            .map_err(|e| ipc_err(format!("publisher {name}"), e))?;
+        let (strategy, initial, max_bytes) =
+            if name.starts_with(names::NODE_PREFIX) { (AllocationStrategy::Static, NODE_FRAME_MAX_BYTES, Some(NODE_FRAME_MAX_BYTES)) } else { (AllocationStrategy::PowerOfTwo, 4096, None) };
+        let publisher =
+            self.pubsub(name)?.publisher_builder().initial_max_slice_len(initial).allocation_strategy(strategy).max_loaned_samples(2).create().map_err(|e| ipc_err(format!("publisher {name}"), e))?;
         Ok(Tx { publisher, name: name.to_owned(), max_bytes })
     }
 
     pub fn subscriber(&self, name: &str) -> Result<Rx, LinkError> {
-        let subscriber = self
-            .pubsub(name)?
-            .subscriber_builder()
-            .create()
-            .map_err(|e| ipc_err(format!("subscriber {name}"), e))?;
+        let subscriber = self.pubsub(name)?.subscriber_builder().create().map_err(|e| ipc_err(format!("subscriber {name}"), e))?;
         Ok(Rx { subscriber })
     }
 
@@ -360,13 +342,7 @@ impl WakeListener {
 
 /// The files at the top of `/dev/shm` whose names begin with `prefix`.
 pub fn run_files(prefix: &str) -> Vec<PathBuf> {
-    let mut out: Vec<PathBuf> = std::fs::read_dir(SHM_DIR)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
-        .map(|e| e.path())
-        .collect();
+    let mut out: Vec<PathBuf> = std::fs::read_dir(SHM_DIR).into_iter().flatten().flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).map(|e| e.path()).collect();
     out.sort();
     out
 }

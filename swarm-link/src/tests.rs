@@ -140,9 +140,7 @@ fn threads_started_for_zenoh_leave_the_protocols_signals_to_the_caller() {
         mask
     }
     let caller = std::thread::current().id();
-    let (started, on_the_caller) = process::with_signals_for_this_thread(|| {
-        (std::thread::spawn(blocked).join().expect("thread"), std::thread::current().id() == caller)
-    });
+    let (started, on_the_caller) = process::with_signals_for_this_thread(|| (std::thread::spawn(blocked).join().expect("thread"), std::thread::current().id() == caller));
     let after = blocked();
     // Not on the caller's thread: the caller can take a stop request while zenoh connects.
     assert!(!on_the_caller, "started on the caller's thread");

@@ -12,9 +12,7 @@
 /// `startup_s`: the run's start-up time, within which every handshake must be let finish (see
 /// [`handshake_ms`]).
 pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, String)], grace_s: f64, startup_s: f64) -> String {
-    let rule = |id: String, message: &str, flow: &str, key: String| {
-        serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] })
-    };
+    let rule = |id: String, message: &str, flow: &str, key: String| serde_json::json!({ "id": id, "messages": [message], "flows": [flow], "permission": "allow", "key_exprs": [key] });
     let mut rules: Vec<serde_json::Value> = Vec::new();
     for (n, key) in nodes {
         rules.push(rule(format!("up-{n}"), "put", "ingress", format!("emu/{n}/{key}")));
@@ -25,10 +23,8 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
     // send at all; it learns no other node's.
     rules.push(rule("emulator-subscription".into(), "declare_subscriber", "egress", "emu/*/swarm/**".into()));
     let subjects: Vec<serde_json::Value> = nodes.iter().map(|(n, _)| serde_json::json!({ "id": n, "usernames": [n] })).collect();
-    let policies: Vec<serde_json::Value> = nodes
-        .iter()
-        .map(|(n, _)| serde_json::json!({ "rules": [format!("up-{n}"), format!("down-{n}"), format!("listen-{n}"), "emulator-subscription"], "subjects": [n] }))
-        .collect();
+    let policies: Vec<serde_json::Value> =
+        nodes.iter().map(|(n, _)| serde_json::json!({ "rules": [format!("up-{n}"), format!("down-{n}"), format!("listen-{n}"), "emulator-subscription"], "subjects": [n] })).collect();
     serde_json::json!({
         "mode": "router",
         "listen": { "endpoints": endpoints },

@@ -11,11 +11,11 @@ pub mod stream;
 pub mod view;
 
 pub use foxglove::Encode;
-pub use pick::{Picked, Picker};
-pub use recover::{Recovered, recover};
-use prost::Message;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
 use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};
+pub use pick::{Picked, Picker};
+use prost::Message;
+pub use recover::{Recovered, recover};
 use serde_json::{Map, Value, json};
 
 /// `/truth`: every buoy's true state at a tick.
@@ -551,8 +551,8 @@ pub struct TargetArea {
 
 impl TargetArea {
     pub fn of(t: &swarm_core::TargetSpec) -> Self {
-        use swarm_core::area::AlphaLaw;
         use swarm_core::TargetSpec as T;
+        use swarm_core::area::AlphaLaw;
         let none = |shape: &str| TargetArea { shape: shape.into(), center_m: Vec::new(), size_m: 0.0, axis_deg: 0.0, alpha: None, omega_rad_per_s: None, vertices_m: Vec::new() };
         match t {
             T::Peanut { r0_m, axis_rad, center_m, law } => {
@@ -600,13 +600,7 @@ pub fn metadata(bytes: &[u8], name: &str) -> Option<BTreeMap<String, String>> {
 /// a file cut there ended in it, which `@mcap/core`'s stream reader refuses ("Record content
 /// length ... is too large") instead of stopping at the last whole record.
 pub fn write_options(chunk_bytes: u64) -> mcap::WriteOptions {
-    mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .chunk_size(Some(chunk_bytes))
-        .emit_message_indexes(true)
-        .disable_seeking(true)
-        .profile("")
+    mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).compression_threads(0).chunk_size(Some(chunk_bytes)).emit_message_indexes(true).disable_seeking(true).profile("")
 }
 
 /// The schema record of `T`: name, encoding and data.

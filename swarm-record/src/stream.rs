@@ -184,7 +184,11 @@ impl State<'_> {
                     return Err(Garbled { at, what: format!("a chunk that would hold {} bytes, more than any a recording has", header.uncompressed_size) }.into());
                 }
                 if header.compressed_size != data.len() as u64 || (header.compression.is_empty() && header.uncompressed_size != header.compressed_size) {
-                    return Err(Garbled { at, what: format!("a chunk whose lengths disagree ({} bytes said, {} there, {} uncompressed)", header.compressed_size, data.len(), header.uncompressed_size) }.into());
+                    return Err(Garbled {
+                        at,
+                        what: format!("a chunk whose lengths disagree ({} bytes said, {} there, {} uncompressed)", header.compressed_size, data.len(), header.uncompressed_size),
+                    }
+                    .into());
                 }
                 // The whole chunk is decompressed, and its check passed, before any of it is used;
                 // each record inside it must fit inside it.
@@ -204,8 +208,12 @@ impl State<'_> {
                 while pos < raw.len() {
                     let head = raw.get(pos..pos + 9).ok_or_else(|| Garbled { at, what: format!("a chunk whose last record is cut, {} bytes into it", pos) })?;
                     let (inner_op, len) = (head[0], u64::from_le_bytes(head[1..].try_into().expect("8 bytes")));
-                    let body = usize::try_from(len).ok().and_then(|len| raw.get(pos + 9..(pos + 9).checked_add(len)?)).ok_or_else(|| Garbled { at, what: format!("a chunk with a record {len} bytes long, {pos} bytes into it, longer than what is left of it") })?;
-                    let r = mcap::parse_record(inner_op, body).map_err(|e| Garbled { at, what: format!("a chunk with a record (opcode {inner_op:#04x}, {pos} bytes into it) that does not parse: {e}") })?;
+                    let body = usize::try_from(len)
+                        .ok()
+                        .and_then(|len| raw.get(pos + 9..(pos + 9).checked_add(len)?))
+                        .ok_or_else(|| Garbled { at, what: format!("a chunk with a record {len} bytes long, {pos} bytes into it, longer than what is left of it") })?;
+                    let r = mcap::parse_record(inner_op, body)
+                        .map_err(|e| Garbled { at, what: format!("a chunk with a record (opcode {inner_op:#04x}, {pos} bytes into it) that does not parse: {e}") })?;
                     if let Some(m) = self.inner(r, at, visit)? {
                         messages.push(m);
                     }
@@ -281,7 +289,10 @@ impl State<'_> {
                 );
                 c.next_sequence += 1;
                 self.ending.messages += 1;
-                let t_ns = header.log_time.checked_sub(self.start_ns).with_context(|| format!("{}: message {} at {} ns, before the recording's start ({} ns)", c.topic, header.sequence, header.log_time, self.start_ns))?;
+                let t_ns = header
+                    .log_time
+                    .checked_sub(self.start_ns)
+                    .with_context(|| format!("{}: message {} at {} ns, before the recording's start ({} ns)", c.topic, header.sequence, header.log_time, self.start_ns))?;
                 self.ending.last_t_ns = self.ending.last_t_ns.max(t_ns);
                 if c.wanted {
                     self.ending.asked += 1;

@@ -3,8 +3,8 @@
 
 use swarm_core::wire::{SimNanos, secs};
 
-use swarm_record::{self as record, Event};
 use crate::{BuoyTopic, Recorder};
+use swarm_record::{self as record, Event};
 
 impl Recorder {
     /// One buoy's share of a world frame: its topics, what it said it dropped, its figures for

@@ -31,8 +31,8 @@ use swarm_core::wire::{SimNanos, WorldFrame, secs};
 use swarm_core::{Area, TargetSpec, Vec2};
 use swarm_scenario::RecordLevel;
 
-use swarm_record::{self as record, Event};
 use crate::stats::{BuoyStats, CpuSpan, LinkWindow, MessagesRejected, RadioSecond, RadioStats, Window};
+use swarm_record::{self as record, Event};
 
 pub struct Recorder {
     path: std::path::PathBuf,
@@ -123,6 +123,7 @@ pub struct Recorder {
 }
 
 impl Recorder {
+    #[allow(clippy::too_many_arguments, reason = "each is one of the scenario's settings the recording and its sums are made with")]
     pub fn create(
         path: &Path,
         scenario_text: &str,
@@ -140,10 +141,7 @@ impl Recorder {
         // keeps every chunk's index entry, with an offset per channel, until the end, for the
         // file's summary.
         let mut writer = record::write_options(4 << 20).create(BufWriter::new(file))?;
-        writer.write_metadata(&mcap::records::Metadata {
-            name: "scenario".into(),
-            metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]),
-        })?;
+        writer.write_metadata(&mcap::records::Metadata { name: "scenario".into(), metadata: BTreeMap::from([("scenario.toml".to_owned(), scenario_text.to_owned())]) })?;
         let n = buoys.len();
         let node_names = buoys.iter().map(|b| b.node.clone()).chain(["gs".to_owned()]).collect();
         Ok(Self {
@@ -180,10 +178,7 @@ impl Recorder {
             next_metrics_ns: 0,
             sensing_radius_m,
             means_from_s: 0.0,
-            windows: windows
-                .iter()
-                .map(|&(from_s, until_s)| Window { from_s, until_s, p_t_sum: 0.0, p_c_sum: 0.0, samples: 0, radio: RadioSecond::default() })
-                .collect(),
+            windows: windows.iter().map(|&(from_s, until_s)| Window { from_s, until_s, p_t_sum: 0.0, p_c_sum: 0.0, samples: 0, radio: RadioSecond::default() }).collect(),
             first_metrics: None,
             last_metrics: None,
             buoys,
@@ -489,11 +484,7 @@ impl Recorder {
     fn track_reconnection(&mut self, frame: &WorldFrame) {
         let t = frame.t_ns;
         let alive = frame.buoys.iter().filter(|b| b.alive).count() as u32;
-        let knows_all = frame
-            .buoys
-            .iter()
-            .filter(|b| b.alive)
-            .all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
+        let knows_all = frame.buoys.iter().filter(|b| b.alive).all(|b| b.actuators.as_ref().is_some_and(|a| a.telemetry.neighbours + 1 >= alive));
         if let Some(heal) = self.heal_s
             && self.reconnected_s.is_none()
             && knows_all

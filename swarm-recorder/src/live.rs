@@ -98,12 +98,14 @@ impl Live {
 
     /// A channel of the recording, mirrored.
     pub fn add_channel(&mut self, id: u16, topic: &str, schema_name: &str, schema_encoding: &str, schema: &[u8]) -> anyhow::Result<()> {
-        let channel = ChannelBuilder::new(topic)
-            .message_encoding("protobuf")
-            .schema(Schema::new(schema_name, schema_encoding, schema.to_vec()))
-            .context(&self.ctx)
-            .build_raw()?;
-        let keep = if topic == "/events" || topic == "/log" { EVENTS_KEPT } else if LATCHED.contains(&topic) { 1 } else { 0 };
+        let channel = ChannelBuilder::new(topic).message_encoding("protobuf").schema(Schema::new(schema_name, schema_encoding, schema.to_vec())).context(&self.ctx).build_raw()?;
+        let keep = if topic == "/events" || topic == "/log" {
+            EVENTS_KEPT
+        } else if LATCHED.contains(&topic) {
+            1
+        } else {
+            0
+        };
         if keep > 0 {
             let kept = Kept { channel: channel.clone(), keep, messages: VecDeque::new() };
             self.kept.lock().unwrap_or_else(|e| e.into_inner()).insert(topic.to_owned(), kept);

@@ -4,9 +4,9 @@
 
 use swarm_core::wire::{Fate, RadioFrame, Refused, SimNanos, Transmission, secs};
 
-use swarm_record::{self as record, Event};
 use crate::Recorder;
 use crate::stats::RadioSecond;
+use swarm_record::{self as record, Event};
 
 /// Simulated time between two `/radio/links` samples.
 const LINKS_EVERY_NS: SimNanos = 10_000_000_000;
@@ -49,14 +49,7 @@ impl Recorder {
         for r in refused {
             let who = r.node.map_or_else(|| "unknown".to_owned(), |i| node_name(&self.node_names, i));
             self.rejected.add(|m| &mut m.at_emulator, &who, r.why.name(), 1);
-            let event = Event {
-                event: "refused_by_radio".into(),
-                node: Some(who),
-                reason: Some(r.why.name().into()),
-                key: Some(r.key.clone()),
-                bytes: Some(r.bytes),
-                ..Default::default()
-            };
+            let event = Event { event: "refused_by_radio".into(), node: Some(who), reason: Some(r.why.name().into()), key: Some(r.key.clone()), bytes: Some(r.bytes), ..Default::default() };
             self.event(t, event)?;
         }
         Ok(())

@@ -96,7 +96,11 @@ pub fn site_scene(unix_ns: u64, marks: &[Mark]) -> SceneUpdate {
                 MarkKind::GroundStation => (3.0, 3.0, colour(0.8, 0.1, 0.1)),
                 MarkKind::Launch => (2.0, 0.4, colour(0.95, 0.55, 0.1)),
             };
-            CubePrimitive { pose: Some(Pose { position: Some(Vector3 { x: m.position_m.x, y: m.position_m.y, z: height / 2.0 }), ..level().unwrap() }), size: Some(Vector3 { x: side, y: side, z: height }), color }
+            CubePrimitive {
+                pose: Some(Pose { position: Some(Vector3 { x: m.position_m.x, y: m.position_m.y, z: height / 2.0 }), ..level().unwrap() }),
+                size: Some(Vector3 { x: side, y: side, z: height }),
+                color,
+            }
         })
         .collect();
     let texts = marks
@@ -246,10 +250,7 @@ ground_station_m = [-30.0, 0.0]
         let scenario = swarm_scenario::parse(std::path::Path::new("marks.toml"), text.to_owned()).unwrap();
         let site = SiteDrawing::of(&scenario, None);
         let labels: Vec<(&str, [f64; 2])> = site.marks.iter().map(|m| (m.label.as_str(), [m.position_m.x, m.position_m.y])).collect();
-        assert_eq!(
-            labels,
-            [("launch fleet 0: b0-b2 (v1), b3-b4 (v2)", [-20.0, 0.0]), ("launch fleet 3: b6 (v2)", [0.0, 30.0]), ("ground station", [-30.0, 0.0])]
-        );
+        assert_eq!(labels, [("launch fleet 0: b0-b2 (v1), b3-b4 (v2)", [-20.0, 0.0]), ("launch fleet 3: b6 (v2)", [0.0, 30.0]), ("ground station", [-30.0, 0.0])]);
         let frame = LocalFrame::new(scenario.origin());
         let map: serde_json::Value = serde_json::from_str(&site_geojson(&frame, &site)).unwrap();
         let roles: Vec<&str> = map["features"].as_array().unwrap().iter().map(|f| f["properties"]["role"].as_str().unwrap()).collect();

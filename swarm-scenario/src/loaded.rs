@@ -25,12 +25,7 @@ pub struct Loaded {
 impl Loaded {
     /// An error about `field` (a dotted path), located at its line when the file has it.
     pub fn error(&self, field: &str, message: impl Into<String>) -> ScenarioError {
-        ScenarioError {
-            file: self.path.clone(),
-            line: locate(&self.text, field),
-            field: field.to_owned(),
-            message: message.into(),
-        }
+        ScenarioError { file: self.path.clone(), line: locate(&self.text, field), field: field.to_owned(), message: message.into() }
     }
 
     /// The target area, with the law's omega replaced by `omega_override` when given.
@@ -73,18 +68,11 @@ impl Loaded {
             }
             Shape::Disk => {
                 let radius_m = a.radius_m.ok_or_else(|| self.error(&field("radius_m"), "required for shape = \"disk\""))?;
-                Disk::new(radius_m, a.center_m)
-                    .map(TargetSpec::Disk)
-                    .map_err(|e| self.error(&field("radius_m"), e.to_string()))
+                Disk::new(radius_m, a.center_m).map(TargetSpec::Disk).map_err(|e| self.error(&field("radius_m"), e.to_string()))
             }
             Shape::Polygon => {
-                let vertices = a
-                    .vertices_m
-                    .as_ref()
-                    .ok_or_else(|| self.error(&field("vertices_m"), "required for shape = \"polygon\""))?;
-                PolygonArea::new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect())
-                    .map(TargetSpec::Polygon)
-                    .map_err(|e| self.error(&field("vertices_m"), e.to_string()))
+                let vertices = a.vertices_m.as_ref().ok_or_else(|| self.error(&field("vertices_m"), "required for shape = \"polygon\""))?;
+                PolygonArea::new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect()).map(TargetSpec::Polygon).map_err(|e| self.error(&field("vertices_m"), e.to_string()))
             }
         }
     }
@@ -105,21 +93,11 @@ impl Loaded {
     }
 
     pub fn sweep(&self) -> Result<&SweepSection, ScenarioError> {
-        self.scenario.sweep.as_ref().ok_or_else(|| ScenarioError {
-            file: self.path.clone(),
-            line: None,
-            field: "sweep".into(),
-            message: "this command needs a [sweep] section".into(),
-        })
+        self.scenario.sweep.as_ref().ok_or_else(|| ScenarioError { file: self.path.clone(), line: None, field: "sweep".into(), message: "this command needs a [sweep] section".into() })
     }
 
     pub fn run_section(&self) -> Result<&RunSection, ScenarioError> {
-        self.scenario.run.as_ref().ok_or_else(|| ScenarioError {
-            file: self.path.clone(),
-            line: None,
-            field: "run".into(),
-            message: "this command needs a [run] section".into(),
-        })
+        self.scenario.run.as_ref().ok_or_else(|| ScenarioError { file: self.path.clone(), line: None, field: "run".into(), message: "this command needs a [run] section".into() })
     }
 
     /// Simulated time 0 in UTC, as the scenario says (`run.start_utc`) or by default.
@@ -135,13 +113,7 @@ impl Loaded {
 
     /// The end of the last partition in the radio's events, if any.
     pub fn last_heal_s(&self) -> Option<f64> {
-        self.scenario
-            .radio
-            .events
-            .iter()
-            .filter(|e| matches!(e, radio_model::Event::Partition { .. }))
-            .map(|e| e.window().1)
-            .reduce(f64::max)
+        self.scenario.radio.events.iter().filter(|e| matches!(e, radio_model::Event::Partition { .. })).map(|e| e.window().1).reduce(f64::max)
     }
 
     /// Buoys in the fleet.
@@ -199,11 +171,8 @@ impl Loaded {
         let h = &self.scenario.hosts;
         let names: Vec<String> = std::iter::once(LOCAL_HOST.to_owned()).chain(h.remote.iter().cloned()).collect();
         let n = self.fleet_size();
-        let counts: Vec<usize> = if h.buoys.is_empty() {
-            (0..names.len()).map(|k| n / names.len() + usize::from(k < n % names.len())).collect()
-        } else {
-            names.iter().map(|name| h.buoys[name]).collect()
-        };
+        let counts: Vec<usize> =
+            if h.buoys.is_empty() { (0..names.len()).map(|k| n / names.len() + usize::from(k < n % names.len())).collect() } else { names.iter().map(|name| h.buoys[name]).collect() };
         let mut start = 0;
         names
             .into_iter()
@@ -294,7 +263,10 @@ impl Loaded {
                 _ => continue,
             };
             let launch = site.launch(&name).ok_or_else(|| {
-                self.error(&format!("fleet.{i}.launch"), format!("the site file {} has no launch point {name:?}; it has {}", file.display(), if names.is_empty() { "none".into() } else { names.clone() }))
+                self.error(
+                    &format!("fleet.{i}.launch"),
+                    format!("the site file {} has no launch point {name:?}; it has {}", file.display(), if names.is_empty() { "none".into() } else { names.clone() }),
+                )
             })?;
             let f = &mut self.scenario.fleet[i];
             f.launch_m = Some(launch.position_m);

@@ -54,12 +54,7 @@ pub(crate) fn reject_non_finite(path: &Path, text: &str) -> Result<(), ScenarioE
     let Ok(doc) = text.parse::<toml::Table>() else { return Ok(()) };
     match walk(&toml::Value::Table(doc), &mut Vec::new()) {
         None => Ok(()),
-        Some((field, v)) => Err(ScenarioError {
-            file: path.to_owned(),
-            line: locate(text, &field),
-            message: format!("must be a finite number, got {v}"),
-            field,
-        }),
+        Some((field, v)) => Err(ScenarioError { file: path.to_owned(), line: locate(text, &field), message: format!("must be a finite number, got {v}"), field }),
     }
 }
 
@@ -133,10 +128,7 @@ fn entries(text: &str) -> Vec<(String, std::ops::Range<usize>, std::ops::Range<u
 /// the last key before it.
 pub(crate) fn field_at(text: &str, offset: usize) -> String {
     let all = entries(text);
-    let holding = all
-        .iter()
-        .filter(|(_, k, v)| k.contains(&offset) || (v.start <= offset && offset < v.end))
-        .min_by_key(|(_, k, v)| (v.end - v.start).min(k.end - k.start));
+    let holding = all.iter().filter(|(_, k, v)| k.contains(&offset) || (v.start <= offset && offset < v.end)).min_by_key(|(_, k, v)| (v.end - v.start).min(k.end - k.start));
     if let Some((path, _, _)) = holding {
         return path.clone();
     }

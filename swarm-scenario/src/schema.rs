@@ -19,8 +19,6 @@ pub struct Meta {
     pub description: String,
 }
 
-
-
 /// `[control]`: the control law's options.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -134,7 +132,6 @@ pub struct RunSection {
 
 /// How often the recording draws each buoy by default, Hz of simulated time.
 pub const DEFAULT_DETAIL_HZ: f64 = 5.0;
-
 
 impl RunSection {
     /// `detail_hz`, or its default.
@@ -443,13 +440,7 @@ impl Default for WindSection {
 
 impl WindSection {
     pub fn config(&self) -> world_model::wind::WindConfig {
-        world_model::wind::WindConfig {
-            speed_mps: self.speed_mps,
-            towards_deg: self.towards_deg,
-            gust_mps: self.gust_mps,
-            gust_time_s: self.gust_time_s,
-            surface_drift: self.surface_drift,
-        }
+        world_model::wind::WindConfig { speed_mps: self.speed_mps, towards_deg: self.towards_deg, gust_mps: self.gust_mps, gust_time_s: self.gust_time_s, surface_drift: self.surface_drift }
     }
 }
 

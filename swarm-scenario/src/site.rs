@@ -105,7 +105,11 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
     };
     let ring = |field: &str, positions: &[Position]| -> Result<Vec<[f64; 2]>, ScenarioError> {
         if positions.len() < 4 || positions.first() != positions.last() {
-            return Err(error(file, field, format!("a ring is closed and has at least 4 positions (RFC 7946 3.1.6), got {} {}", positions.len(), if positions.first() != positions.last() { "not closed" } else { "positions" })));
+            return Err(error(
+                file,
+                field,
+                format!("a ring is closed and has at least 4 positions (RFC 7946 3.1.6), got {} {}", positions.len(), if positions.first() != positions.last() { "not closed" } else { "positions" }),
+            ));
         }
         positions.iter().enumerate().map(|(k, p)| local(&format!("{field}.{k}"), p)).collect()
     };
@@ -115,10 +119,8 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
         if positions > MAX_SITE_POSITIONS {
             return Err(error(file, field, format!("{positions} positions: a water polygon has at most {MAX_SITE_POSITIONS}")));
         }
-        let body = WaterBody {
-            outline_m: ring(&format!("{field}.0"), outline)?,
-            islands_m: islands.iter().enumerate().map(|(k, r)| ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()?,
-        };
+        let body =
+            WaterBody { outline_m: ring(&format!("{field}.0"), outline)?, islands_m: islands.iter().enumerate().map(|(k, r)| ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()? };
         uncrossed(file, field, body)
     };
 
@@ -332,7 +334,11 @@ mod tests {
         let cases = [
             (LAKE.replace(r#""role": "launch""#, r#""role": "pier""#), "features.3.properties.role", "unknown role"),
             (LAKE.replace("[103.9302, 1.3402]", "[1.3402, 103.9302]"), "features.3.geometry.coordinates", "longitude first"),
-            (LAKE.replace(r#"{"type": "Point", "coordinates": [103.9300, 1.3400]}"#, r#"{"type": "LineString", "coordinates": [[103.93, 1.34], [103.9301, 1.34]]}"#), "features.1.geometry", "is a Point"),
+            (
+                LAKE.replace(r#"{"type": "Point", "coordinates": [103.9300, 1.3400]}"#, r#"{"type": "LineString", "coordinates": [[103.93, 1.34], [103.9301, 1.34]]}"#),
+                "features.1.geometry",
+                "is a Point",
+            ),
             (LAKE.replace(", [103.9300, 1.3400]]", "]"), "features.0.geometry.coordinates.0", "closed"),
             (LAKE.replace(r#""r0_m": 20.0"#, r#""r0": 20.0"#), "features.4.properties", "unknown field"),
             (LAKE.replace(r#""role": "datum""#, r#""role": "ground_station""#), "features.2.properties.role", "at most one"),

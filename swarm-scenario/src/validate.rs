@@ -3,7 +3,9 @@
 
 use swarm_core::Vec2;
 
-use crate::{AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_GPS_ERROR_M, MAX_OPERATOR_ENTRIES, MAX_WIND_MPS, MAX_FLEET_ENTRY, MAX_OFFSET_M, ScenarioError, Shape, tcp_endpoint, valid_host_name};
+use crate::{
+    AreaSection, LOCAL_HOST, Loaded, MAX_CURRENT_MPS, MAX_FLEET_ENTRY, MAX_GPS_ERROR_M, MAX_OFFSET_M, MAX_OPERATOR_ENTRIES, MAX_WIND_MPS, ScenarioError, Shape, tcp_endpoint, valid_host_name,
+};
 
 impl Loaded {
     pub(crate) fn check_positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
@@ -17,9 +19,8 @@ impl Loaded {
     /// The checks of an `[area]`-like table at dotted path `at`: `[area]` and each plan leg's.
     pub(crate) fn validate_area(&self, a: &AreaSection, at: &str) -> Result<(), ScenarioError> {
         let field = |name: &str| format!("{at}.{name}");
-        let only_for = |name: &str, present: bool, shape: &str| -> Result<(), ScenarioError> {
-            if present { Err(self.error(&field(name), format!("only applies to shape = \"{shape}\""))) } else { Ok(()) }
-        };
+        let only_for =
+            |name: &str, present: bool, shape: &str| -> Result<(), ScenarioError> { if present { Err(self.error(&field(name), format!("only applies to shape = \"{shape}\""))) } else { Ok(()) } };
         if a.shape != Shape::Peanut {
             only_for("r0_m", a.r0_m.is_some(), "peanut")?;
             only_for("alpha", a.alpha.is_some(), "peanut")?;
@@ -117,18 +118,14 @@ impl Loaded {
         if let Some(r) = &s.run
             && s.agent.control_hz > r.tick_hz
         {
-            return Err(self.error(
-                "agent.control_hz",
-                format!("must not exceed run.tick_hz ({} Hz): the agent runs one cycle a tick, so it cannot control faster, got {}", r.tick_hz, s.agent.control_hz),
-            ));
+            return Err(
+                self.error("agent.control_hz", format!("must not exceed run.tick_hz ({} Hz): the agent runs one cycle a tick, so it cannot control faster, got {}", r.tick_hz, s.agent.control_hz))
+            );
         }
         if let Some(r) = &s.run
             && s.agent.beacon_hz > r.tick_hz
         {
-            return Err(self.error(
-                "agent.beacon_hz",
-                format!("must not exceed run.tick_hz ({} Hz): a buoy sends at most one beacon a tick, got {}", r.tick_hz, s.agent.beacon_hz),
-            ));
+            return Err(self.error("agent.beacon_hz", format!("must not exceed run.tick_hz ({} Hz): a buoy sends at most one beacon a tick, got {}", r.tick_hz, s.agent.beacon_hz)));
         }
         non_negative("mission.start_s", s.mission.start_s)?;
         positive("mission.rebroadcast_s", s.mission.rebroadcast_s)?;
@@ -344,7 +341,10 @@ impl Loaded {
             // never a height or a period it does not name.
             let grown = waves.fetch_m.is_some() && matches!(field, "hs_m" | "tp_s") && !(field == "tp_s" && waves.tp_s.is_some());
             return Err(match grown {
-                true => self.error("world.waves.fetch_m", format!("the sea a {} m/s wind raises over {} m (Hs {:.3} m, Tp {:.3} s) is outside the model: {field} {why}", w.speed_mps, waves.fetch_m.unwrap_or(0.0), sea.hs_m, sea.tp_s)),
+                true => self.error(
+                    "world.waves.fetch_m",
+                    format!("the sea a {} m/s wind raises over {} m (Hs {:.3} m, Tp {:.3} s) is outside the model: {field} {why}", w.speed_mps, waves.fetch_m.unwrap_or(0.0), sea.hs_m, sea.tp_s),
+                ),
                 false => self.error(&format!("world.waves.{field}"), why),
             });
         }
@@ -506,14 +506,13 @@ impl Loaded {
         if let Some(r) = &s.run {
             let tick_s = 1.0 / r.tick_hz;
             if s.radio.model == radio_model::ModelKind::Simple && s.radio.latency_s < tick_s {
-                out.push(self.error(
-                    "radio.latency_s",
-                    format!(
-                        "{} s is below one tick ({tick_s} s): a message sent at one tick is delivered at the next at the earliest, so every message will take {tick_s} s",
-                        s.radio.latency_s
-                    ),
-                )
-                .to_string());
+                out.push(
+                    self.error(
+                        "radio.latency_s",
+                        format!("{} s is below one tick ({tick_s} s): a message sent at one tick is delivered at the next at the earliest, so every message will take {tick_s} s", s.radio.latency_s),
+                    )
+                    .to_string(),
+                );
             }
         }
         out
@@ -570,11 +569,7 @@ impl Loaded {
             if p.window <= 0.0 && p.window_periods <= 0.0 {
                 return Err(self.error("sweep.protocol.window", "window and window_periods cannot both be zero"));
             }
-            for (field, v) in [
-                ("sweep.protocol.steps_per_period", p.steps_per_period),
-                ("sweep.protocol.samples_per_period", p.samples_per_period),
-                ("sweep.protocol.min_samples", p.min_samples),
-            ] {
+            for (field, v) in [("sweep.protocol.steps_per_period", p.steps_per_period), ("sweep.protocol.samples_per_period", p.samples_per_period), ("sweep.protocol.min_samples", p.min_samples)] {
                 if v < 1 {
                     return Err(self.error(field, "must be at least 1"));
                 }

@@ -148,9 +148,7 @@ fn orchestrator_under(prefix: &[String]) -> Command {
         None => Command::new(binary("orchestrator")),
     };
     unsafe {
-        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
-            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
-        });
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from));
     }
     cmd
 }
@@ -325,7 +323,11 @@ fn shm_files() -> std::collections::BTreeSet<String> {
     fn files_under(dir: &std::path::Path, out: &mut std::collections::BTreeSet<String>) {
         for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
             let path = e.path();
-            if path.is_dir() { files_under(&path, out) } else { out.insert(path.display().to_string()); }
+            if path.is_dir() {
+                files_under(&path, out)
+            } else {
+                out.insert(path.display().to_string());
+            }
         }
     }
     let mut found = std::collections::BTreeSet::new();
@@ -455,10 +457,7 @@ pub fn wait_for_tick(out: &Path, tick: u64, watchdog: Duration) -> u64 {
 
 /// `/events` of a completed recording, as JSON, with their simulated time in seconds.
 pub fn events(topics: &Topics) -> Vec<(f64, serde_json::Value)> {
-    topics
-        .get("/events")
-        .map(|e| e.iter().map(|(t, json)| (*t as f64 * 1e-9, serde_json::from_slice(json).expect("events are JSON"))).collect())
-        .unwrap_or_default()
+    topics.get("/events").map(|e| e.iter().map(|(t, json)| (*t as f64 * 1e-9, serde_json::from_slice(json).expect("events are JSON"))).collect()).unwrap_or_default()
 }
 
 /// Emulated hosts on this machine: two network namespaces joined by a veth pair, created here
@@ -621,10 +620,7 @@ impl Drop for HostDaemon {
 /// (the README's test command, `.ci/run`, installs them).
 pub fn foxglove_read(args: &[&str]) -> serde_json::Value {
     let node = repo_root().join("tests/node");
-    assert!(
-        node.join("node_modules/@mcap/core").is_dir(),
-        "the Node readers are not installed: npm ci --prefix tests/node (the README's test command, .ci/run, does)"
-    );
+    assert!(node.join("node_modules/@mcap/core").is_dir(), "the Node readers are not installed: npm ci --prefix tests/node (the README's test command, .ci/run, does)");
     let done = Command::new("node").arg(node.join("read-mcap.mjs")).args(args).output().expect("node is on the PATH");
     let said = String::from_utf8_lossy(&done.stdout);
     serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))

@@ -118,7 +118,7 @@ fn bad_logs_get_located_errors_never_a_panic() {
 
     // Cut short (the power went): read up to the cut, and said.
     let cut = write("cut.mcap", &whole[..whole.len() / 2]);
-    let done = calibrate(&[cut.clone()], None, &dir.path.join("out-cut"));
+    let done = calibrate(std::slice::from_ref(&cut), None, &dir.path.join("out-cut"));
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
     assert!(String::from_utf8_lossy(&done.stdout).contains("not closed (cut short)"), "{}", String::from_utf8_lossy(&done.stdout));
 

@@ -13,13 +13,7 @@ fn orchestrator() -> Command {
 fn degrade_runs_each_value_and_draws_what_it_measured() {
     let dir = TestDir::new("degrade");
     let out = dir.path.join("out");
-    let done = orchestrator()
-        .arg("degrade")
-        .arg(scenario("quickstart.toml"))
-        .args(["--param", "loss", "--values", "0,0.6", "--until", "15", "--out"])
-        .arg(&out)
-        .output_noted()
-        .unwrap();
+    let done = orchestrator().arg("degrade").arg(scenario("quickstart.toml")).args(["--param", "loss", "--values", "0,0.6", "--until", "15", "--out"]).arg(&out).output_noted().unwrap();
     let stderr = String::from_utf8_lossy(&done.stderr);
     assert!(done.status.success(), "{stderr}");
     let csv = std::fs::read_to_string(out.join("degrade.csv")).unwrap();

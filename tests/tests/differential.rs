@@ -10,7 +10,6 @@
 //! PI on the GPS's Doppler velocity) shortens the lag to about 0.3 m for both classes; the
 //! tolerances below are set from that measurement, so that a controller that stops working fails.
 
-
 use tests::*;
 
 /// Per class (v1, v2), m: half as much again as the run measures (0.304 m and 0.321 m; lockstep

@@ -94,10 +94,7 @@ fn one_seed_one_digest_alone_or_alongside_another_run() {
         assert!(a["dropped_by_reason"][reason].as_u64().is_some_and(|n| n > 0), "no {reason}: {}", a["dropped_by_reason"]);
     }
     let topics = mcap_messages(&dir.path.join("a/run.mcap")).unwrap();
-    let outages = (0..22)
-        .flat_map(|b| topics[&format!("/b{b}/disturbance")].iter())
-        .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["gps_outage"] == true)
-        .count();
+    let outages = (0..22).flat_map(|b| topics[&format!("/b{b}/disturbance")].iter()).filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["gps_outage"] == true).count();
     assert!(outages > 0, "no GPS dropout in the run: the stream went unused");
     // The same two runs at once, each against its own run alone: cross-talk between runs would
     // carry the other seed's content and change the digest.

@@ -124,10 +124,7 @@ fn a_second_run_into_the_same_directory_is_refused_at_once() {
     let out = dir.path.join("out");
     let mut first = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--until", "20", "--realtime", "4"]);
     wait_until_running(&out);
-    let second = std::process::Command::new(binary("orchestrator"))
-        .args(["run", scenario("quickstart.toml").to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .output_noted()
-        .unwrap();
+    let second = std::process::Command::new(binary("orchestrator")).args(["run", scenario("quickstart.toml").to_str().unwrap(), "--out", out.to_str().unwrap()]).output_noted().unwrap();
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert_eq!(second.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains(&format!("in use by another run (pid {})", first.pid())), "{stderr}");

@@ -12,10 +12,7 @@ use tests::*;
 /// The quickstart's six buoys, b3 to b5 on host `b`, the orchestrator listening at `addr`.
 fn two_host_scenario(dir: &TestDir, addr: &str, remote: &[&str], join_timeout_s: f64) -> PathBuf {
     let names: Vec<String> = remote.iter().map(|r| format!("{r:?}")).collect();
-    let hosts = format!(
-        "\n[hosts]\nremote = [{}]\nlisten = \"tcp/{addr}:7447\"\njoin_timeout_s = {join_timeout_s:?}\nkey_file = \"hosts.key\"\n",
-        names.join(", ")
-    );
+    let hosts = format!("\n[hosts]\nremote = [{}]\nlisten = \"tcp/{addr}:7447\"\njoin_timeout_s = {join_timeout_s:?}\nkey_file = \"hosts.key\"\n", names.join(", "));
     let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + &hosts;
     let path = dir.path.join("two-hosts.toml");
     std::fs::write(&path, text).expect("write scenario");
@@ -172,8 +169,7 @@ fn an_intruder_on_the_hosts_control_plane_changes_nothing() {
     use zenoh::Wait;
     let dir = TestDir::new("host-intruder");
     let port = 20000 + (std::process::id() % 20000) as u16;
-    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
-        + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + &format!("\n[hosts]\nremote = [\"b\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
     let file = dir.path.join("intruded.toml");
     std::fs::write(&file, text).expect("write scenario");
     let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
@@ -294,13 +290,8 @@ fn a_paused_host_changes_nothing_and_a_remote_agents_death_is_reported_by_its_ho
     assert!(o.wait(WATCHDOG).success());
     let s = summary(&out).expect("summary");
     assert_eq!(s["outcome"], "completed");
-    let failed: Vec<(&str, &str)> = s["buoys"]
-        .as_array()
-        .expect("buoys")
-        .iter()
-        .filter(|b| b["failed"] == true)
-        .map(|b| (b["node"].as_str().unwrap_or(""), b["failure"].as_str().unwrap_or("")))
-        .collect();
+    let failed: Vec<(&str, &str)> =
+        s["buoys"].as_array().expect("buoys").iter().filter(|b| b["failed"] == true).map(|b| (b["node"].as_str().unwrap_or(""), b["failure"].as_str().unwrap_or(""))).collect();
     assert_eq!(failed.len(), 1, "{failed:?}");
     assert_eq!(failed[0].0, "b3");
     assert!(failed[0].1.contains("process exited") && failed[0].1.contains("(on host b)"), "{failed:?}");
@@ -344,8 +335,8 @@ fn killing_the_orchestrator_stops_the_remote_hosts_agents_too() {
 fn a_run_over_three_hosts_matches_the_single_host_digest() {
     let dir = TestDir::new("three-hosts");
     let port = 21000 + (std::process::id() % 20000) as u16;
-    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
-        + &format!("\n[hosts]\nremote = [\"b\", \"c\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
+    let text =
+        std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart") + &format!("\n[hosts]\nremote = [\"b\", \"c\"]\nlisten = \"tcp/127.0.0.1:{port}\"\nkey_file = \"hosts.key\"\n");
     let file = dir.path.join("three.toml");
     std::fs::write(&file, text).expect("write scenario");
     let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");

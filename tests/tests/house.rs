@@ -38,7 +38,7 @@ const CRATE_SHARE: f64 = 1.0 / 3.0;
 fn repo() -> PathBuf {
     match std::env::var_os("BST_REPO") {
         Some(r) => PathBuf::from(r),
-        None => Path::new(option_env!("CARGO_MANIFEST_DIR").expect("built by cargo, or BST_REPO given")).parent().expect("workspace root").to_owned(),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_owned(),
     }
 }
 
@@ -209,11 +209,7 @@ fn use_paths(tree: &str) -> Vec<Vec<String>> {
             }
         }
         parts.push(&inner[start..]);
-        parts
-            .into_iter()
-            .filter(|p| !p.trim().is_empty())
-            .flat_map(|p| use_paths(p).into_iter().map(|tail| prefix.iter().cloned().chain(tail.into_iter().filter(|s| s != "self")).collect()))
-            .collect()
+        parts.into_iter().filter(|p| !p.trim().is_empty()).flat_map(|p| use_paths(p).into_iter().map(|tail| prefix.iter().cloned().chain(tail.into_iter().filter(|s| s != "self")).collect())).collect()
     } else {
         let path = tree.split(" as ").next().unwrap_or(tree);
         vec![path.split("::").map(str::trim).filter(|s| !s.is_empty() && *s != "*").map(str::to_owned).collect()]
@@ -302,8 +298,7 @@ fn import_graph(files: &[Source]) -> BTreeMap<Vec<String>, BTreeSet<Vec<String>>
     };
     let mut graph = BTreeMap::new();
     for f in files.iter().filter(|f| !f.test) {
-        let targets: BTreeSet<Vec<String>> =
-            references(&f.code, &f.module).iter().filter_map(|p| resolve(p)).filter(|t| *t != f.module && !by_module.get(t).is_some_and(|s| s.test)).collect();
+        let targets: BTreeSet<Vec<String>> = references(&f.code, &f.module).iter().filter_map(|p| resolve(p)).filter(|t| *t != f.module && !by_module.get(t).is_some_and(|s| s.test)).collect();
         graph.insert(f.module.clone(), targets);
     }
     graph
@@ -440,7 +435,8 @@ struct House {
 }
 
 fn survey(root: &Path) -> House {
-    let mut house = House { crates: Vec::new(), circles: Vec::new(), floor_violations: Vec::new(), long_files: Vec::new(), long_functions: Vec::new(), misnamed: Vec::new(), largest_file: (PathBuf::new(), 0) };
+    let mut house =
+        House { crates: Vec::new(), circles: Vec::new(), floor_violations: Vec::new(), long_files: Vec::new(), long_functions: Vec::new(), misnamed: Vec::new(), largest_file: (PathBuf::new(), 0) };
     for (dir, package) in members(root) {
         if dir != package {
             house.misnamed.push((dir.clone(), package.clone()));
@@ -533,12 +529,7 @@ fn the_house_keeps_its_shape() {
 fn fake(files: &[(&str, &str)]) -> Vec<Source> {
     files
         .iter()
-        .map(|(m, code)| Source {
-            module: m.split("::").filter(|s| !s.is_empty()).map(str::to_owned).collect(),
-            lines: code.lines().count(),
-            code: without_tests(&strip(code)),
-            test: false,
-        })
+        .map(|(m, code)| Source { module: m.split("::").filter(|s| !s.is_empty()).map(str::to_owned).collect(), lines: code.lines().count(), code: without_tests(&strip(code)), test: false })
         .collect()
 }
 

@@ -7,8 +7,8 @@
 //! does, and all of what reaches the emulator must be counted.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use tests::*;
@@ -47,20 +47,34 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     let session = client(&endpoint, serde_json::json!({ "user": "b3", "password": password })).expect("b3's credentials");
     let foreign = Arc::new(AtomicU64::new(0));
     let counter = foreign.clone();
-    let _eavesdrop = session.declare_subscriber("emu/**").allowed_origin(zenoh::sample::Locality::Remote).callback(move |s| {
-        if !s.key_expr().as_str().starts_with("emu/b3/") {
-            counter.fetch_add(1, Ordering::Relaxed);
-        }
-    }).wait().expect("a declaration is sent, whatever the router does with it");
+    let _eavesdrop = session
+        .declare_subscriber("emu/**")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .callback(move |s| {
+            if !s.key_expr().as_str().starts_with("emu/b3/") {
+                counter.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .wait()
+        .expect("a declaration is sent, whatever the router does with it");
     let other = foreign.clone();
-    let _b4 = session.declare_subscriber("emu/b4/**").allowed_origin(zenoh::sample::Locality::Remote).callback(move |_| {
-        other.fetch_add(1, Ordering::Relaxed);
-    }).wait().expect("a declaration is sent, whatever the router does with it");
+    let _b4 = session
+        .declare_subscriber("emu/b4/**")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .callback(move |_| {
+            other.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .expect("a declaration is sent, whatever the router does with it");
     let captured: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
     let sink = captured.clone();
-    let _b3 = session.declare_subscriber("emu/b3/swarm/mission").callback(move |s| {
-        *sink.lock().unwrap() = Some(s.payload().to_bytes().into_owned());
-    }).wait().expect("b3 may subscribe to its own deliveries");
+    let _b3 = session
+        .declare_subscriber("emu/b3/swarm/mission")
+        .callback(move |s| {
+            *sink.lock().unwrap() = Some(s.payload().to_bytes().into_owned());
+        })
+        .wait()
+        .expect("b3 may subscribe to its own deliveries");
     let deadline = Instant::now() + Duration::from_secs(60);
     let mission = loop {
         if let Some(m) = captured.lock().unwrap().clone() {
@@ -76,13 +90,8 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     let mut forged = mission.clone();
     forged[4] = forged[4].wrapping_add(5);
 
-    let payloads: Vec<(&str, Vec<u8>)> = vec![
-        ("garbage", b"\x00\xffnot a message at all".to_vec()),
-        ("empty", Vec::new()),
-        ("1 MB", vec![0x42; 1 << 20]),
-        ("replayed mission", mission.clone()),
-        ("forged mission", forged),
-    ];
+    let payloads: Vec<(&str, Vec<u8>)> =
+        vec![("garbage", b"\x00\xffnot a message at all".to_vec()), ("empty", Vec::new()), ("1 MB", vec![0x42; 1 << 20]), ("replayed mission", mission.clone()), ("forged mission", forged)];
     // b3's log-in may put only on b3's own beacon key; the router's access control drops the rest.
     let keys = [
         "emu/b4/swarm/beacon",
@@ -137,19 +146,11 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     }
     // What was let into b3's namespace reached the emulator, was refused, and said so.
     let at_emulator = &s["messages_rejected"]["at_emulator"];
-    assert_eq!(
-        at_emulator,
-        &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 }, "gs": { "not_authorised": 1 } }),
-        "{}",
-        s["messages_rejected"]
-    );
+    assert_eq!(at_emulator, &serde_json::json!({ "b3": { "not_authorised": let_through - 1, "too_large": 1 }, "gs": { "not_authorised": 1 } }), "{}", s["messages_rejected"]);
     assert_eq!(s["messages_rejected"]["by_buoy"]["gs"], serde_json::json!({ "not_authorised": 1 }), "{}", s["messages_rejected"]);
     assert_eq!(s["messages_rejected"]["total"], let_through + b3_counted + 2);
     let events = mcap_messages(&out.join("run.mcap")).unwrap().remove("/events").unwrap_or_default();
-    let logged = events
-        .iter()
-        .filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["event"] == "refused_by_radio")
-        .count() as u64;
+    let logged = events.iter().filter(|(_, json)| serde_json::from_slice::<serde_json::Value>(json).unwrap()["event"] == "refused_by_radio").count() as u64;
     assert_eq!(logged, let_through + 1, "every refusal is on /events with its simulated time");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
@@ -162,8 +163,7 @@ fn buoys_holding_the_wrong_mission_key_refuse_every_mission() {
     let dir = TestDir::new("wrong-key");
     let signing = to_hex(&[1; 32]);
     let other = MissionSigner::from_seed([2; 32]).verifier().to_hex();
-    let text = std::fs::read_to_string(scenario("quickstart.toml")).unwrap()
-        + &format!("\n[security]\nmission_signing_key = \"{signing}\"\nmission_public_key = \"{other}\"\n");
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).unwrap() + &format!("\n[security]\nmission_signing_key = \"{signing}\"\nmission_public_key = \"{other}\"\n");
     let path = dir.path.join("wrong-key.toml");
     std::fs::write(&path, text).unwrap();
     let out = dir.path.join("out");

@@ -178,10 +178,6 @@ fn the_binaries_and_the_tests_build_one_tree() {
     let binaries = feature_sets("normal,build");
     let tests = feature_sets("normal,build,dev");
     assert!(binaries.len() > 100, "cargo tree listed {} packages: the check would be empty", binaries.len());
-    let differ: Vec<String> = binaries
-        .iter()
-        .filter(|(p, f)| tests.get(*p).is_some_and(|g| g != *f))
-        .map(|(p, f)| format!("{p}: {f:?} for the binaries, {:?} for the tests", tests[p]))
-        .collect();
+    let differ: Vec<String> = binaries.iter().filter(|(p, f)| tests.get(*p).is_some_and(|g| g != *f)).map(|(p, f)| format!("{p}: {f:?} for the binaries, {:?} for the tests", tests[p])).collect();
     assert!(differ.is_empty(), "{differ:#?}");
 }

@@ -117,9 +117,7 @@ fn a_scripted_operator_holds_jams_partitions_kills_and_resumes() {
     assert!(!alive(pid), "b3's process must be gone");
 
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
-    let json = |topic: &str| -> Vec<(f64, serde_json::Value)> {
-        topics[topic].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).collect()
-    };
+    let json = |topic: &str| -> Vec<(f64, serde_json::Value)> { topics[topic].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).collect() };
     // The GPS outage: b1 had no fix from 25 to 30 s, and had one on either side.
     let b1 = json("/b1/disturbance");
     let out_at = |t0: f64, t1: f64| b1.iter().filter(|(t, _)| *t >= t0 && *t < t1).all(|(_, d)| d["gps_outage"] == true);
@@ -139,8 +137,7 @@ fn a_scripted_operator_holds_jams_partitions_kills_and_resumes() {
     let moved: f64 = [0usize, 1, 2, 4, 5].iter().map(|&i| (at(80.0)[i] - at(45.0)[i]).norm()).sum();
     assert!(moved > 5.0, "the buoys must resume: {moved:.1} m in all");
     // Every command is on /events at its time.
-    let taken: Vec<(f64, String)> =
-        events(&topics).into_iter().filter(|(_, e)| e["event"] == "operator").map(|(t, e)| ((t * 10.0).round() / 10.0, e["reason"].as_str().unwrap().to_owned())).collect();
+    let taken: Vec<(f64, String)> = events(&topics).into_iter().filter(|(_, e)| e["event"] == "operator").map(|(t, e)| ((t * 10.0).round() / 10.0, e["reason"].as_str().unwrap().to_owned())).collect();
     let names: Vec<&str> = taken.iter().map(|(_, r)| r.split(' ').next().unwrap()).collect();
     assert_eq!(names, ["hold", "gps-outage", "jam", "partition", "kill", "resume"], "{taken:?}");
     assert_eq!(taken.iter().map(|(t, _)| *t).collect::<Vec<_>>(), [20.0, 25.0, 30.0, 35.0, 40.0, 45.0]);
@@ -229,10 +226,12 @@ fn what_a_run_takes_from_the_operator_it_writes_and_replays_to_the_same_truth() 
     let out = dir.path.join("live");
     let mut run = Orchestrator::start(&file, &out, &["--realtime", "4"]);
     wait_for_tick(&out, 100, WATCHDOG);
-    let vertices: String = (0..400).map(|k| {
-        let a = k as f64 * std::f64::consts::TAU / 400.0;
-        format!("[{:.3}, {:.3}], ", 12.0 * a.cos(), 12.0 * a.sin())
-    }).collect();
+    let vertices: String = (0..400)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 400.0;
+            format!("[{:.3}, {:.3}], ", 12.0 * a.cos(), 12.0 * a.sin())
+        })
+        .collect();
     let polygon = dir.path.join("polygon.toml");
     std::fs::write(&polygon, format!("[area]\nshape = \"polygon\"\nvertices_m = [{vertices}]\n")).unwrap();
     for args in [&["jam", "3", "--center-m", "60000", "-40000", "--radius-m", "10"][..], &["area", "--file", polygon.to_str().unwrap()]] {
@@ -287,8 +286,7 @@ fn a_restarted_buoy_comes_back_with_no_memory_and_rejoins_the_mission() {
     assert_eq!((down.first(), down.last(), down.len()), (Some(&30.1), Some(&40.0), 100), "b2 down at {down:?}");
     // Its first telemetry after the restart knows nothing: no mission, no neighbours. Then the
     // ground station's next rebroadcast (at 50 s: at 40 s it was still down) gives it the mission.
-    let telemetry: Vec<(f64, serde_json::Value)> =
-        topics["/b2/telemetry"].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).filter(|(t, _)| *t > 40.05).collect();
+    let telemetry: Vec<(f64, serde_json::Value)> = topics["/b2/telemetry"].iter().map(|(t, j)| (*t as f64 * 1e-9, serde_json::from_slice(j).unwrap())).filter(|(t, _)| *t > 40.05).collect();
     let (first_t, first) = &telemetry[0];
     assert!(*first_t < 40.2 && first["mission_seq"].is_null() && first["neighbours"].as_u64() == Some(0), "{first_t}: {first}");
     let rejoined = telemetry.iter().find(|(_, m)| !m["mission_seq"].is_null()).map(|(t, _)| *t).expect("it must get the mission again");

@@ -1,7 +1,6 @@
 //! The radio emulator in whole runs: scripted degradation, expectations, and the soak scenarios
 //! of `scenarios/`, in accelerated time (the long soak in a shortened form).
 
-
 use tests::*;
 
 fn expectations_pass(s: &serde_json::Value) {

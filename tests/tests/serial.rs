@@ -48,7 +48,14 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     assert_eq!(mode & 0o077, 0, "{motor} is open to others: {mode:o}");
     let mut device = std::fs::OpenOptions::new().write(true).open(&motor).unwrap();
     let mut x = 0x2545_f491_4f6c_dd1du64;
-    let mut noise: Vec<u8> = (0..3000).map(|_| { x ^= x << 13; x ^= x >> 7; x ^= x << 17; (x >> 24) as u8 }).collect();
+    let mut noise: Vec<u8> = (0..3000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 24) as u8
+        })
+        .collect();
     noise.extend_from_slice(b"\n$PBSTT,1,0.5,0.5,0.5*00\r\n$PBSTT,2,9.0,0.0,0.0*00\r\n");
     noise.extend_from_slice(swarm_core::serial::frame("PBSTT,3,2.0000,0.0000,0.0000").as_bytes());
     std::io::Write::write_all(&mut device, &noise).unwrap();
@@ -142,7 +149,17 @@ fn the_field_build_covers_the_area_over_a_noisy_line_and_rides_out_a_pause() {
     let (lo, hi) = (battery["interval"]["lo"].as_f64().unwrap(), battery["interval"]["hi"].as_f64().unwrap());
     assert!(lo <= 74.0 && 74.0 <= hi && hi - lo < 10.0, "{battery}");
     let cmp = dir.path.join("compare");
-    let done = std::process::Command::new(binary("orchestrator")).arg("compare").args(&logs).arg("--run").arg(dir.path.join("iceoryx2")).arg("--scenario").arg(&file).arg("--out").arg(&cmp).output_noted().unwrap();
+    let done = std::process::Command::new(binary("orchestrator"))
+        .arg("compare")
+        .args(&logs)
+        .arg("--run")
+        .arg(dir.path.join("iceoryx2"))
+        .arg("--scenario")
+        .arg(&file)
+        .arg("--out")
+        .arg(&cmp)
+        .output_noted()
+        .unwrap();
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(cmp.join("compare.json")).unwrap()).unwrap();
     assert_eq!(r["unmatched"].as_array().unwrap().len(), 0, "{}", r["unmatched"]);

@@ -22,9 +22,7 @@ fn site_with_area_on_the_bank(dir: &TestDir) -> PathBuf {
     std::fs::create_dir_all(dir.path.join("sites")).unwrap();
     std::fs::write(dir.path.join("sites/practice-reservoir.geojson"), moved).unwrap();
     std::fs::create_dir_all(dir.path.join("scenarios")).unwrap();
-    let text = std::fs::read_to_string(scenario("rehearsal-site.toml"))
-        .unwrap()
-        .replace("metric = \"groundings\"\nop = \"==\"\nvalue = 0.0", "metric = \"groundings\"\nop = \">=\"\nvalue = 1.0");
+    let text = std::fs::read_to_string(scenario("rehearsal-site.toml")).unwrap().replace("metric = \"groundings\"\nop = \"==\"\nvalue = 0.0", "metric = \"groundings\"\nop = \">=\"\nvalue = 1.0");
     let path = dir.path.join("scenarios/rehearsal-site.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -51,19 +49,14 @@ fn buoys_sent_onto_the_bank_run_aground_and_stay() {
     assert_eq!(s["outcome"], "completed", "{s}");
     let water = swarm_scenario::load(&file).unwrap().site.unwrap().water;
 
-    let grounded: Vec<(usize, f64)> =
-        s["buoys"].as_array().unwrap().iter().enumerate().filter_map(|(i, b)| b["grounded_s"].as_f64().map(|t| (i, t))).collect();
+    let grounded: Vec<(usize, f64)> = s["buoys"].as_array().unwrap().iter().enumerate().filter_map(|(i, b)| b["grounded_s"].as_f64().map(|t| (i, t))).collect();
     assert!(grounded.len() >= 3, "most of the area is on land, yet only {grounded:?} ran aground");
     assert_eq!(s["groundings"].as_u64(), Some(grounded.len() as u64));
     let expectation = &s["expectations"][0];
     assert_eq!((expectation["passed"].as_bool(), expectation["measured"].as_f64()), (Some(true), Some(grounded.len() as f64)), "{expectation}");
 
     let topics = mcap_messages(&out.join("run.mcap")).unwrap();
-    let events: Vec<(f64, String)> = events(&topics)
-        .into_iter()
-        .filter(|(_, e)| e["event"] == "grounded")
-        .map(|(t, e)| (t, e["node"].as_str().unwrap().to_owned()))
-        .collect();
+    let events: Vec<(f64, String)> = events(&topics).into_iter().filter(|(_, e)| e["event"] == "grounded").map(|(t, e)| (t, e["node"].as_str().unwrap().to_owned())).collect();
     assert_eq!(events.len(), grounded.len(), "one event per grounding: {events:?}");
     for (i, t) in &grounded {
         assert!(events.iter().any(|(at, node)| (at - t).abs() < 1e-6 && *node == format!("b{i}")), "b{i} aground at {t} s: {events:?}");
@@ -218,13 +211,7 @@ fn preflight_energy_is_what_the_emulated_fleet_draws() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("preflight.json")).unwrap()).unwrap();
     for (entry, (class, capacity_wh)) in [("v1", 74.0), ("v2", 111.0)].into_iter().enumerate() {
-        let drawn = s["buoys"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|b| b["class"] == class)
-            .map(|b| (1.0 - b["battery_fraction_end"].as_f64().unwrap()) * capacity_wh)
-            .fold(0.0, f64::max);
+        let drawn = s["buoys"].as_array().unwrap().iter().filter(|b| b["class"] == class).map(|b| (1.0 - b["battery_fraction_end"].as_f64().unwrap()) * capacity_wh).fold(0.0, f64::max);
         let predicted = report["endurance"][entry]["energy_wh"].as_f64().unwrap();
         assert!((predicted / drawn - 1.0).abs() < 0.15, "{class}: preflight {predicted:.3} Wh, emulated {drawn:.3} Wh");
     }

@@ -201,12 +201,7 @@ impl Hull {
     }
 
     pub fn truth(&self) -> TruthState {
-        TruthState {
-            position_m: [self.position.x, self.position.y],
-            velocity_mps: [self.velocity.x, self.velocity.y],
-            heading_rad: self.heading_rad,
-            yaw_rate_rad_s: self.yaw_rate_rad_s,
-        }
+        TruthState { position_m: [self.position.x, self.position.y], velocity_mps: [self.velocity.x, self.velocity.y], heading_rad: self.heading_rad, yaw_rate_rad_s: self.yaw_rate_rad_s }
     }
 }
 

@@ -124,8 +124,7 @@ impl Gps {
 
     pub fn in_outage(&self, now: SimNanos) -> bool {
         let t = secs(now);
-        self.config.outages_s.iter().any(|[a, b]| t >= *a && t < *b)
-            || self.dropout.is_some_and(|(a, b)| now >= a && now < b)
+        self.config.outages_s.iter().any(|[a, b]| t >= *a && t < *b) || self.dropout.is_some_and(|(a, b)| now >= a && now < b)
     }
 
     /// Advances the receiver to `now` and returns the fix delivered now, if any: of the hull at
@@ -302,8 +301,7 @@ mod tests {
     #[test]
     fn latency_delays_the_fix() {
         let mut gps = Gps::new(GpsConfig { latency_s: 0.3, ..GpsConfig::perfect(10.0) }, 1);
-        let got: Vec<Option<SimNanos>> =
-            (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| m.fix.t_ns)).collect();
+        let got: Vec<Option<SimNanos>> = (0..6).map(|k| gps.sample(nanos(k as f64 * 0.1), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), &frame()).map(|m| m.fix.t_ns)).collect();
         assert_eq!(got, vec![None, None, None, Some(0), Some(nanos(0.1)), Some(nanos(0.2))]);
     }
 
@@ -325,12 +323,14 @@ mod tests {
         let config = CompassConfig { bias_rad: 0.05, noise_rad: 0.02 };
         // Across 4,000 buoys the biases have the set spread (standard error 1.1%), and one buoy's
         // readings of a fixed heading scatter about its bias with the noise's spread.
-        let biases: Vec<f64> = (0..4000).map(|seed| {
-            let mut c = Compass::new(CompassConfig { noise_rad: 0.0, ..config }, seed);
-            let b = c.read(1.0) - 1.0;
-            assert!((c.read(1.0) - 1.0 - b).abs() < 1e-12, "the bias is fixed");
-            b
-        }).collect();
+        let biases: Vec<f64> = (0..4000)
+            .map(|seed| {
+                let mut c = Compass::new(CompassConfig { noise_rad: 0.0, ..config }, seed);
+                let b = c.read(1.0) - 1.0;
+                assert!((c.read(1.0) - 1.0 - b).abs() < 1e-12, "the bias is fixed");
+                b
+            })
+            .collect();
         let rms = |xs: &[f64]| (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt();
         assert!((rms(&biases) / 0.05 - 1.0).abs() < 0.05, "bias spread {}", rms(&biases));
         let mut c = Compass::new(config, 7);

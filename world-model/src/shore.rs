@@ -26,9 +26,7 @@ pub struct Water {
 impl From<Vec<WaterBody>> for Water {
     fn from(bodies: Vec<WaterBody>) -> Self {
         let ring = |r: &[[f64; 2]]| LineString::from(r.iter().map(|p| Coord { x: p[0], y: p[1] }).collect::<Vec<_>>());
-        let shape = MultiPolygon::new(
-            bodies.iter().map(|b| Polygon::new(ring(&b.outline_m), b.islands_m.iter().map(|i| ring(i)).collect())).collect(),
-        );
+        let shape = MultiPolygon::new(bodies.iter().map(|b| Polygon::new(ring(&b.outline_m), b.islands_m.iter().map(|i| ring(i)).collect())).collect());
         Self { bodies, shape }
     }
 }
@@ -75,11 +73,7 @@ impl Water {
     /// Distance from `p` to the nearest shoreline (an outline or an island's), m.
     pub fn distance_to_shore_m(&self, p: Vec2) -> f64 {
         let point = Point::new(p.x, p.y);
-        self.shape
-            .iter()
-            .flat_map(|poly| std::iter::once(poly.exterior()).chain(poly.interiors()))
-            .map(|ring| Euclidean.distance(&point, ring))
-            .fold(f64::INFINITY, f64::min)
+        self.shape.iter().flat_map(|poly| std::iter::once(poly.exterior()).chain(poly.interiors())).map(|ring| Euclidean.distance(&point, ring)).fold(f64::INFINITY, f64::min)
     }
 
     /// The bounding box of every outline, `[min, max]`.

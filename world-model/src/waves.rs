@@ -92,7 +92,17 @@ impl WaveConfig {
             let (steepness, limit) = (self.steepness(), max_steepness(self.tp_s));
             if steepness > limit {
                 let hs_max = limit * G_MPS2 * self.tp_s * self.tp_s / (2.0 * PI);
-                return Err(("hs_m", format!("a sea of {} m at a {} s peak is steeper than waves stand (2 pi Hs / (g Tp²) = 1/{:.1}, the breaking limit 1/{:.0}: at most {hs_max:.2} m), got {}", self.hs_m, self.tp_s, 1.0 / steepness, 1.0 / limit, self.hs_m)));
+                return Err((
+                    "hs_m",
+                    format!(
+                        "a sea of {} m at a {} s peak is steeper than waves stand (2 pi Hs / (g Tp²) = 1/{:.1}, the breaking limit 1/{:.0}: at most {hs_max:.2} m), got {}",
+                        self.hs_m,
+                        self.tp_s,
+                        1.0 / steepness,
+                        1.0 / limit,
+                        self.hs_m
+                    ),
+                ));
             }
         }
         if !(1.0..=10.0).contains(&self.gamma) {
@@ -139,10 +149,13 @@ impl WaveConfig {
     /// heave's (`Sea::felt_by_hull`). What an unpowered buoy drifts at in this sea beside the
     /// current and the wind.
     pub fn hull_drift_mps(&self, depth_m: f64) -> f64 {
-        self.bins().iter().map(|(w, s)| {
-            let k = w * w / G_MPS2;
-            s * w * k * ((-2.0 * k * depth_m).exp() + (-k * depth_m).exp())
-        }).sum()
+        self.bins()
+            .iter()
+            .map(|(w, s)| {
+                let k = w * w / G_MPS2;
+                s * w * k * ((-2.0 * k * depth_m).exp() + (-k * depth_m).exp())
+            })
+            .sum()
     }
 
     /// What the waves add to a still hull's GPS fixes along their direction, as the structure
@@ -150,10 +163,14 @@ impl WaveConfig {
     /// orbital excursion `a e^(-k d)` and its mast's swing `h a k` (the tilt `a k` times the
     /// antenna's height), in phase, so `S_x = S (e^(-k d) + h k)²`.
     pub fn fix_structure_m2(&self, depth_m: f64, antenna_m: f64, lags_s: &[f64]) -> Vec<f64> {
-        let motion: Vec<(f64, f64)> = self.bins().iter().map(|(w, s)| {
-            let k = w * w / G_MPS2;
-            (*w, s * ((-k * depth_m).exp() + antenna_m * k).powi(2))
-        }).collect();
+        let motion: Vec<(f64, f64)> = self
+            .bins()
+            .iter()
+            .map(|(w, s)| {
+                let k = w * w / G_MPS2;
+                (*w, s * ((-k * depth_m).exp() + antenna_m * k).powi(2))
+            })
+            .collect();
         lags_s.iter().map(|tau| motion.iter().map(|(w, s)| s * (1.0 - (w * tau).cos())).sum()).collect()
     }
 }

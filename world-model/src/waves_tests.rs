@@ -340,11 +340,7 @@ fn mean_and_variance(xs: &[f64]) -> (f64, f64) {
 fn peak_period_s(heave_m: &[f64], dt_s: f64, config: &WaveConfig, from_the_spectrum: bool) -> f64 {
     let wp = 2.0 * PI / config.tp_s;
     let grid: Vec<f64> = (0..=200).map(|i| wp * (0.5 + i as f64 * 0.01)).collect();
-    let s = if from_the_spectrum {
-        grid.iter().map(|w| jonswap_shape(*w, wp, config.gamma)).collect()
-    } else {
-        welch(heave_m, heave_m, dt_s, (32.0 * config.tp_s / dt_s) as usize, &grid)
-    };
+    let s = if from_the_spectrum { grid.iter().map(|w| jonswap_shape(*w, wp, config.gamma)).collect() } else { welch(heave_m, heave_m, dt_s, (32.0 * config.tp_s / dt_s) as usize, &grid) };
     let centroid = grid.iter().zip(&s).map(|(w, s)| w * s.powi(4)).sum::<f64>() / s.iter().map(|s| s.powi(4)).sum::<f64>();
     2.0 * PI / centroid
 }
@@ -395,7 +391,13 @@ fn in_irregular_seas_a_free_hull_moves_as_linear_theory_says_at_every_tick_lengt
                 let theory = w * w * (-2.0 * w * w / G_MPS2 * d).exp();
                 assert!((u / h / theory - 1.0).abs() < 2.0 * within, "{at}: |H({w:.2})|² = {:.3}, linear theory's {theory:.3}", u / h);
             }
-            eprintln!("{at}: fastest {fastest:.3} m/s ({:.1} sigma), velocity variance {:.3}, drift {:.3}, level {:.3} of linear theory's (within {within:.3}); Hs {hs:.3} m, Tp {tp:.3} s of {tp_theory:.3}", fastest / theory.velocity_var.sqrt(), var / theory.velocity_var, f.drift_mps / theory.drift_mps, level / theory.level_m);
+            eprintln!(
+                "{at}: fastest {fastest:.3} m/s ({:.1} sigma), velocity variance {:.3}, drift {:.3}, level {:.3} of linear theory's (within {within:.3}); Hs {hs:.3} m, Tp {tp:.3} s of {tp_theory:.3}",
+                fastest / theory.velocity_var.sqrt(),
+                var / theory.velocity_var,
+                f.drift_mps / theory.drift_mps,
+                level / theory.level_m
+            );
         }
     }
 }

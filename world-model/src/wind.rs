@@ -125,10 +125,12 @@ mod tests {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
             let mut wind = Wind::new(config, &mut rng);
             let n = (160_000.0 / dt) as usize;
-            let xs: Vec<f64> = (0..n).map(|_| {
-                wind.step(dt, &mut rng);
-                wind.velocity().x
-            }).collect();
+            let xs: Vec<f64> = (0..n)
+                .map(|_| {
+                    wind.step(dt, &mut rng);
+                    wind.velocity().x
+                })
+                .collect();
             let mean = xs.iter().sum::<f64>() / n as f64;
             let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
             let lag = (8.0 / dt) as usize;

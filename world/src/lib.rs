@@ -10,7 +10,6 @@ mod tick;
 
 pub use tick::{Ending, run};
 
-
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -22,9 +21,9 @@ use world_model::class::ClassParams;
 use world_model::current::CurrentConfig;
 use world_model::hull::{Environment, Hull};
 use world_model::sensors::{Compass, CompassConfig, Gps, GpsConfig};
-use world_model::{shore, wind};
 use world_model::waves::{Sea, WaveConfig};
 use world_model::wind::{Wind, WindConfig};
+use world_model::{shore, wind};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -106,11 +105,7 @@ pub struct World {
 impl World {
     pub fn new(config: WorldConfig) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let hulls = config
-            .buoys
-            .iter()
-            .map(|b| Hull::new(b.params.hull, Vec2::from(b.start_m), b.start_heading_rad))
-            .collect();
+        let hulls = config.buoys.iter().map(|b| Hull::new(b.params.hull, Vec2::from(b.start_m), b.start_heading_rad)).collect();
         // Each sensor has its own stream, so that what one does (an outage) changes no other.
         let stream = |buoy: u32, sensor: u64| config.seed ^ (u64::from(buoy) << 32) ^ (sensor << 56);
         let gps = config.buoys.iter().map(|b| Gps::new(config.gps.clone(), stream(b.id, 1))).collect();
@@ -121,20 +116,8 @@ impl World {
         let sea = Sea::new(&config.waves, &mut ChaCha8Rng::seed_from_u64(config.seed ^ 0x5ea5_5ea5));
         // A buoy launched on land is aground from the start.
         let grounded = config.buoys.iter().map(|b| config.water.as_ref().is_some_and(|w| !w.contains(Vec2::from(b.start_m)))).collect();
-        let mut world = Self {
-            frame: LocalFrame::new(config.origin),
-            disturbances: vec![Disturbance::default(); config.buoys.len()],
-            rng,
-            hulls,
-            gps,
-            compasses,
-            batteries,
-            grounded,
-            wind,
-            sea,
-            tick: 0,
-            config,
-        };
+        let mut world =
+            Self { frame: LocalFrame::new(config.origin), disturbances: vec![Disturbance::default(); config.buoys.len()], rng, hulls, gps, compasses, batteries, grounded, wind, sea, tick: 0, config };
         world.update_environment();
         world
     }
@@ -208,14 +191,7 @@ impl World {
         let d = &mut self.disturbances[i];
         d.gps_error_m = measured.map(|m| [m.error_m.x, m.error_m.y]);
         d.gps_outage = self.gps[i].in_outage(now);
-        SensorFrame {
-            tick: self.tick,
-            t_ns: now,
-            gps: measured.map(|m| m.fix),
-            heading_rad: Some(heading),
-            battery_fraction: self.batteries[i].fraction(),
-            radio_delivered: Vec::new(),
-        }
+        SensorFrame { tick: self.tick, t_ns: now, gps: measured.map(|m| m.fix), heading_rad: Some(heading), battery_fraction: self.batteries[i].fraction(), radio_delivered: Vec::new() }
     }
 
     /// Advances every hull by one tick under its commands (none: idle). A buoy whose battery is
@@ -231,10 +207,7 @@ impl World {
             let params = self.config.buoys[i].params;
             let commands = if self.batteries[i].empty() { [0.0; 3] } else { cmd.unwrap_or([0.0; 3]) };
             let hull = &self.hulls[i];
-            let env = Environment {
-                current_mps: self.water_at(hull.position),
-                force_n: wind::windage_force(wind, hull.velocity, params.windage_area_m2, params.windage_cd),
-            };
+            let env = Environment { current_mps: self.water_at(hull.position), force_n: wind::windage_force(wind, hull.velocity, params.windage_area_m2, params.windage_cd) };
             let thrusts = commands.map(|c| params.hull.thrust_n(c));
             self.batteries[i].drain(thrusts, dt);
             if self.grounded[i] {
@@ -406,7 +379,14 @@ mod tests {
         let mut rough = config(100.0);
         rough.waves = WaveConfig { hs_m: 0.3, tp_s: 2.0, ..WaveConfig::default() };
         rough.buoys = (0..4)
-            .map(|i| BuoySetup { id: i, node: format!("b{i}"), class: BuoyClass::V1, params: ClassParams::of(BuoyClass::V1), start_m: [7.0 * f64::from(i), -3.0 * f64::from(i)], start_heading_rad: 0.0 })
+            .map(|i| BuoySetup {
+                id: i,
+                node: format!("b{i}"),
+                class: BuoyClass::V1,
+                params: ClassParams::of(BuoyClass::V1),
+                start_m: [7.0 * f64::from(i), -3.0 * f64::from(i)],
+                start_heading_rad: 0.0,
+            })
             .collect();
         rough.duration_s = 600.0;
         let mut world = World::new(rough);
@@ -461,10 +441,7 @@ mod tests {
     fn a_buoy_driven_onto_the_shore_stays_at_the_shoreline() {
         // The shore 5 m east of the buoy, which heads east at full thrust.
         let mut with_shore = config(100.0);
-        with_shore.water = Some(shore::Water::new(vec![shore::WaterBody {
-            outline_m: vec![[-50.0, -50.0], [5.0, -50.0], [5.0, 50.0], [-50.0, 50.0], [-50.0, -50.0]],
-            islands_m: vec![],
-        }]));
+        with_shore.water = Some(shore::Water::new(vec![shore::WaterBody { outline_m: vec![[-50.0, -50.0], [5.0, -50.0], [5.0, 50.0], [-50.0, 50.0], [-50.0, -50.0]], islands_m: vec![] }]));
         let mut world = World::new(with_shore);
         let full = Some([1.0, -std::f64::consts::FRAC_1_SQRT_2, -std::f64::consts::FRAC_1_SQRT_2]);
         let mut aground_at = None;

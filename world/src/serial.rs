@@ -94,10 +94,7 @@ pub fn gps_sentences(start_unix_ns: u64, t: SimNanos, fix: Option<&GpsFix>) -> [
             let [east, north] = f.velocity_mps;
             let sog_kn = east.hypot(north) * 3600.0 / 1852.0;
             let cog_deg = east.atan2(north).to_degrees().rem_euclid(360.0);
-            [
-                frame(&format!("GPGGA,{time},{lat},{lon},1,12,0.8,0.0,M,0.0,M,,")),
-                frame(&format!("GPRMC,{time},A,{lat},{lon},{sog_kn:.3},{cog_deg:.1},{date},,,A")),
-            ]
+            [frame(&format!("GPGGA,{time},{lat},{lon},1,12,0.8,0.0,M,0.0,M,,")), frame(&format!("GPRMC,{time},A,{lat},{lon},{sog_kn:.3},{cog_deg:.1},{date},,,A"))]
         }
         None => {
             let (time, date) = time_and_date(start_unix_ns + t);
@@ -372,12 +369,7 @@ mod tests {
 
     #[test]
     fn sentences_fit_the_standard_and_their_budget() {
-        let fix = GpsFix {
-            position: LatLon { lat_deg: -89.999_999_9, lon_deg: -179.999_999_9 },
-            quality: FixQuality::Fix3D,
-            t_ns: 86_399_990_000_000,
-            velocity_mps: [-99.0, -99.0],
-        };
+        let fix = GpsFix { position: LatLon { lat_deg: -89.999_999_9, lon_deg: -179.999_999_9 }, quality: FixQuality::Fix3D, t_ns: 86_399_990_000_000, velocity_mps: [-99.0, -99.0] };
         let [gga, rmc] = gps_sentences(DEFAULT_START_UNIX_NS, fix.t_ns, Some(&fix));
         assert!(gga.len() <= GGA_MAX_BYTES && rmc.len() <= RMC_MAX_BYTES, "{gga}{rmc}");
         assert!(heading_sentence(-0.001).len() <= HDT_MAX_BYTES);

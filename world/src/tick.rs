@@ -368,7 +368,7 @@ impl<'a> Lockstep<'a> {
     /// took. One that has sent nothing valid for a grace period has failed.
     fn serial_answers(&mut self, tick: u64, answers: &mut [Option<ActuatorFrame>], failures: &mut Vec<(u32, String)>) {
         let Some(lines) = &self.lines else { return };
-        for i in 0..self.n_buoys {
+        for (i, answer) in answers.iter_mut().enumerate().take(self.n_buoys) {
             if !self.nodes[i].alive {
                 continue;
             }
@@ -379,25 +379,13 @@ impl<'a> Lockstep<'a> {
                 failures.push((i as u32, reason));
                 continue;
             }
-            answers[i] = lines.command(i).map(|thrusters| ActuatorFrame {
-                tick,
-                thrusters,
-                radio_sent: Vec::new(),
-                telemetry: swarm_core::wire::Telemetry::default(),
-                faults: Vec::new(),
-            });
+            *answer = lines.command(i).map(|thrusters| ActuatorFrame { tick, thrusters, radio_sent: Vec::new(), telemetry: swarm_core::wire::Telemetry::default(), faults: Vec::new() });
         }
     }
 
     /// The tick's world frame, to the recorder and the radio emulator (which it wakes); returns
     /// the operator's faults, which come with the ground station's answer (a buoy's are ignored).
-    fn publish(
-        &mut self,
-        tick: u64,
-        sensors: Vec<Option<SensorFrame>>,
-        answers: &mut [Option<ActuatorFrame>],
-        failures: Vec<(u32, String)>,
-    ) -> anyhow::Result<Vec<Fault>> {
+    fn publish(&mut self, tick: u64, sensors: Vec<Option<SensorFrame>>, answers: &mut [Option<ActuatorFrame>], failures: Vec<(u32, String)>) -> anyhow::Result<Vec<Fault>> {
         let n_buoys = self.n_buoys;
         let faults: Vec<Fault> = answers[n_buoys..].iter_mut().flatten().flat_map(|a| std::mem::take(&mut a.faults)).collect();
         let buoys = (0..n_buoys)
@@ -451,8 +439,7 @@ impl<'a> Lockstep<'a> {
 
     /// The world's models one tick on, under each live buoy's thrust commands.
     fn advance(&mut self, answers: &[Option<ActuatorFrame>]) -> anyhow::Result<()> {
-        let commands: Vec<Option<[f64; 3]>> =
-            (0..self.n_buoys).map(|i| answers[i].as_ref().filter(|_| self.nodes[i].alive).map(|a| a.thrusters)).collect();
+        let commands: Vec<Option<[f64; 3]>> = (0..self.n_buoys).map(|i| answers[i].as_ref().filter(|_| self.nodes[i].alive).map(|a| a.thrusters)).collect();
         let start = Instant::now();
         if let Some((tick, i)) = self.spoil_at
             && tick == self.world.tick()
@@ -502,14 +489,7 @@ impl<'a> Lockstep<'a> {
         let mut pending: BTreeSet<usize> = (self.n_buoys..self.nodes.len()).filter(|i| self.nodes[*i].alive).collect();
         for i in &pending {
             let node = &self.nodes[*i];
-            node.sensors.send(&SensorFrame {
-                tick: tick + 1,
-                t_ns: self.world.now(),
-                gps: None,
-                heading_rad: None,
-                battery_fraction: 1.0,
-                radio_delivered: node.radio_delivered.clone(),
-            })?;
+            node.sensors.send(&SensorFrame { tick: tick + 1, t_ns: self.world.now(), gps: None, heading_rad: None, battery_fraction: 1.0, radio_delivered: node.radio_delivered.clone() })?;
             node.wake.notify()?;
         }
         let deadline = Instant::now() + self.grace;
@@ -566,8 +546,7 @@ impl<'a> Lockstep<'a> {
             if sweep {
                 next_sweep = now + Duration::from_secs(1);
             }
-            let polled: Vec<usize> =
-                if sweep { pending.iter().copied().collect() } else { woken.iter().map(|id| id.as_value()).filter(|i| pending.contains(i)).collect() };
+            let polled: Vec<usize> = if sweep { pending.iter().copied().collect() } else { woken.iter().map(|id| id.as_value()).filter(|i| pending.contains(i)).collect() };
             for i in polled {
                 while let Some(frame) = self.nodes[i].actuators.try_recv::<ActuatorFrame>()? {
                     if frame.tick == READY_TICK {

@@ -117,19 +117,9 @@ pub fn run_sweep(file: &Path, out: &Path, jobs: Option<usize>, speed_rule: Optio
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let runs = setup.points().len();
-    eprintln!(
-        "sweep {}: {runs} runs ({} agents, speed rule {:?}, R_s = {:.3} m) on {jobs} threads",
-        file.display(),
-        setup.n,
-        setup.speed_rule,
-        setup.sensing_radius_m
-    );
+    eprintln!("sweep {}: {runs} runs ({} agents, speed rule {:?}, R_s = {:.3} m) on {jobs} threads", file.display(), setup.n, setup.speed_rule, setup.sensing_radius_m);
     let bar = ProgressBar::new(setup.total_steps());
-    bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% of integration steps, eta {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent:>3}% of integration steps, eta {eta}").expect("valid template").progress_chars("=> "));
     let t = Instant::now();
     let results = setup.run_all(jobs, &|n| bar.inc(n))?;
     bar.finish_and_clear();

@@ -144,9 +144,7 @@ impl CtlCommand {
             CtlCommand::Kill { buoy } => OperatorEntry { buoy: Some(buoy), ..OperatorEntry::new(CommandKind::Kill) },
             CtlCommand::Restart { buoy, boot_s } => OperatorEntry { buoy: Some(buoy), seconds: boot_s, ..OperatorEntry::new(CommandKind::Restart) },
             CtlCommand::GpsOutage { buoy, seconds } => OperatorEntry { buoy: Some(buoy), seconds: Some(seconds), ..OperatorEntry::new(CommandKind::GpsOutage) },
-            CtlCommand::Jam { seconds, center_m, radius_m } => {
-                OperatorEntry { seconds: Some(seconds), center_m: pair(center_m), radius_m, ..OperatorEntry::new(CommandKind::Jam) }
-            }
+            CtlCommand::Jam { seconds, center_m, radius_m } => OperatorEntry { seconds: Some(seconds), center_m: pair(center_m), radius_m, ..OperatorEntry::new(CommandKind::Jam) },
             CtlCommand::Partition { groups, seconds } => OperatorEntry {
                 groups: Some(groups.split('/').map(|g| g.split(',').map(|n| n.trim().to_owned()).filter(|n| !n.is_empty()).collect()).collect()),
                 seconds: Some(seconds),

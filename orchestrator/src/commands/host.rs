@@ -39,8 +39,7 @@ pub(super) fn host(args: HostArgs) -> anyhow::Result<()> {
     let key = match (key, key_file) {
         (Some(key), _) => key,
         (None, Some(file)) => std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?.trim().to_owned(),
-        (None, None) => std::env::var("BST_HOST_KEY")
-            .map_err(|_| anyhow::anyhow!("give the key the run prints while it waits for its hosts: --key KEY, --key-file FILE or BST_HOST_KEY"))?,
+        (None, None) => std::env::var("BST_HOST_KEY").map_err(|_| anyhow::anyhow!("give the key the run prints while it waits for its hosts: --key KEY, --key-file FILE or BST_HOST_KEY"))?,
     };
     anyhow::ensure!(remind_s.is_finite() && remind_s > 0.0, "--remind-s {remind_s}: a positive number of seconds");
     swarm_link::process::init_logging(None);

@@ -48,23 +48,10 @@ pub(super) fn run(args: RunArgs) -> anyhow::Result<()> {
     for w in &loaded.warnings {
         eprintln!("warning: {w}");
     }
-    let name = if loaded.scenario.scenario.name.is_empty() {
-        file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into())
-    } else {
-        loaded.scenario.scenario.name.clone()
-    };
+    let name =
+        if loaded.scenario.scenario.name.is_empty() { file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into()) } else { loaded.scenario.scenario.name.clone() };
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
-    let opts = RunOptions {
-        out: out.clone(),
-        seed,
-        until_s: until,
-        realtime,
-        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        force,
-        record,
-        live,
-        hardware,
-    };
+    let opts = RunOptions { out: out.clone(), seed, until_s: until, realtime, progress: std::io::IsTerminal::is_terminal(&std::io::stderr()), force, record, live, hardware };
     eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
     let s = crate::run::run(&loaded, &opts)?;
     print_summary(&s, loaded.scenario.trial.as_ref().map_or(0.0, |t| t.course_m));
@@ -74,32 +61,22 @@ pub(super) fn run(args: RunArgs) -> anyhow::Result<()> {
         let measured = e.measured.map_or_else(|| "never measured".to_owned(), |m| format!("{m:.4}"));
         println!("expect {}: {} (measured {measured})", e.expectation, if e.passed { "passed" } else { "FAILED" });
     }
-    let failed: Vec<String> = s
-        .expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .map(|e| format!("{} (measured {})", e.expectation, e.measured.map_or_else(|| "nothing".to_owned(), |m| format!("{m:.4}"))))
-        .collect();
+    let failed: Vec<String> =
+        s.expectations.iter().filter(|e| !e.passed).map(|e| format!("{} (measured {})", e.expectation, e.measured.map_or_else(|| "nothing".to_owned(), |m| format!("{m:.4}")))).collect();
     anyhow::ensure!(failed.is_empty(), "{} expectation(s) failed: {}", failed.len(), failed.join("; "));
     Ok(())
 }
 
 /// The run's outcome, metrics, radio, speed trial and truth digest, a line each.
 fn print_summary(s: &Summary, course_m: f64) {
-    println!(
-        "{}: {:.1} s simulated in {:.1} s ({:.1}x real time), {} agents, {} failed",
-        s.outcome, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.agents_started, s.agents_failed
-    );
+    println!("{}: {:.1} s simulated in {:.1} s ({:.1}x real time), {} agents, {} failed", s.outcome, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.agents_started, s.agents_failed);
     if s.p_t_mean.is_nan() {
         println!(
             "P_T and P_C means: none, the run ended at {:.1} s, before their window opens at {:.1} s ([run] metrics_from_s, or the mission's start); P_T start {:.3}, end {:.3}; P_C start {:.3}, end {:.3}",
             s.sim_time_s, s.metrics_from_s, s.p_t_start, s.p_t_end, s.p_c_start, s.p_c_end
         );
     } else {
-        println!(
-            "P_T mean {:.3} (start {:.3}, end {:.3}); P_C mean {:.3} (start {:.3}, end {:.3})",
-            s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end
-        );
+        println!("P_T mean {:.3} (start {:.3}, end {:.3}); P_C mean {:.3} (start {:.3}, end {:.3})", s.p_t_mean, s.p_t_start, s.p_t_end, s.p_c_mean, s.p_c_start, s.p_c_end);
     }
     println!(
         "radio: {} sent ({} relays), {} delivered (mean latency {:.3} s), {} dropped: {}",
@@ -108,11 +85,7 @@ fn print_summary(s: &Summary, course_m: f64) {
         s.radio.messages_delivered,
         s.mean_latency_s,
         s.radio.messages_dropped,
-        if s.radio.dropped_by_reason.is_empty() {
-            "none".to_owned()
-        } else {
-            s.radio.dropped_by_reason.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", ")
-        }
+        if s.radio.dropped_by_reason.is_empty() { "none".to_owned() } else { s.radio.dropped_by_reason.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", ") }
     );
     if let Some(trial) = &s.trial {
         println!("speed trial, {course_m} m per leg:");

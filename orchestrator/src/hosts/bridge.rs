@@ -1,13 +1,13 @@
 //! The orchestrator's side of a run over several hosts: its router for the host daemons, their
 //! events, and a bridge for each host between the world's iceoryx2 and the router.
 
-use tracing::warn;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tracing::warn;
 
 use swarm_core::wire::{self, Assignment, HostAnswers, HostOrder, HostReport};
 use swarm_link::{EventId, Ipc, IpcSettings, LinkError, host_keys, names};
@@ -221,8 +221,7 @@ fn world_to_host(settings: &IpcSettings, host: &RemoteHost, session: &zenoh::Ses
     let frames = ipc.subscriber(&names::host_sensors(&host.name))?;
     let wake = ipc.listener(&names::host_wake(&host.name))?;
     let key = host_keys::sensors(&host.name);
-    let publisher =
-        session.declare_publisher(key.clone()).congestion_control(CongestionControl::Block).express(true).wait().map_err(|e| zerr("publisher", e))?;
+    let publisher = session.declare_publisher(key.clone()).congestion_control(CongestionControl::Block).express(true).wait().map_err(|e| zerr("publisher", e))?;
     while !stop.load(Ordering::Relaxed) {
         match wake.wait(&ipc, Duration::from_millis(200)) {
             Ok(_) => {}

@@ -86,10 +86,7 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
                     std::process::exit(0);
                 }
                 if start.elapsed() >= next {
-                    eprintln!(
-                        "host {name}: still not in after {:.0} s: is a run listening on {join}, does it name this host, and is the key the one its joining command gives?",
-                        next.as_secs_f64()
-                    );
+                    eprintln!("host {name}: still not in after {:.0} s: is a run listening on {join}, does it name this host, and is the key the one its joining command gives?", next.as_secs_f64());
                     next += every;
                 }
                 std::thread::sleep(Duration::from_millis(100));
@@ -173,14 +170,7 @@ struct Expected {
 }
 
 /// Runs one assignment to its end; returns why it ended.
-fn run_assignment(
-    opts: &HostOptions,
-    addr: &str,
-    session: &zenoh::Session,
-    a: &Assignment,
-    orders: &Receiver<HostOrder>,
-    report: &dyn Fn(HostReport) -> anyhow::Result<()>,
-) -> anyhow::Result<String> {
+fn run_assignment(opts: &HostOptions, addr: &str, session: &zenoh::Session, a: &Assignment, orders: &Receiver<HostOrder>, report: &dyn Fn(HostReport) -> anyhow::Result<()>) -> anyhow::Result<String> {
     crate::runtime::launch::Capacity::of_this_host().check(a.agents.len())?;
     anyhow::ensure!(a.agents.len() as u64 <= opts.room(), "{} agents are more than this host offers ({})", a.agents.len(), opts.room());
     let runtime = crate::runtime::dir::RuntimeDir::create()?;

@@ -28,14 +28,31 @@ use zenoh::qos::CongestionControl;
 /// What the control plane tells the orchestrator's supervising loop.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    Offer { host: String, cpus: u32, max_buoys: u64 },
-    Started { host: String },
-    Refused { host: String, reason: String },
+    Offer {
+        host: String,
+        cpus: u32,
+        max_buoys: u64,
+    },
+    Started {
+        host: String,
+    },
+    Refused {
+        host: String,
+        reason: String,
+    },
     /// One of a host's agents exited (`id`: its node index).
-    Died { host: String, id: u32, reason: String },
-    Stopped { host: String },
+    Died {
+        host: String,
+        id: u32,
+        reason: String,
+    },
+    Stopped {
+        host: String,
+    },
     /// The host's session went (its daemon killed, its machine or network gone).
-    Lost { host: String },
+    Lost {
+        host: String,
+    },
 }
 
 /// Messages the bridges and the control plane dropped as malformed, as not the sender's to
@@ -60,11 +77,7 @@ pub struct DroppedCounts {
 
 impl Dropped {
     pub fn counts(&self) -> DroppedCounts {
-        DroppedCounts {
-            malformed: self.malformed.load(Ordering::Relaxed),
-            not_its_own: self.not_its_own.load(Ordering::Relaxed),
-            overflow: self.overflow.load(Ordering::Relaxed),
-        }
+        DroppedCounts { malformed: self.malformed.load(Ordering::Relaxed), not_its_own: self.not_its_own.load(Ordering::Relaxed), overflow: self.overflow.load(Ordering::Relaxed) }
     }
 }
 

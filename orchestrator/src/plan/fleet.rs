@@ -83,4 +83,3 @@ pub fn hull_calibration(h: &world_model::hull::HullParams) -> buoy_behaviour::th
         thrust_curve_exponent: h.thrust_curve_exponent,
     }
 }
-

@@ -194,10 +194,14 @@ fn agent_files(
                 None => iceoryx2_hardware(&b.node, ipc)?,
                 Some(c) => {
                     let log = std::path::absolute(config_dir.parent().unwrap_or(config_dir).join("field").join(format!("{}.mcap", b.node)))?;
-                    format!("{}
+                    format!(
+                        "{}
 [field_log]
 path = {:?}
-", serial_hardware(c, &b.node, startup_s), log)
+",
+                        serial_hardware(c, &b.node, startup_s),
+                        log
+                    )
                 }
             };
             write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, secrets))?;

@@ -24,16 +24,10 @@ impl Secrets {
         let swarm_key = given.swarm_key.as_deref().map_or_else(|| Ok(SwarmKey::from_bytes(bytes())), SwarmKey::from_hex)?;
         let mission_signer = given.mission_signing_key.as_deref().map_or_else(|| Ok(MissionSigner::from_seed(bytes())), MissionSigner::from_hex)?;
         let mission_verifier = given.mission_public_key.as_deref().map_or_else(|| Ok(mission_signer.verifier()), MissionVerifier::from_hex)?;
-        Ok(Self {
-            swarm_key,
-            mission_signer,
-            mission_verifier,
-            passwords: nodes.map(|n| (n, swarm_core::auth::to_hex(&bytes()[..16]))).collect(),
-        })
+        Ok(Self { swarm_key, mission_signer, mission_verifier, passwords: nodes.map(|n| (n, swarm_core::auth::to_hex(&bytes()[..16]))).collect() })
     }
 
     pub fn password(&self, node: &str) -> &str {
         self.passwords.iter().find(|(n, _)| n == node).map_or("", |(_, p)| p.as_str())
     }
 }
-

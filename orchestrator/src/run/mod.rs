@@ -18,10 +18,10 @@ use swarm_scenario::Loaded;
 use crate::hosts::bridge::Hosts;
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::{Plan, plan};
-use swarm_recorder::Recorder;
-use swarm_recorder::stats::BuoyStats;
 use crate::run::summary::{Summary, metrics_from_s};
 use crate::run::supervise::Supervisor;
+use swarm_recorder::Recorder;
+use swarm_recorder::stats::BuoyStats;
 
 /// Runs the scenario; the summary says how it ended. An error means the run could not be done.
 pub fn run(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Summary> {
@@ -82,11 +82,7 @@ fn join_hosts(scenario: &Loaded, plan: &Plan) -> anyhow::Result<Option<Hosts>> {
     // A host given more than it can run is refused here, before anything starts.
     for h in &plan.hosts {
         let (share, can) = (h.remote.nodes.len() as u64, room.get(&h.remote.name).copied().unwrap_or(0));
-        anyhow::ensure!(
-            share <= can,
-            "host {} can run {can} agents (its memory, processes and file descriptors); the run gives it {share}: give it fewer with [hosts] buoys",
-            h.remote.name
-        );
+        anyhow::ensure!(share <= can, "host {} can run {can} agents (its memory, processes and file descriptors); the run gives it {share}: give it fewer with [hosts] buoys", h.remote.name);
     }
     Ok(Some(hosts))
 }
@@ -96,11 +92,7 @@ fn open_recorder(scenario: &Loaded, opts: &RunOptions, plan: &Plan) -> anyhow::R
     let s = &scenario.scenario;
     let n = plan.buoys.len();
     let sensing_radius_m = s.metrics.sensing_radius_m.unwrap_or_else(|| equal_area_radius(plan.missions[0].target.surface_m2(), n));
-    let stats: Vec<BuoyStats> = plan
-        .buoys
-        .iter()
-        .map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() })
-        .collect();
+    let stats: Vec<BuoyStats> = plan.buoys.iter().map(|b| BuoyStats { id: b.id, node: b.node.clone(), class: b.class.name().into(), final_position_m: b.start_m, ..Default::default() }).collect();
     let record_level = opts.record.unwrap_or(scenario.run_section()?.record);
     let recorder = Recorder::create(
         &plan.run_dir.join("run.mcap"),

@@ -10,12 +10,12 @@ use swarm_scenario::{Loaded, RecordLevel};
 
 use crate::expect::Checked;
 use crate::hosts::{DroppedCounts, HostSummary};
-use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
+use crate::plan::options::{Hardware, RunOptions};
+use crate::run::ground::GroundReport;
 use swarm_recorder::stats::{BuoyStats, CpuPerTick, MessagesRejected, RadioStats};
 use swarm_recorder::{Recorder, Recording};
-use crate::run::ground::GroundReport;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -132,16 +132,11 @@ impl MemoryReport {
     }
 
     pub(super) fn finish(&mut self) {
-        let growth: Vec<f64> = self
-            .processes
-            .iter()
-            .filter_map(|p| Some(p.end_kib? as f64 / p.first_minute_kib? as f64 - 1.0))
-            .collect();
+        let growth: Vec<f64> = self.processes.iter().filter_map(|p| Some(p.end_kib? as f64 / p.first_minute_kib? as f64 - 1.0)).collect();
         self.max_growth = growth.iter().copied().reduce(f64::max);
         self.steady = self.max_growth.map(|g| g <= 0.10);
     }
 }
-
 
 /// What is left of a run once everything has stopped: what the summary is made of.
 pub(super) struct Stopped {
@@ -256,12 +251,7 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
         recording_bytes,
         recording_bytes_per_buoy_second: recording_bytes as f64 / (n.max(1) as f64 * sim_time_s.max(1e-9)),
         agent_pids,
-        hosts: plan
-            .hosts
-            .iter()
-            .zip(host_states)
-            .map(|(h, state)| HostSummary { name: h.remote.name.clone(), buoys: h.remote.nodes.len(), state })
-            .collect(),
+        hosts: plan.hosts.iter().zip(host_states).map(|(h, state)| HostSummary { name: h.remote.name.clone(), buoys: h.remote.nodes.len(), state }).collect(),
         host_messages_dropped,
         trial,
         buoys,

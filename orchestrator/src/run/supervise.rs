@@ -20,10 +20,10 @@ use crate::hosts::bridge::Hosts;
 use crate::operator::Console;
 use crate::plan::Plan;
 use crate::plan::fleet::GROUND;
-use swarm_recorder::Recorder;
 use crate::run::ground::{Frame, GroundReport, PlanForGround, RECORDER_QUEUE, RecordingEnd, Shared, ground_station, record};
 use crate::run::summary::{MemoryReport, Stopped};
 use crate::runtime::launch::{Children, binary};
+use swarm_recorder::Recorder;
 
 /// The run under way: every process and thread it started, and what it has seen of them.
 pub(super) struct Supervisor<'a> {
@@ -254,8 +254,7 @@ impl<'a> Supervisor<'a> {
                 // The test suite's fault for a restarted process only (`BST_INJECT_RESTART_FAULT`,
                 // an agent fault such as `hang-before-join`): a new build that hangs at boot.
                 // Nothing else sets it.
-                let fault: Vec<(String, String)> =
-                    std::env::var("BST_INJECT_RESTART_FAULT").ok().map(|f| ("BST_INJECT_AGENT_FAULT".to_owned(), format!("{node}:{f}"))).into_iter().collect();
+                let fault: Vec<(String, String)> = std::env::var("BST_INJECT_RESTART_FAULT").ok().map(|f| ("BST_INJECT_AGENT_FAULT".to_owned(), format!("{node}:{f}"))).into_iter().collect();
                 self.agent_idx[k] = Some(self.children.spawn_with_env(&node, &self.agent_bin, &[self.plan.agents[k].0.as_os_str()], &log, &fault)?);
             }
         }
@@ -368,10 +367,9 @@ impl<'a> Supervisor<'a> {
                 // A station that did not answer because the radio emulator's deliveries never
                 // came: the emulator is the cause, whichever of the two waits ran out first.
                 let awaiting = match self.shared.awaiting_radio_tick.load(Ordering::Relaxed) {
-                    t if t > 0 && why.contains("did not answer tick") => format!(
-                        "; the ground station was still waiting for the radio messages the radio emulator said it had delivered at tick {}: the radio emulator is hung or lost them",
-                        t - 1
-                    ),
+                    t if t > 0 && why.contains("did not answer tick") => {
+                        format!("; the ground station was still waiting for the radio messages the radio emulator said it had delivered at tick {}: the radio emulator is hung or lost them", t - 1)
+                    }
                     _ => String::new(),
                 };
                 format!("world failed ({status}){why}{awaiting}")
@@ -413,8 +411,7 @@ impl<'a> Supervisor<'a> {
             }
         }
         if let Some(hosts) = self.hosts.take() {
-            let names: Vec<String> =
-                plan.hosts.iter().zip(&self.host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
+            let names: Vec<String> = plan.hosts.iter().zip(&self.host_states).filter(|(_, s)| *s == "completed").map(|(h, _)| h.remote.name.clone()).collect();
             for (host, state) in hosts.stop(&names, Duration::from_secs(10)) {
                 eprintln!("warning: host {host} {}", if state == "lost" { "was lost at the end of the run" } else { "did not say it had stopped its agents" });
                 if let Some(h) = plan.hosts.iter().position(|h| h.remote.name == host) {

@@ -23,11 +23,7 @@ pub fn bin_dir() -> anyhow::Result<PathBuf> {
 
 pub fn binary(name: &str) -> anyhow::Result<PathBuf> {
     let path = bin_dir()?.join(name);
-    anyhow::ensure!(
-        path.exists(),
-        "{} not found: build the workspace's binaries first (cargo build --release --workspace)",
-        path.display()
-    );
+    anyhow::ensure!(path.exists(), "{} not found: build the workspace's binaries first (cargo build --release --workspace)", path.display());
     Ok(path)
 }
 
@@ -154,28 +150,16 @@ pub struct Capacity {
 impl Capacity {
     pub fn of_this_host() -> Self {
         let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap_or_default();
-        let available_bytes = meminfo
-            .lines()
-            .find_map(|l| l.strip_prefix("MemAvailable:"))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-            .map_or(u64::MAX, |kib| kib * 1024);
+        let available_bytes = meminfo.lines().find_map(|l| l.strip_prefix("MemAvailable:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()).map_or(u64::MAX, |kib| kib * 1024);
         let read_u64 = |path: &str| std::fs::read_to_string(path).ok().and_then(|t| t.trim().parse::<u64>().ok());
         let pid_max = read_u64("/proc/sys/kernel/pid_max").unwrap_or(u64::MAX);
         let threads_max = read_u64("/proc/sys/kernel/threads-max").unwrap_or(u64::MAX);
         // `/proc/loadavg`: "0.1 0.2 0.3 running/total last-pid".
-        let tasks = std::fs::read_to_string("/proc/loadavg")
-            .ok()
-            .and_then(|t| t.split_whitespace().nth(3).and_then(|f| f.split('/').nth(1)).and_then(|n| n.parse::<u64>().ok()))
-            .unwrap_or(0);
+        let tasks = std::fs::read_to_string("/proc/loadavg").ok().and_then(|t| t.split_whitespace().nth(3).and_then(|f| f.split('/').nth(1)).and_then(|n| n.parse::<u64>().ok())).unwrap_or(0);
         let free_pids = pid_max.min(threads_max).saturating_sub(tasks);
         // The world raises its soft limit to the hard one; a child inherits ours.
         let limits = std::fs::read_to_string("/proc/self/limits").unwrap_or_default();
-        let fd_limit = limits
-            .lines()
-            .find(|l| l.starts_with("Max open files"))
-            .and_then(|l| l.split_whitespace().nth(4))
-            .and_then(|v| v.parse::<u64>().ok())
-            .unwrap_or(u64::MAX);
+        let fd_limit = limits.lines().find(|l| l.starts_with("Max open files")).and_then(|l| l.split_whitespace().nth(4)).and_then(|v| v.parse::<u64>().ok()).unwrap_or(u64::MAX);
         Self {
             by_memory: available_bytes.saturating_sub(cost::RESERVE_BYTES) / cost::AGENT_BYTES,
             available_bytes,

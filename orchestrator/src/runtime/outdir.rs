@@ -16,7 +16,6 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-
 /// The marker and lock file of a run's output directory.
 pub const MARKER: &str = ".bst-run";
 
@@ -113,7 +112,10 @@ pub fn state(dir: &Path) -> RunState {
         Err(std::fs::TryLockError::Error(_)) => RunState::NoRun,
         Ok(()) if died(dir) => {
             let reached = reached_s(&dir.join("run.mcap"));
-            let outcome = format!("crashed: the orchestrator (pid {pid}) stopped without finishing, at t = {} (the recording's last whole chunk)", reached.map_or_else(|| "an unknown time".to_owned(), |t| format!("{t:.1} s")));
+            let outcome = format!(
+                "crashed: the orchestrator (pid {pid}) stopped without finishing, at t = {} (the recording's last whole chunk)",
+                reached.map_or_else(|| "an unknown time".to_owned(), |t| format!("{t:.1} s"))
+            );
             let _ = std::fs::write(dir.join("summary.json"), serde_json::json!({ "outcome": outcome, "reached_s": reached, "pid": pid }).to_string() + "\n");
             RunState::Crashed { pid, reached_s: reached }
         }

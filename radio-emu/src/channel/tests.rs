@@ -9,8 +9,7 @@ use swarm_core::wire::nanos;
 const TICK_S: f64 = 0.1;
 
 fn channel(relay_hops: u32, latency_s: f64, names: &[&str]) -> Channel {
-    let config =
-        LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), station_range_m: None, loss: 0.0, latency_s, physical: Default::default(), relay_hops, events: Vec::new() };
+    let config = LinkConfig { model: ModelKind::Simple, range_m: Some(100.0), station_range_m: None, loss: 0.0, latency_s, physical: Default::default(), relay_hops, events: Vec::new() };
     let names: Vec<String> = names.iter().map(|n| n.to_string()).collect();
     let n = names.len();
     Channel::new(Links::new(config, names, TICK_S), 7, TICK_S, n)

@@ -34,11 +34,7 @@ fn a_mission_off_the_earth_for_no_swarm_or_with_a_bad_area_is_malformed() {
     };
     assert_eq!(decode::<Mission>(&encode(&good)), Ok(good.clone()));
     let bad_area = TargetSpec::Peanut { r0_m: -1.0, axis_rad: 0.0, center_m: [0.0, 0.0], law: AlphaLaw::Fixed { alpha: 1.0 } };
-    for bad in [
-        Mission { swarm_size: 0, ..good.clone() },
-        Mission { origin: LatLon { lat_deg: 91.0, lon_deg: 0.0 }, ..good.clone() },
-        Mission { target: bad_area, ..good.clone() },
-    ] {
+    for bad in [Mission { swarm_size: 0, ..good.clone() }, Mission { origin: LatLon { lat_deg: 91.0, lon_deg: 0.0 }, ..good.clone() }, Mission { target: bad_area, ..good.clone() }] {
         assert!(matches!(decode::<Mission>(&encode(&bad)), Err(WireError::Malformed { .. })), "{bad:?}");
     }
 }
@@ -110,7 +106,8 @@ fn every_frame_kind_round_trips() {
     same(SensorFrame { gps: None, heading_rad: None, ..sensors.clone() });
     let mut rejected = crate::rejection::Rejections::default();
     rejected.count(crate::rejection::Rejection::Replayed);
-    let telemetry = Telemetry { cpu_ns: 12_345, estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
+    let telemetry =
+        Telemetry { cpu_ns: 12_345, estimate_m: Some([1.5, -2.5]), desired_velocity_mps: [0.1, 0.2], neighbours: 3, neighbours_heard: 9, beacons_received: 99, mission_seq: Some(2), rejected };
     let actuators = ActuatorFrame { tick: 77, thrusters: [1.0, -0.5, 0.25], radio_sent: vec![1, u64::MAX], telemetry, faults: vec![] };
     same(actuators.clone());
     let faults = vec![
@@ -122,17 +119,32 @@ fn every_frame_kind_round_trips() {
     ];
     same(ActuatorFrame { faults: faults.clone(), ..actuators.clone() });
     let truth = TruthState { position_m: [10.0, -20.0], velocity_mps: [0.3, 0.4], heading_rad: 1.0, yaw_rate_rad_s: -0.1 };
-    let disturbance = Disturbance { wind_mps: [5.0, 1.0], current_mps: [0.1, 0.0], gps_error_m: Some([0.5, -0.5]), gps_outage: true, grounded: true, battery_fraction: 0.9, battery_empty: true, heave_m: 0.25, surface_slope: -0.125 };
-    let buoys = (0..40)
-        .map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) })
-        .collect();
+    let disturbance = Disturbance {
+        wind_mps: [5.0, 1.0],
+        current_mps: [0.1, 0.0],
+        gps_error_m: Some([0.5, -0.5]),
+        gps_outage: true,
+        grounded: true,
+        battery_fraction: 0.9,
+        battery_empty: true,
+        heave_m: 0.25,
+        surface_slope: -0.125,
+    };
+    let buoys = (0..40).map(|id| BuoyTick { id, truth, disturbance, alive: id % 3 != 0, sensors: Some(sensors.clone()), actuators: (id % 2 == 0).then(|| actuators.clone()) }).collect();
     let nodes = vec![NodeStatus { name: "b0".into(), radio_sent: vec![5], alive: true }, NodeStatus { name: "gs".into(), radio_sent: vec![], alive: false }];
     same(WorldFrame { tick: 77, t_ns: 7_700_000_000, buoys, nodes, failures: vec![(3, "exited (signal 9)".into())], faults, model_wall_ns: 1234, cpu_ns: 99 });
     let fates = [Fate::Delivered(5), Fate::OutOfRange, Fate::Shadowed, Fate::Burst, Fate::Collision, Fate::ChannelBusy, Fate::Jammed, Fate::Partition, Fate::Lost, Fate::ReceiverDown, Fate::Duplicate];
     let receptions = fates.iter().enumerate().map(|(i, fate)| Reception { receiver: i as u32, distance_m: i as f64 * 1.5, fate: *fate }).collect();
     let tx = Transmission { sender: 2, key: "swarm/beacon".into(), bytes: 54, sent_ns: 1, start_ns: 2, end_ns: 3, relay_of: Some(7), hops: 2, receptions, out_of_range: 4 };
     let refused = Refused { node: Some(3), key: "swarm/beacon/4".into(), bytes: 54, why: crate::rejection::Rejection::NotAuthorised };
-    same(RadioFrame { tick: 77, work_wall_ns: 5, cpu_ns: 6, delivered: vec![vec![1, 2], vec![], vec![3]], transmissions: vec![tx], rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::rejection::Rejection::TooLarge }] });
+    same(RadioFrame {
+        tick: 77,
+        work_wall_ns: 5,
+        cpu_ns: 6,
+        delivered: vec![vec![1, 2], vec![], vec![3]],
+        transmissions: vec![tx],
+        rejected: vec![refused, Refused { node: None, key: "x".into(), bytes: 0, why: crate::rejection::Rejection::TooLarge }],
+    });
     same(Control::NodeDied { id: 5, reason: "did not answer".into() });
     same(HostSensors { tick: 77, frames: vec![(3, sensors.clone()), (9, sensors)] });
     same(HostAnswers { frames: vec![(3, actuators.clone()), (9, ActuatorFrame { tick: READY_TICK, ..actuators })] });
@@ -203,10 +215,7 @@ fn decode_every_kind(bytes: &[u8]) {
     let _ = decode::<HostOrder>(bytes);
     let _ = decode::<Assignment>(bytes);
     let _ = kind_of(bytes);
-    let keys = crate::auth::Keys {
-        swarm: crate::auth::SwarmKey::from_bytes([1; 32]),
-        missions: crate::auth::MissionSigner::from_seed([2; 32]).verifier(),
-    };
+    let keys = crate::auth::Keys { swarm: crate::auth::SwarmKey::from_bytes([1; 32]), missions: crate::auth::MissionSigner::from_seed([2; 32]).verifier() };
     let _ = crate::auth::open(bytes, &keys);
 }
 

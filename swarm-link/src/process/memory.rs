@@ -32,13 +32,8 @@ pub fn pristine_file_mappings(smaps: &str) -> Vec<FilePages> {
             let perms = fields.next().unwrap_or("");
             let inode = fields.nth(2).unwrap_or("0");
             let path = fields.next().unwrap_or("");
-            let candidate = perms.len() == 4
-                && perms.as_bytes()[0] == b'r'
-                && perms.as_bytes()[1] == b'-'
-                && perms.as_bytes()[3] == b'p'
-                && inode != "0"
-                && path.starts_with('/')
-                && fields.next().is_none();
+            let candidate =
+                perms.len() == 4 && perms.as_bytes()[0] == b'r' && perms.as_bytes()[1] == b'-' && perms.as_bytes()[3] == b'p' && inode != "0" && path.starts_with('/') && fields.next().is_none();
             current = Some((FilePages { start, end, resident_bytes: 0 }, candidate));
             continue;
         }

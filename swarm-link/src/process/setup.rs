@@ -25,9 +25,5 @@ pub enum ConfigError {
 pub fn read_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: name.clone(), source })?;
-    toml::from_str(&text).map_err(|e| ConfigError::Parse {
-        path: name,
-        line: e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0),
-        message: e.message().trim().to_owned(),
-    })
+    toml::from_str(&text).map_err(|e| ConfigError::Parse { path: name, line: e.span().map(|s| text[..s.start].matches('\n').count() + 1).unwrap_or(0), message: e.message().trim().to_owned() })
 }
