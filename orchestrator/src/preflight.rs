@@ -128,7 +128,7 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
     let (buoys, speeds) = crate::plan::fleet::fleet(scenario, run.seed);
-    let ipc = swarm_link::IpcSettings { prefix: "unused_".into(), run_id: "preflight".into(), root_dir: "/nonexistent".into(), max_nodes: 1 };
+    let ipc = swarm_link::IpcSettings::unused(1);
     let start_s = s.mission.start_s;
     let mut world = world::World::new(crate::plan::configs::world_config(scenario, ipc, run.seed, start_s + window_s, buoys.clone()));
     let mut agents: Vec<buoy_behaviour::buoy::Buoy> = buoys
@@ -416,8 +416,8 @@ pub fn link_range_m(scenario: &Loaded, bytes: usize) -> Option<f64> {
 /// The physical model: the distance between antennas at `ha` and `hb` m within which it
 /// delivers [`LINK_DELIVERY`] of `bytes`-byte packets; none if everywhere.
 fn delivery_range_m(scenario: &Loaded, bytes: usize, ha: f64, hb: f64) -> Option<f64> {
-    let r = &scenario.scenario.radio;
-    let config = radio_model::LinkConfig { model: r.model, range_m: None, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
+    // The link alone: no range cut, relays or scripted events.
+    let config = radio_model::LinkConfig { range_m: None, station_range_m: None, relay_hops: 0, events: Vec::new(), ..scenario.scenario.radio.link_config() };
     let links = radio_model::Links::new(config, vec!["b0".into(), "gs".into()], 0.1);
     let delivers = |d: f64| links.expected_delivery_between(d, bytes, ha, hb) >= LINK_DELIVERY;
     if !delivers(0.5) {

@@ -117,9 +117,8 @@ pub fn calibrate(req: &Request) -> anyhow::Result<(Calibration, plot::Curves)> {
             });
             let water = drift(0).zip(drift(1)).map(|(x, y)| swarm_core::Vec2::new(x, y) + stokes);
             fitted.extend(hull::fit(&logs, &entries, &entry_of, water));
-            let r = &s.scenario.radio;
-            let config =
-                radio_model::LinkConfig { model: r.model, range_m: r.range_m, station_range_m: None, loss: r.loss, latency_s: r.latency_s, physical: r.physical, relay_hops: 0, events: Vec::new() };
+            // Between buoys, as the logs heard them: no station range, relays or scripted events.
+            let config = radio_model::LinkConfig { station_range_m: None, relay_hops: 0, events: Vec::new(), ..s.scenario.radio.link_config() };
             let heard = fits::distances(&logs);
             let fit = radio::fit(&heard, &config, logs.beacon_bytes.unwrap_or(100) as usize);
             fitted.extend(fit.fitted);

@@ -38,22 +38,8 @@ pub fn orchestrator(endpoint: &str, dictionary_file: &str, hosts: &[String]) -> 
         policies.push(serde_json::json!({ "rules": all, "subjects": [h] }));
     }
     let subjects: Vec<serde_json::Value> = hosts.iter().map(|h| serde_json::json!({ "id": h, "usernames": [h] })).collect();
-    serde_json::json!({
-        "mode": "router",
-        "listen": { "endpoints": [endpoint] },
-        "connect": { "endpoints": [] },
-        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-        "timestamping": { "enabled": false },
-        "transport": { "auth": { "usrpwd": { "dictionary_file": dictionary_file } }, "link": crate::zenoh_config::link_for(LEASE) },
-        "access_control": {
-            "enabled": true,
-            "default_permission": "deny",
-            "rules": rules,
-            "subjects": subjects,
-            "policies": policies,
-        },
-    })
-    .to_string()
+    let transport = serde_json::json!({ "auth": { "usrpwd": { "dictionary_file": dictionary_file } }, "link": crate::zenoh_config::link_for(LEASE) });
+    crate::zenoh_config::locked_router(serde_json::json!([endpoint]), transport, serde_json::json!(rules), subjects, policies)
 }
 
 /// A host daemon's session: a client of the orchestrator's router at `endpoint`, logged in as

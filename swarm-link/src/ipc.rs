@@ -45,6 +45,12 @@ pub fn run_prefix(run_id: &str) -> String {
 const SHM_DIR: &str = "/dev/shm";
 
 impl IpcSettings {
+    /// The settings of a `World` stepped inside another process (the pre-flight's rehearsal, a
+    /// test), which opens no port: they name nothing that exists.
+    pub fn unused(max_nodes: usize) -> Self {
+        Self { prefix: "unused_".into(), run_id: "unused".into(), root_dir: "/nonexistent".into(), max_nodes }
+    }
+
     /// A run's settings: its id, its root directory of descriptions, its fleet's size; its
     /// files' prefix from its id ([`run_prefix`]).
     pub fn for_run(run_id: &str, root_dir: PathBuf, max_nodes: usize) -> Self {

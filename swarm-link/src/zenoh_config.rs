@@ -25,12 +25,7 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
     let subjects: Vec<serde_json::Value> = nodes.iter().map(|(n, _)| serde_json::json!({ "id": n, "usernames": [n] })).collect();
     let policies: Vec<serde_json::Value> =
         nodes.iter().map(|(n, _)| serde_json::json!({ "rules": [format!("up-{n}"), format!("down-{n}"), format!("listen-{n}"), "emulator-subscription"], "subjects": [n] })).collect();
-    serde_json::json!({
-        "mode": "router",
-        "listen": { "endpoints": endpoints },
-        "connect": { "endpoints": [] },
-        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-        "timestamping": { "enabled": false },
+    let transport = serde_json::json!({
         // zenoh admits 1,000 sessions by default: with a thousand buoys and the ground
         // station, the last to connect was refused (`INVALID`) until it gave up. Not raised:
         // the 100 links zenoh accepts at once. With room for every buoy at once, a thousand
@@ -38,11 +33,24 @@ pub fn router(endpoints: &[String], dictionary_file: &str, nodes: &[(String, Str
         // never receiving a delivery (each run of three), failed at the first tick that
         // delivered to them: each handshake took longer than `accept_timeout`, the cause
         // (`handshake_ms`).
-        "transport": {
-            "unicast": { "max_sessions": nodes.len() + 16, "accept_timeout": handshake_ms(startup_s) },
-            "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
-            "link": link_for(lease(grace_s)),
-        },
+        "unicast": { "max_sessions": nodes.len() + 16, "accept_timeout": handshake_ms(startup_s) },
+        "auth": { "usrpwd": { "dictionary_file": dictionary_file } },
+        "link": link_for(lease(grace_s)),
+    });
+    locked_router(serde_json::json!(endpoints), transport, serde_json::json!(rules), subjects, policies)
+}
+
+/// A router of the testbed's: listening on `endpoints` only, never scouting, its `transport`
+/// as given, and nothing admitted but what the access-control `rules` allow their `subjects`
+/// (by `policies`). The radio emulator's and the hosts' routers are both this.
+pub fn locked_router(endpoints: serde_json::Value, transport: serde_json::Value, rules: serde_json::Value, subjects: Vec<serde_json::Value>, policies: Vec<serde_json::Value>) -> String {
+    serde_json::json!({
+        "mode": "router",
+        "listen": { "endpoints": endpoints },
+        "connect": { "endpoints": [] },
+        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+        "timestamping": { "enabled": false },
+        "transport": transport,
         "access_control": {
             "enabled": true,
             "default_permission": "deny",

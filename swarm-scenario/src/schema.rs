@@ -412,6 +412,13 @@ pub struct CompassSection {
     pub noise_deg: f64,
 }
 
+impl CompassSection {
+    /// The compass model this section describes, in radians.
+    pub fn config(&self) -> world_model::sensors::CompassConfig {
+        world_model::sensors::CompassConfig { bias_rad: self.bias_deg.to_radians(), noise_rad: self.noise_deg.to_radians() }
+    }
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WindSection {
@@ -477,6 +484,23 @@ pub struct RadioSection {
 impl Default for RadioSection {
     fn default() -> Self {
         toml::from_str("").expect("every field has a default")
+    }
+}
+
+impl RadioSection {
+    /// The link model this section describes, every field of it: the one conversion of
+    /// `[radio]` (a user that wants less says what it leaves out, with `..`).
+    pub fn link_config(&self) -> radio_model::LinkConfig {
+        radio_model::LinkConfig {
+            model: self.model,
+            range_m: self.range_m,
+            station_range_m: self.station_range_m,
+            loss: self.loss,
+            latency_s: self.latency_s,
+            physical: self.physical,
+            relay_hops: self.relay_hops,
+            events: self.events.clone(),
+        }
     }
 }
 

@@ -285,7 +285,7 @@ mod tests {
         let mut params = ClassParams::of(BuoyClass::V2);
         params.battery.capacity_wh = battery_wh;
         WorldConfig {
-            ipc: IpcSettings { prefix: "unused_".into(), run_id: "unused".into(), root_dir: "/nonexistent".into(), max_nodes: 2 },
+            ipc: IpcSettings::unused(2),
             seed: 1,
             tick_s: 0.1,
             duration_s: 100.0,

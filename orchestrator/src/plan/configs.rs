@@ -24,7 +24,7 @@ pub fn world_config(scenario: &Loaded, ipc: IpcSettings, seed: u64, duration_s: 
         origin: scenario.origin(),
         stations: vec![GROUND.into()],
         gps: s.world.gps.config(),
-        compass: world_model::sensors::CompassConfig { bias_rad: s.world.compass.bias_deg.to_radians(), noise_rad: s.world.compass.noise_deg.to_radians() },
+        compass: s.world.compass.config(),
         wind: s.world.wind.config(),
         current: s.world.current,
         waves: s.world.waves.config(&s.world.wind),
@@ -121,16 +121,7 @@ pub fn radio_config(
         endpoint: endpoint.to_owned(),
         tcp_endpoint,
         credentials_file: credentials.display().to_string(),
-        link: radio_model::LinkConfig {
-            model: s.radio.model,
-            range_m: s.radio.range_m,
-            station_range_m: s.radio.station_range_m,
-            loss: s.radio.loss,
-            latency_s: s.radio.latency_s,
-            physical: s.radio.physical,
-            relay_hops: s.radio.relay_hops,
-            events: s.radio.events.clone(),
-        },
+        link: s.radio.link_config(),
         buoys: buoys.iter().map(|b| b.node.clone()).collect(),
         stations: vec![radio_emu::Station { name: GROUND.into(), position_m: scenario.ground_station_m() }],
         wait_s: run.grace_s,
@@ -175,7 +166,7 @@ mod tests {
             );
             let Ok(scenario) = swarm_scenario::parse(std::path::Path::new("s.toml"), text) else { return Ok(()) };
             let (buoys, _) = crate::plan::fleet::fleet(&scenario, 1);
-            let ipc = swarm_link::IpcSettings { prefix: "unused_".into(), run_id: "unused".into(), root_dir: "/nonexistent".into(), max_nodes: 3 };
+            let ipc = swarm_link::IpcSettings::unused(3);
             let mut world = world::World::new(super::world_config(&scenario, ipc, 1, 20.0, buoys));
             let ticks = (20.0 * tick_hz).min(2000.0) as usize;
             for k in 0..ticks {
