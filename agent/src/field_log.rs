@@ -30,9 +30,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use foxglove::Encode;
 use serde::Deserialize;
 use swarm_core::wire::SimNanos;
-use swarm_record::Encode;
 
 /// `[field_log]` of the agent's configuration.
 #[derive(Debug, Clone, Deserialize, PartialEq)]

@@ -254,7 +254,7 @@ mod tests {
         let mission = swarm_core::wire::Mission {
             seq: 1,
             origin: LatLon { lat_deg: 1.34, lon_deg: 103.93 },
-            target: swarm_core::TargetSpec::Disk(swarm_core::area::Disk::new(20.0, [0.0, 0.0]).unwrap()),
+            target: swarm_core::TargetSpec::Disk(swarm_core::Disk::new(20.0, [0.0, 0.0]).unwrap()),
             swarm_size: 6,
             speed_rule: swarm_core::SpeedRule::Capped,
             start_ns: 0,

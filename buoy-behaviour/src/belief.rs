@@ -4,8 +4,8 @@
 //! estimated on a grid over the area rather than with the recorder's exact polygons: the field
 //! log's `/metrics`, drawn on the plots a recording's are.
 
+use swarm_core::Area;
 use swarm_core::Vec2;
-use swarm_core::area::Area;
 
 /// Grid points along the area's longer side: about 3,000 inside a round area, within a percent
 /// or two of the exact figures.
@@ -54,7 +54,7 @@ pub fn coverage(area: &Area, positions: &[Vec2], radius_m: f64) -> Option<(f64, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use swarm_core::area::Disk;
+    use swarm_core::Disk;
 
     #[test]
     fn the_grid_estimates_are_the_closed_forms_of_hand_worked_cases() {

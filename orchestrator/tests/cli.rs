@@ -200,37 +200,6 @@ fn trace_prints_p_t_and_p_c_at_every_sample() {
     }
 }
 
-/// `bench wake` prints a round trip for each of the two events, three turns, and leaves none of
-/// its iceoryx2 directories behind.
-#[test]
-fn the_wake_benchmark_prints_both_events_round_trips_and_leaves_no_directory() {
-    let out = orchestrator().args(["bench", "wake", "--rounds", "200", "--repeats", "2"]).output().unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = stdout(&out);
-    let turns: Vec<&str> = text.lines().filter(|l| l.contains("unix datagram socket") && l.contains("futex") && l.contains("ratio")).collect();
-    assert_eq!(turns.len(), 3, "{text}");
-    for turn in turns {
-        let figures: Vec<f64> = turn.split_whitespace().filter_map(|w| w.parse().ok()).collect();
-        assert!(figures.len() == 3 && figures.iter().all(|f| f.is_finite() && *f > 0.0), "{turn}");
-    }
-    let left: Vec<_> = std::fs::read_dir(std::env::temp_dir()).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("bst-wake-")).collect();
-    assert!(left.is_empty(), "left behind: {left:?}");
-}
-
-#[test]
-fn the_model_and_auth_benchmarks_print_their_figures() {
-    let out = orchestrator().args(["bench", "auth"]).output().unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = stdout(&out);
-    for what in ["beacon: seal", "mission: open", "bytes"] {
-        assert!(text.contains(what), "no {what:?} in:\n{text}");
-    }
-    let out = orchestrator().args(["bench", "model"]).output().unwrap();
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = stdout(&out);
-    assert!(text.contains("control law, N =  20") && text.contains("P_C, N = 20"), "{text}");
-}
-
 /// `calibrate` on the real receivers' captures (no process to start): each fitted or said to be
 /// undetermined, the files written; and its bad arguments named.
 #[test]

@@ -18,7 +18,7 @@
 //! The curved target areas are polygons with [`AREA_VERTICES`] vertices. The tests below bound the
 //! error this leaves against exact cases.
 
-use swarm_core::area::shoelace;
+use swarm_core::shoelace;
 use swarm_core::{Area, Vec2};
 
 /// Vertices of a curved target area's boundary. The peanut's polygon area is within 1e-5 of

@@ -22,7 +22,7 @@ use serde::Serialize;
 use swarm_scenario::Loaded;
 use world_model::class::ClassParams;
 
-pub use fits::Fitted;
+use crate::fits::Fitted;
 
 /// What `calibrate` is asked.
 pub struct Request<'a> {

@@ -20,7 +20,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, bail};
 use serde_json::Value;
-use swarm_core::geodesy::LocalFrame;
+use swarm_core::LocalFrame;
 use swarm_core::{LatLon, Vec2};
 
 use super::nmea::MAX_GAP_S;

@@ -4,14 +4,14 @@
 //! swarm covers, the datum conversions, the wire types the processes exchange, and the
 //! authentication of the buoys' radio messages.
 
-pub mod area;
+mod area;
 pub mod auth;
-pub mod geodesy;
+mod geodesy;
 pub mod rejection;
 pub mod serial;
 pub mod wire;
 
-pub use area::{AlphaLaw, Area, AreaError, Disk, Peanut, PolygonArea, SpeedRule, TargetSpec};
+pub use area::{AlphaLaw, Area, AreaError, Disk, Peanut, PolygonArea, SpeedRule, TargetSpec, segments_cross, shoelace};
 pub use geodesy::{LatLon, LocalFrame};
 
 /// A point or vector in local east/north coordinates, metres.

@@ -10,7 +10,7 @@ mod recover;
 pub mod stream;
 pub mod view;
 
-pub use foxglove::Encode;
+use foxglove::Encode;
 use foxglove::prost_types::field_descriptor_proto::{Label, Type};
 use foxglove::prost_types::{DescriptorProto, FileDescriptorSet};
 pub use pick::{Picked, Picker};
@@ -551,8 +551,8 @@ pub struct TargetArea {
 
 impl TargetArea {
     pub fn of(t: &swarm_core::TargetSpec) -> Self {
+        use swarm_core::AlphaLaw;
         use swarm_core::TargetSpec as T;
-        use swarm_core::area::AlphaLaw;
         let none = |shape: &str| TargetArea { shape: shape.into(), center_m: Vec::new(), size_m: 0.0, axis_deg: 0.0, alpha: None, omega_rad_per_s: None, vertices_m: Vec::new() };
         match t {
             T::Peanut { r0_m, axis_rad, center_m, law } => {

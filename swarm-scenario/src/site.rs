@@ -220,7 +220,7 @@ fn first_crossing(rings: &[&[[f64; 2]]]) -> Option<((usize, usize), (usize, usiz
                 continue;
             }
             let ((a, b), (c, d)) = (segment(ra, ea), segment(rb, eb));
-            if swarm_core::area::segments_cross(v(a), v(b), v(c), v(d)) {
+            if swarm_core::segments_cross(v(a), v(b), v(c), v(d)) {
                 let near = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
                 return Some(((ra, ea), (rb, eb), near));
             }

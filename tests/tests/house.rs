@@ -432,11 +432,43 @@ struct House {
     long_functions: Vec<(PathBuf, String, usize, usize)>,
     misnamed: Vec<(String, String)>,
     largest_file: (PathBuf, usize),
+    second_paths: Vec<String>,
+}
+
+/// Other crates' names a crate may give a path of its own to, each with why: its own interface
+/// is made of it, and its users need not name the other crate.
+const FOREIGN_REEXPORTS: &[(&str, &str)] = &[("iceoryx2::prelude::EventId", "the event index of swarm-link's own Ipc API")];
+
+/// Names given a second path in `code` (a library file, tests blanked): a `pub use` of a
+/// module that is public itself (`pub mod m; pub use m::X;` names `X` twice), or of another
+/// crate's item (not in [`FOREIGN_REEXPORTS`]).
+fn second_paths(code: &str) -> Vec<String> {
+    let public_mods: Vec<&str> = code.lines().filter_map(|l| l.trim().strip_prefix("pub mod ")).map(|m| m.trim_end_matches(';').trim()).collect();
+    let private_mods: Vec<&str> = code.lines().filter_map(|l| l.trim().strip_prefix("mod ")).map(|m| m.trim_end_matches(';').trim()).collect();
+    let mut out = Vec::new();
+    for line in code.lines().map(str::trim).filter(|l| l.starts_with("pub use ")) {
+        let path = line["pub use ".len()..].trim_end_matches(';');
+        let first = path.split("::").next().unwrap_or("");
+        if public_mods.contains(&first) {
+            out.push(format!("{path}: the module {first} is public too, so each name has two paths"));
+        } else if !private_mods.contains(&first) && !["crate", "self", "super"].contains(&first) && !FOREIGN_REEXPORTS.iter().any(|(p, _)| *p == path) {
+            out.push(format!("{path}: another crate's name given a second path"));
+        }
+    }
+    out
 }
 
 fn survey(root: &Path) -> House {
-    let mut house =
-        House { crates: Vec::new(), circles: Vec::new(), floor_violations: Vec::new(), long_files: Vec::new(), long_functions: Vec::new(), misnamed: Vec::new(), largest_file: (PathBuf::new(), 0) };
+    let mut house = House {
+        crates: Vec::new(),
+        circles: Vec::new(),
+        floor_violations: Vec::new(),
+        long_files: Vec::new(),
+        long_functions: Vec::new(),
+        misnamed: Vec::new(),
+        largest_file: (PathBuf::new(), 0),
+        second_paths: Vec::new(),
+    };
     for (dir, package) in members(root) {
         if dir != package {
             house.misnamed.push((dir.clone(), package.clone()));
@@ -476,7 +508,9 @@ fn survey(root: &Path) -> House {
             }
             let in_tests = package == "tests" || rel.components().any(|c| c.as_os_str() == "tests") || rel.file_name().is_some_and(|f| f == "tests.rs");
             if !in_tests {
-                for (name, first, lines) in long_functions(&without_tests(&strip(&text)), MAX_FN_LINES) {
+                let code = without_tests(&strip(&text));
+                house.second_paths.extend(second_paths(&code).into_iter().map(|s| format!("{}: {s}", rel.display())));
+                for (name, first, lines) in long_functions(&code, MAX_FN_LINES) {
                     house.long_functions.push((rel.clone(), name, first, lines));
                 }
             }
@@ -515,6 +549,7 @@ fn the_house_keeps_its_shape() {
     for (file, name, first, lines) in &house.long_functions {
         eprintln!("  {lines} lines: {name} at {}:{first}", file.display());
     }
+    assert!(house.second_paths.is_empty(), "names with a second path: {:#?}", house.second_paths);
     assert!(house.misnamed.is_empty(), "folders named otherwise than their packages: {:?}", house.misnamed);
     assert!(house.circles.is_empty(), "files that import each other in a circle: {:?}", house.circles);
     assert!(house.floor_violations.is_empty(), "the orchestrator's floors: {:#?}", house.floor_violations);
@@ -535,6 +570,9 @@ fn fake(files: &[(&str, &str)]) -> Vec<Source> {
 
 #[test]
 fn the_checks_catch_a_circle_a_floor_and_a_long_function() {
+    // A name with two paths: through a public module and its crate's face, or another crate's.
+    assert_eq!(second_paths("pub mod geodesy;\nmod area;\npub use area::Disk;\npub use geodesy::LocalFrame;\npub use foxglove::Encode;\npub use iceoryx2::prelude::EventId;").len(), 2);
+    assert!(second_paths("mod area;\npub use area::{Disk, Peanut};\npub use crate::x::Y;").is_empty());
     // A circle through a name the crate's face re-exports, and one through `super`.
     let through_face = fake(&[("", "mod a; mod b; pub use a::Thing;"), ("a", "pub struct Thing; use crate::b::other;"), ("b", "pub fn other() { let _ = crate::Thing; }")]);
     assert_eq!(circles(&import_graph(&through_face)), vec![vec!["a".to_owned(), "b".to_owned()]]);
