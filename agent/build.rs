@@ -1,7 +1,7 @@
-//! The agent binary's code laid out for the steady state (ARCHITECTURE.md, "An agent's memory").
+//! The agent binary's code laid out for the steady state (docs/performance.md, "An agent's memory").
 //!
 //! `hot-symbols.txt` lists the functions a buoy runs tick after tick, hottest first, from `perf`
-//! samples of a bench run (`agent/hot-symbols.sh` writes it again). The linker puts them first and
+//! samples of a bench run (`tools/hot-symbols.sh` writes it again). The linker puts them first and
 //! together: the kernel maps a process's code 64 KiB at a time around each page it touches, and
 //! with the hot functions spread over the 10 MiB of code, nearly all of it was resident in every
 //! agent. A function the list names that no longer exists is skipped; one it misses is laid out

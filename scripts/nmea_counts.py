@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """What a real receiver's NMEA log holds, counted without the agent's code: the expectations of
-agent/tests/real_receivers.rs.
+agent/src/field_real_receivers.rs.
 
     scripts/nmea_counts.py agent/tests/nmea/*.log
 

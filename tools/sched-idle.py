@@ -6,7 +6,7 @@ Record the scheduler's switches on every core for a few seconds of a run, then r
     target/release/orchestrator bench run --buoys 100 --duration 900 --repeats 1 &
     sleep 40; perf record -e sched:sched_switch -a -o /tmp/sched.data -- sleep 3 >/dev/null 2>&1
     kill -INT %1
-    python3 docs/sched-idle.py /tmp/sched.data
+    python3 tools/sched-idle.py /tmp/sched.data
 
 Each thread is named by its role from the process it belongs to (the world, the radio emulator's
 main or zenoh thread, an agent's main or zenoh thread, the orchestrator's threads by name).
