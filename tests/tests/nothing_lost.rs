@@ -4,7 +4,7 @@
 //! run with a summary that says so and names the file; the control socket answers the truth with
 //! idle connections held open; a live view served beyond the machine is warned of; and a
 //! read-only output directory's error gives the system's reason once. Each case is run once here
-//! (`scripts/robustness.sh` repeats them for the counts in the note).
+//! (`scripts/robustness.py` repeats them for the counts in the note).
 
 use std::os::unix::net::UnixStream;
 use std::path::Path;
