@@ -157,7 +157,7 @@ fn decompress_only(files: &[PathBuf]) -> anyhow::Result<f64> {
 
 /// `orchestrator calibrate` over `files` as a child: its wall time, s, and peak RSS, bytes.
 fn calibrate(files: &[PathBuf], scenario: &Path, out: &Path) -> anyhow::Result<(f64, u64)> {
-    let exe = std::env::current_exe()?;
+    let exe = orchestrator::runtime::launch::binary("orchestrator")?;
     let t = Instant::now();
     let child = std::process::Command::new(exe)
         .arg("calibrate")

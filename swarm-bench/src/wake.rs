@@ -26,10 +26,11 @@ pub fn wake_floor(n: usize, ticks: u64, repeats: usize) -> anyhow::Result<f64> {
             nodes.push((ipc.publisher(&names::sensors(&node))?, ipc.subscriber(&names::actuators(&node))?, ipc.notifier(&names::wake(&node))?));
         }
         let mut children = orchestrator::runtime::launch::Children::default();
+        // This binary (`swarm-bench`, however it was started) as each echoing process.
         let exe = std::env::current_exe()?;
         for i in 0..n {
             let index = i.to_string();
-            let args: [&std::ffi::OsStr; 4] = ["bench".as_ref(), "echo".as_ref(), settings_path.as_os_str(), index.as_ref()];
+            let args: [&std::ffi::OsStr; 3] = ["echo".as_ref(), settings_path.as_os_str(), index.as_ref()];
             children.spawn(&format!("f{i}"), &exe, &args, &dir.join(format!("f{i}.log")))?;
         }
         // Every process says ready; then ticks, each closed when all have answered it.

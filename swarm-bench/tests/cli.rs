@@ -52,3 +52,14 @@ fn the_wake_benchmark_prints_both_events_round_trips_and_leaves_no_directory() {
     let left: Vec<_> = std::fs::read_dir(std::env::temp_dir()).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("bst-wake-")).collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// `bench logs` at its smallest: the logs written, `orchestrator calibrate` run over them as a
+/// child (the benchmark's own binary has no `calibrate`), a row of figures.
+#[test]
+fn the_logs_benchmark_runs_calibrate_over_the_logs_it_wrote() {
+    let out = text(&swarm_bench().args(["logs", "--buoys", "2", "--hours", "0.01"]).output().unwrap());
+    let row = out.lines().find(|l| l.starts_with("| 0.01 |")).unwrap_or_else(|| panic!("no row:\n{out}"));
+    let cells: Vec<f64> = row.trim_matches('|').split('|').map(|c| c.trim().trim_end_matches('x').parse().unwrap()).collect();
+    assert_eq!(cells.len(), 9, "{row}");
+    assert!(cells[2] > 0.0 && cells[7] > 0.0, "bytes a buoy-second and calibrate's peak memory: {row}");
+}
