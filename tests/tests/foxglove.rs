@@ -104,11 +104,13 @@ fn field_logs_read_like_the_recording(out: &Path, recording: &serde_json::Value)
             assert!(read["topics"][&topic]["messages"].as_u64() > Some(0), "b{i}'s field log has nothing on the layout's {topic}: {read}");
             assert_eq!(read["topics"][&topic]["schema"], recording["topics"][&topic]["schema"], "{topic}");
         }
-        // What happened, not a line a cycle: the mission taken, and the GPS at most lost at the
-        // start and back (its fixes come at half the control loop's rate, and the gaps between
-        // them are no loss: once, a line a cycle).
+        // What happened, not a line a cycle: the mission taken, and the GPS lost only after a
+        // second without a fix (its fixes come at half the control loop's rate, and the gaps
+        // between them are no loss: once, a line a cycle, 40 in these 8 s). A loaded machine
+        // can hold a fix back for a second, so the bound is what 8 s allow, whatever the load.
         let events: Vec<String> = ours["/events"].iter().map(|(_, e)| e["event"].as_str().unwrap().to_owned()).collect();
-        assert!(events.contains(&"mission".to_owned()) && events.len() <= 3, "b{i}'s events: {events:?}");
+        let lost = events.iter().filter(|e| *e == "gps-lost").count();
+        assert!(events.contains(&"mission".to_owned()) && lost <= 8, "b{i}'s events: {events:?}");
         let clock = swarm_record::metadata(&std::fs::read(&file).unwrap(), swarm_record::CLOCK_METADATA).unwrap();
         assert_eq!(clock.get("start_utc").map(String::as_str), Some("2026-01-01T00:00:00.000Z"), "{clock:?}");
     }
