@@ -2,13 +2,14 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use swarm_core::wire::BuoyClass;
 
+use buoy_behaviour::buoy::BuoyParams;
 use buoy_behaviour::thrust::HullCalibration;
 
 /// Which hardware the buoy talks to.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum HardwareConfig {
     /// The testbed's world process over iceoryx2.
@@ -32,7 +33,7 @@ pub enum HardwareConfig {
     },
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AgentConfig {
     pub id: u32,
@@ -58,7 +59,7 @@ pub struct AgentConfig {
 }
 
 /// `[security]`: the keys the buoy checks its radio messages with (`docs/security.md`).
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SecurityConfig {
     /// The swarm's beacon key, 32 bytes in hex: shared by every buoy and the ground station.
@@ -70,7 +71,8 @@ pub struct SecurityConfig {
     pub mission_max_age_s: f64,
 }
 
-fn default_mission_max_age_s() -> f64 {
+/// How old a mission may be by default, s.
+pub fn default_mission_max_age_s() -> f64 {
     60.0
 }
 
@@ -92,6 +94,21 @@ pub enum ConfigError {
 }
 
 impl AgentConfig {
+    /// What the buoy's behaviour needs of this configuration: the one conversion, for the agent
+    /// and for the preflight's fleet in one process alike.
+    pub fn buoy_params(&self) -> BuoyParams {
+        BuoyParams {
+            id: self.id,
+            class: self.class,
+            max_speed_mps: self.max_speed_mps,
+            control_period_s: 1.0 / self.control_hz,
+            beacon_period_s: 1.0 / self.beacon_hz,
+            neighbour_expiry_s: self.neighbour_expiry_s,
+            mission_max_age_s: self.security.mission_max_age_s,
+            hull: self.hull,
+        }
+    }
+
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let mut config: AgentConfig = swarm_link::process::read_config(path)?;
         let invalid = |field, message: String| ConfigError::Invalid { path: path.into(), field, message };

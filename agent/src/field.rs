@@ -18,7 +18,7 @@ use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
 use nix::sys::termios::{self, BaudRate, ControlFlags, FlushArg, SetArg};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use swarm_core::LatLon;
 use swarm_core::serial::{FrameError, LineReader, MotorCommand, MotorStatus};
 use swarm_core::wire::{FixQuality, GpsFix, SimNanos, Telemetry};
@@ -31,7 +31,7 @@ use crate::hal::{Cycle, Hardware};
 use swarm_record::{MotorReport, NmeaLine};
 
 /// One serial device.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PortConfig {
     pub path: PathBuf,

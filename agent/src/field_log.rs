@@ -31,17 +31,24 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use foxglove::Encode;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use swarm_core::wire::SimNanos;
 
 /// `[field_log]` of the agent's configuration.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FieldLogConfig {
     pub path: PathBuf,
     /// The file's bound on disk, bytes (default 1 GiB: about 40 hours at 10 Hz).
     #[serde(default = "default_max_bytes")]
     pub max_bytes: u64,
+}
+
+impl FieldLogConfig {
+    /// A log at `path` of the default bound.
+    pub fn at(path: PathBuf) -> Self {
+        Self { path, max_bytes: default_max_bytes() }
+    }
 }
 
 fn default_max_bytes() -> u64 {

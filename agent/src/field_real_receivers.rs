@@ -1,6 +1,6 @@
 //! Real receivers' NMEA, through the field build's own reader and decoder: captures from five
 //! named devices (gpsd's regression logs, `agent/tests/nmea/README.md`), whole, cut, garbled and
-//! fed in every chunk size. The expected figures come from `scripts/nmea_counts.py`, which counts
+//! fed in every chunk size. The expected figures come from `tools/nmea_counts.py`, which counts
 //! the same files without this code (its output is in the README).
 
 use std::sync::atomic::Ordering;
@@ -10,7 +10,7 @@ use swarm_core::serial::{DEFAULT_START_UNIX_NS, LineReader};
 
 use super::*;
 
-/// A log, and what `scripts/nmea_counts.py` found in it: lines the reader passes on, lines too
+/// A log, and what `tools/nmea_counts.py` found in it: lines the reader passes on, lines too
 /// long for it, RMC sentences, those with a fix, and the fixes' mean latitude and longitude.
 struct Expected {
     file: &'static str,

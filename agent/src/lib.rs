@@ -25,7 +25,7 @@ use crate::field::Serial;
 use crate::field_log::{Channel, FieldLog, When};
 use crate::hal::{Emulated, Hardware};
 use crate::radio::Radio;
-use buoy_behaviour::buoy::{Buoy, BuoyParams, CycleInput, Incoming};
+use buoy_behaviour::buoy::{Buoy, CycleInput, Incoming};
 
 /// The buoy's main loop: until its hardware says to stop.
 pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
@@ -50,16 +50,7 @@ pub fn run(config: &AgentConfig) -> anyhow::Result<()> {
             Box::new(Serial::open(nmea, motor, config.control_hz, Duration::from_secs_f64(*open_timeout_s), *start_unix_ns, log.clone())?)
         }
     };
-    let mut buoy = Buoy::new(BuoyParams {
-        id: config.id,
-        class: config.class,
-        max_speed_mps: config.max_speed_mps,
-        control_period_s: 1.0 / config.control_hz,
-        beacon_period_s: 1.0 / config.beacon_hz,
-        neighbour_expiry_s: config.neighbour_expiry_s,
-        mission_max_age_s: config.security.mission_max_age_s,
-        hull: config.hull,
-    });
+    let mut buoy = Buoy::new(config.buoy_params());
     info!(class = config.class.name(), "buoy up");
     let mut started = false;
     while let Some(cycle) = hardware.next_cycle()? {

@@ -212,39 +212,7 @@ impl Buoy {
         let now = input.t_ns;
         inbox.sort_by_key(Incoming::order_key);
         for msg in inbox {
-            match msg {
-                Incoming::Mission(m) => match self.judge_mission(&m, now) {
-                    Ok(true) => {
-                        let frame = LocalFrame::new(m.origin);
-                        for n in self.neighbours.values_mut() {
-                            n.local = Some(frame.to_local(n.position));
-                        }
-                        // A new hold is held where the order finds the buoy, even if it was
-                        // already holding elsewhere.
-                        self.hold_at = None;
-                        self.mission = Some(m);
-                    }
-                    // A newer copy of the mission in force: the same orders, freshly issued.
-                    Ok(false) => {
-                        if let Some(cur) = &mut self.mission {
-                            cur.issued_ns = m.issued_ns;
-                        }
-                    }
-                    Err(why) => self.rejected.count(why),
-                },
-                // Its own beacon, heard back: another radio speaking in its name.
-                Incoming::Beacon(b) if b.id == self.params.id => self.rejected.count(Rejection::NotAuthorised),
-                Incoming::Beacon(b) => match self.judge_beacon(&b, now) {
-                    Ok(()) => {
-                        self.beacons_received += 1;
-                        self.heard.insert(b.id);
-                        self.newest_beacon_ns.insert(b.id, b.t_ns);
-                        let local = self.mission.as_ref().map(|m| LocalFrame::new(m.origin).to_local(b.position));
-                        self.neighbours.insert(b.id, Neighbour { position: b.position, local, sent_ns: b.t_ns });
-                    }
-                    Err(why) => self.rejected.count(why),
-                },
-            }
+            self.take(msg, now);
         }
         if let Some(fix) = &input.gps {
             self.estimator.update(fix);
@@ -272,21 +240,65 @@ impl Buoy {
             }
         };
         self.last_cycle_ns = Some(now);
+        let beacon = self.beacon_due(now);
+        CycleOutput { thrusters, beacon, telemetry: self.telemetry(now) }
+    }
 
-        let mut beacon = None;
-        if now >= self.next_beacon_ns {
-            self.next_beacon_ns += swarm_core::wire::nanos(self.params.beacon_period_s);
-            if let Some(position) = self.estimator.position(now) {
-                beacon = Some(Beacon { id: self.params.id, class: self.params.class, seq: self.beacon_seq, t_ns: now, position, velocity_mps: [self.estimator.velocity.x, self.estimator.velocity.y] });
-                self.beacon_seq += 1;
-            }
+    /// One message from the inbox: a mission judged and taken, or a neighbour's beacon.
+    fn take(&mut self, msg: Incoming, now: SimNanos) {
+        match msg {
+            Incoming::Mission(m) => match self.judge_mission(&m, now) {
+                Ok(true) => {
+                    let frame = LocalFrame::new(m.origin);
+                    for n in self.neighbours.values_mut() {
+                        n.local = Some(frame.to_local(n.position));
+                    }
+                    // A new hold is held where the order finds the buoy, even if it was
+                    // already holding elsewhere.
+                    self.hold_at = None;
+                    self.mission = Some(m);
+                }
+                // A newer copy of the mission in force: the same orders, freshly issued.
+                Ok(false) => {
+                    if let Some(cur) = &mut self.mission {
+                        cur.issued_ns = m.issued_ns;
+                    }
+                }
+                Err(why) => self.rejected.count(why),
+            },
+            // Its own beacon, heard back: another radio speaking in its name.
+            Incoming::Beacon(b) if b.id == self.params.id => self.rejected.count(Rejection::NotAuthorised),
+            Incoming::Beacon(b) => match self.judge_beacon(&b, now) {
+                Ok(()) => {
+                    self.beacons_received += 1;
+                    self.heard.insert(b.id);
+                    self.newest_beacon_ns.insert(b.id, b.t_ns);
+                    let local = self.mission.as_ref().map(|m| LocalFrame::new(m.origin).to_local(b.position));
+                    self.neighbours.insert(b.id, Neighbour { position: b.position, local, sent_ns: b.t_ns });
+                }
+                Err(why) => self.rejected.count(why),
+            },
         }
+    }
 
+    /// Its beacon, when one is due and it knows where it is.
+    fn beacon_due(&mut self, now: SimNanos) -> Option<Beacon> {
+        if now < self.next_beacon_ns {
+            return None;
+        }
+        self.next_beacon_ns += swarm_core::wire::nanos(self.params.beacon_period_s);
+        let position = self.estimator.position(now)?;
+        let beacon = Beacon { id: self.params.id, class: self.params.class, seq: self.beacon_seq, t_ns: now, position, velocity_mps: [self.estimator.velocity.x, self.estimator.velocity.y] };
+        self.beacon_seq += 1;
+        Some(beacon)
+    }
+
+    fn telemetry(&self, now: SimNanos) -> Telemetry {
         let estimate = match (&self.mission, self.estimator.position(now)) {
             (Some(m), Some(p)) => Some(LocalFrame::new(m.origin).to_local(p)),
             _ => None,
         };
-        let telemetry = Telemetry {
+        Telemetry {
             estimate_m: estimate.map(|p| [p.x, p.y]),
             desired_velocity_mps: [self.desired_velocity.x, self.desired_velocity.y],
             neighbours: self.neighbours.len() as u32,
@@ -295,8 +307,7 @@ impl Buoy {
             mission_seq: self.mission.as_ref().map(|m| m.seq),
             rejected: self.rejected,
             cpu_ns: 0,
-        };
-        CycleOutput { thrusters, beacon, telemetry }
+        }
     }
 
     /// Whether a mission has the buoy under way: covering from the mission's start, holding or

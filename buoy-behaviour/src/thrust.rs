@@ -13,14 +13,14 @@
 //! which gives `f_i = (2/3)(Fx cos a_i + Fy sin a_i) + N / (3L)`. Commands scale down together
 //! when one would exceed 1, so the direction is kept.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use swarm_core::Vec2;
 
 /// Body angles of the thrusters' push directions, radians.
 pub const THRUSTER_ANGLES_RAD: [f64; 3] = [0.0, 2.0 * std::f64::consts::PI / 3.0, 4.0 * std::f64::consts::PI / 3.0];
 
 /// What the buoy knows of its own hull, from calibration runs in calm water.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HullCalibration {
     /// Mass including the water it carries along, kg: sets the speed controller's gains.

@@ -130,21 +130,16 @@ fn rehearse(scenario: &Loaded, window_s: f64, beacon_range_m: Option<f64>) -> an
     let (buoys, speeds) = crate::plan::fleet::fleet(scenario, run.seed);
     let ipc = swarm_link::IpcSettings::unused(1);
     let start_s = s.mission.start_s;
-    let mut world = world::World::new(crate::plan::configs::world_config(scenario, ipc, run.seed, start_s + window_s, buoys.clone()));
+    let mut world = world::World::new(crate::plan::configs::world_config(scenario, ipc.clone(), run.seed, start_s + window_s, buoys.clone()));
+    // Each buoy as its configuration file makes it; the missions are handed over as each leg
+    // starts, so none is ever stale.
+    let secrets = crate::plan::secrets::Secrets::generate(&s.security, std::iter::empty())?;
     let mut agents: Vec<buoy_behaviour::buoy::Buoy> = buoys
         .iter()
         .zip(&speeds)
         .map(|(b, v0)| {
-            buoy_behaviour::buoy::Buoy::new(buoy_behaviour::buoy::BuoyParams {
-                id: b.id,
-                class: b.class,
-                max_speed_mps: *v0,
-                control_period_s: 1.0 / s.agent.control_hz,
-                beacon_period_s: 1.0 / s.agent.beacon_hz,
-                neighbour_expiry_s: s.agent.neighbour_expiry_s,
-                mission_max_age_s: f64::INFINITY,
-                hull: crate::plan::fleet::hull_calibration(&b.params.hull),
-            })
+            let config = crate::plan::configs::agent_config(b, *v0, Path::new(""), crate::plan::configs::iceoryx2_hardware(&b.node, &ipc), scenario, &secrets);
+            buoy_behaviour::buoy::Buoy::new(buoy_behaviour::buoy::BuoyParams { mission_max_age_s: f64::INFINITY, ..config.buoy_params() })
         })
         .collect();
     let missions = crate::plan::fleet::missions(scenario)?;
@@ -450,14 +445,9 @@ impl Report {
     }
 }
 
-/// The map: water, islands, the area at the mission's start and its envelope over the mission,
-/// launch points, every buoy's start, the ground station and its 90%-delivery range.
-pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Result<()> {
-    let s = &scenario.scenario;
-    let run = scenario.run_section()?;
-    let (buoys, _) = crate::plan::fleet::fleet(scenario, run.seed);
-    let legs = scenario.legs()?;
-    let station = Vec2::from(scenario.ground_station_m());
+/// The map's square frame, in metres, with a margin: the water, the buoys' starts, the area at
+/// the start and (with no site) the station's range. Its side and its x and y extents.
+fn map_frame(scenario: &Loaded, report: &Report, buoys: &[world::BuoySetup], start_area: &Area, station: Vec2) -> (f64, (f64, f64, f64, f64)) {
     let mut lo = station;
     let mut hi = station;
     let mut include = |p: Vec2| {
@@ -469,10 +459,9 @@ pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Resu
         include(a);
         include(b);
     }
-    for b in &buoys {
+    for b in buoys {
         include(Vec2::from(b.start_m));
     }
-    let start_area = legs[0].1.at(0.0);
     for p in start_area.boundary(BOUNDARY_POINTS) {
         include(p);
     }
@@ -485,7 +474,19 @@ pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Resu
     // Square, with a margin: metres look like metres.
     let span = (hi - lo).max() * 1.1 + 10.0;
     let mid = (hi + lo) / 2.0;
-    let (x0, x1, y0, y1) = (mid.x - span / 2.0, mid.x + span / 2.0, mid.y - span / 2.0, mid.y + span / 2.0);
+    (span, (mid.x - span / 2.0, mid.x + span / 2.0, mid.y - span / 2.0, mid.y + span / 2.0))
+}
+
+/// The map: water, islands, the area at the mission's start and its envelope over the mission,
+/// launch points, every buoy's start, the ground station and its 90%-delivery range.
+pub fn draw_map(scenario: &Loaded, report: &Report, path: &Path) -> anyhow::Result<()> {
+    let s = &scenario.scenario;
+    let run = scenario.run_section()?;
+    let (buoys, _) = crate::plan::fleet::fleet(scenario, run.seed);
+    let legs = scenario.legs()?;
+    let station = Vec2::from(scenario.ground_station_m());
+    let start_area = legs[0].1.at(0.0);
+    let (span, (x0, x1, y0, y1)) = map_frame(scenario, report, &buoys, &start_area, station);
 
     let root = SVGBackend::new(path, (900, 960)).into_drawing_area();
     root.fill(&WHITE)?;

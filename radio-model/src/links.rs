@@ -343,16 +343,47 @@ impl Links {
     }
 
     fn tick_physical(&mut self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> Vec<Sent> {
-        let (t0_s, attenuation_db) = (c.t0_s, c.attenuation_db);
+        let t0_s = c.t0_s;
         let p = *self.p();
-        // Received power of every pair now (mean, dBm), fades applied per reception below.
-        let rx_mean = |a: usize, b: usize, links: &Links| {
-            let d = (nodes[a].position - nodes[b].position).norm();
-            links.mean_rx_dbm(d, nodes[a].antenna_m, nodes[b].antenna_m, attenuation_db)
-        };
-        // 1. Channel access: unslotted CSMA-CA as a discrete-event simulation. Each sender wishes
-        // to send at a uniform time within the tick; every clear-channel assessment is taken in
-        // time order, so a sender sees exactly what is on air at that instant.
+        let (on_air, placed) = self.channel_access(c, offers, nodes, rng);
+        // Then reception at every other node.
+        let within = Within::new(nodes, |a, b| self.reach_m(a, b, c.attenuation_db));
+        let mut out = Vec::with_capacity(offers.len());
+        for (i, offer) in offers.iter().enumerate() {
+            let sender = offer.sender;
+            let (receivers, out_of_range) = within.receivers(sender, nodes);
+            let mut receptions = Vec::with_capacity(receivers.len());
+            for r in receivers {
+                let d = (nodes[r].position - nodes[sender].position).norm();
+                // Fixed draws per reception, whatever the outcome: fade, burst, loss, jitter.
+                let draws = Draws { fade_db: self.fade(sender, r, t0_s, rng), burst: self.burst(sender, r, rng), u: rng.random(), jitter_s: rng.random::<f64>() * p.jitter_s };
+                let outcome = match on_air[i] {
+                    _ if let Some(fate) = self.blocked(t0_s, sender, r, nodes) => fate,
+                    None => Fate::ChannelBusy,
+                    Some(_) if draws.burst => Fate::Burst,
+                    Some(air) => self.heard(c, Air { offers, nodes, placed: &placed }, (i, air), r, &draws),
+                };
+                receptions.push((r, d, outcome));
+            }
+            let (start_s, end_s) = on_air[i].unwrap_or((t0_s, t0_s));
+            out.push(Sent { start_s, end_s, receptions, out_of_range });
+        }
+        out
+    }
+
+    /// Received power (mean, dBm) from node `a` at node `b` now; fades are applied per reception.
+    fn rx_mean_dbm(&self, nodes: &[Node], a: usize, b: usize, attenuation_db: f64) -> f64 {
+        let d = (nodes[a].position - nodes[b].position).norm();
+        self.mean_rx_dbm(d, nodes[a].antenna_m, nodes[b].antenna_m, attenuation_db)
+    }
+
+    /// Channel access, a tick's first step: unslotted CSMA-CA as a discrete-event simulation.
+    /// Each sender wishes to send at a uniform time within the tick; every clear-channel
+    /// assessment is taken in time order, so a sender sees exactly what is on air at that
+    /// instant. Each offer's time on air (none where the channel stayed busy), and every
+    /// transmission placed as (start, end, offer).
+    fn channel_access(&self, c: &Conditions, offers: &[Offer], nodes: &[Node], rng: &mut impl Rng) -> (Vec<Option<(f64, f64)>>, Vec<(f64, f64, usize)>) {
+        let p = *self.p();
         let mut on_air: Vec<Option<(f64, f64)>> = vec![None; offers.len()];
         let mut placed: Vec<(f64, f64, usize)> = Vec::new();
         // (time of the next assessment, offer, backoff exponent, attempts so far)
@@ -360,14 +391,14 @@ impl Links {
             .iter()
             .enumerate()
             .map(|(i, _)| {
-                let wish = t0_s + rng.random::<f64>() * self.tick_s;
+                let wish = c.t0_s + rng.random::<f64>() * self.tick_s;
                 let slots = rng.random_range(0..(1u32 << p.min_backoff_exponent));
                 std::cmp::Reverse((Ordered(wish + slots as f64 * p.backoff_unit_s), i, p.min_backoff_exponent, 0))
             })
             .collect();
         while let Some(std::cmp::Reverse((Ordered(t), i, exponent, attempts))) = queue.pop() {
             let sender = offers[i].sender;
-            let busy = placed.iter().any(|(s, e, j)| *s <= t && t < *e && rx_mean(offers[*j].sender, sender, self) > p.cca_threshold_dbm);
+            let busy = placed.iter().any(|(s, e, j)| *s <= t && t < *e && self.rx_mean_dbm(nodes, offers[*j].sender, sender, c.attenuation_db) > p.cca_threshold_dbm);
             if !busy {
                 let start = t + p.turnaround_s;
                 let end = start + self.airtime_s(offers[i].bytes);
@@ -379,72 +410,67 @@ impl Links {
                 queue.push(std::cmp::Reverse((Ordered(t + slots as f64 * p.backoff_unit_s), i, exponent, attempts + 1)));
             }
         }
-        // 2. Reception at every other node.
-        let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
-        let within = Within::new(nodes, |a, b| self.reach_m(a, b, attenuation_db));
-        let mut out = Vec::with_capacity(offers.len());
-        for (i, offer) in offers.iter().enumerate() {
-            let sender = offer.sender;
-            let bytes = offer.bytes as f64 + p.overhead_bytes;
-            let (receivers, out_of_range) = within.receivers(sender, nodes);
-            let mut receptions = Vec::with_capacity(receivers.len());
-            for r in receivers {
-                let d = (nodes[r].position - nodes[sender].position).norm();
-                // Fixed draws per reception, whatever the outcome: fade, burst, loss, jitter.
-                let fade = self.fade(sender, r, t0_s, rng);
-                let bad = self.burst(sender, r, rng);
-                let u: f64 = rng.random();
-                let jitter: f64 = rng.random::<f64>() * p.jitter_s;
-                let outcome = match on_air[i] {
-                    _ if let Some(fate) = self.blocked(t0_s, sender, r, nodes) => fate,
-                    None => Fate::ChannelBusy,
-                    Some((start, end)) => {
-                        let mean = rx_mean(sender, r, self);
-                        let signal = mean + fade;
-                        let p_mean = per(mean - self.noise_floor_dbm(), bytes);
-                        if bad {
-                            Fate::Burst
-                        } else {
-                            // Interference: everything else on air during this packet, and the
-                            // receiver's own transmission (half duplex) ruins it outright.
-                            let mut interference_mw = 0.0;
-                            let mut deaf = false;
-                            for (s, e, j) in &placed {
-                                if *j == i || *e <= start || *s >= end {
-                                    continue;
-                                }
-                                let other = offers[*j].sender;
-                                if other == r {
-                                    deaf = true;
-                                } else {
-                                    interference_mw += 10f64.powf(rx_mean(other, r, self) / 10.0);
-                                }
-                            }
-                            let p_fade = per(signal - self.noise_floor_dbm(), bytes);
-                            let sinr = signal - 10.0 * (noise_mw + interference_mw).log10();
-                            let p_all = if deaf { 1.0 } else { per(sinr, bytes) };
-                            if u < p_all && p_mean >= 0.99 {
-                                // Lost where even the mean signal is hopeless: out of range.
-                                Fate::OutOfRange
-                            } else if u < p_mean.min(p_fade) {
-                                Fate::Lost
-                            } else if u < p_fade {
-                                Fate::Shadowed
-                            } else if u < p_all {
-                                Fate::Collision
-                            } else if u < p_all + (1.0 - p_all) * c.loss {
-                                Fate::Lost
-                            } else {
-                                Fate::Delivered(nanos(end + p.processing_s + jitter + c.latency_s))
-                            }
-                        }
-                    }
-                };
-                receptions.push((r, d, outcome));
-            }
-            let (start_s, end_s) = on_air[i].unwrap_or((t0_s, t0_s));
-            out.push(Sent { start_s, end_s, receptions, out_of_range });
-        }
-        out
+        (on_air, placed)
     }
+
+    /// The fate at node `r` of offer `i`, on air over `(start, end)` and no burst on its link.
+    fn heard(&self, c: &Conditions, air: Air, (i, (start, end)): (usize, (f64, f64)), r: usize, draws: &Draws) -> Fate {
+        let p = *self.p();
+        let sender = air.offers[i].sender;
+        let bytes = air.offers[i].bytes as f64 + p.overhead_bytes;
+        let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
+        let mean = self.rx_mean_dbm(air.nodes, sender, r, c.attenuation_db);
+        let signal = mean + draws.fade_db;
+        let p_mean = per(mean - self.noise_floor_dbm(), bytes);
+        // Interference: everything else on air during this packet, and the receiver's own
+        // transmission (half duplex) ruins it outright.
+        let mut interference_mw = 0.0;
+        let mut deaf = false;
+        for (s, e, j) in air.placed {
+            if *j == i || *e <= start || *s >= end {
+                continue;
+            }
+            let other = air.offers[*j].sender;
+            if other == r {
+                deaf = true;
+            } else {
+                interference_mw += 10f64.powf(self.rx_mean_dbm(air.nodes, other, r, c.attenuation_db) / 10.0);
+            }
+        }
+        let p_fade = per(signal - self.noise_floor_dbm(), bytes);
+        let sinr = signal - 10.0 * (noise_mw + interference_mw).log10();
+        let p_all = if deaf { 1.0 } else { per(sinr, bytes) };
+        let u = draws.u;
+        if u < p_all && p_mean >= 0.99 {
+            // Lost where even the mean signal is hopeless: out of range.
+            Fate::OutOfRange
+        } else if u < p_mean.min(p_fade) {
+            Fate::Lost
+        } else if u < p_fade {
+            Fate::Shadowed
+        } else if u < p_all {
+            Fate::Collision
+        } else if u < p_all + (1.0 - p_all) * c.loss {
+            Fate::Lost
+        } else {
+            Fate::Delivered(nanos(end + p.processing_s + draws.jitter_s + c.latency_s))
+        }
+    }
+}
+
+/// What is on air in a tick: the offers, the nodes and every transmission placed.
+#[derive(Clone, Copy)]
+struct Air<'a> {
+    offers: &'a [Offer],
+    nodes: &'a [Node],
+    placed: &'a [(f64, f64, usize)],
+}
+
+/// The draws a reception takes whatever its outcome, so that one link's fate does not shift the
+/// stream of another's.
+struct Draws {
+    fade_db: f64,
+    burst: bool,
+    u: f64,
+    jitter_s: f64,
 }

@@ -128,25 +128,30 @@ impl MetricArea {
             if poly.is_empty() || (other - own).norm() > 2.0 * reach {
                 break;
             }
-            // Keep x with (x - m) . n <= 0: the side of the bisector nearer to `own`.
-            let n = other - own;
-            let m = 0.5 * (own + other);
-            let side = |p: &Vec2| (p - m).dot(&n);
-            next.clear();
-            for k in 0..poly.len() {
-                let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-                let (sa, sb) = (side(&a), side(&b));
-                if sa <= 0.0 {
-                    next.push(a);
-                }
-                if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
-                    next.push(a + (b - a) * (sa / (sa - sb)));
-                }
-            }
+            clip_to_bisector(&poly, own, *other, &mut next);
             std::mem::swap(&mut poly, &mut next);
             reach = poly.iter().map(|p| (p - own).norm()).fold(0.0, f64::max);
         }
         poly
+    }
+}
+
+/// `poly` cut to the side of the bisector of `own` and `other` nearer to `own`, into `out`
+/// (cleared first): one step of Sutherland-Hodgman, keeping x with (x - m) . n <= 0.
+fn clip_to_bisector(poly: &[Vec2], own: Vec2, other: Vec2, out: &mut Vec<Vec2>) {
+    let n = other - own;
+    let m = 0.5 * (own + other);
+    let side = |p: &Vec2| (p - m).dot(&n);
+    out.clear();
+    for k in 0..poly.len() {
+        let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+        let (sa, sb) = (side(&a), side(&b));
+        if sa <= 0.0 {
+            out.push(a);
+        }
+        if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
+            out.push(a + (b - a) * (sa / (sa - sb)));
+        }
     }
 }
 
@@ -300,19 +305,8 @@ mod tests {
             let own = positions[i];
             let mut poly = m.boundary.clone();
             for other in positions.iter().filter(|o| **o != own) {
-                let (n, mid) = (other - own, 0.5 * (own + other));
-                let side = |p: &Vec2| (p - mid).dot(&n);
                 let mut next = Vec::new();
-                for k in 0..poly.len() {
-                    let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-                    let (sa, sb) = (side(&a), side(&b));
-                    if sa <= 0.0 {
-                        next.push(a);
-                    }
-                    if (sa < 0.0 && sb > 0.0) || (sa > 0.0 && sb < 0.0) {
-                        next.push(a + (b - a) * (sa / (sa - sb)));
-                    }
-                }
+                clip_to_bisector(&poly, own, *other, &mut next);
                 poly = next;
             }
             shoelace(&poly).abs()

@@ -44,37 +44,54 @@ pub fn write_trial(dir: &Path, buoys: usize, hours: f64, seed: u64) -> anyhow::R
     Ok(paths)
 }
 
-struct Channels {
+/// A field log being written: its channels by name and each one's sequence.
+struct LogWriter {
+    w: mcap::Writer<BufWriter<std::fs::File>>,
+    node: String,
+    start_ns: u64,
     ids: BTreeMap<&'static str, u16>,
     sequences: BTreeMap<u16, u32>,
 }
 
-fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> anyhow::Result<()> {
-    let node = format!("b{i}");
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (i as u64) << 20);
-    let start_ns = 1_767_225_600_000_000_000u64;
-    let mut w = record::write_options(1 << 20).create(BufWriter::with_capacity(1 << 20, std::fs::File::create(path)?))?;
-    w.write_metadata(&mcap::records::Metadata { name: record::CLOCK_METADATA.into(), metadata: BTreeMap::from([("start_unix_ns".to_owned(), start_ns.to_string())]) })?;
-    let mut ch = Channels { ids: BTreeMap::new(), sequences: BTreeMap::new() };
-    let channel = |w: &mut mcap::Writer<BufWriter<std::fs::File>>, ch: &mut Channels, name: &'static str, schema: (String, String, Vec<u8>)| -> anyhow::Result<()> {
-        let s = w.add_schema(&schema.0, &schema.1, &schema.2)?;
-        let id = w.add_channel(s, &format!("/{node}/{name}"), "protobuf", &BTreeMap::new())?;
-        ch.ids.insert(name, id);
+impl LogWriter {
+    fn create(path: &Path, node: String, start_ns: u64) -> anyhow::Result<Self> {
+        let mut w = record::write_options(1 << 20).create(BufWriter::with_capacity(1 << 20, std::fs::File::create(path)?))?;
+        w.write_metadata(&mcap::records::Metadata { name: record::CLOCK_METADATA.into(), metadata: BTreeMap::from([("start_unix_ns".to_owned(), start_ns.to_string())]) })?;
+        Ok(Self { w, node, start_ns, ids: BTreeMap::new(), sequences: BTreeMap::new() })
+    }
+
+    fn channel(&mut self, name: &'static str, schema: (String, String, Vec<u8>)) -> anyhow::Result<()> {
+        let s = self.w.add_schema(&schema.0, &schema.1, &schema.2)?;
+        let id = self.w.add_channel(s, &format!("/{}/{name}", self.node), "protobuf", &BTreeMap::new())?;
+        self.ids.insert(name, id);
         Ok(())
-    };
-    channel(&mut w, &mut ch, "nmea", record::schema_of::<record::NmeaLine>())?;
-    channel(&mut w, &mut ch, "sensors", record::schema_of::<record::Sensors>())?;
-    channel(&mut w, &mut ch, "thrusters", record::schema_of::<record::Thrusters>())?;
-    channel(&mut w, &mut ch, "telemetry", record::schema_of::<record::Telemetry>())?;
-    channel(&mut w, &mut ch, "motor", record::schema_of::<record::MotorReport>())?;
-    channel(&mut w, &mut ch, "radio", record::schema_of::<record::RadioMessage>())?;
-    let mut put = |w: &mut mcap::Writer<BufWriter<std::fs::File>>, name: &str, t_ns: u64, data: &[u8]| -> anyhow::Result<()> {
-        let id = ch.ids[name];
-        let seq = ch.sequences.entry(id).or_insert(0);
+    }
+
+    fn put(&mut self, name: &str, t_ns: u64, data: &[u8]) -> anyhow::Result<()> {
+        let id = self.ids[name];
+        let seq = self.sequences.entry(id).or_insert(0);
         *seq += 1;
-        w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: *seq, log_time: start_ns + t_ns, publish_time: start_ns + t_ns }, data)?;
+        let t = self.start_ns + t_ns;
+        self.w.write_to_known_channel(&mcap::records::MessageHeader { channel_id: id, sequence: *seq, log_time: t, publish_time: t }, data)?;
         Ok(())
-    };
+    }
+
+    fn finish(mut self) -> anyhow::Result<()> {
+        self.w.finish()?;
+        self.w.into_inner().flush()?;
+        Ok(())
+    }
+}
+
+fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> anyhow::Result<()> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (i as u64) << 20);
+    let mut w = LogWriter::create(path, format!("b{i}"), 1_767_225_600_000_000_000u64)?;
+    w.channel("nmea", record::schema_of::<record::NmeaLine>())?;
+    w.channel("sensors", record::schema_of::<record::Sensors>())?;
+    w.channel("thrusters", record::schema_of::<record::Thrusters>())?;
+    w.channel("telemetry", record::schema_of::<record::Telemetry>())?;
+    w.channel("motor", record::schema_of::<record::MotorReport>())?;
+    w.channel("radio", record::schema_of::<record::RadioMessage>())?;
     let (lat0, lon0) = (1.3404 + 1e-4 * i as f64, 103.9306);
     let (mut x, mut y, mut heading) = (0.0f64, 0.0f64, 0.0f64);
     let (mut lat, mut lon) = (lat0, lon0);
@@ -104,13 +121,13 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
                 format!("$GPRMC,{hms},A,{:.6},N,{:.6},E,{:.3},{:.1},010126,,,A*{:02X}", lat * 100.0, lon * 100.0, rng.random_range(0.0..2.0), heading.to_degrees() % 360.0, rng.random::<u8>()),
                 format!("$HCHDT,{:.1},T*{:02X}", (heading.to_degrees() + rng.random_range(-2.0..2.0)).rem_euclid(360.0), rng.random::<u8>()),
             ] {
-                put(&mut w, "nmea", t_ns, &record::encode(&record::NmeaLine { line, read_at_s: t_s + 0.01 }))?;
+                w.put("nmea", t_ns, &record::encode(&record::NmeaLine { line, read_at_s: t_s + 0.01 }))?;
             }
         }
         let heading_rad = heading + rng.random_range(-0.03..0.03);
         let gps = record::Gps { lat_deg: lat, lon_deg: lon, quality: "fix_3d".into() };
-        put(&mut w, "sensors", t_ns, &record::encode(&record::Sensors { gps: Some(gps), heading_rad: Some(heading_rad), battery }))?;
-        put(&mut w, "thrusters", t_ns, &record::encode(&record::Thrusters { commands }))?;
+        w.put("sensors", t_ns, &record::encode(&record::Sensors { gps: Some(gps), heading_rad: Some(heading_rad), battery }))?;
+        w.put("thrusters", t_ns, &record::encode(&record::Thrusters { commands }))?;
         let telemetry = record::Telemetry {
             estimate_m: vec![x + rng.random_range(-0.5..0.5), y + rng.random_range(-0.5..0.5)],
             desired_velocity_mps: vec![0.5 * heading.cos(), 0.5 * heading.sin()],
@@ -120,29 +137,32 @@ fn write_buoy(path: &Path, i: usize, buoys: usize, hours: f64, seed: u64) -> any
             mission_seq: Some(1),
             rejected: Vec::new(),
         };
-        put(&mut w, "telemetry", t_ns, &record::encode(&telemetry))?;
+        w.put("telemetry", t_ns, &record::encode(&telemetry))?;
         if k % CONTROL_HZ == 0 {
-            put(&mut w, "motor", t_ns, &record::encode(&record::MotorReport { battery_fraction: battery, watchdog_tripped: false, read_at_s: t_s }))?;
-            let seq = k / CONTROL_HZ;
-            let beacon = |direction: &str, sender: String| record::RadioMessage {
-                direction: direction.into(),
-                key: "swarm/beacon".into(),
-                bytes: 96,
-                outcome: (direction == "heard").then(|| "taken".into()),
-                rssi_dbm: None,
-                sender: Some(sender),
-                sequence: Some(seq),
-            };
-            put(&mut w, "radio", t_ns, &record::encode(&beacon("sent", node.clone())))?;
-            for j in (0..buoys).filter(|j| *j != i) {
-                if rng.random::<f64>() < 0.97 {
-                    put(&mut w, "radio", t_ns + 5_000_000 + j as u64 * 1000, &record::encode(&beacon("heard", format!("b{j}"))))?;
-                }
-            }
+            w.put("motor", t_ns, &record::encode(&record::MotorReport { battery_fraction: battery, watchdog_tripped: false, read_at_s: t_s }))?;
+            beacons(&mut w, &mut rng, (i, buoys), k / CONTROL_HZ, t_ns)?;
         }
     }
-    w.finish()?;
-    w.into_inner().flush()?;
+    w.finish()
+}
+
+/// A second's beacons: its own sent and the others' heard, 97% of them.
+fn beacons(w: &mut LogWriter, rng: &mut impl Rng, (i, buoys): (usize, usize), seq: u64, t_ns: u64) -> anyhow::Result<()> {
+    let beacon = |direction: &str, sender: String| record::RadioMessage {
+        direction: direction.into(),
+        key: "swarm/beacon".into(),
+        bytes: 96,
+        outcome: (direction == "heard").then(|| "taken".into()),
+        rssi_dbm: None,
+        sender: Some(sender),
+        sequence: Some(seq),
+    };
+    w.put("radio", t_ns, &record::encode(&beacon("sent", format!("b{i}"))))?;
+    for j in (0..buoys).filter(|j| *j != i) {
+        if rng.random::<f64>() < 0.97 {
+            w.put("radio", t_ns + 5_000_000 + j as u64 * 1000, &record::encode(&beacon("heard", format!("b{j}"))))?;
+        }
+    }
     Ok(())
 }
 

@@ -118,24 +118,14 @@ pub struct StillFits {
     pub curves: Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>)>,
 }
 
+/// A still run: its label, the time between its fixes (s) and its positions.
+type LabelledRun = (String, f64, Vec<Vec2>);
+
 /// `waves`: the sea the logs rode, as the scenario gives it: its swing is taken out of the GPS's
 /// fit and its drift out of the water's, so that neither is counted as the GPS's or the
 /// current's (a calibrated scenario that keeps the sea would count them twice).
 pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
-    let mut all: Vec<(String, f64, Vec<Vec2>)> =
-        segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r))).collect();
-    if waves.is_some() {
-        // In a sea the waves' share is simulated as long as a run: runs of half an hour at most.
-        all = all
-            .into_iter()
-            .flat_map(|(label, dt, r)| {
-                let size = ((gps::MAX_RUN_IN_WAVES_S / dt) as usize).max(MIN_FIXES);
-                let parts = r.len().div_ceil(size);
-                r.chunks(r.len().div_ceil(parts)).enumerate().map(|(k, c)| (if parts > 1 { format!("{label} part {}", k + 1) } else { label.clone() }, dt, c.to_vec())).collect::<Vec<_>>()
-            })
-            .filter(|(_, _, r)| r.len() >= MIN_FIXES)
-            .collect();
-    }
+    let all = labelled_runs(segments, waves.is_some());
     // The sea's still hulls, as long as the longest run: their swing and their drift.
     let longest = all.iter().map(|(_, dt, r)| dt * r.len() as f64).fold(0.0, f64::max);
     let swing = waves.map(|w| gps::Swing::new(w, longest));
@@ -143,72 +133,21 @@ pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
     let wave_drift = if sea_drifts.is_empty() { Vec2::zeros() } else { sea_drifts.iter().sum::<Vec2>() / sea_drifts.len() as f64 };
     let mut runs = Vec::new();
     let mut labels = Vec::new();
-    let mut drift: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-    let mut drift_residual = Vec::new();
-    let mut compass = Vec::new();
-    if !all.is_empty() && all.len() < stats::MIN_ESTIMATES {
-        let parts = stats::MIN_ESTIMATES.div_ceil(all.len());
-        if all.iter().all(|(_, _, r)| r.len() / parts >= MIN_BLOCK) {
-            all = all
-                .into_iter()
-                .flat_map(|(label, dt, r)| {
-                    let size = r.len() / parts;
-                    (0..parts).map(move |k| (format!("{label} block {}", k + 1), dt, r[k * size..(k + 1) * size].to_vec())).collect::<Vec<_>>()
-                })
-                .collect();
+    let mut drift = Drifts::default();
+    for (label, dt, run) in in_blocks(all) {
+        for (axis, name) in [(0, "east"), (1, "north")] {
+            let x: Vec<f64> = run.iter().map(|p| p[axis]).collect();
+            drift.add(axis, dt, &x, wave_drift[axis]);
+            labels.push(format!("{label} {name}"));
+            runs.push(gps::Run { dt_s: dt, x, axis });
         }
     }
-    for (label, dt, run) in all {
-        {
-            for (axis, name) in [(0, "east"), (1, "north")] {
-                let x: Vec<f64> = run.iter().map(|p| p[axis]).collect();
-                let t: Vec<f64> = (0..x.len()).map(|i| i as f64 * dt).collect();
-                let rows: Vec<Vec<f64>> = t.iter().map(|t| vec![1.0, *t]).collect();
-                if let Some(c) = stats::least_squares(&rows, &x, &vec![1.0; x.len()]) {
-                    drift[axis].push(c[1] - wave_drift[axis]);
-                    let rms = (x.iter().zip(&t).map(|(x, t)| (x - c[0] - c[1] * t).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
-                    drift_residual.push(rms);
-                }
-                labels.push(format!("{label} {name}"));
-                runs.push(gps::Run { dt_s: dt, x, axis });
-            }
-        }
-    }
-    for s in segments {
-        if let Some(var) = compass_noise(s) {
-            compass.push(var);
-        }
-    }
+    let compass: Vec<f64> = segments.iter().filter_map(compass_noise).collect();
     let pooled = gps::fit(&runs, swing.as_ref());
     let mut fitted = gps_fields(pooled.as_ref(), runs.len());
     let curves = pooled.map(|p| labels.into_iter().zip(p.curves).map(|(l, (t, d, f))| (l, t, d, f)).collect()).unwrap_or_default();
-    for (axis, field) in [(0, "world.current.drift_mps.0"), (1, "world.current.drift_mps.1")] {
-        // The sea's drift differs from one sea of its spectrum to the next: the real one is one
-        // of them, so its spread widens the interval.
-        let spread = if sea_drifts.len() > 1 {
-            let mean = wave_drift[axis];
-            (sea_drifts.iter().map(|d| (d[axis] - mean).powi(2)).sum::<f64>() / (sea_drifts.len() - 1) as f64).sqrt()
-        } else {
-            0.0
-        };
-        let widened = stats::mean_interval(&drift[axis]).map(|i| {
-            let half = ((i.hi - i.value).powi(2) + (1.96 * spread).powi(2)).sqrt();
-            stats::Interval { value: i.value, lo: i.value - half, hi: i.value + half }
-        });
-        fitted.push(match widened {
-            Some(i) => Fitted {
-                field: field.into(),
-                interval: Some(i),
-                how: match waves {
-                    Some(_) => format!("the still segments' mean velocity (water and the wind's push together: the log has no anemometer), less the sea's drift of a still hull ({:.4} m/s, the mean of {} seas of its spectrum, which spread by {spread:.4} m/s: in the interval)", wave_drift[axis], sea_drifts.len()),
-                    None => "the still segments' mean velocity (water and the wind's push together: the log has no anemometer)".into(),
-                },
-                residual: Some(mean(&drift_residual)),
-                residual_unit: "m (RMS about a straight drift)".into(),
-                estimates: drift[axis].len(),
-            },
-            None => Fitted::undetermined(field, format!("{} still runs of {MIN_FIXES} fixes or more; {} needed", drift[axis].len(), stats::MIN_ESTIMATES)),
-        });
+    for axis in [0, 1] {
+        fitted.push(drift.field(axis, waves.is_some(), wave_drift[axis], &sea_drifts));
     }
     fitted.push(match stats::mean_interval(&compass) {
         Some(i) => Fitted {
@@ -224,6 +163,81 @@ pub fn still(segments: &[Still], waves: Option<&gps::Waves>) -> StillFits {
     fitted.push(Fitted::undetermined("world.compass.bias_deg", "a round hull moves in any direction, so the GPS's course is no reference for the compass: a bias needs a heading measured on shore"));
     fitted.push(Fitted::undetermined("world.wind.surface_drift", "the log has no anemometer: the wind's part of the drift cannot be told from the current's"));
     StillFits { fitted, curves }
+}
+
+/// The segments' still runs, labelled; in a sea cut to half an hour at most, since the waves'
+/// share is simulated as long as a run.
+fn labelled_runs(segments: &[Still], in_waves: bool) -> Vec<LabelledRun> {
+    let all = segments.iter().flat_map(|s| runs_of(s).into_iter().map(move |(dt, r)| (format!("{} {:.0}-{:.0} s", s.track.source, s.from_s, s.to_s), dt, r)));
+    if !in_waves {
+        return all.collect();
+    }
+    all.flat_map(|(label, dt, r)| {
+        let size = ((gps::MAX_RUN_IN_WAVES_S / dt) as usize).max(MIN_FIXES);
+        let parts = r.len().div_ceil(size);
+        r.chunks(r.len().div_ceil(parts)).enumerate().map(|(k, c)| (if parts > 1 { format!("{label} part {}", k + 1) } else { label.clone() }, dt, c.to_vec())).collect::<Vec<_>>()
+    })
+    .filter(|(_, _, r)| r.len() >= MIN_FIXES)
+    .collect()
+}
+
+/// Too few runs for an interval: each cut into equal blocks, where every block stays long enough.
+fn in_blocks(all: Vec<LabelledRun>) -> Vec<LabelledRun> {
+    if all.is_empty() || all.len() >= stats::MIN_ESTIMATES {
+        return all;
+    }
+    let parts = stats::MIN_ESTIMATES.div_ceil(all.len());
+    if !all.iter().all(|(_, _, r)| r.len() / parts >= MIN_BLOCK) {
+        return all;
+    }
+    all.into_iter()
+        .flat_map(|(label, dt, r)| {
+            let size = r.len() / parts;
+            (0..parts).map(move |k| (format!("{label} block {}", k + 1), dt, r[k * size..(k + 1) * size].to_vec())).collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Each still run's straight drift per axis (the sea's drift taken out) and its RMS about it.
+#[derive(Default)]
+struct Drifts {
+    mps: [Vec<f64>; 2],
+    residual_m: Vec<f64>,
+}
+
+impl Drifts {
+    fn add(&mut self, axis: usize, dt: f64, x: &[f64], wave_drift_mps: f64) {
+        let t: Vec<f64> = (0..x.len()).map(|i| i as f64 * dt).collect();
+        let rows: Vec<Vec<f64>> = t.iter().map(|t| vec![1.0, *t]).collect();
+        if let Some(c) = stats::least_squares(&rows, x, &vec![1.0; x.len()]) {
+            self.mps[axis].push(c[1] - wave_drift_mps);
+            let rms = (x.iter().zip(&t).map(|(x, t)| (x - c[0] - c[1] * t).powi(2)).sum::<f64>() / x.len() as f64).sqrt();
+            self.residual_m.push(rms);
+        }
+    }
+
+    /// The current along `axis`: the runs' mean drift, its interval widened by the spread of the
+    /// sea's drift from one sea of its spectrum to the next (the real one is one of them).
+    fn field(&self, axis: usize, in_waves: bool, wave_drift_mps: f64, sea_drifts: &[Vec2]) -> Fitted {
+        let field = ["world.current.drift_mps.0", "world.current.drift_mps.1"][axis];
+        let spread = if sea_drifts.len() > 1 { (sea_drifts.iter().map(|d| (d[axis] - wave_drift_mps).powi(2)).sum::<f64>() / (sea_drifts.len() - 1) as f64).sqrt() } else { 0.0 };
+        let widened = stats::mean_interval(&self.mps[axis]).map(|i| {
+            let half = ((i.hi - i.value).powi(2) + (1.96 * spread).powi(2)).sqrt();
+            stats::Interval { value: i.value, lo: i.value - half, hi: i.value + half }
+        });
+        let Some(i) = widened else {
+            return Fitted::undetermined(field, format!("{} still runs of {MIN_FIXES} fixes or more; {} needed", self.mps[axis].len(), stats::MIN_ESTIMATES));
+        };
+        let how = if in_waves {
+            format!(
+                "the still segments' mean velocity (water and the wind's push together: the log has no anemometer), less the sea's drift of a still hull ({wave_drift_mps:.4} m/s, the mean of {} seas of its spectrum, which spread by {spread:.4} m/s: in the interval)",
+                sea_drifts.len()
+            )
+        } else {
+            "the still segments' mean velocity (water and the wind's push together: the log has no anemometer)".into()
+        };
+        Fitted { field: field.into(), interval: Some(i), how, residual: Some(mean(&self.residual_m)), residual_unit: "m (RMS about a straight drift)".into(), estimates: self.mps[axis].len() }
+    }
 }
 
 /// The GPS's white noise, bias and its correlation time from the pooled fit.

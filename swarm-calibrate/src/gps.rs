@@ -236,59 +236,38 @@ fn weigh(prepared: &mut [Prepared]) {
     }
 }
 
+/// The sea's share of a still run's structure function (none without a sea), for each length,
+/// tick and axis once.
+struct Known<'a> {
+    swing: Option<&'a Swing>,
+    cache: HashMap<(usize, u64, usize), Vec<f64>>,
+}
+
+impl Known<'_> {
+    fn of(&mut self, r: &Run, lags: &[usize]) -> Vec<f64> {
+        match self.swing {
+            Some(s) => self.cache.entry((r.x.len(), r.dt_s.to_bits(), r.axis)).or_insert_with(|| s.expected(r.x.len(), r.dt_s, r.axis, lags)).clone(),
+            None => vec![0.0; lags.len()],
+        }
+    }
+
+    /// A run's structure function at `lags`, detrended, less the sea's share.
+    fn structure(&mut self, r: &Run, x: &[f64], lags: &[usize]) -> Vec<f64> {
+        stats::structure(&detrend(x), lags).iter().zip(self.of(r, lags)).map(|(d, k)| d - k).collect()
+    }
+}
+
 pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
     if runs.is_empty() {
         return None;
     }
     let taus = tau_grid(runs);
-    let mut cache: HashMap<(usize, u64), (Vec<f64>, Vec<Vec<f64>>)> = HashMap::new();
-    let mut known: HashMap<(usize, u64, usize), Vec<f64>> = HashMap::new();
-    let mut known_of = |r: &Run, lags: &[usize]| -> Vec<f64> {
-        match swing {
-            Some(s) => known.entry((r.x.len(), r.dt_s.to_bits(), r.axis)).or_insert_with(|| s.expected(r.x.len(), r.dt_s, r.axis, lags)).clone(),
-            None => vec![0.0; lags.len()],
-        }
-    };
-    let prepared: Vec<Prepared> = runs
-        .iter()
-        .map(|r| {
-            let lags = stats::lags(r.x.len() / 3);
-            let d = stats::structure(&detrend(&r.x), &lags).iter().zip(known_of(r, &lags)).map(|(d, k)| d - k).collect();
-            let (white, bias) = cache
-                .entry((r.x.len(), r.dt_s.to_bits()))
-                .or_insert_with(|| (expected(r.x.len(), 0.0, &lags), taus.iter().map(|tau| expected(r.x.len(), (-r.dt_s / tau).exp(), &lags)).collect()))
-                .clone();
-            Prepared { lags_s: lags.iter().map(|k| *k as f64 * r.dt_s).collect(), d, white, bias, weight: Vec::new() }
-        })
-        .collect();
-    let mut prepared = prepared;
+    let mut known = Known { swing, cache: HashMap::new() };
+    let mut prepared = prepare(runs, &taus, &mut known);
     weigh(&mut prepared);
     let all: Vec<usize> = (0..prepared.len()).collect();
     let best = solve(&prepared, &all, &taus)?;
-    // The parametric bootstrap: the fitted model drawn again for runs of the same lengths, each
-    // detrended and fitted as the logs were. Its spread is the fit's own, grid and all.
-    let mut draws = Vec::new();
-    if prepared.len() >= stats::MIN_ESTIMATES {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6770_7366);
-        for _ in 0..RESAMPLES {
-            let again: Vec<Prepared> = runs
-                .iter()
-                .zip(&prepared)
-                .map(|(r, p)| {
-                    let mut x = simulate(r.x.len(), r.dt_s, &best, &mut rng);
-                    let lags: Vec<usize> = p.lags_s.iter().map(|t| (t / r.dt_s).round() as usize).collect();
-                    if let Some(s) = swing {
-                        // One of the seas' tracks, from a start drawn, taken out as the logs' were.
-                        let (track, start) = (rng.random_range(0..s.tracks.len()), rng.random_range(0..=s.slack(r.x.len(), r.dt_s)));
-                        x.iter_mut().zip(s.segment(track, start, r.x.len(), r.dt_s, r.axis)).for_each(|(x, w)| *x += w);
-                    }
-                    let d = stats::structure(&detrend(&x), &lags).iter().zip(known_of(r, &lags)).map(|(d, k)| d - k).collect();
-                    Prepared { lags_s: Vec::new(), d, white: p.white.clone(), bias: p.bias.clone(), weight: p.weight.clone() }
-                })
-                .collect();
-            draws.extend(solve(&again, &all, &taus));
-        }
-    }
+    let draws = if prepared.len() >= stats::MIN_ESTIMATES { bootstrap(runs, &prepared, &best, &taus, &mut known) } else { Vec::new() };
     let g = taus.iter().position(|t| *t == best.tau_s).expect("from the grid");
     let curves = prepared.iter().map(|p| (p.lags_s.clone(), p.d.clone(), p.white.iter().zip(&p.bias[g]).map(|(w, b)| best.noise_var * w + best.bias_var * b).collect())).collect();
     let enough = draws.len() >= RESAMPLES / 2;
@@ -302,6 +281,50 @@ pub fn fit(runs: &[Run], swing: Option<&Swing>) -> Option<Pooled> {
         #[cfg(test)]
         draws,
     })
+}
+
+/// Each run's structure function and the model's bases at its lags (for each length and tick
+/// once), its weights still to come.
+fn prepare(runs: &[Run], taus: &[f64], known: &mut Known) -> Vec<Prepared> {
+    let mut cache: HashMap<(usize, u64), (Vec<f64>, Vec<Vec<f64>>)> = HashMap::new();
+    runs.iter()
+        .map(|r| {
+            let lags = stats::lags(r.x.len() / 3);
+            let d = known.structure(r, &r.x, &lags);
+            let (white, bias) = cache
+                .entry((r.x.len(), r.dt_s.to_bits()))
+                .or_insert_with(|| (expected(r.x.len(), 0.0, &lags), taus.iter().map(|tau| expected(r.x.len(), (-r.dt_s / tau).exp(), &lags)).collect()))
+                .clone();
+            Prepared { lags_s: lags.iter().map(|k| *k as f64 * r.dt_s).collect(), d, white, bias, weight: Vec::new() }
+        })
+        .collect()
+}
+
+/// The parametric bootstrap: the fitted model drawn again for runs of the same lengths, each
+/// detrended and fitted as the logs were. Its spread is the fit's own, grid and all.
+fn bootstrap(runs: &[Run], prepared: &[Prepared], best: &Fit, taus: &[f64], known: &mut Known) -> Vec<Fit> {
+    let all: Vec<usize> = (0..prepared.len()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6770_7366);
+    let mut draws = Vec::new();
+    for _ in 0..RESAMPLES {
+        let again: Vec<Prepared> = runs
+            .iter()
+            .zip(prepared)
+            .map(|(r, p)| {
+                let mut x = simulate(r.x.len(), r.dt_s, best, &mut rng);
+                let lags: Vec<usize> = p.lags_s.iter().map(|t| (t / r.dt_s).round() as usize).collect();
+                if let Some(s) = known.swing {
+                    // One of the seas' tracks, from a start drawn, taken out as the logs' were.
+                    let (track, start) = (rng.random_range(0..s.tracks.len()), rng.random_range(0..=s.slack(r.x.len(), r.dt_s)));
+                    x.iter_mut().zip(s.segment(track, start, r.x.len(), r.dt_s, r.axis)).for_each(|(x, w)| *x += w);
+                }
+                let d = known.structure(r, &x, &lags);
+                Prepared { lags_s: Vec::new(), d, white: p.white.clone(), bias: p.bias.clone(), weight: p.weight.clone() }
+            })
+            .collect();
+        draws.extend(solve(&again, &all, taus));
+    }
+    draws
 }
 
 /// How an interval is made of a bootstrap's draws (the others than [`METHOD`] are measured

@@ -48,6 +48,37 @@ fn grid((a, b, n): (f64, f64, usize), i: usize) -> f64 {
     a + (b - a) * i as f64 / (n - 1) as f64
 }
 
+/// Log-spaced distance bins from the nearest hearing to the farthest.
+#[derive(Clone, Copy)]
+struct Bins {
+    lo: f64,
+    hi: f64,
+}
+
+impl Bins {
+    fn bin(self, d: f64) -> usize {
+        let Self { lo, hi } = self;
+        ((((d.max(lo) / lo).ln() / (hi / lo).ln().max(1e-9)) * (BINS - 1) as f64).round() as usize).min(BINS - 1)
+    }
+
+    fn centre(self, b: usize) -> f64 {
+        self.lo * (self.hi / self.lo).max(1.0).powf(b as f64 / (BINS - 1) as f64)
+    }
+
+    /// Messages sent and heard in each bin, over `links`.
+    fn count(self, links: &[&Vec<&Heard>]) -> Vec<(u64, u64)> {
+        let mut c = vec![(0u64, 0u64); BINS];
+        for w in links.iter().flat_map(|l| l.iter()) {
+            let b = self.bin(w.distance_m);
+            c[b].0 += u64::from(w.sent);
+            c[b].1 += u64::from(w.heard);
+        }
+        c
+    }
+}
+
+type PerLink = Box<dyn Fn(f64, u64, u64) -> Option<Interval>>;
+
 pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
     let mut per_link: BTreeMap<(std::sync::Arc<str>, std::sync::Arc<str>), Vec<&Heard>> = BTreeMap::new();
     for h in heard.iter().filter(|h| h.sent > 0) {
@@ -55,101 +86,23 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
     }
     let sent: u64 = heard.iter().map(|h| u64::from(h.sent)).sum();
     let (lo, hi) = heard.iter().fold((f64::INFINITY, 0.0f64), |(a, b), h| (a.min(h.distance_m.max(0.5)), b.max(h.distance_m)));
-    let bin_of = |d: f64| (((d.max(lo) / lo).ln() / (hi / lo).ln().max(1e-9)) * (BINS - 1) as f64).round() as usize;
-    let centre = |b: usize| lo * (hi / lo).max(1.0).powf(b as f64 / (BINS - 1) as f64);
-    let count = |links: &[&Vec<&Heard>]| {
-        let mut c = vec![(0u64, 0u64); BINS];
-        for w in links.iter().flat_map(|l| l.iter()) {
-            let b = bin_of(w.distance_m).min(BINS - 1);
-            c[b].0 += u64::from(w.sent);
-            c[b].1 += u64::from(w.heard);
-        }
-        c
-    };
+    let bins = Bins { lo, hi };
     let all: Vec<&Vec<&Heard>> = per_link.values().collect();
-    let observed = count(&all);
-    let bins: Vec<(f64, u64, u64)> = observed.iter().enumerate().filter(|(_, c)| c.0 > 0).map(|(b, c)| (centre(b), c.0, c.1)).collect();
-    let mut out = RadioFit { fitted: Vec::new(), links: Vec::new(), bins, curve: Vec::new() };
+    let observed = bins.count(&all);
+    let observed_bins: Vec<(f64, u64, u64)> = observed.iter().enumerate().filter(|(_, c)| c.0 > 0).map(|(b, c)| (bins.centre(b), c.0, c.1)).collect();
+    let mut out = RadioFit { fitted: Vec::new(), links: Vec::new(), bins: observed_bins, curve: Vec::new() };
     if sent == 0 {
         for f in ["radio.physical.far_exponent", "radio.physical.shadowing_db", "radio.loss"] {
             out.fitted.push(Fitted::undetermined(f, "no beacon sent by a buoy with a log, heard or not, by another with one"));
         }
         return out;
     }
-    type PerLink = Box<dyn Fn(f64, u64, u64) -> Option<Interval>>;
-    let mut link_exponent: Option<PerLink> = None;
-    let expected: Box<dyn Fn(f64) -> f64> = match config.model {
+    let (expected, link_exponent): (Box<dyn Fn(f64) -> f64>, Option<PerLink>) = match config.model {
         ModelKind::Physical => {
-            // The model's own delivery, at each grid point and distance bin: its delivery
-            // without shadowing against the mean received power, averaged over the fade.
-            let curve = Curve::of(config, bytes);
-            let h = config.physical.buoy_antenna_m;
-            let table: Vec<Vec<f64>> = (0..EXPONENTS.2 * SHADOWING_DB.2)
-                .map(|g| {
-                    let mut c = config.clone();
-                    c.physical.far_exponent = grid(EXPONENTS, g / SHADOWING_DB.2);
-                    let links = Links::new(c, vec!["a".into(), "b".into()], 0.1);
-                    let sigma = grid(SHADOWING_DB, g % SHADOWING_DB.2);
-                    (0..BINS).map(|b| curve.faded(links.mean_rx_dbm(centre(b), h, h, 0.0), sigma).clamp(1e-9, 1.0 - 1e-9)).collect()
-                })
-                .collect();
-            let best = |c: &[(u64, u64)]| -> usize {
-                let ll = |g: usize| -> f64 { c.iter().zip(&table[g]).map(|((n, k), p)| *k as f64 * p.ln() + (*n - *k) as f64 * (1.0 - p).ln()).sum() };
-                (0..table.len()).max_by(|a, b| ll(*a).total_cmp(&ll(*b))).expect("a grid")
-            };
-            let g = best(&observed);
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6361_6c69);
-            let (mut ns, mut ss) = (Vec::new(), Vec::new());
-            for _ in 0..RESAMPLES {
-                let pick: Vec<&Vec<&Heard>> = (0..all.len()).map(|_| all[rng.random_range(0..all.len())]).collect();
-                let b = best(&count(&pick));
-                ns.push(grid(EXPONENTS, b / SHADOWING_DB.2));
-                ss.push(grid(SHADOWING_DB, b % SHADOWING_DB.2));
-            }
-            let (n, s) = (grid(EXPONENTS, g / SHADOWING_DB.2), grid(SHADOWING_DB, g % SHADOWING_DB.2));
-            let residual = Some(rms_residual(&out.bins, |d| table[g][bin_of(d).min(BINS - 1)]));
-            let edge = |i: &Interval, (a, b, n): (f64, f64, usize)| {
-                let half_step = (b - a) / (n - 1) as f64 / 2.0;
-                i.lo <= a - half_step + 1e-9 || i.hi >= b + half_step - 1e-9
-            };
-            for (field, v, draws, range) in [("radio.physical.far_exponent", n, ns, EXPONENTS), ("radio.physical.shadowing_db", s, ss, SHADOWING_DB)] {
-                let i = percentile_interval(v, draws, range);
-                out.fitted.push(if edge(&i, range) || all.len() < stats::MIN_ESTIMATES {
-                    Fitted::undetermined(field, format!("the likelihood over {} links does not close inside {}..{} (distances {lo:.0} to {hi:.0} m)", all.len(), range.0, range.1))
-                } else {
-                    Fitted {
-                        field: field.into(),
-                        interval: Some(i),
-                        how: format!(
-                            "maximum likelihood of {sent} beacons' delivery against distance, the rest of the link budget from the scenario; interval from {RESAMPLES} resamplings of the {} links",
-                            all.len()
-                        ),
-                        residual,
-                        residual_unit: "delivery ratio (RMS over distance bins, weighted by messages)".into(),
-                        estimates: all.len(),
-                    }
-                });
-            }
-            let s_idx = g % SHADOWING_DB.2;
-            link_exponent = Some(Box::new(move |d: f64, n: u64, k: u64| {
-                let b = ((((d.max(lo) / lo).ln() / (hi / lo).ln().max(1e-9)) * (BINS - 1) as f64).round() as usize).min(BINS - 1);
-                let p = |i: usize| table[i * SHADOWING_DB.2 + s_idx][b];
-                let w = stats::wilson(k, n)?;
-                if w.hi >= p(0) || w.lo <= p(EXPONENTS.2 - 1) {
-                    return None;
-                }
-                // The delivery falls as the exponent grows: where it first drops to each ratio.
-                let cross = |ratio: f64| (0..EXPONENTS.2).find(|&i| p(i) <= ratio).map(|i| grid(EXPONENTS, i));
-                let half_step = (EXPONENTS.1 - EXPONENTS.0) / (EXPONENTS.2 - 1) as f64 / 2.0;
-                Some(Interval { value: cross(w.value)?, lo: cross(w.hi)? - half_step, hi: cross(w.lo)? + half_step })
-            }));
-            let mut c = config.clone();
-            c.physical.far_exponent = n;
-            c.physical.shadowing_db = s;
-            let links = Links::new(c, vec!["a".into(), "b".into()], 0.1);
-            Box::new(move |d| links.expected_delivery(d, bytes))
+            let (expected, per_link) = physical(config, bytes, bins, &all, sent, &mut out);
+            (expected, Some(per_link))
         }
-        ModelKind::Simple => simple_loss(config, &all, &mut out.fitted),
+        ModelKind::Simple => (simple_loss(config, &all, &mut out.fitted), None),
     };
     out.curve = (0..100).map(|i| lo * (hi / lo).max(1.0).powf(i as f64 / 99.0)).map(|d| (d, expected(d))).collect();
     out.links = per_link
@@ -163,6 +116,79 @@ pub fn fit(heard: &[Heard], config: &LinkConfig, bytes: usize) -> RadioFit {
         })
         .collect();
     out
+}
+
+/// The physical model: its exponent and shadowing fitted into `out`, the delivery the fit
+/// expects at a distance, and each link's own exponent from its delivery.
+fn physical(config: &LinkConfig, bytes: usize, bins: Bins, all: &[&Vec<&Heard>], sent: u64, out: &mut RadioFit) -> (Box<dyn Fn(f64) -> f64>, PerLink) {
+    // The model's own delivery, at each grid point and distance bin: its delivery without
+    // shadowing against the mean received power, averaged over the fade.
+    let curve = Curve::of(config, bytes);
+    let h = config.physical.buoy_antenna_m;
+    let table: Vec<Vec<f64>> = (0..EXPONENTS.2 * SHADOWING_DB.2)
+        .map(|g| {
+            let mut c = config.clone();
+            c.physical.far_exponent = grid(EXPONENTS, g / SHADOWING_DB.2);
+            let links = Links::new(c, vec!["a".into(), "b".into()], 0.1);
+            let sigma = grid(SHADOWING_DB, g % SHADOWING_DB.2);
+            (0..BINS).map(|b| curve.faded(links.mean_rx_dbm(bins.centre(b), h, h, 0.0), sigma).clamp(1e-9, 1.0 - 1e-9)).collect()
+        })
+        .collect();
+    let best = |c: &[(u64, u64)]| -> usize {
+        let ll = |g: usize| -> f64 { c.iter().zip(&table[g]).map(|((n, k), p)| *k as f64 * p.ln() + (*n - *k) as f64 * (1.0 - p).ln()).sum() };
+        (0..table.len()).max_by(|a, b| ll(*a).total_cmp(&ll(*b))).expect("a grid")
+    };
+    let g = best(&bins.count(all));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6361_6c69);
+    let (mut ns, mut ss) = (Vec::new(), Vec::new());
+    for _ in 0..RESAMPLES {
+        let pick: Vec<&Vec<&Heard>> = (0..all.len()).map(|_| all[rng.random_range(0..all.len())]).collect();
+        let b = best(&bins.count(&pick));
+        ns.push(grid(EXPONENTS, b / SHADOWING_DB.2));
+        ss.push(grid(SHADOWING_DB, b % SHADOWING_DB.2));
+    }
+    let (n, s) = (grid(EXPONENTS, g / SHADOWING_DB.2), grid(SHADOWING_DB, g % SHADOWING_DB.2));
+    let residual = Some(rms_residual(&out.bins, |d| table[g][bins.bin(d)]));
+    let edge = |i: &Interval, (a, b, n): (f64, f64, usize)| {
+        let half_step = (b - a) / (n - 1) as f64 / 2.0;
+        i.lo <= a - half_step + 1e-9 || i.hi >= b + half_step - 1e-9
+    };
+    for (field, v, draws, range) in [("radio.physical.far_exponent", n, ns, EXPONENTS), ("radio.physical.shadowing_db", s, ss, SHADOWING_DB)] {
+        let i = percentile_interval(v, draws, range);
+        out.fitted.push(if edge(&i, range) || all.len() < stats::MIN_ESTIMATES {
+            Fitted::undetermined(field, format!("the likelihood over {} links does not close inside {}..{} (distances {:.0} to {:.0} m)", all.len(), range.0, range.1, bins.lo, bins.hi))
+        } else {
+            Fitted {
+                field: field.into(),
+                interval: Some(i),
+                how: format!(
+                    "maximum likelihood of {sent} beacons' delivery against distance, the rest of the link budget from the scenario; interval from {RESAMPLES} resamplings of the {} links",
+                    all.len()
+                ),
+                residual,
+                residual_unit: "delivery ratio (RMS over distance bins, weighted by messages)".into(),
+                estimates: all.len(),
+            }
+        });
+    }
+    let s_idx = g % SHADOWING_DB.2;
+    let link_exponent: PerLink = Box::new(move |d: f64, n: u64, k: u64| {
+        let b = bins.bin(d);
+        let p = |i: usize| table[i * SHADOWING_DB.2 + s_idx][b];
+        let w = stats::wilson(k, n)?;
+        if w.hi >= p(0) || w.lo <= p(EXPONENTS.2 - 1) {
+            return None;
+        }
+        // The delivery falls as the exponent grows: where it first drops to each ratio.
+        let cross = |ratio: f64| (0..EXPONENTS.2).find(|&i| p(i) <= ratio).map(|i| grid(EXPONENTS, i));
+        let half_step = (EXPONENTS.1 - EXPONENTS.0) / (EXPONENTS.2 - 1) as f64 / 2.0;
+        Some(Interval { value: cross(w.value)?, lo: cross(w.hi)? - half_step, hi: cross(w.lo)? + half_step })
+    });
+    let mut c = config.clone();
+    c.physical.far_exponent = n;
+    c.physical.shadowing_db = s;
+    let links = Links::new(c, vec!["a".into(), "b".into()], 0.1);
+    (Box::new(move |d| links.expected_delivery(d, bytes)), link_exponent)
 }
 
 /// The simple model: the loss inside its range (every message beyond it lost), and the delivery

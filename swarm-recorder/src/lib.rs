@@ -402,6 +402,31 @@ impl Recorder {
             let missing = Event { event: "recording_gap".into(), from_tick: Some(self.next_tick), to_tick: Some(frame.tick), ..Default::default() };
             self.event(t, missing)?;
         }
+        self.account(frame);
+        self.truth(frame)?;
+        for b in &frame.buoys {
+            self.buoy(b, t)?;
+        }
+        self.trial(frame);
+        self.track_reconnection(frame);
+        self.failures(frame)?;
+        if self.detail_due {
+            self.view(frame)?;
+        }
+        if t >= self.next_metrics_ns {
+            self.sample_metrics(frame)?;
+        }
+        self.ticks += 1;
+        if self.last_flush.elapsed() > Duration::from_secs(1) {
+            self.flush_now()?;
+        }
+        Ok(())
+    }
+
+    /// A tick's bookkeeping: its number, restarts, CPU and wall time, when the next detail is
+    /// due, and the truth digest.
+    fn account(&mut self, frame: &WorldFrame) {
+        let t = frame.t_ns;
         self.next_tick = frame.tick + 1;
         self.last_t_ns = t;
         for fault in &frame.faults {
@@ -429,6 +454,11 @@ impl Recorder {
                 self.digest.update(v.to_le_bytes());
             }
         }
+    }
+
+    /// The tick's ground truth on `/truth`.
+    fn truth(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
         let buoys = frame
             .buoys
             .iter()
@@ -445,11 +475,12 @@ impl Recorder {
             })
             .collect();
         self.write("/truth", t, &record::Truth { tick: frame.tick, t_s: secs(t), buoys })?;
-        for b in &frame.buoys {
-            self.buoy(b, t)?;
-        }
-        self.trial(frame);
-        self.track_reconnection(frame);
+        Ok(())
+    }
+
+    /// Each buoy the world reports failed, as an event and in its statistics.
+    fn failures(&mut self, frame: &WorldFrame) -> anyhow::Result<()> {
+        let t = frame.t_ns;
         for (index, reason) in &frame.failures {
             let node = match self.buoys.get_mut(*index as usize) {
                 Some(stats) => {
@@ -461,22 +492,18 @@ impl Recorder {
             };
             self.event(t, Event { event: "failed".into(), node: Some(node), reason: Some(reason.clone()), ..Default::default() })?;
         }
-        if self.detail_due {
-            self.view(frame)?;
-        }
-        if t >= self.next_metrics_ns {
-            self.sample_metrics(frame)?;
-        }
-        self.ticks += 1;
-        if self.last_flush.elapsed() > Duration::from_secs(1) {
-            self.writer.flush()?;
-            // Once a second of wall time (a chunk closes at each flush): what the threads' arenas
-            // freed goes back, so that the orchestrator's resident set follows its heap, which
-            // grows only by the chunk index (docs/performance.md, "Long runs").
-            swarm_link::process::return_free_heap();
-            self.last_flush = Instant::now();
-            self.durable_ticks = self.ticks;
-        }
+        Ok(())
+    }
+
+    /// The recording flushed: a chunk closes, and the ticks so far are durable.
+    fn flush_now(&mut self) -> anyhow::Result<()> {
+        self.writer.flush()?;
+        // Once a second of wall time (a chunk closes at each flush): what the threads' arenas
+        // freed goes back, so that the orchestrator's resident set follows its heap, which
+        // grows only by the chunk index (docs/performance.md, "Long runs").
+        swarm_link::process::return_free_heap();
+        self.last_flush = Instant::now();
+        self.durable_ticks = self.ticks;
         Ok(())
     }
 

@@ -62,24 +62,8 @@ pub fn load(file: &Path) -> Result<Site, ScenarioError> {
 
 /// Parses a site file's text; `file` names it in errors.
 pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
-    let geojson: GeoJson = text.parse().map_err(|e: geojson::Error| {
-        let line = match &e {
-            geojson::Error::MalformedGeoJson(j) if j.line() > 0 => Some(j.line()),
-            _ => None,
-        };
-        ScenarioError { file: file.to_owned(), line, field: String::new(), message: format!("not GeoJSON: {e}") }
-    })?;
-    let GeoJson::FeatureCollection(collection) = geojson else {
-        return Err(error(file, "", "a site file is a FeatureCollection"));
-    };
-    // The datum first: every other point is placed relative to it.
-    let point_of = |i: usize, f: &'_ Feature| -> Result<Position, ScenarioError> {
-        match f.geometry.as_ref().map(|g| &g.value) {
-            Some(GeometryValue::Point { coordinates }) => Ok(coordinates.clone()),
-            _ => Err(error(file, format!("features.{i}.geometry"), format!("a {} is a Point", role_of(f).unwrap_or("feature")))),
-        }
-    };
-    let roles = roles(file, &collection.features)?;
+    let features = features(file, text)?;
+    let roles = roles(file, &features)?;
     let only_one = |role: &str| -> Result<Option<usize>, ScenarioError> {
         let mut found = roles.iter().enumerate().filter(|(_, r)| **r == role).map(|(i, _)| i);
         let first = found.next();
@@ -91,95 +75,167 @@ pub fn parse(file: &Path, text: &str) -> Result<Site, ScenarioError> {
     let datum_at = only_one("datum")?;
     let station_at = only_one("ground_station")?;
     let area_at = only_one("area")?;
+    // The datum first: every other point is placed relative to it.
     let datum = match datum_at.or(station_at) {
-        Some(i) => lat_lon(file, &format!("features.{i}.geometry.coordinates"), &point_of(i, &collection.features[i])?)?,
+        Some(i) => lat_lon(file, &coordinates_of(i), &point_of(file, i, &features[i])?)?,
         None => return Err(error(file, "features", "needs a datum or a ground_station point: the local frame's origin")),
     };
-    let frame = LocalFrame::new(datum);
-    let local = |field: &str, p: &Position| -> Result<[f64; 2], ScenarioError> {
-        let v = frame.to_local(lat_lon(file, field, p)?);
-        if v.x.abs() > MAX_OFFSET_M || v.y.abs() > MAX_OFFSET_M {
-            return Err(error(file, field, format!("lies {:.1} km from the datum: a site spans at most {} km", v.norm() / 1000.0, MAX_OFFSET_M / 1000.0)));
-        }
-        Ok([v.x, v.y])
-    };
-    let ring = |field: &str, positions: &[Position]| -> Result<Vec<[f64; 2]>, ScenarioError> {
-        if positions.len() < 4 || positions.first() != positions.last() {
-            return Err(error(
-                file,
-                field,
-                format!("a ring is closed and has at least 4 positions (RFC 7946 3.1.6), got {} {}", positions.len(), if positions.first() != positions.last() { "not closed" } else { "positions" }),
-            ));
-        }
-        positions.iter().enumerate().map(|(k, p)| local(&format!("{field}.{k}"), p)).collect()
-    };
-    let polygon = |field: &str, rings: &[Vec<Position>]| -> Result<WaterBody, ScenarioError> {
-        let (outline, islands) = rings.split_first().ok_or_else(|| error(file, field, "a polygon needs an outline"))?;
-        let positions: usize = rings.iter().map(Vec::len).sum();
-        if positions > MAX_SITE_POSITIONS {
-            return Err(error(file, field, format!("{positions} positions: a water polygon has at most {MAX_SITE_POSITIONS}")));
-        }
-        let body =
-            WaterBody { outline_m: ring(&format!("{field}.0"), outline)?, islands_m: islands.iter().enumerate().map(|(k, r)| ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()? };
-        uncrossed(file, field, body)
-    };
-
-    let mut bodies = Vec::new();
-    let mut sources = Vec::new();
-    let mut name = None;
+    let placer = Placer { file, frame: LocalFrame::new(datum) };
+    let mut water = WaterFeatures::default();
     let mut launches: Vec<Launch> = Vec::new();
-    for (i, f) in collection.features.iter().enumerate() {
-        let at = format!("features.{i}.geometry.coordinates");
+    for (i, f) in features.iter().enumerate() {
         match roles[i] {
-            "water" => {
-                match f.geometry.as_ref().map(|g| &g.value) {
-                    Some(GeometryValue::Polygon { coordinates }) => bodies.push(polygon(&at, coordinates)?),
-                    Some(GeometryValue::MultiPolygon { coordinates }) => {
-                        for (k, p) in coordinates.iter().enumerate() {
-                            bodies.push(polygon(&format!("{at}.{k}"), p)?);
-                        }
-                    }
-                    _ => return Err(error(file, format!("features.{i}.geometry"), "water is a Polygon or a MultiPolygon")),
-                }
-                if let Some(s) = f.property("source").and_then(Value::as_str) {
-                    sources.push(s.to_owned());
-                }
-                if name.is_none() {
-                    name = f.property("name").and_then(Value::as_str).map(str::to_owned);
-                }
-            }
-            "launch" => {
-                let position_m = local(&at, &point_of(i, f)?)?;
-                let launch_name = f.property("name").and_then(Value::as_str).map_or_else(|| format!("launch{}", launches.len()), str::to_owned);
-                if launches.iter().any(|l| l.name == launch_name) {
-                    return Err(error(file, format!("features.{i}.properties.name"), format!("two launch points are named {launch_name:?}")));
-                }
-                launches.push(Launch { name: launch_name, position_m });
-            }
+            "water" => water.add(&placer, i, f)?,
+            "launch" => launches.push(placer.launch(i, f, &launches)?),
             _ => {}
         }
     }
-    if bodies.is_empty() {
+    if water.bodies.is_empty() {
         return Err(error(file, "features", "a site needs at least one water feature"));
     }
-    let ground_station_m = match station_at {
-        Some(i) => Some(local(&format!("features.{i}.geometry.coordinates"), &point_of(i, &collection.features[i])?)?),
-        None => None,
-    };
-    let area = match area_at {
-        Some(i) => Some(area_of(file, i, &collection.features[i], &local, &ring)?),
-        None => None,
-    };
+    let ground_station_m = station_at.map(|i| placer.local(&coordinates_of(i), &point_of(file, i, &features[i])?)).transpose()?;
+    let area = area_at.map(|i| placer.area(i, &features[i])).transpose()?;
     Ok(Site {
         file: file.to_owned(),
-        name: name.unwrap_or_else(|| file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
-        sources,
+        name: water.name.unwrap_or_else(|| file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+        sources: water.sources,
         datum,
-        water: Water::new(bodies),
+        water: Water::new(water.bodies),
         area,
         launches,
         ground_station_m,
     })
+}
+
+/// The features of a site file's FeatureCollection, or where its text is not one.
+fn features(file: &Path, text: &str) -> Result<Vec<Feature>, ScenarioError> {
+    let geojson: GeoJson = text.parse().map_err(|e: geojson::Error| {
+        let line = match &e {
+            geojson::Error::MalformedGeoJson(j) if j.line() > 0 => Some(j.line()),
+            _ => None,
+        };
+        ScenarioError { file: file.to_owned(), line, field: String::new(), message: format!("not GeoJSON: {e}") }
+    })?;
+    match geojson {
+        GeoJson::FeatureCollection(collection) => Ok(collection.features),
+        _ => Err(error(file, "", "a site file is a FeatureCollection")),
+    }
+}
+
+fn coordinates_of(i: usize) -> String {
+    format!("features.{i}.geometry.coordinates")
+}
+
+/// Feature `i`'s position, which its role makes a Point.
+fn point_of(file: &Path, i: usize, f: &Feature) -> Result<Position, ScenarioError> {
+    match f.geometry.as_ref().map(|g| &g.value) {
+        Some(GeometryValue::Point { coordinates }) => Ok(coordinates.clone()),
+        _ => Err(error(file, format!("features.{i}.geometry"), format!("a {} is a Point", role_of(f).unwrap_or("feature")))),
+    }
+}
+
+/// The water features gathered: their bodies, the sources they cite and the first one's name.
+#[derive(Default)]
+struct WaterFeatures {
+    bodies: Vec<WaterBody>,
+    sources: Vec<String>,
+    name: Option<String>,
+}
+
+impl WaterFeatures {
+    fn add(&mut self, placer: &Placer, i: usize, f: &Feature) -> Result<(), ScenarioError> {
+        let at = coordinates_of(i);
+        match f.geometry.as_ref().map(|g| &g.value) {
+            Some(GeometryValue::Polygon { coordinates }) => self.bodies.push(placer.polygon(&at, coordinates)?),
+            Some(GeometryValue::MultiPolygon { coordinates }) => {
+                for (k, p) in coordinates.iter().enumerate() {
+                    self.bodies.push(placer.polygon(&format!("{at}.{k}"), p)?);
+                }
+            }
+            _ => return Err(error(placer.file, format!("features.{i}.geometry"), "water is a Polygon or a MultiPolygon")),
+        }
+        if let Some(s) = f.property("source").and_then(Value::as_str) {
+            self.sources.push(s.to_owned());
+        }
+        if self.name.is_none() {
+            self.name = f.property("name").and_then(Value::as_str).map(str::to_owned);
+        }
+        Ok(())
+    }
+}
+
+/// Places a site's positions in the local frame of its datum, naming the field of any it refuses.
+struct Placer<'a> {
+    file: &'a Path,
+    frame: LocalFrame,
+}
+
+impl Placer<'_> {
+    fn local(&self, field: &str, p: &Position) -> Result<[f64; 2], ScenarioError> {
+        let v = self.frame.to_local(lat_lon(self.file, field, p)?);
+        if v.x.abs() > MAX_OFFSET_M || v.y.abs() > MAX_OFFSET_M {
+            return Err(error(self.file, field, format!("lies {:.1} km from the datum: a site spans at most {} km", v.norm() / 1000.0, MAX_OFFSET_M / 1000.0)));
+        }
+        Ok([v.x, v.y])
+    }
+
+    fn ring(&self, field: &str, positions: &[Position]) -> Result<Vec<[f64; 2]>, ScenarioError> {
+        if positions.len() < 4 || positions.first() != positions.last() {
+            return Err(error(
+                self.file,
+                field,
+                format!("a ring is closed and has at least 4 positions (RFC 7946 3.1.6), got {} {}", positions.len(), if positions.first() != positions.last() { "not closed" } else { "positions" }),
+            ));
+        }
+        positions.iter().enumerate().map(|(k, p)| self.local(&format!("{field}.{k}"), p)).collect()
+    }
+
+    fn polygon(&self, field: &str, rings: &[Vec<Position>]) -> Result<WaterBody, ScenarioError> {
+        let (outline, islands) = rings.split_first().ok_or_else(|| error(self.file, field, "a polygon needs an outline"))?;
+        let positions: usize = rings.iter().map(Vec::len).sum();
+        if positions > MAX_SITE_POSITIONS {
+            return Err(error(self.file, field, format!("{positions} positions: a water polygon has at most {MAX_SITE_POSITIONS}")));
+        }
+        let islands_m = islands.iter().enumerate().map(|(k, r)| self.ring(&format!("{field}.{}", k + 1), r)).collect::<Result<_, _>>()?;
+        let body = WaterBody { outline_m: self.ring(&format!("{field}.0"), outline)?, islands_m };
+        uncrossed(self.file, field, body)
+    }
+
+    /// Launch feature `i`, named uniquely among the `earlier` ones.
+    fn launch(&self, i: usize, f: &Feature, earlier: &[Launch]) -> Result<Launch, ScenarioError> {
+        let position_m = self.local(&coordinates_of(i), &point_of(self.file, i, f)?)?;
+        let name = f.property("name").and_then(Value::as_str).map_or_else(|| format!("launch{}", earlier.len()), str::to_owned);
+        if earlier.iter().any(|l| l.name == name) {
+            return Err(error(self.file, format!("features.{i}.properties.name"), format!("two launch points are named {name:?}")));
+        }
+        Ok(Launch { name, position_m })
+    }
+
+    /// The area feature as an `[area]` table: its properties are the table's keys, its geometry
+    /// the centre (a Point) or the vertices (a Polygon, shape `polygon`).
+    fn area(&self, i: usize, f: &Feature) -> Result<AreaSection, ScenarioError> {
+        let file = self.file;
+        let at = coordinates_of(i);
+        let mut table: Map<String, Value> = f.properties.clone().unwrap_or_default();
+        table.remove("role");
+        table.remove("name");
+        match f.geometry.as_ref().map(|g| &g.value) {
+            Some(GeometryValue::Point { coordinates }) => {
+                table.insert("center_m".into(), serde_json::json!(self.local(&at, coordinates)?));
+            }
+            Some(GeometryValue::Polygon { coordinates }) => {
+                if coordinates.len() != 1 {
+                    return Err(error(file, &at, "a target area has no holes"));
+                }
+                let mut vertices = self.ring(&format!("{at}.0"), &coordinates[0])?;
+                vertices.pop();
+                table.entry("shape").or_insert_with(|| "polygon".into());
+                table.insert("vertices_m".into(), serde_json::json!(vertices));
+            }
+            _ => return Err(error(file, format!("features.{i}.geometry"), "an area is a Point (its centre) or a Polygon")),
+        }
+        serde_json::from_value(Value::Object(table)).map_err(|e| error(file, format!("features.{i}.properties"), format!("not an [area] table: {e}")))
+    }
 }
 
 /// `body` if its rings (outline and islands) cross nowhere; else where they do, as an error.
@@ -256,37 +312,6 @@ fn lat_lon(file: &Path, field: &str, p: &Position) -> Result<LatLon, ScenarioErr
         return Err(error(file, field, format!("[{lon}, {lat}] is not a longitude and a latitude (RFC 7946 puts longitude first)")));
     }
     Ok(LatLon { lat_deg: lat, lon_deg: lon })
-}
-
-/// The area feature as an `[area]` table: its properties are the table's keys, its geometry the
-/// centre (a Point) or the vertices (a Polygon, shape `polygon`).
-fn area_of(
-    file: &Path,
-    i: usize,
-    f: &Feature,
-    local: &dyn Fn(&str, &Position) -> Result<[f64; 2], ScenarioError>,
-    ring: &dyn Fn(&str, &[Position]) -> Result<Vec<[f64; 2]>, ScenarioError>,
-) -> Result<AreaSection, ScenarioError> {
-    let at = format!("features.{i}.geometry.coordinates");
-    let mut table: Map<String, Value> = f.properties.clone().unwrap_or_default();
-    table.remove("role");
-    table.remove("name");
-    match f.geometry.as_ref().map(|g| &g.value) {
-        Some(GeometryValue::Point { coordinates }) => {
-            table.insert("center_m".into(), serde_json::json!(local(&at, coordinates)?));
-        }
-        Some(GeometryValue::Polygon { coordinates }) => {
-            if coordinates.len() != 1 {
-                return Err(error(file, &at, "a target area has no holes"));
-            }
-            let mut vertices = ring(&format!("{at}.0"), &coordinates[0])?;
-            vertices.pop();
-            table.entry("shape").or_insert_with(|| "polygon".into());
-            table.insert("vertices_m".into(), serde_json::json!(vertices));
-        }
-        _ => return Err(error(file, format!("features.{i}.geometry"), "an area is a Point (its centre) or a Polygon")),
-    }
-    serde_json::from_value(Value::Object(table)).map_err(|e| error(file, format!("features.{i}.properties"), format!("not an [area] table: {e}")))
 }
 
 #[cfg(test)]

@@ -43,6 +43,8 @@ fn calibrate_recovers_a_known_world_inside_its_intervals_and_names_what_it_canno
         ("radio.physical.far_exponent", 3.3),
         ("radio.physical.shadowing_db", 5.0),
     ];
+    let given: toml::Value = toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(truth.map(|(name, _)| (name, dotted(&given, name))), truth.map(|(name, v)| (name, Some(v))), "the scenario gives the world other values than the test checks");
     for (name, value) in truth {
         let f = field(name);
         let i = &f["interval"];
@@ -63,6 +65,123 @@ fn calibrate_recovers_a_known_world_inside_its_intervals_and_names_what_it_canno
     let noise = calibrated["world"]["gps"]["noise_m"].as_float().unwrap();
     assert_eq!(noise, field("world.gps.noise_m")["interval"]["value"].as_f64().unwrap());
     assert!(std::fs::read_to_string(out.join("report.svg")).unwrap().starts_with("<svg"));
+}
+
+/// The number at a dotted path of a TOML document (`world.current.drift_mps.0`, `fleet.1.battery_wh`).
+fn dotted(v: &toml::Value, path: &str) -> Option<f64> {
+    let mut at = v;
+    for part in path.split('.') {
+        at = match part.parse::<usize>() {
+            Ok(i) => at.get(i)?,
+            Err(_) => at.get(part)?,
+        };
+    }
+    at.as_float().or_else(|| at.as_integer().map(|i| i as f64))
+}
+
+/// The most misses of the truth that a 95% interval makes in 99% of sets of `n` tries: beyond
+/// it, the interval is narrower than it says (binomial, worked term by term).
+fn misses_allowed(n: u64) -> u64 {
+    let (p, mut term, mut sum) = (0.05f64, 0.95f64.powi(n as i32), 0.0);
+    for m in 0..=n {
+        sum += term;
+        if sum >= 0.99 {
+            return m;
+        }
+        term *= (n - m) as f64 / (m + 1) as f64 * p / (1.0 - p);
+    }
+    n
+}
+
+#[test]
+fn the_misses_allowed_are_the_binomial_s() {
+    // Worked by hand: P(X <= 2) for n = 20, p = 0.05 is 0.9245, P(X <= 3) is 0.9841, P(X <= 4)
+    // is 0.9974; for n = 5, P(X = 0) = 0.7738, P(X <= 1) = 0.9774, P(X <= 2) = 0.9988.
+    assert_eq!((misses_allowed(20), misses_allowed(5), misses_allowed(1)), (4, 2, 1));
+}
+
+/// How often calibrate's 95% intervals hold the truth: `scenarios/calibration-known.toml` run
+/// under `BST_SEEDS` seeds (default 20: the world's draws change, its parameters do not), each
+/// recording calibrated, and per fitted field the share of intervals that hold the value the
+/// world was given. With `BST_SHORT=1`, a trial's short still stretch instead: the nine buoys
+/// still for 300 s (their mission after the run), fixes at 2 Hz, a bias of 1.3 m and 40 s over
+/// 0.5 m of noise. Fails where a field misses more often than a 95% interval would in 99% of
+/// such sets of seeds. On demand (twenty seeds: about ten minutes):
+///
+/// `BST_SEEDS=20 cargo nextest run --release -p tests --test calibrate --run-ignored only --no-capture`
+#[test]
+#[ignore = "on demand: calibrates twenty runs, about ten minutes"]
+fn calibrate_s_intervals_hold_the_truth_as_often_as_they_say() {
+    let seeds: u64 = std::env::var("BST_SEEDS").map_or(20, |s| s.parse().expect("BST_SEEDS is a number"));
+    let short = std::env::var_os("BST_SHORT").is_some();
+    let dir = TestDir::new("calibration-coverage");
+    let mut edits = vec![];
+    if short {
+        edits = vec![
+            ("duration_s = 460.0", "duration_s = 300.0"),
+            ("start_s = 400.0", "start_s = 1000.0"),
+            ("rate_hz = 1.0", "rate_hz = 2.0"),
+            ("noise_m = 1.2", "noise_m = 0.5"),
+            ("bias_m = 0.8", "bias_m = 1.3"),
+            ("bias_time_s = 20.0", "bias_time_s = 40.0"),
+        ];
+    }
+    let base = dir.scenario_from("calibration-known.toml", &edits);
+    let text = std::fs::read_to_string(&base).unwrap();
+    let given: toml::Value = toml::from_str(&text).unwrap();
+    let mut fields: Vec<String> = [
+        "world.gps.noise_m",
+        "world.gps.bias_m",
+        "world.gps.bias_time_s",
+        "world.current.drift_mps.0",
+        "world.current.drift_mps.1",
+        "world.compass.noise_deg",
+        "radio.physical.far_exponent",
+        "radio.physical.shadowing_db",
+    ]
+    .map(str::to_owned)
+    .into();
+    for i in 0..given["fleet"].as_array().map_or(0, Vec::len) {
+        fields.extend(["battery_wh", "drag_quadratic_n_s2_per_m2", "added_mass_kg"].map(|k| format!("fleet.{i}.{k}")));
+    }
+    let truth: Vec<(String, f64)> = fields.into_iter().filter_map(|f| dotted(&given, &f).map(|v| (f, v))).collect();
+    // Per field: determined, held, the fitted values.
+    let mut counts: Vec<(u64, u64, Vec<f64>)> = vec![(0, 0, Vec::new()); truth.len()];
+    let seed_line = seed_line(&text);
+    for seed in 1..=seeds {
+        let file = dir.path.join(format!("seed-{seed}.toml"));
+        std::fs::write(&file, text.replacen(&seed_line, &format!("seed = {seed}"), 1)).unwrap();
+        let s = run(&file, &dir.path.join(format!("run-{seed}")), &[]).unwrap();
+        assert_eq!(s["outcome"], "completed", "seed {seed}: {s}");
+        let out = dir.path.join(format!("cal-{seed}"));
+        let done = calibrate(&[dir.path.join(format!("run-{seed}/run.mcap"))], Some(&file), &out);
+        assert!(done.status.success(), "seed {seed}: {}", String::from_utf8_lossy(&done.stderr));
+        let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
+        for ((name, value), (determined, held, values)) in truth.iter().zip(counts.iter_mut()) {
+            let Some(f) = c["fitted"].as_array().unwrap().iter().find(|f| f["field"] == name.as_str()) else { continue };
+            let i = &f["interval"];
+            let (Some(lo), Some(hi)) = (i["lo"].as_f64(), i["hi"].as_f64()) else { continue };
+            *determined += 1;
+            *held += u64::from(lo <= *value && *value <= hi);
+            values.extend(i["value"].as_f64());
+        }
+        eprintln!("seed {seed} done");
+    }
+    eprintln!("{:<36} {:>8} {:>9} {:>11} {:>6}", "field", "truth", "mean fit", "determined", "held");
+    let mut narrow = Vec::new();
+    for ((name, value), (determined, held, values)) in truth.iter().zip(&counts) {
+        let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
+        eprintln!("{name:<36} {value:>8.3} {mean:>9.3} {:>11} {:>6}", format!("{determined}/{seeds}"), format!("{held}/{determined}"));
+        if determined - held > misses_allowed(*determined) {
+            narrow.push(format!("{name}: held {held} of {determined}"));
+        }
+    }
+    assert!(narrow.is_empty(), "intervals narrower than they say: {narrow:?}");
+}
+
+/// The scenario's `seed = N` line under `[run]`.
+fn seed_line(text: &str) -> String {
+    text.lines().find(|l| l.starts_with("seed = ")).expect("a seed line").to_owned()
 }
 
 /// Still buoys in a sea under a precise receiver (`scenarios/waves-still.toml`): the waves'

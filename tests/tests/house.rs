@@ -1,7 +1,7 @@
 //! The house keeps its shape: inside every crate, no two files import each other in a circle
 //! (a name re-exported at a crate's or module's face counts as the file that defines it); the
 //! orchestrator's modules stand on floors, each using only the floors below; no source file is
-//! over 800 lines and no function outside tests over 120; every folder is named as its package.
+//! over 800 lines and no function outside tests over 80; every folder is named as its package.
 //!
 //! It reads the sources themselves, with no crate but std, so that it also builds alone and
 //! measures another checkout: `rustc --edition 2024 --test tests/tests/house.rs -o house &&
@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// The longest a source file may be, lines.
 const MAX_FILE_LINES: usize = 800;
 /// The longest a function outside tests may be, lines.
-const MAX_FN_LINES: usize = 120;
+const MAX_FN_LINES: usize = 80;
 
 /// The orchestrator's floors, from the one table of them, in `ARCHITECTURE.md` ("The
 /// orchestrator's floors"): each top-level module and the floor it stands on. A module uses only

@@ -3,8 +3,9 @@
 //! pause of any process for nine tenths of the grace period changes nothing; a full disk ends the
 //! run with a summary that says so and names the file; the control socket answers the truth with
 //! idle connections held open; a live view served beyond the machine is warned of; and a
-//! read-only output directory's error gives the system's reason once. Each case is run once here
-//! (`scripts/robustness.py` repeats them for the counts in the note).
+//! read-only output directory's error gives the system's reason once. Each case is run once by
+//! the suite; `the_fault_cases_hold_every_time_they_are_repeated` (on demand) repeats them and
+//! counts.
 
 use std::os::unix::net::UnixStream;
 use std::path::Path;
@@ -63,7 +64,10 @@ fn term_then_cont(pid: i32) {
 
 #[test]
 fn sigterm_then_sigcont_stops_every_kind_of_process() {
-    let dir = TestDir::new("term-cont");
+    term_cont_case(&TestDir::new("term-cont"));
+}
+
+fn term_cont_case(dir: &TestDir) {
     // Paced over five minutes: a process that ignored the request would keep the run going far
     // beyond the point at which it was asked to stop (and the watchdog would end the test).
     let long = ["--realtime", "2", "--until", "300"];
@@ -94,6 +98,14 @@ fn sigterm_then_sigcont_stops_every_kind_of_process() {
     let s = summary(&out).unwrap();
     assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(1)), "{s}");
     assert!(s["buoys"][3]["failure"].as_str().unwrap_or_default().starts_with("process exited"), "{}", s["buoys"][3]);
+    // The field build's agent, on its serial lines: the same.
+    let out = dir.path.join("field-agent");
+    let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "1", "--until", "20", "--hardware", "serial"]);
+    wait_for_tick(&out, 50, WATCHDOG);
+    term_then_cont(o.agent("b3"));
+    o.wait(WATCHDOG);
+    let s = summary(&out).unwrap();
+    assert!(s["buoys"][3]["failure"].as_str().unwrap_or_default().starts_with("process exited"), "the field build's agent: {}", s["buoys"][3]);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }
 
@@ -106,7 +118,10 @@ fn pause(pid: i32, seconds: f64) {
 
 #[test]
 fn pausing_any_process_for_nine_tenths_of_the_grace_period_changes_nothing() {
-    let dir = TestDir::new("pause");
+    pause_case(&TestDir::new("pause"));
+}
+
+fn pause_case(dir: &TestDir) {
     // The default grace period (10 s), and twice it for the radio emulator: zenoh's own lease
     // (10 s) lapsed under an 18-second pause of the emulator every time, its sessions dropped
     // and a message with them.
@@ -152,7 +167,10 @@ impl Drop for Mounted {
 
 #[test]
 fn a_full_disk_ends_the_run_with_a_summary_that_names_the_file() {
-    let dir = TestDir::new("full-disk");
+    full_disk_case(&TestDir::new("full-disk"));
+}
+
+fn full_disk_case(dir: &TestDir) {
     let Some(disk) = Mounted::tmpfs(&dir.path.join("disk"), "size=380k") else {
         eprintln!("SKIPPED a_full_disk_ends_the_run: cannot mount a tmpfs here; run the suite as root");
         return;
@@ -177,7 +195,10 @@ fn a_full_disk_ends_the_run_with_a_summary_that_names_the_file() {
 
 #[test]
 fn the_control_socket_answers_the_truth_with_idle_connections_held_open() {
-    let dir = TestDir::new("ctl-held");
+    ctl_held_case(&TestDir::new("ctl-held"));
+}
+
+fn ctl_held_case(dir: &TestDir) {
     let out = dir.path.join("run");
     let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &["--realtime", "2", "--until", "60"]);
     wait_for_tick(&out, 20, WATCHDOG);
@@ -204,6 +225,44 @@ fn the_control_socket_answers_the_truth_with_idle_connections_held_open() {
     let at = said.trim().trim_start_matches("ok: hold at t = ").split(' ').next().unwrap().to_owned();
     assert_eq!(operator.matches("command = \"hold\"").count(), 1, "{operator}");
     assert!(operator.contains(&format!("at_s = {at}")), "told t = {at}, recorded: {operator}");
+}
+
+/// The cases above repeated, each try in a directory of its own, and counted: a line a try and
+/// a count a case; fails if any try failed. On demand (an hour and more):
+///
+/// `cargo nextest run --release -p tests --test nothing_lost --run-ignored only --no-capture`
+///
+/// `BST_TRIES=N` gives every case N tries (default: 20 full disks, 50 of SIGTERM and SIGCONT, 20
+/// pauses, 5 held sockets); `BST_CASE=NAME` runs one (`full-disk`, `term-cont`, `pause`,
+/// `ctl-held`).
+#[test]
+#[ignore = "on demand: repeats the fault cases for their counts, an hour and more"]
+fn the_fault_cases_hold_every_time_they_are_repeated() {
+    let cases: [(&str, fn(&TestDir), usize); 4] = [("full-disk", full_disk_case, 20), ("term-cont", term_cont_case, 50), ("pause", pause_case, 20), ("ctl-held", ctl_held_case, 5)];
+    let tries: Option<usize> = std::env::var("BST_TRIES").ok().map(|t| t.parse().expect("BST_TRIES is a number"));
+    let only = std::env::var("BST_CASE").ok();
+    let mut failed = Vec::new();
+    for (name, case, default) in cases.into_iter().filter(|(n, _, _)| only.as_deref().is_none_or(|o| o == *n)) {
+        let n = tries.unwrap_or(default);
+        if name == "full-disk" && std::os::unix::fs::MetadataExt::uid(&std::fs::metadata("/proc/self").unwrap()) != 0 {
+            eprintln!("{name}: not run: mounting a tmpfs needs root");
+            continue;
+        }
+        let mut ok = 0;
+        for k in 0..n {
+            let dir = TestDir::new(&format!("{name}-{k}"));
+            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| case(&dir))) {
+                Ok(()) => ok += 1,
+                Err(e) => {
+                    let why = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+                    eprintln!("{name} try {}: FAILED: {why}", k + 1);
+                    failed.push(format!("{name} try {}", k + 1));
+                }
+            }
+        }
+        eprintln!("{name}: {ok} of {n} held");
+    }
+    assert!(failed.is_empty(), "failed: {failed:?}");
 }
 
 #[test]

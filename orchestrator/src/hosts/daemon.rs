@@ -19,7 +19,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 use crate::hosts::{Handoff, ORDER_QUEUE, SENSOR_QUEUE, put, zerr};
-use crate::plan::configs::iceoryx2_hardware;
+use crate::plan::configs::{iceoryx2_hardware, placed_on_host};
 use crate::runtime::files::write_private;
 use crate::runtime::launch::Children;
 
@@ -70,6 +70,46 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
     crate::runtime::dir::remove_stale_runtime_dirs();
     catch_termination().context("installing the termination handler")?;
     let config = zenoh::Config::from_json5(&swarm_link::host_config::host(&opts.join, &opts.name, &opts.key)).map_err(|e| zerr("configuration", e))?;
+    let session = join(opts, config)?;
+    let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
+    let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
+    let name = opts.name.clone();
+    let _orders = session
+        .declare_subscriber(host_keys::orders(&opts.name))
+        .callback(move |sample| match wire::decode::<HostOrder>(&sample.payload().to_bytes()) {
+            Ok(order) => {
+                if !order_tx.give(order) {
+                    warn!(host = name, "dropped an order: {ORDER_QUEUE} are waiting already");
+                }
+            }
+            Err(e) => warn!(host = name, "dropped an order: {e}"),
+        })
+        .wait()
+        .map_err(|e| zerr("subscriber", e))?;
+    let cpus = std::thread::available_parallelism().map(|n| n.get() as u32).unwrap_or(1);
+    let mut offered = false;
+    loop {
+        let Some(assignment) = offer_until_assigned(opts, &session, &orders, cpus, &mut offered)? else { return Ok(()) };
+        let run = assignment.run.clone();
+        eprintln!("host {}: run {run}: {} agents", opts.name, assignment.agents.len());
+        let report = |r: HostReport| put(&session, &host_keys::reports(&opts.name), wire::encode(&r));
+        match run_assignment(opts, addr, &session, &assignment, &orders, &report) {
+            Ok(why) => eprintln!("host {}: run {run} over ({why})", opts.name),
+            Err(e) => {
+                eprintln!("host {}: run {run} failed: {e:#}", opts.name);
+                let _ = report(HostReport::Refused { run: run.clone(), reason: format!("{e:#}") });
+            }
+        }
+        offered = false;
+        if opts.once || termination_requested() {
+            return Ok(());
+        }
+    }
+}
+
+/// This host's session with the orchestrator's router, once in: said while it waits, and
+/// refused if a daemon of the same name is in already.
+fn join(opts: &HostOptions, config: zenoh::Config) -> anyhow::Result<zenoh::Session> {
     eprintln!("host {}: joining {} (waiting for the orchestrator's router; a wrong key waits for ever)", opts.name, opts.join);
     // zenoh retries a refused log-in as it retries a router that is not there yet, silently,
     // and does not return until it is in: say so while it waits, and stop on SIGTERM or SIGINT
@@ -106,55 +146,26 @@ pub fn serve(opts: &HostOptions) -> anyhow::Result<()> {
             swarm_link::host_config::LEASE.as_secs_f64()
         );
     }
-    let _token = session.liveliness().declare_token(host_keys::alive(&opts.name)).wait().map_err(|e| zerr("liveliness token", e))?;
-    let (order_tx, orders) = Handoff::<HostOrder>::new(ORDER_QUEUE, Arc::default());
-    let name = opts.name.clone();
-    let _orders = session
-        .declare_subscriber(host_keys::orders(&opts.name))
-        .callback(move |sample| match wire::decode::<HostOrder>(&sample.payload().to_bytes()) {
-            Ok(order) => {
-                if !order_tx.give(order) {
-                    warn!(host = name, "dropped an order: {ORDER_QUEUE} are waiting already");
-                }
-            }
-            Err(e) => warn!(host = name, "dropped an order: {e}"),
-        })
-        .wait()
-        .map_err(|e| zerr("subscriber", e))?;
-    let cpus = std::thread::available_parallelism().map(|n| n.get() as u32).unwrap_or(1);
-    let mut offered = false;
+    Ok(session)
+}
+
+/// Offers this host, once a second, until a run assigns it work; none if told to stop first.
+fn offer_until_assigned(opts: &HostOptions, session: &zenoh::Session, orders: &std::sync::mpsc::Receiver<HostOrder>, cpus: u32, offered: &mut bool) -> anyhow::Result<Option<Assignment>> {
     loop {
-        // Offer, once a second, until assigned.
-        let assignment = loop {
-            if termination_requested() {
-                return Ok(());
-            }
-            let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: opts.room() };
-            put(&session, &host_keys::reports(&opts.name), wire::encode(&offer))?;
-            if !offered {
-                eprintln!("host {}: offered to the orchestrator at {}", opts.name, opts.join);
-                offered = true;
-            }
-            match orders.recv_timeout(Duration::from_secs(1)) {
-                Ok(HostOrder::Assign(a)) => break a,
-                // A stale order of a run that is over.
-                Ok(_) | Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => anyhow::bail!("the control plane closed"),
-            }
-        };
-        let run = assignment.run.clone();
-        eprintln!("host {}: run {run}: {} agents", opts.name, assignment.agents.len());
-        let report = |r: HostReport| put(&session, &host_keys::reports(&opts.name), wire::encode(&r));
-        match run_assignment(opts, addr, &session, &assignment, &orders, &report) {
-            Ok(why) => eprintln!("host {}: run {run} over ({why})", opts.name),
-            Err(e) => {
-                eprintln!("host {}: run {run} failed: {e:#}", opts.name);
-                let _ = report(HostReport::Refused { run: run.clone(), reason: format!("{e:#}") });
-            }
+        if termination_requested() {
+            return Ok(None);
         }
-        offered = false;
-        if opts.once || termination_requested() {
-            return Ok(());
+        let offer = HostReport::Offer { name: opts.name.clone(), cpus, max_buoys: opts.room() };
+        put(session, &host_keys::reports(&opts.name), wire::encode(&offer))?;
+        if !*offered {
+            eprintln!("host {}: offered to the orchestrator at {}", opts.name, opts.join);
+            *offered = true;
+        }
+        match orders.recv_timeout(Duration::from_secs(1)) {
+            Ok(HostOrder::Assign(a)) => return Ok(Some(a)),
+            // A stale order of a run that is over.
+            Ok(_) | Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => anyhow::bail!("the control plane closed"),
         }
     }
 }
@@ -320,7 +331,7 @@ fn write_configs(a: &Assignment, config_dir: &Path, addr: &str, ipc_settings: &I
         let zenoh = config_dir.join(format!("zenoh-{}.json5", agent.node));
         write_private(&zenoh, &swarm_link::zenoh_config::emulated_node(&radio, &agent.node, &agent.password, a.startup_s, a.grace_s))?;
         let path = config_dir.join(format!("agent-{}.toml", agent.node));
-        write_private(&path, &format!("{}{}", agent.config, iceoryx2_hardware(&agent.node, ipc_settings)?))?;
+        write_private(&path, &placed_on_host(&agent.config, &iceoryx2_hardware(&agent.node, ipc_settings))?)?;
         configs.insert(agent.id, path);
     }
     Ok(configs)

@@ -15,7 +15,7 @@ use swarm_core::wire::{self, Mission};
 use swarm_link::IpcSettings;
 use swarm_scenario::Loaded;
 
-use crate::plan::configs::{agent_config, iceoryx2_hardware, radio_config, serial_hardware, world_config};
+use crate::plan::configs::{agent_config, agent_file, agent_file_for_host, iceoryx2_hardware, radio_config, serial_hardware, world_config};
 use crate::plan::fleet::{GROUND, fleet, missions};
 use crate::plan::hosts::{PlannedHost, RemoteHost, assignment};
 use crate::plan::options::{Hardware, RunOptions};
@@ -61,19 +61,7 @@ pub struct Plan {
 /// directories and keys, and writes every process's configuration. Nothing is started; a plan
 /// refused leaves nothing behind.
 pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
-    opts.check()?;
-    if opts.hardware == Hardware::Serial {
-        scenario.check_serial_line()?;
-    }
-    let placement = scenario.placement();
-    let remote_names: Vec<String> = placement.iter().skip(1).map(|(h, _)| h.clone()).collect();
-    anyhow::ensure!(
-        remote_names.is_empty() || opts.hardware == Hardware::Iceoryx2,
-        "--hardware serial runs on one host: its buoys' serial lines are this host's pseudo-terminals ([hosts] remote names {})",
-        remote_names.join(", ")
-    );
-    // First, so that a refused fleet or directory leaves nothing behind.
-    Capacity::of_this_host().check(placement[0].1.len())?;
+    let (placement, remote_names) = placement(scenario, opts)?;
     let out_dir = outdir::claim(&opts.out, opts.force)?;
     let s = &scenario.scenario;
     let run = scenario.run_section()?;
@@ -105,14 +93,7 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
         write_private(&host_credentials, &remote_names.iter().map(|n| format!("{n}:{key}\n")).collect::<String>())?;
     }
     let serial = (opts.hardware == Hardware::Serial).then(|| configs::serial_config(scenario, runtime_dir.sockets.join("dev"))).transpose()?;
-    let mut local = vec![true; n];
-    let mut remote_hosts = Vec::new();
-    for (name, range) in placement.iter().skip(1) {
-        for k in range.clone() {
-            local[k] = false;
-        }
-        remote_hosts.push(world::RemoteHost { name: name.clone(), nodes: range.clone().map(|k| k as u32).collect() });
-    }
+    let (local, remote_hosts) = split(&placement, n);
     let world = world::WorldConfig {
         realtime_factor: opts.realtime,
         startup_s: run.startup_s(n),
@@ -156,6 +137,39 @@ pub fn plan(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<Plan> {
     })
 }
 
+/// Where the scenario places its buoys, by host (this one first), and the other hosts' names;
+/// refused before anything is made if this host cannot take its share, or serial lines are
+/// asked of several hosts.
+fn placement(scenario: &Loaded, opts: &RunOptions) -> anyhow::Result<(Vec<(String, std::ops::Range<usize>)>, Vec<String>)> {
+    opts.check()?;
+    if opts.hardware == Hardware::Serial {
+        scenario.check_serial_line()?;
+    }
+    let placement = scenario.placement();
+    let remote_names: Vec<String> = placement.iter().skip(1).map(|(h, _)| h.clone()).collect();
+    anyhow::ensure!(
+        remote_names.is_empty() || opts.hardware == Hardware::Iceoryx2,
+        "--hardware serial runs on one host: its buoys' serial lines are this host's pseudo-terminals ([hosts] remote names {})",
+        remote_names.join(", ")
+    );
+    // First, so that a refused fleet or directory leaves nothing behind.
+    Capacity::of_this_host().check(placement[0].1.len())?;
+    Ok((placement, remote_names))
+}
+
+/// Which of `n` buoys run on this host, and the other hosts with theirs.
+fn split(placement: &[(String, std::ops::Range<usize>)], n: usize) -> (Vec<bool>, Vec<world::RemoteHost>) {
+    let mut local = vec![true; n];
+    let mut remote_hosts = Vec::new();
+    for (name, range) in placement.iter().skip(1) {
+        for k in range.clone() {
+            local[k] = false;
+        }
+        remote_hosts.push(world::RemoteHost { name: name.clone(), nodes: range.clone().map(|k| k as u32).collect() });
+    }
+    (local, remote_hosts)
+}
+
 /// Each buoy's configuration files (its own and its zenoh session's), written here for a buoy
 /// of this host; for one of another host, its configuration goes into that host's assignment
 /// and its host writes the files. Returns every buoy's two paths, in order.
@@ -184,27 +198,21 @@ fn agent_files(
             host.assignment.agents.push(wire::AgentAssignment {
                 id: b.id,
                 node: b.node.clone(),
-                config: agent_config(b, *v0, &zenoh_path, "", scenario, secrets),
+                config: agent_file_for_host(&agent_config(b, *v0, &zenoh_path, iceoryx2_hardware(&b.node, ipc), scenario, secrets))?,
                 password: secrets.password(&b.node).to_owned(),
             });
         } else {
             write_private(&zenoh_path, &swarm_link::zenoh_config::emulated_node(endpoint, &b.node, secrets.password(&b.node), startup_s, grace_s))?;
-            // The field build keeps its field log, which lands in the run's `field/`.
-            let hardware = match serial {
-                None => iceoryx2_hardware(&b.node, ipc)?,
-                Some(c) => {
-                    let log = std::path::absolute(config_dir.parent().unwrap_or(config_dir).join("field").join(format!("{}.mcap", b.node)))?;
-                    format!(
-                        "{}
-[field_log]
-path = {:?}
-",
-                        serial_hardware(c, &b.node, startup_s),
-                        log
-                    )
-                }
+            let mut config = match serial {
+                None => agent_config(b, *v0, &zenoh_path, iceoryx2_hardware(&b.node, ipc), scenario, secrets),
+                Some(c) => agent_config(b, *v0, &zenoh_path, serial_hardware(c, &b.node, startup_s), scenario, secrets),
             };
-            write_private(&agent_path, &agent_config(b, *v0, &zenoh_path, &hardware, scenario, secrets))?;
+            if serial.is_some() {
+                // The field build keeps its field log, which lands in the run's `field/`.
+                let log = std::path::absolute(config_dir.parent().unwrap_or(config_dir).join("field").join(format!("{}.mcap", b.node)))?;
+                config.field_log = Some(agent::field_log::FieldLogConfig::at(log));
+            }
+            write_private(&agent_path, &agent_file(&config)?)?;
         }
         agents.push((agent_path, zenoh_path));
     }

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use agent::radio::Radio;
 use swarm_core::wire::{self, ActuatorFrame, Mission, READY_TICK, RadioFrame, SensorFrame, Telemetry, WorldFrame};
-use swarm_link::{EventId, Ipc, IpcSettings, LinkError, names};
+use swarm_link::{EventId, Ipc, IpcSettings, LinkError, Rx, names};
 use swarm_scenario::operator::{CommandKind, OperatorEntry};
 
 use crate::operator::Console;
@@ -85,27 +85,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
     let mut report = GroundReport::default();
     let mut started = false;
     let mut next_mission_ns = 0;
-    let forward = |report: &mut GroundReport| -> anyhow::Result<()> {
-        let mut hand = |frame: Frame| -> anyhow::Result<()> {
-            match queue.try_send(frame) {
-                Ok(()) => Ok(()),
-                Err(std::sync::mpsc::TrySendError::Full(frame)) => {
-                    report.backpressure_waits += 1;
-                    queue.send(frame).map_err(|_| anyhow::anyhow!("the recorder stopped"))
-                }
-                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => anyhow::bail!("the recorder stopped"),
-            }
-        };
-        while let Some(f) = world_frames.try_recv::<WorldFrame>()? {
-            hand(Frame::World(f))?;
-        }
-        while let Some(f) = radio_frames.try_recv::<RadioFrame>()? {
-            if f.tick != READY_TICK {
-                hand(Frame::Radio(f))?;
-            }
-        }
-        Ok(())
-    };
+    let forward = |report: &mut GroundReport| to_recorder(&world_frames, &radio_frames, &queue, report);
     let run_start = Instant::now();
     // For the test suite: the ground station fails at this tick (a test hook, like
     // BST_INJECT_AGENT_FAULT; see docs/tick-protocol.md).
@@ -141,16 +121,7 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
             // The leg of the plan now in force, and the operator's commands due: a new mission
             // goes out at once, the same one again every rebroadcast period.
             let orders = console.tick(frame.tick, frame.t_ns)?;
-            for (entry, area) in orders.applied {
-                let restart = entry.command == CommandKind::Restart;
-                if (entry.command == CommandKind::Kill || restart)
-                    && let Some(b) = &entry.buoy
-                {
-                    shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick, restart));
-                }
-                eprintln!("operator: {} at t = {:.1} s", entry.describe(), entry.at_s);
-                queue.send(Frame::Operator(frame.t_ns, entry, area)).map_err(|_| anyhow::anyhow!("the recorder stopped"))?;
-            }
+            applied(orders.applied, &frame, shared, &queue)?;
             let due = orders.mission.or_else(|| (frame.t_ns >= next_mission_ns).then(|| Mission { issued_ns: frame.t_ns, ..console.current().clone() }));
             if let Some(mission) = due {
                 // Each copy signed as it goes out, with the time it was issued.
@@ -168,6 +139,46 @@ pub(super) fn ground_station(plan: &PlanForGround, mut console: Console, queue: 
     }
     forward(&mut report)?;
     Ok(report)
+}
+
+/// Every world and radio frame published so far, handed to the recorder's queue: a full queue
+/// waits for the recorder (counted), a closed one fails the run.
+fn to_recorder(world_frames: &Rx, radio_frames: &Rx, queue: &std::sync::mpsc::SyncSender<Frame>, report: &mut GroundReport) -> anyhow::Result<()> {
+    let mut hand = |frame: Frame| -> anyhow::Result<()> {
+        match queue.try_send(frame) {
+            Ok(()) => Ok(()),
+            Err(std::sync::mpsc::TrySendError::Full(frame)) => {
+                report.backpressure_waits += 1;
+                queue.send(frame).map_err(|_| anyhow::anyhow!("the recorder stopped"))
+            }
+            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => anyhow::bail!("the recorder stopped"),
+        }
+    };
+    while let Some(f) = world_frames.try_recv::<WorldFrame>()? {
+        hand(Frame::World(f))?;
+    }
+    while let Some(f) = radio_frames.try_recv::<RadioFrame>()? {
+        if f.tick != READY_TICK {
+            hand(Frame::Radio(f))?;
+        }
+    }
+    Ok(())
+}
+
+/// The operator's commands applied at this tick: kills and restarts for the main thread, each
+/// told and recorded.
+fn applied(applied: Vec<(OperatorEntry, Option<(wire::SimNanos, swarm_core::TargetSpec)>)>, frame: &SensorFrame, shared: &Shared, queue: &std::sync::mpsc::SyncSender<Frame>) -> anyhow::Result<()> {
+    for (entry, area) in applied {
+        let restart = entry.command == CommandKind::Restart;
+        if (entry.command == CommandKind::Kill || restart)
+            && let Some(b) = &entry.buoy
+        {
+            shared.kills.lock().expect("kills lock").push((b.clone(), frame.tick, restart));
+        }
+        eprintln!("operator: {} at t = {:.1} s", entry.describe(), entry.at_s);
+        queue.send(Frame::Operator(frame.t_ns, entry, area)).map_err(|_| anyhow::anyhow!("the recorder stopped"))?;
+    }
+    Ok(())
 }
 
 /// How long the ground station waits for the messages the emulator says it delivered: far beyond

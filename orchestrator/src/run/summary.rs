@@ -158,12 +158,18 @@ pub(super) fn metrics_from_s(scenario: &Loaded, plan: &Plan) -> anyhow::Result<f
     Ok(scenario.run_section()?.metrics_from_s.unwrap_or(wire::secs(plan.missions[0].start_ns)))
 }
 
-/// The summary of a run that has stopped: its outcome, checked against the recording (every tick
-/// the world closed is in it, in order, or the run says it is not), and what it measured.
-pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outcome: String, stopped: Stopped) -> anyhow::Result<Summary> {
-    let Stopped { ground, recorder, ticks_run: ticks_seen, recording_error, memory, host_states, host_messages_dropped, agent_pids, wall_time_s } = stopped;
-    let s = &scenario.scenario;
-    let n = plan.buoys.len();
+/// A stopped run's outcome told with what stopped the recorder or the ground station, and the
+/// ticks it ran and recorded.
+struct Verdict {
+    outcome: String,
+    report: GroundReport,
+    ticks_recorded: u64,
+    ticks_run: u64,
+}
+
+/// The outcome, checked against the recording: every tick the world closed is in it, in order,
+/// or the outcome says it is not.
+fn verdict(outcome: String, ground: anyhow::Result<GroundReport>, recording_error: Option<anyhow::Error>, recorder: &Recorder, ticks_seen: u64) -> Verdict {
     let recording_failed = recording_error.is_some();
     let (outcome, report) = match (ground, recording_error) {
         // The recorder stopped the run (the ground station then found it gone): say why.
@@ -182,6 +188,16 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
     } else {
         format!("{outcome}; recording incomplete: {ticks_recorded} of {ticks_run} ticks recorded")
     };
+    Verdict { outcome, report, ticks_recorded, ticks_run }
+}
+
+/// The summary of a run that has stopped: its outcome, checked against the recording (every tick
+/// the world closed is in it, in order, or the run says it is not), and what it measured.
+pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outcome: String, stopped: Stopped) -> anyhow::Result<Summary> {
+    let Stopped { ground, recorder, ticks_run: ticks_seen, recording_error, memory, host_states, host_messages_dropped, agent_pids, wall_time_s } = stopped;
+    let s = &scenario.scenario;
+    let n = plan.buoys.len();
+    let Verdict { outcome, report, ticks_recorded, ticks_run } = verdict(outcome, ground, recording_error, &recorder, ticks_seen);
     let ticks = ticks_recorded;
     let world_model_us_per_tick = recorder.world_model_wall_ns as f64 * 1e-3 / ticks.max(1) as f64;
     let sim_time_s = wire::secs(recorder.last_t_ns);

@@ -2,7 +2,7 @@
 """What a real receiver's NMEA log holds, counted without the agent's code: the expectations of
 agent/src/field_real_receivers.rs.
 
-    scripts/nmea_counts.py agent/tests/nmea/*.log
+    tools/nmea_counts.py agent/tests/nmea/*.log
 
 Lines as the agent's serial reader cuts them (at `\\n`, a `\\r` before it dropped, a line of more
 than 128 bytes dropped as overlong, an unterminated last line never seen); of those, sentences whose
