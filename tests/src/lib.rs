@@ -17,6 +17,8 @@ use anyhow::Context;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
+pub mod slurm;
+
 /// The directory of the workspace's binaries, built in the same profile as this test.
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
@@ -188,20 +190,28 @@ impl Orchestrator {
     /// the command must exec the orchestrator, so that this is its process).
     pub fn start_under(prefix: &[String], scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
         let mut cmd = orchestrator_under(prefix);
-        cmd.envs(env.iter().copied());
+        cmd.envs(env.iter().copied()).arg("run").arg(scenario).arg("--out").arg(out).args(extra);
+        Self::spawn(cmd, out)
+    }
+
+    /// `cmd` started, its output into `log`.stdout and `log`.stderr.
+    fn spawn(mut cmd: Command, log: &Path) -> Self {
         let child = cmd
-            .arg("run")
-            .arg(scenario)
-            .arg("--out")
-            .arg(out)
-            .args(extra)
             .stdin(Stdio::null())
-            .stdout(std::fs::File::create(out.with_extension("stdout")).expect("stdout file"))
-            .stderr(std::fs::File::create(out.with_extension("stderr")).expect("stderr file"))
+            .stdout(std::fs::File::create(log.with_extension("stdout")).expect("stdout file"))
+            .stderr(std::fs::File::create(log.with_extension("stderr")).expect("stderr file"))
             .spawn()
             .expect("start the orchestrator");
         started(child.id());
-        Self { child, out: out.to_owned() }
+        Self { child, out: log.to_owned() }
+    }
+
+    /// `orchestrator ARGS` (a command other than `run`: `campaign run ...`), its output into
+    /// `log`.stdout and `log`.stderr, with `env`; stopped with its whole tree as a run is.
+    pub fn command(args: &[&std::ffi::OsStr], log: &Path, env: &[(&str, &std::ffi::OsStr)]) -> Self {
+        let mut cmd = orchestrator_under(&[]);
+        cmd.envs(env.iter().copied()).args(args);
+        Self::spawn(cmd, log)
     }
 
     pub fn pid(&self) -> i32 {

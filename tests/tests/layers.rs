@@ -54,6 +54,9 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("swarm-calibrate", &["swarm-core", "swarm-record", "swarm-scenario", "swarm-analysis", "world-model", "radio-model"]),
     // The recording and the live view: the format, the scenario, the metrics; no process either.
     ("swarm-recorder", &["swarm-core", "swarm-link", "swarm-record", "swarm-scenario", "swarm-analysis", "world-model"]),
+    // Campaigns start runs as processes (`orchestrator run`), so they need none of its code:
+    // the scenario to set fields of, the fits to gather, the signals to stop on.
+    ("swarm-campaign", &["swarm-link", "swarm-scenario", "swarm-analysis"]),
     (
         "orchestrator",
         &[
@@ -67,6 +70,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "swarm-record",
             "swarm-calibrate",
             "swarm-recorder",
+            "swarm-campaign",
             "agent",
             "world",
             "radio-emu",

@@ -3,6 +3,7 @@
 
 pub mod analysis;
 mod calibrate;
+mod campaign;
 mod ctl;
 mod host;
 mod preflight;
@@ -55,6 +56,9 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Many runs as one experiment: a campaign file's points (a base scenario's fields over axes
+    /// and seeds) checked, run on this machine or a Slurm cluster, followed and gathered.
+    Campaign(campaign::CampaignArgs),
     /// Benchmarks that print figures (the `swarm-bench` binary beside this one; `orchestrator
     /// bench --help` lists them).
     #[command(disable_help_flag = true)]
@@ -88,6 +92,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Compare(args) => calibrate::compare(args),
         Command::Recover { file, out } => recover(&file, out),
+        Command::Campaign(args) => campaign::campaign(args),
         Command::Bench { args } => bench(&args),
     }
 }

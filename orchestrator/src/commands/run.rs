@@ -36,11 +36,15 @@ pub(super) struct RunArgs {
     /// lines (NMEA 0183 and the motor controller) on pseudo-terminals, with `--realtime 1`.
     #[arg(long, value_enum, default_value = "iceoryx2")]
     hardware: Hardware,
+    /// Sets a field of the scenario (its dotted path) for this run, `--set radio.loss=0.1`; the
+    /// value is TOML (`0.1`, `"disk"`, `[1.0, 2.0]`). Repeat for more.
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    settings: Vec<swarm_scenario::Override>,
 }
 
 pub(super) fn run(args: RunArgs) -> anyhow::Result<()> {
-    let RunArgs { file, out, seed, until, realtime, force, record, live, replay_operator, hardware } = args;
-    let mut loaded = swarm_scenario::load(&file)?;
+    let RunArgs { file, out, seed, until, realtime, force, record, live, replay_operator, hardware, settings } = args;
+    let mut loaded = swarm_scenario::load_with(&file, &settings)?;
     loaded.run_section()?;
     if let Some(replay) = &replay_operator {
         loaded.add_operator(swarm_scenario::operator::load_file(replay)?, replay)?;
@@ -51,7 +55,8 @@ pub(super) fn run(args: RunArgs) -> anyhow::Result<()> {
     let name =
         if loaded.scenario.scenario.name.is_empty() { file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into()) } else { loaded.scenario.scenario.name.clone() };
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(name));
-    let opts = RunOptions { out: out.clone(), seed, until_s: until, realtime, progress: std::io::IsTerminal::is_terminal(&std::io::stderr()), force, record, live, hardware };
+    let settings = settings.iter().map(ToString::to_string).collect();
+    let opts = RunOptions { out: out.clone(), seed, until_s: until, realtime, progress: std::io::IsTerminal::is_terminal(&std::io::stderr()), force, record, live, hardware, settings };
     eprintln!("run {}: {} buoys, output in {}", file.display(), loaded.fleet_size(), out.display());
     let s = crate::run::run(&loaded, &opts)?;
     print_summary(&s, loaded.scenario.trial.as_ref().map_or(0.0, |t| t.course_m));

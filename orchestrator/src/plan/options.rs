@@ -19,6 +19,9 @@ pub struct RunOptions {
     /// Serve the run live over the Foxglove WebSocket protocol on this `host:port`.
     pub live: Option<String>,
     pub hardware: Hardware,
+    /// The scenario's fields this run set (`radio.loss=0.1`, `orchestrator run --set`), told
+    /// in its summary.
+    pub settings: Vec<String>,
 }
 
 /// What the agents run on.

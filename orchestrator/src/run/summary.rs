@@ -22,6 +22,8 @@ pub struct Summary {
     pub scenario: String,
     pub outcome: String,
     pub seed: u64,
+    /// The scenario's fields the run set otherwise (`--set`), as given.
+    pub settings: Vec<String>,
     /// What the agents ran on: `iceoryx2` (lockstep) or `serial` (the field build, not lockstep).
     pub hardware: Hardware,
     pub sim_time_s: f64,
@@ -212,8 +214,7 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
     let beacon_delivery_ratio = recorder.delivery_ratio(0.0, f64::INFINITY, true);
     let from_s = metrics_from_s(scenario, plan)?;
     let (p_t_mean, p_c_mean) = recorder.mean_metrics(from_s, f64::INFINITY).unwrap_or((f64::NAN, f64::NAN));
-    let first = recorder.first_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
-    let last = recorder.last_metrics.unwrap_or((0.0, f64::NAN, f64::NAN));
+    let (first, last) = [recorder.first_metrics, recorder.last_metrics].map(|m| m.unwrap_or((0.0, f64::NAN, f64::NAN))).into();
     let cpu_ms_per_tick = recorder.cpu_per_tick();
     let (Recording { truth_digest, buoys, radio, trial, mut rejected }, closed) = recorder.finish();
     let outcome = match closed {
@@ -230,6 +231,7 @@ pub(super) fn summarise(scenario: &Loaded, opts: &RunOptions, plan: &Plan, outco
         scenario: scenario.path.display().to_string(),
         outcome,
         seed: plan.seed,
+        settings: opts.settings.clone(),
         hardware: opts.hardware,
         sim_time_s,
         wall_time_s,

@@ -1,0 +1,182 @@
+//! One point of a campaign: an ordinary `orchestrator run` of the base scenario with the point's
+//! settings and seed, into `points/NNNN/run/`, its attempts' output beside it. A point whose
+//! completed summary matches its settings is done and never runs again; one that fails is
+//! tried again (`[campaign] retries`), then reported with its log.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+use crate::file::{Campaign, Point};
+
+/// Where a point stands, from its folder alone.
+#[derive(Debug, Clone, PartialEq)]
+pub enum State {
+    /// Its run completed with these settings: never run again.
+    Done,
+    /// Every try failed: why (the last run's outcome, or that it left no summary), and its log.
+    Failed { reason: String, log: PathBuf },
+    /// Not run yet, or stopped before it completed, or run with other settings.
+    Pending,
+}
+
+/// What a point's folder says it was run with: written before its first try, so that a point
+/// whose settings changed is run again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Settings {
+    pub scenario: String,
+    pub settings: Vec<String>,
+    pub seed: u64,
+    pub until_s: Option<f64>,
+    pub record: Option<String>,
+}
+
+/// Why the last try failed, kept once the retries are spent.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Failure {
+    settings: Settings,
+    tries: u32,
+    reason: String,
+    log: PathBuf,
+}
+
+impl Point {
+    pub fn settings_of(&self, c: &Campaign) -> Settings {
+        Settings {
+            scenario: c.scenario.display().to_string(),
+            settings: self.settings.iter().map(ToString::to_string).collect(),
+            seed: self.seed,
+            until_s: c.file.campaign.until_s,
+            record: c.file.campaign.record.clone(),
+        }
+    }
+
+    pub fn run_dir(&self, out: &Path) -> PathBuf {
+        self.dir(out).join("run")
+    }
+
+    /// Its state, from its folder.
+    pub fn state(&self, c: &Campaign, out: &Path) -> State {
+        let settings = self.settings_of(c);
+        let dir = self.dir(out);
+        let recorded: Option<Settings> = read_json(&dir.join("point.json"));
+        if recorded.as_ref() != Some(&settings) {
+            return State::Pending;
+        }
+        if let Some(s) = read_json::<serde_json::Value>(&self.run_dir(out).join("summary.json"))
+            && s["outcome"] == "completed"
+            && s["seed"].as_u64() == Some(self.seed)
+            && s["settings"].as_array().is_some_and(|a| a.iter().map(|v| v.as_str().unwrap_or_default()).eq(settings.settings.iter().map(String::as_str)))
+        {
+            return State::Done;
+        }
+        match read_json::<Failure>(&dir.join("failed.json")) {
+            Some(f) if f.settings == settings => State::Failed { reason: f.reason, log: f.log },
+            _ => State::Pending,
+        }
+    }
+
+    /// `orchestrator run` of this point, its output into `log`.
+    pub fn command(&self, c: &Campaign, out: &Path, orchestrator: &Path, log: &Path) -> std::io::Result<Command> {
+        let mut cmd = Command::new(orchestrator);
+        cmd.arg("run").arg(&c.scenario).arg("--out").arg(self.run_dir(out)).arg("--seed").arg(self.seed.to_string());
+        for s in &self.settings {
+            cmd.arg("--set").arg(s.to_string());
+        }
+        if let Some(u) = c.file.campaign.until_s {
+            cmd.arg("--until").arg(format!("{u:?}"));
+        }
+        if let Some(r) = &c.file.campaign.record {
+            cmd.arg("--record").arg(r);
+        }
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(log)?;
+        cmd.stdin(Stdio::null()).stdout(file.try_clone()?).stderr(file);
+        Ok(cmd)
+    }
+
+    /// Starts try `attempt` (from 1): its settings written first, its log `attempt-N.log`.
+    pub fn start(&self, c: &Campaign, out: &Path, orchestrator: &Path, attempt: u32) -> anyhow::Result<(Child, PathBuf)> {
+        let dir = self.dir(out);
+        std::fs::create_dir_all(&dir)?;
+        let _ = std::fs::remove_file(dir.join("failed.json"));
+        std::fs::write(dir.join("point.json"), serde_json::to_string_pretty(&self.settings_of(c))?)?;
+        let log = dir.join(format!("attempt-{attempt}.log"));
+        let _ = std::fs::remove_file(&log);
+        let child = self.command(c, out, orchestrator, &log)?.spawn().map_err(|e| anyhow::anyhow!("starting {}: {e}", orchestrator.display()))?;
+        Ok((child, log))
+    }
+
+    /// After a try ended: done, or why not (the run's outcome, or that it left no summary).
+    pub fn judge(&self, out: &Path) -> Result<(), String> {
+        match read_json::<serde_json::Value>(&self.run_dir(out).join("summary.json")) {
+            Some(s) if s["outcome"] == "completed" => Ok(()),
+            Some(s) => Err(s["outcome"].as_str().unwrap_or("no outcome").to_owned()),
+            None => Err("the run left no summary".into()),
+        }
+    }
+
+    /// The retries are spent: the failure kept, so that status and collect report it.
+    pub fn give_up(&self, c: &Campaign, out: &Path, tries: u32, reason: &str, log: &Path) -> anyhow::Result<()> {
+        let f = Failure { settings: self.settings_of(c), tries, reason: reason.to_owned(), log: log.to_owned() };
+        std::fs::write(self.dir(out).join("failed.json"), serde_json::to_string_pretty(&f)?)?;
+        Ok(())
+    }
+
+    /// `radio.loss=0.1 seed 2`.
+    pub fn describe(&self) -> String {
+        let s: Vec<String> = self.settings.iter().map(ToString::to_string).collect();
+        if s.is_empty() { format!("seed {}", self.seed) } else { format!("{} seed {}", s.join(" "), self.seed) }
+    }
+}
+
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// What one point's task does on a cluster (`orchestrator campaign point`): its tries in turn,
+/// unless done already. Ok(true) done, Ok(false) failed and reported.
+pub fn run_one(c: &Campaign, out: &Path, orchestrator: &Path, index: usize) -> anyhow::Result<bool> {
+    let p = c.points.get(index).ok_or_else(|| anyhow::anyhow!("{}: no point {index} (it has {})", c.path.display(), c.points.len()))?;
+    if p.state(c, out) == State::Done {
+        eprintln!("point {index:04} ({}): done already", p.describe());
+        return Ok(true);
+    }
+    let tries = c.file.campaign.retries + 1;
+    for attempt in 1..=tries {
+        let (mut child, log) = p.start(c, out, orchestrator, attempt)?;
+        let status = wait_stopping(&mut child)?;
+        if swarm_link::process::termination_requested() {
+            anyhow::bail!("point {index:04} stopped (its run: {status})");
+        }
+        match p.judge(out) {
+            Ok(()) => {
+                eprintln!("point {index:04} ({}): completed", p.describe());
+                return Ok(true);
+            }
+            Err(why) if attempt == tries => {
+                eprintln!("point {index:04} ({}): failed {tries} times, last: {why} (its log: {})", p.describe(), log.display());
+                p.give_up(c, out, tries, &why, &log)?;
+                return Ok(false);
+            }
+            Err(why) => eprintln!("point {index:04} ({}): try {attempt} failed: {why}; trying again", p.describe()),
+        }
+    }
+    Ok(false)
+}
+
+/// Waits for `child`, asking it to stop (SIGTERM) once this process is asked to.
+pub fn wait_stopping(child: &mut Child) -> anyhow::Result<ExitStatus> {
+    let mut asked = false;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        if !asked && swarm_link::process::termination_requested() {
+            let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM);
+            asked = true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+}
