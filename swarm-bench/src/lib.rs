@@ -1,14 +1,17 @@
 //! `orchestrator bench ...` (the `swarm-bench` binary): benchmarks that print figures, never timed assertions: the model's
 //! hot paths ([`model`]), the emulated swarm ([`run`]), the live view ([`live`]), the radio's
 //! authentication ([`auth`]), the tick protocol's wake-ups ([`wake`]), runs over several hosts
-//! ([`hosts`]) and reading a trial's logs ([`logs`]). Medians over repeats: the machine is noisy.
+//! ([`hosts`]), reading a trial's logs ([`logs`]) and campaigns' throughput and Slurm's overhead
+//! ([`campaign`], on a one-node cluster of its own: [`slurm`]). Medians over repeats: the machine is noisy.
 
 pub mod auth;
+pub mod campaign;
 pub mod hosts;
 pub mod live;
 pub mod logs;
 pub mod model;
 pub mod run;
+pub mod slurm;
 pub mod wake;
 
 use std::time::{Duration, Instant};

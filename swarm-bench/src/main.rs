@@ -60,6 +60,18 @@ enum BenchWhat {
         #[arg(long)]
         dir: Option<PathBuf>,
     },
+    /// Campaigns: points an hour with `--on local` at each width against one at a time, the
+    /// digests at every width compared; with --slurm, the same on a one-node Slurm cluster
+    /// started for it (root, slurm-wlm and munge installed): Slurm's overhead a task.
+    Campaign {
+        /// The campaign (default: campaigns/soak-matrix.toml).
+        #[arg(long)]
+        file: Option<PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3,4")]
+        jobs: Vec<usize>,
+        #[arg(long)]
+        slurm: bool,
+    },
     /// The answering end of the wake-up floor's measurement (run by `bench run`).
     #[command(hide = true)]
     Echo { settings: PathBuf, index: usize },
@@ -112,6 +124,7 @@ fn bench(what: BenchWhat) -> anyhow::Result<()> {
         BenchWhat::Auth => auth(),
         BenchWhat::Model { sweep } => model(sweep),
         BenchWhat::Logs { buoys, hours, dir } => logs(buoys, &hours, dir),
+        BenchWhat::Campaign { file, jobs, slurm } => campaign(file, &jobs, slurm),
     }
 }
 
@@ -264,6 +277,39 @@ fn logs(buoys: usize, hours: &[f64], dir: Option<PathBuf>) -> anyhow::Result<()>
             r.peak_rss_bytes as f64 / 1e6,
             r.peak_rss_bytes as f64 / r.bytes as f64,
         );
+    }
+    Ok(())
+}
+
+fn campaign(file: Option<PathBuf>, jobs: &[usize], slurm: bool) -> anyhow::Result<()> {
+    let file = file.unwrap_or_else(|| PathBuf::from("campaigns/soak-matrix.toml"));
+    let points = swarm_campaign::file::load(&file)?.points.len();
+    let dir = bench::RemovedOnDrop(std::env::temp_dir().join(format!("bst-bench-campaign-{}", std::process::id())));
+    std::fs::create_dir_all(&dir.0)?;
+    println!("campaign {} ({points} points), on this machine ({} cores):", file.display(), std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let widths = bench::campaign::widths(&file, jobs, &dir.0)?;
+    let one = widths.iter().find(|w| w.jobs == 1).map(|w| w.points_per_hour);
+    println!("{:>6} {:>9} {:>12} {:>12} {:>10}", "jobs", "wall s", "points/hour", "against 1", "digests");
+    for w in &widths {
+        let same = widths[0].digests == w.digests;
+        println!(
+            "{:>6} {:>9.1} {:>12.0} {:>12} {:>10}",
+            w.jobs,
+            w.wall_s,
+            w.points_per_hour,
+            one.map_or_else(|| "-".into(), |o| format!("{:.2}x", w.points_per_hour / o)),
+            if same { "same" } else { "DIFFER" }
+        );
+    }
+    if slurm {
+        let s = bench::campaign::on_slurm(&file, &dir.0)?;
+        let local_one = widths.iter().find(|w| w.jobs == 1).map(|w| w.wall_s);
+        println!("on a one-node Slurm cluster, one task at a time: {:.1} s for {points} points ({:.0} points/hour)", s.wall_s, points as f64 / s.wall_s * 3600.0);
+        if let Some(l) = local_one {
+            println!("  Slurm's overhead a task: {:.2} s (its wall time less the local run's at one job, over {points} points)", (s.wall_s - l) / points as f64);
+        }
+        println!("  submission to the first task's start: {:.2} s; the last point's end to the collected table: {:.2} s", s.submit_to_first_start_s, s.last_end_to_collected_s);
+        println!("  digests: {}", if s.digests == widths[0].digests { "the same as on this machine" } else { "DIFFER from this machine's" });
     }
     Ok(())
 }

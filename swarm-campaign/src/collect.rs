@@ -97,28 +97,39 @@ pub struct Report {
     /// On a frequency axis: each metric's fitted response (omega in the axis's unit), beside the
     /// paper's Table I.
     pub fits: BTreeMap<String, ResponseFit>,
+    /// On a frequency axis, each metric whose response could not be fitted, and why.
+    pub unfitted: BTreeMap<String, String>,
 }
 
-/// The response of `metric` fitted over the frequency axis, every done point one sample.
-fn response_fit(c: &Campaign, rows: &[Row], metric: Metric) -> Option<ResponseFit> {
+/// The response of `metric` fitted over the frequency axis, every done point one sample; or why
+/// there is none. A fit whose plateaus leave 0..1, or whose cutoff lies more than a decade
+/// beyond the frequencies measured, is refused: the data do not hold the roll-off it describes.
+fn response_fit(c: &Campaign, rows: &[Row], metric: Metric) -> Option<Result<ResponseFit, String>> {
     let axis = c.frequency_axis()?;
     let key = if metric == Metric::PT { "p_t_mean" } else { "p_c_mean" };
-    let (omega, value): (Vec<f64>, Vec<f64>) = rows
-        .iter()
-        .filter(|r| r.state == State::Done)
-        .filter_map(|r| Some((c.points[r.index].settings[axis].value.as_float().or_else(|| c.points[r.index].settings[axis].value.as_integer().map(|i| i as f64))?, *r.metrics.get(key)?)))
-        .unzip();
-    fit(&omega, &value)
+    let number = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    let (omega, value): (Vec<f64>, Vec<f64>) = rows.iter().filter(|r| r.state == State::Done).filter_map(|r| Some((number(&c.points[r.index].settings[axis].value)?, *r.metrics.get(key)?))).unzip();
+    let (lo, hi) = omega.iter().fold((f64::INFINITY, 0.0f64), |(a, b), w| (a.min(*w), b.max(*w)));
+    Some(match fit(&omega, &value) {
+        None => Err(format!("the fit over {} points did not converge", omega.len())),
+        Some(f) if !(0.0..=1.0).contains(&f.p0) || !(0.0..=1.0).contains(&f.pinf) => {
+            Err(format!("the fit's plateaus (P0 {:.3}, Pinf {:.3}) leave 0..1: the response does not level off within the frequencies measured ({lo} to {hi})", f.p0, f.pinf))
+        }
+        Some(f) if !(lo / 10.0..=hi * 10.0).contains(&f.omega_c) => Err(format!("the fitted cutoff {:.3e} lies more than a decade beyond the frequencies measured ({lo} to {hi})", f.omega_c)),
+        Some(f) => Ok(f),
+    })
 }
 
 pub fn report(c: &Campaign, rows: &[Row]) -> Report {
     let done: Vec<&Row> = rows.iter().filter(|r| r.state == State::Done).collect();
     let failed: Vec<(usize, String)> =
         rows.iter().filter_map(|r| if let State::Failed { reason, log } = &r.state { Some((r.index, format!("{reason} (log: {})", log.display()))) } else { None }).collect();
-    let mut fits = BTreeMap::new();
+    let (mut fits, mut unfitted) = (BTreeMap::new(), BTreeMap::new());
     for m in Metric::ALL {
-        if let Some(f) = response_fit(c, rows, m) {
-            fits.insert(m.key().to_owned(), f);
+        match response_fit(c, rows, m) {
+            Some(Ok(f)) => drop(fits.insert(m.key().to_owned(), f)),
+            Some(Err(why)) => drop(unfitted.insert(m.key().to_owned(), why)),
+            None => {}
         }
     }
     let expectations = c
@@ -146,7 +157,11 @@ pub fn report(c: &Campaign, rows: &[Row]) -> Report {
                         expectation: format!("{}'s fitted {param} {bounds}", e.metric),
                         passed: v.is_some_and(within) && failed.is_empty() && done.len() == rows.len(),
                         measured: v,
-                        detail: if v.is_none() { "no fit: too few points done, or the fit did not converge".into() } else { format!("over {} points", done.len()) },
+                        detail: match (v, unfitted.get(&e.metric)) {
+                            (Some(_), _) => format!("over {} points", done.len()),
+                            (None, Some(why)) => format!("no fit: {why}"),
+                            (None, None) => "no fit: no points done".into(),
+                        },
                     }
                 }
                 None => {
@@ -162,7 +177,7 @@ pub fn report(c: &Campaign, rows: &[Row]) -> Report {
             }
         })
         .collect();
-    Report { name: c.file.campaign.name.clone(), points: rows.len(), done: done.len(), failed, pending: rows.iter().filter(|r| r.state == State::Pending).count(), expectations, fits }
+    Report { name: c.file.campaign.name.clone(), points: rows.len(), done: done.len(), failed, pending: rows.iter().filter(|r| r.state == State::Pending).count(), expectations, fits, unfitted }
 }
 
 /// `plots/<metric>-vs-<axis>.svg` for P_T and P_C (and the delivery ratio) against each numeric
@@ -171,6 +186,14 @@ pub fn report(c: &Campaign, rows: &[Row]) -> Report {
 pub fn plot(c: &Campaign, rows: &[Row], report: &Report, dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let mut written = Vec::new();
+    for metric in ["p_t_mean", "p_c_mean"] {
+        let values: Vec<f64> = rows.iter().filter(|r| r.state == State::Done).filter_map(|r| r.metrics.get(metric).copied()).collect();
+        if values.len() >= 2 {
+            let path = dir.join(format!("{metric}-distribution.svg"));
+            histogram(&path, &format!("{}: {metric} over {} runs", c.file.campaign.name, values.len()), metric, &values)?;
+            written.push(path);
+        }
+    }
     for (a, axis) in c.file.axis.iter().enumerate() {
         let x_of = |r: &Row| c.points[r.index].settings[a].value.as_float().or_else(|| c.points[r.index].settings[a].value.as_integer().map(|i| i as f64));
         let samples: Vec<(f64, &Row)> = rows.iter().filter(|r| r.state == State::Done).filter_map(|r| Some((x_of(r)?, r))).collect();
@@ -194,6 +217,44 @@ pub fn plot(c: &Campaign, rows: &[Row], report: &Report, dir: &Path) -> anyhow::
         }
     }
     Ok(written)
+}
+
+/// A histogram of `values` in bins of a twentieth of their range, with their mean and the 5th
+/// and 95th percentiles marked.
+fn histogram(path: &Path, title: &str, x_name: &str, values: &[f64]) -> anyhow::Result<()> {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
+    let width = ((hi - lo) / 20.0).max(1e-3);
+    let bins = ((hi - lo) / width).floor() as usize + 1;
+    let mut counts = vec![0u32; bins];
+    for v in values {
+        counts[(((v - lo) / width).floor() as usize).min(bins - 1)] += 1;
+    }
+    let q = |p: f64| sorted[((sorted.len() - 1) as f64 * p).round() as usize];
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let root = SVGBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let top = *counts.iter().max().unwrap_or(&1) + 1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(48)
+        .build_cartesian_2d(lo - width..lo + width * (bins as f64 + 1.0), 0u32..top)?;
+    chart.configure_mesh().x_desc(x_name).y_desc("runs").draw()?;
+    let blue = RGBColor(31, 119, 180);
+    chart.draw_series(counts.iter().enumerate().map(|(k, n)| Rectangle::new([(lo + width * k as f64, 0), (lo + width * (k as f64 + 1.0), *n)], blue.mix(0.6).filled())))?;
+    let red = RGBColor(214, 39, 40);
+    for (x, label) in [(mean, format!("mean {mean:.3}")), (q(0.05), format!("5th percentile {:.3}", q(0.05))), (q(0.95), format!("95th percentile {:.3}", q(0.95)))] {
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![(x, 0), (x, top)], red.stroke_width(if label.starts_with("mean") { 2 } else { 1 }))))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red));
+    }
+    chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
 }
 
 fn draw(path: &Path, title: &str, x_name: &str, y_name: &str, points: &[(f64, f64)], log_x: bool, fit: Option<ResponseFit>) -> anyhow::Result<()> {
@@ -279,9 +340,63 @@ pub fn describe(r: &Report) -> String {
             f.p0, f.pinf, f.omega_c, f.lambda, f.rmse, paper.p0, paper.pinf, paper.omega_c, paper.lambda
         );
     }
+    for (metric, why) in &r.unfitted {
+        let _ = writeln!(s, "  {metric} response: no fit: {why}");
+    }
     for e in &r.expectations {
         let _ =
             writeln!(s, "  expect {}: {} (measured {}; {})", e.expectation, if e.passed { "passed" } else { "FAILED" }, e.measured.map_or_else(|| "nothing".into(), |m| format!("{m:.4}")), e.detail);
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A campaign over quickstart's area frequency, and rows of done points whose `p_t_mean` is
+    /// `p_t(omega)` at each frequency (three seeds each, `noise` apart).
+    fn frequency_rows(omegas: &[f64], p_t: impl Fn(f64) -> f64, noise: f64) -> (Campaign, Vec<Row>) {
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let values: Vec<String> = omegas.iter().map(|w| format!("{w:?}")).collect();
+        let text = format!("[campaign]\nname = \"f\"\nscenario = \"quickstart.toml\"\nseeds = [1, 2, 3]\n[[axis]]\nfield = \"area.omega_rad_per_s\"\nvalues = [{}]\n", values.join(", "));
+        let c = crate::file::parse(&dir.join("f.toml"), text).unwrap();
+        let rows = c
+            .points
+            .iter()
+            .map(|p| {
+                let w = p.settings[0].value.as_float().unwrap();
+                let v = p_t(w) + noise * (p.seed as f64 - 2.0);
+                Row {
+                    index: p.index,
+                    seed: p.seed,
+                    values: vec![format!("{w:?}")],
+                    state: State::Done,
+                    outcome: "completed".into(),
+                    metrics: [("p_t_mean", v), ("p_c_mean", v)].into(),
+                    truth_digest: String::new(),
+                }
+            })
+            .collect();
+        (c, rows)
+    }
+
+    #[test]
+    fn a_response_sampled_across_its_cutoff_is_fitted_and_one_that_never_levels_off_is_refused() {
+        // The paper's form with P0 0.8, Pinf 0.5, omega_c 0.02, lambda 2, sampled from a decade
+        // below the cutoff to a decade and a half above.
+        let truth = |w: f64| swarm_analysis::fit::response(0.8, 0.5, 0.02, 2.0, w);
+        let omegas = [0.002, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16, 0.64];
+        let (c, rows) = frequency_rows(&omegas, truth, 0.002);
+        let f = response_fit(&c, &rows, Metric::PT).unwrap().unwrap();
+        assert!((f.omega_c / 0.02 - 1.0).abs() < 0.1 && (f.p0 - 0.8).abs() < 0.01 && (f.pinf - 0.5).abs() < 0.01, "{f:?}");
+        // Still falling at the highest frequency measured, along a straight line in log omega:
+        // no plateau to fit, whatever the optimiser returns.
+        let falling = |w: f64| 0.7 - 0.05 * (w / 0.002).ln();
+        let (c, rows) = frequency_rows(&omegas[..5], falling, 0.0);
+        let refused = response_fit(&c, &rows, Metric::PT).unwrap();
+        assert!(refused.is_err(), "{refused:?}");
+        let report = report(&c, &rows);
+        assert!(report.fits.is_empty() && report.unfitted.contains_key("p_t"), "{report:?}");
+    }
 }

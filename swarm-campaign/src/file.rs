@@ -204,7 +204,8 @@ pub fn parse(path: &Path, text: String) -> Result<Campaign, ScenarioError> {
         let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1);
         ScenarioError { file: path.to_owned(), line, field: String::new(), message: e.message().trim().to_owned() }
     })?;
-    let scenario = std::path::absolute(path.parent().unwrap_or(Path::new("")).join(&file.campaign.scenario)).unwrap_or_default();
+    let given = path.parent().unwrap_or(Path::new("")).join(&file.campaign.scenario);
+    let scenario = given.canonicalize().or_else(|_| std::path::absolute(&given)).unwrap_or(given);
     let mut c = Campaign { path: path.to_owned(), text, file, scenario, points: Vec::new() };
     check(&c)?;
     c.points = points(&c)?;

@@ -87,8 +87,9 @@ pub fn run(c: &Campaign, out: &Path, orchestrator: &Path, jobs: usize) -> anyhow
                 Ok(()) => {
                     ran.done += 1;
                     let left = total - ran.done - ran.failed.len();
+                    // The pace so far, side by side as they run.
                     let per_point = began.elapsed().as_secs_f64() / (ran.done - first_done).max(1) as f64;
-                    let eta = per_point * left as f64 / jobs.max(1) as f64;
+                    let eta = per_point * left as f64;
                     eprintln!("[{}/{total}] point {:04} ({}): completed in {:.0} s; {left} left, about {:.0} s", ran.done, p.index, p.describe(), r.started.elapsed().as_secs_f64(), eta);
                 }
                 Err(why) if r.attempt >= tries => {

@@ -17,8 +17,6 @@ use anyhow::Context;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
-pub mod slurm;
-
 /// The directory of the workspace's binaries, built in the same profile as this test.
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");

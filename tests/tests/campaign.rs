@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
-use tests::slurm::Slurm;
+use swarm_bench::slurm::Slurm;
 use tests::*;
 
 /// A campaign file over quickstart.toml in `dir`.
@@ -194,4 +194,15 @@ fn a_campaign_on_a_one_node_slurm_cluster_gives_the_local_digests_and_resumes_a_
     assert!(ok && stdout.contains("1 points, 1 done"), "{stdout}{stderr}");
     drop(cluster);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+}
+
+#[test]
+fn every_shipped_campaign_checks() {
+    let dir = TestDir::new("campaign-shipped");
+    let shipped: Vec<PathBuf> = std::fs::read_dir(repo_root().join("campaigns")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+    assert!(shipped.len() >= 3, "{shipped:?}");
+    for file in shipped {
+        let (ok, stdout, stderr) = campaign(&dir, "check", &[os("check"), file.as_os_str()], &[]);
+        assert!(ok && stdout.contains(": ok: "), "{}: {stdout}{stderr}", file.display());
+    }
 }

@@ -77,7 +77,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         ],
     ),
     // Above the shipped command line: benchmarks run whole runs through it.
-    ("swarm-bench", &["orchestrator", "agent", "buoy-behaviour", "swarm-analysis", "swarm-core", "swarm-link", "swarm-record", "swarm-recorder", "swarm-scenario"]),
+    ("swarm-bench", &["orchestrator", "agent", "buoy-behaviour", "swarm-analysis", "swarm-core", "swarm-link", "swarm-record", "swarm-recorder", "swarm-scenario", "swarm-campaign"]),
     ("tests", &["orchestrator", "swarm-bench", "swarm-core", "swarm-scenario", "swarm-record"]),
 ];
 

@@ -1,5 +1,5 @@
-//! A real one-node Slurm cluster for a test: Debian's `slurm-wlm` and `munge`, their daemons
-//! started in the test's own directory on ports of its own (so that another suite's cluster on
+//! A real one-node Slurm cluster for a test or a benchmark: Debian's `slurm-wlm` and `munge`, their daemons
+//! started in the caller's own directory on ports of its own (so that another suite's cluster on
 //! the machine is none of its business), and stopped when it is dropped. Needs root (the
 //! daemons run as root, with `ProctrackType=proctrack/linuxproc` and `TaskPlugin=task/none`: no
 //! cgroups here); `.ci/run` installs the packages.
