@@ -158,7 +158,7 @@ fn drained(cluster: &Slurm) {
 }
 
 #[test]
-fn a_campaign_on_a_one_node_slurm_cluster_gives_the_local_digests_and_resumes_a_cancelled_task() {
+fn a_campaign_on_a_one_node_slurm_cluster_gives_the_local_digests_retries_a_failure_and_resumes_a_cancelled_task() {
     let dir = TestDir::new("campaign-slurm");
     let Some(cluster) = slurm_or_skip(&dir, "a_campaign_on_a_one_node_slurm_cluster") else { return };
     let conf = cluster.conf.clone();
@@ -175,6 +175,15 @@ fn a_campaign_on_a_one_node_slurm_cluster_gives_the_local_digests_and_resumes_a_
     let digests = |out: &Path| results(out).iter().map(|r| r["truth_digest"].clone()).collect::<Vec<_>>();
     assert_eq!(digests(&on_slurm), digests(&local));
     assert!(digests(&local).iter().all(|d| d.len() == 64));
+
+    // A point that fails on the cluster is tried again in its task, then reported.
+    let failing = campaign_file(&dir, "failing", "seeds = [1]\nuntil_s = 20.0\n[slurm]\ncpus_per_task = 1\n");
+    let out = dir.path.join("failing");
+    let fault = [("SLURM_CONF", conf.as_os_str()), ("BST_INJECT_GROUND_FAULT_AT_TICK", os("40"))];
+    let (ok, stdout, stderr) = campaign(&dir, "failing", &[os("run"), failing.as_os_str(), os("--out"), out.as_os_str(), os("--on"), os("slurm"), os("--wait")], &fault);
+    assert!(!ok && stdout.contains("1 points, 0 done, 1 failed"), "{stdout}{stderr}");
+    let task = std::fs::read_to_string(out.join("slurm/task-0.out")).unwrap_or_default();
+    assert!(task.contains("try 1 failed: ground station failed: fault injected") && task.contains("failed 2 times"), "{task}");
 
     // A task cancelled while its run goes on: reported as not done, and resumed by a later run.
     let long = campaign_file(&dir, "cancelled", "seeds = [1]\n[[axis]]\nfield = \"run.duration_s\"\nvalues = [600.0]\n[slurm]\ncpus_per_task = 1\n");
