@@ -24,8 +24,8 @@ enum CampaignCommand {
         /// Where: this machine, or a Slurm cluster (a job array, and a job that collects).
         #[arg(long, value_enum, default_value = "local")]
         on: Engine,
-        /// Points side by side with `--on local` (default: 2, measured best on 2 cores; see
-        /// docs/performance.md, "Campaigns").
+        /// Points side by side with `--on local` (default: 2, the best measured on 2 cores for
+        /// trial-sized runs; see docs/performance.md, "Campaigns").
         #[arg(long)]
         jobs: Option<usize>,
         /// With `--on slurm`: wait for the jobs to end, then say how the campaign stands.
@@ -68,8 +68,8 @@ enum Engine {
     Slurm,
 }
 
-/// Points side by side on this machine when `--jobs` is not given: the best of 1, 2, 3 and 4
-/// measured on 2 cores (`orchestrator bench campaign`).
+/// Points side by side on this machine when `--jobs` is not given: of 1, 2, 3 and 4 measured on
+/// 2 cores (`orchestrator bench campaign`), the best for 22-buoy runs (small ones gain more at 3).
 const DEFAULT_JOBS: usize = 2;
 
 fn load(file: &Path, out: OutArg) -> anyhow::Result<(Campaign, PathBuf)> {
