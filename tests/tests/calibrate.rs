@@ -106,11 +106,11 @@ fn the_misses_allowed_are_the_binomial_s() {
 /// world was given. With `BST_SHORT=1`, a trial's short still stretch instead: the nine buoys
 /// still for 300 s (their mission after the run), fixes at 2 Hz, a bias of 1.3 m and 40 s over
 /// 0.5 m of noise. Fails where a field misses more often than a 95% interval would in 99% of
-/// such sets of seeds. On demand (twenty seeds: about ten minutes):
+/// such sets of seeds. On demand (twenty seeds: about four minutes):
 ///
 /// `BST_SEEDS=20 cargo nextest run --release -p tests --test calibrate --run-ignored only --no-capture`
 #[test]
-#[ignore = "on demand: calibrates twenty runs, about ten minutes"]
+#[ignore = "on demand: calibrates twenty runs, about four minutes"]
 fn calibrate_s_intervals_hold_the_truth_as_often_as_they_say() {
     let seeds: u64 = std::env::var("BST_SEEDS").map_or(20, |s| s.parse().expect("BST_SEEDS is a number"));
     let short = std::env::var_os("BST_SHORT").is_some();
@@ -170,8 +170,8 @@ fn calibrate_s_intervals_hold_the_truth_as_often_as_they_say() {
     eprintln!("{:<36} {:>8} {:>9} {:>11} {:>6}", "field", "truth", "mean fit", "determined", "held");
     let mut narrow = Vec::new();
     for ((name, value), (determined, held, values)) in truth.iter().zip(&counts) {
-        let mean = values.iter().sum::<f64>() / values.len().max(1) as f64;
-        eprintln!("{name:<36} {value:>8.3} {mean:>9.3} {:>11} {:>6}", format!("{determined}/{seeds}"), format!("{held}/{determined}"));
+        let mean = if values.is_empty() { "-".to_owned() } else { format!("{:.3}", values.iter().sum::<f64>() / values.len() as f64) };
+        eprintln!("{name:<36} {value:>8.3} {mean:>9} {:>11} {:>6}", format!("{determined}/{seeds}"), format!("{held}/{determined}"));
         if determined - held > misses_allowed(*determined) {
             narrow.push(format!("{name}: held {held} of {determined}"));
         }
