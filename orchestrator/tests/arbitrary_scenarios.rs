@@ -41,7 +41,7 @@ proptest::proptest! {
         let mut paths = Vec::new();
         leaves(&doc, String::new(), &mut paths);
         let path = &paths[(pick / files.len()) % paths.len()];
-        set(&mut doc, &path.split('.').collect::<Vec<_>>(), replacement);
+        set(&mut doc, &path.split('.').collect::<Vec<_>>(), replacement).expect("a leaf of the document itself");
         if let toml::Value::Table(t) = &mut doc {
             t.insert("unexpected".into(), extra);
         }

@@ -346,6 +346,7 @@ impl Links {
         let t0_s = c.t0_s;
         let p = *self.p();
         let (on_air, placed) = self.channel_access(c, offers, nodes, rng);
+        let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
         // Then reception at every other node.
         let within = Within::new(nodes, |a, b| self.reach_m(a, b, c.attenuation_db));
         let mut out = Vec::with_capacity(offers.len());
@@ -361,7 +362,7 @@ impl Links {
                     _ if let Some(fate) = self.blocked(t0_s, sender, r, nodes) => fate,
                     None => Fate::ChannelBusy,
                     Some(_) if draws.burst => Fate::Burst,
-                    Some(air) => self.heard(c, Air { offers, nodes, placed: &placed }, (i, air), r, &draws),
+                    Some(air) => self.heard(c, Air { offers, nodes, placed: &placed, noise_mw }, (i, air), r, &draws),
                 };
                 receptions.push((r, d, outcome));
             }
@@ -418,7 +419,6 @@ impl Links {
         let p = *self.p();
         let sender = air.offers[i].sender;
         let bytes = air.offers[i].bytes as f64 + p.overhead_bytes;
-        let noise_mw = 10f64.powf(self.noise_floor_dbm() / 10.0);
         let mean = self.rx_mean_dbm(air.nodes, sender, r, c.attenuation_db);
         let signal = mean + draws.fade_db;
         let p_mean = per(mean - self.noise_floor_dbm(), bytes);
@@ -438,7 +438,7 @@ impl Links {
             }
         }
         let p_fade = per(signal - self.noise_floor_dbm(), bytes);
-        let sinr = signal - 10.0 * (noise_mw + interference_mw).log10();
+        let sinr = signal - 10.0 * (air.noise_mw + interference_mw).log10();
         let p_all = if deaf { 1.0 } else { per(sinr, bytes) };
         let u = draws.u;
         if u < p_all && p_mean >= 0.99 {
@@ -458,12 +458,14 @@ impl Links {
     }
 }
 
-/// What is on air in a tick: the offers, the nodes and every transmission placed.
+/// What is on air in a tick: the offers, the nodes, every transmission placed, and the noise
+/// floor (mW), worked out once a tick.
 #[derive(Clone, Copy)]
 struct Air<'a> {
     offers: &'a [Offer],
     nodes: &'a [Node],
     placed: &'a [(f64, f64, usize)],
+    noise_mw: f64,
 }
 
 /// The draws a reception takes whatever its outcome, so that one link's fate does not shift the

@@ -38,7 +38,6 @@ pub fn rows(c: &Campaign, out: &Path) -> Vec<Row> {
             let summary: Option<serde_json::Value> = read_json(&p.run_dir(out).join("summary.json"));
             let s = summary.unwrap_or_default();
             let number = |k: &str| match k {
-                "groundings" | "agents_failed" => s[k].as_f64(),
                 "batteries_empty" => s["buoys"].as_array().map(|b| b.iter().filter(|b| b["battery_empty"] == true).count() as f64),
                 _ => s[k].as_f64(),
             };

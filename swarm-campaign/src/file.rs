@@ -208,8 +208,9 @@ pub fn parse(path: &Path, text: String) -> Result<Campaign, ScenarioError> {
     let scenario = given.canonicalize().or_else(|_| std::path::absolute(&given)).unwrap_or(given);
     let mut c = Campaign { path: path.to_owned(), text, file, scenario, points: Vec::new() };
     check(&c)?;
-    c.points = points(&c)?;
-    check_points(&c)?;
+    let base = swarm_scenario::load(&c.scenario).map_err(|e| c.error("campaign.scenario", e.to_string()))?;
+    c.points = points(&c, &base)?;
+    check_points(&c, &base)?;
     Ok(c)
 }
 
@@ -280,7 +281,7 @@ fn check_expectation(c: &Campaign, i: usize, e: &Expectation) -> Result<(), Scen
 }
 
 /// The points, in order: the axes' combinations (grid or zipped), each with every seed.
-fn points(c: &Campaign) -> Result<Vec<Point>, ScenarioError> {
+fn points(c: &Campaign, base: &swarm_scenario::Loaded) -> Result<Vec<Point>, ScenarioError> {
     let f = &c.file;
     let combos: Vec<Vec<Override>> = match f.campaign.combine {
         Combine::Zip => (0..f.axis.first().map_or(1, |a| a.values.len())).map(|k| f.axis.iter().map(|a| Override { field: a.field.clone(), value: a.values[k].clone() }).collect()).collect(),
@@ -294,8 +295,7 @@ fn points(c: &Campaign) -> Result<Vec<Point>, ScenarioError> {
     if total > MAX_POINTS {
         return Err(c.error("axis", format!("{total} points: a campaign has at most {MAX_POINTS}")));
     }
-    let base_seed =
-        swarm_scenario::load(&c.scenario).map_err(|e| c.error("campaign.scenario", e.to_string()))?.run_section().map(|r| r.seed).map_err(|e| c.error("campaign.scenario", e.to_string()))?;
+    let base_seed = base.run_section().map(|r| r.seed).map_err(|e| c.error("campaign.scenario", e.to_string()))?;
     let mut out = Vec::with_capacity(total);
     for settings in combos {
         for seed in &seeds {
@@ -306,14 +306,14 @@ fn points(c: &Campaign) -> Result<Vec<Point>, ScenarioError> {
 }
 
 /// Every distinct setting of the points loads as a scenario: an error names the axis value.
-fn check_points(c: &Campaign) -> Result<(), ScenarioError> {
+fn check_points(c: &Campaign, base: &swarm_scenario::Loaded) -> Result<(), ScenarioError> {
     let mut seen = std::collections::BTreeSet::new();
     for p in &c.points {
         let key: Vec<String> = p.settings.iter().map(ToString::to_string).collect();
         if !seen.insert(key) {
             continue;
         }
-        if let Err(e) = swarm_scenario::load_with(&c.scenario, &p.settings) {
+        if let Err(e) = base.with(&p.settings) {
             let axis = c.file.axis.iter().position(|a| a.field == e.field);
             let field = match axis {
                 Some(i) => {

@@ -59,7 +59,15 @@ pub fn run(c: &Campaign, out: &Path, orchestrator: &Path, jobs: usize) -> anyhow
         let stopping = swarm_link::process::termination_requested();
         while !stopping && running.len() < jobs.max(1) {
             let Some((point, attempt)) = queue.pop_front() else { break };
-            let (child, log) = point.start(c, out, orchestrator, attempt)?;
+            let (child, log) = match point.start(c, out, orchestrator, attempt) {
+                Ok(started) => started,
+                Err(e) => {
+                    // The campaign cannot go on (the binary gone, the disk full): the runs under
+                    // way are stopped, not left behind it.
+                    stop(&mut running);
+                    return Err(e);
+                }
+            };
             running.push(Running { point, child, attempt, log, started: Instant::now(), asked_to_stop: false });
         }
         if running.is_empty() {
@@ -109,4 +117,14 @@ pub fn run(c: &Campaign, out: &Path, orchestrator: &Path, jobs: usize) -> anyhow
     }
     ran.interrupted |= swarm_link::process::termination_requested();
     Ok(ran)
+}
+
+/// Asks every run under way to stop and waits for each to write its summary and exit.
+fn stop(running: &mut [Running]) {
+    for r in running.iter() {
+        let _ = kill(Pid::from_raw(r.child.id() as i32), Signal::SIGTERM);
+    }
+    for r in running.iter_mut() {
+        let _ = r.child.wait();
+    }
 }

@@ -93,6 +93,12 @@ impl Point {
         }
         let file = std::fs::OpenOptions::new().create(true).append(true).open(log)?;
         cmd.stdin(Stdio::null()).stdout(file.try_clone()?).stderr(file);
+        // A campaign killed outright (SIGKILL, the OOM killer) takes its runs with it: each is
+        // asked to stop and writes its summary, rather than running on unseen while a later
+        // campaign starts its point again into the same folder.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut cmd, || nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from));
+        }
         Ok(cmd)
     }
 

@@ -7,7 +7,7 @@
 //! submits what is not done.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use crate::file::Campaign;
@@ -130,11 +130,6 @@ pub fn wait(jobs: &Jobs) -> anyhow::Result<()> {
         }
         std::thread::sleep(std::time::Duration::from_secs(1));
     }
-}
-
-/// The task output of point `index`'s latest task.
-pub fn task_output(out: &Path, index: usize) -> PathBuf {
-    out.join("slurm").join(format!("task-{index}.out"))
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@
 use std::fmt;
 use std::path::Path;
 
+use crate::paths::set;
 use crate::{Loaded, ScenarioError};
 
 /// One field set: its dotted path and its value.
@@ -45,43 +46,29 @@ impl std::str::FromStr for Override {
     }
 }
 
-/// Sets `path` in `doc` to `new`, making the tables on the way that the document lacks; an
-/// array's index must exist.
-pub fn set(doc: &mut toml::Value, path: &[&str], new: toml::Value) -> Result<(), String> {
-    let Some((first, rest)) = path.split_first() else {
-        *doc = new;
-        return Ok(());
-    };
-    match doc {
-        toml::Value::Table(t) => {
-            let next = t.entry(first.to_string()).or_insert_with(|| if rest.is_empty() { new.clone() } else { toml::Value::Table(toml::Table::new()) });
-            set(next, rest, new)
-        }
-        toml::Value::Array(a) => {
-            let len = a.len();
-            let i: usize = first.parse().map_err(|_| format!("{first:?} is not an index: this is an array"))?;
-            let next = a.get_mut(i).ok_or_else(|| format!("index {i} is past the array's end ({len} items)"))?;
-            set(next, rest, new)
-        }
-        other => Err(format!("{first:?} is inside a {}, which has no fields", other.type_str())),
-    }
-}
-
 /// Reads and checks `path`, then the scenario with `overrides` set.
 pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Loaded, ScenarioError> {
-    let base = crate::load(path)?;
-    if overrides.is_empty() {
-        return Ok(base);
+    crate::load(path)?.with(overrides)
+}
+
+impl Loaded {
+    /// This scenario (checked already) with `overrides` set on its document, checked again: an
+    /// error then names the setting that made it.
+    pub fn with(&self, overrides: &[Override]) -> Result<Loaded, ScenarioError> {
+        if overrides.is_empty() {
+            return Ok(self.clone());
+        }
+        let path = &self.path;
+        let mut doc: toml::Value = toml::from_str(&self.text).map_err(|e| self.error("", e.to_string()))?;
+        let told = overrides.iter().map(ToString::to_string).collect::<Vec<_>>().join(" ");
+        let error = |field: &str, message: String| ScenarioError { file: path.clone(), line: None, field: field.to_owned(), message: format!("{message} (with {told})") };
+        for o in overrides {
+            let parts: Vec<&str> = o.field.split('.').collect();
+            set(&mut doc, &parts, o.value.clone()).map_err(|m| error(&o.field, m))?;
+        }
+        let text = format!("# {} with {told}\n{}", path.display(), toml::to_string(&doc).map_err(|e| error("", e.to_string()))?);
+        crate::parse(path, text).map_err(|e| error(&e.field, e.message))
     }
-    let mut doc: toml::Value = toml::from_str(&base.text).map_err(|e| base.error("", e.to_string()))?;
-    let told = overrides.iter().map(ToString::to_string).collect::<Vec<_>>().join(" ");
-    let error = |field: &str, message: String| ScenarioError { file: path.to_owned(), line: None, field: field.to_owned(), message: format!("{message} (with {told})") };
-    for o in overrides {
-        let parts: Vec<&str> = o.field.split('.').collect();
-        set(&mut doc, &parts, o.value.clone()).map_err(|m| error(&o.field, m))?;
-    }
-    let text = format!("# {} with {told}\n{}", path.display(), toml::to_string(&doc).map_err(|e| error("", e.to_string()))?);
-    crate::parse(path, text).map_err(|e| error(&e.field, e.message))
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! Fields of a TOML document by dotted path (`radio.events.0.value`), as scenario errors name
-//! them: every leaf's path, and setting one. For tools and tests that edit scenarios.
+//! them: every leaf's path, and setting one (`--set`, a campaign's points, tests that edit
+//! scenarios).
 
 /// Every leaf of a TOML document, by dotted path.
 pub fn leaves(value: &toml::Value, at: String, out: &mut Vec<String>) {
@@ -10,19 +11,24 @@ pub fn leaves(value: &toml::Value, at: String, out: &mut Vec<String>) {
     }
 }
 
-pub fn set(value: &mut toml::Value, path: &[&str], new: toml::Value) {
-    match (value, path) {
-        (v, []) => *v = new,
-        (toml::Value::Table(t), [k, rest @ ..]) => {
-            if let Some(v) = t.get_mut(*k) {
-                set(v, rest, new)
-            }
+/// Sets `path` in `doc` to `new`, making the tables on the way that the document lacks; an
+/// array's index must exist.
+pub fn set(doc: &mut toml::Value, path: &[&str], new: toml::Value) -> Result<(), String> {
+    let Some((first, rest)) = path.split_first() else {
+        *doc = new;
+        return Ok(());
+    };
+    match doc {
+        toml::Value::Table(t) => {
+            let next = t.entry(first.to_string()).or_insert_with(|| if rest.is_empty() { new.clone() } else { toml::Value::Table(toml::Table::new()) });
+            set(next, rest, new)
         }
-        (toml::Value::Array(a), [i, rest @ ..]) => {
-            if let Some(v) = i.parse::<usize>().ok().and_then(|i| a.get_mut(i)) {
-                set(v, rest, new)
-            }
+        toml::Value::Array(a) => {
+            let len = a.len();
+            let i: usize = first.parse().map_err(|_| format!("{first:?} is not an index: this is an array"))?;
+            let next = a.get_mut(i).ok_or_else(|| format!("index {i} is past the array's end ({len} items)"))?;
+            set(next, rest, new)
         }
-        _ => {}
+        other => Err(format!("{first:?} is inside a {}, which has no fields", other.type_str())),
     }
 }

@@ -579,7 +579,7 @@ fn every_numeric_field_set_to_nan_inf_or_minus_one_is_a_located_error() {
                 let minus_one = matches!(new, toml::Value::Float(v) if v == -1.0) || matches!(new, toml::Value::Integer(-1));
                 let shown = new.to_string();
                 let mut edited = doc.clone();
-                paths::set(&mut edited, &keys, new);
+                paths::set(&mut edited, &keys, new).unwrap();
                 let text = toml::to_string(&edited).unwrap();
                 tried += 1;
                 match parse(Path::new("s.toml"), text) {
