@@ -230,6 +230,11 @@ impl Orchestrator {
         descendants_of(self.pid())
     }
 
+    /// The pid of the run's process named `name` (`world`, `radio-emu`, `ground-station`...).
+    pub fn process(&self, name: &str) -> i32 {
+        self.children().into_iter().find(|(_, n)| n == name).unwrap_or_else(|| panic!("no {name} process")).0
+    }
+
     /// The pid of the agent process of buoy `node` (`b3`), from its command line.
     pub fn agent(&self, node: &str) -> i32 {
         let config = format!("agent-{node}.toml");

@@ -46,10 +46,6 @@ impl Drop for Load {
     }
 }
 
-fn pid_of(o: &Orchestrator, name: &str) -> i32 {
-    o.children().into_iter().find(|(_, n)| n == name).unwrap_or_else(|| panic!("no {name} process")).0
-}
-
 /// Waits until every node has joined and the world has started its first tick.
 fn wait_until_running(out: &Path) {
     wait_for_text(&out.join("logs/world.log"), "all nodes ready", Duration::from_secs(120));
@@ -84,7 +80,7 @@ fn hang(victim: &str, expected: &[&str]) {
     let out = dir.path.join("out");
     let mut o = Orchestrator::start(&path, &out, &["--realtime", "5"]);
     wait_for_tick(&out, 30, Duration::from_secs(120));
-    let pid = pid_of(&o, victim);
+    let pid = o.process(victim);
     let children = o.children();
     kill(Pid::from_raw(pid), Signal::SIGSTOP).unwrap();
     let stopped_at = Instant::now();
@@ -164,7 +160,7 @@ fn dies(victim: Option<&str>, env: &[(&str, &str)], expected: &str) {
     let seen = wait_for_tick(&out, 30, Duration::from_secs(120));
     let children = o.children();
     if let Some(victim) = victim {
-        kill(Pid::from_raw(pid_of(&o, victim)), Signal::SIGKILL).unwrap();
+        kill(Pid::from_raw(o.process(victim)), Signal::SIGKILL).unwrap();
     }
     let status = o.wait(WATCHDOG);
     assert_eq!(status.code(), Some(1), "a run whose {victim:?} died must fail");

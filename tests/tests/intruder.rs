@@ -8,9 +8,11 @@
 
 use std::sync::Arc;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
 use tests::*;
 use zenoh::Wait;
 
@@ -32,10 +34,49 @@ fn stolen(out: &std::path::Path) -> (String, String) {
     (v["connect"]["endpoints"][0].as_str().unwrap().to_owned(), v["transport"]["auth"]["usrpwd"]["password"].as_str().unwrap().to_owned())
 }
 
+/// A session of `user`'s that waits to hear `payload` on `key`, as the router forwards it to
+/// everyone who listens there: once it has, the swarm's own listeners have been sent it too.
+struct Witness {
+    heard: Arc<AtomicBool>,
+    _session: zenoh::Session,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Witness {
+    fn new(endpoint: &str, user: &str, password: &str, key: &str, payload: Vec<u8>) -> Witness {
+        let session = client(endpoint, serde_json::json!({ "user": user, "password": password })).expect("the witness's credentials");
+        let heard = Arc::new(AtomicBool::new(false));
+        let flag = heard.clone();
+        let subscriber = session
+            .declare_subscriber(key)
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |s| {
+                if s.payload().to_bytes() == payload.as_slice() {
+                    flag.store(true, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .expect("the witness may listen in its own namespace");
+        Witness { heard, _session: session, _subscriber: subscriber }
+    }
+
+    /// Waits up to `limit` to have heard it. Not heard is no verdict: a droppable put may be
+    /// dropped on its way to any listener, which the counts below allow for.
+    fn wait(&self, limit: Duration) -> bool {
+        let deadline = Instant::now() + limit;
+        while !self.heard.load(Ordering::Relaxed) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.heard.load(Ordering::Relaxed)
+    }
+}
+
 #[test]
 fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     let dir = TestDir::new("intruder");
-    let args = ["--until", "60", "--realtime", "4"];
+    // A grace period long enough for the world's pause below on a loaded machine; the clean run
+    // has it too, so that the two differ only in the intruder.
+    let args = ["--until", "60", "--realtime", "4", "--set", "run.grace_s=120"];
     let clean = run(&scenario("quickstart.toml"), &dir.path.join("clean"), &args).unwrap();
 
     let out = dir.path.join("attacked");
@@ -83,12 +124,26 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
         assert!(Instant::now() < deadline, "never heard a mission delivered to b3");
         std::thread::sleep(Duration::from_millis(20));
     };
+    // Simulated time stands still from here while the intruder works: the world is paused
+    // (SIGSTOP), as a loaded host might pause it, which the run rides out up to its grace period
+    // and which changes nothing the swarm does (faults.rs). So everything below reaches the swarm
+    // while the run is still going, however slowly this machine opens the sessions, and no race
+    // against the wall clock decides what is counted.
+    let world = Pid::from_raw(o.process("world"));
+    kill(world, Signal::SIGSTOP).unwrap();
     // No credentials, or the wrong ones: no session at all.
     assert!(client(&endpoint, serde_json::json!({})).is_err(), "a session without credentials was let in");
     assert!(client(&endpoint, serde_json::json!({ "user": "b3", "password": "guess" })).is_err(), "a wrong password was let in");
     // A forgery: the captured mission with its seq (the first body byte) raised.
     let mut forged = mission.clone();
     forged[4] = forged[4].wrapping_add(5);
+
+    let credentials = std::fs::read_to_string(out.join("config/zenoh-credentials.txt")).expect("the run's credentials");
+    let gs_password = credentials.lines().find_map(|l| l.strip_prefix("gs:")).expect("the ground station's log-in").to_owned();
+    // Witnesses of the station's replay and of the last put let through to b3's namespace before
+    // the 1 MB one (after which the router drops droppable puts to the witness, as it may to b3).
+    let b3_witness = Witness::new(&endpoint, "b3", &password, "emu/b3/swarm/beacon", Vec::new());
+    let gs_witness = Witness::new(&endpoint, "gs", &gs_password, "emu/gs/swarm/mission", mission.clone());
 
     let payloads: Vec<(&str, Vec<u8>)> =
         vec![("garbage", b"\x00\xffnot a message at all".to_vec()), ("empty", Vec::new()), ("1 MB", vec![0x42; 1 << 20]), ("replayed mission", mission.clone()), ("forged mission", forged)];
@@ -115,11 +170,14 @@ fn an_intruder_changes_nothing_and_what_it_tries_is_counted() {
     // The ground station's log-in, from the run's credentials file, replaying the captured
     // mission on the station's own key: the emulator refuses it, and the station, which hears its
     // own namespace, counts it as heard but never delivered.
-    let credentials = std::fs::read_to_string(out.join("config/zenoh-credentials.txt")).expect("the run's credentials");
-    let gs_password = credentials.lines().find_map(|l| l.strip_prefix("gs:")).expect("the ground station's log-in").to_owned();
     let station = client(&endpoint, serde_json::json!({ "user": "gs", "password": gs_password })).expect("the station's credentials");
     // Blocking, not droppable: the count below expects it to arrive, on a loaded machine too.
     station.put("emu/gs/swarm/mission", mission.clone()).congestion_control(zenoh::qos::CongestionControl::Block).wait().expect("a put is sent");
+    // Once the router has forwarded both, time may go on: the run has 15 s of the wall clock
+    // left in which its listeners read what they were sent.
+    let (b3_heard, gs_heard) = (b3_witness.wait(Duration::from_secs(30)), gs_witness.wait(Duration::from_secs(30)));
+    eprintln!("the witnesses heard the puts to b3: {b3_heard}; the station's replay: {gs_heard}");
+    kill(world, Signal::SIGCONT).unwrap();
     let status = o.wait(WATCHDOG);
     drop(station);
     drop(session);

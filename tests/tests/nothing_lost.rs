@@ -15,10 +15,6 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use tests::*;
 
-fn pid_of(o: &Orchestrator, name: &str) -> i32 {
-    o.children().into_iter().find(|(_, n)| n == name).unwrap_or_else(|| panic!("no {name} process")).0
-}
-
 /// The files in /dev/shm of the runs of the process `pid` (`iox2_bst-<pid>-..._*`, `bst-<pid>-...`).
 fn run_files_of(pid: i32) -> Vec<String> {
     let (shm, dir) = (format!("iox2_bst-{pid}-"), format!("bst-{pid}-"));
@@ -75,7 +71,7 @@ fn term_cont_case(dir: &TestDir) {
         let out = dir.path.join(format!("{victim}-{k}"));
         let mut o = Orchestrator::start(&scenario("quickstart.toml"), &out, &long);
         wait_for_tick(&out, 50, WATCHDOG);
-        term_then_cont(if victim == "orchestrator" { o.pid() } else { pid_of(&o, victim) });
+        term_then_cont(if victim == "orchestrator" { o.pid() } else { o.process(victim) });
         let status = o.wait(WATCHDOG);
         assert!(!status.success(), "stopping the {victim}: the run went on to complete");
         let s = summary(&out).unwrap();
@@ -134,7 +130,7 @@ fn pause_case(dir: &TestDir) {
             let out = dir.path.join(victim);
             let mut o = Orchestrator::start(&file, &out, &args);
             wait_for_tick(&out, 30, WATCHDOG);
-            pause(if *victim == "orchestrator" { o.pid() } else { pid_of(&o, victim) }, 0.9 * grace_s);
+            pause(if *victim == "orchestrator" { o.pid() } else { o.process(victim) }, 0.9 * grace_s);
             let status = o.wait(WATCHDOG);
             let stderr = std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default();
             assert!(status.success(), "pausing the {victim} for {} s: {stderr}", 0.9 * grace_s);
