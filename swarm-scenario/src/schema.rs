@@ -591,6 +591,23 @@ pub struct HostsSection {
     /// this file; none: a fresh key for each run, printed with the command that joins it.
     #[serde(default)]
     pub key_file: Option<PathBuf>,
+    /// Who starts the hosts' daemons: their users, by hand (`manual`), or the orchestrator, with
+    /// `srun` on the nodes of the Slurm allocation it runs in (`srun`).
+    #[serde(default)]
+    pub launch: HostLaunch,
+}
+
+/// `[hosts] launch`: how the hosts' daemons are started.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum HostLaunch {
+    /// Each remote machine's user runs `orchestrator host --join ...`.
+    #[default]
+    Manual,
+    /// Inside `salloc` or a batch script: the orchestrator starts each host's daemon as a job
+    /// step (`srun`), on the allocation's other nodes in turn (on its own node when it has no
+    /// other), and stops them with the run.
+    Srun,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
@@ -603,7 +620,15 @@ pub enum OnHostLoss {
 
 impl Default for HostsSection {
     fn default() -> Self {
-        Self { remote: Vec::new(), listen: default_listen(), buoys: BTreeMap::new(), join_timeout_s: default_join_timeout_s(), on_loss: OnHostLoss::default(), key_file: None }
+        Self {
+            remote: Vec::new(),
+            listen: default_listen(),
+            buoys: BTreeMap::new(),
+            join_timeout_s: default_join_timeout_s(),
+            on_loss: OnHostLoss::default(),
+            key_file: None,
+            launch: HostLaunch::default(),
+        }
     }
 }
 

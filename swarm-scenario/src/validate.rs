@@ -262,6 +262,9 @@ impl Loaded {
         if h.key_file.is_some() && h.remote.is_empty() {
             return Err(self.error("hosts.key_file", "a key for hosts, but hosts.remote names none"));
         }
+        if h.launch == crate::HostLaunch::Srun && h.remote.is_empty() {
+            return Err(self.error("hosts.launch", "\"srun\" starts the daemons of the hosts in hosts.remote, which names none"));
+        }
         if !h.buoys.is_empty() {
             for name in h.buoys.keys() {
                 if name != LOCAL_HOST && !h.remote.contains(name) {

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
+use swarm_bench::slurm::Slurm;
 
 /// The directory of the workspace's binaries, built in the same profile as this test.
 pub fn bin_dir() -> PathBuf {
@@ -637,4 +638,29 @@ pub fn foxglove_read(args: &[&str]) -> serde_json::Value {
     let done = Command::new("node").arg(node.join("read-mcap.mjs")).args(args).output().expect("node is on the PATH");
     let said = String::from_utf8_lossy(&done.stdout);
     serde_json::from_str(&said).unwrap_or_else(|e| panic!("read-mcap.mjs {args:?}: {e}: {said} {}", String::from_utf8_lossy(&done.stderr)))
+}
+
+/// A one-node Slurm cluster of the test's own (`swarm_bench::slurm`), or none where this machine
+/// cannot have one (no packages, not root): the test says it is skipped.
+pub fn slurm_or_skip(dir: &TestDir, test: &str) -> Option<Slurm> {
+    match Slurm::start(&dir.path) {
+        Ok(s) => Some(s),
+        Err(why) => {
+            eprintln!("SKIPPED {test}: no one-node Slurm cluster here: {why}");
+            None
+        }
+    }
+}
+
+/// Waits until Slurm lists no job: they have all ended.
+pub fn drained(cluster: &Slurm) {
+    let start = Instant::now();
+    loop {
+        let o = cluster.command("squeue").args(["--noheader", "--format=%i"]).output().unwrap();
+        if o.status.success() && o.stdout.is_empty() {
+            return;
+        }
+        assert!(start.elapsed() < WATCHDOG, "jobs still queued: {}", String::from_utf8_lossy(&o.stdout));
+        std::thread::sleep(Duration::from_millis(500));
+    }
 }

@@ -6,10 +6,8 @@
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
-use swarm_bench::slurm::Slurm;
 use tests::*;
 
 /// A campaign file over quickstart.toml in `dir`.
@@ -132,29 +130,6 @@ fn stopping_a_campaign_loses_no_finished_point() {
     assert!(ok && stderr.contains("1 of 2 points done already") && stdout.contains("2 done"), "{stdout}{stderr}");
     assert_eq!(std::fs::metadata(out.join("points/0000/run/summary.json")).unwrap().modified().unwrap(), first, "the finished point ran again");
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
-}
-
-fn slurm_or_skip(dir: &TestDir, test: &str) -> Option<Slurm> {
-    match Slurm::start(&dir.path) {
-        Ok(s) => Some(s),
-        Err(why) => {
-            eprintln!("SKIPPED {test}: no one-node Slurm cluster here: {why}");
-            None
-        }
-    }
-}
-
-/// Waits until Slurm lists no job: they have all ended.
-fn drained(cluster: &Slurm) {
-    let start = Instant::now();
-    loop {
-        let o = cluster.command("squeue").args(["--noheader", "--format=%i"]).output().unwrap();
-        if o.status.success() && o.stdout.is_empty() {
-            return;
-        }
-        assert!(start.elapsed() < WATCHDOG, "jobs still queued: {}", String::from_utf8_lossy(&o.stdout));
-        std::thread::sleep(Duration::from_millis(500));
-    }
 }
 
 #[test]

@@ -4,6 +4,7 @@
 //! namespaces cannot be made (not root), each test says so and is skipped.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Duration;
 
 use nix::sys::signal::Signal;
@@ -448,4 +449,82 @@ fn a_host_paused_past_its_lease_says_what_happened_to_it() {
     let log = std::fs::read_to_string(&host.log).unwrap_or_default();
     assert!(log.contains("this host stood still for 1") && !log.contains("the orchestrator is gone"), "{log}");
     assert_eq!(dir.shm_left(), Vec::<String>::new());
+}
+
+/// A run spanning a Slurm allocation (`[hosts] launch = "srun"`): a batch script runs the
+/// orchestrator, which starts its two hosts' daemons as job steps (both on the one node here)
+/// and stops them with the run; the truth is the single host's. Outside an allocation, or where
+/// `srun` cannot start a step, the run says so before anything starts.
+#[test]
+fn a_run_in_a_slurm_allocation_starts_its_hosts_with_srun_and_matches_the_single_host_digest() {
+    let dir = TestDir::new("srun-hosts");
+    let port = 24000 + (std::process::id() % 20000) as u16;
+    // Listening on every interface: the hosts join at this node's address as Slurm has it.
+    let text = std::fs::read_to_string(scenario("quickstart.toml")).expect("quickstart")
+        + &format!("\n[hosts]\nremote = [\"b\", \"c\"]\nlisten = \"tcp/0.0.0.0:{port}\"\nlaunch = \"srun\"\njoin_timeout_s = 120.0\n");
+    let file = dir.path.join("srun.toml");
+    std::fs::write(&file, text).expect("write scenario");
+    let orchestrator = binary("orchestrator");
+    let outside = Command::new(&orchestrator).arg("run").arg(&file).arg("--out").arg(dir.path.join("outside")).env_remove("SLURM_JOB_ID").output().unwrap();
+    let said = String::from_utf8_lossy(&outside.stderr);
+    assert!(!outside.status.success() && said.contains("not inside a Slurm allocation"), "{said}");
+
+    let Some(cluster) = slurm_or_skip(&dir, "a_run_in_a_slurm_allocation_starts_its_hosts_with_srun") else { return };
+    // In the name of a job that is not there: srun cannot start the steps, and the run says why.
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap().trim().split('.').next().unwrap().to_owned();
+    let mut no_job = cluster.command(&orchestrator);
+    no_job.arg("run").arg(&file).arg("--out").arg(dir.path.join("no-job")).env("SLURM_JOB_ID", "4242424").env("SLURM_JOB_NODELIST", &host);
+    let refused = no_job.output().unwrap();
+    let said = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && said.contains("job step ended") && said.contains("before the run began"), "{said}");
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
+
+    let single = run(&scenario("quickstart.toml"), &dir.path.join("single"), &["--until", "20"]).expect("the single-host run");
+    let out = dir.path.join("in-allocation");
+    let script = dir.path.join("run.sh");
+    std::fs::write(&script, format!("#!/bin/sh\nexec {} run {} --out {} --until 20\n", orchestrator.display(), file.display(), out.display())).unwrap();
+    let job_out = dir.path.join("job.out");
+    let submitted =
+        cluster.command("sbatch").args(["--parsable", "--ntasks=1", "--cpus-per-task=1", "--job-name=bst-srun-test"]).arg(format!("--output={}", job_out.display())).arg(&script).output().unwrap();
+    assert!(submitted.status.success(), "{}", String::from_utf8_lossy(&submitted.stderr));
+    drained(&cluster);
+    let said = std::fs::read_to_string(&job_out).unwrap_or_default();
+    eprintln!("the batch job said:\n{said}");
+    let s = summary(&out).unwrap_or_else(|e| panic!("no summary from the job: {e}\n{said}"));
+    assert_eq!((s["outcome"].as_str(), s["agents_failed"].as_u64()), (Some("completed"), Some(0)), "{s:#}\n{said}");
+    let hosts: Vec<(&str, u64, &str)> =
+        s["hosts"].as_array().expect("hosts").iter().map(|h| (h["name"].as_str().unwrap_or(""), h["buoys"].as_u64().unwrap_or(0), h["state"].as_str().unwrap_or(""))).collect();
+    assert_eq!(hosts, [("b", 2, "completed"), ("c", 2, "completed")], "{said}");
+    assert_eq!(s["truth_digest"], single["truth_digest"]);
+    assert!(said.contains("started on node") && said.contains("with srun") && !said.contains("warning: host"), "{said}");
+    // Each daemon served its one run and its step ended with it: the job ended, its files are gone.
+    for h in ["b", "c"] {
+        assert!(out.join(format!("logs/srun-{h}.log")).exists());
+    }
+
+    // The job cancelled mid-run (scancel): the orchestrator and the steps are told to stop; the
+    // run says it was cut, its recording reads, and no process or file of it is left anywhere.
+    let out = dir.path.join("cancelled");
+    std::fs::write(&script, format!("#!/bin/sh\nexec {} run {} --out {} --until 600\n", orchestrator.display(), file.display(), out.display())).unwrap();
+    let submitted = cluster.command("sbatch").args(["--parsable", "--ntasks=1", "--cpus-per-task=1"]).arg(format!("--output={}", job_out.display())).arg(&script).output().unwrap();
+    assert!(submitted.status.success(), "{}", String::from_utf8_lossy(&submitted.stderr));
+    let job = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
+    wait_for_tick(&out, 50, WATCHDOG);
+    assert!(cluster.command("scancel").arg(&job).status().unwrap().success());
+    drained(&cluster);
+    let cut = summary(&out).unwrap_or_else(|e| panic!("no summary from the cancelled job: {e}\n{}", std::fs::read_to_string(&job_out).unwrap_or_default()));
+    assert_ne!(cut["outcome"], "completed", "{cut}");
+    eprintln!("the cancelled run: {} at {} s", cut["outcome"], cut["sim_time_s"]);
+    assert!(mcap_messages(&out.join("run.mcap")).is_ok(), "the cut recording does not read");
+    let ours = dir.path.display().to_string();
+    let left: Vec<String> = std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+        .filter(|c| c.contains(&ours) && !c.contains("slurm-cluster"))
+        .collect();
+    assert!(left.is_empty(), "left running after the job: {left:?}");
+    drop(cluster);
+    assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
 }

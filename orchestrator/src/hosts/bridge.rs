@@ -15,6 +15,7 @@ use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
+use crate::hosts::srun::Launched;
 use crate::hosts::{Dropped, EVENT_QUEUE, Event, Handoff, put, zerr};
 use crate::plan::hosts::RemoteHost;
 
@@ -30,6 +31,8 @@ pub struct Hosts {
     bridges: Vec<std::thread::JoinHandle<()>>,
     stop: Arc<AtomicBool>,
     pub dropped: Arc<Dropped>,
+    /// The hosts' daemons, when the orchestrator started them (`[hosts] launch = "srun"`).
+    launched: Option<Launched>,
 }
 
 impl Hosts {
@@ -93,16 +96,26 @@ impl Hosts {
             bridges: Vec::new(),
             stop: Arc::new(AtomicBool::new(false)),
             dropped,
+            launched: None,
         })
+    }
+
+    /// The hosts' daemons this run started, stopped with it.
+    pub fn keep(&mut self, launched: Launched) {
+        self.launched = Some(launched);
     }
 
     /// Waits until every host of `names` has offered itself, for up to `timeout`; the error names
     /// those that did not. Returns how many agents each said it can run.
-    pub fn wait_for_offers(&self, names: &[String], timeout: Duration) -> anyhow::Result<BTreeMap<String, u64>> {
+    pub fn wait_for_offers(&mut self, names: &[String], timeout: Duration) -> anyhow::Result<BTreeMap<String, u64>> {
         let mut missing: BTreeSet<&String> = names.iter().collect();
         let mut room = BTreeMap::new();
         let deadline = Instant::now() + timeout;
         while !missing.is_empty() {
+            // A daemon started here that has gone will not join: said at once, with its log.
+            if let Some(why) = self.launched.as_mut().and_then(Launched::ended) {
+                anyhow::bail!("{why}");
+            }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 let list: Vec<&str> = missing.iter().map(|s| s.as_str()).collect();
@@ -209,6 +222,9 @@ impl Hosts {
         self.stop.store(true, Ordering::Relaxed);
         for b in std::mem::take(&mut self.bridges) {
             let _ = b.join();
+        }
+        if let Some(launched) = self.launched.take() {
+            launched.finish(patience);
         }
         ended
     }

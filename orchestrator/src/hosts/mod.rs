@@ -17,6 +17,7 @@
 
 pub mod bridge;
 pub mod daemon;
+pub mod srun;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};

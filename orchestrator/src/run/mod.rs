@@ -12,10 +12,12 @@ mod supervise;
 
 use std::time::{Duration, Instant};
 
+use anyhow::Context;
 use swarm_analysis::metrics::equal_area_radius;
-use swarm_scenario::Loaded;
+use swarm_scenario::{HostLaunch, Loaded};
 
 use crate::hosts::bridge::Hosts;
+use crate::hosts::srun::{self, Allocation, Launched};
 use crate::plan::options::{Hardware, RunOptions};
 use crate::plan::{Plan, plan};
 use crate::run::summary::{Summary, metrics_from_s};
@@ -68,15 +70,22 @@ fn join_hosts(scenario: &Loaded, plan: &Plan) -> anyhow::Result<Option<Hosts>> {
     let Some(listen) = &plan.listen else { return Ok(None) };
     let s = &scenario.scenario;
     let names: Vec<String> = plan.hosts.iter().map(|h| h.remote.name.clone()).collect();
-    let hosts = Hosts::listen(listen, plan.runtime_dir.name(), &plan.host_credentials, &names)?;
+    // In an allocation, or refused before the hosts' router opens.
+    let allocation = (s.hosts.launch == HostLaunch::Srun).then(Allocation::of_this_process).transpose()?;
+    let mut hosts = Hosts::listen(listen, plan.runtime_dir.name(), &plan.host_credentials, &names)?;
     eprintln!("waiting for host{} {} to join at {listen}", if names.len() > 1 { "s" } else { "" }, names.join(", "));
-    let port = swarm_scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
-    let key = match &plan.host_key {
-        Some((key, true)) => format!("--key {key}"),
-        _ => format!("--key-file <{}>", s.hosts.key_file.as_ref().map(|f| f.display().to_string()).unwrap_or_default()),
-    };
-    for name in &names {
-        eprintln!("  on {name}: orchestrator host --join tcp/<this machine's address>:{port} --name {name} {key}");
+    match allocation {
+        None => {
+            let port = swarm_scenario::tcp_endpoint(listen).map_or(0, |(_, p)| p);
+            let key = match &plan.host_key {
+                Some((key, true)) => format!("--key {key}"),
+                _ => format!("--key-file <{}>", s.hosts.key_file.as_ref().map(|f| f.display().to_string()).unwrap_or_default()),
+            };
+            for name in &names {
+                eprintln!("  on {name}: orchestrator host --join tcp/<this machine's address>:{port} --name {name} {key}");
+            }
+        }
+        Some(allocation) => hosts.keep(launch_with_srun(&allocation, plan, listen, &names)?),
     }
     let room = hosts.wait_for_offers(&names, Duration::from_secs_f64(s.hosts.join_timeout_s))?;
     // A host given more than it can run is refused here, before anything starts.
@@ -85,6 +94,16 @@ fn join_hosts(scenario: &Loaded, plan: &Plan) -> anyhow::Result<Option<Hosts>> {
         anyhow::ensure!(share <= can, "host {} can run {can} agents (its memory, processes and file descriptors); the run gives it {share}: give it fewer with [hosts] buoys", h.remote.name);
     }
     Ok(Some(hosts))
+}
+
+/// The hosts' daemons started on the Slurm allocation's nodes, one job step each.
+fn launch_with_srun(allocation: &Allocation, plan: &Plan, listen: &str, names: &[String]) -> anyhow::Result<Launched> {
+    let join = srun::join_endpoint(listen, allocation)?;
+    let placed = allocation.place(names);
+    let key = plan.host_key.as_ref().map(|(k, _)| k.as_str()).context("a run over several hosts has a key")?;
+    eprintln!("Slurm job {}: {} node(s) ({}); this one {}; the hosts join at {join}", allocation.job, allocation.nodes.len(), allocation.nodes.join(", "), allocation.this_node);
+    let run_dir = std::path::absolute(&plan.run_dir)?;
+    Launched::start(&placed, &join, key, &run_dir, &run_dir.join("logs"))
 }
 
 /// The run's recording, `run.mcap`, with the live view when `--live` asks for one.
