@@ -14,7 +14,7 @@ use swarm_analysis::response::Metric;
 use swarm_scenario::inline_value as inline;
 
 use crate::file::{Campaign, METRICS};
-use crate::point::{State, read_json};
+use crate::point::State;
 
 /// One point's row.
 #[derive(Debug, Clone)]
@@ -34,8 +34,8 @@ pub fn rows(c: &Campaign, out: &Path) -> Vec<Row> {
     c.points
         .iter()
         .map(|p| {
-            let state = p.state(c, out);
-            let summary: Option<serde_json::Value> = read_json(&p.run_dir(out).join("summary.json"));
+            let summary = p.summary(out);
+            let state = p.state_given(c, out, summary.as_ref());
             let s = summary.unwrap_or_default();
             let number = |k: &str| match k {
                 "batteries_empty" => s["buoys"].as_array().map(|b| b.iter().filter(|b| b["battery_empty"] == true).count() as f64),

@@ -57,15 +57,25 @@ impl Point {
         self.dir(out).join("run")
     }
 
+    /// Its run's summary, as its folder holds it.
+    pub fn summary(&self, out: &Path) -> Option<serde_json::Value> {
+        read_json(&self.run_dir(out).join("summary.json"))
+    }
+
     /// Its state, from its folder.
     pub fn state(&self, c: &Campaign, out: &Path) -> State {
+        self.state_given(c, out, self.summary(out).as_ref())
+    }
+
+    /// Its state, from its folder and its run's `summary`, read once by the caller.
+    pub fn state_given(&self, c: &Campaign, out: &Path, summary: Option<&serde_json::Value>) -> State {
         let settings = self.settings_of(c);
         let dir = self.dir(out);
         let recorded: Option<Settings> = read_json(&dir.join("point.json"));
         if recorded.as_ref() != Some(&settings) {
             return State::Pending;
         }
-        if let Some(s) = read_json::<serde_json::Value>(&self.run_dir(out).join("summary.json"))
+        if let Some(s) = summary
             && s["outcome"] == "completed"
             && s["seed"].as_u64() == Some(self.seed)
             && s["settings"].as_array().is_some_and(|a| a.iter().map(|v| v.as_str().unwrap_or_default()).eq(settings.settings.iter().map(String::as_str)))
@@ -116,7 +126,7 @@ impl Point {
 
     /// After a try ended: done, or why not (the run's outcome, or that it left no summary).
     pub fn judge(&self, out: &Path) -> Result<(), String> {
-        match read_json::<serde_json::Value>(&self.run_dir(out).join("summary.json")) {
+        match self.summary(out) {
             Some(s) if s["outcome"] == "completed" => Ok(()),
             Some(s) => Err(s["outcome"].as_str().unwrap_or("no outcome").to_owned()),
             None => Err("the run left no summary".into()),

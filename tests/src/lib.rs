@@ -457,12 +457,18 @@ pub fn recorded_tick(out: &Path) -> Option<u64> {
 }
 
 /// Waits until a running recording holds tick `tick`: a point of the run in simulated time, not
-/// a guess in wall-clock time. Panics after `watchdog`.
+/// a guess in wall-clock time. Panics after `watchdog`, or at once when the run has ended (its
+/// summary no longer says `running`) without reaching it.
 pub fn wait_for_tick(out: &Path, tick: u64, watchdog: Duration) -> u64 {
     let deadline = Instant::now() + watchdog;
     while Instant::now() < deadline {
+        // The summary read first: a run that ends between the two reads has its last tick seen.
+        let ended = summary(out).ok().map(|s| s["outcome"].as_str().unwrap_or_default().to_owned()).filter(|o| o != "running");
         if let Some(t) = recorded_tick(out).filter(|t| *t >= tick) {
             return t;
+        }
+        if let Some(outcome) = ended {
+            panic!("{} ended ({outcome}) before tick {tick} (its recording reached {:?})", out.display(), recorded_tick(out));
         }
         std::thread::sleep(Duration::from_millis(50));
     }
