@@ -1,6 +1,6 @@
 //! Every shipped scenario with any of its values replaced by anything TOML can hold: the loader,
 //! and what a run derives from a loaded scenario (its fleet and missions), give errors, never a
-//! panic.
+//! panic. The same for every shipped campaign, and for its bytes changed anywhere.
 
 use std::path::Path;
 
@@ -65,5 +65,33 @@ proptest::proptest! {
                 let _ = orchestrator::plan::fleet::missions(&l);
             }
         }
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+    /// Every shipped campaign with any of its values replaced by anything TOML can hold, and
+    /// with any of its bytes changed: the campaign's loader (which loads the base scenario and
+    /// checks every point's) gives errors, never a panic.
+    #[test]
+    fn arbitrary_values_and_bytes_in_real_campaigns_never_panic_the_loader(pick in 0usize..1000, replacement in any_value(), at in 0usize..10_000, byte in proptest::prelude::any::<u8>()) {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns");
+        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+        files.sort();
+        let file = &files[pick % files.len()];
+        let text = std::fs::read_to_string(file).unwrap();
+        let mut doc: toml::Value = toml::from_str(&text).unwrap();
+        let mut paths = Vec::new();
+        leaves(&doc, String::new(), &mut paths);
+        let path = &paths[(pick / files.len()) % paths.len()];
+        set(&mut doc, &path.split('.').collect::<Vec<_>>(), replacement).expect("a leaf of the document itself");
+        if let Ok(edited) = toml::to_string(&doc) {
+            let _ = swarm_campaign::file::parse(file, edited);
+        }
+        let mut bytes = text.into_bytes();
+        let i = at % bytes.len();
+        bytes[i] = byte;
+        let _ = swarm_campaign::file::parse(file, String::from_utf8_lossy(&bytes).into_owned());
     }
 }

@@ -196,3 +196,73 @@ pub fn wait_stopping(child: &mut Child) -> anyhow::Result<ExitStatus> {
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A two-point campaign over quickstart, and a fresh folder for it.
+    fn campaign(name: &str) -> (Campaign, PathBuf) {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let text = "[campaign]\nname = \"t\"\nscenario = \"quickstart.toml\"\nseeds = [1, 2]\n[[axis]]\nfield = \"radio.loss\"\nvalues = [0.1]\n".to_owned();
+        let c = crate::file::parse(&dir.join("t.toml"), text).unwrap();
+        let out = std::env::temp_dir().join(format!("bst-campaign-state-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        (c, out)
+    }
+
+    fn write(path: &Path, text: &str) {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, text).unwrap();
+    }
+
+    /// What a completed run of point `p` writes, with `edit` made to it.
+    fn completed(p: &Point, c: &Campaign, edit: impl FnOnce(&mut serde_json::Value)) -> String {
+        let mut s = serde_json::json!({ "outcome": "completed", "seed": p.seed, "settings": p.settings_of(c).settings, "truth_digest": "ab" });
+        edit(&mut s);
+        s.to_string()
+    }
+
+    /// A point is done only when its folder says it ran to completion with its own settings and
+    /// seed: garbage, a cut file, another point's summary or a forged field leave it to run again.
+    #[test]
+    fn only_a_completed_run_of_the_points_own_settings_is_done() {
+        let (c, out) = campaign("forged");
+        let p = &c.points[0];
+        let (point, summary) = (p.dir(&out).join("point.json"), p.run_dir(&out).join("summary.json"));
+        assert_eq!(p.state(&c, &out), State::Pending, "an empty folder");
+        let own = serde_json::to_string(&p.settings_of(&c)).unwrap();
+        write(&point, &own);
+        write(&summary, &completed(p, &c, |_| {}));
+        assert_eq!(p.state(&c, &out), State::Done);
+
+        let cases: Vec<(&str, String, String)> = vec![
+            ("point.json garbage", "\u{0}\u{ff}not json".into(), completed(p, &c, |_| {})),
+            ("point.json cut", own[..own.len() / 2].into(), completed(p, &c, |_| {})),
+            ("point.json of the other seed", serde_json::to_string(&c.points[1].settings_of(&c)).unwrap(), completed(p, &c, |_| {})),
+            ("summary garbage", own.clone(), "{\"outcome\": \"compl".into()),
+            ("summary empty", own.clone(), String::new()),
+            ("still running", own.clone(), completed(p, &c, |s| s["outcome"] = "running".into())),
+            ("another seed's run", own.clone(), completed(p, &c, |s| s["seed"] = 2.into())),
+            ("other settings", own.clone(), completed(p, &c, |s| s["settings"] = serde_json::json!(["radio.loss=0.2"]))),
+            ("no settings", own.clone(), completed(p, &c, |s| s["settings"] = serde_json::Value::Null)),
+            ("one setting more", own.clone(), completed(p, &c, |s| s["settings"] = serde_json::json!(["radio.loss=0.1", "radio.range_m=5"]))),
+        ];
+        for (what, point_text, summary_text) in cases {
+            write(&point, &point_text);
+            write(&summary, &summary_text);
+            assert_eq!(p.state(&c, &out), State::Pending, "{what}");
+        }
+        // A failure kept for other settings is not this point's.
+        write(&point, &own);
+        write(&summary, "");
+        let log = p.dir(&out).join("attempt-2.log");
+        std::fs::create_dir_all(c.points[1].dir(&out)).unwrap();
+        c.points[1].give_up(&c, &out, 2, "crashed", &log).unwrap();
+        std::fs::copy(c.points[1].dir(&out).join("failed.json"), p.dir(&out).join("failed.json")).unwrap();
+        assert_eq!(p.state(&c, &out), State::Pending, "another point's failure");
+        p.give_up(&c, &out, 2, "crashed", &log).unwrap();
+        assert_eq!(p.state(&c, &out), State::Failed { reason: "crashed".into(), log });
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
