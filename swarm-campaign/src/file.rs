@@ -374,4 +374,63 @@ mod tests {
         let e = campaign("seeds = [1]\n[[axis]]\nfield = \"radio.loss\"\nvalues = []\n").unwrap_err();
         assert_eq!(e.field, "axis.0.values");
     }
+
+    /// The defaults the docs give (docs/campaigns.md), and every rule of the file refused at its
+    /// field and its line: the header is lines 1 to 3, the body from line 4.
+    #[test]
+    fn every_rule_is_checked_at_its_field_and_line() {
+        let c = campaign("[[expect]]\nmetric = \"p_c_mean\"\nat_least = 0.1\n").unwrap();
+        assert_eq!((c.file.campaign.retries, c.file.expect[0].share), (1, 1.0));
+        let s = &c.file.slurm;
+        assert_eq!((s.cpus_per_task, s.mem_mb, s.time_limit.as_str(), s.max_running, s.partition.as_deref()), (2, 2048, "01:00:00", 16, None));
+        let at = |body: &str| campaign(body).map(|_| ()).map_err(|e| (e.field, e.line, e.message));
+        let refused = |body: &str, field: &str, line: usize, says: &str| {
+            let (f, l, m) = at(body).expect_err(body);
+            assert_eq!((f.as_str(), l), (field, Some(line)), "{body}: {m}");
+            assert!(m.contains(says), "{body}: {m}");
+        };
+        refused("until_s = 0.0\n", "campaign.until_s", 4, "positive");
+        refused("seeds = [1]\nuntil_s = -1.0\n", "campaign.until_s", 5, "positive");
+        refused("until_s = inf\n", "campaign.until_s", 4, "positive");
+        refused("until_s=nan\n", "campaign.until_s", 4, "positive");
+        refused("record = \"all\"\n", "campaign.record", 4, "\"everything\" or \"truth\"");
+        // A key the line finder cannot see (quoted) is placed at its table's header.
+        refused("\"until_s\" = 0.0\n", "campaign.until_s", 1, "positive");
+        assert!(at("until_s = 5.0\nrecord = \"truth\"\n").is_ok());
+        refused("[[axis]]\nfield = \"radio.loss\"\nvalues = [0.1]\n[[axis]]\nfield = \"radio.loss\"\nvalues = [0.2]\n", "axis.1.field", 8, "axis 0's field already");
+        refused("[[axis]]\nfield = \"radio..loss\"\nvalues = [0.1]\n", "axis.0.field", 5, "");
+        refused(
+            "[[axis]]\nfield = \"radio.loss\"\nvalues = [0.1]\n[[axis]]\nfield = \"radio.latency_s\"\nvalues = [0.1, 0.2]\n[[axis]]\nfield = \"radio.range_m\"\nvalues = [50.0]\n"
+                .replace("[[axis]]\nfield = \"radio.loss\"", "combine = \"zip\"\n[[axis]]\nfield = \"radio.loss\"")
+                .as_str(),
+            "axis.1.values",
+            10,
+            "as many values",
+        );
+        refused("[[expect]]\nmetric = \"p_c_mean\"\nat_least = 0.1\nshare = 1.5\n", "expect.0.share", 7, "0 to 1");
+        refused("[[expect]]\nmetric = \"p_c_mean\"\nat_most = 0.9\nshare = -0.1\n", "expect.0.share", 7, "0 to 1");
+        refused("[[expect]]\nmetric = \"p_c_mean\"\n", "expect.0", 4, "at_least, at_most");
+        refused("[[expect]]\nmetric = \"p_c_mean\"\nat_least = 0.1\n[[expect]]\nmetric = \"p_t\"\nfit = \"omega_c\"\nat_least = 0.01\n", "expect.1.fit", 9, "needs an axis");
+        refused("[[axis]]\nfield = \"area.omega_rad_per_s\"\nvalues = [0.01]\n[[expect]]\nmetric = \"p_t\"\nfit = \"cutoff\"\nat_least = 0.01\n", "expect.0.fit", 9, "one of");
+        refused("[[expect]]\nmetric = \"p_t\"\nat_least = 0.1\n", "expect.0.metric", 5, "one of");
+        assert!(at("[[axis]]\nfield = \"area.omega_rad_per_s\"\nvalues = [0.01, 0.02]\n[[expect]]\nmetric = \"p_t\"\nfit = \"omega_c\"\nat_least = 0.001\nshare = 0.0\n").is_ok());
+        for key in ["cpus_per_task", "mem_mb", "max_running"] {
+            refused(&format!("seeds = [1]\n[slurm]\n{key} = 0\n"), "slurm", 5, "at least 1");
+        }
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let e = parse(&dir.join("t.toml"), "[campaign]\nname = \"a b\"\nscenario = \"quickstart.toml\"\n".into()).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("campaign.name", Some(2)), "{e}");
+        assert!(parse(&dir.join("t.toml"), "[campaign]\nname = \"soak-matrix_2\"\nscenario = \"quickstart.toml\"\n".into()).is_ok());
+        // The second of two tables is found as the second.
+        refused("[[expect]]\nmetric = \"p_c_mean\"\nat_least = 0.1\n[[expect]]\nmetric = \"p_t_mean\"\n", "expect.1", 7, "at_least, at_most");
+    }
+
+    /// The most points a campaign may have, and one more.
+    #[test]
+    fn a_campaign_of_more_than_the_most_points_is_refused() {
+        let seeds = |n: usize| format!("seeds = [{}]\n", (0..n).map(|k| k.to_string()).collect::<Vec<_>>().join(", "));
+        assert_eq!(campaign(&seeds(MAX_POINTS)).unwrap().points.len(), MAX_POINTS);
+        let e = campaign(&seeds(MAX_POINTS + 1)).unwrap_err();
+        assert!(e.message.contains("100001 points"), "{e}");
+    }
 }

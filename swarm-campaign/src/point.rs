@@ -265,4 +265,53 @@ mod tests {
         assert_eq!(p.state(&c, &out), State::Failed { reason: "crashed".into(), log });
         std::fs::remove_dir_all(&out).unwrap();
     }
+
+    /// A stand-in for `orchestrator run` in `out`: it counts its tries in `out/tries` and writes a
+    /// summary of its arguments, completed from try `completes_at` on (0: never), `interrupted`
+    /// before.
+    fn stand_in(out: &Path, completes_at: u32) -> PathBuf {
+        let script = out.join("orchestrator");
+        write(
+            &script,
+            &format!(
+                "#!/bin/sh\nrun=\"\"; seed=\"\"; sets=\"\"\nwhile [ $# -gt 0 ]; do case \"$1\" in --out) run=\"$2\"; shift;; --seed) seed=\"$2\"; shift;; --set) sets=\"$sets${{sets:+,}}\\\"$2\\\"\"; shift;; esac; shift; done\n\
+                 n=$(cat {tries} 2>/dev/null || echo 0); n=$((n+1)); echo $n > {tries}\nmkdir -p \"$run\"\n\
+                 if [ {completes_at} -gt 0 ] && [ $n -ge {completes_at} ]; then o=completed; else o=interrupted; fi\n\
+                 echo \"{{\\\"outcome\\\": \\\"$o\\\", \\\"seed\\\": $seed, \\\"settings\\\": [$sets]}}\" > \"$run/summary.json\"\necho \"try $n: $o\"\n",
+                tries = out.join("tries").display()
+            ),
+        );
+        std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+        script
+    }
+
+    fn tries(out: &Path) -> u32 {
+        std::fs::read_to_string(out.join("tries")).map_or(0, |t| t.trim().parse().unwrap())
+    }
+
+    /// A point's task: tried until it completes, at most `retries` more times; done once, never
+    /// again; reported with its last try's log when every try fails.
+    #[test]
+    fn a_point_is_tried_again_once_then_reported_and_never_run_once_done() {
+        let (c, out) = campaign("tries");
+        assert_eq!(c.file.campaign.retries, 1);
+        assert_eq!((c.points[0].describe(), c.points[1].describe()), ("radio.loss=0.1 seed 1".to_owned(), "radio.loss=0.1 seed 2".to_owned()));
+        let orchestrator = stand_in(&out, 2);
+        assert!(run_one(&c, &out, &orchestrator, 0).unwrap(), "the second try completes");
+        assert_eq!((tries(&out), c.points[0].state(&c, &out)), (2, State::Done));
+        assert!(c.points[0].dir(&out).join("attempt-2.log").exists());
+        assert!(run_one(&c, &out, &orchestrator, 0).unwrap(), "done already");
+        assert_eq!(tries(&out), 2, "a point done ran again");
+        assert!(run_one(&c, &out, &orchestrator, 2).is_err(), "a point the campaign does not have");
+        std::fs::remove_dir_all(&out).unwrap();
+
+        let (c, out) = campaign("spent");
+        let orchestrator = stand_in(&out, 0);
+        assert!(!run_one(&c, &out, &orchestrator, 1).unwrap(), "every try failed");
+        assert_eq!(tries(&out), 2, "one try and one retry");
+        let log = c.points[1].dir(&out).join("attempt-2.log");
+        assert_eq!(c.points[1].state(&c, &out), State::Failed { reason: "interrupted".into(), log: log.clone() });
+        assert!(std::fs::read_to_string(&log).unwrap().contains("try 2: interrupted"));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }
