@@ -309,6 +309,17 @@ fn processes() -> Vec<(i32, i32, String)> {
     out
 }
 
+/// The processes whose command line names `path`, with their names: a run's that this test did
+/// not start itself (a Slurm task's), or whatever of it is left.
+pub fn processes_naming(path: &Path) -> Vec<(i32, String)> {
+    let path = path.display().to_string();
+    processes()
+        .into_iter()
+        .filter(|(pid, _, _)| std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).replace('\0', " ").contains(&path)))
+        .map(|(pid, _, comm)| (pid, comm))
+        .collect()
+}
+
 pub fn descendants_of(root: i32) -> Vec<(i32, String)> {
     let all = processes();
     let mut found = Vec::new();

@@ -110,14 +110,17 @@ fn a_failing_point_is_tried_again_then_reported_and_a_later_run_finishes_it() {
 #[test]
 fn stopping_a_campaign_loses_no_finished_point() {
     let dir = TestDir::new("campaign-stop");
-    // A short point, then one long enough (600 s simulated) to be under way when asked to stop.
-    let file = campaign_file(&dir, "stop", "seeds = [1]\n[[axis]]\nfield = \"run.duration_s\"\nvalues = [20.0, 600.0]\n");
+    // A short point, then one long enough (3600 s simulated) to be under way when asked to stop.
+    let file = campaign_file(&dir, "stop", "seeds = [1]\n[[axis]]\nfield = \"run.duration_s\"\nvalues = [20.0, 3600.0]\n");
     let out = dir.path.join("out");
     let log = dir.path.join("stopped");
     let mut o = Orchestrator::command(&[os("campaign"), os("run"), file.as_os_str(), os("--out"), out.as_os_str(), os("--jobs"), os("1")], &log, &[]);
     // Once the first point is done and the second has recorded ticks of its own.
     let second = out.join("points/0001/run");
     wait_for_tick(&second, 50, WATCHDOG);
+    // Its world paused, so that the run cannot end before the stop however fast it goes.
+    let world = o.children().into_iter().find(|(_, name)| name == "world").expect("the second point's world").0;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(world), Signal::SIGSTOP).unwrap();
     o.signal(Signal::SIGINT);
     assert!(!o.wait(WATCHDOG).success());
     let stderr = std::fs::read_to_string(log.with_extension("stderr")).unwrap();
@@ -161,12 +164,15 @@ fn a_campaign_on_a_one_node_slurm_cluster_gives_the_local_digests_retries_a_fail
     assert!(task.contains("try 1 failed: ground station failed: fault injected") && task.contains("failed 2 times"), "{task}");
 
     // A task cancelled while its run goes on: reported as not done, and resumed by a later run.
-    let long = campaign_file(&dir, "cancelled", "seeds = [1]\n[[axis]]\nfield = \"run.duration_s\"\nvalues = [600.0]\n[slurm]\ncpus_per_task = 1\n");
+    let long = campaign_file(&dir, "cancelled", "seeds = [1]\n[[axis]]\nfield = \"run.duration_s\"\nvalues = [3600.0]\n[slurm]\ncpus_per_task = 1\n");
     let out = dir.path.join("cancelled");
     let (ok, stdout, stderr) = campaign(&dir, "submit", &[os("run"), long.as_os_str(), os("--out"), out.as_os_str(), os("--on"), os("slurm")], &env);
     assert!(ok, "{stdout}{stderr}");
     let jobs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("slurm/jobs.json")).unwrap()).unwrap();
+    // The run's world paused first, so that the run cannot end before the cancel however fast it is.
     wait_for_tick(&out.join("points/0000/run"), 50, WATCHDOG);
+    let world = processes_naming(&out.join("points/0000/run")).into_iter().find(|(_, name)| name == "world").expect("the point's world").0;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(world), Signal::SIGSTOP).unwrap();
     let cancel = cluster.command("scancel").arg(jobs["array"].as_str().unwrap()).status().unwrap();
     assert!(cancel.success());
     drained(&cluster);

@@ -496,6 +496,7 @@ fn a_run_in_a_slurm_allocation_starts_its_hosts_with_srun_and_matches_the_single
         s["hosts"].as_array().expect("hosts").iter().map(|h| (h["name"].as_str().unwrap_or(""), h["buoys"].as_u64().unwrap_or(0), h["state"].as_str().unwrap_or(""))).collect();
     assert_eq!(hosts, [("b", 2, "completed"), ("c", 2, "completed")], "{said}");
     assert_eq!(s["truth_digest"], single["truth_digest"]);
+    eprintln!("in the allocation: {} s of wall time, {} s of it the tick loop; on one host: {} s, {} s", s["wall_time_s"], s["tick_loop_wall_s"], single["wall_time_s"], single["tick_loop_wall_s"]);
     assert!(said.contains("started on node") && said.contains("with srun") && !said.contains("warning: host"), "{said}");
     // Each daemon served its one run and its step ended with it: the job ended, its files are gone.
     for h in ["b", "c"] {
@@ -504,26 +505,22 @@ fn a_run_in_a_slurm_allocation_starts_its_hosts_with_srun_and_matches_the_single
 
     // The job cancelled mid-run (scancel): the orchestrator and the steps are told to stop; the
     // run says it was cut, its recording reads, and no process or file of it is left anywhere.
+    // Its world is paused before the cancel, so that the run cannot end first however fast it is.
     let out = dir.path.join("cancelled");
-    std::fs::write(&script, format!("#!/bin/sh\nexec {} run {} --out {} --until 600\n", orchestrator.display(), file.display(), out.display())).unwrap();
+    std::fs::write(&script, format!("#!/bin/sh\nexec {} run {} --out {} --set run.duration_s=600 --realtime 4\n", orchestrator.display(), file.display(), out.display())).unwrap();
     let submitted = cluster.command("sbatch").args(["--parsable", "--ntasks=1", "--cpus-per-task=1"]).arg(format!("--output={}", job_out.display())).arg(&script).output().unwrap();
     assert!(submitted.status.success(), "{}", String::from_utf8_lossy(&submitted.stderr));
     let job = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
     wait_for_tick(&out, 50, WATCHDOG);
+    let world = processes_naming(&out).into_iter().find(|(_, name)| name == "world").expect("the run's world").0;
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(world), Signal::SIGSTOP).unwrap();
     assert!(cluster.command("scancel").arg(&job).status().unwrap().success());
     drained(&cluster);
     let cut = summary(&out).unwrap_or_else(|e| panic!("no summary from the cancelled job: {e}\n{}", std::fs::read_to_string(&job_out).unwrap_or_default()));
     assert_ne!(cut["outcome"], "completed", "{cut}");
     eprintln!("the cancelled run: {} at {} s", cut["outcome"], cut["sim_time_s"]);
     assert!(mcap_messages(&out.join("run.mcap")).is_ok(), "the cut recording does not read");
-    let ours = dir.path.display().to_string();
-    let left: Vec<String> = std::fs::read_dir("/proc")
-        .unwrap()
-        .flatten()
-        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
-        .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
-        .filter(|c| c.contains(&ours) && !c.contains("slurm-cluster"))
-        .collect();
+    let left: Vec<(i32, String)> = [dir.path.join("cancelled"), dir.path.join("in-allocation")].iter().flat_map(|p| processes_naming(p)).collect();
     assert!(left.is_empty(), "left running after the job: {left:?}");
     drop(cluster);
     assert!(dir.shm_left().is_empty(), "{:?}", dir.shm_left());
