@@ -201,13 +201,29 @@ pub fn wait_stopping(child: &mut Child) -> anyhow::Result<ExitStatus> {
 mod tests {
     use super::*;
 
+    /// A folder of the test's own, removed however the test ends.
+    struct Scratch(PathBuf);
+
+    impl std::ops::Deref for Scratch {
+        type Target = Path;
+        fn deref(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
     /// A two-point campaign over quickstart, and a fresh folder for it.
-    fn campaign(name: &str) -> (Campaign, PathBuf) {
+    fn campaign(name: &str) -> (Campaign, Scratch) {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
         let text = "[campaign]\nname = \"t\"\nscenario = \"quickstart.toml\"\nseeds = [1, 2]\n[[axis]]\nfield = \"radio.loss\"\nvalues = [0.1]\n".to_owned();
         let c = crate::file::parse(&dir.join("t.toml"), text).unwrap();
-        let out = std::env::temp_dir().join(format!("bst-campaign-state-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
+        let out = Scratch(std::env::temp_dir().join(format!("bst-campaign-state-{}-{name}", std::process::id())));
+        let _ = std::fs::remove_dir_all(&out.0);
         (c, out)
     }
 
@@ -263,7 +279,6 @@ mod tests {
         assert_eq!(p.state(&c, &out), State::Pending, "another point's failure");
         p.give_up(&c, &out, 2, "crashed", &log).unwrap();
         assert_eq!(p.state(&c, &out), State::Failed { reason: "crashed".into(), log });
-        std::fs::remove_dir_all(&out).unwrap();
     }
 
     /// A stand-in for `orchestrator run` in `out`: it counts its tries in `out/tries` and writes a
@@ -303,7 +318,6 @@ mod tests {
         assert!(run_one(&c, &out, &orchestrator, 0).unwrap(), "done already");
         assert_eq!(tries(&out), 2, "a point done ran again");
         assert!(run_one(&c, &out, &orchestrator, 2).is_err(), "a point the campaign does not have");
-        std::fs::remove_dir_all(&out).unwrap();
 
         let (c, out) = campaign("spent");
         let orchestrator = stand_in(&out, 0);
@@ -312,6 +326,5 @@ mod tests {
         let log = c.points[1].dir(&out).join("attempt-2.log");
         assert_eq!(c.points[1].state(&c, &out), State::Failed { reason: "interrupted".into(), log: log.clone() });
         assert!(std::fs::read_to_string(&log).unwrap().contains("try 2: interrupted"));
-        std::fs::remove_dir_all(&out).unwrap();
     }
 }
