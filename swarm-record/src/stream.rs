@@ -100,6 +100,9 @@ pub fn stream(mut file: impl Read, wanted: &dyn Fn(&str) -> bool, visit: &mut dy
     // The offset of the record being read: after the 8 bytes of the magic.
     let mut at: u64 = mcap::MAGIC.len() as u64;
     let mut read: u64 = 0;
+    // The stream's last bytes so far: a file whose record runs past its end but which ends in
+    // MCAP's magic was not cut, its record's length is garbled.
+    let mut tail: Vec<u8> = Vec::with_capacity(16);
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -112,6 +115,8 @@ pub fn stream(mut file: impl Read, wanted: &dyn Fn(&str) -> bool, visit: &mut dy
                     }
                 };
                 read += n as u64;
+                tail.extend_from_slice(&buf[n.saturating_sub(8)..n]);
+                tail.drain(..tail.len().saturating_sub(8));
                 reader.notify_read(n);
             }
             Ok(LinearReadEvent::Record { data, opcode }) => {
@@ -122,6 +127,9 @@ pub fn stream(mut file: impl Read, wanted: &dyn Fn(&str) -> bool, visit: &mut dy
                 }
             }
             Err(mcap::McapError::UnexpectedEof) => {
+                if !state.ending.closed && read > at + 9 + mcap::MAGIC.len() as u64 && tail == mcap::MAGIC {
+                    return Err(Garbled { at, what: format!("a record that runs past the end of the file, at byte {read}, which ends whole (in MCAP's end magic)") }.into());
+                }
                 let what = if read <= at { format!("after its last whole record, at byte {at}") } else { format!("at byte {read}, inside the record that starts at byte {at}") };
                 state.ending.cut = Some(if state.ending.closed { format!("ends {what}, in its end magic") } else { format!("not closed (cut short): it ends {what}") });
                 break;
@@ -437,6 +445,12 @@ mod tests {
         long[chunks[0] as usize + 1..chunks[0] as usize + 9].copy_from_slice(&(1u64 << 40).to_le_bytes());
         let e = read(&long, &|_| true).unwrap_err().to_string();
         assert!(e.contains(&format!("garbled at byte {}", chunks[0])) && e.contains("longer than any"), "{e}");
+        // A length within any limit, but past the end of a file that ends whole: garbled, not cut.
+        let mut past = bytes.clone();
+        let beyond = (bytes.len() as u64 - chunks[1]) + 1000;
+        past[chunks[1] as usize + 1..chunks[1] as usize + 9].copy_from_slice(&beyond.to_le_bytes());
+        let e = read(&past, &|_| true).unwrap_err().to_string();
+        assert!(e.contains(&format!("garbled at byte {}", chunks[1])) && e.contains("runs past the end"), "{e}");
     }
 
     proptest::proptest! {
